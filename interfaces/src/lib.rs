@@ -1,0 +1,33 @@
+//! `interfaces`: everything that crosses a boundary between the flight software (`fsw`), the plant
+//! (`sim`), the analysis (`covariance`) and the tools.
+//!
+//! * [`constants`]: Moon constants and unit conversions (thesis-map.md, "Constants").
+//! * [`conventions`]: the frame, quaternion and time conventions, written down once.
+//! * [`errmodel`]: the error-introduction function e(z, ξ) and its inverse (thesis Eqs. 3.10-3.14,
+//!   3.54-3.57), shared by the plant (which applies errors) and the flight software (which removes
+//!   its estimate of them).
+//! * [`msgs`]: fixed-size `#[repr(C)]` message payloads.
+//! * [`scenario`]: the scenario parameter types and their validation.
+//!
+//! The crate is `no_std` and allocation-free so that the flight software can depend on it.
+#![no_std]
+#![warn(
+    clippy::std_instead_of_core,
+    clippy::std_instead_of_alloc,
+    clippy::alloc_instead_of_core
+)]
+
+pub mod constants;
+pub mod conventions;
+pub mod errmodel;
+pub mod msgs;
+pub mod scenario;
+
+pub use nalgebra;
+
+/// 3-vector of `f64` used throughout.
+pub type Vec3 = nalgebra::Vector3<f64>;
+/// 3×3 matrix of `f64` used throughout.
+pub type Mat3 = nalgebra::Matrix3<f64>;
+/// Unit quaternion; see [`conventions`] for what it means.
+pub type Quat = nalgebra::UnitQuaternion<f64>;

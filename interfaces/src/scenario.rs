@@ -1,0 +1,737 @@
+//! Scenario parameter types: everything a run needs, in configuration units (the unit is the last
+//! part of each field name), with a validating check that names the bad field.
+//!
+//! The file format is TOML (parsed in `sim::scenario`); unknown fields are errors. The embedded
+//! `baseline` preset holds every parameter of the thesis baseline (Tables 8.1-8.3 as restated in
+//! `shared/design/thesis-map.md`), including the error processes later issues use.
+
+use serde::{Deserialize, Serialize};
+
+/// A complete scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, shown in reports.
+    pub name: heapless::String<64>,
+    /// Rates and run limits.
+    pub time: TimeConfig,
+    /// Moon orientation at the epoch.
+    pub moon: MoonConfig,
+    /// Landing site.
+    pub site: SiteConfig,
+    /// Descent orbit at the start of the run.
+    pub orbit: OrbitConfig,
+    /// Vehicle mass properties and engine geometry.
+    pub vehicle: VehicleConfig,
+    /// Powered-descent-initiation trigger.
+    pub pdi: PdiConfig,
+    /// Guidance phases, laws and targets.
+    pub guidance: GuidanceConfig,
+    /// Attitude steering law.
+    pub control: ControlConfig,
+    /// Environment error processes (Table 8.1).
+    pub environment: EnvironmentConfig,
+    /// Initial-condition uncertainties (Table 8.1, erratum 2 applied).
+    pub initial_conditions: InitialConditionsConfig,
+    /// Sensors (Table 8.2).
+    pub sensors: SensorsConfig,
+    /// Actuators (Table 8.2).
+    pub actuators: ActuatorsConfig,
+}
+
+/// Rates and run limits.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeConfig {
+    /// Minor-frame rate: IMU, state propagation, attitude control, plant integration \[Hz\].
+    /// Must divide 1e9 so that the frame is a whole number of nanoseconds.
+    pub minor_frame_hz: u32,
+    /// Guidance runs every this many minor frames.
+    pub guidance_divider: u32,
+    /// The run is stopped (and reported as not landed) after this much flight time \[s\].
+    pub max_flight_time_s: f64,
+}
+
+/// Moon orientation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MoonConfig {
+    /// Inertial longitude θ0 of the lunar prime meridian at the epoch (Eq. 3.1) \[deg\].
+    pub initial_meridian_deg: f64,
+}
+
+/// Landing site (on the mean sphere, Eq. 3.1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SiteConfig {
+    /// Selenocentric latitude \[deg\].
+    pub latitude_deg: f64,
+    /// Moon-fixed longitude \[deg\].
+    pub longitude_deg: f64,
+    /// Approach azimuth, from local north toward east; the landing frame's downrange axis \[deg\].
+    pub approach_azimuth_deg: f64,
+}
+
+/// Keplerian descent orbit at the start of the run (MCI).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrbitConfig {
+    /// Periapsis altitude above R_moon \[km\].
+    pub periapsis_altitude_km: f64,
+    /// Apoapsis altitude above R_moon \[km\].
+    pub apoapsis_altitude_km: f64,
+    /// Inclination to the MCI equator \[deg\].
+    pub inclination_deg: f64,
+    /// Right ascension of the ascending node \[deg\].
+    pub raan_deg: f64,
+    /// Argument of periapsis \[deg\].
+    pub arg_periapsis_deg: f64,
+    /// True anomaly at the start of the run (180 = apoapsis) \[deg\].
+    pub start_true_anomaly_deg: f64,
+}
+
+/// Vehicle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    /// Inertia tensor about the centre of mass, body axes, rows \[kg·m²\]. Not given by the
+    /// thesis: an Altair-class value (thesis-map.md, "Gaps").
+    pub inertia_kg_m2: [[f64; 3]; 3],
+    /// Unit vector of the fixed main-engine thrust direction, body axes (Eq. 4.4) \[-\].
+    pub engine_axis_body: [f64; 3],
+}
+
+/// Which quantity triggers powered descent initiation (Eqs. 6.21-6.31).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PdiTrigger {
+    /// Estimated slant range to the site ρ₁ (Eq. 6.21).
+    Slant,
+    /// Estimated great-circle range ρ₂ = R_moon α (Eq. 6.23).
+    GreatCircle,
+    /// Estimated site-horizontal range ρ₃ = r sin α (Eq. 6.27).
+    Horizontal,
+    /// A fixed time after the epoch.
+    Time,
+}
+
+/// PDI trigger.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PdiConfig {
+    /// Trigger quantity.
+    pub trigger: PdiTrigger,
+    /// Range at which PDI fires, for the range triggers \[km\].
+    pub range_km: f64,
+    /// Time after the epoch at which PDI fires, for the time trigger \[s\].
+    pub time_s: f64,
+}
+
+/// Guidance law of a powered phase.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GuidanceLaw {
+    /// Linear acceleration profile, continuous form (Eqs. 2.8, 2.10, 2.12).
+    Linear,
+    /// Quadratic acceleration profile / Klumpp's E-guidance (Eqs. 2.9, 2.11, 2.13, 2.3).
+    Quadratic,
+    /// Proportional-derivative correction about the onboard reference (Eqs. 4.17-4.18). The
+    /// reference is the trajectory flown with `reference_law`.
+    Pd,
+    /// Terminal-descent law (Eq. 2.14); only for the terminal phase.
+    Terminal,
+}
+
+/// One targeted phase (braking, pitch-up, approach).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseConfig {
+    /// Law flown in this phase.
+    pub law: GuidanceLaw,
+    /// Law that generates the onboard reference when `law = "pd"` (linear or quadratic).
+    pub reference_law: GuidanceLaw,
+    /// Phase duration, counted from the phase start (itself counted from the actual PDI) \[s\].
+    pub duration_s: f64,
+    /// Time of the target, from the phase start. Placed beyond `duration_s` so that the phase
+    /// ends before time-to-go vanishes (Apollo practice, text after Eq. 2.7) \[s\].
+    pub target_time_s: f64,
+    /// Target position relative to the site, landing frame \[m\].
+    pub target_position_lf_m: [f64; 3],
+    /// Target velocity relative to the rotating surface, landing frame \[m/s\].
+    pub target_velocity_lf_m_s: [f64; 3],
+    /// Target total acceleration relative to the rotating surface, landing frame \[m/s²\]
+    /// (used by the quadratic law only).
+    pub target_acceleration_lf_m_s2: [f64; 3],
+}
+
+/// Terminal descent (Eq. 2.14).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerminalConfig {
+    /// Law flown: `terminal` (Eq. 2.14) or `pd` about the reference.
+    pub law: GuidanceLaw,
+    /// Commanded constant descent rate v_t,z (positive down) \[m/s\].
+    pub descent_rate_m_s: f64,
+    /// Vertical-rate gain K_vz \[1/s\].
+    pub vertical_rate_gain_1_s: f64,
+    /// Horizontal position-loop period (K_r = ωn², K_v = 2ζωn) \[s\].
+    pub horizontal_period_s: f64,
+    /// Horizontal position-loop damping ratio \[-\].
+    pub horizontal_damping: f64,
+    /// The engine is cut when the estimated height above the site falls to this \[m\].
+    pub engine_cutoff_height_m: f64,
+}
+
+/// Guidance.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GuidanceConfig {
+    /// Floor on time-to-go (fine count) for the linear and quadratic laws \[s\].
+    pub tgo_min_s: f64,
+    /// Translational PD gains for `law = "pd"`: period \[s\] (Table 8.3: 30 s).
+    pub pd_period_s: f64,
+    /// Translational PD damping ratio (Table 8.3: 1).
+    pub pd_damping: f64,
+    /// Braking phase, from PDI.
+    pub braking: PhaseConfig,
+    /// Powered pitch-up and throttle-down.
+    pub pitch_up: PhaseConfig,
+    /// Approach along the glide slope.
+    pub approach: PhaseConfig,
+    /// Terminal descent to touchdown.
+    pub terminal: TerminalConfig,
+}
+
+/// Attitude steering law (Eqs. 4.10-4.12, erratum 3).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlConfig {
+    /// Rotational loop period (Table 8.3: 10 s); Kθ = ωn² \[s\].
+    pub attitude_period_s: f64,
+    /// Rotational loop damping ratio (Table 8.3: 1); Kω = 2ζωn.
+    pub attitude_damping: f64,
+    /// During the coast the engine axis is held at this angle above the anti-velocity direction,
+    /// toward the local vertical, ready for PDI \[deg\].
+    pub coast_pitch_deg: f64,
+}
+
+/// A time-correlated first-order Markov (ECRV) parameter: steady-state σ and time constant.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Markov {
+    /// Steady-state 1σ, in the unit the parent field names.
+    pub sigma: f64,
+    /// Correlation time τ \[s\].
+    pub tau_s: f64,
+}
+
+/// Gravity disturbance g_d: distance-correlated Markov process (Table 8.1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GravityDisturbanceConfig {
+    /// Steady-state 1σ per axis (2 "improved", 20 "unimproved") \[mGal\].
+    pub sigma_mgal: f64,
+    /// Correlation distance d_corr \[km\].
+    pub correlation_distance_km: f64,
+}
+
+/// Random (white) accelerations, as noise strengths (Table 8.1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomAccelConfig {
+    /// Gravitational, w_grav \[mm/s/√s\].
+    pub gravitational_mm_s_rtsec: f64,
+    /// Translational actuator, w_v,actuator \[mm/s/√s\].
+    pub translational_actuator_mm_s_rtsec: f64,
+    /// Angular actuator, w_ω,actuator \[µrad/s/√s\].
+    pub angular_actuator_urad_s_rtsec: f64,
+}
+
+/// Map error e_map (Table 8.1, partly unreadable; values from thesis-map.md "Gaps").
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MapErrorConfig {
+    /// Horizontal 1σ while the range to the site exceeds `switch_range_km` \[m\].
+    pub far_horizontal_m: f64,
+    /// Vertical 1σ while the range to the site exceeds `switch_range_km` \[m\].
+    pub far_vertical_m: f64,
+    /// Horizontal 1σ inside `switch_range_km` (finer local map) \[m\].
+    pub near_horizontal_m: f64,
+    /// Vertical 1σ inside `switch_range_km` \[m\].
+    pub near_vertical_m: f64,
+    /// Range to the site at which the finer map takes over \[km\].
+    pub switch_range_km: f64,
+}
+
+/// Environment error processes.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvironmentConfig {
+    /// Mass-concentration gravity disturbance.
+    pub gravity_disturbance: GravityDisturbanceConfig,
+    /// Random accelerations.
+    pub random_accel: RandomAccelConfig,
+    /// Map error.
+    pub map_error: MapErrorConfig,
+}
+
+/// DSN translational initial condition, LVLH (Table 8.1 with erratum 2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DsnConfig {
+    /// Label of the quality level these numbers come from (high, medium, low) — informational.
+    pub quality: heapless::String<16>,
+    /// Downrange 1σ \[m\].
+    pub downrange_m: f64,
+    /// Crossrange 1σ \[m\].
+    pub crossrange_m: f64,
+    /// Altitude 1σ \[m\].
+    pub altitude_m: f64,
+    /// Downrange-rate 1σ \[m/s\].
+    pub downrange_rate_m_s: f64,
+    /// Crossrange-rate 1σ \[m/s\].
+    pub crossrange_rate_m_s: f64,
+    /// Altitude-rate 1σ \[m/s\].
+    pub altitude_rate_m_s: f64,
+    /// Correlation between DR and ALT-rate, CR and CR-rate, ALT and DR-rate \[-\].
+    pub correlation: f64,
+}
+
+/// Initial-condition uncertainties.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialConditionsConfig {
+    /// Attitude 1σ per axis \[arcsec\].
+    pub attitude_arcsec: f64,
+    /// Angular-rate 1σ per axis \[arcsec/s\].
+    pub angular_rate_arcsec_s: f64,
+    /// Landing-site inertial position, horizontal 1σ (4 arcsec map tie) \[m\].
+    pub site_horizontal_m: f64,
+    /// Landing-site inertial position, vertical 1σ \[m\].
+    pub site_vertical_m: f64,
+    /// Vehicle translational state from the DSN update.
+    pub dsn: DsnConfig,
+}
+
+/// Star tracker.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StarTrackerConfig {
+    /// Measurement period \[s\].
+    pub period_s: f64,
+    /// Alignment, per axis \[arcsec\].
+    pub alignment_arcsec: Markov,
+    /// White noise 1σ per axis \[arcsec\].
+    pub noise_arcsec: f64,
+}
+
+/// Gyro (Eqs. 3.44-3.48).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GyroConfig {
+    /// Scale factor \[PPM\].
+    pub scale_ppm: Markov,
+    /// Alignment \[arcsec\].
+    pub alignment_arcsec: Markov,
+    /// Bias \[arcsec/s\].
+    pub bias_arcsec_s: Markov,
+    /// Angular random walk \[deg/√s\].
+    pub angle_random_walk_deg_rtsec: f64,
+}
+
+/// Accelerometer (Eqs. 3.44-3.48).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccelerometerConfig {
+    /// Scale factor \[PPM\].
+    pub scale_ppm: Markov,
+    /// Alignment \[arcsec\].
+    pub alignment_arcsec: Markov,
+    /// Bias \[µg\].
+    pub bias_ug: Markov,
+    /// Velocity random walk \[mm/s/√s\].
+    pub velocity_random_walk_mm_s_rtsec: f64,
+}
+
+/// Altimeter terrain bias: distance-correlated, cut near the site (thesis-map.md "Gaps").
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainBiasConfig {
+    /// 1σ \[m\].
+    pub sigma_m: f64,
+    /// Correlation distance \[km\].
+    pub correlation_distance_km: f64,
+    /// Inside `near_site_range_km` the bias is relative to the site and scaled by this \[-\].
+    pub near_site_fraction: f64,
+    /// Range to the site inside which the altimeter measures relative to the site \[km\].
+    pub near_site_range_km: f64,
+}
+
+/// Altimeter.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AltimeterConfig {
+    /// Measurement period \[s\].
+    pub period_s: f64,
+    /// Lowest operating altitude \[m\].
+    pub min_altitude_m: f64,
+    /// Highest operating altitude \[m\].
+    pub max_altitude_m: f64,
+    /// Scale factor \[%\].
+    pub scale_pct: Markov,
+    /// Bias \[m\]. Table 8.2 prints "0.1 m/s" (erratum 5): read as a length, 0.1 m.
+    pub bias_m: Markov,
+    /// Terrain bias.
+    pub terrain_bias: TerrainBiasConfig,
+    /// Noise 1σ above 20 km altitude \[m\].
+    pub noise_above_20km_m: f64,
+    /// Noise 1σ between 2 km and 20 km \[m\].
+    pub noise_2_to_20km_m: f64,
+    /// Noise 1σ below 2 km \[m\].
+    pub noise_below_2km_m: f64,
+}
+
+/// Terrain-relative-navigation lidar.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrnConfig {
+    /// Measurement period \[s\] (Table 8.2: 10 s; erratum 6).
+    pub period_s: f64,
+    /// Lowest operating altitude \[km\].
+    pub min_altitude_km: f64,
+    /// Highest operating altitude \[km\].
+    pub max_altitude_km: f64,
+    /// Scale factor \[PPM\]. Not given by the thesis: chosen small.
+    pub scale_ppm: Markov,
+    /// Alignment \[arcsec\]. Not given by the thesis: chosen small.
+    pub alignment_arcsec: Markov,
+    /// Bias per axis \[m\].
+    pub bias_m: Markov,
+    /// Noise 1σ per axis \[m\].
+    pub noise_m: f64,
+}
+
+/// Velocimeter.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VelocimeterConfig {
+    /// Measurement period \[s\].
+    pub period_s: f64,
+    /// Lowest operating altitude \[m\].
+    pub min_altitude_m: f64,
+    /// Highest operating altitude \[m\].
+    pub max_altitude_m: f64,
+    /// Scale factor \[%\].
+    pub scale_pct: Markov,
+    /// Alignment \[arcsec\]. Table 8.2 prints "1/3 µrad" (erratum 5): read as 1/3 mrad.
+    pub alignment_arcsec: Markov,
+    /// Bias per axis \[mm/s\].
+    pub bias_mm_s: Markov,
+    /// Noise 1σ per axis \[mm/s\].
+    pub noise_mm_s: f64,
+}
+
+/// Sensors.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsConfig {
+    /// Star tracker.
+    pub star_tracker: StarTrackerConfig,
+    /// Gyro.
+    pub gyro: GyroConfig,
+    /// Accelerometer.
+    pub accelerometer: AccelerometerConfig,
+    /// Altimeter.
+    pub altimeter: AltimeterConfig,
+    /// TRN lidar.
+    pub trn: TrnConfig,
+    /// Velocimeter.
+    pub velocimeter: VelocimeterConfig,
+}
+
+/// Attitude-control torquer.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TorquerConfig {
+    /// Scale factor \[PPM\].
+    pub scale_ppm: Markov,
+    /// Alignment \[mrad\].
+    pub alignment_mrad: Markov,
+    /// Bias per axis \[µN·m\].
+    pub bias_un_m: Markov,
+    /// White noise 1σ per axis \[µN·m\].
+    pub noise_un_m: f64,
+}
+
+/// Main engine (thrust acceleration).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MainEngineConfig {
+    /// Scale factor \[PPM\].
+    pub scale_ppm: Markov,
+    /// Alignment \[mrad\].
+    pub alignment_mrad: Markov,
+    /// Bias per axis \[mm/s²\].
+    pub bias_mm_s2: Markov,
+    /// White noise 1σ per axis \[mm/s²\].
+    pub noise_mm_s2: f64,
+}
+
+/// Actuators.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorsConfig {
+    /// Attitude-control torquer.
+    pub torquer: TorquerConfig,
+    /// Main engine.
+    pub main_engine: MainEngineConfig,
+}
+
+/// A scenario value outside its allowed range, or inconsistent with another.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScenarioError {
+    /// Dotted path of the field, as written in the file.
+    pub field: &'static str,
+    /// The offending value.
+    pub value: f64,
+    /// What is allowed, in words.
+    pub allowed: &'static str,
+}
+
+impl core::fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "field `{}` = {} is out of range: allowed {}", self.field, self.value, self.allowed)
+    }
+}
+
+struct Check;
+
+impl Check {
+    fn range(field: &'static str, v: f64, lo: f64, hi: f64, allowed: &'static str) -> Result<(), ScenarioError> {
+        if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(ScenarioError { field, value: v, allowed }) }
+    }
+    fn nonneg(field: &'static str, v: f64) -> Result<(), ScenarioError> {
+        Self::range(field, v, 0.0, f64::MAX, "a finite value >= 0")
+    }
+    fn positive(field: &'static str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ScenarioError { field, value: v, allowed: "a finite value > 0" }) }
+    }
+    fn markov(field_sigma: &'static str, field_tau: &'static str, m: &Markov) -> Result<(), ScenarioError> {
+        Self::nonneg(field_sigma, m.sigma)?;
+        Self::positive(field_tau, m.tau_s)
+    }
+}
+
+macro_rules! markov {
+    ($path:literal, $m:expr) => {
+        Check::markov(concat!($path, ".sigma"), concat!($path, ".tau_s"), &$m)
+    };
+}
+
+impl Scenario {
+    /// Checks every field against its allowed range and the cross-field relations. The first
+    /// violation is returned, naming the field as written in the file.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let t = &self.time;
+        let hz = t.minor_frame_hz as f64;
+        if t.minor_frame_hz == 0 || 1_000_000_000 % t.minor_frame_hz != 0 || t.minor_frame_hz > 1000 {
+            return Err(ScenarioError { field: "time.minor_frame_hz", value: hz, allowed: "1..=1000 Hz and a divisor of 1e9" });
+        }
+        Check::range("time.guidance_divider", t.guidance_divider as f64, 1.0, 1000.0, "1..=1000")?;
+        Check::range("time.max_flight_time_s", t.max_flight_time_s, 1.0, 1e6, "1 s ..= 1e6 s")?;
+        Check::range("moon.initial_meridian_deg", self.moon.initial_meridian_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
+        Check::range("site.latitude_deg", self.site.latitude_deg, -89.0, 89.0, "-89 ..= 89 deg (the landing frame is undefined at the poles)")?;
+        Check::range("site.longitude_deg", self.site.longitude_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
+        Check::range("site.approach_azimuth_deg", self.site.approach_azimuth_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
+
+        let o = &self.orbit;
+        Check::range("orbit.periapsis_altitude_km", o.periapsis_altitude_km, 1.0, 10_000.0, "1 ..= 10000 km")?;
+        Check::range("orbit.apoapsis_altitude_km", o.apoapsis_altitude_km, o.periapsis_altitude_km, 10_000.0, "periapsis_altitude_km ..= 10000 km")?;
+        Check::range("orbit.inclination_deg", o.inclination_deg, 0.0, 180.0, "0 ..= 180 deg")?;
+        Check::range("orbit.raan_deg", o.raan_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
+        Check::range("orbit.arg_periapsis_deg", o.arg_periapsis_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
+        Check::range("orbit.start_true_anomaly_deg", o.start_true_anomaly_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
+
+        let v = &self.vehicle;
+        for (i, row) in v.inertia_kg_m2.iter().enumerate() {
+            for (j, x) in row.iter().enumerate() {
+                Check::range("vehicle.inertia_kg_m2", *x, -1e9, 1e9, "finite entries of magnitude <= 1e9")?;
+                if (x - v.inertia_kg_m2[j][i]).abs() > 1e-9 * x.abs().max(1.0) {
+                    return Err(ScenarioError { field: "vehicle.inertia_kg_m2", value: *x, allowed: "a symmetric matrix" });
+                }
+            }
+        }
+        let i = v.inertia_kg_m2;
+        // Positive definiteness by leading principal minors (Sylvester).
+        let m1 = i[0][0];
+        let m2 = i[0][0] * i[1][1] - i[0][1] * i[1][0];
+        let m3 = i[0][0] * (i[1][1] * i[2][2] - i[1][2] * i[2][1]) - i[0][1] * (i[1][0] * i[2][2] - i[1][2] * i[2][0])
+            + i[0][2] * (i[1][0] * i[2][1] - i[1][1] * i[2][0]);
+        if !(m1 > 0.0 && m2 > 0.0 && m3 > 0.0) {
+            return Err(ScenarioError { field: "vehicle.inertia_kg_m2", value: m3, allowed: "a positive-definite matrix" });
+        }
+        let e = v.engine_axis_body;
+        let en = libm::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        Check::range("vehicle.engine_axis_body", en, 1.0 - 1e-9, 1.0 + 1e-9, "a unit vector (norm 1 within 1e-9)")?;
+
+        let p = &self.pdi;
+        Check::range("pdi.range_km", p.range_km, 1.0, 5_000.0, "1 ..= 5000 km")?;
+        Check::range("pdi.time_s", p.time_s, 0.0, t.max_flight_time_s, "0 ..= time.max_flight_time_s")?;
+
+        let g = &self.guidance;
+        Check::range("guidance.tgo_min_s", g.tgo_min_s, 0.1, 1_000.0, "0.1 ..= 1000 s")?;
+        Check::range("guidance.pd_period_s", g.pd_period_s, 1.0, 10_000.0, "1 ..= 10000 s")?;
+        Check::range("guidance.pd_damping", g.pd_damping, 0.05, 10.0, "0.05 ..= 10")?;
+        phase("guidance.braking", &g.braking, g.tgo_min_s)?;
+        phase("guidance.pitch_up", &g.pitch_up, g.tgo_min_s)?;
+        phase("guidance.approach", &g.approach, g.tgo_min_s)?;
+        let td = &g.terminal;
+        if !matches!(td.law, GuidanceLaw::Terminal | GuidanceLaw::Pd) {
+            return Err(ScenarioError { field: "guidance.terminal.law", value: f64::NAN, allowed: "\"terminal\" or \"pd\"" });
+        }
+        Check::range("guidance.terminal.descent_rate_m_s", td.descent_rate_m_s, 0.1, 10.0, "0.1 ..= 10 m/s")?;
+        Check::range("guidance.terminal.vertical_rate_gain_1_s", td.vertical_rate_gain_1_s, 0.01, 10.0, "0.01 ..= 10 1/s")?;
+        Check::range("guidance.terminal.horizontal_period_s", td.horizontal_period_s, 1.0, 10_000.0, "1 ..= 10000 s")?;
+        Check::range("guidance.terminal.horizontal_damping", td.horizontal_damping, 0.05, 10.0, "0.05 ..= 10")?;
+        Check::range("guidance.terminal.engine_cutoff_height_m", td.engine_cutoff_height_m, -10.0, 10.0, "-10 ..= 10 m")?;
+
+        let c = &self.control;
+        Check::range("control.attitude_period_s", c.attitude_period_s, 0.1, 1_000.0, "0.1 ..= 1000 s")?;
+        Check::range("control.attitude_damping", c.attitude_damping, 0.05, 10.0, "0.05 ..= 10")?;
+        Check::range("control.coast_pitch_deg", c.coast_pitch_deg, -90.0, 90.0, "-90 ..= 90 deg")?;
+
+        let env = &self.environment;
+        Check::nonneg("environment.gravity_disturbance.sigma_mgal", env.gravity_disturbance.sigma_mgal)?;
+        Check::positive("environment.gravity_disturbance.correlation_distance_km", env.gravity_disturbance.correlation_distance_km)?;
+        Check::nonneg("environment.random_accel.gravitational_mm_s_rtsec", env.random_accel.gravitational_mm_s_rtsec)?;
+        Check::nonneg("environment.random_accel.translational_actuator_mm_s_rtsec", env.random_accel.translational_actuator_mm_s_rtsec)?;
+        Check::nonneg("environment.random_accel.angular_actuator_urad_s_rtsec", env.random_accel.angular_actuator_urad_s_rtsec)?;
+        let me = &env.map_error;
+        Check::nonneg("environment.map_error.far_horizontal_m", me.far_horizontal_m)?;
+        Check::nonneg("environment.map_error.far_vertical_m", me.far_vertical_m)?;
+        Check::nonneg("environment.map_error.near_horizontal_m", me.near_horizontal_m)?;
+        Check::nonneg("environment.map_error.near_vertical_m", me.near_vertical_m)?;
+        Check::nonneg("environment.map_error.switch_range_km", me.switch_range_km)?;
+
+        let ic = &self.initial_conditions;
+        Check::nonneg("initial_conditions.attitude_arcsec", ic.attitude_arcsec)?;
+        Check::nonneg("initial_conditions.angular_rate_arcsec_s", ic.angular_rate_arcsec_s)?;
+        Check::nonneg("initial_conditions.site_horizontal_m", ic.site_horizontal_m)?;
+        Check::nonneg("initial_conditions.site_vertical_m", ic.site_vertical_m)?;
+        let d = &ic.dsn;
+        Check::nonneg("initial_conditions.dsn.downrange_m", d.downrange_m)?;
+        Check::nonneg("initial_conditions.dsn.crossrange_m", d.crossrange_m)?;
+        Check::nonneg("initial_conditions.dsn.altitude_m", d.altitude_m)?;
+        Check::nonneg("initial_conditions.dsn.downrange_rate_m_s", d.downrange_rate_m_s)?;
+        Check::nonneg("initial_conditions.dsn.crossrange_rate_m_s", d.crossrange_rate_m_s)?;
+        Check::nonneg("initial_conditions.dsn.altitude_rate_m_s", d.altitude_rate_m_s)?;
+        // |ρ| < 1 keeps the 6×6 covariance positive definite (each correlated pair is 2×2).
+        Check::range("initial_conditions.dsn.correlation", d.correlation, -0.999, 0.999, "-0.999 ..= 0.999")?;
+
+        let s = &self.sensors;
+        Check::positive("sensors.star_tracker.period_s", s.star_tracker.period_s)?;
+        markov!("sensors.star_tracker.alignment_arcsec", s.star_tracker.alignment_arcsec)?;
+        Check::nonneg("sensors.star_tracker.noise_arcsec", s.star_tracker.noise_arcsec)?;
+        markov!("sensors.gyro.scale_ppm", s.gyro.scale_ppm)?;
+        markov!("sensors.gyro.alignment_arcsec", s.gyro.alignment_arcsec)?;
+        markov!("sensors.gyro.bias_arcsec_s", s.gyro.bias_arcsec_s)?;
+        Check::nonneg("sensors.gyro.angle_random_walk_deg_rtsec", s.gyro.angle_random_walk_deg_rtsec)?;
+        markov!("sensors.accelerometer.scale_ppm", s.accelerometer.scale_ppm)?;
+        markov!("sensors.accelerometer.alignment_arcsec", s.accelerometer.alignment_arcsec)?;
+        markov!("sensors.accelerometer.bias_ug", s.accelerometer.bias_ug)?;
+        Check::nonneg("sensors.accelerometer.velocity_random_walk_mm_s_rtsec", s.accelerometer.velocity_random_walk_mm_s_rtsec)?;
+        let a = &s.altimeter;
+        Check::positive("sensors.altimeter.period_s", a.period_s)?;
+        Check::nonneg("sensors.altimeter.min_altitude_m", a.min_altitude_m)?;
+        Check::range("sensors.altimeter.max_altitude_m", a.max_altitude_m, a.min_altitude_m, 1e7, ">= sensors.altimeter.min_altitude_m")?;
+        markov!("sensors.altimeter.scale_pct", a.scale_pct)?;
+        markov!("sensors.altimeter.bias_m", a.bias_m)?;
+        Check::nonneg("sensors.altimeter.terrain_bias.sigma_m", a.terrain_bias.sigma_m)?;
+        Check::positive("sensors.altimeter.terrain_bias.correlation_distance_km", a.terrain_bias.correlation_distance_km)?;
+        Check::range("sensors.altimeter.terrain_bias.near_site_fraction", a.terrain_bias.near_site_fraction, 0.0, 1.0, "0 ..= 1")?;
+        Check::nonneg("sensors.altimeter.terrain_bias.near_site_range_km", a.terrain_bias.near_site_range_km)?;
+        Check::nonneg("sensors.altimeter.noise_above_20km_m", a.noise_above_20km_m)?;
+        Check::nonneg("sensors.altimeter.noise_2_to_20km_m", a.noise_2_to_20km_m)?;
+        Check::nonneg("sensors.altimeter.noise_below_2km_m", a.noise_below_2km_m)?;
+        let trn = &s.trn;
+        Check::positive("sensors.trn.period_s", trn.period_s)?;
+        Check::nonneg("sensors.trn.min_altitude_km", trn.min_altitude_km)?;
+        Check::range("sensors.trn.max_altitude_km", trn.max_altitude_km, trn.min_altitude_km, 1e4, ">= sensors.trn.min_altitude_km")?;
+        markov!("sensors.trn.scale_ppm", trn.scale_ppm)?;
+        markov!("sensors.trn.alignment_arcsec", trn.alignment_arcsec)?;
+        markov!("sensors.trn.bias_m", trn.bias_m)?;
+        Check::nonneg("sensors.trn.noise_m", trn.noise_m)?;
+        let vm = &s.velocimeter;
+        Check::positive("sensors.velocimeter.period_s", vm.period_s)?;
+        Check::nonneg("sensors.velocimeter.min_altitude_m", vm.min_altitude_m)?;
+        Check::range("sensors.velocimeter.max_altitude_m", vm.max_altitude_m, vm.min_altitude_m, 1e7, ">= sensors.velocimeter.min_altitude_m")?;
+        markov!("sensors.velocimeter.scale_pct", vm.scale_pct)?;
+        markov!("sensors.velocimeter.alignment_arcsec", vm.alignment_arcsec)?;
+        markov!("sensors.velocimeter.bias_mm_s", vm.bias_mm_s)?;
+        Check::nonneg("sensors.velocimeter.noise_mm_s", vm.noise_mm_s)?;
+
+        let act = &self.actuators;
+        markov!("actuators.torquer.scale_ppm", act.torquer.scale_ppm)?;
+        markov!("actuators.torquer.alignment_mrad", act.torquer.alignment_mrad)?;
+        markov!("actuators.torquer.bias_un_m", act.torquer.bias_un_m)?;
+        Check::nonneg("actuators.torquer.noise_un_m", act.torquer.noise_un_m)?;
+        markov!("actuators.main_engine.scale_ppm", act.main_engine.scale_ppm)?;
+        markov!("actuators.main_engine.alignment_mrad", act.main_engine.alignment_mrad)?;
+        markov!("actuators.main_engine.bias_mm_s2", act.main_engine.bias_mm_s2)?;
+        Check::nonneg("actuators.main_engine.noise_mm_s2", act.main_engine.noise_mm_s2)?;
+        Ok(())
+    }
+}
+
+fn phase(prefix: &'static str, p: &PhaseConfig, tgo_min_s: f64) -> Result<(), ScenarioError> {
+    // Paths are spelled out per phase so that the message names the field exactly.
+    let (law, rlaw, dur, tt, pos, vel, acc) = match prefix {
+        "guidance.braking" => (
+            "guidance.braking.law",
+            "guidance.braking.reference_law",
+            "guidance.braking.duration_s",
+            "guidance.braking.target_time_s",
+            "guidance.braking.target_position_lf_m",
+            "guidance.braking.target_velocity_lf_m_s",
+            "guidance.braking.target_acceleration_lf_m_s2",
+        ),
+        "guidance.pitch_up" => (
+            "guidance.pitch_up.law",
+            "guidance.pitch_up.reference_law",
+            "guidance.pitch_up.duration_s",
+            "guidance.pitch_up.target_time_s",
+            "guidance.pitch_up.target_position_lf_m",
+            "guidance.pitch_up.target_velocity_lf_m_s",
+            "guidance.pitch_up.target_acceleration_lf_m_s2",
+        ),
+        _ => (
+            "guidance.approach.law",
+            "guidance.approach.reference_law",
+            "guidance.approach.duration_s",
+            "guidance.approach.target_time_s",
+            "guidance.approach.target_position_lf_m",
+            "guidance.approach.target_velocity_lf_m_s",
+            "guidance.approach.target_acceleration_lf_m_s2",
+        ),
+    };
+    if matches!(p.law, GuidanceLaw::Terminal) {
+        return Err(ScenarioError { field: law, value: f64::NAN, allowed: "\"linear\", \"quadratic\" or \"pd\"" });
+    }
+    if !matches!(p.reference_law, GuidanceLaw::Linear | GuidanceLaw::Quadratic) {
+        return Err(ScenarioError { field: rlaw, value: f64::NAN, allowed: "\"linear\" or \"quadratic\"" });
+    }
+    Check::range(dur, p.duration_s, 1.0, 10_000.0, "1 ..= 10000 s")?;
+    // The target must lie beyond the phase switch by at least the fine-count floor, so that
+    // time-to-go never reaches the floor inside the phase.
+    Check::range(tt, p.target_time_s, p.duration_s + tgo_min_s, 20_000.0, "duration_s + guidance.tgo_min_s ..= 20000 s")?;
+    for x in p.target_position_lf_m {
+        Check::range(pos, x, -5e6, 5e6, "finite, |x| <= 5e6 m")?;
+    }
+    for x in p.target_velocity_lf_m_s {
+        Check::range(vel, x, -1e4, 1e4, "finite, |x| <= 1e4 m/s")?;
+    }
+    for x in p.target_acceleration_lf_m_s2 {
+        Check::range(acc, x, -100.0, 100.0, "finite, |x| <= 100 m/s²")?;
+    }
+    Ok(())
+}
