@@ -72,6 +72,8 @@ pub struct Gnc<'r> {
     guidance: GuidanceCmd,
     last_output: Option<StepOutput>,
     rejected_frames: u32,
+    /// Thrust acceleration commanded last frame, body (for the acceleration estimate).
+    last_thrust_body: Vec3,
 }
 
 impl<'r> Gnc<'r> {
@@ -90,6 +92,7 @@ impl<'r> Gnc<'r> {
             guidance: GuidanceCmd { a_mci: Vec3::zeros(), jerk_mci: Vec3::zeros(), tgo_s: 0.0 },
             last_output: None,
             rejected_frames: 0,
+            last_thrust_body: Vec3::zeros(),
         })
     }
 
@@ -187,7 +190,9 @@ impl<'r> Gnc<'r> {
         // --- Guidance (rate group, and at every phase change) ---------------------------------
         let guidance_frame = self.frames % u64::from(self.cfg.guidance_divider) == 0;
         if guidance_frame || phase_changed {
-            self.guidance = self.guide(&r, &v, &site, t_s, nav.time)?;
+            // Estimated acceleration: gravity model plus the thrust last commanded.
+            let a_est = crate::control::gravity(&r) + g_d + q * self.last_thrust_body;
+            self.guidance = self.guide(&r, &v, &site, t_s, nav.time, &a_est)?;
         }
         self.frames = self.frames.wrapping_add(1);
 
@@ -239,6 +244,7 @@ impl<'r> Gnc<'r> {
             },
         };
         self.last_output = Some(out);
+        self.last_thrust_body = a_cmd_body;
         Ok(out)
     }
 
@@ -251,13 +257,13 @@ impl<'r> Gnc<'r> {
         (r - site).dot(&(site / n))
     }
 
-    fn guide(&self, r: &Vec3, v: &Vec3, site: &Vec3, t_s: f64, now: TimeNs) -> Result<GuidanceCmd, StepError> {
+    fn guide(&self, r: &Vec3, v: &Vec3, site: &Vec3, t_s: f64, now: TimeNs, a_est: &Vec3) -> Result<GuidanceCmd, StepError> {
         let zero = GuidanceCmd { a_mci: Vec3::zeros(), jerk_mci: Vec3::zeros(), tgo_s: 0.0 };
         let Some(t_pdi) = self.t_pdi else { return Ok(zero) };
         let since_pdi_s = now.secs_since(t_pdi);
         let pd = |this: &Self| -> Result<GuidanceCmd, StepError> {
             let sample = this.reference.and_then(|t| t.sample(since_pdi_s)).ok_or(StepError::NoReference)?;
-            Ok(guidance::pd(r, v, site, &sample, &this.cfg.pd))
+            Ok(guidance::pd(r, v, site, &sample, &this.cfg.pd, a_est))
         };
         if let Some((start_ns, spec)) = self.phase_spec() {
             let phase_t0_s = t_pdi.plus_ns(start_ns).as_secs_f64();
@@ -292,6 +298,7 @@ impl<'r> Gnc<'r> {
                 self.cfg.descent_rate_m_s,
                 self.cfg.k_vz,
                 &self.cfg.terminal_horizontal,
+                a_est,
             )),
             _ => Ok(zero),
         }

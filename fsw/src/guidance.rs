@@ -110,6 +110,7 @@ pub fn terminal(
     descent_rate_m_s: f64,
     k_vz: f64,
     horizontal: &PdGains,
+    a_est_mci: &Vec3,
 ) -> GuidanceCmd {
     let rot = mcmf_to_mci(t_now_s, initial_meridian_rad);
     let w = omega_moon_mci();
@@ -124,7 +125,18 @@ pub fn terminal(
     );
     let a_m = lf.lf_to_mcmf * a_lf;
     let a = rot * (a_m + w.cross(&v_m) * 2.0 + w.cross(&w.cross(&p_m)));
-    GuidanceCmd { a_mci: a, jerk_mci: Vec3::zeros(), tgo_s: 0.0 }
+    // Rate of the command along the actual motion, d/dt a(r, v) = ∂a/∂v · v̇ + ∂a/∂r · v, with
+    // v̇ the estimated acceleration (gravity plus the thrust last commanded): the steering law's
+    // rate feed-forward. Using the *commanded* acceleration for v̇ instead would feed forward a
+    // rate the vehicle is not following and destabilize the attitude loop. Terms of order ω·a
+    // (1e-6 of these) are left out.
+    let a_est_lf = lf.lf_to_mcmf.transpose() * (rot.transpose() * a_est_mci);
+    let j_lf = Vec3::new(
+        -horizontal.kd * a_est_lf.x - horizontal.kp * v_lf.x,
+        -horizontal.kd * a_est_lf.y - horizontal.kp * v_lf.y,
+        -k_vz * a_est_lf.z,
+    );
+    GuidanceCmd { a_mci: a, jerk_mci: rot * (lf.lf_to_mcmf * j_lf), tgo_s: 0.0 }
 }
 
 /// A sample of the onboard reference at one time.
@@ -145,12 +157,16 @@ pub struct ReferenceSample {
 /// PD correction about the onboard reference, relative to the estimated site (Eq. 4.18 in its
 /// nonlinear form): the reference is shifted by the site offset `r̂_site − r̄_site` (velocity shift
 /// `ω × offset`), and `a = ā + K_r (r̄' − r̂) + K_v (v̄' − v̂)`.
-pub fn pd(r: &Vec3, v: &Vec3, r_site_hat_mci: &Vec3, reference: &ReferenceSample, gains: &PdGains) -> GuidanceCmd {
+/// `a_est_mci` (gravity plus the thrust last commanded) gives the command's rate along the actual
+/// motion for the steering feed-forward, as in [`terminal`].
+pub fn pd(r: &Vec3, v: &Vec3, r_site_hat_mci: &Vec3, reference: &ReferenceSample, gains: &PdGains, a_est_mci: &Vec3) -> GuidanceCmd {
     let offset = r_site_hat_mci - reference.r_site_mci;
     let r_ref = reference.r_mci + offset;
     let v_ref = reference.v_mci + omega_moon_mci().cross(&offset);
     let a = reference.a_mci + (r_ref - r) * gains.kp + (v_ref - v) * gains.kd;
-    GuidanceCmd { a_mci: a, jerk_mci: reference.jerk_mci, tgo_s: 0.0 }
+    let a_ref_shifted = reference.a_mci + omega_moon_mci().cross(&omega_moon_mci().cross(&offset));
+    let jerk = reference.jerk_mci + (v_ref - v) * gains.kp + (a_ref_shifted - a_est_mci) * gains.kd;
+    GuidanceCmd { a_mci: a, jerk_mci: jerk, tgo_s: 0.0 }
 }
 
 #[cfg(test)]
@@ -302,12 +318,12 @@ mod tests {
         let r = rot * p_m;
         let v = rot * (up * -1.0 + w.cross(&p_m));
         let g = PdGains::from_period(30.0, 1.0);
-        let cmd = terminal(&r, &v, &(rot * site_m), t, 0.3, &lf, 1.0, 0.5, &g);
+        let cmd = terminal(&r, &v, &(rot * site_m), t, 0.3, &lf, 1.0, 0.5, &g, &Vec3::zeros());
         assert!(cmd.a_mci.norm() < 2e-5, "{}", cmd.a_mci.norm());
         // 1 m east of the site and 0.1 m/s too slow: K_r·1 and K_vz·0.1 appear on their axes.
         let r2 = rot * (p_m + lf.lf_to_mcmf * Vec3::new(1.0, 0.0, 0.0));
         let v2 = rot * (up * -0.9 + w.cross(&(p_m + lf.lf_to_mcmf * Vec3::new(1.0, 0.0, 0.0))));
-        let cmd2 = terminal(&r2, &v2, &(rot * site_m), t, 0.3, &lf, 1.0, 0.5, &g);
+        let cmd2 = terminal(&r2, &v2, &(rot * site_m), t, 0.3, &lf, 1.0, 0.5, &g, &Vec3::zeros());
         let a_lf = lf.lf_to_mcmf.transpose() * rot.transpose() * cmd2.a_mci;
         assert!((a_lf.x + g.kp).abs() < 1e-4 && (a_lf.z + 0.05).abs() < 1e-4, "{a_lf:?}");
     }

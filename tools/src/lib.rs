@@ -1,1 +1,7 @@
+//! `tools`: the closed-loop runner that ties the flight software to the plant in one process
+//! ([`closed_loop`]), the reference-trajectory design ([`design`]), event reports ([`report`]),
+//! and the `lander` command line (`src/bin/lander.rs`).
 
+pub mod closed_loop;
+pub mod design;
+pub mod report;

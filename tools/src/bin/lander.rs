@@ -1,1 +1,117 @@
-fn main(){}
+//! `lander`: the command line.
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use interfaces::scenario::Scenario;
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(name = "lander", version, about = "Lunar powered-descent GN&C: reference trajectory, analysis and runs")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Fly the noise-free, perfectly navigated reference descent and print its event table.
+    Reference {
+        /// Scenario TOML file (default: the embedded baseline).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Print a machine-readable summary instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Write the full time history (every minor frame) to this CSV file.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
+    /// Scenario presets and design.
+    Scenario {
+        #[command(subcommand)]
+        cmd: ScenarioCmd,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum ScenarioCmd {
+    /// Print an embedded preset as an editable TOML file.
+    Show {
+        /// Preset name.
+        name: String,
+    },
+    /// List the embedded presets.
+    List,
+    /// Check a scenario file and report the first problem.
+    Check {
+        /// Scenario TOML file.
+        file: PathBuf,
+    },
+    /// Recompute the site, coast attitude and guidance targets that reproduce the section 8.1
+    /// profile, and print them as TOML to paste into the scenario.
+    Design {
+        /// Scenario TOML file (default: the embedded baseline).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+}
+
+fn load(path: &Option<PathBuf>) -> Result<Scenario> {
+    Ok(match path {
+        Some(p) => sim::scenario::load_file(p)?,
+        None => sim::scenario::load_preset("baseline")?,
+    })
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e:#}");
+        std::process::exit(2);
+    }
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Reference { scenario, json, csv } => {
+            let s = load(&scenario)?;
+            let traj = tools::closed_loop::fly_reference(&s)?;
+            let sum = tools::report::summarize(&s, &traj);
+            if let Some(path) = csv {
+                tools::report::write_csv(&s, &traj, &path).with_context(|| format!("writing {}", path.display()))?;
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&sum)?);
+            } else {
+                print!("{}", tools::report::event_table(&sum));
+                print!("{}", tools::report::summary_text(&sum));
+            }
+            if !sum.landed {
+                anyhow::bail!("the reference did not reach touchdown within time.max_flight_time_s");
+            }
+        }
+        Cmd::Scenario { cmd } => match cmd {
+            ScenarioCmd::Show { name } => {
+                let text = sim::scenario::preset_text(&name).with_context(|| {
+                    format!("no preset `{name}`; available: {}", sim::scenario::PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", "))
+                })?;
+                std::io::stdout().write_all(text.as_bytes())?;
+            }
+            ScenarioCmd::List => {
+                for (n, _) in sim::scenario::PRESETS {
+                    println!("{n}");
+                }
+            }
+            ScenarioCmd::Check { file } => {
+                let s = sim::scenario::load_file(&file)?;
+                println!("{}: ok (scenario `{}`)", file.display(), s.name);
+            }
+            ScenarioCmd::Design { scenario } => {
+                let s = load(&scenario)?;
+                let d = tools::design::design(&s, &tools::design::SECTION_8_1)?;
+                print!("{}", tools::report::design_toml(&d));
+            }
+        },
+    }
+    Ok(())
+}

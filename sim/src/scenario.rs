@@ -1,0 +1,144 @@
+//! Scenario loading: TOML text → [`Scenario`], refusing unknown fields, wrong types and
+//! out-of-range values with the file, the field, the bad value and what is allowed.
+
+use interfaces::scenario::Scenario;
+use std::fmt;
+use std::path::Path;
+
+/// Embedded presets: (name, TOML text).
+pub const PRESETS: &[(&str, &str)] = &[("baseline", include_str!("../presets/baseline.toml"))];
+
+/// Why a scenario could not be loaded.
+#[derive(Debug)]
+pub struct LoadError {
+    /// The file (or `preset:NAME`) the scenario came from.
+    pub source_name: String,
+    /// Dotted path of the offending field, when known.
+    pub field: Option<String>,
+    /// What is wrong, including the bad value and what is allowed.
+    pub message: String,
+}
+
+impl fmt::Display for LoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.field {
+            Some(field) => write!(f, "{}: field `{}`: {}", self.source_name, field, self.message),
+            None => write!(f, "{}: {}", self.source_name, self.message),
+        }
+    }
+}
+
+impl std::error::Error for LoadError {}
+
+/// Parses and validates scenario text; `source_name` is used in error messages.
+pub fn parse(source_name: &str, text: &str) -> Result<Scenario, LoadError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| LoadError {
+        source_name: source_name.to_owned(),
+        field: None,
+        message: format!("not valid TOML: {}", e.to_string().trim_end()),
+    })?;
+    let scenario: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        LoadError {
+            source_name: source_name.to_owned(),
+            field: if path == "." || path.is_empty() { None } else { Some(path) },
+            message: inner.message().trim_end().to_owned(),
+        }
+    })?;
+    scenario.validate().map_err(|e| LoadError {
+        source_name: source_name.to_owned(),
+        field: Some(e.field.to_owned()),
+        message: format!("value {} is out of range; allowed: {}", e.value, e.allowed),
+    })?;
+    Ok(scenario)
+}
+
+/// Loads and validates a scenario file.
+pub fn load_file(path: &Path) -> Result<Scenario, LoadError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| LoadError { source_name: name.clone(), field: None, message: format!("cannot read: {e}") })?;
+    parse(&name, &text)
+}
+
+/// The TOML text of an embedded preset.
+pub fn preset_text(name: &str) -> Option<&'static str> {
+    PRESETS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+/// Loads an embedded preset.
+pub fn load_preset(name: &str) -> Result<Scenario, LoadError> {
+    let text = preset_text(name).ok_or_else(|| LoadError {
+        source_name: format!("preset:{name}"),
+        field: None,
+        message: format!("no such preset; available: {}", PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")),
+    })?;
+    parse(&format!("preset:{name}"), text)
+}
+
+/// The embedded baseline.
+pub fn baseline() -> Scenario {
+    match load_preset("baseline") {
+        Ok(s) => s,
+        // The preset is compiled in and tested; failing here is a build defect, not bad input.
+        Err(e) => panic!("embedded baseline preset is invalid: {e}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn baseline_parses_validates_and_round_trips() {
+        let s = baseline();
+        let text = toml::to_string(&s).unwrap();
+        let again = parse("roundtrip", &text).unwrap();
+        assert_eq!(s, again);
+    }
+
+    fn mutate(from: &str, to: &str) -> String {
+        let text = preset_text("baseline").unwrap();
+        assert!(text.contains(from), "fixture line not found: {from}");
+        text.replacen(from, to, 1)
+    }
+
+    #[test]
+    fn unknown_field_is_named() {
+        let text = mutate("[site]\n", "[site]\nelevation_m = 3.0\n");
+        let e = parse("bad.toml", &text).unwrap_err().to_string();
+        assert!(e.contains("bad.toml") && e.contains("elevation_m"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_field_and_type() {
+        let text = mutate("minor_frame_hz = 50", "minor_frame_hz = \"fast\"");
+        let e = parse("bad.toml", &text).unwrap_err();
+        let msg = e.to_string();
+        assert_eq!(e.field.as_deref(), Some("time.minor_frame_hz"), "{msg}");
+        assert!(msg.contains("fast") || msg.contains("string"), "{msg}");
+    }
+
+    #[test]
+    fn out_of_range_names_field_value_and_range() {
+        let text = mutate("latitude_deg = ", "latitude_deg = 95.0 #");
+        let e = parse("bad.toml", &text).unwrap_err().to_string();
+        assert!(e.contains("bad.toml") && e.contains("site.latitude_deg") && e.contains("95") && e.contains("-89"), "{e}");
+        let text = mutate("tau_s = 1e6", "tau_s = -1.0");
+        let e = parse("bad.toml", &text).unwrap_err().to_string();
+        assert!(e.contains("tau_s") && e.contains("> 0"), "{e}");
+    }
+
+    #[test]
+    fn missing_field_is_named() {
+        let text = mutate("coast_pitch_deg = ", "# coast_pitch_deg = ");
+        let e = parse("bad.toml", &text).unwrap_err().to_string();
+        assert!(e.contains("coast_pitch_deg"), "{e}");
+    }
+
+    #[test]
+    fn unknown_preset_lists_available() {
+        let e = load_preset("nope").unwrap_err().to_string();
+        assert!(e.contains("baseline"), "{e}");
+    }
+}
