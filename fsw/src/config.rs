@@ -5,7 +5,7 @@
 
 use crate::{Mat3, Vec3};
 use interfaces::constants::{DEG_RAD, R_MOON_M};
-use interfaces::conventions::{site_mcmf, LandingFrame};
+use interfaces::conventions::{LandingFrame, site_mcmf};
 use interfaces::scenario::{GuidanceLaw, PdiTrigger, PhaseConfig, Scenario};
 
 /// Proportional and derivative gains of a second-order loop.

@@ -5,7 +5,7 @@ use crate::config::PdGains;
 use crate::{Mat3, Quat, Vec3};
 use interfaces::constants::MU_MOON_M3_S2;
 use interfaces::conventions::dcm_mci_to_body;
-use interfaces::errmodel::{remove_errors, ErrorParams};
+use interfaces::errmodel::{ErrorParams, remove_errors};
 
 /// Two-body gravity `−μ r / r³` (Eq. 3.53) \[m/s²\].
 pub fn gravity(r_mci: &Vec3) -> Vec3 {

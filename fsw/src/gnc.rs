@@ -6,13 +6,13 @@
 //! the thrust command and the steering law run every frame with the held guidance acceleration and
 //! the current attitude estimate.
 
+use crate::Vec3;
 use crate::config::{GncConfig, PhaseSpec};
 use crate::control::{ideal_direction_rate_mci, steering_torque, thrust_command};
 use crate::guidance::{self, GuidanceCmd};
 use crate::reference::ReferenceTable;
 use crate::trigger;
-use crate::Vec3;
-use interfaces::conventions::{from_thesis, mcmf_to_mci, TimeNs};
+use interfaces::conventions::{TimeNs, from_thesis, mcmf_to_mci};
 use interfaces::errmodel::ErrorParams;
 use interfaces::msgs::{ActuatorCmd, NavState, Phase};
 use interfaces::scenario::{GuidanceLaw, PdiTrigger};
@@ -74,6 +74,8 @@ pub struct Gnc<'r> {
     rejected_frames: u32,
     /// Thrust acceleration commanded last frame, body (for the acceleration estimate).
     last_thrust_body: Vec3,
+    /// The range trigger is armed once the range has been seen above the threshold.
+    trigger_armed: bool,
 }
 
 impl<'r> Gnc<'r> {
@@ -93,6 +95,7 @@ impl<'r> Gnc<'r> {
             last_output: None,
             rejected_frames: 0,
             last_thrust_body: Vec3::zeros(),
+            trigger_armed: false,
         })
     }
 
@@ -159,9 +162,18 @@ impl<'r> Gnc<'r> {
         let range = trigger::range(self.cfg.pdi_trigger, &r, &site, self.cfg.range_radius_m);
         let mut phase_changed = false;
         if self.phase == Phase::Coast {
+            // A range trigger fires on the downward crossing of its threshold: it is armed once the
+            // range has been seen above it. The horizontal range r sin α is also small on the far
+            // side of the Moon (α near 180°), so it only counts in the site's hemisphere.
             let fire = match (self.cfg.pdi_trigger, range) {
                 (PdiTrigger::Time, _) => nav.time.0 >= self.cfg.pdi_time_ns,
-                (_, Some(rg)) => rg.rho_m <= self.cfg.pdi_range_m,
+                (kind, Some(rg)) => {
+                    let valid = kind != PdiTrigger::Horizontal || r.dot(&site) > 0.0;
+                    if valid && rg.rho_m > self.cfg.pdi_range_m {
+                        self.trigger_armed = true;
+                    }
+                    valid && self.trigger_armed && rg.rho_m <= self.cfg.pdi_range_m
+                }
                 (_, None) => false,
             };
             if fire {
@@ -179,7 +191,9 @@ impl<'r> Gnc<'r> {
                     Phase::Braking if since >= b => Phase::PitchUp,
                     Phase::PitchUp if since >= p => Phase::Approach,
                     Phase::Approach if since >= a => Phase::TerminalDescent,
-                    Phase::TerminalDescent if self.height_above_site(&r, &site) <= self.cfg.cutoff_height_m => Phase::Touchdown,
+                    Phase::TerminalDescent if self.height_above_site(&r, &site) <= self.cfg.cutoff_height_m => {
+                        Phase::Touchdown
+                    }
                     _ => break,
                 };
                 self.phase = next;
@@ -188,7 +202,7 @@ impl<'r> Gnc<'r> {
         }
 
         // --- Guidance (rate group, and at every phase change) ---------------------------------
-        let guidance_frame = self.frames % u64::from(self.cfg.guidance_divider) == 0;
+        let guidance_frame = self.frames.is_multiple_of(u64::from(self.cfg.guidance_divider));
         if guidance_frame || phase_changed {
             // Estimated acceleration: gravity model plus the thrust last commanded.
             let a_est = crate::control::gravity(&r) + g_d + q * self.last_thrust_body;
@@ -257,7 +271,15 @@ impl<'r> Gnc<'r> {
         (r - site).dot(&(site / n))
     }
 
-    fn guide(&self, r: &Vec3, v: &Vec3, site: &Vec3, t_s: f64, now: TimeNs, a_est: &Vec3) -> Result<GuidanceCmd, StepError> {
+    fn guide(
+        &self,
+        r: &Vec3,
+        v: &Vec3,
+        site: &Vec3,
+        t_s: f64,
+        now: TimeNs,
+        a_est: &Vec3,
+    ) -> Result<GuidanceCmd, StepError> {
         let zero = GuidanceCmd { a_mci: Vec3::zeros(), jerk_mci: Vec3::zeros(), tgo_s: 0.0 };
         let Some(t_pdi) = self.t_pdi else { return Ok(zero) };
         let since_pdi_s = now.secs_since(t_pdi);
@@ -340,4 +362,3 @@ fn nav_is_finite(n: &NavState) -> bool {
 pub fn nominal_site_mci(cfg: &GncConfig, t_s: f64) -> Vec3 {
     mcmf_to_mci(t_s, cfg.initial_meridian_rad) * cfg.site_mcmf
 }
-

@@ -3,9 +3,9 @@
 //! Sostaric's profiles and Klumpp's E-guidance are written, plus the rate of change of that
 //! command along the profile (used as the steering law's rate feed-forward).
 
-use crate::config::PdGains;
 use crate::Vec3;
-use interfaces::conventions::{mcmf_to_mci, omega_moon_mci, LandingFrame};
+use crate::config::PdGains;
+use interfaces::conventions::{LandingFrame, mcmf_to_mci, omega_moon_mci};
 
 /// A target state fixed in inertial space, to be reached at a known time.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -159,7 +159,14 @@ pub struct ReferenceSample {
 /// `ω × offset`), and `a = ā + K_r (r̄' − r̂) + K_v (v̄' − v̂)`.
 /// `a_est_mci` (gravity plus the thrust last commanded) gives the command's rate along the actual
 /// motion for the steering feed-forward, as in [`terminal`].
-pub fn pd(r: &Vec3, v: &Vec3, r_site_hat_mci: &Vec3, reference: &ReferenceSample, gains: &PdGains, a_est_mci: &Vec3) -> GuidanceCmd {
+pub fn pd(
+    r: &Vec3,
+    v: &Vec3,
+    r_site_hat_mci: &Vec3,
+    reference: &ReferenceSample,
+    gains: &PdGains,
+    a_est_mci: &Vec3,
+) -> GuidanceCmd {
     let offset = r_site_hat_mci - reference.r_site_mci;
     let r_ref = reference.r_mci + offset;
     let v_ref = reference.v_mci + omega_moon_mci().cross(&offset);
@@ -256,7 +263,9 @@ mod tests {
         assert!((r - rp).norm() < 1e-3 && (v - vp).norm() < 1e-3, "{} {}", (r - rp).norm(), (v - vp).norm());
         assert!((a - ap).norm() < 1e-3, "{}", (a - ap).norm());
         let (rf, vf, af) = profile(c, t_f);
-        assert!((rf - tgt().r_mci).norm() < 1e-8 && (vf - tgt().v_mci).norm() < 1e-9 && (af - tgt().a_mci).norm() < 1e-11);
+        assert!(
+            (rf - tgt().r_mci).norm() < 1e-8 && (vf - tgt().v_mci).norm() < 1e-9 && (af - tgt().a_mci).norm() < 1e-11
+        );
     }
 
     #[test]

@@ -6,8 +6,8 @@
 //! the polynomial laws fly, so a reference made of such arcs with knots on the phase switches is
 //! reproduced to round-off.
 
-use crate::guidance::ReferenceSample;
 use crate::Vec3;
+use crate::guidance::ReferenceSample;
 
 /// Most knots a table holds (1024 knots at 1 s spacing cover a 17-minute descent).
 pub const MAX_KNOTS: usize = 1024;
@@ -141,8 +141,15 @@ mod tests {
 
     #[test]
     fn quartic_is_reproduced_exactly() {
-        let c = [Vec3::new(1.0, 2.0, 3.0), Vec3::new(-4.0, 0.5, 2.0), Vec3::new(0.3, -0.2, 0.1), Vec3::new(0.01, 0.02, -0.03), Vec3::new(1e-3, -2e-3, 5e-4)];
-        let p = |t: f64| c[0] + c[1] * t + c[2] * (t * t / 2.0) + c[3] * (t * t * t / 6.0) + c[4] * (t * t * t * t / 24.0);
+        let c = [
+            Vec3::new(1.0, 2.0, 3.0),
+            Vec3::new(-4.0, 0.5, 2.0),
+            Vec3::new(0.3, -0.2, 0.1),
+            Vec3::new(0.01, 0.02, -0.03),
+            Vec3::new(1e-3, -2e-3, 5e-4),
+        ];
+        let p =
+            |t: f64| c[0] + c[1] * t + c[2] * (t * t / 2.0) + c[3] * (t * t * t / 6.0) + c[4] * (t * t * t * t / 24.0);
         let v = |t: f64| c[1] + c[2] * t + c[3] * (t * t / 2.0) + c[4] * (t * t * t / 6.0);
         let a = |t: f64| c[2] + c[3] * t + c[4] * (t * t / 2.0);
         let j = |t: f64| c[3] + c[4] * t;

@@ -99,8 +99,7 @@ pub fn thesis_dcm(q_xyzs: [f64; 4]) -> Mat3 {
     }
     let u = r / sin_half;
     let phi = 2.0 * libm::atan2(sin_half, s);
-    Mat3::identity() * libm::cos(phi) - skew(&u) * libm::sin(phi)
-        + u * u.transpose() * (1.0 - libm::cos(phi))
+    Mat3::identity() * libm::cos(phi) - skew(&u) * libm::sin(phi) + u * u.transpose() * (1.0 - libm::cos(phi))
 }
 
 /// Thesis Eq. 3.22, literally: the matrix `[q⊗]` with `q₁ ⊗ q₂ = [q₁⊗] q₂`.
@@ -198,12 +197,7 @@ mod tests {
 
     fn sample_quats() -> [[f64; 4]; 4] {
         let mut out = [[0.0; 4]; 4];
-        let raw = [
-            [0.1, -0.4, 0.3, 0.8],
-            [-0.7, 0.2, 0.1, 0.3],
-            [0.0, 0.0, 0.6, -0.8],
-            [0.5, 0.5, -0.5, 0.5],
-        ];
+        let raw = [[0.1, -0.4, 0.3, 0.8], [-0.7, 0.2, 0.1, 0.3], [0.0, 0.0, 0.6, -0.8], [0.5, 0.5, -0.5, 0.5]];
         for (o, r) in out.iter_mut().zip(raw.iter()) {
             let n = libm::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]);
             *o = [r[0] / n, r[1] / n, r[2] / n, r[3] / n];

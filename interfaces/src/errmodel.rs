@@ -23,8 +23,11 @@ pub struct ErrorParams {
 
 impl ErrorParams {
     /// All-zero parameters: e and e⁻¹ are then the identity.
-    pub const ZERO: ErrorParams =
-        ErrorParams { scale: Vec3::new(0.0, 0.0, 0.0), misalignment: Vec3::new(0.0, 0.0, 0.0), bias: Vec3::new(0.0, 0.0, 0.0) };
+    pub const ZERO: ErrorParams = ErrorParams {
+        scale: Vec3::new(0.0, 0.0, 0.0),
+        misalignment: Vec3::new(0.0, 0.0, 0.0),
+        bias: Vec3::new(0.0, 0.0, 0.0),
+    };
 }
 
 /// The misalignment transformation `T(ε)` of Eq. 3.12 (exact, passive).

@@ -11,11 +11,7 @@
 //!
 //! The crate is `no_std` and allocation-free so that the flight software can depend on it.
 #![no_std]
-#![warn(
-    clippy::std_instead_of_core,
-    clippy::std_instead_of_alloc,
-    clippy::alloc_instead_of_core
-)]
+#![warn(clippy::std_instead_of_core, clippy::std_instead_of_alloc, clippy::alloc_instead_of_core)]
 
 pub mod constants;
 pub mod conventions;

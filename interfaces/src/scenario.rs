@@ -514,7 +514,11 @@ impl Check {
         Self::range(field, v, 0.0, f64::MAX, "a finite value >= 0")
     }
     fn positive(field: &'static str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ScenarioError { field, value: v, allowed: "a finite value > 0" }) }
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(ScenarioError { field, value: v, allowed: "a finite value > 0" })
+        }
     }
     fn markov(field_sigma: &'static str, field_tau: &'static str, m: &Markov) -> Result<(), ScenarioError> {
         Self::nonneg(field_sigma, m.sigma)?;
@@ -535,18 +539,34 @@ impl Scenario {
         let t = &self.time;
         let hz = t.minor_frame_hz as f64;
         if t.minor_frame_hz == 0 || 1_000_000_000 % t.minor_frame_hz != 0 || t.minor_frame_hz > 1000 {
-            return Err(ScenarioError { field: "time.minor_frame_hz", value: hz, allowed: "1..=1000 Hz and a divisor of 1e9" });
+            return Err(ScenarioError {
+                field: "time.minor_frame_hz",
+                value: hz,
+                allowed: "1..=1000 Hz and a divisor of 1e9",
+            });
         }
         Check::range("time.guidance_divider", t.guidance_divider as f64, 1.0, 1000.0, "1..=1000")?;
         Check::range("time.max_flight_time_s", t.max_flight_time_s, 1.0, 1e6, "1 s ..= 1e6 s")?;
         Check::range("moon.initial_meridian_deg", self.moon.initial_meridian_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
-        Check::range("site.latitude_deg", self.site.latitude_deg, -89.0, 89.0, "-89 ..= 89 deg (the landing frame is undefined at the poles)")?;
+        Check::range(
+            "site.latitude_deg",
+            self.site.latitude_deg,
+            -89.0,
+            89.0,
+            "-89 ..= 89 deg (the landing frame is undefined at the poles)",
+        )?;
         Check::range("site.longitude_deg", self.site.longitude_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
         Check::range("site.approach_azimuth_deg", self.site.approach_azimuth_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
 
         let o = &self.orbit;
         Check::range("orbit.periapsis_altitude_km", o.periapsis_altitude_km, 1.0, 10_000.0, "1 ..= 10000 km")?;
-        Check::range("orbit.apoapsis_altitude_km", o.apoapsis_altitude_km, o.periapsis_altitude_km, 10_000.0, "periapsis_altitude_km ..= 10000 km")?;
+        Check::range(
+            "orbit.apoapsis_altitude_km",
+            o.apoapsis_altitude_km,
+            o.periapsis_altitude_km,
+            10_000.0,
+            "periapsis_altitude_km ..= 10000 km",
+        )?;
         Check::range("orbit.inclination_deg", o.inclination_deg, 0.0, 180.0, "0 ..= 180 deg")?;
         Check::range("orbit.raan_deg", o.raan_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
         Check::range("orbit.arg_periapsis_deg", o.arg_periapsis_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
@@ -557,7 +577,11 @@ impl Scenario {
             for (j, x) in row.iter().enumerate() {
                 Check::range("vehicle.inertia_kg_m2", *x, -1e9, 1e9, "finite entries of magnitude <= 1e9")?;
                 if (x - v.inertia_kg_m2[j][i]).abs() > 1e-9 * x.abs().max(1.0) {
-                    return Err(ScenarioError { field: "vehicle.inertia_kg_m2", value: *x, allowed: "a symmetric matrix" });
+                    return Err(ScenarioError {
+                        field: "vehicle.inertia_kg_m2",
+                        value: *x,
+                        allowed: "a symmetric matrix",
+                    });
                 }
             }
         }
@@ -568,7 +592,11 @@ impl Scenario {
         let m3 = i[0][0] * (i[1][1] * i[2][2] - i[1][2] * i[2][1]) - i[0][1] * (i[1][0] * i[2][2] - i[1][2] * i[2][0])
             + i[0][2] * (i[1][0] * i[2][1] - i[1][1] * i[2][0]);
         if !(m1 > 0.0 && m2 > 0.0 && m3 > 0.0) {
-            return Err(ScenarioError { field: "vehicle.inertia_kg_m2", value: m3, allowed: "a positive-definite matrix" });
+            return Err(ScenarioError {
+                field: "vehicle.inertia_kg_m2",
+                value: m3,
+                allowed: "a positive-definite matrix",
+            });
         }
         let e = v.engine_axis_body;
         let en = libm::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
@@ -587,13 +615,29 @@ impl Scenario {
         phase("guidance.approach", &g.approach, g.tgo_min_s)?;
         let td = &g.terminal;
         if !matches!(td.law, GuidanceLaw::Terminal | GuidanceLaw::Pd) {
-            return Err(ScenarioError { field: "guidance.terminal.law", value: f64::NAN, allowed: "\"terminal\" or \"pd\"" });
+            return Err(ScenarioError {
+                field: "guidance.terminal.law",
+                value: f64::NAN,
+                allowed: "\"terminal\" or \"pd\"",
+            });
         }
         Check::range("guidance.terminal.descent_rate_m_s", td.descent_rate_m_s, 0.1, 10.0, "0.1 ..= 10 m/s")?;
-        Check::range("guidance.terminal.vertical_rate_gain_1_s", td.vertical_rate_gain_1_s, 0.01, 10.0, "0.01 ..= 10 1/s")?;
+        Check::range(
+            "guidance.terminal.vertical_rate_gain_1_s",
+            td.vertical_rate_gain_1_s,
+            0.01,
+            10.0,
+            "0.01 ..= 10 1/s",
+        )?;
         Check::range("guidance.terminal.horizontal_period_s", td.horizontal_period_s, 1.0, 10_000.0, "1 ..= 10000 s")?;
         Check::range("guidance.terminal.horizontal_damping", td.horizontal_damping, 0.05, 10.0, "0.05 ..= 10")?;
-        Check::range("guidance.terminal.engine_cutoff_height_m", td.engine_cutoff_height_m, -10.0, 10.0, "-10 ..= 10 m")?;
+        Check::range(
+            "guidance.terminal.engine_cutoff_height_m",
+            td.engine_cutoff_height_m,
+            -10.0,
+            10.0,
+            "-10 ..= 10 m",
+        )?;
 
         let c = &self.control;
         Check::range("control.attitude_period_s", c.attitude_period_s, 0.1, 1_000.0, "0.1 ..= 1000 s")?;
@@ -602,10 +646,19 @@ impl Scenario {
 
         let env = &self.environment;
         Check::nonneg("environment.gravity_disturbance.sigma_mgal", env.gravity_disturbance.sigma_mgal)?;
-        Check::positive("environment.gravity_disturbance.correlation_distance_km", env.gravity_disturbance.correlation_distance_km)?;
+        Check::positive(
+            "environment.gravity_disturbance.correlation_distance_km",
+            env.gravity_disturbance.correlation_distance_km,
+        )?;
         Check::nonneg("environment.random_accel.gravitational_mm_s_rtsec", env.random_accel.gravitational_mm_s_rtsec)?;
-        Check::nonneg("environment.random_accel.translational_actuator_mm_s_rtsec", env.random_accel.translational_actuator_mm_s_rtsec)?;
-        Check::nonneg("environment.random_accel.angular_actuator_urad_s_rtsec", env.random_accel.angular_actuator_urad_s_rtsec)?;
+        Check::nonneg(
+            "environment.random_accel.translational_actuator_mm_s_rtsec",
+            env.random_accel.translational_actuator_mm_s_rtsec,
+        )?;
+        Check::nonneg(
+            "environment.random_accel.angular_actuator_urad_s_rtsec",
+            env.random_accel.angular_actuator_urad_s_rtsec,
+        )?;
         let me = &env.map_error;
         Check::nonneg("environment.map_error.far_horizontal_m", me.far_horizontal_m)?;
         Check::nonneg("environment.map_error.far_vertical_m", me.far_vertical_m)?;
@@ -639,16 +692,34 @@ impl Scenario {
         markov!("sensors.accelerometer.scale_ppm", s.accelerometer.scale_ppm)?;
         markov!("sensors.accelerometer.alignment_arcsec", s.accelerometer.alignment_arcsec)?;
         markov!("sensors.accelerometer.bias_ug", s.accelerometer.bias_ug)?;
-        Check::nonneg("sensors.accelerometer.velocity_random_walk_mm_s_rtsec", s.accelerometer.velocity_random_walk_mm_s_rtsec)?;
+        Check::nonneg(
+            "sensors.accelerometer.velocity_random_walk_mm_s_rtsec",
+            s.accelerometer.velocity_random_walk_mm_s_rtsec,
+        )?;
         let a = &s.altimeter;
         Check::positive("sensors.altimeter.period_s", a.period_s)?;
         Check::nonneg("sensors.altimeter.min_altitude_m", a.min_altitude_m)?;
-        Check::range("sensors.altimeter.max_altitude_m", a.max_altitude_m, a.min_altitude_m, 1e7, ">= sensors.altimeter.min_altitude_m")?;
+        Check::range(
+            "sensors.altimeter.max_altitude_m",
+            a.max_altitude_m,
+            a.min_altitude_m,
+            1e7,
+            ">= sensors.altimeter.min_altitude_m",
+        )?;
         markov!("sensors.altimeter.scale_pct", a.scale_pct)?;
         markov!("sensors.altimeter.bias_m", a.bias_m)?;
         Check::nonneg("sensors.altimeter.terrain_bias.sigma_m", a.terrain_bias.sigma_m)?;
-        Check::positive("sensors.altimeter.terrain_bias.correlation_distance_km", a.terrain_bias.correlation_distance_km)?;
-        Check::range("sensors.altimeter.terrain_bias.near_site_fraction", a.terrain_bias.near_site_fraction, 0.0, 1.0, "0 ..= 1")?;
+        Check::positive(
+            "sensors.altimeter.terrain_bias.correlation_distance_km",
+            a.terrain_bias.correlation_distance_km,
+        )?;
+        Check::range(
+            "sensors.altimeter.terrain_bias.near_site_fraction",
+            a.terrain_bias.near_site_fraction,
+            0.0,
+            1.0,
+            "0 ..= 1",
+        )?;
         Check::nonneg("sensors.altimeter.terrain_bias.near_site_range_km", a.terrain_bias.near_site_range_km)?;
         Check::nonneg("sensors.altimeter.noise_above_20km_m", a.noise_above_20km_m)?;
         Check::nonneg("sensors.altimeter.noise_2_to_20km_m", a.noise_2_to_20km_m)?;
@@ -656,7 +727,13 @@ impl Scenario {
         let trn = &s.trn;
         Check::positive("sensors.trn.period_s", trn.period_s)?;
         Check::nonneg("sensors.trn.min_altitude_km", trn.min_altitude_km)?;
-        Check::range("sensors.trn.max_altitude_km", trn.max_altitude_km, trn.min_altitude_km, 1e4, ">= sensors.trn.min_altitude_km")?;
+        Check::range(
+            "sensors.trn.max_altitude_km",
+            trn.max_altitude_km,
+            trn.min_altitude_km,
+            1e4,
+            ">= sensors.trn.min_altitude_km",
+        )?;
         markov!("sensors.trn.scale_ppm", trn.scale_ppm)?;
         markov!("sensors.trn.alignment_arcsec", trn.alignment_arcsec)?;
         markov!("sensors.trn.bias_m", trn.bias_m)?;
@@ -664,7 +741,13 @@ impl Scenario {
         let vm = &s.velocimeter;
         Check::positive("sensors.velocimeter.period_s", vm.period_s)?;
         Check::nonneg("sensors.velocimeter.min_altitude_m", vm.min_altitude_m)?;
-        Check::range("sensors.velocimeter.max_altitude_m", vm.max_altitude_m, vm.min_altitude_m, 1e7, ">= sensors.velocimeter.min_altitude_m")?;
+        Check::range(
+            "sensors.velocimeter.max_altitude_m",
+            vm.max_altitude_m,
+            vm.min_altitude_m,
+            1e7,
+            ">= sensors.velocimeter.min_altitude_m",
+        )?;
         markov!("sensors.velocimeter.scale_pct", vm.scale_pct)?;
         markov!("sensors.velocimeter.alignment_arcsec", vm.alignment_arcsec)?;
         markov!("sensors.velocimeter.bias_mm_s", vm.bias_mm_s)?;
@@ -723,7 +806,13 @@ fn phase(prefix: &'static str, p: &PhaseConfig, tgo_min_s: f64) -> Result<(), Sc
     Check::range(dur, p.duration_s, 1.0, 10_000.0, "1 ..= 10000 s")?;
     // The target must lie beyond the phase switch by at least the fine-count floor, so that
     // time-to-go never reaches the floor inside the phase.
-    Check::range(tt, p.target_time_s, p.duration_s + tgo_min_s, 20_000.0, "duration_s + guidance.tgo_min_s ..= 20000 s")?;
+    Check::range(
+        tt,
+        p.target_time_s,
+        p.duration_s + tgo_min_s,
+        20_000.0,
+        "duration_s + guidance.tgo_min_s ..= 20000 s",
+    )?;
     for x in p.target_position_lf_m {
         Check::range(pos, x, -5e6, 5e6, "finite, |x| <= 5e6 m")?;
     }

@@ -12,7 +12,7 @@
 use crate::{Mat3, Quat, Vec3};
 use interfaces::constants::MU_MOON_M3_S2;
 use interfaces::conventions::quat_rate;
-use interfaces::errmodel::{apply_errors, ErrorParams};
+use interfaces::errmodel::{ErrorParams, apply_errors};
 use nalgebra::Quaternion;
 
 /// The truth state integrated by the plant.
@@ -105,7 +105,16 @@ pub fn true_thrust_body(inputs: &StepInputs) -> Vec3 {
     apply_errors(&inputs.thrust_cmd_body, &inputs.thrust_errors) + inputs.thrust_noise_body
 }
 
-fn derivative(veh: &Vehicle, r: &Vec3, v: &Vec3, q: &Quaternion<f64>, w: &Vec3, a_thr_body: &Vec3, torque: &Vec3, inputs: &StepInputs) -> Deriv {
+fn derivative(
+    veh: &Vehicle,
+    r: &Vec3,
+    v: &Vec3,
+    q: &Quaternion<f64>,
+    w: &Vec3,
+    a_thr_body: &Vec3,
+    torque: &Vec3,
+    inputs: &StepInputs,
+) -> Deriv {
     let qn = Quat::new_unchecked(*q);
     let a_thr_mci = qn.transform_vector(a_thr_body);
     let v_dot = point_mass_gravity(r) + inputs.g_d_mci + a_thr_mci + inputs.accel_noise_mci;

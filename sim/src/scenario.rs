@@ -57,7 +57,11 @@ pub fn parse(source_name: &str, text: &str) -> Result<Scenario, LoadError> {
 /// Loads and validates a scenario file.
 pub fn load_file(path: &Path) -> Result<Scenario, LoadError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError { source_name: name.clone(), field: None, message: format!("cannot read: {e}") })?;
+    let text = std::fs::read_to_string(path).map_err(|e| LoadError {
+        source_name: name.clone(),
+        field: None,
+        message: format!("cannot read: {e}"),
+    })?;
     parse(&name, &text)
 }
 
@@ -71,7 +75,10 @@ pub fn load_preset(name: &str) -> Result<Scenario, LoadError> {
     let text = preset_text(name).ok_or_else(|| LoadError {
         source_name: format!("preset:{name}"),
         field: None,
-        message: format!("no such preset; available: {}", PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")),
+        message: format!(
+            "no such preset; available: {}",
+            PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+        ),
     })?;
     parse(&format!("preset:{name}"), text)
 }
@@ -123,7 +130,10 @@ mod tests {
     fn out_of_range_names_field_value_and_range() {
         let text = mutate("latitude_deg = ", "latitude_deg = 95.0 #");
         let e = parse("bad.toml", &text).unwrap_err().to_string();
-        assert!(e.contains("bad.toml") && e.contains("site.latitude_deg") && e.contains("95") && e.contains("-89"), "{e}");
+        assert!(
+            e.contains("bad.toml") && e.contains("site.latitude_deg") && e.contains("95") && e.contains("-89"),
+            "{e}"
+        );
         let text = mutate("tau_s = 1e6", "tau_s = -1.0");
         let e = parse("bad.toml", &text).unwrap_err().to_string();
         assert!(e.contains("tau_s") && e.contains("> 0"), "{e}");

@@ -2,16 +2,16 @@
 //! → plant, one minor frame at a time. In this issue the navigation state is the truth (perfect
 //! navigation) and every error source is off: that loop produces the reference trajectory.
 
-use anyhow::{bail, Result};
+use anyhow::{Result, bail};
 use fsw::config::GncConfig;
-use fsw::gnc::{coast_direction, Gnc};
+use fsw::gnc::{Gnc, coast_direction};
 use fsw::reference::{Knot, ReferenceTable};
 use interfaces::constants::R_MOON_M;
-use interfaces::conventions::{mcmf_to_mci, omega_moon_mci, to_thesis, TimeNs};
+use interfaces::conventions::{TimeNs, mcmf_to_mci, omega_moon_mci, to_thesis};
 use interfaces::msgs::{NavState, Phase};
 use interfaces::scenario::Scenario;
 use interfaces::{Quat, Vec3};
-use sim::dynamics::{rk4_step, StepInputs, TruthState, Vehicle};
+use sim::dynamics::{StepInputs, TruthState, Vehicle, rk4_step};
 use sim::orbit::Elements;
 use sim::site::Site;
 

@@ -26,15 +26,15 @@
 //! direction.
 
 use crate::closed_loop::fly;
-use anyhow::{bail, Result};
+use anyhow::{Result, bail};
 use fsw::config::GncConfig;
 use fsw::control::gravity;
-use fsw::guidance::{quadratic_coefficients, target_mci, Target};
+use fsw::guidance::{Target, quadratic_coefficients, target_mci};
+use interfaces::Vec3;
 use interfaces::constants::R_MOON_M;
-use interfaces::conventions::{mcmf_to_mci, omega_moon_mci, LandingFrame};
+use interfaces::conventions::{LandingFrame, mcmf_to_mci, omega_moon_mci};
 use interfaces::msgs::Phase;
 use interfaces::scenario::Scenario;
-use interfaces::Vec3;
 use sim::orbit::Elements;
 
 /// The profile to reproduce (section 8.1 of the thesis).
@@ -90,7 +90,9 @@ impl Design {
         s.site.latitude_deg = self.site_latitude_deg;
         s.site.approach_azimuth_deg = self.approach_azimuth_deg;
         s.control.coast_pitch_deg = self.coast_pitch_deg;
-        for (phase, t) in [&mut s.guidance.braking, &mut s.guidance.pitch_up, &mut s.guidance.approach].into_iter().zip(self.targets) {
+        for (phase, t) in
+            [&mut s.guidance.braking, &mut s.guidance.pitch_up, &mut s.guidance.approach].into_iter().zip(self.targets)
+        {
             phase.target_position_lf_m = t[0];
             phase.target_velocity_lf_m_s = t[1];
             phase.target_acceleration_lf_m_s2 = t[2];
@@ -155,12 +157,16 @@ fn approach_elevation(spec: &ProfileSpec, dur: f64, speed: f64, ax: f64, az: f64
     let chord = (aim - r0).normalize();
     let chord_deg = (-chord.z).atan2(chord.x).to_degrees();
     let v0 = chord * speed;
-    let end = Target { r_mci: aim, v_mci: Vec3::new(0.0, 0.0, -spec.approach_end_descent_m_s), a_mci: Vec3::new(ax, 0.0, az) };
+    let end = Target {
+        r_mci: aim,
+        v_mci: Vec3::new(0.0, 0.0, -spec.approach_end_descent_m_s),
+        a_mci: Vec3::new(ax, 0.0, az),
+    };
     let c = quadratic_coefficients(&r0, &v0, &end, dur);
     let n = (dur * frac).floor() as usize;
     let (mut sq, mut sum) = (0.0, 0.0);
     for k in 0..=n {
-        let p = forward(&r0, &v0, &c, k as f64) .r_mci - aim;
+        let p = forward(&r0, &v0, &c, k as f64).r_mci - aim;
         let el = p.z.atan2(-p.x).to_degrees();
         sq += (el - chord_deg).powi(2);
         sum += el;

@@ -1,6 +1,6 @@
 //! Event tables and summaries of a reference run.
 
-use crate::closed_loop::{relative, Relative, Trajectory};
+use crate::closed_loop::{Relative, Trajectory, relative};
 use interfaces::msgs::Phase;
 use interfaces::scenario::Scenario;
 use serde::Serialize;
@@ -98,7 +98,12 @@ fn event(s: &Scenario, traj: &Trajectory, name: &'static str, idx: usize) -> Eve
 /// Builds the summary and event table.
 pub fn summarize(s: &Scenario, traj: &Trajectory) -> Summary {
     let mut events = vec![event(s, traj, "start", 0)];
-    let names = [(Phase::Braking, "PDI"), (Phase::PitchUp, "end of braking"), (Phase::Approach, "end of pitch-up"), (Phase::TerminalDescent, "end of approach")];
+    let names = [
+        (Phase::Braking, "PDI"),
+        (Phase::PitchUp, "end of braking"),
+        (Phase::Approach, "end of pitch-up"),
+        (Phase::TerminalDescent, "end of approach"),
+    ];
     for (phase, name) in names {
         if let Some(i) = traj.phase_start[phase as usize] {
             events.push(event(s, traj, name, i));
@@ -149,19 +154,26 @@ pub fn summarize(s: &Scenario, traj: &Trajectory) -> Summary {
     let point_max = powered.iter().skip(25).map(|x| x.pointing_error_rad).fold(0.0, f64::max).to_degrees();
     let terminal_rate = match (traj.phase_start[Phase::TerminalDescent as usize], &traj.touchdown) {
         (Some(i), Some(td)) => {
-            let h0 = relative(s, traj.samples[i].time.as_secs_f64(), &traj.samples[i].x, &traj.samples[i].r_site_mci).height_m;
+            let h0 = relative(s, traj.samples[i].time.as_secs_f64(), &traj.samples[i].x, &traj.samples[i].r_site_mci)
+                .height_m;
             h0 / (td.t_s - traj.samples[i].time.as_secs_f64())
         }
         _ => f64::NAN,
     };
     let (mut glide, mut glide_dev, mut chord) = (f64::NAN, f64::NAN, f64::NAN);
-    if let (Some(a), Some(b)) = (traj.phase_start[Phase::Approach as usize], traj.phase_start[Phase::TerminalDescent as usize]) {
-        let pos = |i: usize| relative(s, traj.samples[i].time.as_secs_f64(), &traj.samples[i].x, &traj.samples[i].r_site_mci).pos_lf_m;
+    if let (Some(a), Some(b)) =
+        (traj.phase_start[Phase::Approach as usize], traj.phase_start[Phase::TerminalDescent as usize])
+    {
+        let pos = |i: usize| {
+            relative(s, traj.samples[i].time.as_secs_f64(), &traj.samples[i].x, &traj.samples[i].r_site_mci).pos_lf_m
+        };
         let end = pos(b);
-        let el: Vec<f64> = (a..a + (b - a) * 7 / 10).map(|i| {
-            let p = pos(i) - end;
-            p.z.atan2(-p.x).to_degrees()
-        }).collect();
+        let el: Vec<f64> = (a..a + (b - a) * 7 / 10)
+            .map(|i| {
+                let p = pos(i) - end;
+                p.z.atan2(-p.x).to_degrees()
+            })
+            .collect();
         glide = el.iter().sum::<f64>() / el.len() as f64;
         glide_dev = el.iter().map(|e| (e - glide).abs()).fold(0.0, f64::max);
         let c = pos(a) - end;
@@ -192,13 +204,32 @@ pub fn event_table(sum: &Summary) -> String {
     let mut out = String::new();
     out.push_str(&format!(
         "{:<16} {:>9} {:>9} {:>11} {:>10} {:>12} {:>9} {:>8} {:>8} {:>8} {:>8}\n",
-        "event", "t [s]", "t-PDI [s]", "alt [m]", "h_site [m]", "range [m]", "spd [m/s]", "vh [m/s]", "fpa [deg]", "a_thr", "dV [m/s]"
+        "event",
+        "t [s]",
+        "t-PDI [s]",
+        "alt [m]",
+        "h_site [m]",
+        "range [m]",
+        "spd [m/s]",
+        "vh [m/s]",
+        "fpa [deg]",
+        "a_thr",
+        "dV [m/s]"
     ));
     for e in &sum.events {
         out.push_str(&format!(
             "{:<16} {:>9.2} {:>9.2} {:>11.1} {:>10.1} {:>12.1} {:>9.2} {:>8.2} {:>8.2} {:>8.3} {:>8.1}\n",
-            e.name, e.t_s, e.t_since_pdi_s, e.altitude_m, e.height_above_site_m, e.range_to_site_m, e.speed_m_s,
-            e.horizontal_speed_m_s, e.flight_path_deg, e.thrust_accel_m_s2, e.dv_m_s
+            e.name,
+            e.t_s,
+            e.t_since_pdi_s,
+            e.altitude_m,
+            e.height_above_site_m,
+            e.range_to_site_m,
+            e.speed_m_s,
+            e.horizontal_speed_m_s,
+            e.flight_path_deg,
+            e.thrust_accel_m_s2,
+            e.dv_m_s
         ));
     }
     out
@@ -213,12 +244,25 @@ pub fn summary_text(sum: &Summary) -> String {
          touchdown: miss {:.3} m (downrange {:.3}, crossrange {:.3}), velocity [{:.3}, {:.3}, {:.3}] m/s (landing frame)\n\
          total dV (PDI to touchdown) {:.1} m/s; thrust acceleration max {:.3} m/s^2, min (powered) {:.3} m/s^2\n\
          max body rate {:.3} deg/s; max thrust pointing error (after the first 0.5 s of each run) {:.3} deg\n",
-        d[0], d[1], d[2], d[3],
-        sum.approach_glide_slope_deg, sum.approach_glide_slope_max_dev_deg, sum.approach_chord_deg, sum.terminal_mean_descent_rate_m_s,
-        sum.touchdown_miss_m, sum.touchdown_position_lf_m[0], sum.touchdown_position_lf_m[1],
-        sum.touchdown_velocity_lf_m_s[0], sum.touchdown_velocity_lf_m_s[1], sum.touchdown_velocity_lf_m_s[2],
-        sum.dv_total_m_s, sum.thrust_accel_max_m_s2, sum.thrust_accel_min_powered_m_s2,
-        sum.body_rate_max_deg_s, sum.pointing_error_max_deg,
+        d[0],
+        d[1],
+        d[2],
+        d[3],
+        sum.approach_glide_slope_deg,
+        sum.approach_glide_slope_max_dev_deg,
+        sum.approach_chord_deg,
+        sum.terminal_mean_descent_rate_m_s,
+        sum.touchdown_miss_m,
+        sum.touchdown_position_lf_m[0],
+        sum.touchdown_position_lf_m[1],
+        sum.touchdown_velocity_lf_m_s[0],
+        sum.touchdown_velocity_lf_m_s[1],
+        sum.touchdown_velocity_lf_m_s[2],
+        sum.dv_total_m_s,
+        sum.thrust_accel_max_m_s2,
+        sum.thrust_accel_min_powered_m_s2,
+        sum.body_rate_max_deg_s,
+        sum.pointing_error_max_deg,
     )
 }
 
@@ -243,12 +287,37 @@ pub fn write_csv(s: &Scenario, traj: &Trajectory, path: &std::path::Path) -> std
             w,
             "{t:.3},{},{:.4},{:.4},{:.4},{:.6},{:.6},{:.6},{:.12},{:.12},{:.12},{:.12},{:.9e},{:.9e},{:.9e},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{:.6},{:.5},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.5},{:.6}",
             smp.phase.name(),
-            r.x, r.y, r.z, v.x, v.y, v.z, q[0], q[1], q[2], q[3], w_.x, w_.y, w_.z,
-            rel.altitude_m, rel.height_m, rel.range_m,
-            rel.pos_lf_m.x, rel.pos_lf_m.y, rel.pos_lf_m.z, rel.vel_lf_m_s.x, rel.vel_lf_m_s.y, rel.vel_lf_m_s.z, rel.flight_path_deg,
-            smp.thrust_cmd_body.x, smp.thrust_cmd_body.y, smp.thrust_cmd_body.z,
-            smp.torque_cmd_body.x, smp.torque_cmd_body.y, smp.torque_cmd_body.z,
-            smp.pointing_error_rad.to_degrees(), smp.x.dv_m_s
+            r.x,
+            r.y,
+            r.z,
+            v.x,
+            v.y,
+            v.z,
+            q[0],
+            q[1],
+            q[2],
+            q[3],
+            w_.x,
+            w_.y,
+            w_.z,
+            rel.altitude_m,
+            rel.height_m,
+            rel.range_m,
+            rel.pos_lf_m.x,
+            rel.pos_lf_m.y,
+            rel.pos_lf_m.z,
+            rel.vel_lf_m_s.x,
+            rel.vel_lf_m_s.y,
+            rel.vel_lf_m_s.z,
+            rel.flight_path_deg,
+            smp.thrust_cmd_body.x,
+            smp.thrust_cmd_body.y,
+            smp.thrust_cmd_body.z,
+            smp.torque_cmd_body.x,
+            smp.torque_cmd_body.y,
+            smp.torque_cmd_body.z,
+            smp.pointing_error_rad.to_degrees(),
+            smp.x.dv_m_s
         )?;
     }
     w.flush()

@@ -93,7 +93,10 @@ fn run() -> Result<()> {
         Cmd::Scenario { cmd } => match cmd {
             ScenarioCmd::Show { name } => {
                 let text = sim::scenario::preset_text(&name).with_context(|| {
-                    format!("no preset `{name}`; available: {}", sim::scenario::PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", "))
+                    format!(
+                        "no preset `{name}`; available: {}",
+                        sim::scenario::PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", ")
+                    )
                 })?;
                 std::io::stdout().write_all(text.as_bytes())?;
             }

@@ -1,0 +1,73 @@
+//! The partition step allocates nothing: a counting global allocator (per thread, so that the
+//! test harness's own allocations on other threads are not counted) over a whole reference run.
+#![allow(unsafe_code)]
+
+use fsw::config::GncConfig;
+use fsw::gnc::Gnc;
+use interfaces::conventions::TimeNs;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+// SAFETY: forwards to the system allocator; the counter is a const-initialized thread-local,
+// which does not allocate.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.with(|c| c.set(c.get() + 1));
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.with(|c| c.set(c.get() + 1));
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocs() -> u64 {
+    ALLOCS.with(|c| c.get())
+}
+
+#[test]
+fn partition_step_never_allocates_over_a_whole_descent() {
+    let s = sim::scenario::baseline();
+    let cfg = GncConfig::from_scenario(&s, false);
+    let mut gnc = Gnc::new(cfg, None).unwrap();
+    let vehicle = sim::dynamics::Vehicle::new(cfg.inertia_body);
+    let site = sim::site::Site::from_scenario(&s);
+    let mut x = tools::closed_loop::initial_state(&s, &cfg);
+    let dt = cfg.frame_ns as f64 * 1e-9;
+    let (mut counted, mut frames) = (0u64, 0u64);
+    for k in 0..(s.time.max_flight_time_s / dt) as u64 {
+        let time = TimeNs(k * cfg.frame_ns);
+        let nav = tools::closed_loop::perfect_nav(time, &x, &site.r_mci(time.as_secs_f64()));
+        let before = allocs();
+        let out = gnc.step(&nav).unwrap();
+        counted += allocs() - before;
+        frames += 1;
+        if out.cmd.phase == interfaces::msgs::Phase::Touchdown {
+            break;
+        }
+        let inputs =
+            sim::dynamics::StepInputs::ideal(out.cmd.thrust_accel_body_m_s2.into(), out.cmd.torque_body_n_m.into());
+        x = sim::dynamics::rk4_step(&vehicle, &x, &inputs, dt);
+    }
+    assert_eq!(gnc.phase(), interfaces::msgs::Phase::Touchdown, "the descent did not complete");
+    // The counter is live: the harness allocates on this thread when it formats this message.
+    let probe = allocs();
+    let v: Vec<u8> = Vec::with_capacity(8);
+    assert!(allocs() > probe && v.capacity() == 8, "counting allocator is not counting");
+    assert_eq!(counted, 0, "{counted} allocations in {frames} partition steps");
+}

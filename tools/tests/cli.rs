@@ -1,0 +1,72 @@
+//! The `lander` command line as a user runs it.
+
+use std::process::Command;
+
+fn lander(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_lander")).args(args).output().expect("run lander");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("lander-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn scenario_show_prints_the_preset_as_a_loadable_file() {
+    let (code, out, _) = lander(&["scenario", "show", "baseline"]);
+    assert_eq!(code, 0);
+    assert_eq!(out, sim::scenario::preset_text("baseline").unwrap());
+    let path = tmp("copy.toml");
+    std::fs::write(&path, &out).unwrap();
+    assert_eq!(sim::scenario::load_file(&path).unwrap(), sim::scenario::baseline());
+    let (code, out, _) = lander(&["scenario", "check", path.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}");
+}
+
+#[test]
+fn bad_scenario_is_refused_with_file_field_value_and_range() {
+    let text = sim::scenario::preset_text("baseline").unwrap().replacen("range_km = 500.0", "range_km = -3.0", 1);
+    let path = tmp("bad.toml");
+    std::fs::write(&path, text).unwrap();
+    let (code, _, err) = lander(&["reference", "--scenario", path.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("bad.toml") && err.contains("pdi.range_km") && err.contains("-3") && err.contains("1 ..= 5000 km"),
+        "{err}"
+    );
+}
+
+#[test]
+fn reference_json_and_csv() {
+    let csv = tmp("ref.csv");
+    let (code, out, err) = lander(&["reference", "--json", "--csv", csv.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let names: Vec<&str> = v["events"].as_array().unwrap().iter().map(|e| e["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["start", "PDI", "end of braking", "end of pitch-up", "end of approach", "touchdown"]);
+    assert!(v["landed"].as_bool().unwrap());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let cols = header.split(',').count();
+    assert!(header.starts_with("t_s,phase,"));
+    let rows: Vec<&str> = lines.collect();
+    // One row per 20 ms frame from the epoch to touchdown (~3969 s).
+    assert!(rows.len() > 190_000, "{} rows", rows.len());
+    assert!(rows.iter().all(|r| r.split(',').count() == cols));
+}
+
+#[test]
+fn reference_table_names_every_event() {
+    let (code, out, _) = lander(&["reference"]);
+    assert_eq!(code, 0);
+    for name in ["start", "PDI", "end of braking", "end of pitch-up", "end of approach", "touchdown", "total dV"] {
+        assert!(out.contains(name), "missing {name} in\n{out}");
+    }
+}
