@@ -12,6 +12,7 @@ use crate::control::{ideal_direction_rate_mci, steering_torque, thrust_command};
 use crate::guidance::{self, GuidanceCmd};
 use crate::reference::ReferenceTable;
 use crate::trigger;
+pub use interfaces::conventions::coast_direction;
 use interfaces::conventions::{TimeNs, from_thesis, mcmf_to_mci};
 use interfaces::errmodel::ErrorParams;
 use interfaces::msgs::{ActuatorCmd, NavState, Phase};
@@ -107,6 +108,11 @@ impl<'r> Gnc<'r> {
     /// Time PDI fired.
     pub fn t_pdi(&self) -> Option<TimeNs> {
         self.t_pdi
+    }
+
+    /// The last accepted frame's output, which a host holds when a frame is rejected.
+    pub fn last_output(&self) -> Option<&StepOutput> {
+        self.last_output.as_ref()
     }
 
     /// Configuration in use.
@@ -325,22 +331,6 @@ impl<'r> Gnc<'r> {
             _ => Ok(zero),
         }
     }
-}
-
-/// Coast attitude: the engine axis `pitch` above the anti-velocity direction toward the radius
-/// vector, and the rate at which that direction turns (the orbit rate `r × v / r²`), both MCI.
-pub fn coast_direction(r: &Vec3, v: &Vec3, pitch_rad: f64) -> (Vec3, Vec3) {
-    let vn = v.norm();
-    let rn = r.norm();
-    if vn <= 0.0 || rn <= 0.0 {
-        return (Vec3::z(), Vec3::zeros());
-    }
-    let back = -v / vn;
-    let up_perp = r - (v / vn) * r.dot(&(v / vn));
-    let upn = up_perp.norm();
-    let up = if upn > 0.0 { up_perp / upn } else { r / rn };
-    let d = back * libm::cos(pitch_rad) + up * libm::sin(pitch_rad);
-    (d, r.cross(v) / (rn * rn))
 }
 
 fn nav_is_finite(n: &NavState) -> bool {

@@ -23,6 +23,8 @@ pub mod config;
 pub mod control;
 pub mod gnc;
 pub mod guidance;
+pub mod nav;
+pub mod partition;
 pub mod reference;
 pub mod trigger;
 

@@ -165,6 +165,40 @@ pub fn site_mcmf(latitude_rad: f64, longitude_rad: f64, radius_m: f64) -> Vec3 {
     Vec3::new(cl * co, cl * so, sl) * radius_m
 }
 
+/// Coast attitude: the engine axis `pitch` above the anti-velocity direction toward the radius
+/// vector, and the rate at which that direction turns (the orbit rate `r × v / r²`), both MCI.
+/// Shared by the flight software (which steers to it) and the plant (which starts there).
+pub fn coast_direction(r: &Vec3, v: &Vec3, pitch_rad: f64) -> (Vec3, Vec3) {
+    let vn = v.norm();
+    let rn = r.norm();
+    if vn <= 0.0 || rn <= 0.0 {
+        return (Vec3::z(), Vec3::zeros());
+    }
+    let back = -v / vn;
+    let up_perp = r - (v / vn) * r.dot(&(v / vn));
+    let upn = up_perp.norm();
+    let up = if upn > 0.0 { up_perp / upn } else { r / rn };
+    let d = back * libm::cos(pitch_rad) + up * libm::sin(pitch_rad);
+    (d, r.cross(v) / (rn * rn))
+}
+
+/// LVLH axes of a vehicle state, as columns in MCI: x downrange (horizontal, along the motion),
+/// y crossrange (orbit normal), z up.
+pub fn lvlh_to_mci(r: &Vec3, v: &Vec3) -> Mat3 {
+    let z = r.normalize();
+    let y = r.cross(v).normalize();
+    let x = y.cross(&z);
+    Mat3::from_columns(&[x, y, z])
+}
+
+/// Local frame at a surface point, as columns in the components of `up`'s frame: east, north, up.
+pub fn enu_axes(up: &Vec3) -> Mat3 {
+    let u = up.normalize();
+    let east = Vec3::z().cross(&u).normalize();
+    let north = u.cross(&east);
+    Mat3::from_columns(&[east, north, u])
+}
+
 /// The landing frame: axes fixed in MCMF at the site (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LandingFrame {

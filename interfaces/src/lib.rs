@@ -16,6 +16,7 @@
 pub mod constants;
 pub mod conventions;
 pub mod errmodel;
+pub mod errspec;
 pub mod msgs;
 pub mod scenario;
 

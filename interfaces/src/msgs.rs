@@ -82,3 +82,145 @@ pub struct ActuatorCmd {
     /// Phase the command was computed in.
     pub phase: Phase,
 }
+
+/// One sensor sample: present or not, with the time it was taken.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
+pub struct Sample<T> {
+    /// Whether the sensor delivered a sample this frame.
+    pub present: bool,
+    /// Time the sample was taken.
+    pub time: TimeNs,
+    /// The sample.
+    pub value: T,
+}
+
+/// Inertial measurement unit output over the last minor frame: integrated increments, as real
+/// IMUs deliver them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
+pub struct ImuSample {
+    /// Gyro angle increment over the frame, body \[rad\] (average rate × frame).
+    pub delta_theta_body_rad: [f64; 3],
+    /// Accelerometer velocity increment over the frame, body \[m/s\] (average specific force × frame).
+    pub delta_v_body_m_s: [f64; 3],
+}
+
+/// Everything the sensors deliver to the flight software in one minor frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
+pub struct SensorFrame {
+    /// Frame time (end of the IMU integration interval).
+    pub time: TimeNs,
+    /// IMU increments over the frame that ends at `time`.
+    pub imu: Sample<ImuSample>,
+    /// Star tracker: attitude of the tracker frame, `q_tracker_to_mci`, thesis order `[x y z s]`.
+    pub star_tracker: Sample<[f64; 4]>,
+    /// Altimeter: range to the terrain along the local vertical \[m\].
+    pub altimeter_m: Sample<f64>,
+    /// TRN lidar: vehicle position relative to the mapped site, lidar (body) axes \[m\].
+    pub trn_body_m: Sample<[f64; 3]>,
+    /// Velocimeter: velocity relative to the surface, body axes \[m/s\].
+    pub velocimeter_body_m_s: Sample<[f64; 3]>,
+}
+
+/// Index of each aiding sensor in per-sensor arrays of telemetry.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum Sensor {
+    /// IMU (gyro and accelerometer).
+    Imu = 0,
+    /// Star tracker.
+    StarTracker = 1,
+    /// Altimeter.
+    Altimeter = 2,
+    /// TRN lidar.
+    Trn = 3,
+    /// Velocimeter.
+    Velocimeter = 4,
+}
+
+impl Sensor {
+    /// All sensors in index order.
+    pub const ALL: [Sensor; 5] =
+        [Sensor::Imu, Sensor::StarTracker, Sensor::Altimeter, Sensor::Trn, Sensor::Velocimeter];
+
+    /// Short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Sensor::Imu => "imu",
+            Sensor::StarTracker => "star_tracker",
+            Sensor::Altimeter => "altimeter",
+            Sensor::Trn => "trn",
+            Sensor::Velocimeter => "velocimeter",
+        }
+    }
+}
+
+/// Per-sensor health counters.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(C)]
+pub struct SensorCounters {
+    /// Samples used by the filter.
+    pub accepted: u32,
+    /// Samples refused: non-finite or outside the physical range.
+    pub rejected_invalid: u32,
+    /// Samples refused: time not after the last sample of this sensor.
+    pub rejected_time: u32,
+    /// Samples refused by the chi-square residual gate.
+    pub rejected_gate: u32,
+    /// Samples that arrived outside the sensor's operating window (ignored, not an error).
+    pub outside_window: u32,
+    /// Times the sensor fell silent (no sample for the configured number of periods while in
+    /// its window).
+    pub silences: u32,
+}
+
+/// The last residual of one sensor.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
+pub struct Residual {
+    /// Time of the measurement.
+    pub time: TimeNs,
+    /// Residual, measurement minus prediction (unused components zero).
+    pub value: [f64; 3],
+    /// Normalized innovation squared (NIS).
+    pub nis: f64,
+    /// Measurement dimension.
+    pub dim: u8,
+    /// Whether the gate accepted it.
+    pub accepted: bool,
+}
+
+/// Number of onboard navigation filter states (the layout is `fsw::nav::idx`).
+pub const NAV_STATES: usize = 82;
+
+/// What the flight-software partition reports each minor frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct Telemetry {
+    /// Frame time.
+    pub time: TimeNs,
+    /// Phase.
+    pub phase: Phase,
+    /// Time PDI fired (`TimeNs(u64::MAX)` before PDI).
+    pub t_pdi: TimeNs,
+    /// The navigation estimate guidance used this frame.
+    pub nav: NavState,
+    /// Estimated ΔV \[m/s\] (Eqs. 5.14-5.15).
+    pub dv_estimate_m_s: f64,
+    /// Diagonal of the error covariance, filter order.
+    pub cov_diag: [f64; NAV_STATES],
+    /// Per-sensor counters, indexed by [`Sensor`].
+    pub counters: [SensorCounters; 5],
+    /// Last residual of each sensor, indexed by [`Sensor`] (the IMU slot is unused).
+    pub residuals: [Residual; 5],
+    /// Frames refused because their time did not advance.
+    pub frames_rejected_time: u32,
+    /// Frames that never arrived (gaps in the frame times).
+    pub frames_missed: u32,
+    /// Covariance or estimate invariant violations detected.
+    pub covariance_faults: u32,
+    /// Frames whose navigation state guidance refused (the previous command was held).
+    pub guidance_rejects: u32,
+}

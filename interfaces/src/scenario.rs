@@ -37,6 +37,27 @@ pub struct Scenario {
     pub sensors: SensorsConfig,
     /// Actuators (Table 8.2).
     pub actuators: ActuatorsConfig,
+    /// Onboard navigation filter.
+    pub navigation: NavigationConfig,
+}
+
+/// Onboard navigation filter: rate groups, residual editing and input limits.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NavigationConfig {
+    /// The covariance is propagated every this many minor frames (the state every frame).
+    pub covariance_divider: u32,
+    /// Chi-square gate on the normalized innovation squared, 1-dimensional measurements.
+    pub gate_chi2_1dof: f64,
+    /// Chi-square gate, 3-dimensional measurements.
+    pub gate_chi2_3dof: f64,
+    /// IMU samples implying a body rate above this are refused \[deg/s\].
+    pub imu_max_rate_deg_s: f64,
+    /// IMU samples implying a specific force above this are refused \[m/s²\].
+    pub imu_max_accel_m_s2: f64,
+    /// An aiding sensor is declared silent after this many of its periods without a sample
+    /// while inside its operating window.
+    pub silence_periods: u32,
 }
 
 /// Rates and run limits.
@@ -762,6 +783,27 @@ impl Scenario {
         markov!("actuators.main_engine.alignment_mrad", act.main_engine.alignment_mrad)?;
         markov!("actuators.main_engine.bias_mm_s2", act.main_engine.bias_mm_s2)?;
         Check::nonneg("actuators.main_engine.noise_mm_s2", act.main_engine.noise_mm_s2)?;
+
+        let n = &self.navigation;
+        Check::range("navigation.covariance_divider", n.covariance_divider as f64, 1.0, 1000.0, "1 ..= 1000 frames")?;
+        let frac = |x: f64| (x - libm::round(x)).abs();
+        let div = n.covariance_divider as f64;
+        if frac(self.sensors.star_tracker.period_s * hz / div) > 1e-9
+            || frac(self.sensors.altimeter.period_s * hz / div) > 1e-9
+            || frac(self.sensors.trn.period_s * hz / div) > 1e-9
+            || frac(self.sensors.velocimeter.period_s * hz / div) > 1e-9
+        {
+            return Err(ScenarioError {
+                field: "navigation.covariance_divider",
+                value: n.covariance_divider as f64,
+                allowed: "a divisor of every sensor period in frames (updates fall on covariance epochs)",
+            });
+        }
+        Check::range("navigation.gate_chi2_1dof", n.gate_chi2_1dof, 1.0, 1e6, "1 ..= 1e6")?;
+        Check::range("navigation.gate_chi2_3dof", n.gate_chi2_3dof, 1.0, 1e6, "1 ..= 1e6")?;
+        Check::range("navigation.imu_max_rate_deg_s", n.imu_max_rate_deg_s, 1.0, 3600.0, "1 ..= 3600 deg/s")?;
+        Check::range("navigation.imu_max_accel_m_s2", n.imu_max_accel_m_s2, 1.0, 1000.0, "1 ..= 1000 m/s²")?;
+        Check::range("navigation.silence_periods", n.silence_periods as f64, 1.0, 1000.0, "1 ..= 1000")?;
         Ok(())
     }
 }

@@ -6,6 +6,9 @@
 
 pub mod dynamics;
 pub mod orbit;
+pub mod plant;
+pub mod processes;
+pub mod random;
 pub mod scenario;
 pub mod site;
 

@@ -5,3 +5,4 @@
 pub mod closed_loop;
 pub mod design;
 pub mod report;
+pub mod run;

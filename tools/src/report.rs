@@ -338,3 +338,61 @@ pub fn design_toml(d: &crate::design::Design) -> String {
     }
     out
 }
+
+/// A dispersed run's summary as text.
+pub fn run_text(r: &crate::run::RunSummary) -> String {
+    let p = r.touchdown_position_lf_m;
+    let v = r.touchdown_velocity_lf_m_s;
+    let n = r.nav_error_relative_position_lf_m;
+    let nv = r.nav_error_velocity_lf_m_s;
+    let mut out = format!(
+        "seed {} run {}: {}\n\
+         PDI at t = {:.2} s; touchdown at t = {:.2} s\n\
+         touchdown (truth, landing frame): position [{:.2}, {:.2}, {:.2}] m (miss {:.2} m), velocity [{:.3}, {:.3}, {:.3}] m/s (horizontal {:.3} m/s)\n\
+         navigation error at touchdown: site-relative position [{:.2}, {:.2}, {:.2}] m, velocity [{:.3}, {:.3}, {:.3}] m/s, attitude {:.1} arcsec\n\
+         dV (PDI to touchdown): true {:.1} m/s, estimated {:.1} m/s\n\
+         frames: refused (time) {}, missed {}; covariance faults {}; guidance rejects {}; all values finite: {}\n\
+         {:<13} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+        r.seed,
+        r.run,
+        if r.landed { "landed" } else { "DID NOT LAND" },
+        r.pdi_time_s,
+        r.touchdown_time_s,
+        p[0],
+        p[1],
+        p[2],
+        r.touchdown_miss_m,
+        v[0],
+        v[1],
+        v[2],
+        r.touchdown_horizontal_speed_m_s,
+        n[0],
+        n[1],
+        n[2],
+        nv[0],
+        nv[1],
+        nv[2],
+        r.nav_error_attitude_arcsec,
+        r.dv_true_m_s,
+        r.dv_estimated_m_s,
+        r.frame_health[0],
+        r.frame_health[1],
+        r.frame_health[2],
+        r.frame_health[3],
+        r.all_finite,
+        "sensor",
+        "accepted",
+        "invalid",
+        "time",
+        "gate",
+        "window",
+        "silences"
+    );
+    for (name, c) in &r.counters {
+        out.push_str(&format!(
+            "{:<13} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+            name, c.accepted, c.rejected_invalid, c.rejected_time, c.rejected_gate, c.outside_window, c.silences
+        ));
+    }
+    out
+}

@@ -26,6 +26,22 @@ enum Cmd {
         #[arg(long)]
         csv: Option<PathBuf>,
     },
+    /// One dispersed closed-loop run: every error source on, the flight software navigating
+    /// itself. Prints touchdown (truth), navigation error, ΔV, PDI time and sensor counts.
+    Run {
+        /// Scenario TOML file (default: the embedded baseline).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Campaign seed.
+        #[arg(long)]
+        seed: u64,
+        /// Run index within the campaign (streams derive from seed and run alone).
+        #[arg(long, default_value_t = 0)]
+        run: u64,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Scenario presets and design.
     Scenario {
         #[command(subcommand)]
@@ -88,6 +104,19 @@ fn run() -> Result<()> {
             }
             if !sum.landed {
                 anyhow::bail!("the reference did not reach touchdown within time.max_flight_time_s");
+            }
+        }
+        Cmd::Run { scenario, seed, run, json } => {
+            let s = load(&scenario)?;
+            let r = tools::run::run_dispersed(&s, seed, run, &mut |_| {})?;
+            let sum = &r.summary;
+            if json {
+                println!("{}", serde_json::to_string_pretty(sum)?);
+            } else {
+                print!("{}", tools::report::run_text(sum));
+            }
+            if !sum.landed {
+                anyhow::bail!("the run did not reach touchdown within time.max_flight_time_s");
             }
         }
         Cmd::Scenario { cmd } => match cmd {

@@ -1,0 +1,867 @@
+//! Onboard navigation: a continuous-discrete extended Kalman filter in error-state form over the
+//! filter state of thesis Table 3.1 (unused slots dropped, 82 states).
+//!
+//! # State and error definitions
+//!
+//! The estimate ([`Estimate`]) holds the full nonlinear state; the covariance is that of the error
+//! `δx = x_true ⊖ x̂`: additive for every vector and parameter, and body-side for attitude,
+//! `q_true = q̂ · exp(δθ)` (thesis Eq. 3.28). Index layout ([`idx`]): the 16 "core" states that
+//! have dynamics first (site, position, velocity, attitude, rate, ΔV), then the 66 Markov
+//! parameters (map error, gyro ξ, star-tracker alignment, torquer ξ, thrust ξ, velocimeter ξ,
+//! TRN ξ, accelerometer ξ, altimeter scale/bias/terrain, gravity disturbance).
+//!
+//! # Rate groups
+//!
+//! * every minor frame (50 Hz): the state is propagated with the compensated IMU increments
+//!   (Eqs. 3.51-3.57, 3.64), the gyro correction of Eqs. 3.68-3.73 is applied to state and
+//!   covariance, and the frame's transition matrix and process noise are accumulated in block
+//!   form (16×16 core, 16×66 coupling, 66 diagonal Markov factors);
+//! * every `covariance_divider` frames (1 s): `P ← Φ P Φᵀ + Q` with the accumulated blocks. The
+//!   Markov factors are the exact `exp(−∫λ dt)` (Eqs. 3.35-3.43; λ = v⊥/d for distance-correlated
+//!   parameters) and their noise the exact `σ²(1 − exp(−2∫λ dt))`;
+//! * measurement updates (Joseph form, Eq. 2.44, evaluated in factored O(n²m) form) when a sample
+//!   arrives; sensor periods are multiples of the covariance period, so they fall on its epochs.
+
+#![allow(clippy::indexing_slicing)] // Fixed-size matrices indexed by `idx` constants (checked by the const assert below) and loop bounds ≤ N.
+use crate::Vec3;
+use interfaces::constants::{OMEGA_MOON_RAD_S, R_MOON_M};
+use interfaces::conventions::{omega_moon_mci, skew};
+use interfaces::errmodel::{ErrorParams, apply_errors, e_xi, remove_errors};
+use interfaces::errspec::{ErrorSpec, MarkovSpec};
+use interfaces::{Mat3, Quat};
+use nalgebra::{SMatrix, SVector};
+
+/// Number of filter states.
+pub const N: usize = 82;
+/// Number of core (dynamic) states.
+pub const NC: usize = 16;
+/// Number of Markov parameter states.
+pub const NP: usize = N - NC;
+
+/// State indices.
+pub mod idx {
+    /// Landing-site position, MCI.
+    pub const SITE: usize = 0;
+    /// Vehicle position, MCI.
+    pub const POS: usize = 3;
+    /// Vehicle velocity, MCI.
+    pub const VEL: usize = 6;
+    /// Attitude error, body.
+    pub const ATT: usize = 9;
+    /// Body rate.
+    pub const RATE: usize = 12;
+    /// ΔV.
+    pub const DV: usize = 15;
+    /// Map error, MCI.
+    pub const MAP: usize = 16;
+    /// Gyro scale, misalignment, bias.
+    pub const GYRO: usize = 19;
+    /// Star-tracker alignment.
+    pub const STAR: usize = 28;
+    /// Torquer scale, misalignment, bias.
+    pub const TORQ: usize = 31;
+    /// Thrust scale, misalignment, bias.
+    pub const THR: usize = 40;
+    /// Velocimeter scale, misalignment, bias.
+    pub const VELM: usize = 49;
+    /// TRN scale, misalignment, bias.
+    pub const TRN: usize = 58;
+    /// Accelerometer scale, misalignment, bias.
+    pub const ACC: usize = 67;
+    /// Altimeter scale.
+    pub const ALT_SCALE: usize = 76;
+    /// Altimeter bias.
+    pub const ALT_BIAS: usize = 77;
+    /// Altimeter terrain bias.
+    pub const TERRAIN: usize = 78;
+    /// Gravity disturbance, MCI.
+    pub const GD: usize = 79;
+}
+
+const _: () = assert!(idx::GD + 3 == N && idx::MAP == NC && idx::DV + 1 == NC);
+
+/// Covariance matrix.
+pub type Cov = SMatrix<f64, N, N>;
+/// Error-state vector.
+pub type ErrVec = SVector<f64, N>;
+/// Core-block matrix.
+pub type CoreMat = SMatrix<f64, NC, NC>;
+/// Number of parameters the core dynamics depend on: the accelerometer ξ (9) and g_d (3).
+pub const NK: usize = 12;
+/// Core-to-coupled-parameter matrix.
+pub type Coupling = SMatrix<f64, NC, NK>;
+/// The state indices of the coupled parameters, in coupling-column order.
+pub const COUPLED: [usize; NK] = [
+    idx::ACC,
+    idx::ACC + 1,
+    idx::ACC + 2,
+    idx::ACC + 3,
+    idx::ACC + 4,
+    idx::ACC + 5,
+    idx::ACC + 6,
+    idx::ACC + 7,
+    idx::ACC + 8,
+    idx::GD,
+    idx::GD + 1,
+    idx::GD + 2,
+];
+
+/// The full estimate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// Site position, MCI \[m\].
+    pub r_site: Vec3,
+    /// Map error, MCI \[m\].
+    pub map: Vec3,
+    /// Position, MCI \[m\].
+    pub r: Vec3,
+    /// Velocity, MCI \[m/s\].
+    pub v: Vec3,
+    /// Attitude, body → MCI.
+    pub q: Quat,
+    /// Body rate (the corrected gyro) \[rad/s\].
+    pub omega: Vec3,
+    /// Gyro ξ̂.
+    pub gyro: ErrorParams,
+    /// Star-tracker alignment \[rad\].
+    pub star: Vec3,
+    /// Torquer ξ̂.
+    pub torq: ErrorParams,
+    /// Thrust ξ̂.
+    pub thr: ErrorParams,
+    /// Velocimeter ξ̂.
+    pub velm: ErrorParams,
+    /// TRN ξ̂.
+    pub trn: ErrorParams,
+    /// Accelerometer ξ̂.
+    pub acc: ErrorParams,
+    /// Altimeter scale, bias \[m\], terrain bias \[m\].
+    pub alt: Vec3,
+    /// Gravity disturbance, MCI \[m/s²\].
+    pub g_d: Vec3,
+    /// ΔV \[m/s\].
+    pub dv: f64,
+}
+
+fn seg3(x: &ErrVec, i: usize) -> Vec3 {
+    Vec3::new(x[i], x[i + 1], x[i + 2])
+}
+
+fn add_params(p: &mut ErrorParams, x: &ErrVec, i: usize) {
+    p.scale += seg3(x, i);
+    p.misalignment += seg3(x, i + 3);
+    p.bias += seg3(x, i + 6);
+}
+
+fn put3(x: &mut ErrVec, i: usize, v: &Vec3) {
+    x[i] = v.x;
+    x[i + 1] = v.y;
+    x[i + 2] = v.z;
+}
+
+fn put_params(x: &mut ErrVec, i: usize, p: &ErrorParams) {
+    put3(x, i, &p.scale);
+    put3(x, i + 3, &p.misalignment);
+    put3(x, i + 6, &p.bias);
+}
+
+impl Estimate {
+    /// `self ⊕ dx`: additive everywhere, body-side rotation for attitude.
+    pub fn inject(&mut self, dx: &ErrVec) {
+        self.r_site += seg3(dx, idx::SITE);
+        self.r += seg3(dx, idx::POS);
+        self.v += seg3(dx, idx::VEL);
+        self.q *= Quat::from_scaled_axis(seg3(dx, idx::ATT));
+        self.omega += seg3(dx, idx::RATE);
+        self.dv += dx[idx::DV];
+        self.map += seg3(dx, idx::MAP);
+        add_params(&mut self.gyro, dx, idx::GYRO);
+        self.star += seg3(dx, idx::STAR);
+        add_params(&mut self.torq, dx, idx::TORQ);
+        add_params(&mut self.thr, dx, idx::THR);
+        add_params(&mut self.velm, dx, idx::VELM);
+        add_params(&mut self.trn, dx, idx::TRN);
+        add_params(&mut self.acc, dx, idx::ACC);
+        self.alt += seg3(dx, idx::ALT_SCALE);
+        self.g_d += seg3(dx, idx::GD);
+    }
+
+    /// `self ⊖ other`: the error vector that `other.inject` would need to reach `self`.
+    pub fn minus(&self, other: &Estimate) -> ErrVec {
+        let mut x = ErrVec::zeros();
+        put3(&mut x, idx::SITE, &(self.r_site - other.r_site));
+        put3(&mut x, idx::POS, &(self.r - other.r));
+        put3(&mut x, idx::VEL, &(self.v - other.v));
+        put3(&mut x, idx::ATT, &(other.q.inverse() * self.q).scaled_axis());
+        put3(&mut x, idx::RATE, &(self.omega - other.omega));
+        x[idx::DV] = self.dv - other.dv;
+        put3(&mut x, idx::MAP, &(self.map - other.map));
+        let d = |a: &ErrorParams, b: &ErrorParams| ErrorParams {
+            scale: a.scale - b.scale,
+            misalignment: a.misalignment - b.misalignment,
+            bias: a.bias - b.bias,
+        };
+        put_params(&mut x, idx::GYRO, &d(&self.gyro, &other.gyro));
+        put3(&mut x, idx::STAR, &(self.star - other.star));
+        put_params(&mut x, idx::TORQ, &d(&self.torq, &other.torq));
+        put_params(&mut x, idx::THR, &d(&self.thr, &other.thr));
+        put_params(&mut x, idx::VELM, &d(&self.velm, &other.velm));
+        put_params(&mut x, idx::TRN, &d(&self.trn, &other.trn));
+        put_params(&mut x, idx::ACC, &d(&self.acc, &other.acc));
+        put3(&mut x, idx::ALT_SCALE, &(self.alt - other.alt));
+        put3(&mut x, idx::GD, &(self.g_d - other.g_d));
+        x
+    }
+
+    /// Whether every component is finite and the quaternion is a unit quaternion.
+    pub fn is_valid(&self) -> bool {
+        let v = [self.r_site, self.map, self.r, self.v, self.omega, self.star, self.alt, self.g_d];
+        let p = [self.gyro, self.torq, self.thr, self.velm, self.trn, self.acc];
+        v.iter().all(|x| x.iter().all(|c| c.is_finite()))
+            && p.iter().all(|e| e.scale.iter().chain(e.misalignment.iter()).chain(e.bias.iter()).all(|c| c.is_finite()))
+            && self.dv.is_finite()
+            && (self.q.norm() - 1.0).abs() < 1e-9
+    }
+}
+
+/// Compensated IMU data for one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImuData {
+    /// Raw average body rate ω̃ = Δθ/Δt \[rad/s\].
+    pub omega_raw: Vec3,
+    /// Raw average specific force ã = Δv/Δt \[m/s²\].
+    pub accel_raw: Vec3,
+    /// Whether the main engine was commanded on over the frame. ΔV̂ integrates the corrected
+    /// acceleration only then (Eq. 5.15 during powered flight): during the coast the corrected
+    /// accelerometer reads bias residual and noise, whose magnitude would otherwise accumulate
+    /// (about 1.7 m/s over the baseline's 55-minute coast).
+    pub engine_on: bool,
+}
+
+/// Two-body gravity −μ r/r³.
+fn gravity(r: &Vec3) -> Vec3 {
+    crate::control::gravity(r)
+}
+
+/// Surface speed v⊥ (Eq. 3.40/3.76) \[m/s\].
+pub fn surface_speed(r: &Vec3, v: &Vec3) -> f64 {
+    let ir = r.normalize();
+    (v - ir * ir.dot(v) - omega_moon_mci().cross(r)).norm()
+}
+
+/// Decay rates λ of the 66 Markov parameters at surface speed `v_surf` \[1/s\], and their σ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MarkovModel {
+    specs: [MarkovSpec; NP],
+}
+
+impl MarkovModel {
+    /// The filter's parameter model (the same error specification the plant draws from).
+    pub fn new(spec: &ErrorSpec) -> MarkovModel {
+        let c = MarkovSpec { sigma: 0.0, corr: interfaces::errspec::Corr::Constant };
+        let mut specs = [c; NP];
+        let mut put = |i: usize, m: MarkovSpec| {
+            for k in 0..3 {
+                if let Some(s) = specs.get_mut(i - NC + k) {
+                    *s = m;
+                }
+            }
+        };
+        let dev = |put: &mut dyn FnMut(usize, MarkovSpec), i: usize, d: &interfaces::errspec::DeviceSpec| {
+            put(i, d.scale);
+            put(i + 3, d.misalignment);
+            put(i + 6, d.bias);
+        };
+        // Map error: a random constant per map; its σ is the far map's horizontal (the initial
+        // covariance sets the horizontal/vertical shape).
+        put(idx::MAP, MarkovSpec { sigma: spec.map_far_m[0], corr: interfaces::errspec::Corr::Constant });
+        dev(&mut put, idx::GYRO, &spec.gyro);
+        put(idx::STAR, spec.star_tracker_alignment);
+        dev(&mut put, idx::TORQ, &spec.torquer);
+        dev(&mut put, idx::THR, &spec.thrust);
+        dev(&mut put, idx::VELM, &spec.velocimeter);
+        dev(&mut put, idx::TRN, &spec.trn);
+        dev(&mut put, idx::ACC, &spec.accel);
+        put(idx::GD, spec.g_d);
+        if let Some(s) = specs.get_mut(idx::ALT_SCALE - NC) {
+            *s = spec.alt_scale;
+        }
+        if let Some(s) = specs.get_mut(idx::ALT_BIAS - NC) {
+            *s = spec.alt_bias;
+        }
+        if let Some(s) = specs.get_mut(idx::TERRAIN - NC) {
+            *s = spec.terrain;
+        }
+        MarkovModel { specs }
+    }
+
+    /// Steady-state σ of parameter `j` (0-based within the parameters).
+    pub fn sigma(&self, j: usize) -> f64 {
+        self.specs.get(j).map_or(0.0, |s| s.sigma)
+    }
+
+    /// Decay rate of parameter `j` at surface speed `v_surf`.
+    pub fn rate(&self, j: usize, v_surf: f64) -> f64 {
+        self.specs.get(j).map_or(0.0, |s| s.rate(v_surf))
+    }
+}
+
+/// Propagates the estimate over one frame of `dt` seconds with compensated IMU data (Eqs. 3.49,
+/// 3.51-3.57, 3.64, 3.74-3.76, 5.14-5.15). The body rate is the one in the estimate (the gyro
+/// correction of Eq. 3.68 is a separate step, [`gyro_correction`]; Eq. 3.70 holds in between).
+pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt: f64) {
+    let a_c = remove_errors(&imu.accel_raw, &x.acc);
+    let q_mid = x.q * Quat::from_scaled_axis(x.omega * (dt * 0.5));
+    let a_i = q_mid * a_c;
+    // Midpoint (RK2) translation: gravity at the midpoint position.
+    let r_mid = x.r + x.v * (dt * 0.5) + (gravity(&x.r) + x.g_d + a_i) * (dt * dt * 0.125);
+    let v_new = x.v + (a_i + gravity(&r_mid) + x.g_d) * dt;
+    let v_surf = surface_speed(&x.r, &x.v);
+    x.r += (x.v + v_new) * (dt * 0.5);
+    x.v = v_new;
+    x.q *= Quat::from_scaled_axis(x.omega * dt);
+    x.q.renormalize();
+    let ang = OMEGA_MOON_RAD_S * dt;
+    let rz = Mat3::new(libm::cos(ang), -libm::sin(ang), 0.0, libm::sin(ang), libm::cos(ang), 0.0, 0.0, 0.0, 1.0);
+    x.r_site = rz * x.r_site;
+    if imu.engine_on {
+        x.dv += a_c.norm() * dt;
+    }
+    // Markov parameters decay exactly (Eq. 3.74-3.75).
+    let decay = |j: usize| libm::exp(-model.rate(j - NC, v_surf) * dt);
+    let scale3 = |v: &mut Vec3, i: usize| {
+        for k in 0..3 {
+            v[k] *= decay(i + k);
+        }
+    };
+    scale3(&mut x.map, idx::MAP);
+    let scale_p = |e: &mut ErrorParams, i: usize| {
+        for k in 0..3 {
+            e.scale[k] *= decay(i + k);
+            e.misalignment[k] *= decay(i + 3 + k);
+            e.bias[k] *= decay(i + 6 + k);
+        }
+    };
+    scale_p(&mut x.gyro, idx::GYRO);
+    scale3(&mut x.star, idx::STAR);
+    scale_p(&mut x.torq, idx::TORQ);
+    scale_p(&mut x.thr, idx::THR);
+    scale_p(&mut x.velm, idx::VELM);
+    scale_p(&mut x.trn, idx::TRN);
+    scale_p(&mut x.acc, idx::ACC);
+    scale3(&mut x.alt, idx::ALT_SCALE);
+    scale3(&mut x.g_d, idx::GD);
+}
+
+/// Continuous core dynamics F_cc (16×16) and core-parameter coupling F_cp (16×12, the columns of
+/// [`COUPLED`]; every other parameter enters no core equation) of the error state at the
+/// estimate (Eqs. 3.4, 3.32-3.34, 3.62-3.63, 3.67, 3.73, 5.16).
+pub fn error_dynamics(x: &Estimate, imu: &ImuData) -> (CoreMat, Coupling) {
+    let mut fcc = CoreMat::zeros();
+    let mut fcp = Coupling::zeros();
+    let a_c = remove_errors(&imu.accel_raw, &x.acc);
+    let t_ib = *x.q.to_rotation_matrix().matrix();
+    let set = |m: &mut CoreMat, i: usize, j: usize, b: &Mat3| m.fixed_view_mut::<3, 3>(i, j).copy_from(b);
+    set(&mut fcc, idx::SITE, idx::SITE, &skew(&omega_moon_mci()));
+    set(&mut fcc, idx::POS, idx::VEL, &Mat3::identity());
+    set(&mut fcc, idx::VEL, idx::POS, &crate::control::gravity_gradient(&x.r));
+    set(&mut fcc, idx::VEL, idx::ATT, &(-t_ib * skew(&a_c)));
+    set(&mut fcc, idx::ATT, idx::ATT, &(-skew(&x.omega)));
+    set(&mut fcc, idx::ATT, idx::RATE, &Mat3::identity());
+    let e = e_xi(&a_c);
+    fcp.fixed_view_mut::<3, 9>(idx::VEL, 0).copy_from(&(-t_ib * e));
+    fcp.fixed_view_mut::<3, 3>(idx::VEL, 9).copy_from(&Mat3::identity());
+    let an = a_c.norm();
+    if imu.engine_on && an > 1e-9 {
+        let row = -(a_c / an).transpose() * e;
+        fcp.fixed_view_mut::<1, 9>(idx::DV, 0).copy_from(&row);
+    }
+    (fcc, fcp)
+}
+
+/// ∫₀^Δt (Δt − s)^{k−1}/(k−1)! e^{−λ s} ds for k = 1, 2 (series for small λΔt).
+fn phi12(lambda: f64, dt: f64) -> (f64, f64) {
+    let x = lambda * dt;
+    if x < 0.1 {
+        // Alternating series Σ (−x)^n / (n+k)!; eight terms leave < 0.1⁸/8! relative error.
+        let (mut p1, mut p2, mut term) = (0.0, 0.0, 1.0);
+        let mut fact1 = 1.0; // (n+1)!
+        let mut fact2 = 2.0; // (n+2)!
+        for n in 0..8 {
+            p1 += term / fact1;
+            p2 += term / fact2;
+            term *= -x;
+            fact1 *= (n + 2) as f64;
+            fact2 *= (n + 3) as f64;
+        }
+        (p1 * dt, p2 * dt * dt)
+    } else {
+        let e = libm::exp(-x);
+        ((1.0 - e) / lambda, (x - 1.0 + e) / (lambda * lambda))
+    }
+}
+
+/// Transition blocks of one frame: core `A = exp(F_cc Δt)` (to second order; |F_cc| Δt ≤ 2e-3),
+/// coupling `B` (columns of [`COUPLED`]) with columns `(φ₁ I + φ₂ F_cc) F_cp,j` (exact in each
+/// parameter's decay), and the exact Markov factors `D_j = exp(−λ_j Δt)` of all 66 parameters.
+pub fn frame_transition(
+    x: &Estimate,
+    imu: &ImuData,
+    model: &MarkovModel,
+    dt: f64,
+) -> (CoreMat, Coupling, SVector<f64, NP>) {
+    let (fcc, fcp) = error_dynamics(x, imu);
+    let a = CoreMat::identity() + fcc * dt + fcc * fcc * (dt * dt * 0.5);
+    let v_surf = surface_speed(&x.r, &x.v);
+    let mut b = Coupling::zeros();
+    let mut d = SVector::<f64, NP>::zeros();
+    for j in 0..NP {
+        d[j] = libm::exp(-model.rate(j, v_surf) * dt);
+    }
+    for (c, &i) in COUPLED.iter().enumerate() {
+        let (p1, p2) = phi12(model.rate(i - NC, v_surf), dt);
+        let col = fcp.column(c);
+        let bc = col * p1 + fcc * col * p2;
+        b.set_column(c, &bc);
+    }
+    (a, b, d)
+}
+
+/// A measurement prediction and its Jacobian with respect to the error state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prediction<const M: usize> {
+    /// Predicted measurement (for the star tracker: unused; see [`star_tracker_model`]).
+    pub z: SVector<f64, M>,
+    /// ∂z/∂δx.
+    pub h: SMatrix<f64, M, N>,
+}
+
+fn put_block<const M: usize, const C: usize>(h: &mut SMatrix<f64, M, N>, col: usize, b: &SMatrix<f64, M, C>) {
+    h.fixed_view_mut::<M, C>(0, col).copy_from(b);
+}
+
+/// Star tracker (thesis-map.md "Gaps": attitude with alignment error and white noise): the
+/// predicted tracker attitude `q̂ · exp(ε̂)`, and the Jacobian of the body-side residual
+/// `log((q̂ exp(ε̂))⁻¹ q_meas)` with respect to δθ (`R(ε̂)ᵀ`) and δε (the first-order right
+/// Jacobian `I − ½[ε̂×]`).
+pub fn star_tracker_model(x: &Estimate) -> (Quat, SMatrix<f64, 3, N>) {
+    let pred = x.q * Quat::from_scaled_axis(x.star);
+    let mut h = SMatrix::<f64, 3, N>::zeros();
+    let r_t = *Quat::from_scaled_axis(-x.star).to_rotation_matrix().matrix();
+    put_block(&mut h, idx::ATT, &r_t);
+    put_block(&mut h, idx::STAR, &(Mat3::identity() - skew(&x.star) * 0.5));
+    (pred, h)
+}
+
+/// Altimeter: `(1 + s) h + b + b_terr`, with h the altitude above the mean sphere, or, `near` the
+/// site, the height above the estimated site along its vertical.
+pub fn altimeter_model(x: &Estimate, near: bool) -> Prediction<1> {
+    let [s, b, t] = [x.alt.x, x.alt.y, x.alt.z];
+    let mut h = SMatrix::<f64, 1, N>::zeros();
+    let height = if near {
+        let us = x.r_site.normalize();
+        let d = x.r - x.r_site;
+        let hgt = d.dot(&us);
+        put_block(&mut h, idx::POS, &(us.transpose() * (1.0 + s)));
+        // ∂/∂r_site of (r − r_s)·r_s/|r_s| = −û + (I − ûûᵀ)(r − r_s)/|r_s|.
+        let ds = -us + (d - us * hgt) / x.r_site.norm();
+        put_block(&mut h, idx::SITE, &(ds.transpose() * (1.0 + s)));
+        hgt
+    } else {
+        let ir = x.r.normalize();
+        put_block(&mut h, idx::POS, &(ir.transpose() * (1.0 + s)));
+        x.r.norm() - R_MOON_M
+    };
+    h[(0, idx::ALT_SCALE)] = height;
+    h[(0, idx::ALT_BIAS)] = 1.0;
+    h[(0, idx::TERRAIN)] = 1.0;
+    Prediction { z: SVector::<f64, 1>::new((1.0 + s) * height + b + t), h }
+}
+
+/// Partial of `e(ρ, ξ̂)` with respect to ρ at the estimate: `T(ε̂) S(ŝ)`.
+fn de_dz(xi: &ErrorParams) -> Mat3 {
+    interfaces::errmodel::misalignment_dcm(&xi.misalignment) * (Mat3::identity() + Mat3::from_diagonal(&xi.scale))
+}
+
+/// TRN lidar: `e(T̂_bi (r̂ − (r̂_site + ê_map)), ξ̂_trn)` (thesis-map.md "Gaps").
+pub fn trn_model(x: &Estimate) -> Prediction<3> {
+    let t_bi = *x.q.to_rotation_matrix().matrix();
+    let t_bi = t_bi.transpose();
+    let rho = t_bi * (x.r - x.r_site - x.map);
+    let je = de_dz(&x.trn);
+    let mut h = SMatrix::<f64, 3, N>::zeros();
+    put_block(&mut h, idx::POS, &(je * t_bi));
+    put_block(&mut h, idx::SITE, &(-je * t_bi));
+    put_block(&mut h, idx::MAP, &(-je * t_bi));
+    put_block(&mut h, idx::ATT, &(je * skew(&rho)));
+    put_block(&mut h, idx::TRN, &e_xi(&rho));
+    Prediction { z: apply_errors(&rho, &x.trn), h }
+}
+
+/// Velocimeter: `e(T̂_bi (v̂ − ω_moon × r̂), ξ̂_vel)` (thesis-map.md "Gaps").
+pub fn velocimeter_model(x: &Estimate) -> Prediction<3> {
+    let t_bi = x.q.to_rotation_matrix().matrix().transpose();
+    let w = omega_moon_mci();
+    let rho = t_bi * (x.v - w.cross(&x.r));
+    let je = de_dz(&x.velm);
+    let mut h = SMatrix::<f64, 3, N>::zeros();
+    put_block(&mut h, idx::VEL, &(je * t_bi));
+    put_block(&mut h, idx::POS, &(-je * t_bi * skew(&w)));
+    put_block(&mut h, idx::ATT, &(je * skew(&rho)));
+    put_block(&mut h, idx::VELM, &e_xi(&rho));
+    Prediction { z: apply_errors(&rho, &x.velm), h }
+}
+
+/// Outcome of one measurement update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateOutcome {
+    /// Residual (measurement minus prediction), zero-padded to 3.
+    pub residual: [f64; 3],
+    /// Normalized innovation squared.
+    pub nis: f64,
+    /// Whether the gate accepted (and the state was updated).
+    pub accepted: bool,
+}
+
+/// The onboard filter: estimate, covariance and the accumulators of the current covariance
+/// interval.
+#[derive(Clone, Debug)]
+pub struct Filter {
+    /// The estimate.
+    pub x: Estimate,
+    /// Error covariance.
+    pub p: Cov,
+    model: MarkovModel,
+    spec: ErrorSpec,
+    acc_a: CoreMat,
+    acc_b: Coupling,
+    acc_d: SVector<f64, NP>,
+    acc_qcc: CoreMat,
+    acc_qcp: Coupling,
+    acc_qpp: SVector<f64, NP>,
+    /// Variance of the white part of the corrected body rate (gyro noise over one frame).
+    rate_noise_var: f64,
+    /// Covariance checks that failed (symmetry, finiteness, positive definiteness).
+    pub covariance_faults: u32,
+}
+
+/// Result of the covariance invariant check.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CovarianceFault {
+    /// An entry is NaN or infinite.
+    NonFinite,
+    /// Not symmetric to 1e-9 relative.
+    Asymmetric,
+    /// Cholesky factorization failed.
+    NotPositiveDefinite,
+}
+
+/// Checks that `p` is finite, symmetric and positive definite (Cholesky, bounded: n pivots).
+pub fn check_covariance(p: &Cov) -> Result<(), CovarianceFault> {
+    if !p.iter().all(|c| c.is_finite()) {
+        return Err(CovarianceFault::NonFinite);
+    }
+    for i in 0..N {
+        for j in 0..i {
+            let (a, b) = (p[(i, j)], p[(j, i)]);
+            if (a - b).abs() > 1e-9 * libm::sqrt(p[(i, i)] * p[(j, j)]).max(1e-300) {
+                return Err(CovarianceFault::Asymmetric);
+            }
+        }
+    }
+    // In-place Cholesky on a copy; a non-positive pivot means not positive definite.
+    let mut l = *p;
+    for j in 0..N {
+        let mut d = l[(j, j)];
+        for k in 0..j {
+            d -= l[(j, k)] * l[(j, k)];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return Err(CovarianceFault::NotPositiveDefinite);
+        }
+        let d = libm::sqrt(d);
+        l[(j, j)] = d;
+        for i in (j + 1)..N {
+            let mut s = l[(i, j)];
+            for k in 0..j {
+                s -= l[(i, k)] * l[(j, k)];
+            }
+            l[(i, j)] = s / d;
+        }
+    }
+    Ok(())
+}
+
+impl Filter {
+    /// A filter at estimate `x0` with covariance `p0`; `frame_s` is the minor frame.
+    pub fn new(x0: Estimate, p0: Cov, spec: &ErrorSpec, frame_s: f64) -> Filter {
+        let mut f = Filter {
+            x: x0,
+            p: p0,
+            model: MarkovModel::new(spec),
+            spec: *spec,
+            acc_a: CoreMat::identity(),
+            acc_b: Coupling::zeros(),
+            acc_d: SVector::<f64, NP>::repeat(1.0),
+            acc_qcc: CoreMat::zeros(),
+            acc_qcp: Coupling::zeros(),
+            acc_qpp: SVector::<f64, NP>::zeros(),
+            rate_noise_var: spec.gyro.noise * spec.gyro.noise / frame_s,
+            covariance_faults: 0,
+        };
+        f.symmetrize();
+        f
+    }
+
+    /// The Markov model.
+    pub fn model(&self) -> &MarkovModel {
+        &self.model
+    }
+
+    fn symmetrize(&mut self) {
+        for i in 0..N {
+            for j in 0..i {
+                let m = 0.5 * (self.p[(i, j)] + self.p[(j, i)]);
+                self.p[(i, j)] = m;
+                self.p[(j, i)] = m;
+            }
+        }
+    }
+
+    /// Checks the covariance invariants; a failure is counted (and, with the
+    /// `strict-invariants` feature, panics: it is a defect, not bad data).
+    pub fn assert_invariants(&mut self) -> Result<(), CovarianceFault> {
+        let r = check_covariance(&self.p);
+        if r.is_err() || !self.x.is_valid() {
+            self.covariance_faults = self.covariance_faults.saturating_add(1);
+            #[cfg(feature = "strict-invariants")]
+            panic!("navigation invariant violated: {r:?}, estimate valid: {}", self.x.is_valid());
+        }
+        r
+    }
+
+    /// The per-frame part of the invariant check (finite estimate and diagonal, unit quaternion;
+    /// O(n)). The full check, with the Cholesky factorization, runs after every covariance
+    /// propagation and measurement update.
+    pub fn assert_invariants_cheap(&mut self) -> Result<(), CovarianceFault> {
+        let diag_ok = (0..N).all(|i| self.p[(i, i)].is_finite() && self.p[(i, i)] > 0.0);
+        if !diag_ok || !self.x.is_valid() {
+            self.covariance_faults = self.covariance_faults.saturating_add(1);
+            #[cfg(feature = "strict-invariants")]
+            panic!(
+                "navigation invariant violated at a frame: diagonal ok {diag_ok}, estimate valid {}",
+                self.x.is_valid()
+            );
+            #[cfg(not(feature = "strict-invariants"))]
+            return Err(CovarianceFault::NonFinite);
+        }
+        Ok(())
+    }
+
+    /// Gyro correction (Eqs. 3.68-3.73): the body-rate estimate becomes the compensated gyro,
+    /// and its error `δω = −E_ξ(ω̂) δξ_gyro + η` is written into the covariance.
+    pub fn gyro_correction(&mut self, omega_raw: &Vec3) {
+        self.x.omega = remove_errors(omega_raw, &self.x.gyro);
+        let e = -e_xi(&self.x.omega);
+        let rows = e * self.p.fixed_view::<9, N>(idx::GYRO, 0);
+        for j in 0..N {
+            for i in 0..3 {
+                self.p[(idx::RATE + i, j)] = rows[(i, j)];
+                self.p[(j, idx::RATE + i)] = rows[(i, j)];
+            }
+        }
+        let ww = rows.fixed_view::<3, 9>(0, idx::GYRO) * e.transpose();
+        for i in 0..3 {
+            for j in 0..3 {
+                let n = if i == j { self.rate_noise_var } else { 0.0 };
+                self.p[(idx::RATE + i, idx::RATE + j)] = 0.5 * (ww[(i, j)] + ww[(j, i)]) + n;
+            }
+        }
+    }
+
+    /// Propagates the state one frame and accumulates the frame's transition and noise.
+    pub fn propagate_frame(&mut self, imu: &ImuData, dt: f64) {
+        let (a, b, d) = frame_transition(&self.x, imu, &self.model, dt);
+        propagate_state(&mut self.x, imu, &self.model, dt);
+        // Φ_total ← Φ_k Φ_total in block form.
+        let new_b = a * self.acc_b + {
+            let mut bd = b;
+            for (c, &i) in COUPLED.iter().enumerate() {
+                let f = self.acc_d[i - NC];
+                for r in 0..NC {
+                    bd[(r, c)] *= f;
+                }
+            }
+            bd
+        };
+        self.acc_a = a * self.acc_a;
+        self.acc_b = new_b;
+        self.acc_d.component_mul_assign(&d);
+        // Q_total ← Φ_k Q_total Φ_kᵀ + Q_k.
+        let qpp_c = SVector::<f64, NK>::from_fn(|c, _| COUPLED.get(c).map_or(0.0, |&i| self.acc_qpp[i - NC]));
+        let b_qpp = b * SMatrix::<f64, NK, NK>::from_diagonal(&qpp_c);
+        let aq = a * self.acc_qcp;
+        let mut qcc =
+            a * self.acc_qcc * a.transpose() + aq * b.transpose() + b * aq.transpose() + b_qpp * b.transpose();
+        let mut qcp = aq + b_qpp;
+        for (c, &i) in COUPLED.iter().enumerate() {
+            let f = d[i - NC];
+            for r in 0..NC {
+                qcp[(r, c)] *= f;
+            }
+        }
+        let spec = &self.spec;
+        let [wg, wa] = spec.random_accel_m_s_rtsec;
+        let qv = (wg * wg + wa * wa + spec.accel.noise * spec.accel.noise) * dt;
+        let qa = spec.gyro.noise * spec.gyro.noise * dt;
+        for k in 0..3 {
+            qcc[(idx::VEL + k, idx::VEL + k)] += qv;
+            qcc[(idx::ATT + k, idx::ATT + k)] += qa;
+        }
+        if imu.engine_on {
+            qcc[(idx::DV, idx::DV)] += spec.accel.noise * spec.accel.noise * dt;
+        }
+        for j in 0..NP {
+            let s = self.model.sigma(j);
+            self.acc_qpp[j] = d[j] * d[j] * self.acc_qpp[j] + s * s * (1.0 - d[j] * d[j]);
+        }
+        self.acc_qcc = qcc;
+        self.acc_qcp = qcp;
+    }
+
+    /// `P ← Φ P Φᵀ + Q` with the accumulated blocks, then resets the accumulators.
+    pub fn propagate_covariance(&mut self) {
+        // The white part of the body-rate error is not carried across the interval (its effect
+        // on attitude is the angle random walk in Q).
+        for k in 0..3 {
+            self.p[(idx::RATE + k, idx::RATE + k)] -= self.rate_noise_var;
+        }
+        let a = self.acc_a;
+        let b = self.acc_b;
+        let d = self.acc_d;
+        let pcc = self.p.fixed_view::<NC, NC>(0, 0).into_owned();
+        let pcp = self.p.fixed_view::<NC, NP>(0, NC).into_owned();
+        let mut pcp_c = Coupling::zeros();
+        let mut ppp_c = SMatrix::<f64, NK, NP>::zeros();
+        for (c, &i) in COUPLED.iter().enumerate() {
+            pcp_c.set_column(c, &self.p.fixed_view::<NC, 1>(0, i));
+            ppp_c.set_row(c, &self.p.fixed_view::<1, NP>(i, NC));
+        }
+        let m1 = a * pcc + b * pcp_c.transpose();
+        let m2 = a * pcp + b * ppp_c;
+        let mut m2_c = Coupling::zeros();
+        for (c, &i) in COUPLED.iter().enumerate() {
+            m2_c.set_column(c, &m2.column(i - NC));
+        }
+        let new_cc = m1 * a.transpose() + m2_c * b.transpose() + self.acc_qcc;
+        let mut new_cp = m2;
+        for j in 0..NP {
+            let f = d[j];
+            for r in 0..NC {
+                new_cp[(r, j)] *= f;
+            }
+        }
+        for (c, &i) in COUPLED.iter().enumerate() {
+            for r in 0..NC {
+                new_cp[(r, i - NC)] += self.acc_qcp[(r, c)];
+            }
+        }
+        self.p.fixed_view_mut::<NC, NC>(0, 0).copy_from(&new_cc);
+        self.p.fixed_view_mut::<NC, NP>(0, NC).copy_from(&new_cp);
+        self.p.fixed_view_mut::<NP, NC>(NC, 0).copy_from(&new_cp.transpose());
+        for i in 0..NP {
+            for j in 0..NP {
+                self.p[(NC + i, NC + j)] *= d[i] * d[j];
+            }
+            self.p[(NC + i, NC + i)] += self.acc_qpp[i];
+        }
+        for k in 0..3 {
+            self.p[(idx::RATE + k, idx::RATE + k)] += self.rate_noise_var;
+        }
+        self.symmetrize();
+        self.acc_a = CoreMat::identity();
+        self.acc_b = Coupling::zeros();
+        self.acc_d = SVector::<f64, NP>::repeat(1.0);
+        self.acc_qcc = CoreMat::zeros();
+        self.acc_qcp = Coupling::zeros();
+        self.acc_qpp = SVector::<f64, NP>::zeros();
+    }
+
+    /// Joseph-form update (Eq. 2.44) with residual `y`, Jacobian `h`, noise `r`, gated at
+    /// `gate` on the normalized innovation squared. Evaluated in factored form,
+    /// `P₁ = P − K (H P)`, `P₂ = P₁ − (P₁ Hᵀ) Kᵀ + K R Kᵀ`, which equals
+    /// `(I − KH) P (I − KH)ᵀ + K R Kᵀ` exactly and costs O(n² m).
+    pub fn update<const M: usize>(
+        &mut self,
+        y: &SVector<f64, M>,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+    ) -> UpdateOutcome {
+        let mut res = [0.0; 3];
+        for (k, slot) in res.iter_mut().enumerate().take(M) {
+            *slot = y[k];
+        }
+        let hp = h * self.p;
+        let s = hp * h.transpose() + r;
+        let Some(s_inv) = s.try_inverse() else {
+            return UpdateOutcome { residual: res, nis: f64::INFINITY, accepted: false };
+        };
+        let nis = (y.transpose() * s_inv * y)[(0, 0)];
+        if !(nis.is_finite() && nis <= gate) {
+            return UpdateOutcome { residual: res, nis, accepted: false };
+        }
+        let k = hp.transpose() * s_inv;
+        let dx = k * y;
+        let p1 = self.p - k * hp;
+        let p2 = p1 - (p1 * h.transpose()) * k.transpose() + k * r * k.transpose();
+        self.p = p2;
+        self.symmetrize();
+        self.x.inject(&dx);
+        let _ = self.assert_invariants();
+        UpdateOutcome { residual: res, nis, accepted: true }
+    }
+
+    fn clear_rows(&mut self, first: usize, k: usize) {
+        for i in first..first + k {
+            for j in 0..N {
+                self.p[(i, j)] = 0.0;
+                self.p[(j, i)] = 0.0;
+            }
+        }
+    }
+
+    /// The near map takes over: the map-error estimate restarts at zero with covariance `cov`
+    /// (MCI) and no correlations with the rest of the state.
+    pub fn reset_map(&mut self, cov: &Mat3) {
+        self.clear_rows(idx::MAP, 3);
+        self.p.fixed_view_mut::<3, 3>(idx::MAP, idx::MAP).copy_from(cov);
+        self.x.map = Vec3::zeros();
+        self.symmetrize();
+        let _ = self.assert_invariants();
+    }
+
+    /// The altimeter becomes site-relative: the terrain-bias estimate restarts at zero with
+    /// variance `var` and no correlations.
+    pub fn reset_terrain(&mut self, var: f64) {
+        self.clear_rows(idx::TERRAIN, 1);
+        self.p[(idx::TERRAIN, idx::TERRAIN)] = var;
+        self.x.alt.z = 0.0;
+        let _ = self.assert_invariants();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn phi_series_and_closed_form_agree_at_the_switch() {
+        let dt = 1.0;
+        let (a1, a2) = phi12(0.0999999, dt);
+        let (b1, b2) = phi12(0.1000001, dt);
+        assert!((a1 - b1).abs() < 1e-7 && (a2 - b2).abs() < 1e-7);
+        let (z1, z2) = phi12(0.0, 0.02);
+        assert!((z1 - 0.02).abs() < 1e-18 && (z2 - 0.0002).abs() < 1e-18);
+    }
+}

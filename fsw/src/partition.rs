@@ -1,0 +1,471 @@
+//! The fixed-step flight-software partition: one [`Partition::step`] per minor frame, from a
+//! [`SensorFrame`] to an [`ActuatorCmd`] and [`Telemetry`]. Navigation feeds guidance: the PDI
+//! trigger, guidance and steering see only the estimate.
+//!
+//! Rate groups (chosen so that a flight computer of the thesis' era could afford them):
+//! * 50 Hz minor frame: input checks, gyro correction, IMU state propagation and transition
+//!   accumulation (about 30 k floating-point operations), guidance hold, thrust command, steering;
+//! * 10 Hz: guidance law (`time.guidance_divider`);
+//! * 1 Hz: 82-state covariance propagation in block form (about 0.2 M operations) and the
+//!   covariance invariant check (Cholesky, about 0.2 M);
+//! * sensor rates (0.5 Hz star tracker, altimeter, velocimeter; 0.1 Hz TRN): Joseph updates,
+//!   O(n² m) each.
+//!
+//! Input integrity: a frame whose time does not advance is refused and the previous command is
+//! held; gaps are counted and bridged on the last good IMU data; IMU samples that are missing,
+//! non-finite or implausible are counted and replaced by the last good sample (the filter coasts
+//! on the IMU); aiding samples that are non-finite, implausible, stale, repeated or out of order are
+//! counted and dropped; the chi-square gate refuses outliers; a sensor that stays silent inside its
+//! window is counted. Nothing here panics on data.
+
+#![allow(clippy::indexing_slicing)] // Per-sensor arrays indexed by `Sensor as usize` (< 5) and fixed-size matrices by `idx` constants.
+use crate::config::GncConfig;
+use crate::gnc::Gnc;
+use crate::nav::{
+    Cov, Estimate, Filter, ImuData, N, altimeter_model, idx, star_tracker_model, trn_model, velocimeter_model,
+};
+use crate::reference::ReferenceTable;
+use crate::{Mat3, Vec3};
+use interfaces::constants::R_MOON_M;
+use interfaces::conventions::{TimeNs, attitude_error_body, enu_axes, from_thesis, lvlh_to_mci, to_thesis};
+use interfaces::errspec::{ErrorSpec, WindowSpec};
+use interfaces::msgs::{
+    ActuatorCmd, NAV_STATES, NavState, Residual, Sample, Sensor, SensorCounters, SensorFrame, Telemetry,
+};
+use interfaces::scenario::Scenario;
+use nalgebra::{SMatrix, SVector};
+
+const _: () = assert!(N == NAV_STATES);
+
+/// Longest gap bridged in one frame, in frames (20 s at 50 Hz); a longer gap is bridged over
+/// this many frames and the rest is counted as missed.
+pub const MAX_GAP_FRAMES: u64 = 1000;
+
+/// Partition configuration, SI.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PartitionConfig {
+    /// Guidance and control.
+    pub gnc: GncConfig,
+    /// Error model.
+    pub spec: ErrorSpec,
+    /// Covariance propagation every this many frames.
+    pub covariance_divider: u32,
+    /// Gates: 1 and 3 degrees of freedom.
+    pub gates: [f64; 2],
+    /// IMU limits: rate \[rad/s\], specific force \[m/s²\].
+    pub imu_limits: [f64; 2],
+    /// Silence threshold in sensor periods.
+    pub silence_periods: u32,
+}
+
+impl PartitionConfig {
+    /// From a scenario.
+    pub fn from_scenario(s: &Scenario) -> PartitionConfig {
+        let n = &s.navigation;
+        PartitionConfig {
+            gnc: GncConfig::from_scenario(s, false),
+            spec: ErrorSpec::from_scenario(s),
+            covariance_divider: n.covariance_divider.max(1),
+            gates: [n.gate_chi2_1dof, n.gate_chi2_3dof],
+            imu_limits: [n.imu_max_rate_deg_s * interfaces::constants::DEG_RAD, n.imu_max_accel_m_s2],
+            silence_periods: n.silence_periods.max(1),
+        }
+    }
+}
+
+/// Initial error covariance from the error model at the initial estimate (Table 8.1: DSN state in
+/// LVLH with its correlations, attitude, rate, site; every parameter at its steady-state σ).
+pub fn initial_covariance(spec: &ErrorSpec, x0: &Estimate) -> Cov {
+    let mut p = Cov::zeros();
+    // Vehicle translational state: LVLH → MCI.
+    let [sr, sc, sa] = spec.dsn_position_m;
+    let [srr, scr, sar] = spec.dsn_velocity_m_s;
+    let rho = spec.dsn_correlation;
+    let mut lv = SMatrix::<f64, 6, 6>::zeros();
+    for (i, s) in [sr, sc, sa, srr, scr, sar].iter().enumerate() {
+        lv[(i, i)] = s * s;
+    }
+    for (i, j, c) in [(0, 5, rho * sr * sar), (1, 4, rho * sc * scr), (2, 3, rho * sa * srr)] {
+        lv[(i, j)] = c;
+        lv[(j, i)] = c;
+    }
+    let l = lvlh_to_mci(&x0.r, &x0.v);
+    let mut t = SMatrix::<f64, 6, 6>::zeros();
+    t.fixed_view_mut::<3, 3>(0, 0).copy_from(&l);
+    t.fixed_view_mut::<3, 3>(3, 3).copy_from(&l);
+    let pm = t * lv * t.transpose();
+    p.fixed_view_mut::<3, 3>(idx::POS, idx::POS).copy_from(&pm.fixed_view::<3, 3>(0, 0));
+    p.fixed_view_mut::<3, 3>(idx::POS, idx::VEL).copy_from(&pm.fixed_view::<3, 3>(0, 3));
+    p.fixed_view_mut::<3, 3>(idx::VEL, idx::POS).copy_from(&pm.fixed_view::<3, 3>(3, 0));
+    p.fixed_view_mut::<3, 3>(idx::VEL, idx::VEL).copy_from(&pm.fixed_view::<3, 3>(3, 3));
+    let local = |h: f64, v: f64| {
+        let e = enu_axes(&x0.r_site);
+        e * Mat3::from_diagonal(&Vec3::new(h * h, h * h, v * v)) * e.transpose()
+    };
+    p.fixed_view_mut::<3, 3>(idx::SITE, idx::SITE).copy_from(&local(spec.ic_site_m[0], spec.ic_site_m[1]));
+    p.fixed_view_mut::<3, 3>(idx::MAP, idx::MAP).copy_from(&local(spec.map_far_m[0], spec.map_far_m[1]));
+    for k in 0..3 {
+        p[(idx::ATT + k, idx::ATT + k)] = spec.ic_attitude_rad * spec.ic_attitude_rad;
+        p[(idx::RATE + k, idx::RATE + k)] = spec.ic_rate_rad_s * spec.ic_rate_rad_s;
+    }
+    // A tiny ΔV variance keeps P positive definite before the first thrust.
+    p[(idx::DV, idx::DV)] = 1e-12;
+    let model = crate::nav::MarkovModel::new(spec);
+    for j in (idx::MAP + 3)..N {
+        let s = model.sigma(j - crate::nav::NC);
+        // Parameters with zero σ (e.g. a 0 % velocimeter scale) get a floor far below any
+        // physical value so that P stays positive definite.
+        p[(j, j)] = (s * s).max(1e-30);
+    }
+    p
+}
+
+/// One frame's output.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameOutput {
+    /// The command for the coming frame.
+    pub cmd: ActuatorCmd,
+    /// Telemetry.
+    pub telemetry: Telemetry,
+}
+
+/// The partition.
+#[derive(Clone, Debug)]
+pub struct Partition<'r> {
+    cfg: PartitionConfig,
+    filter: Filter,
+    gnc: Gnc<'r>,
+    frames: u64,
+    last_frame_time: Option<TimeNs>,
+    last_imu: ImuData,
+    counters: [SensorCounters; 5],
+    residuals: [Residual; 5],
+    last_sample: [Option<TimeNs>; 5],
+    frames_since_accept: [u64; 5],
+    silent: [bool; 5],
+    near_site: bool,
+    near_map: bool,
+    frames_rejected_time: u32,
+    frames_missed: u32,
+    guidance_rejects: u32,
+    last_cmd: ActuatorCmd,
+    t_pdi: TimeNs,
+}
+
+fn finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl<'r> Partition<'r> {
+    /// A partition starting from the initial estimate `x0` (the ground's state vector) with the
+    /// scenario's initial covariance. `reference` is needed when a phase flies PD guidance.
+    pub fn new(cfg: PartitionConfig, x0: Estimate, reference: Option<&'r ReferenceTable>) -> Option<Partition<'r>> {
+        let gnc = Gnc::new(cfg.gnc, reference).ok()?;
+        let frame_s = cfg.gnc.frame_ns as f64 * 1e-9;
+        let p0 = initial_covariance(&cfg.spec, &x0);
+        let mut filter = Filter::new(x0, p0, &cfg.spec, frame_s);
+        let _ = filter.assert_invariants();
+        Some(Partition {
+            cfg,
+            filter,
+            gnc,
+            frames: 0,
+            last_frame_time: None,
+            last_imu: ImuData { omega_raw: x0.omega, accel_raw: Vec3::zeros(), engine_on: false },
+            counters: [SensorCounters::default(); 5],
+            residuals: [Residual::default(); 5],
+            last_sample: [None; 5],
+            frames_since_accept: [0; 5],
+            silent: [false; 5],
+            near_site: false,
+            near_map: false,
+            frames_rejected_time: 0,
+            frames_missed: 0,
+            guidance_rejects: 0,
+            last_cmd: ActuatorCmd::default(),
+            t_pdi: TimeNs(u64::MAX),
+        })
+    }
+
+    /// The filter.
+    pub fn filter(&self) -> &Filter {
+        &self.filter
+    }
+
+    /// The guidance and control partition.
+    pub fn gnc(&self) -> &Gnc<'r> {
+        &self.gnc
+    }
+
+    /// Per-sensor counters.
+    pub fn counters(&self) -> &[SensorCounters; 5] {
+        &self.counters
+    }
+
+    fn frame_s(&self) -> f64 {
+        self.cfg.gnc.frame_ns as f64 * 1e-9
+    }
+
+    fn imu_sample(&mut self, s: &Sample<interfaces::msgs::ImuSample>, now: TimeNs) -> ImuData {
+        let c = &mut self.counters[Sensor::Imu as usize];
+        if !s.present {
+            c.silences = c.silences.saturating_add(1);
+            return self.last_imu;
+        }
+        if s.time != now {
+            c.rejected_time = c.rejected_time.saturating_add(1);
+            return self.last_imu;
+        }
+        let dt = self.cfg.gnc.frame_ns as f64 * 1e-9;
+        let w = Vec3::from(s.value.delta_theta_body_rad) / dt;
+        let a = Vec3::from(s.value.delta_v_body_m_s) / dt;
+        let ok = finite(&s.value.delta_theta_body_rad)
+            && finite(&s.value.delta_v_body_m_s)
+            && w.norm() <= self.cfg.imu_limits[0]
+            && a.norm() <= self.cfg.imu_limits[1];
+        if !ok {
+            c.rejected_invalid = c.rejected_invalid.saturating_add(1);
+            return self.last_imu;
+        }
+        c.accepted = c.accepted.saturating_add(1);
+        let imu = ImuData { omega_raw: w, accel_raw: a, engine_on: false };
+        self.last_imu = imu;
+        imu
+    }
+
+    /// Checks an aiding sample's time: after the last one of its sensor, and no older than one
+    /// frame. Counts and returns false when refused.
+    fn fresh(&mut self, sensor: Sensor, t: TimeNs, now: TimeNs) -> bool {
+        let i = sensor as usize;
+        let stale = t.0.saturating_add(self.cfg.gnc.frame_ns) < now.0 || t > now;
+        let repeated = self.last_sample[i].is_some_and(|last| t <= last);
+        if stale || repeated {
+            self.counters[i].rejected_time = self.counters[i].rejected_time.saturating_add(1);
+            return false;
+        }
+        self.last_sample[i] = Some(t);
+        true
+    }
+
+    fn invalid(&mut self, sensor: Sensor) {
+        let c = &mut self.counters[sensor as usize];
+        c.rejected_invalid = c.rejected_invalid.saturating_add(1);
+    }
+
+    fn record(&mut self, sensor: Sensor, t: TimeNs, out: crate::nav::UpdateOutcome, dim: u8) {
+        let i = sensor as usize;
+        self.residuals[i] = Residual { time: t, value: out.residual, nis: out.nis, dim, accepted: out.accepted };
+        let c = &mut self.counters[i];
+        if out.accepted {
+            c.accepted = c.accepted.saturating_add(1);
+            self.frames_since_accept[i] = 0;
+            self.silent[i] = false;
+        } else {
+            c.rejected_gate = c.rejected_gate.saturating_add(1);
+        }
+    }
+
+    fn estimated_altitude(&self) -> f64 {
+        self.filter.x.r.norm() - R_MOON_M
+    }
+
+    fn estimated_range(&self) -> f64 {
+        crate::trigger::great_circle(&self.filter.x.r, &self.filter.x.r_site, R_MOON_M).rho_m
+    }
+
+    fn aiding(&mut self, f: &SensorFrame) {
+        let now = f.time;
+        let spec = self.cfg.spec;
+        let [g1, g3] = self.cfg.gates;
+        // Switches of the measurement models, latched once on the estimate.
+        let range = self.estimated_range();
+        if !self.near_site && range < spec.altimeter_near_site_range_m {
+            self.near_site = true;
+            let s = spec.terrain.sigma * spec.terrain_near_fraction;
+            self.filter.reset_terrain(s * s);
+        }
+        if !self.near_map && range < spec.map_switch_range_m {
+            self.near_map = true;
+            let e = enu_axes(&self.filter.x.r_site);
+            let [h, v] = spec.map_near_m;
+            let cov = e * Mat3::from_diagonal(&Vec3::new(h * h, h * h, v * v)) * e.transpose();
+            self.filter.reset_map(&cov);
+        }
+        let st = f.star_tracker;
+        if st.present && self.fresh(Sensor::StarTracker, st.time, now) {
+            let qn = libm::sqrt(st.value.iter().map(|c| c * c).sum::<f64>());
+            if !finite(&st.value) || (qn - 1.0).abs() > 1e-3 {
+                self.invalid(Sensor::StarTracker);
+            } else {
+                let (pred, h) = star_tracker_model(&self.filter.x);
+                let y = attitude_error_body(&from_thesis(st.value), &pred);
+                let r = SMatrix::<f64, 3, 3>::identity() * (spec.star_tracker_noise_rad * spec.star_tracker_noise_rad);
+                let out = self.filter.update(&SVector::<f64, 3>::from(y), &h, &r, g3);
+                self.record(Sensor::StarTracker, st.time, out, 3);
+            }
+        }
+        let alt = f.altimeter_m;
+        if alt.present && self.fresh(Sensor::Altimeter, alt.time, now) {
+            if !alt.value.is_finite() || !(-1e3..=1e6).contains(&alt.value) {
+                self.invalid(Sensor::Altimeter);
+            } else {
+                let pred = altimeter_model(&self.filter.x, self.near_site);
+                let sigma = spec.altimeter_noise_m(self.estimated_altitude());
+                let y = SVector::<f64, 1>::new(alt.value - pred.z[0]);
+                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let out = self.filter.update(&y, &pred.h, &r, g1);
+                self.record(Sensor::Altimeter, alt.time, out, 1);
+            }
+        }
+        let trn = f.trn_body_m;
+        if trn.present && self.fresh(Sensor::Trn, trn.time, now) {
+            if !finite(&trn.value) || Vec3::from(trn.value).norm() > 1e7 {
+                self.invalid(Sensor::Trn);
+            } else {
+                let pred = trn_model(&self.filter.x);
+                let y = Vec3::from(trn.value) - Vec3::new(pred.z[0], pred.z[1], pred.z[2]);
+                let r = SMatrix::<f64, 3, 3>::identity() * (spec.trn.noise * spec.trn.noise);
+                let out = self.filter.update(&SVector::<f64, 3>::from(y), &pred.h, &r, g3);
+                self.record(Sensor::Trn, trn.time, out, 3);
+            }
+        }
+        let vel = f.velocimeter_body_m_s;
+        if vel.present && self.fresh(Sensor::Velocimeter, vel.time, now) {
+            if !finite(&vel.value) || Vec3::from(vel.value).norm() > 1e4 {
+                self.invalid(Sensor::Velocimeter);
+            } else {
+                let pred = velocimeter_model(&self.filter.x);
+                let y = Vec3::from(vel.value) - Vec3::new(pred.z[0], pred.z[1], pred.z[2]);
+                let r = SMatrix::<f64, 3, 3>::identity() * (spec.velocimeter.noise * spec.velocimeter.noise);
+                let out = self.filter.update(&SVector::<f64, 3>::from(y), &pred.h, &r, g3);
+                self.record(Sensor::Velocimeter, vel.time, out, 3);
+            }
+        }
+    }
+
+    fn silence_check(&mut self) {
+        let alt = self.estimated_altitude();
+        let spec = self.cfg.spec;
+        let windows: [(Sensor, WindowSpec); 4] = [
+            (Sensor::StarTracker, spec.star_tracker),
+            (Sensor::Altimeter, spec.altimeter_window),
+            (Sensor::Trn, spec.trn_window),
+            (Sensor::Velocimeter, spec.velocimeter_window),
+        ];
+        let frame_s = self.frame_s();
+        for (sensor, w) in windows {
+            let i = sensor as usize;
+            if !w.contains(alt) {
+                self.frames_since_accept[i] = 0;
+                continue;
+            }
+            self.frames_since_accept[i] = self.frames_since_accept[i].saturating_add(1);
+            let limit = (w.period_s / frame_s) as u64 * u64::from(self.cfg.silence_periods);
+            if !self.silent[i] && self.frames_since_accept[i] > limit {
+                self.silent[i] = true;
+                self.counters[i].silences = self.counters[i].silences.saturating_add(1);
+            }
+        }
+    }
+
+    /// One minor frame.
+    pub fn step(&mut self, f: &SensorFrame) -> FrameOutput {
+        let now = f.time;
+        if let Some(last) = self.last_frame_time
+            && now <= last
+        {
+            self.frames_rejected_time = self.frames_rejected_time.saturating_add(1);
+            return self.output(now);
+        }
+        let frame_ns = self.cfg.gnc.frame_ns;
+        let gap_frames = match self.last_frame_time {
+            Some(last) => (now.0 - last.0).div_ceil(frame_ns),
+            None => 0,
+        };
+        if gap_frames > 1 {
+            self.frames_missed = self.frames_missed.saturating_add((gap_frames - 1).min(u64::from(u32::MAX)) as u32);
+        }
+        self.last_frame_time = Some(now);
+        let mut imu = if gap_frames == 0 { self.last_imu } else { self.imu_sample(&f.imu, now) };
+        // The engine state over the frame just ended is the one last commanded.
+        imu.engine_on = Vec3::from(self.last_cmd.thrust_accel_body_m_s2).norm() > 0.0;
+        let frame_s = self.frame_s();
+        for _ in 0..gap_frames.min(MAX_GAP_FRAMES) {
+            self.filter.gyro_correction(&imu.omega_raw);
+            self.filter.propagate_frame(&imu, frame_s);
+            self.frames += 1;
+            if self.frames.is_multiple_of(u64::from(self.cfg.covariance_divider)) {
+                self.filter.propagate_covariance();
+                let _ = self.filter.assert_invariants();
+            }
+        }
+        if gap_frames > 0 {
+            self.filter.gyro_correction(&imu.omega_raw);
+        }
+        self.aiding(f);
+        let _ = self.filter.assert_invariants_cheap();
+        self.silence_check();
+        let x = &self.filter.x;
+        let nav = NavState {
+            time: now,
+            r_mci_m: x.r.into(),
+            v_mci_m_s: x.v.into(),
+            q_body_to_mci: to_thesis(&x.q),
+            omega_body_rad_s: x.omega.into(),
+            r_site_mci_m: x.r_site.into(),
+            g_d_mci_m_s2: x.g_d.into(),
+            thrust_scale: x.thr.scale.into(),
+            thrust_misalignment_rad: x.thr.misalignment.into(),
+            thrust_bias_m_s2: x.thr.bias.into(),
+        };
+        match self.gnc.step(&nav) {
+            Ok(out) => {
+                self.last_cmd = out.cmd;
+                if let Some(t) = out.telemetry.t_pdi {
+                    self.t_pdi = t;
+                }
+            }
+            Err(_) => {
+                self.guidance_rejects = self.guidance_rejects.saturating_add(1);
+                self.last_cmd.time = now;
+            }
+        }
+        self.output(now)
+    }
+
+    fn output(&self, now: TimeNs) -> FrameOutput {
+        let x = &self.filter.x;
+        let mut cov_diag = [0.0; NAV_STATES];
+        for (i, c) in cov_diag.iter_mut().enumerate() {
+            *c = self.filter.p[(i, i)];
+        }
+        FrameOutput {
+            cmd: self.last_cmd,
+            telemetry: Telemetry {
+                time: now,
+                phase: self.gnc.phase(),
+                t_pdi: self.t_pdi,
+                nav: NavState {
+                    time: now,
+                    r_mci_m: x.r.into(),
+                    v_mci_m_s: x.v.into(),
+                    q_body_to_mci: to_thesis(&x.q),
+                    omega_body_rad_s: x.omega.into(),
+                    r_site_mci_m: x.r_site.into(),
+                    g_d_mci_m_s2: x.g_d.into(),
+                    thrust_scale: x.thr.scale.into(),
+                    thrust_misalignment_rad: x.thr.misalignment.into(),
+                    thrust_bias_m_s2: x.thr.bias.into(),
+                },
+                dv_estimate_m_s: x.dv,
+                cov_diag,
+                counters: self.counters,
+                residuals: self.residuals,
+                frames_rejected_time: self.frames_rejected_time,
+                frames_missed: self.frames_missed,
+                covariance_faults: self.filter.covariance_faults,
+                guidance_rejects: self.guidance_rejects,
+            },
+        }
+    }
+}

@@ -1,0 +1,251 @@
+//! The error model of a scenario in SI units: every Markov parameter, white noise, operating
+//! window and initial-condition uncertainty. Derived once from the scenario and shared by the
+//! plant (which draws the truth from it) and the onboard filter (which models it), so the two can
+//! only differ where a scenario says they should.
+
+use crate::constants::{ARCSEC_RAD, DEG_RAD, MGAL_M_S2, MICRO_G_M_S2, PPM};
+use crate::scenario::{Markov, Scenario};
+
+/// How a Markov parameter decorrelates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Corr {
+    /// Time constant τ \[s\].
+    Time(f64),
+    /// Correlation distance over the surface \[m\] (Eqs. 3.38-3.42).
+    Distance(f64),
+    /// A random constant.
+    Constant,
+}
+
+/// One Markov parameter (same σ on each of its axes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MarkovSpec {
+    /// Steady-state 1σ, SI.
+    pub sigma: f64,
+    /// Correlation.
+    pub corr: Corr,
+}
+
+impl MarkovSpec {
+    fn time(m: &Markov, unit: f64) -> MarkovSpec {
+        MarkovSpec { sigma: m.sigma * unit, corr: Corr::Time(m.tau_s) }
+    }
+
+    /// Decay rate λ = 1/τ (or v⊥/d for distance correlation) at surface speed `v_surf` \[1/s\].
+    pub fn rate(&self, v_surf_m_s: f64) -> f64 {
+        match self.corr {
+            Corr::Time(tau) => 1.0 / tau,
+            Corr::Distance(d) => v_surf_m_s / d,
+            Corr::Constant => 0.0,
+        }
+    }
+}
+
+/// A three-axis device: scale factor, misalignment and bias Markov parameters, white noise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DeviceSpec {
+    /// Scale factor \[-\].
+    pub scale: MarkovSpec,
+    /// Misalignment \[rad\].
+    pub misalignment: MarkovSpec,
+    /// Bias, in the device's unit.
+    pub bias: MarkovSpec,
+    /// White noise: a noise density for the IMU (\[unit·√s\]), otherwise a per-sample 1σ.
+    pub noise: f64,
+}
+
+/// An aiding sensor's schedule and window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowSpec {
+    /// Sample period \[s\].
+    pub period_s: f64,
+    /// Lowest operating altitude \[m\].
+    pub min_altitude_m: f64,
+    /// Highest operating altitude \[m\].
+    pub max_altitude_m: f64,
+}
+
+impl WindowSpec {
+    /// Whether `altitude_m` is inside the window.
+    pub fn contains(&self, altitude_m: f64) -> bool {
+        altitude_m >= self.min_altitude_m && altitude_m <= self.max_altitude_m
+    }
+}
+
+/// The whole error model, SI.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ErrorSpec {
+    /// Gyro; `noise` is the angle random walk \[rad/√s\].
+    pub gyro: DeviceSpec,
+    /// Accelerometer; `noise` is the velocity random walk \[m/s/√s\].
+    pub accel: DeviceSpec,
+    /// Star-tracker alignment \[rad\].
+    pub star_tracker_alignment: MarkovSpec,
+    /// Star-tracker noise per axis \[rad\].
+    pub star_tracker_noise_rad: f64,
+    /// Star-tracker schedule (always in its window).
+    pub star_tracker: WindowSpec,
+    /// Torquer; bias and noise \[N·m\].
+    pub torquer: DeviceSpec,
+    /// Main engine; bias and noise \[m/s²\].
+    pub thrust: DeviceSpec,
+    /// Velocimeter; bias and noise \[m/s\].
+    pub velocimeter: DeviceSpec,
+    /// Velocimeter schedule.
+    pub velocimeter_window: WindowSpec,
+    /// TRN lidar; bias and noise \[m\].
+    pub trn: DeviceSpec,
+    /// TRN schedule.
+    pub trn_window: WindowSpec,
+    /// Altimeter scale factor \[-\].
+    pub alt_scale: MarkovSpec,
+    /// Altimeter bias \[m\].
+    pub alt_bias: MarkovSpec,
+    /// Altimeter terrain bias \[m\], distance-correlated.
+    pub terrain: MarkovSpec,
+    /// Near the site the terrain bias is relative to the site, with this fraction of its σ.
+    pub terrain_near_fraction: f64,
+    /// Range to the site inside which the altimeter is site-relative \[m\].
+    pub altimeter_near_site_range_m: f64,
+    /// Altimeter noise above 20 km, 2-20 km, below 2 km \[m\].
+    pub alt_noise_bands_m: [f64; 3],
+    /// Altimeter schedule.
+    pub altimeter_window: WindowSpec,
+    /// Gravity disturbance per axis \[m/s²\], distance-correlated.
+    pub g_d: MarkovSpec,
+    /// Map error far from the site: horizontal, vertical \[m\].
+    pub map_far_m: [f64; 2],
+    /// Map error near the site: horizontal, vertical \[m\].
+    pub map_near_m: [f64; 2],
+    /// Range to the site at which the near map takes over \[m\].
+    pub map_switch_range_m: f64,
+    /// Random acceleration densities: gravitational, translational actuator \[m/s/√s\].
+    pub random_accel_m_s_rtsec: [f64; 2],
+    /// Random angular acceleration density \[rad/s/√s\].
+    pub random_angular_rad_s_rtsec: f64,
+    /// Initial attitude 1σ per axis \[rad\].
+    pub ic_attitude_rad: f64,
+    /// Initial rate 1σ per axis \[rad/s\].
+    pub ic_rate_rad_s: f64,
+    /// Initial site error: horizontal, vertical \[m\].
+    pub ic_site_m: [f64; 2],
+    /// DSN LVLH 1σ: downrange, crossrange, altitude \[m\].
+    pub dsn_position_m: [f64; 3],
+    /// DSN LVLH 1σ: downrange, crossrange, altitude rates \[m/s\].
+    pub dsn_velocity_m_s: [f64; 3],
+    /// DSN correlation (DR/ALT-rate, CR/CR-rate, ALT/DR-rate).
+    pub dsn_correlation: f64,
+}
+
+impl ErrorSpec {
+    /// The scenario's error model in SI units.
+    pub fn from_scenario(s: &Scenario) -> ErrorSpec {
+        let sn = &s.sensors;
+        let act = &s.actuators;
+        let env = &s.environment;
+        let ic = &s.initial_conditions;
+        let mrad = 1e-3;
+        ErrorSpec {
+            gyro: DeviceSpec {
+                scale: MarkovSpec::time(&sn.gyro.scale_ppm, PPM),
+                misalignment: MarkovSpec::time(&sn.gyro.alignment_arcsec, ARCSEC_RAD),
+                bias: MarkovSpec::time(&sn.gyro.bias_arcsec_s, ARCSEC_RAD),
+                noise: sn.gyro.angle_random_walk_deg_rtsec * DEG_RAD,
+            },
+            accel: DeviceSpec {
+                scale: MarkovSpec::time(&sn.accelerometer.scale_ppm, PPM),
+                misalignment: MarkovSpec::time(&sn.accelerometer.alignment_arcsec, ARCSEC_RAD),
+                bias: MarkovSpec::time(&sn.accelerometer.bias_ug, MICRO_G_M_S2),
+                noise: sn.accelerometer.velocity_random_walk_mm_s_rtsec * 1e-3,
+            },
+            star_tracker_alignment: MarkovSpec::time(&sn.star_tracker.alignment_arcsec, ARCSEC_RAD),
+            star_tracker_noise_rad: sn.star_tracker.noise_arcsec * ARCSEC_RAD,
+            star_tracker: WindowSpec {
+                period_s: sn.star_tracker.period_s,
+                min_altitude_m: f64::NEG_INFINITY,
+                max_altitude_m: f64::INFINITY,
+            },
+            torquer: DeviceSpec {
+                scale: MarkovSpec::time(&act.torquer.scale_ppm, PPM),
+                misalignment: MarkovSpec::time(&act.torquer.alignment_mrad, mrad),
+                bias: MarkovSpec::time(&act.torquer.bias_un_m, 1e-6),
+                noise: act.torquer.noise_un_m * 1e-6,
+            },
+            thrust: DeviceSpec {
+                scale: MarkovSpec::time(&act.main_engine.scale_ppm, PPM),
+                misalignment: MarkovSpec::time(&act.main_engine.alignment_mrad, mrad),
+                bias: MarkovSpec::time(&act.main_engine.bias_mm_s2, 1e-3),
+                noise: act.main_engine.noise_mm_s2 * 1e-3,
+            },
+            velocimeter: DeviceSpec {
+                scale: MarkovSpec::time(&sn.velocimeter.scale_pct, 1e-2),
+                misalignment: MarkovSpec::time(&sn.velocimeter.alignment_arcsec, ARCSEC_RAD),
+                bias: MarkovSpec::time(&sn.velocimeter.bias_mm_s, 1e-3),
+                noise: sn.velocimeter.noise_mm_s * 1e-3,
+            },
+            velocimeter_window: WindowSpec {
+                period_s: sn.velocimeter.period_s,
+                min_altitude_m: sn.velocimeter.min_altitude_m,
+                max_altitude_m: sn.velocimeter.max_altitude_m,
+            },
+            trn: DeviceSpec {
+                scale: MarkovSpec::time(&sn.trn.scale_ppm, PPM),
+                misalignment: MarkovSpec::time(&sn.trn.alignment_arcsec, ARCSEC_RAD),
+                bias: MarkovSpec::time(&sn.trn.bias_m, 1.0),
+                noise: sn.trn.noise_m,
+            },
+            trn_window: WindowSpec {
+                period_s: sn.trn.period_s,
+                min_altitude_m: sn.trn.min_altitude_km * 1e3,
+                max_altitude_m: sn.trn.max_altitude_km * 1e3,
+            },
+            alt_scale: MarkovSpec::time(&sn.altimeter.scale_pct, 1e-2),
+            alt_bias: MarkovSpec::time(&sn.altimeter.bias_m, 1.0),
+            terrain: MarkovSpec {
+                sigma: sn.altimeter.terrain_bias.sigma_m,
+                corr: Corr::Distance(sn.altimeter.terrain_bias.correlation_distance_km * 1e3),
+            },
+            terrain_near_fraction: sn.altimeter.terrain_bias.near_site_fraction,
+            altimeter_near_site_range_m: sn.altimeter.terrain_bias.near_site_range_km * 1e3,
+            alt_noise_bands_m: [
+                sn.altimeter.noise_above_20km_m,
+                sn.altimeter.noise_2_to_20km_m,
+                sn.altimeter.noise_below_2km_m,
+            ],
+            altimeter_window: WindowSpec {
+                period_s: sn.altimeter.period_s,
+                min_altitude_m: sn.altimeter.min_altitude_m,
+                max_altitude_m: sn.altimeter.max_altitude_m,
+            },
+            g_d: MarkovSpec {
+                sigma: env.gravity_disturbance.sigma_mgal * MGAL_M_S2,
+                corr: Corr::Distance(env.gravity_disturbance.correlation_distance_km * 1e3),
+            },
+            map_far_m: [env.map_error.far_horizontal_m, env.map_error.far_vertical_m],
+            map_near_m: [env.map_error.near_horizontal_m, env.map_error.near_vertical_m],
+            map_switch_range_m: env.map_error.switch_range_km * 1e3,
+            random_accel_m_s_rtsec: [
+                env.random_accel.gravitational_mm_s_rtsec * 1e-3,
+                env.random_accel.translational_actuator_mm_s_rtsec * 1e-3,
+            ],
+            random_angular_rad_s_rtsec: env.random_accel.angular_actuator_urad_s_rtsec * 1e-6,
+            ic_attitude_rad: ic.attitude_arcsec * ARCSEC_RAD,
+            ic_rate_rad_s: ic.angular_rate_arcsec_s * ARCSEC_RAD,
+            ic_site_m: [ic.site_horizontal_m, ic.site_vertical_m],
+            dsn_position_m: [ic.dsn.downrange_m, ic.dsn.crossrange_m, ic.dsn.altitude_m],
+            dsn_velocity_m_s: [ic.dsn.downrange_rate_m_s, ic.dsn.crossrange_rate_m_s, ic.dsn.altitude_rate_m_s],
+            dsn_correlation: ic.dsn.correlation,
+        }
+    }
+
+    /// Altimeter noise 1σ at `altitude_m` (altitude bands of Table 8.2).
+    pub fn altimeter_noise_m(&self, altitude_m: f64) -> f64 {
+        if altitude_m > 20_000.0 {
+            self.alt_noise_bands_m[0]
+        } else if altitude_m > 2_000.0 {
+            self.alt_noise_bands_m[1]
+        } else {
+            self.alt_noise_bands_m[2]
+        }
+    }
+}

@@ -1,0 +1,422 @@
+//! The plant: truth dynamics plus every error source of the thesis, producing one sensor frame per
+//! minor frame and applying the flight software's commands through imperfect actuators.
+//!
+//! Frame protocol: at frame time t_k the plant delivers [`Plant::sensor_frame`] (IMU increments
+//! over [t_{k−1}, t_k] and the aiding sensors due at t_k); the flight software answers with a
+//! command, which [`Plant::step`] applies over [t_k, t_{k+1}].
+//!
+//! Modelling choices the thesis leaves open (thesis-map.md "Gaps"), documented here and in the
+//! scenario file:
+//! * the accelerometer senses the thrust acceleration only (Eq. 3.44); the random accelerations
+//!   w_v are unsensed;
+//! * thrust and torque "noise" (Table 8.2 gives accelerations and torques, not densities) is a
+//!   white sequence with that 1σ, held over each minor frame;
+//! * star tracker: `q_tracker = q_body · exp(ε) · exp(η)`;
+//! * altimeter: `(1 + s) h + b + b_terr + η`, h the altitude above the mean sphere, and inside the
+//!   near-site range the height above the site with a per-run terrain constant of
+//!   `near_site_fraction` of the terrain σ;
+//! * TRN: `e(T_bi (r − (r_site + e_map)), ξ_trn) + η`; the map error is a random constant per
+//!   map (far map above the switch range to the site, near map inside), horizontal/vertical at the
+//!   site;
+//! * velocimeter: `e(T_bi (v − ω_moon × r), ξ_vel) + η`.
+
+use crate::dynamics::{StepInputs, TruthState, Vehicle, rk4_step};
+use crate::orbit::Elements;
+use crate::processes::{Correlation, Markov3};
+use crate::random::{Stream, StreamId};
+use crate::site::Site;
+use crate::{Mat3, Quat, Vec3};
+use interfaces::constants::R_MOON_M;
+use interfaces::conventions::{
+    TimeNs, coast_direction, dcm_mci_to_body, enu_axes, lvlh_to_mci, omega_moon_mci, to_thesis,
+};
+use interfaces::errmodel::{ErrorParams, apply_errors};
+use interfaces::errspec::{Corr, DeviceSpec, ErrorSpec, MarkovSpec, WindowSpec};
+use interfaces::msgs::{ActuatorCmd, ImuSample, Sample, SensorFrame};
+use interfaces::scenario::Scenario;
+
+fn corr(c: Corr) -> Correlation {
+    match c {
+        Corr::Time(t) => Correlation::Time(t),
+        Corr::Distance(d) => Correlation::Distance(d),
+        Corr::Constant => Correlation::Constant,
+    }
+}
+
+fn markov(spec: &MarkovSpec, dispersed: bool, rng: &mut Stream) -> Markov3 {
+    let sigma = Vec3::repeat(spec.sigma);
+    if dispersed { Markov3::stationary(sigma, corr(spec.corr), rng) } else { Markov3::zero(sigma, corr(spec.corr)) }
+}
+
+/// Scale, misalignment and bias processes of one device.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DeviceErrors {
+    /// Scale factors.
+    pub scale: Markov3,
+    /// Misalignment.
+    pub misalignment: Markov3,
+    /// Bias.
+    pub bias: Markov3,
+}
+
+impl DeviceErrors {
+    fn new(spec: &DeviceSpec, dispersed: bool, rng: &mut Stream) -> DeviceErrors {
+        DeviceErrors {
+            scale: markov(&spec.scale, dispersed, rng),
+            misalignment: markov(&spec.misalignment, dispersed, rng),
+            bias: markov(&spec.bias, dispersed, rng),
+        }
+    }
+
+    /// Current ξ.
+    pub fn params(&self) -> ErrorParams {
+        ErrorParams { scale: self.scale.value, misalignment: self.misalignment.value, bias: self.bias.value }
+    }
+
+    fn step(&mut self, dt: f64, ds: f64, rng: &mut Stream) {
+        self.scale.step(dt, ds, rng);
+        self.misalignment.step(dt, ds, rng);
+        self.bias.step(dt, ds, rng);
+    }
+}
+
+/// Every true error parameter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TruthErrors {
+    /// Gyro ξ.
+    pub gyro: DeviceErrors,
+    /// Accelerometer ξ.
+    pub accel: DeviceErrors,
+    /// Star-tracker alignment.
+    pub star_tracker_alignment: Markov3,
+    /// Torquer ξ.
+    pub torquer: DeviceErrors,
+    /// Main-engine ξ.
+    pub thrust: DeviceErrors,
+    /// Velocimeter ξ.
+    pub velocimeter: DeviceErrors,
+    /// TRN ξ.
+    pub trn: DeviceErrors,
+    /// Altimeter scale (x component used).
+    pub alt_scale: Markov3,
+    /// Altimeter bias (x component used).
+    pub alt_bias: Markov3,
+    /// Terrain bias (x component used), distance-correlated.
+    pub terrain: Markov3,
+    /// Near-site terrain constant \[m\].
+    pub terrain_near_m: f64,
+    /// Gravity disturbance, MCI, distance-correlated.
+    pub g_d: Markov3,
+    /// Far-map error, MCI \[m\].
+    pub map_far_mci: Vec3,
+    /// Near-map error, MCI \[m\].
+    pub map_near_mci: Vec3,
+}
+
+/// The truth state at t0 on the scenario orbit with the coast attitude, before dispersion.
+pub fn nominal_initial_state(s: &Scenario) -> TruthState {
+    let el = Elements::from_config(&s.orbit);
+    let (r, v) = el.state_at_true_anomaly(s.orbit.start_true_anomaly_deg.to_radians());
+    let (d, rate) = coast_direction(&r, &v, s.control.coast_pitch_deg.to_radians());
+    let e = s.vehicle.engine_axis_body;
+    let axis = Vec3::new(e[0], e[1], e[2]).normalize();
+    let q = Quat::rotation_between(&axis, &d).unwrap_or_else(Quat::identity);
+    TruthState { r_mci: r, v_mci: v, q_body_to_mci: q, omega_body: q.inverse() * rate, dv_m_s: 0.0 }
+}
+
+/// The DSN initial-condition covariance in LVLH (downrange, crossrange, altitude, and rates), with
+/// the correlations of Table 8.1 (erratum 2 applied).
+pub fn dsn_covariance_lvlh(spec: &ErrorSpec) -> nalgebra::Matrix6<f64> {
+    let [sr, sc, sa] = spec.dsn_position_m;
+    let [srr, scr, sar] = spec.dsn_velocity_m_s;
+    let rho = spec.dsn_correlation;
+    let mut p = nalgebra::Matrix6::<f64>::zeros();
+    for (i, s) in [sr, sc, sa, srr, scr, sar].iter().enumerate() {
+        p[(i, i)] = s * s;
+    }
+    // DR ↔ ALT-rate, CR ↔ CR-rate, ALT ↔ DR-rate.
+    for (i, j, c) in [(0, 5, rho * sr * sar), (1, 4, rho * sc * scr), (2, 3, rho * sa * srr)] {
+        p[(i, j)] = c;
+        p[(j, i)] = c;
+    }
+    p
+}
+
+/// The plant.
+#[derive(Clone, Debug)]
+pub struct Plant {
+    spec: ErrorSpec,
+    vehicle: Vehicle,
+    site: Site,
+    frame_ns: u64,
+    frame_s: f64,
+    k: u64,
+    x: TruthState,
+    errors: TruthErrors,
+    dispersed: bool,
+    pending_imu: Option<ImuSample>,
+    rng_params: Stream,
+    rng_act: Stream,
+    rng_imu: Stream,
+    rng_st: Stream,
+    rng_alt: Stream,
+    rng_trn: Stream,
+    rng_vel: Stream,
+    periods: [u64; 4],
+    last_thrust_body: Vec3,
+}
+
+impl Plant {
+    /// A plant for run `run` of a campaign seeded `seed`. With `dispersed` false every error and
+    /// noise source is off and the initial state is nominal (the reference run).
+    pub fn new(s: &Scenario, seed: u64, run: u64, dispersed: bool) -> Plant {
+        let spec = ErrorSpec::from_scenario(s);
+        let i = s.vehicle.inertia_kg_m2;
+        let vehicle =
+            Vehicle::new(Mat3::new(i[0][0], i[0][1], i[0][2], i[1][0], i[1][1], i[1][2], i[2][0], i[2][1], i[2][2]));
+        let frame_ns = 1_000_000_000 / u64::from(s.time.minor_frame_hz.max(1));
+        let frame_s = frame_ns as f64 * 1e-9;
+        let mut rng_ic = Stream::new(seed, run, StreamId::InitialConditions);
+        let mut rng_params = Stream::new(seed, run, StreamId::Parameters);
+        let mut site = Site::from_scenario(s);
+        let mut x = nominal_initial_state(s);
+        let local_cov = |h: f64, v: f64, up: &Vec3, rng: &mut Stream| {
+            let enu = enu_axes(up);
+            enu * Vec3::new(h * rng.normal(), h * rng.normal(), v * rng.normal())
+        };
+        let (mut map_far, mut map_near, mut terrain_near) = (Vec3::zeros(), Vec3::zeros(), 0.0);
+        if dispersed {
+            // Vehicle translational state: DSN covariance in LVLH, rotated to MCI.
+            let l = lvlh_to_mci(&x.r_mci, &x.v_mci);
+            let chol = dsn_covariance_lvlh(&spec).cholesky().map(|c| c.l()).unwrap_or_else(nalgebra::Matrix6::zeros);
+            let n = nalgebra::Vector6::from_iterator((0..6).map(|_| rng_ic.normal()));
+            let d = chol * n;
+            x.r_mci += l * Vec3::new(d[0], d[1], d[2]);
+            x.v_mci += l * Vec3::new(d[3], d[4], d[5]);
+            x.q_body_to_mci *= Quat::from_scaled_axis(rng_ic.normal3() * spec.ic_attitude_rad);
+            x.omega_body += rng_ic.normal3() * spec.ic_rate_rad_s;
+            let up = site.r_mcmf.normalize();
+            site.r_mcmf += local_cov(spec.ic_site_m[0], spec.ic_site_m[1], &up, &mut rng_ic);
+            let site_mci = site.r_mci(0.0);
+            let up_i = site_mci.normalize();
+            map_far = local_cov(spec.map_far_m[0], spec.map_far_m[1], &up_i, &mut rng_ic);
+            map_near = local_cov(spec.map_near_m[0], spec.map_near_m[1], &up_i, &mut rng_ic);
+            terrain_near = spec.terrain.sigma * spec.terrain_near_fraction * rng_ic.normal();
+        }
+        let errors = TruthErrors {
+            gyro: DeviceErrors::new(&spec.gyro, dispersed, &mut rng_params),
+            accel: DeviceErrors::new(&spec.accel, dispersed, &mut rng_params),
+            star_tracker_alignment: markov(&spec.star_tracker_alignment, dispersed, &mut rng_params),
+            torquer: DeviceErrors::new(&spec.torquer, dispersed, &mut rng_params),
+            thrust: DeviceErrors::new(&spec.thrust, dispersed, &mut rng_params),
+            velocimeter: DeviceErrors::new(&spec.velocimeter, dispersed, &mut rng_params),
+            trn: DeviceErrors::new(&spec.trn, dispersed, &mut rng_params),
+            alt_scale: markov(&spec.alt_scale, dispersed, &mut rng_params),
+            alt_bias: markov(&spec.alt_bias, dispersed, &mut rng_params),
+            terrain: markov(&spec.terrain, dispersed, &mut rng_params),
+            terrain_near_m: terrain_near,
+            g_d: markov(&spec.g_d, dispersed, &mut rng_params),
+            map_far_mci: map_far,
+            map_near_mci: map_near,
+        };
+        let per = |w: &WindowSpec| ((w.period_s / frame_s).round() as u64).max(1);
+        Plant {
+            periods: [
+                per(&spec.star_tracker),
+                per(&spec.altimeter_window),
+                per(&spec.trn_window),
+                per(&spec.velocimeter_window),
+            ],
+            spec,
+            vehicle,
+            site,
+            frame_ns,
+            frame_s,
+            k: 0,
+            x,
+            errors,
+            dispersed,
+            pending_imu: None,
+            rng_params,
+            rng_act: Stream::new(seed, run, StreamId::Actuators),
+            rng_imu: Stream::new(seed, run, StreamId::Imu),
+            rng_st: Stream::new(seed, run, StreamId::StarTracker),
+            rng_alt: Stream::new(seed, run, StreamId::Altimeter),
+            rng_trn: Stream::new(seed, run, StreamId::Trn),
+            rng_vel: Stream::new(seed, run, StreamId::Velocimeter),
+            last_thrust_body: Vec3::zeros(),
+        }
+    }
+
+    /// Current time.
+    pub fn time(&self) -> TimeNs {
+        TimeNs(self.k * self.frame_ns)
+    }
+
+    /// Minor frame \[s\].
+    pub fn frame_s(&self) -> f64 {
+        self.frame_s
+    }
+
+    /// Truth state.
+    pub fn truth(&self) -> &TruthState {
+        &self.x
+    }
+
+    /// True error parameters.
+    pub fn errors(&self) -> &TruthErrors {
+        &self.errors
+    }
+
+    /// True site position, MCI, now.
+    pub fn site_mci(&self) -> Vec3 {
+        self.site.r_mci(self.time().as_secs_f64())
+    }
+
+    /// The true site.
+    pub fn site(&self) -> &Site {
+        &self.site
+    }
+
+    /// True thrust acceleration applied over the last frame, body \[m/s²\].
+    pub fn last_thrust_body(&self) -> Vec3 {
+        self.last_thrust_body
+    }
+
+    /// Truth altitude above the mean sphere \[m\].
+    pub fn altitude_m(&self) -> f64 {
+        self.x.r_mci.norm() - R_MOON_M
+    }
+
+    /// Great-circle range from the vehicle to the true site \[m\].
+    pub fn range_to_site_m(&self) -> f64 {
+        let s = self.site_mci();
+        R_MOON_M * self.x.r_mci.cross(&s).norm().atan2(self.x.r_mci.dot(&s))
+    }
+
+    fn due(&self, i: usize) -> bool {
+        self.k.is_multiple_of(self.periods[i])
+    }
+
+    /// The sensor frame at the current time.
+    pub fn sensor_frame(&mut self) -> SensorFrame {
+        let time = self.time();
+        let t_s = time.as_secs_f64();
+        let mut f = SensorFrame { time, ..SensorFrame::default() };
+        if let Some(imu) = self.pending_imu {
+            f.imu = Sample { present: true, time, value: imu };
+        }
+        let x = self.x;
+        let noisy = self.dispersed;
+        let alt = self.altitude_m();
+        let t_bi = dcm_mci_to_body(&x.q_body_to_mci);
+        if self.due(0) {
+            let eta = if noisy { self.rng_st.normal3() * self.spec.star_tracker_noise_rad } else { Vec3::zeros() };
+            let q = x.q_body_to_mci
+                * Quat::from_scaled_axis(self.errors.star_tracker_alignment.value)
+                * Quat::from_scaled_axis(eta);
+            f.star_tracker = Sample { present: true, time, value: to_thesis(&q) };
+        }
+        if self.due(1) && self.spec.altimeter_window.contains(alt) {
+            let site = self.site.r_mci(t_s);
+            let sigma = self.spec.altimeter_noise_m(alt);
+            let eta = if noisy { self.rng_alt.normal() * sigma } else { 0.0 };
+            let e = &self.errors;
+            let (h, terr) = if self.range_to_site_m() < self.spec.altimeter_near_site_range_m {
+                ((x.r_mci - site).dot(&site.normalize()), e.terrain_near_m)
+            } else {
+                (alt, e.terrain.value.x)
+            };
+            let value = (1.0 + e.alt_scale.value.x) * h + e.alt_bias.value.x + terr + eta;
+            f.altimeter_m = Sample { present: true, time, value };
+        }
+        if self.due(2) && self.spec.trn_window.contains(alt) {
+            let map = if self.range_to_site_m() > self.spec.map_switch_range_m {
+                self.errors.map_far_mci
+            } else {
+                self.errors.map_near_mci
+            };
+            let rel = x.r_mci - (self.site.r_mci(t_s) + map);
+            let eta = if noisy { self.rng_trn.normal3() * self.spec.trn.noise } else { Vec3::zeros() };
+            let z = apply_errors(&(t_bi * rel), &self.errors.trn.params()) + eta;
+            f.trn_body_m = Sample { present: true, time, value: z.into() };
+        }
+        if self.due(3) && self.spec.velocimeter_window.contains(alt) {
+            let v_surf = x.v_mci - omega_moon_mci().cross(&x.r_mci);
+            let eta = if noisy { self.rng_vel.normal3() * self.spec.velocimeter.noise } else { Vec3::zeros() };
+            let z = apply_errors(&(t_bi * v_surf), &self.errors.velocimeter.params()) + eta;
+            f.velocimeter_body_m_s = Sample { present: true, time, value: z.into() };
+        }
+        f
+    }
+
+    /// Applies `cmd` over one minor frame and advances every error process.
+    pub fn step(&mut self, cmd: &ActuatorCmd) {
+        let dt = self.frame_s;
+        let noisy = self.dispersed;
+        let e = self.errors;
+        let thrust_noise = if noisy { self.rng_act.normal3() * self.spec.thrust.noise } else { Vec3::zeros() };
+        let torque_noise = if noisy { self.rng_act.normal3() * self.spec.torquer.noise } else { Vec3::zeros() };
+        let [wg, wa] = self.spec.random_accel_m_s_rtsec;
+        let w_v = if noisy { self.rng_act.normal3() * ((wg * wg + wa * wa).sqrt() / dt.sqrt()) } else { Vec3::zeros() };
+        let w_w = if noisy {
+            self.rng_act.normal3() * (self.spec.random_angular_rad_s_rtsec / dt.sqrt())
+        } else {
+            Vec3::zeros()
+        };
+        let mut torque_errors = e.torquer.params();
+        // Torquer noise is an additive torque: fold it into the bias slot for this frame.
+        torque_errors.bias += torque_noise;
+        let inputs = StepInputs {
+            thrust_cmd_body: Vec3::from(cmd.thrust_accel_body_m_s2),
+            torque_cmd_body: Vec3::from(cmd.torque_body_n_m),
+            g_d_mci: e.g_d.value,
+            thrust_errors: e.thrust.params(),
+            torque_errors,
+            thrust_noise_body: thrust_noise,
+            accel_noise_mci: w_v,
+            angular_noise_body: w_w,
+        };
+        // A zero command is no thrust at all: scale and misalignment vanish with it, but a bias
+        // on a dead engine would be unphysical, so the engine errors apply only while firing.
+        let firing = inputs.thrust_cmd_body.norm() > 0.0;
+        let inputs = if firing {
+            inputs
+        } else {
+            StepInputs { thrust_errors: ErrorParams::ZERO, thrust_noise_body: Vec3::zeros(), ..inputs }
+        };
+        let a_thr_body = crate::dynamics::true_thrust_body(&inputs);
+        let next = rk4_step(&self.vehicle, &self.x, &inputs, dt);
+        // IMU increments over this frame.
+        let dtheta_true = (self.x.q_body_to_mci.inverse() * next.q_body_to_mci).scaled_axis();
+        let arw = if noisy { self.rng_imu.normal3() * (self.spec.gyro.noise * dt.sqrt()) } else { Vec3::zeros() };
+        let vrw = if noisy { self.rng_imu.normal3() * (self.spec.accel.noise * dt.sqrt()) } else { Vec3::zeros() };
+        let dtheta = apply_errors(&(dtheta_true / dt), &e.gyro.params()) * dt + arw;
+        let dv = apply_errors(&a_thr_body, &e.accel.params()) * dt + vrw;
+        self.pending_imu = Some(ImuSample { delta_theta_body_rad: dtheta.into(), delta_v_body_m_s: dv.into() });
+        self.last_thrust_body = a_thr_body;
+        // Error processes: time and surface distance covered this frame (Eq. 3.40).
+        if noisy {
+            let r = self.x.r_mci;
+            let v = self.x.v_mci;
+            let ir = r.normalize();
+            let v_surf = (v - ir * ir.dot(&v) - omega_moon_mci().cross(&r)).norm();
+            let ds = v_surf * dt;
+            let rng = &mut self.rng_params;
+            let er = &mut self.errors;
+            er.gyro.step(dt, ds, rng);
+            er.accel.step(dt, ds, rng);
+            er.star_tracker_alignment.step(dt, ds, rng);
+            er.torquer.step(dt, ds, rng);
+            er.thrust.step(dt, ds, rng);
+            er.velocimeter.step(dt, ds, rng);
+            er.trn.step(dt, ds, rng);
+            er.alt_scale.step(dt, ds, rng);
+            er.alt_bias.step(dt, ds, rng);
+            er.terrain.step(dt, ds, rng);
+            er.g_d.step(dt, ds, rng);
+        }
+        self.x = next;
+        self.k += 1;
+    }
+}
