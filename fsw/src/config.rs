@@ -103,6 +103,8 @@ pub struct GncConfig {
     pub k_vz: f64,
     /// Terminal horizontal gains K_r, K_v.
     pub terminal_horizontal: PdGains,
+    /// Terminal horizontal speed limit \[m/s\].
+    pub max_horizontal_speed_m_s: f64,
     /// Engine cut-off height above the estimated site \[m\].
     pub cutoff_height_m: f64,
     /// Steering gains Kθ, Kω (Eq. 4.10).
@@ -141,6 +143,7 @@ impl GncConfig {
             descent_rate_m_s: g.terminal.descent_rate_m_s,
             k_vz: g.terminal.vertical_rate_gain_1_s,
             terminal_horizontal: PdGains::from_period(g.terminal.horizontal_period_s, g.terminal.horizontal_damping),
+            max_horizontal_speed_m_s: g.terminal.max_horizontal_speed_m_s,
             cutoff_height_m: g.terminal.engine_cutoff_height_m,
             attitude: PdGains::from_period(s.control.attitude_period_s, s.control.attitude_damping),
             coast_pitch_rad: s.control.coast_pitch_deg * DEG_RAD,

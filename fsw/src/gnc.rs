@@ -326,6 +326,7 @@ impl<'r> Gnc<'r> {
                 self.cfg.descent_rate_m_s,
                 self.cfg.k_vz,
                 &self.cfg.terminal_horizontal,
+                self.cfg.max_horizontal_speed_m_s,
                 a_est,
             )),
             _ => Ok(zero),

@@ -100,6 +100,12 @@ pub fn quadratic(r: &Vec3, v: &Vec3, tgt: &Target, tgo_s: f64) -> GuidanceCmd {
 /// rate on the vertical, PD to the site's vertical on the horizontal, all relative to the rotating
 /// surface. The surface-relative command is converted to an inertial acceleration with the
 /// Coriolis and centripetal terms.
+///
+/// The horizontal PD is written in its equivalent velocity-command form,
+/// `a_h = −K_v (v_h − v_cmd)`, `v_cmd = −(K_r/K_v) r_h`, which is Eq. 2.14 exactly while
+/// `|v_cmd| ≤ max_horizontal_speed`; beyond that the commanded speed is saturated (CHOICE: a large
+/// late change of the site estimate, e.g. after a TRN outage, is then flown out at a bounded
+/// speed instead of being chased near the ground).
 pub fn terminal(
     r: &Vec3,
     v: &Vec3,
@@ -110,6 +116,7 @@ pub fn terminal(
     descent_rate_m_s: f64,
     k_vz: f64,
     horizontal: &PdGains,
+    max_horizontal_speed_m_s: f64,
     a_est_mci: &Vec3,
 ) -> GuidanceCmd {
     let rot = mcmf_to_mci(t_now_s, initial_meridian_rad);
@@ -118,9 +125,13 @@ pub fn terminal(
     let v_m = rot.transpose() * v - w.cross(&p_m);
     let rel_lf = lf.lf_to_mcmf.transpose() * (p_m - rot.transpose() * r_site_hat_mci);
     let v_lf = lf.lf_to_mcmf.transpose() * v_m;
+    let v_cmd_raw = Vec3::new(rel_lf.x, rel_lf.y, 0.0) * (-horizontal.kp / horizontal.kd);
+    let n = v_cmd_raw.norm();
+    let saturated = n > max_horizontal_speed_m_s;
+    let v_cmd = if saturated { v_cmd_raw * (max_horizontal_speed_m_s / n) } else { v_cmd_raw };
     let a_lf = Vec3::new(
-        -horizontal.kd * v_lf.x - horizontal.kp * rel_lf.x,
-        -horizontal.kd * v_lf.y - horizontal.kp * rel_lf.y,
+        -horizontal.kd * (v_lf.x - v_cmd.x),
+        -horizontal.kd * (v_lf.y - v_cmd.y),
         -k_vz * (v_lf.z + descent_rate_m_s),
     );
     let a_m = lf.lf_to_mcmf * a_lf;
@@ -131,9 +142,10 @@ pub fn terminal(
     // rate the vehicle is not following and destabilize the attitude loop. Terms of order ω·a
     // (1e-6 of these) are left out.
     let a_est_lf = lf.lf_to_mcmf.transpose() * (rot.transpose() * a_est_mci);
+    let kr = if saturated { 0.0 } else { horizontal.kp };
     let j_lf = Vec3::new(
-        -horizontal.kd * a_est_lf.x - horizontal.kp * v_lf.x,
-        -horizontal.kd * a_est_lf.y - horizontal.kp * v_lf.y,
+        -horizontal.kd * a_est_lf.x - kr * v_lf.x,
+        -horizontal.kd * a_est_lf.y - kr * v_lf.y,
         -k_vz * a_est_lf.z,
     );
     GuidanceCmd { a_mci: a, jerk_mci: rot * (lf.lf_to_mcmf * j_lf), tgo_s: 0.0 }
@@ -327,12 +339,12 @@ mod tests {
         let r = rot * p_m;
         let v = rot * (up * -1.0 + w.cross(&p_m));
         let g = PdGains::from_period(30.0, 1.0);
-        let cmd = terminal(&r, &v, &(rot * site_m), t, 0.3, &lf, 1.0, 0.5, &g, &Vec3::zeros());
+        let cmd = terminal(&r, &v, &(rot * site_m), t, 0.3, &lf, 1.0, 0.5, &g, 10.0, &Vec3::zeros());
         assert!(cmd.a_mci.norm() < 2e-5, "{}", cmd.a_mci.norm());
         // 1 m east of the site and 0.1 m/s too slow: K_r·1 and K_vz·0.1 appear on their axes.
         let r2 = rot * (p_m + lf.lf_to_mcmf * Vec3::new(1.0, 0.0, 0.0));
         let v2 = rot * (up * -0.9 + w.cross(&(p_m + lf.lf_to_mcmf * Vec3::new(1.0, 0.0, 0.0))));
-        let cmd2 = terminal(&r2, &v2, &(rot * site_m), t, 0.3, &lf, 1.0, 0.5, &g, &Vec3::zeros());
+        let cmd2 = terminal(&r2, &v2, &(rot * site_m), t, 0.3, &lf, 1.0, 0.5, &g, 10.0, &Vec3::zeros());
         let a_lf = lf.lf_to_mcmf.transpose() * rot.transpose() * cmd2.a_mci;
         assert!((a_lf.x + g.kp).abs() < 1e-4 && (a_lf.z + 0.05).abs() < 1e-4, "{a_lf:?}");
     }

@@ -26,7 +26,7 @@
 use crate::Vec3;
 use interfaces::constants::{OMEGA_MOON_RAD_S, R_MOON_M};
 use interfaces::conventions::{omega_moon_mci, skew};
-use interfaces::errmodel::{ErrorParams, apply_errors, e_xi, remove_errors};
+use interfaces::errmodel::{ErrorParams, apply_errors, e_xi_at, remove_errors, remove_errors_xi};
 use interfaces::errspec::{ErrorSpec, MarkovSpec};
 use interfaces::{Mat3, Quat};
 use nalgebra::{SMatrix, SVector};
@@ -308,15 +308,18 @@ impl MarkovModel {
 
 /// Propagates the estimate over one frame of `dt` seconds with compensated IMU data (Eqs. 3.49,
 /// 3.51-3.57, 3.64, 3.74-3.76, 5.14-5.15). The body rate is the one in the estimate (the gyro
-/// correction of Eq. 3.68 is a separate step, [`gyro_correction`]; Eq. 3.70 holds in between).
-pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt: f64) {
+/// correction of Eq. 3.68 is a separate step, [`Filter::gyro_correction`]; Eq. 3.70 holds in
+/// between). The surface speed `v_surf` that sets the distance-correlated decay rates is an input
+/// evaluated at the frame start (the equivalent time constants of Eq. 3.43), so the parameters'
+/// decay does not depend on the state being propagated; that is the function
+/// [`frame_transition`] linearizes.
+pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt: f64, v_surf: f64) {
     let a_c = remove_errors(&imu.accel_raw, &x.acc);
     let q_mid = x.q * Quat::from_scaled_axis(x.omega * (dt * 0.5));
     let a_i = q_mid * a_c;
     // Midpoint (RK2) translation: gravity at the midpoint position.
     let r_mid = x.r + x.v * (dt * 0.5) + (gravity(&x.r) + x.g_d + a_i) * (dt * dt * 0.125);
     let v_new = x.v + (a_i + gravity(&r_mid) + x.g_d) * dt;
-    let v_surf = surface_speed(&x.r, &x.v);
     x.r += (x.v + v_new) * (dt * 0.5);
     x.v = v_new;
     x.q *= Quat::from_scaled_axis(x.omega * dt);
@@ -368,12 +371,13 @@ pub fn error_dynamics(x: &Estimate, imu: &ImuData) -> (CoreMat, Coupling) {
     set(&mut fcc, idx::VEL, idx::ATT, &(-t_ib * skew(&a_c)));
     set(&mut fcc, idx::ATT, idx::ATT, &(-skew(&x.omega)));
     set(&mut fcc, idx::ATT, idx::RATE, &Mat3::identity());
-    let e = e_xi(&a_c);
-    fcp.fixed_view_mut::<3, 9>(idx::VEL, 0).copy_from(&(-t_ib * e));
+    // ∂a_c/∂ξ̂ exactly at the estimate (Eq. 3.60 gives −E_ξ at ξ̂ = 0).
+    let e = remove_errors_xi(&imu.accel_raw, &x.acc);
+    fcp.fixed_view_mut::<3, 9>(idx::VEL, 0).copy_from(&(t_ib * e));
     fcp.fixed_view_mut::<3, 3>(idx::VEL, 9).copy_from(&Mat3::identity());
     let an = a_c.norm();
     if imu.engine_on && an > 1e-9 {
-        let row = -(a_c / an).transpose() * e;
+        let row = (a_c / an).transpose() * e;
         fcp.fixed_view_mut::<1, 9>(idx::DV, 0).copy_from(&row);
     }
     (fcc, fcp)
@@ -401,9 +405,15 @@ fn phi12(lambda: f64, dt: f64) -> (f64, f64) {
     }
 }
 
-/// Transition blocks of one frame: core `A = exp(F_cc Δt)` (to second order; |F_cc| Δt ≤ 2e-3),
-/// coupling `B` (columns of [`COUPLED`]) with columns `(φ₁ I + φ₂ F_cc) F_cp,j` (exact in each
-/// parameter's decay), and the exact Markov factors `D_j = exp(−λ_j Δt)` of all 66 parameters.
+/// Transition blocks of one frame: core `A = I + F Δt + (F² + Ḟ) Δt²/2` (second order;
+/// |F_cc| Δt ≤ 2e-3), coupling `B` (columns of [`COUPLED`]) with columns
+/// `φ₁ F_cp,j + φ₂ (F_cc F_cp,j + Ḟ_cp,j)` (exact in each parameter's decay), and the exact Markov
+/// factors `D_j = exp(−λ_j Δt)` of all 66 parameters.
+///
+/// Ḟ is the rate of change of F over the frame: the specific force is fixed in the rotating body
+/// frame, so the velocity rows `−T̂ [â×]` and `−T̂ E_ξ(â)` turn with `Ṫ̂ = T̂ [ω̂×]`. Leaving it out
+/// would miss a relative `ω̂ Δt / 2` (1e-3 at the reference's peak rate) of the attitude-to-velocity
+/// coupling that the midpoint-attitude propagation carries.
 pub fn frame_transition(
     x: &Estimate,
     imu: &ImuData,
@@ -411,7 +421,17 @@ pub fn frame_transition(
     dt: f64,
 ) -> (CoreMat, Coupling, SVector<f64, NP>) {
     let (fcc, fcp) = error_dynamics(x, imu);
-    let a = CoreMat::identity() + fcc * dt + fcc * fcc * (dt * dt * 0.5);
+    let w = skew(&x.omega);
+    let mut fdot_cc = CoreMat::zeros();
+    let fva = fcc.fixed_view::<3, 3>(idx::VEL, idx::ATT).into_owned();
+    // F_VA = −T̂[â×] ⇒ Ḟ_VA = −T̂[ω̂×][â×] = T̂[ω̂×]T̂ᵀ F_VA.
+    let t_ib = *x.q.to_rotation_matrix().matrix();
+    let turn = t_ib * w * t_ib.transpose();
+    fdot_cc.fixed_view_mut::<3, 3>(idx::VEL, idx::ATT).copy_from(&(turn * fva));
+    let mut fdot_cp = Coupling::zeros();
+    let fvacc = fcp.fixed_view::<3, 9>(idx::VEL, 0).into_owned();
+    fdot_cp.fixed_view_mut::<3, 9>(idx::VEL, 0).copy_from(&(turn * fvacc));
+    let a = CoreMat::identity() + fcc * dt + (fcc * fcc + fdot_cc) * (dt * dt * 0.5);
     let v_surf = surface_speed(&x.r, &x.v);
     let mut b = Coupling::zeros();
     let mut d = SVector::<f64, NP>::zeros();
@@ -421,7 +441,7 @@ pub fn frame_transition(
     for (c, &i) in COUPLED.iter().enumerate() {
         let (p1, p2) = phi12(model.rate(i - NC, v_surf), dt);
         let col = fcp.column(c);
-        let bc = col * p1 + fcc * col * p2;
+        let bc = col * p1 + (fcc * col + fdot_cp.column(c)) * p2;
         b.set_column(c, &bc);
     }
     (a, b, d)
@@ -494,7 +514,7 @@ pub fn trn_model(x: &Estimate) -> Prediction<3> {
     put_block(&mut h, idx::SITE, &(-je * t_bi));
     put_block(&mut h, idx::MAP, &(-je * t_bi));
     put_block(&mut h, idx::ATT, &(je * skew(&rho)));
-    put_block(&mut h, idx::TRN, &e_xi(&rho));
+    put_block(&mut h, idx::TRN, &e_xi_at(&rho, &x.trn));
     Prediction { z: apply_errors(&rho, &x.trn), h }
 }
 
@@ -508,7 +528,7 @@ pub fn velocimeter_model(x: &Estimate) -> Prediction<3> {
     put_block(&mut h, idx::VEL, &(je * t_bi));
     put_block(&mut h, idx::POS, &(-je * t_bi * skew(&w)));
     put_block(&mut h, idx::ATT, &(je * skew(&rho)));
-    put_block(&mut h, idx::VELM, &e_xi(&rho));
+    put_block(&mut h, idx::VELM, &e_xi_at(&rho, &x.velm));
     Prediction { z: apply_errors(&rho, &x.velm), h }
 }
 
@@ -630,10 +650,12 @@ impl Filter {
 
     /// Checks the covariance invariants; a failure is counted (and, with the
     /// `strict-invariants` feature, panics: it is a defect, not bad data).
+    #[allow(clippy::panic)] // Only with `strict-invariants`: a defect, not bad input.
     pub fn assert_invariants(&mut self) -> Result<(), CovarianceFault> {
         let r = check_covariance(&self.p);
         if r.is_err() || !self.x.is_valid() {
             self.covariance_faults = self.covariance_faults.saturating_add(1);
+            // A violated invariant is a defect, not bad input: stop loudly where asked to.
             #[cfg(feature = "strict-invariants")]
             panic!("navigation invariant violated: {r:?}, estimate valid: {}", self.x.is_valid());
         }
@@ -643,6 +665,7 @@ impl Filter {
     /// The per-frame part of the invariant check (finite estimate and diagonal, unit quaternion;
     /// O(n)). The full check, with the Cholesky factorization, runs after every covariance
     /// propagation and measurement update.
+    #[allow(clippy::panic)] // Only with `strict-invariants`: a defect, not bad input.
     pub fn assert_invariants_cheap(&mut self) -> Result<(), CovarianceFault> {
         let diag_ok = (0..N).all(|i| self.p[(i, i)].is_finite() && self.p[(i, i)] > 0.0);
         if !diag_ok || !self.x.is_valid() {
@@ -661,8 +684,8 @@ impl Filter {
     /// Gyro correction (Eqs. 3.68-3.73): the body-rate estimate becomes the compensated gyro,
     /// and its error `δω = −E_ξ(ω̂) δξ_gyro + η` is written into the covariance.
     pub fn gyro_correction(&mut self, omega_raw: &Vec3) {
+        let e = remove_errors_xi(omega_raw, &self.x.gyro);
         self.x.omega = remove_errors(omega_raw, &self.x.gyro);
-        let e = -e_xi(&self.x.omega);
         let rows = e * self.p.fixed_view::<9, N>(idx::GYRO, 0);
         for j in 0..N {
             for i in 0..3 {
@@ -682,7 +705,8 @@ impl Filter {
     /// Propagates the state one frame and accumulates the frame's transition and noise.
     pub fn propagate_frame(&mut self, imu: &ImuData, dt: f64) {
         let (a, b, d) = frame_transition(&self.x, imu, &self.model, dt);
-        propagate_state(&mut self.x, imu, &self.model, dt);
+        let v_surf = surface_speed(&self.x.r, &self.x.v);
+        propagate_state(&mut self.x, imu, &self.model, dt, v_surf);
         // Φ_total ← Φ_k Φ_total in block form.
         let new_b = a * self.acc_b + {
             let mut bd = b;

@@ -141,7 +141,7 @@ pub struct Partition<'r> {
     counters: [SensorCounters; 5],
     residuals: [Residual; 5],
     last_sample: [Option<TimeNs>; 5],
-    frames_since_accept: [u64; 5],
+    frames_since_sample: [u64; 5],
     silent: [bool; 5],
     near_site: bool,
     near_map: bool,
@@ -175,7 +175,7 @@ impl<'r> Partition<'r> {
             counters: [SensorCounters::default(); 5],
             residuals: [Residual::default(); 5],
             last_sample: [None; 5],
-            frames_since_accept: [0; 5],
+            frames_since_sample: [0; 5],
             silent: [false; 5],
             near_site: false,
             near_map: false,
@@ -244,6 +244,8 @@ impl<'r> Partition<'r> {
             return false;
         }
         self.last_sample[i] = Some(t);
+        self.frames_since_sample[i] = 0;
+        self.silent[i] = false;
         true
     }
 
@@ -258,8 +260,6 @@ impl<'r> Partition<'r> {
         let c = &mut self.counters[i];
         if out.accepted {
             c.accepted = c.accepted.saturating_add(1);
-            self.frames_since_accept[i] = 0;
-            self.silent[i] = false;
         } else {
             c.rejected_gate = c.rejected_gate.saturating_add(1);
         }
@@ -345,6 +345,12 @@ impl<'r> Partition<'r> {
 
     fn silence_check(&mut self) {
         let alt = self.estimated_altitude();
+        // Only count silence when the estimate is inside the window by more than its own 3σ
+        // altitude uncertainty (plus 5 m): near a window edge the plant (which uses the truth)
+        // and the filter may legitimately disagree about whether the sensor should be on.
+        let u = self.filter.x.r.normalize();
+        let p_rr = self.filter.p.fixed_view::<3, 3>(idx::POS, idx::POS).into_owned();
+        let margin = 3.0 * libm::sqrt((u.transpose() * p_rr * u)[(0, 0)].max(0.0)) + 5.0;
         let spec = self.cfg.spec;
         let windows: [(Sensor, WindowSpec); 4] = [
             (Sensor::StarTracker, spec.star_tracker),
@@ -355,13 +361,13 @@ impl<'r> Partition<'r> {
         let frame_s = self.frame_s();
         for (sensor, w) in windows {
             let i = sensor as usize;
-            if !w.contains(alt) {
-                self.frames_since_accept[i] = 0;
+            if !(w.contains(alt - margin) && w.contains(alt + margin)) {
+                self.frames_since_sample[i] = 0;
                 continue;
             }
-            self.frames_since_accept[i] = self.frames_since_accept[i].saturating_add(1);
+            self.frames_since_sample[i] = self.frames_since_sample[i].saturating_add(1);
             let limit = (w.period_s / frame_s) as u64 * u64::from(self.cfg.silence_periods);
-            if !self.silent[i] && self.frames_since_accept[i] > limit {
+            if !self.silent[i] && self.frames_since_sample[i] > limit {
                 self.silent[i] = true;
                 self.counters[i].silences = self.counters[i].silences.saturating_add(1);
             }

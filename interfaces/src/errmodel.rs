@@ -64,6 +64,32 @@ pub fn e_xi(z_bar: &Vec3) -> SMatrix<f64, 3, 9> {
     m
 }
 
+/// The exact partial of the correction e⁻¹(z', ξ̂) (Eq. 3.57) with respect to ξ̂ = (s, ε, b):
+/// `[−diag(u)   −(I − diag ŝ)[z'×]   −(I − diag ŝ)]` with `u = (I + [ε̂×]) z' − b̂`. At ξ̂ = 0
+/// it is −E_ξ(z') (Eq. 3.60).
+pub fn remove_errors_xi(z_prime: &Vec3, xi_hat: &ErrorParams) -> SMatrix<f64, 3, 9> {
+    let u = z_prime + skew(&xi_hat.misalignment) * z_prime - xi_hat.bias;
+    let s_inv = Mat3::identity() - Mat3::from_diagonal(&xi_hat.scale);
+    let mut m = SMatrix::<f64, 3, 9>::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-Mat3::from_diagonal(&u)));
+    m.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-s_inv * skew(z_prime)));
+    m.fixed_view_mut::<3, 3>(0, 6).copy_from(&(-s_inv));
+    m
+}
+
+/// The partial of e(z, ξ) with respect to ξ = (s, ε, b) at a non-zero `xi` (the flight
+/// software's estimate), to first order in the right Jacobian of the misalignment:
+/// `[T(ε) diag(z)   [(T(ε) y)×] (I − ½[ε×])   T(ε)]` with `y = S z + b`. At ξ = 0 it is Eq. 3.25.
+pub fn e_xi_at(z: &Vec3, xi: &ErrorParams) -> SMatrix<f64, 3, 9> {
+    let t = misalignment_dcm(&xi.misalignment);
+    let y = z + z.component_mul(&xi.scale) + xi.bias;
+    let mut m = SMatrix::<f64, 3, 9>::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(t * Mat3::from_diagonal(z)));
+    m.fixed_view_mut::<3, 3>(0, 3).copy_from(&(skew(&(t * y)) * (Mat3::identity() - skew(&xi.misalignment) * 0.5)));
+    m.fixed_view_mut::<3, 3>(0, 6).copy_from(&t);
+    m
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

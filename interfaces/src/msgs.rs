@@ -169,10 +169,9 @@ pub struct SensorCounters {
     pub rejected_time: u32,
     /// Samples refused by the chi-square residual gate.
     pub rejected_gate: u32,
-    /// Samples that arrived outside the sensor's operating window (ignored, not an error).
-    pub outside_window: u32,
-    /// Times the sensor fell silent (no sample for the configured number of periods while in
-    /// its window).
+    /// Times the sensor fell silent: for the IMU, frames without a sample; for an aiding sensor,
+    /// the configured number of its periods without a sample while the estimate was inside its
+    /// operating window.
     pub silences: u32,
 }
 

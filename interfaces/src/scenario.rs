@@ -199,6 +199,8 @@ pub struct TerminalConfig {
     pub horizontal_period_s: f64,
     /// Horizontal position-loop damping ratio \[-\].
     pub horizontal_damping: f64,
+    /// Horizontal speed the terminal law may command to null a position error \[m/s\].
+    pub max_horizontal_speed_m_s: f64,
     /// The engine is cut when the estimated height above the site falls to this \[m\].
     pub engine_cutoff_height_m: f64,
 }
@@ -653,11 +655,18 @@ impl Scenario {
         Check::range("guidance.terminal.horizontal_period_s", td.horizontal_period_s, 1.0, 10_000.0, "1 ..= 10000 s")?;
         Check::range("guidance.terminal.horizontal_damping", td.horizontal_damping, 0.05, 10.0, "0.05 ..= 10")?;
         Check::range(
+            "guidance.terminal.max_horizontal_speed_m_s",
+            td.max_horizontal_speed_m_s,
+            0.01,
+            100.0,
+            "0.01 ..= 100 m/s",
+        )?;
+        Check::range(
             "guidance.terminal.engine_cutoff_height_m",
             td.engine_cutoff_height_m,
-            -10.0,
+            -1000.0,
             10.0,
-            "-10 ..= 10 m",
+            "-1000 ..= 10 m",
         )?;
 
         let c = &self.control;

@@ -59,6 +59,7 @@ pub extern "C" fn nostd_check_step(time_ns: u64) -> f64 {
         descent_rate_m_s: 1.0,
         k_vz: 0.5,
         terminal_horizontal: fsw::config::PdGains::from_period(30.0, 1.0),
+        max_horizontal_speed_m_s: 0.3,
         cutoff_height_m: 0.0,
         attitude: fsw::config::PdGains::from_period(10.0, 1.0),
         coast_pitch_rad: 0.0,

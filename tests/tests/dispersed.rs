@@ -1,0 +1,160 @@
+//! Dispersed closed-loop runs: the flight software navigating on its own filter with every error
+//! source of the thesis on. Touchdown limits from the issue "Sensors, error processes and the
+//! onboard navigation filter": within 50 m of the site, vertical speed 1 ± 0.3 m/s, horizontal
+//! speed below 0.5 m/s; no non-finite value; the covariance checks (symmetric, finite, positive
+//! definite; run after every propagation and update, and with `strict-invariants` panicking on a
+//! violation) never fail.
+
+use interfaces::msgs::{Sensor, SensorFrame};
+use tools::run::{RunResult, run_dispersed};
+
+fn check_landing(r: &RunResult, miss_limit_m: f64) {
+    let s = &r.summary;
+    println!(
+        "seed {} run {}: miss {:.2} m, v = [{:.3}, {:.3}, {:.3}] m/s, nav rel. pos error {:?}, dV {:.1}",
+        s.seed,
+        s.run,
+        s.touchdown_miss_m,
+        s.touchdown_velocity_lf_m_s[0],
+        s.touchdown_velocity_lf_m_s[1],
+        s.touchdown_velocity_lf_m_s[2],
+        s.nav_error_relative_position_lf_m,
+        s.dv_true_m_s
+    );
+    assert!(s.landed, "did not land");
+    assert!(s.all_finite, "a non-finite value appeared");
+    assert_eq!(s.frame_health[2], 0, "covariance invariant violations");
+    assert!(s.touchdown_miss_m < miss_limit_m, "miss {}", s.touchdown_miss_m);
+    assert!((-s.touchdown_velocity_lf_m_s[2] - 1.0).abs() <= 0.3, "vertical speed {}", s.touchdown_velocity_lf_m_s[2]);
+    assert!(s.touchdown_horizontal_speed_m_s < 0.5, "horizontal speed {}", s.touchdown_horizontal_speed_m_s);
+}
+
+fn seeds(range: std::ops::Range<u64>) {
+    let s = tests::baseline();
+    for seed in range {
+        let r = run_dispersed(&s, seed, 0, &mut |_| {}).unwrap();
+        check_landing(&r, 50.0);
+        assert_eq!(r.summary.frame_health, [0, 0, 0, 0], "frame health {:?}", r.summary.frame_health);
+    }
+}
+
+#[test]
+fn twenty_seeds_land_part_1() {
+    seeds(1..11);
+}
+
+#[test]
+fn twenty_seeds_land_part_2() {
+    seeds(11..21);
+}
+
+#[test]
+fn same_seed_reproduces_the_run_bit_for_bit() {
+    let s = tests::baseline();
+    let a = run_dispersed(&s, 42, 3, &mut |_| {}).unwrap();
+    let b = run_dispersed(&s, 42, 3, &mut |_| {}).unwrap();
+    assert_eq!(a.summary, b.summary);
+    assert_eq!(a.frames.len(), b.frames.len());
+    let bits = |r: &RunResult| -> Vec<u64> {
+        r.frames
+            .iter()
+            .flat_map(|f| {
+                f.r_true
+                    .iter()
+                    .chain(f.v_true.iter())
+                    .chain(f.r_est.iter())
+                    .chain(f.v_est.iter())
+                    .chain(f.pos_vel_var.iter())
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    assert!(bits(&a) == bits(&b), "same seed, different trajectory");
+    let c = run_dispersed(&s, 42, 4, &mut |_| {}).unwrap();
+    assert_ne!(
+        a.summary.touchdown_position_lf_m, c.summary.touchdown_position_lf_m,
+        "different runs drew the same numbers"
+    );
+}
+
+fn counters(r: &RunResult, s: Sensor) -> interfaces::msgs::SensorCounters {
+    r.last_telemetry.counters[s as usize]
+}
+
+#[test]
+fn nan_gyro_sample_is_rejected_and_bridged() {
+    let s = tests::baseline();
+    let mut done = false;
+    let r = run_dispersed(&s, 5, 0, &mut |f: &mut SensorFrame| {
+        if !done && f.time.as_secs_f64() >= 3430.0 && f.imu.present {
+            f.imu.value.delta_theta_body_rad[1] = f64::NAN;
+            done = true;
+        }
+    })
+    .unwrap();
+    assert!(done);
+    assert_eq!(counters(&r, Sensor::Imu).rejected_invalid, 1);
+    check_landing(&r, 50.0);
+}
+
+#[test]
+fn fifty_sigma_altimeter_outlier_is_gated() {
+    let s = tests::baseline();
+    let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
+    let mut done = false;
+    let r = run_dispersed(&s, 6, 0, &mut |f: &mut SensorFrame| {
+        if !done && f.time.as_secs_f64() >= 3500.0 && f.altimeter_m.present {
+            f.altimeter_m.value += 50.0 * spec.altimeter_noise_m(f.altimeter_m.value);
+            done = true;
+        }
+    })
+    .unwrap();
+    assert!(done);
+    let c = counters(&r, Sensor::Altimeter);
+    assert_eq!(c.rejected_gate, 1, "{c:?}");
+    check_landing(&r, 50.0);
+}
+
+#[test]
+fn repeated_timestamp_is_refused_and_the_gap_bridged() {
+    let s = tests::baseline();
+    let mut prev = None;
+    let mut done = false;
+    let r = run_dispersed(&s, 7, 0, &mut |f: &mut SensorFrame| {
+        if !done
+            && f.time.as_secs_f64() >= 3600.0
+            && let Some(p) = prev
+        {
+            f.time = p;
+            done = true;
+        }
+        prev = Some(f.time);
+    })
+    .unwrap();
+    assert!(done);
+    assert_eq!(r.summary.frame_health[0], 1, "refused frames");
+    assert_eq!(r.summary.frame_health[1], 1, "the next frame bridges a one-frame gap");
+    check_landing(&r, 50.0);
+}
+
+#[test]
+fn sixty_second_trn_dropout_is_counted_and_the_run_lands() {
+    // Without TRN the site-relative downrange knowledge is the DSN's and the map tie's, so the
+    // miss distance is not held to 50 m here; the touchdown velocities are.
+    let s = tests::baseline();
+    let mut dropped = 0;
+    let r = run_dispersed(&s, 8, 0, &mut |f: &mut SensorFrame| {
+        let t = f.time.as_secs_f64();
+        if (3780.0..3840.0).contains(&t) && f.trn_body_m.present {
+            f.trn_body_m.present = false;
+            dropped += 1;
+        }
+    })
+    .unwrap();
+    assert!(dropped >= 1, "the dropout removed no TRN sample");
+    let c = counters(&r, Sensor::Trn);
+    assert_eq!(c.accepted, 0, "{c:?}");
+    assert!(c.silences >= 1, "TRN silence not detected: {c:?}");
+    check_landing(&r, 5_000.0);
+}

@@ -1,0 +1,242 @@
+//! Every Jacobian of the onboard filter against central finite differences of the very function
+//! it linearizes: the frame transition against the state propagation, each measurement
+//! Jacobian against its prediction, and the gyro correction against e⁻¹.
+
+use fsw::nav::{
+    ErrVec, Estimate, ImuData, MarkovModel, N, NC, NP, altimeter_model, error_dynamics, frame_transition, idx,
+    propagate_state, star_tracker_model, trn_model, velocimeter_model,
+};
+use interfaces::conventions::attitude_error_body;
+use interfaces::errmodel::{ErrorParams, e_xi, remove_errors};
+use interfaces::errspec::ErrorSpec;
+use interfaces::{Quat, Vec3};
+
+fn spec() -> ErrorSpec {
+    ErrorSpec::from_scenario(&tests::baseline())
+}
+
+/// A representative estimate in powered flight near the TRN window: 5 km up, 60 km from the
+/// site, with error parameters at about their 1σ values.
+fn estimate() -> Estimate {
+    let p = |s: f64| ErrorParams {
+        scale: Vec3::new(1e-4, -2e-4, 5e-5) * s,
+        misalignment: Vec3::new(2e-4, 1e-4, -1e-4) * s,
+        bias: Vec3::new(1e-3, -2e-3, 3e-3) * s,
+    };
+    let site = Vec3::new(1_737_400.0, 0.0, 0.0);
+    let ang: f64 = 60_000.0 / 1_737_400.0;
+    Estimate {
+        r_site: site,
+        map: Vec3::new(3.0, -2.0, 0.5),
+        r: Vec3::new(ang.cos(), -ang.sin(), 0.02) * (1_737_400.0 + 5_000.0),
+        v: Vec3::new(20.0, 600.0, -5.0),
+        q: Quat::from_scaled_axis(Vec3::new(0.4, -1.1, 0.7)),
+        omega: Vec3::new(0.02, -0.05, 0.08),
+        gyro: p(1.0),
+        star: Vec3::new(1e-4, -5e-5, 2e-5),
+        torq: p(0.1),
+        thr: p(2.0),
+        velm: p(0.5),
+        trn: p(0.3),
+        acc: p(1.5),
+        alt: Vec3::new(1e-3, 0.1, 5.0),
+        g_d: Vec3::new(1e-5, -2e-5, 1e-5),
+        dv: 100.0,
+    }
+}
+
+/// Finite-difference step per state: 1 m / 1 m/s for metre-scale states (round-off on 1.7e6 m is
+/// ~2e-10 m, so the difference quotient carries ~1e-10), 1e-6 for radians and parameters.
+fn eps(i: usize) -> f64 {
+    match i {
+        0..=8 | 16..=18 => 1.0,
+        15 => 1e-3,
+        76 => 1e-6,
+        77 | 78 => 1e-3,
+        _ => 1e-6,
+    }
+}
+
+fn perturbed(x: &Estimate, j: usize, h: f64) -> Estimate {
+    let mut dx = ErrVec::zeros();
+    dx[j] = h;
+    let mut y = *x;
+    y.inject(&dx);
+    y
+}
+
+#[test]
+fn frame_transition_matches_central_differences_of_the_state_propagation() {
+    let spec = spec();
+    let m = MarkovModel::new(&spec);
+    let x0 = estimate();
+    let dt = 0.02;
+    let vs = fsw::nav::surface_speed(&x0.r, &x0.v);
+    for engine_on in [true, false] {
+        let imu = ImuData { omega_raw: Vec3::new(0.02, -0.05, 0.08), accel_raw: Vec3::new(3.0, 0.4, -0.2), engine_on };
+        let (a, b, d) = frame_transition(&x0, &imu, &m, dt);
+        let mut base = x0;
+        propagate_state(&mut base, &imu, &m, dt, vs);
+        let mut worst: f64 = 0.0;
+        for j in 0..N {
+            let h = eps(j);
+            let (mut xp, mut xm) = (perturbed(&x0, j, h), perturbed(&x0, j, -h));
+            propagate_state(&mut xp, &imu, &m, dt, vs);
+            propagate_state(&mut xm, &imu, &m, dt, vs);
+            let fd = (xp.minus(&base) - xm.minus(&base)) / (2.0 * h);
+            for i in 0..N {
+                let analytic = if i < NC && j < NC {
+                    a[(i, j)]
+                } else if i < NC {
+                    fsw::nav::COUPLED.iter().position(|&c| c == j).map_or(0.0, |c| b[(i, c)])
+                } else if i == j {
+                    d[j - NC]
+                } else {
+                    0.0
+                };
+                // Round-off floor of the difference quotient: a few ulps of the propagated state
+                // component (1.7e6 m positions carry 2.3e-10 m) over the 2ε step.
+                let magnitude = match i {
+                    0..=2 => base.r_site.norm(),
+                    3..=5 => base.r.norm(),
+                    6..=8 => base.v.norm(),
+                    15 => base.dv,
+                    _ => 1.0,
+                };
+                let floor = 8.0 * f64::EPSILON * magnitude / (2.0 * h);
+                let err = ((fd[i] - analytic).abs() - floor).max(0.0) / (1.0 + analytic.abs());
+                worst = worst.max(err);
+                // The transition is exp(F dt) to second order with |F| dt ≤ 2e-3, so its
+                // truncation is ~|F dt|³ ≈ 1e-8 relative to the identity; the RK2 integrator
+                // differs from the exponential at the same order; difference-quotient round-off
+                // is ≤ 1e-9. 1e-7 is an order above all three and well below every term that
+                // could be wrong (the smallest coupling checked here, velocity from g_d, is dt =
+                // 2e-2; the gravity gradient is checked separately below).
+                assert!(err < 1e-7, "engine {engine_on}: Φ[{i},{j}] analytic {analytic:e}, fd {:e}", fd[i]);
+            }
+        }
+        println!("engine {engine_on}: worst relative difference {worst:.2e}");
+    }
+}
+
+#[test]
+fn gravity_gradient_block_matches_central_differences() {
+    // G dt ≈ 2e-8 is below the general tolerance above, so it is compared relatively here.
+    let spec = spec();
+    let m = MarkovModel::new(&spec);
+    let x0 = estimate();
+    let imu = ImuData { omega_raw: Vec3::zeros(), accel_raw: Vec3::zeros(), engine_on: false };
+    let dt = 0.02;
+    let vs = fsw::nav::surface_speed(&x0.r, &x0.v);
+    let (a, _, _) = frame_transition(&x0, &imu, &m, dt);
+    let g = fsw::control::gravity_gradient(&x0.r);
+    for j in 0..3 {
+        let h = 100.0;
+        let (mut xp, mut xm) = (perturbed(&x0, idx::POS + j, h), perturbed(&x0, idx::POS + j, -h));
+        propagate_state(&mut xp, &imu, &m, dt, vs);
+        propagate_state(&mut xm, &imu, &m, dt, vs);
+        for i in 0..3 {
+            let fd = (xp.v[i] - xm.v[i]) / (2.0 * h);
+            // Second-order terms of the 100 m step: |∂G/∂r| h ~ 3 G h / r ≈ 2e-4 relative.
+            assert!((fd - g[(i, j)] * dt).abs() < 1e-3 * g.abs().max() * dt, "G[{i},{j}]: fd {fd:e}");
+            assert!((a[(idx::VEL + i, idx::POS + j)] - g[(i, j)] * dt).abs() < 1e-3 * g.abs().max() * dt);
+        }
+    }
+    // And the continuous F carries it directly.
+    let (fcc, _) = error_dynamics(&x0, &imu);
+    assert!((fcc.fixed_view::<3, 3>(idx::VEL, idx::POS) - g).abs().max() < 1e-20);
+}
+
+fn check_h<const M: usize>(
+    name: &str,
+    x0: &Estimate,
+    h: &nalgebra::SMatrix<f64, M, N>,
+    f: &dyn Fn(&Estimate) -> nalgebra::SVector<f64, M>,
+    rel_tol: f64,
+) {
+    let mut worst: f64 = 0.0;
+    for j in 0..N {
+        let e = eps(j);
+        let fd = (f(&perturbed(x0, j, e)) - f(&perturbed(x0, j, -e))) / (2.0 * e);
+        for i in 0..M {
+            let scale = h.row(i).abs().max().max(1e-12);
+            let err = (fd[i] - h[(i, j)]).abs() / scale;
+            worst = worst.max(err);
+            assert!(err < rel_tol, "{name}: H[{i},{j}] analytic {:e} fd {:e}", h[(i, j)], fd[i]);
+        }
+    }
+    println!("{name}: worst difference / row scale {worst:.2e}");
+}
+
+#[test]
+fn star_tracker_jacobian_matches_central_differences() {
+    let x0 = estimate();
+    let (pred0, h) = star_tracker_model(&x0);
+    // The residual of a measurement equal to the prediction at x0, as a function of the state:
+    // y(x) = log(pred(x)⁻¹ pred(x0)), so H = −∂y/∂δx.
+    let f = |x: &Estimate| -> nalgebra::SVector<f64, 3> { -attitude_error_body(&pred0, &star_tracker_model(x).0) };
+    // H uses the first-order right Jacobian I − ½[ε̂×] for the alignment: the neglected term is
+    // |ε̂|²/12 ≈ 1e-9, and the FD step 1e-6 rad adds ~1e-12: 1e-6 of the row scale.
+    check_h("star tracker", &x0, &h, &f, 1e-6);
+}
+
+#[test]
+fn altimeter_jacobians_match_central_differences() {
+    let x0 = estimate();
+    for near in [false, true] {
+        let p = altimeter_model(&x0, near);
+        let f = |x: &Estimate| altimeter_model(x, near).z;
+        // Exact derivatives; FD truncation with 1 m steps on a 1.7e6 m radius ~ (1/r)·1 ≈ 6e-7 of
+        // the row's largest entry (the 5000 m scale-factor partial), round-off ~1e-10.
+        check_h(if near { "altimeter (near site)" } else { "altimeter" }, &x0, &p.h, &f, 1e-6);
+    }
+}
+
+#[test]
+fn trn_jacobian_matches_central_differences() {
+    let x0 = estimate();
+    let p = trn_model(&x0);
+    let f = |x: &Estimate| trn_model(x).z;
+    // ∂e/∂ξ is taken at ξ̂ with the first-order right Jacobian of the misalignment: the
+    // neglected term is ~|ε̂|² ≈ 1e-8 of the row scale; FD truncation with 1e-6 steps on the
+    // 60 km relative position ~1e-7. 1e-6 catches any missing ξ̂ product (~3e-5).
+    check_h("trn", &x0, &p.h, &f, 1e-6);
+}
+
+#[test]
+fn velocimeter_jacobian_matches_central_differences() {
+    let x0 = estimate();
+    let p = velocimeter_model(&x0);
+    let f = |x: &Estimate| velocimeter_model(x).z;
+    // As for the TRN.
+    check_h("velocimeter", &x0, &p.h, &f, 1e-6);
+}
+
+#[test]
+fn correction_partials_match_central_differences() {
+    // ∂e⁻¹/∂ξ̂ at a non-zero estimate (used for the accelerometer coupling and the gyro
+    // correction), and at ξ̂ = 0 it is −E_ξ (Eq. 3.60).
+    let z = Vec3::new(3.0, 0.4, -0.2);
+    let xi = ErrorParams {
+        scale: Vec3::new(2e-4, -1e-4, 3e-4),
+        misalignment: Vec3::new(1e-4, -3e-4, 2e-4),
+        bias: Vec3::new(1e-3, 2e-3, -1e-3),
+    };
+    let j = interfaces::errmodel::remove_errors_xi(&z, &xi);
+    for k in 0..9 {
+        let h = 1e-6;
+        let mut d = [0.0; 9];
+        d[k] = h;
+        let mk = |s: f64| ErrorParams {
+            scale: xi.scale + Vec3::new(d[0], d[1], d[2]) * s,
+            misalignment: xi.misalignment + Vec3::new(d[3], d[4], d[5]) * s,
+            bias: xi.bias + Vec3::new(d[6], d[7], d[8]) * s,
+        };
+        let fd = (remove_errors(&z, &mk(1.0)) - remove_errors(&z, &mk(-1.0))) / (2.0 * h);
+        // e⁻¹ is bilinear in (s, ε): central differences are exact up to round-off ~1e-10.
+        assert!((fd - j.column(k)).norm() < 1e-9, "column {k}");
+    }
+    let j0 = interfaces::errmodel::remove_errors_xi(&z, &ErrorParams::ZERO);
+    assert!((j0 + e_xi(&z)).abs().max() < 1e-15);
+    let _ = NP;
+}
