@@ -71,3 +71,29 @@ fn partition_step_never_allocates_over_a_whole_descent() {
     assert!(allocs() > probe && v.capacity() == 8, "counting allocator is not counting");
     assert_eq!(counted, 0, "{counted} allocations in {frames} partition steps");
 }
+
+#[test]
+fn navigating_partition_step_never_allocates_over_a_whole_dispersed_run() {
+    let s = sim::scenario::baseline();
+    let cfg = fsw::partition::PartitionConfig::from_scenario(&s);
+    let mut plant = sim::plant::Plant::new(&s, 11, 0, true);
+    let mut part = Box::new(fsw::partition::Partition::new(cfg, tools::run::initial_estimate(&s), None).unwrap());
+    let (mut counted, mut frames, mut landed) = (0u64, 0u64, false);
+    let max = (s.time.max_flight_time_s / plant.frame_s()) as u64;
+    for _ in 0..max {
+        let sf = plant.sensor_frame();
+        let before = allocs();
+        let out = part.step(&sf);
+        counted += allocs() - before;
+        frames += 1;
+        let h0 = tools::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
+        plant.step(&out.cmd);
+        let h1 = tools::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
+        if out.telemetry.phase != interfaces::msgs::Phase::Coast && h0 > 0.0 && h1 <= 0.0 {
+            landed = true;
+            break;
+        }
+    }
+    assert!(landed, "the dispersed descent did not complete");
+    assert_eq!(counted, 0, "{counted} allocations in {frames} partition steps");
+}

@@ -2,6 +2,7 @@
 //! ([`closed_loop`]), the reference-trajectory design ([`design`]), event reports ([`report`]),
 //! and the `lander` command line (`src/bin/lander.rs`).
 
+pub mod bench;
 pub mod closed_loop;
 pub mod design;
 pub mod report;

@@ -42,6 +42,18 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Benchmark the flight-software partition's step time and whole-run wall time.
+    Bench {
+        /// Scenario TOML file (default: the embedded baseline).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Timed full runs.
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Scenario presets and design.
     Scenario {
         #[command(subcommand)]
@@ -117,6 +129,15 @@ fn run() -> Result<()> {
             }
             if !sum.landed {
                 anyhow::bail!("the run did not reach touchdown within time.max_flight_time_s");
+            }
+        }
+        Cmd::Bench { scenario, runs, json } => {
+            let s = load(&scenario)?;
+            let b = tools::bench::bench(&s, runs)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&b)?);
+            } else {
+                print!("{}", tools::bench::bench_text(&b));
             }
         }
         Cmd::Scenario { cmd } => match cmd {
