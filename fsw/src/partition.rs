@@ -445,6 +445,12 @@ impl<'r> Partition<'r> {
         for (i, c) in cov_diag.iter_mut().enumerate() {
             *c = self.filter.p[(i, i)];
         }
+        let mut block = [[0.0; 9]; 9];
+        for (i, row) in block.iter_mut().enumerate() {
+            for (j, c) in row.iter_mut().enumerate() {
+                *c = self.filter.p[(idx::POS + i, idx::POS + j)];
+            }
+        }
         FrameOutput {
             cmd: self.last_cmd,
             telemetry: Telemetry {
@@ -465,6 +471,7 @@ impl<'r> Partition<'r> {
                 },
                 dv_estimate_m_s: x.dv,
                 cov_diag,
+                cov_pos_vel_att: block,
                 counters: self.counters,
                 residuals: self.residuals,
                 frames_rejected_time: self.frames_rejected_time,

@@ -210,6 +210,9 @@ pub struct Telemetry {
     pub dv_estimate_m_s: f64,
     /// Diagonal of the error covariance, filter order.
     pub cov_diag: [f64; NAV_STATES],
+    /// Full covariance block of position, velocity and attitude error (filter states 3..12:
+    /// MCI position, MCI velocity, body attitude).
+    pub cov_pos_vel_att: [[f64; 9]; 9],
     /// Per-sensor counters, indexed by [`Sensor`].
     pub counters: [SensorCounters; 5],
     /// Last residual of each sensor, indexed by [`Sensor`] (the IMU slot is unused).

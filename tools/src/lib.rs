@@ -5,5 +5,6 @@
 pub mod bench;
 pub mod closed_loop;
 pub mod design;
+pub mod mc;
 pub mod report;
 pub mod run;

@@ -9,7 +9,7 @@ use interfaces::Vec3;
 use interfaces::errmodel::ErrorParams;
 use interfaces::msgs::{Phase, SensorCounters, SensorFrame, Telemetry};
 use interfaces::scenario::Scenario;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use sim::plant::{Plant, nominal_initial_state};
 
 /// The ground's initial state vector for the filter: the nominal initial state, nominal site,
@@ -58,7 +58,7 @@ pub struct FrameRecord {
 }
 
 /// Summary of a dispersed run.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
     /// Campaign seed.
     pub seed: u64,
@@ -97,6 +97,50 @@ pub struct RunSummary {
     pub all_finite: bool,
 }
 
+/// The full navigation picture at one instant (taken on the statistics grid and at events).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NavSample {
+    /// Time \[s\].
+    pub t_s: f64,
+    /// Phase.
+    pub phase: Phase,
+    /// Truth position, velocity (MCI) and attitude.
+    pub r_true: Vec3,
+    /// Truth velocity, MCI \[m/s\].
+    pub v_true: Vec3,
+    /// Truth attitude.
+    pub q_true: interfaces::Quat,
+    /// Truth site, MCI \[m\].
+    pub site_true: Vec3,
+    /// Estimated position, MCI \[m\].
+    pub r_est: Vec3,
+    /// Estimated velocity, MCI \[m/s\].
+    pub v_est: Vec3,
+    /// Estimated attitude.
+    pub q_est: interfaces::Quat,
+    /// Estimated site, MCI \[m\].
+    pub site_est: Vec3,
+    /// Filter covariance of position, velocity, attitude error.
+    pub cov: [[f64; 9]; 9],
+    /// True ΔV \[m/s\].
+    pub dv_true: f64,
+}
+
+/// One measurement's normalized innovation squared.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NisSample {
+    /// Sensor.
+    pub sensor: interfaces::msgs::Sensor,
+    /// Time \[s\].
+    pub t_s: f64,
+    /// NIS.
+    pub nis: f64,
+    /// Dimension.
+    pub dim: u8,
+    /// Accepted by the gate.
+    pub accepted: bool,
+}
+
 /// A run's summary, its per-frame record, and the last telemetry.
 #[derive(Clone, Debug)]
 pub struct RunResult {
@@ -104,9 +148,19 @@ pub struct RunResult {
     pub summary: RunSummary,
     /// Per-frame record.
     pub frames: Vec<FrameRecord>,
+    /// Navigation samples every [`SAMPLE_EVERY_S`] and at PDI, start of terminal descent and
+    /// touchdown (flagged by `events`).
+    pub samples: Vec<NavSample>,
+    /// Indices into `samples` of PDI, start of terminal descent and touchdown.
+    pub events: [Option<usize>; 3],
+    /// Every measurement's NIS.
+    pub nis: Vec<NisSample>,
     /// Telemetry of the last frame.
     pub last_telemetry: Telemetry,
 }
+
+/// Spacing of the navigation samples \[s\] (the statistics grid).
+pub const SAMPLE_EVERY_S: f64 = 10.0;
 
 /// Flies run `run` of the campaign seeded `seed`. `inject` may alter each sensor frame before the
 /// flight software sees it (fault tests).
@@ -125,7 +179,12 @@ pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&
     let mut all_finite = true;
     let mut last_tel = None;
     let mut touchdown = None;
-    for _ in 0..max_frames {
+    let mut samples = Vec::new();
+    let mut events = [None; 3];
+    let mut nis = Vec::new();
+    let mut last_phase = Phase::Coast;
+    let every = (SAMPLE_EVERY_S / frame_s).round() as u64;
+    for k in 0..max_frames {
         let mut sf = plant.sensor_frame();
         inject(&mut sf);
         let out = fsw.step(&sf);
@@ -146,6 +205,43 @@ pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&
             v_est,
             pos_vel_var: [d[3], d[4], d[5], d[6], d[7], d[8]],
         });
+        for (i, res) in tel.residuals.iter().enumerate() {
+            if res.dim > 0 && res.time == tel.time && i > 0 {
+                nis.push(NisSample {
+                    sensor: interfaces::msgs::Sensor::ALL[i],
+                    t_s: res.time.as_secs_f64(),
+                    nis: res.nis,
+                    dim: res.dim,
+                    accepted: res.accepted,
+                });
+            }
+        }
+        let sample = NavSample {
+            t_s: plant.time().as_secs_f64(),
+            phase: tel.phase,
+            r_true: x.r_mci,
+            v_true: x.v_mci,
+            q_true: x.q_body_to_mci,
+            site_true: plant.site_mci(),
+            r_est,
+            v_est,
+            q_est: interfaces::conventions::from_thesis(tel.nav.q_body_to_mci),
+            site_est: Vec3::from(tel.nav.r_site_mci_m),
+            cov: tel.cov_pos_vel_att,
+            dv_true: x.dv_m_s,
+        };
+        let event = match (last_phase, tel.phase) {
+            (Phase::Coast, Phase::Braking) => Some(0),
+            (Phase::Approach, Phase::TerminalDescent) => Some(1),
+            _ => None,
+        };
+        last_phase = tel.phase;
+        if let Some(e) = event {
+            events[e] = Some(samples.len());
+            samples.push(sample);
+        } else if k.is_multiple_of(every) {
+            samples.push(sample);
+        }
         let site0 = plant.site_mci();
         let h0 = height_above_site(&x.r_mci, &site0);
         let t0 = plant.time().as_secs_f64();
@@ -156,6 +252,8 @@ pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&
         let site1 = plant.site_mci();
         let h1 = height_above_site(&x1.r_mci, &site1);
         if powered && h0 > 0.0 && h1 <= 0.0 {
+            events[2] = Some(samples.len());
+            samples.push(sample);
             let f = h0 / (h0 - h1);
             touchdown = Some((
                 t0 + f * frame_s,
@@ -224,7 +322,7 @@ pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&
         summary.nav_error_attitude_arcsec = att;
         summary.dv_true_m_s = dv;
     }
-    Ok(RunResult { summary, frames, last_telemetry })
+    Ok(RunResult { summary, frames, samples, events, nis, last_telemetry })
 }
 
 /// Landing frame at the true site (the one touchdown errors are measured in).

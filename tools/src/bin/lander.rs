@@ -42,6 +42,34 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Monte Carlo campaign: N dispersed runs in parallel, ensemble statistics and the filter's
+    /// NEES/NIS consistency. Run i equals `lander run --seed S --run i`.
+    Mc {
+        /// Number of runs.
+        #[arg(long, required_unless_present = "merge")]
+        runs: Option<u64>,
+        /// Campaign seed.
+        #[arg(long, required_unless_present = "merge")]
+        seed: Option<u64>,
+        /// Scenario TOML file (default: the embedded baseline).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Run only shard I of K (runs with index ≡ I mod K), written to --out.
+        #[arg(long, value_name = "I/K")]
+        shard: Option<String>,
+        /// Print the statistics as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Directory for the shard file (and, unsharded, campaign.json).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Merge shard files (or directories of them) instead of running.
+        #[arg(long, num_args = 1..)]
+        merge: Vec<PathBuf>,
+    },
     /// Benchmark the flight-software partition's step time and whole-run wall time.
     Bench {
         /// Scenario TOML file (default: the embedded baseline).
@@ -129,6 +157,47 @@ fn run() -> Result<()> {
             }
             if !sum.landed {
                 anyhow::bail!("the run did not reach touchdown within time.max_flight_time_s");
+            }
+        }
+        Cmd::Mc { runs, seed, scenario, threads, shard, json, out, merge } => {
+            if let Some(t) = threads {
+                rayon::ThreadPoolBuilder::new().num_threads(t).build_global()?;
+            }
+            let stats = if !merge.is_empty() {
+                Some(tools::mc::merge(&merge)?)
+            } else {
+                let s = load(&scenario)?;
+                let (runs, seed) = (runs.unwrap_or(0), seed.unwrap_or(0));
+                let (i, k) = match shard {
+                    Some(text) => {
+                        let parsed = text
+                            .split_once('/')
+                            .and_then(|(a, b)| Some((a.parse::<u64>().ok()?, b.parse::<u64>().ok()?)));
+                        match parsed {
+                            Some((i, k)) if k > 0 && i < k => (i, k),
+                            _ => anyhow::bail!("--shard {text}: expected I/K with 0 <= I < K"),
+                        }
+                    }
+                    None => (0, 1),
+                };
+                let sh = tools::mc::run_shard(&s, seed, runs, i, k, !json)?;
+                if let Some(dir) = &out {
+                    let p = tools::mc::write_shard(dir, &sh, i, k)?;
+                    eprintln!("wrote {}", p.display());
+                } else if k > 1 {
+                    anyhow::bail!("a shard needs --out DIR to write its runs to");
+                }
+                if k == 1 { Some(tools::mc::statistics(sh.members, seed, runs)?) } else { None }
+            };
+            if let Some(st) = stats {
+                if let Some(dir) = &out {
+                    std::fs::write(dir.join("campaign.json"), serde_json::to_string_pretty(&st)?)?;
+                }
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&st)?);
+                } else {
+                    print!("{}", tools::mc::stats_text(&st));
+                }
             }
         }
         Cmd::Bench { scenario, runs, json } => {

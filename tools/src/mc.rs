@@ -1,0 +1,406 @@
+//! Monte Carlo campaigns: N dispersed runs of the same partition and plant as `lander run`, in
+//! parallel, with ensemble statistics on a fixed time grid and at events, and the filter's
+//! consistency statistics (NEES of position, velocity and attitude error; NIS per sensor).
+//!
+//! Run i of a campaign seeded S draws every random number from streams derived from (S, i) alone,
+//! so it equals `lander run --seed S --run i`, and any split into shards merges to exactly the
+//! unsharded statistics: shards keep per-run values, and the statistics are always computed from
+//! all runs in index order.
+
+use crate::closed_loop::{Trajectory, fly_reference};
+use crate::run::{NavSample, RunSummary, SAMPLE_EVERY_S, run_dispersed};
+use anyhow::{Context, Result, bail};
+use interfaces::conventions::{attitude_error_body, lvlh_to_mci};
+use interfaces::msgs::Phase;
+use interfaces::scenario::Scenario;
+use nalgebra::{SMatrix, SVector};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Values of one run at one grid time or event.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// Time \[s\].
+    pub t_s: f64,
+    /// True dispersion from the reference at the same time: position (LVLH of the reference:
+    /// downrange, crossrange, up) and velocity \[m, m/s\].
+    pub dispersion: [f64; 6],
+    /// Navigation error, estimate minus truth: position and velocity (LVLH of the truth), attitude
+    /// (body) \[m, m/s, rad\].
+    pub nav_error: [f64; 9],
+    /// Site-relative position navigation error (LVLH of the truth) \[m\].
+    pub relative_nav_error: [f64; 3],
+    /// NEES of position, velocity and attitude error (3 degrees of freedom each).
+    pub nees: [f64; 3],
+    /// ΔV dispersion \[m/s\].
+    pub dv_dispersion: f64,
+}
+
+/// One run of a campaign, as a shard stores it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CampaignRun {
+    /// Run index.
+    pub run: u64,
+    /// The run's summary.
+    pub summary: RunSummary,
+    /// Values on the grid (index = time / grid spacing); `None` after the run ended.
+    pub grid: Vec<Option<Point>>,
+    /// PDI, start of terminal descent, touchdown.
+    pub events: [Option<Point>; 3],
+    /// NIS per sensor (star tracker, altimeter, TRN, velocimeter): (NIS, dimension).
+    pub nis: [Vec<(f64, u8)>; 4],
+}
+
+/// A shard file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Shard {
+    /// Campaign seed.
+    pub seed: u64,
+    /// Total runs of the campaign.
+    pub runs: u64,
+    /// Scenario name.
+    pub scenario: String,
+    /// This shard's runs.
+    pub members: Vec<CampaignRun>,
+}
+
+fn nees(e: &[f64], cov: &[[f64; 9]; 9], first: usize) -> f64 {
+    let mut p = SMatrix::<f64, 3, 3>::zeros();
+    for i in 0..3 {
+        for j in 0..3 {
+            p[(i, j)] = cov[first + i][first + j];
+        }
+    }
+    let v = SVector::<f64, 3>::new(e[0], e[1], e[2]);
+    p.try_inverse().map_or(f64::NAN, |pi| (v.transpose() * pi * v)[(0, 0)])
+}
+
+fn point(smp: &NavSample, reference: Option<&crate::closed_loop::Sample>) -> Point {
+    let l_true = lvlh_to_mci(&smp.r_true, &smp.v_true).transpose();
+    let er = smp.r_est - smp.r_true;
+    let ev = smp.v_est - smp.v_true;
+    let ea = attitude_error_body(&smp.q_est, &smp.q_true);
+    let (pe, ve) = (l_true * er, l_true * ev);
+    let rel = l_true * ((smp.r_est - smp.site_est) - (smp.r_true - smp.site_true));
+    let (disp, dv) = match reference {
+        Some(r) => {
+            let l = lvlh_to_mci(&r.x.r_mci, &r.x.v_mci).transpose();
+            let (dp, dvv) = (l * (smp.r_true - r.x.r_mci), l * (smp.v_true - r.x.v_mci));
+            ([dp.x, dp.y, dp.z, dvv.x, dvv.y, dvv.z], smp.dv_true - r.x.dv_m_s)
+        }
+        None => ([f64::NAN; 6], f64::NAN),
+    };
+    Point {
+        t_s: smp.t_s,
+        dispersion: disp,
+        nav_error: [pe.x, pe.y, pe.z, ve.x, ve.y, ve.z, ea.x, ea.y, ea.z],
+        relative_nav_error: [rel.x, rel.y, rel.z],
+        nees: [
+            nees(&[er.x, er.y, er.z], &smp.cov, 0),
+            nees(&[ev.x, ev.y, ev.z], &smp.cov, 3),
+            nees(&[ea.x, ea.y, ea.z], &smp.cov, 6),
+        ],
+        dv_dispersion: dv,
+    }
+}
+
+/// Reference sample nearest in time (the reference is sampled every frame).
+fn ref_at(traj: &Trajectory, t_s: f64) -> Option<&crate::closed_loop::Sample> {
+    let k = (t_s / traj.frame_s).round() as usize;
+    traj.samples.get(k)
+}
+
+/// Reference event sample: PDI, start of terminal descent, touchdown frame.
+fn ref_event(traj: &Trajectory, e: usize) -> Option<&crate::closed_loop::Sample> {
+    match e {
+        0 => traj.phase_start[Phase::Braking as usize].and_then(|i| traj.samples.get(i)),
+        1 => traj.phase_start[Phase::TerminalDescent as usize].and_then(|i| traj.samples.get(i)),
+        _ => traj.samples.last(),
+    }
+}
+
+/// Flies run `run` and reduces it to campaign values.
+pub fn campaign_run(s: &Scenario, reference: &Trajectory, seed: u64, run: u64) -> Result<CampaignRun> {
+    let r = run_dispersed(s, seed, run, &mut |_| {})?;
+    let n_grid = (s.time.max_flight_time_s / SAMPLE_EVERY_S) as usize + 1;
+    let mut grid = vec![None; n_grid];
+    for (i, smp) in r.samples.iter().enumerate() {
+        if r.events.contains(&Some(i)) && ((smp.t_s / SAMPLE_EVERY_S).fract() > 1e-9) {
+            continue;
+        }
+        let g = (smp.t_s / SAMPLE_EVERY_S).round() as usize;
+        if let Some(slot) = grid.get_mut(g) {
+            *slot = Some(point(smp, ref_at(reference, smp.t_s)));
+        }
+    }
+    let mut events = [None; 3];
+    for (e, slot) in events.iter_mut().enumerate() {
+        *slot = r.events[e].and_then(|i| r.samples.get(i)).map(|smp| point(smp, ref_event(reference, e)));
+    }
+    let mut nis: [Vec<(f64, u8)>; 4] = Default::default();
+    for n in &r.nis {
+        if let Some(v) = nis.get_mut(n.sensor as usize - 1) {
+            v.push((n.nis, n.dim));
+        }
+    }
+    Ok(CampaignRun { run, summary: r.summary, grid, events, nis })
+}
+
+/// Runs the members `i ≡ shard (mod shards)` of a campaign of `runs` runs, in parallel.
+pub fn run_shard(s: &Scenario, seed: u64, runs: u64, shard: u64, shards: u64, progress: bool) -> Result<Shard> {
+    let reference = fly_reference(s)?;
+    let members: Vec<u64> = (0..runs).filter(|i| i % shards == shard).collect();
+    let bar =
+        if progress { indicatif::ProgressBar::new(members.len() as u64) } else { indicatif::ProgressBar::hidden() };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {per_sec}, eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let out: Result<Vec<CampaignRun>> = members
+        .par_iter()
+        .map(|&i| {
+            let r = campaign_run(s, &reference, seed, i);
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    Ok(Shard { seed, runs, scenario: s.name.to_string(), members: out? })
+}
+
+/// Ensemble statistics of one quantity set at one time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PointStats {
+    /// Time \[s\] (grid) or mean time (events).
+    pub t_s: f64,
+    /// Runs contributing.
+    pub n: usize,
+    /// Sample standard deviation of the true dispersion (pos LVLH, vel LVLH).
+    pub dispersion_sigma: [f64; 6],
+    /// Sample standard deviation of the navigation error (pos, vel LVLH; attitude body).
+    pub nav_error_sigma: [f64; 9],
+    /// Sample mean of the navigation error.
+    pub nav_error_mean: [f64; 9],
+    /// Sample standard deviation of the site-relative position navigation error.
+    pub relative_nav_error_sigma: [f64; 3],
+    /// Average NEES of position, velocity, attitude error (3 expected for each).
+    pub nees_mean: [f64; 3],
+    /// Sample standard deviation of the ΔV dispersion \[m/s\].
+    pub dv_sigma: f64,
+    /// Standard deviation of the time itself (PDI time dispersion at the PDI event) \[s\].
+    pub t_sigma: f64,
+}
+
+/// Campaign statistics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CampaignStats {
+    /// Seed.
+    pub seed: u64,
+    /// Runs.
+    pub runs: u64,
+    /// Runs that landed.
+    pub landed: u64,
+    /// Grid statistics (every `SAMPLE_EVERY_S` from the epoch).
+    pub grid: Vec<PointStats>,
+    /// PDI, start of terminal descent, touchdown.
+    pub events: Vec<PointStats>,
+    /// Two-sided 95 % bounds of the average NEES (3 degrees of freedom) for this many runs.
+    pub nees_bounds: [f64; 2],
+    /// Fraction of grid epochs whose average NEES lies inside the bounds: position, velocity,
+    /// attitude.
+    pub nees_fraction_inside: [f64; 3],
+    /// Per sensor (star tracker, altimeter, TRN, velocimeter): samples, mean NIS per degree of
+    /// freedom, and the two-sided 95 % bounds of that mean.
+    pub nis: Vec<(String, usize, f64, [f64; 2])>,
+}
+
+/// Wilson-Hilferty quantile of the χ² distribution with `k` degrees of freedom at standard normal
+/// quantile `z` (within 0.2 % for k ≥ 30; the campaign bands use k = 3N).
+pub fn chi2_quantile(k: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+fn stats_of(points: &[Point]) -> PointStats {
+    let n = points.len();
+    let nf = n as f64;
+    let mean = |f: &dyn Fn(&Point) -> f64| points.iter().map(f).sum::<f64>() / nf;
+    let sigma = |f: &dyn Fn(&Point) -> f64| {
+        if n < 2 {
+            return f64::NAN;
+        }
+        let m = mean(f);
+        (points.iter().map(|p| (f(p) - m).powi(2)).sum::<f64>() / (nf - 1.0)).sqrt()
+    };
+    let mut ps = PointStats {
+        t_s: mean(&|p| p.t_s),
+        n,
+        dispersion_sigma: [0.0; 6],
+        nav_error_sigma: [0.0; 9],
+        nav_error_mean: [0.0; 9],
+        relative_nav_error_sigma: [0.0; 3],
+        nees_mean: [0.0; 3],
+        dv_sigma: sigma(&|p| p.dv_dispersion),
+        t_sigma: sigma(&|p| p.t_s),
+    };
+    for i in 0..6 {
+        ps.dispersion_sigma[i] = sigma(&|p| p.dispersion[i]);
+    }
+    for i in 0..9 {
+        ps.nav_error_sigma[i] = sigma(&|p| p.nav_error[i]);
+        ps.nav_error_mean[i] = mean(&|p| p.nav_error[i]);
+    }
+    for i in 0..3 {
+        ps.relative_nav_error_sigma[i] = sigma(&|p| p.relative_nav_error[i]);
+        ps.nees_mean[i] = mean(&|p| p.nees[i]);
+    }
+    ps
+}
+
+/// Statistics of a complete campaign (runs `0..runs`, each exactly once), in run order.
+pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<CampaignStats> {
+    runs.sort_by_key(|r| r.run);
+    for (i, r) in runs.iter().enumerate() {
+        if r.run != i as u64 {
+            bail!("campaign incomplete or duplicated: expected run {i}, found run {}", r.run);
+        }
+    }
+    if runs.len() as u64 != total {
+        bail!("campaign has {} runs, expected {total}", runs.len());
+    }
+    let n_grid = runs.iter().map(|r| r.grid.len()).max().unwrap_or(0);
+    let mut grid = Vec::new();
+    for g in 0..n_grid {
+        let pts: Vec<Point> = runs.iter().filter_map(|r| r.grid.get(g).copied().flatten()).collect();
+        if pts.len() >= 2 {
+            grid.push(stats_of(&pts));
+        }
+    }
+    let events = (0..3).map(|e| stats_of(&runs.iter().filter_map(|r| r.events[e]).collect::<Vec<_>>())).collect();
+    let n = runs.len() as f64;
+    let nees_bounds = [chi2_quantile(3.0 * n, -1.96) / n, chi2_quantile(3.0 * n, 1.96) / n];
+    let full: Vec<&PointStats> = grid.iter().filter(|p| p.n == runs.len()).collect();
+    let mut nees_fraction_inside = [0.0; 3];
+    for (k, slot) in nees_fraction_inside.iter_mut().enumerate() {
+        let inside =
+            full.iter().filter(|p| p.nees_mean[k] >= nees_bounds[0] && p.nees_mean[k] <= nees_bounds[1]).count();
+        *slot = inside as f64 / full.len().max(1) as f64;
+    }
+    let names = ["star_tracker", "altimeter", "trn", "velocimeter"];
+    let nis = (0..4)
+        .map(|k| {
+            let all: Vec<(f64, u8)> = runs.iter().flat_map(|r| r.nis[k].iter().copied()).collect();
+            let dof: f64 = all.iter().map(|x| f64::from(x.1)).sum();
+            let mean = if dof > 0.0 { all.iter().map(|x| x.0).sum::<f64>() / dof } else { f64::NAN };
+            let bounds = if dof > 0.0 {
+                [chi2_quantile(dof, -1.96) / dof, chi2_quantile(dof, 1.96) / dof]
+            } else {
+                [f64::NAN; 2]
+            };
+            (names[k].to_owned(), all.len(), mean, bounds)
+        })
+        .collect();
+    Ok(CampaignStats {
+        seed,
+        runs: total,
+        landed: runs.iter().filter(|r| r.summary.landed).count() as u64,
+        grid,
+        events,
+        nees_bounds,
+        nees_fraction_inside,
+        nis,
+    })
+}
+
+/// Reads shard files and merges them.
+pub fn merge(paths: &[std::path::PathBuf]) -> Result<CampaignStats> {
+    let mut members = Vec::new();
+    let mut meta: Option<(u64, u64)> = None;
+    for p in paths {
+        let files: Vec<std::path::PathBuf> = if p.is_dir() {
+            let mut v: Vec<_> = std::fs::read_dir(p)
+                .with_context(|| format!("reading {}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| {
+                    f.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.starts_with("shard-") && n.ends_with(".bin"))
+                })
+                .collect();
+            v.sort();
+            v
+        } else {
+            vec![p.clone()]
+        };
+        for f in files {
+            let bytes = std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?;
+            let shard: Shard = postcard::from_bytes(&bytes).with_context(|| format!("decoding {}", f.display()))?;
+            match meta {
+                None => meta = Some((shard.seed, shard.runs)),
+                Some(m) if m != (shard.seed, shard.runs) => bail!(
+                    "{}: shard of a different campaign (seed/runs {:?} vs {m:?})",
+                    f.display(),
+                    (shard.seed, shard.runs)
+                ),
+                _ => {}
+            }
+            members.extend(shard.members);
+        }
+    }
+    let Some((seed, runs)) = meta else { bail!("no shard files found") };
+    statistics(members, seed, runs)
+}
+
+/// Writes a shard file `shard-I-of-K.bin` (postcard: exact floating-point values, NaN included)
+/// into `dir`, atomically (written to a temporary name, then renamed).
+pub fn write_shard(dir: &Path, shard: &Shard, index: u64, count: u64) -> Result<std::path::PathBuf> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let path = dir.join(format!("shard-{index}-of-{count}.bin"));
+    let tmp = path.with_extension("bin.tmp");
+    let bytes = postcard::to_stdvec(shard).context("encoding shard")?;
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &path)?;
+    Ok(path)
+}
+
+/// Summary text of campaign statistics.
+pub fn stats_text(c: &CampaignStats) -> String {
+    let mut out = format!("campaign seed {} runs {}: {} landed\n", c.seed, c.runs, c.landed);
+    out.push_str(&format!(
+        "{:<22} {:>5} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} | {:>7} {:>7} {:>7} | {:>7}\n",
+        "event", "n", "3s DR", "3s CR", "3s ALT", "nav DR", "nav CR", "nav ALT", "NEES r", "NEES v", "NEES a", "3s dV"
+    ));
+    for (name, e) in ["PDI", "terminal descent", "touchdown"].iter().zip(&c.events) {
+        out.push_str(&format!(
+            "{:<22} {:>5} {:>9.2} {:>9.2} {:>9.2} | {:>8.2} {:>8.2} {:>8.2} | {:>7.2} {:>7.2} {:>7.2} | {:>7.2}\n",
+            name,
+            e.n,
+            3.0 * e.dispersion_sigma[0],
+            3.0 * e.dispersion_sigma[1],
+            3.0 * e.dispersion_sigma[2],
+            3.0 * e.relative_nav_error_sigma[0],
+            3.0 * e.relative_nav_error_sigma[1],
+            3.0 * e.relative_nav_error_sigma[2],
+            e.nees_mean[0],
+            e.nees_mean[1],
+            e.nees_mean[2],
+            3.0 * e.dv_sigma
+        ));
+    }
+    out.push_str(&format!(
+        "PDI time dispersion (1 sigma): {:.3} s\n",
+        c.events.first().map_or(f64::NAN, |e| e.t_sigma)
+    ));
+    out.push_str(&format!(
+        "average NEES 95 % bounds [{:.2}, {:.2}]; grid epochs inside: position {:.0} %, velocity {:.0} %, attitude {:.0} %\n",
+        c.nees_bounds[0], c.nees_bounds[1], 100.0 * c.nees_fraction_inside[0], 100.0 * c.nees_fraction_inside[1], 100.0 * c.nees_fraction_inside[2]
+    ));
+    for (name, n, mean, b) in &c.nis {
+        out.push_str(&format!(
+            "NIS {name:<13}: {n:>7} samples, mean per dof {mean:.3} (95 % bounds [{:.3}, {:.3}])\n",
+            b[0], b[1]
+        ));
+    }
+    out
+}
