@@ -253,6 +253,10 @@ pub fn surface_speed(r: &Vec3, v: &Vec3) -> f64 {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MarkovModel {
     specs: [MarkovSpec; NP],
+    /// `exp(−Δt/τ)` of the time-correlated parameters for the frame `cached_dt` (NaN for the
+    /// distance-correlated ones, whose rate depends on the surface speed).
+    cached: [f64; NP],
+    cached_dt: f64,
 }
 
 impl MarkovModel {
@@ -292,7 +296,27 @@ impl MarkovModel {
         if let Some(s) = specs.get_mut(idx::TERRAIN - NC) {
             *s = spec.terrain;
         }
-        MarkovModel { specs }
+        MarkovModel { specs, cached: [f64::NAN; NP], cached_dt: f64::NAN }
+    }
+
+    /// The same model with the time-correlated decay factors precomputed for frames of `dt`.
+    pub fn with_frame(mut self, dt: f64) -> MarkovModel {
+        for (c, s) in self.cached.iter_mut().zip(self.specs.iter()) {
+            *c = match s.corr {
+                interfaces::errspec::Corr::Distance(_) => f64::NAN,
+                _ => libm::exp(-s.rate(0.0) * dt),
+            };
+        }
+        self.cached_dt = dt;
+        self
+    }
+
+    /// Decay factor `exp(−λ_j Δt)` of parameter `j` over `dt` at surface speed `v_surf`.
+    pub fn decay(&self, j: usize, v_surf: f64, dt: f64) -> f64 {
+        match self.cached.get(j) {
+            Some(c) if !c.is_nan() && dt == self.cached_dt => *c,
+            _ => libm::exp(-self.rate(j, v_surf) * dt),
+        }
     }
 
     /// Steady-state σ of parameter `j` (0-based within the parameters).
@@ -331,7 +355,7 @@ pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt:
         x.dv += a_c.norm() * dt;
     }
     // Markov parameters decay exactly (Eq. 3.74-3.75).
-    let decay = |j: usize| libm::exp(-model.rate(j - NC, v_surf) * dt);
+    let decay = |j: usize| model.decay(j - NC, v_surf, dt);
     let scale3 = |v: &mut Vec3, i: usize| {
         for k in 0..3 {
             v[k] *= decay(i + k);
@@ -436,7 +460,7 @@ pub fn frame_transition(
     let mut b = Coupling::zeros();
     let mut d = SVector::<f64, NP>::zeros();
     for j in 0..NP {
-        d[j] = libm::exp(-model.rate(j, v_surf) * dt);
+        d[j] = model.decay(j, v_surf, dt);
     }
     for (c, &i) in COUPLED.iter().enumerate() {
         let (p1, p2) = phi12(model.rate(i - NC, v_surf), dt);
@@ -561,6 +585,10 @@ pub struct Filter {
     acc_qpp: SVector<f64, NP>,
     /// Variance of the white part of the corrected body rate (gyro noise over one frame).
     rate_noise_var: f64,
+    /// ∂e⁻¹/∂ξ̂_gyro of the latest correction whose covariance rows are not yet written.
+    pending_rate: Option<SMatrix<f64, 3, 9>>,
+    /// Continuous core white-noise intensity accumulated over the interval (diagonal, × Δt).
+    acc_qc: SVector<f64, NC>,
     /// Covariance checks that failed (symmetry, finiteness, positive definiteness).
     pub covariance_faults: u32,
 }
@@ -618,7 +646,7 @@ impl Filter {
         let mut f = Filter {
             x: x0,
             p: p0,
-            model: MarkovModel::new(spec),
+            model: MarkovModel::new(spec).with_frame(frame_s),
             spec: *spec,
             acc_a: CoreMat::identity(),
             acc_b: Coupling::zeros(),
@@ -627,6 +655,8 @@ impl Filter {
             acc_qcp: Coupling::zeros(),
             acc_qpp: SVector::<f64, NP>::zeros(),
             rate_noise_var: spec.gyro.noise * spec.gyro.noise / frame_s,
+            pending_rate: None,
+            acc_qc: SVector::<f64, NC>::zeros(),
             covariance_faults: 0,
         };
         f.symmetrize();
@@ -681,11 +711,24 @@ impl Filter {
         Ok(())
     }
 
-    /// Gyro correction (Eqs. 3.68-3.73): the body-rate estimate becomes the compensated gyro,
-    /// and its error `δω = −E_ξ(ω̂) δξ_gyro + η` is written into the covariance.
+    /// Gyro correction (Eqs. 3.68-3.73): the body-rate estimate becomes the compensated gyro
+    /// (every frame), and its error `δω = −E_ξ(ω̂) δξ_gyro + η` is written into the covariance
+    /// rows of the rate before the covariance is next used (propagation, update, reset: between
+    /// uses the gyro rows do not change, so writing the latest correction then is the same as
+    /// writing every one).
     pub fn gyro_correction(&mut self, omega_raw: &Vec3) {
-        let e = remove_errors_xi(omega_raw, &self.x.gyro);
+        self.pending_rate = Some(remove_errors_xi(omega_raw, &self.x.gyro));
         self.x.omega = remove_errors(omega_raw, &self.x.gyro);
+    }
+
+    /// The covariance, with any pending rate rows written.
+    pub fn covariance(&mut self) -> &Cov {
+        self.flush_rate_rows();
+        &self.p
+    }
+
+    fn flush_rate_rows(&mut self) {
+        let Some(e) = self.pending_rate.take() else { return };
         let rows = e * self.p.fixed_view::<9, N>(idx::GYRO, 0);
         for j in 0..N {
             for i in 0..3 {
@@ -721,40 +764,42 @@ impl Filter {
         self.acc_a = a * self.acc_a;
         self.acc_b = new_b;
         self.acc_d.component_mul_assign(&d);
-        // Q_total ← Φ_k Q_total Φ_kᵀ + Q_k.
-        let qpp_c = SVector::<f64, NK>::from_fn(|c, _| COUPLED.get(c).map_or(0.0, |&i| self.acc_qpp[i - NC]));
-        let b_qpp = b * SMatrix::<f64, NK, NK>::from_diagonal(&qpp_c);
-        let aq = a * self.acc_qcp;
-        let mut qcc =
-            a * self.acc_qcc * a.transpose() + aq * b.transpose() + b * aq.transpose() + b_qpp * b.transpose();
-        let mut qcp = aq + b_qpp;
-        for (c, &i) in COUPLED.iter().enumerate() {
-            let f = d[i - NC];
-            for r in 0..NC {
-                qcp[(r, c)] *= f;
-            }
-        }
+        // Noise: the Markov parameters' exactly, per frame (diagonal); the core's white-noise
+        // intensity is summed and mapped through the interval's transition at the epoch.
         let spec = &self.spec;
         let [wg, wa] = spec.random_accel_m_s_rtsec;
         let qv = (wg * wg + wa * wa + spec.accel.noise * spec.accel.noise) * dt;
         let qa = spec.gyro.noise * spec.gyro.noise * dt;
         for k in 0..3 {
-            qcc[(idx::VEL + k, idx::VEL + k)] += qv;
-            qcc[(idx::ATT + k, idx::ATT + k)] += qa;
+            self.acc_qc[idx::VEL + k] += qv;
+            self.acc_qc[idx::ATT + k] += qa;
         }
         if imu.engine_on {
-            qcc[(idx::DV, idx::DV)] += spec.accel.noise * spec.accel.noise * dt;
+            self.acc_qc[idx::DV] += spec.accel.noise * spec.accel.noise * dt;
         }
         for j in 0..NP {
             let s = self.model.sigma(j);
             self.acc_qpp[j] = d[j] * d[j] * self.acc_qpp[j] + s * s * (1.0 - d[j] * d[j]);
         }
-        self.acc_qcc = qcc;
-        self.acc_qcp = qcp;
     }
 
     /// `P ← Φ P Φᵀ + Q` with the accumulated blocks, then resets the accumulators.
+    ///
+    /// The core's white noise, injected uniformly over the interval, is mapped by the trapezoid
+    /// rule, `Q_cc = ½ (A Q_c Aᵀ + Q_c)`; the parameters' noise reaches the core through the
+    /// coupling, growing linearly over the interval: `Q_cp ≈ ½ B q`, `Q_cc += ⅓ B q Bᵀ`. Both are
+    /// exact to first order in |F| Δt (the neglected terms are ≤ 1e-3 of the noise added per
+    /// interval at the reference's peak body rate); the Markov variances themselves are exact.
     pub fn propagate_covariance(&mut self) {
+        self.flush_rate_rows();
+        {
+            let qc = CoreMat::from_diagonal(&self.acc_qc);
+            let qpp_c = SVector::<f64, NK>::from_fn(|c, _| COUPLED.get(c).map_or(0.0, |&i| self.acc_qpp[i - NC]));
+            let bq = self.acc_b * SMatrix::<f64, NK, NK>::from_diagonal(&qpp_c);
+            self.acc_qcc =
+                (self.acc_a * qc * self.acc_a.transpose() + qc) * 0.5 + bq * self.acc_b.transpose() * (1.0 / 3.0);
+            self.acc_qcp = bq * 0.5;
+        }
         // The white part of the body-rate error is not carried across the interval (its effect
         // on attitude is the angle random walk in Q).
         for k in 0..3 {
@@ -809,6 +854,7 @@ impl Filter {
         self.acc_qcc = CoreMat::zeros();
         self.acc_qcp = Coupling::zeros();
         self.acc_qpp = SVector::<f64, NP>::zeros();
+        self.acc_qc = SVector::<f64, NC>::zeros();
     }
 
     /// Joseph-form update (Eq. 2.44) with residual `y`, Jacobian `h`, noise `r`, gated at
@@ -822,6 +868,7 @@ impl Filter {
         r: &SMatrix<f64, M, M>,
         gate: f64,
     ) -> UpdateOutcome {
+        self.flush_rate_rows();
         let mut res = [0.0; 3];
         for (k, slot) in res.iter_mut().enumerate().take(M) {
             *slot = y[k];
@@ -847,6 +894,7 @@ impl Filter {
     }
 
     fn clear_rows(&mut self, first: usize, k: usize) {
+        self.flush_rate_rows();
         for i in first..first + k {
             for j in 0..N {
                 self.p[(i, j)] = 0.0;
