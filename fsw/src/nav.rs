@@ -429,46 +429,124 @@ fn phi12(lambda: f64, dt: f64) -> (f64, f64) {
     }
 }
 
-/// Transition blocks of one frame: core `A = I + F Δt + (F² + Ḟ) Δt²/2` (second order;
-/// |F_cc| Δt ≤ 2e-3), coupling `B` (columns of [`COUPLED`]) with columns
-/// `φ₁ F_cp,j + φ₂ (F_cc F_cp,j + Ḟ_cp,j)` (exact in each parameter's decay), and the exact Markov
-/// factors `D_j = exp(−λ_j Δt)` of all 66 parameters.
+/// The non-identity 3×3 blocks of one frame's core transition `A` (see [`frame_transition`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CoreTransition {
+    ss: Mat3,
+    pp: Mat3,
+    pv: Mat3,
+    pa: Mat3,
+    vp: Mat3,
+    vv: Mat3,
+    va: Mat3,
+    vr: Mat3,
+    aa: Mat3,
+    ar: Mat3,
+}
+
+impl CoreTransition {
+    /// `(A − I) m` for a matrix whose rows are core states, by blocks.
+    fn delta<const C: usize>(&self, m: &SMatrix<f64, NC, C>) -> SMatrix<f64, NC, C> {
+        let row = |i: usize| m.fixed_rows::<3>(i).into_owned();
+        let (s, p, v, a, r) = (row(idx::SITE), row(idx::POS), row(idx::VEL), row(idx::ATT), row(idx::RATE));
+        let mut out = SMatrix::<f64, NC, C>::zeros();
+        out.fixed_rows_mut::<3>(idx::SITE).copy_from(&(self.ss * s));
+        out.fixed_rows_mut::<3>(idx::POS).copy_from(&(self.pp * p + self.pv * v + self.pa * a));
+        out.fixed_rows_mut::<3>(idx::VEL).copy_from(&(self.vp * p + self.vv * v + self.va * a + self.vr * r));
+        out.fixed_rows_mut::<3>(idx::ATT).copy_from(&(self.aa * a + self.ar * r));
+        out
+    }
+
+    /// `A m`.
+    pub fn apply<const C: usize>(&self, m: &SMatrix<f64, NC, C>) -> SMatrix<f64, NC, C> {
+        m + self.delta(m)
+    }
+
+    /// `A` as a dense matrix.
+    pub fn dense(&self) -> CoreMat {
+        self.apply(&CoreMat::identity())
+    }
+}
+
+/// One frame's transition in block form: `A = I + F Δt + (F² + Ḟ) Δt²/2` of the core (second
+/// order; |F_cc| Δt ≤ 2e-3), the coupling `B` to the parameters of [`COUPLED`] with columns
+/// `φ₁ F_cp,j + φ₂ (F_cc F_cp,j + Ḟ_cp,j)` (exact in each parameter's decay), and the exact
+/// Markov factors `D_j = exp(−λ_j Δt)` of all 66 parameters.
 ///
-/// Ḟ is the rate of change of F over the frame: the specific force is fixed in the rotating body
-/// frame, so the velocity rows `−T̂ [â×]` and `−T̂ E_ξ(â)` turn with `Ṫ̂ = T̂ [ω̂×]`. Leaving it out
-/// would miss a relative `ω̂ Δt / 2` (1e-3 at the reference's peak rate) of the attitude-to-velocity
-/// coupling that the midpoint-attitude propagation carries.
+/// F has the blocks of [`error_dynamics`]: `F_SS = [ω_moon×]`, `F_PV = I`, `F_VP = G_r`,
+/// `F_VA = M = −T̂[â×]`, `F_AA = Ω = −[ω̂×]`, `F_AR = I`; so F² has `W²`, `F²_PP = F²_VV = G_r`,
+/// `F²_PA = M`, `F²_VA = M Ω`, `F²_VR = M`, `F²_AA = Ω²`, `F²_AR = Ω`, which is what is assembled
+/// here without forming F² densely. Ḟ is the rate of change of F over the frame: the specific force
+/// is fixed in the rotating body frame, so `M` and the accelerometer coupling `T̂ ∂e⁻¹/∂ξ̂` turn with
+/// `Ṫ̂ = T̂[ω̂×]`. Leaving it out would miss a relative `ω̂ Δt / 2` (1e-3 at the reference's peak
+/// rate) of the attitude-to-velocity coupling that the midpoint-attitude propagation carries.
+pub fn frame_transition_blocks(
+    x: &Estimate,
+    imu: &ImuData,
+    model: &MarkovModel,
+    dt: f64,
+) -> (CoreTransition, Coupling, SVector<f64, NP>) {
+    let a_c = remove_errors(&imu.accel_raw, &x.acc);
+    let t_ib = *x.q.to_rotation_matrix().matrix();
+    let wm = skew(&omega_moon_mci());
+    let g = crate::control::gravity_gradient(&x.r);
+    let m = -t_ib * skew(&a_c);
+    let om = -skew(&x.omega);
+    let turn = t_ib * skew(&x.omega) * t_ib.transpose();
+    let (h, h2) = (dt, dt * dt * 0.5);
+    let i3 = Mat3::identity();
+    let tr = CoreTransition {
+        ss: wm * h + wm * wm * h2,
+        pp: g * h2,
+        pv: i3 * h,
+        pa: m * h2,
+        vp: g * h,
+        vv: g * h2,
+        va: m * h + (m * om + turn * m) * h2,
+        vr: m * h2,
+        aa: om * h + om * om * h2,
+        ar: i3 * h + om * h2,
+    };
+    let v_surf = surface_speed(&x.r, &x.v);
+    let mut d = SVector::<f64, NP>::zeros();
+    for j in 0..NP {
+        d[j] = model.decay(j, v_surf, dt);
+    }
+    let c = t_ib * remove_errors_xi(&imu.accel_raw, &x.acc);
+    let turn_c = turn * c;
+    let an = a_c.norm();
+    let dv_row = if imu.engine_on && an > 1e-9 {
+        (a_c / an).transpose() * remove_errors_xi(&imu.accel_raw, &x.acc)
+    } else {
+        SMatrix::<f64, 1, 9>::zeros()
+    };
+    let mut b = Coupling::zeros();
+    for (col, &i) in COUPLED.iter().enumerate() {
+        let (p1, p2) = phi12(model.rate(i - NC, v_surf), dt);
+        if col < 9 {
+            for k in 0..3 {
+                b[(idx::VEL + k, col)] = p1 * c[(k, col)] + p2 * turn_c[(k, col)];
+                b[(idx::POS + k, col)] = p2 * c[(k, col)];
+            }
+            b[(idx::DV, col)] = p1 * dv_row[(0, col)];
+        } else {
+            let k = col - 9;
+            b[(idx::VEL + k, col)] = p1;
+            b[(idx::POS + k, col)] = p2;
+        }
+    }
+    (tr, b, d)
+}
+
+/// [`frame_transition_blocks`] with the core transition as a dense matrix.
 pub fn frame_transition(
     x: &Estimate,
     imu: &ImuData,
     model: &MarkovModel,
     dt: f64,
 ) -> (CoreMat, Coupling, SVector<f64, NP>) {
-    let (fcc, fcp) = error_dynamics(x, imu);
-    let w = skew(&x.omega);
-    let mut fdot_cc = CoreMat::zeros();
-    let fva = fcc.fixed_view::<3, 3>(idx::VEL, idx::ATT).into_owned();
-    // F_VA = −T̂[â×] ⇒ Ḟ_VA = −T̂[ω̂×][â×] = T̂[ω̂×]T̂ᵀ F_VA.
-    let t_ib = *x.q.to_rotation_matrix().matrix();
-    let turn = t_ib * w * t_ib.transpose();
-    fdot_cc.fixed_view_mut::<3, 3>(idx::VEL, idx::ATT).copy_from(&(turn * fva));
-    let mut fdot_cp = Coupling::zeros();
-    let fvacc = fcp.fixed_view::<3, 9>(idx::VEL, 0).into_owned();
-    fdot_cp.fixed_view_mut::<3, 9>(idx::VEL, 0).copy_from(&(turn * fvacc));
-    let a = CoreMat::identity() + fcc * dt + (fcc * fcc + fdot_cc) * (dt * dt * 0.5);
-    let v_surf = surface_speed(&x.r, &x.v);
-    let mut b = Coupling::zeros();
-    let mut d = SVector::<f64, NP>::zeros();
-    for j in 0..NP {
-        d[j] = model.decay(j, v_surf, dt);
-    }
-    for (c, &i) in COUPLED.iter().enumerate() {
-        let (p1, p2) = phi12(model.rate(i - NC, v_surf), dt);
-        let col = fcp.column(c);
-        let bc = col * p1 + (fcc * col + fdot_cp.column(c)) * p2;
-        b.set_column(c, &bc);
-    }
-    (a, b, d)
+    let (tr, b, d) = frame_transition_blocks(x, imu, model, dt);
+    (tr.dense(), b, d)
 }
 
 /// A measurement prediction and its Jacobian with respect to the error state.
@@ -591,6 +669,8 @@ pub struct Filter {
     acc_qc: SVector<f64, NC>,
     /// Covariance checks that failed (symmetry, finiteness, positive definiteness).
     pub covariance_faults: u32,
+    /// Whether the covariance changed (propagation, update, reset) since the last full check.
+    changed: bool,
 }
 
 /// Result of the covariance invariant check.
@@ -617,24 +697,29 @@ pub fn check_covariance(p: &Cov) -> Result<(), CovarianceFault> {
             }
         }
     }
-    // In-place Cholesky on a copy; a non-positive pivot means not positive definite.
+    // Cholesky on a copy of the lower triangle, column by column (right-looking, so that the
+    // inner loops run down contiguous columns of the column-major storage); a non-positive pivot
+    // means not positive definite. Bounded: N pivots.
     let mut l = *p;
+    let data = l.as_mut_slice();
     for j in 0..N {
-        let mut d = l[(j, j)];
-        for k in 0..j {
-            d -= l[(j, k)] * l[(j, k)];
-        }
+        let d = data[j * N + j];
         if d.is_nan() || d <= 0.0 {
             return Err(CovarianceFault::NotPositiveDefinite);
         }
         let d = libm::sqrt(d);
-        l[(j, j)] = d;
-        for i in (j + 1)..N {
-            let mut s = l[(i, j)];
-            for k in 0..j {
-                s -= l[(i, k)] * l[(j, k)];
+        let inv = 1.0 / d;
+        for i in j..N {
+            data[j * N + i] *= inv;
+        }
+        // Trailing update: column k (k > j) of the lower triangle loses l_kj · column j.
+        for k in (j + 1)..N {
+            let lkj = data[j * N + k];
+            if lkj != 0.0 {
+                for i in k..N {
+                    data[k * N + i] -= lkj * data[j * N + i];
+                }
             }
-            l[(i, j)] = s / d;
         }
     }
     Ok(())
@@ -658,6 +743,7 @@ impl Filter {
             pending_rate: None,
             acc_qc: SVector::<f64, NC>::zeros(),
             covariance_faults: 0,
+            changed: true,
         };
         f.symmetrize();
         f
@@ -690,6 +776,21 @@ impl Filter {
             panic!("navigation invariant violated: {r:?}, estimate valid: {}", self.x.is_valid());
         }
         r
+    }
+
+    /// End-of-frame invariant check: the full check (finite, symmetric, Cholesky) if the
+    /// covariance changed this frame, the cheap one otherwise. The covariance is thus verified
+    /// symmetric positive definite as it stands at the end of every frame; the per-frame gyro
+    /// correction writes the rate rows as a linear function of the gyro rows plus independent
+    /// white noise, which preserves positive definiteness by construction.
+    pub fn end_of_frame_check(&mut self) -> Result<(), CovarianceFault> {
+        if self.changed {
+            self.changed = false;
+            self.flush_rate_rows();
+            self.assert_invariants()
+        } else {
+            self.assert_invariants_cheap()
+        }
     }
 
     /// The per-frame part of the invariant check (finite estimate and diagonal, unit quaternion;
@@ -747,11 +848,11 @@ impl Filter {
 
     /// Propagates the state one frame and accumulates the frame's transition and noise.
     pub fn propagate_frame(&mut self, imu: &ImuData, dt: f64) {
-        let (a, b, d) = frame_transition(&self.x, imu, &self.model, dt);
+        let (a, b, d) = frame_transition_blocks(&self.x, imu, &self.model, dt);
         let v_surf = surface_speed(&self.x.r, &self.x.v);
         propagate_state(&mut self.x, imu, &self.model, dt, v_surf);
         // Φ_total ← Φ_k Φ_total in block form.
-        let new_b = a * self.acc_b + {
+        let new_b = a.apply(&self.acc_b) + {
             let mut bd = b;
             for (c, &i) in COUPLED.iter().enumerate() {
                 let f = self.acc_d[i - NC];
@@ -761,7 +862,7 @@ impl Filter {
             }
             bd
         };
-        self.acc_a = a * self.acc_a;
+        self.acc_a = a.apply(&self.acc_a);
         self.acc_b = new_b;
         self.acc_d.component_mul_assign(&d);
         // Noise: the Markov parameters' exactly, per frame (diagonal); the core's white-noise
@@ -848,6 +949,7 @@ impl Filter {
             self.p[(idx::RATE + k, idx::RATE + k)] += self.rate_noise_var;
         }
         self.symmetrize();
+        self.changed = true;
         self.acc_a = CoreMat::identity();
         self.acc_b = Coupling::zeros();
         self.acc_d = SVector::<f64, NP>::repeat(1.0);
@@ -889,7 +991,7 @@ impl Filter {
         self.p = p2;
         self.symmetrize();
         self.x.inject(&dx);
-        let _ = self.assert_invariants();
+        self.changed = true;
         UpdateOutcome { residual: res, nis, accepted: true }
     }
 
@@ -910,7 +1012,7 @@ impl Filter {
         self.p.fixed_view_mut::<3, 3>(idx::MAP, idx::MAP).copy_from(cov);
         self.x.map = Vec3::zeros();
         self.symmetrize();
-        let _ = self.assert_invariants();
+        self.changed = true;
     }
 
     /// The altimeter becomes site-relative: the terrain-bias estimate restarts at zero with
@@ -919,7 +1021,7 @@ impl Filter {
         self.clear_rows(idx::TERRAIN, 1);
         self.p[(idx::TERRAIN, idx::TERRAIN)] = var;
         self.x.alt.z = 0.0;
-        let _ = self.assert_invariants();
+        self.changed = true;
     }
 }
 

@@ -402,14 +402,13 @@ impl<'r> Partition<'r> {
             self.frames += 1;
             if self.frames.is_multiple_of(u64::from(self.cfg.covariance_divider)) {
                 self.filter.propagate_covariance();
-                let _ = self.filter.assert_invariants();
             }
         }
         if gap_frames > 0 {
             self.filter.gyro_correction(&imu.omega_raw);
         }
         self.aiding(f);
-        let _ = self.filter.assert_invariants_cheap();
+        let _ = self.filter.end_of_frame_check();
         self.silence_check();
         let x = &self.filter.x;
         let nav = NavState {
