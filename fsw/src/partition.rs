@@ -78,17 +78,7 @@ impl PartitionConfig {
 pub fn initial_covariance(spec: &ErrorSpec, x0: &Estimate) -> Cov {
     let mut p = Cov::zeros();
     // Vehicle translational state: LVLH → MCI.
-    let [sr, sc, sa] = spec.dsn_position_m;
-    let [srr, scr, sar] = spec.dsn_velocity_m_s;
-    let rho = spec.dsn_correlation;
-    let mut lv = SMatrix::<f64, 6, 6>::zeros();
-    for (i, s) in [sr, sc, sa, srr, scr, sar].iter().enumerate() {
-        lv[(i, i)] = s * s;
-    }
-    for (i, j, c) in [(0, 5, rho * sr * sar), (1, 4, rho * sc * scr), (2, 3, rho * sa * srr)] {
-        lv[(i, j)] = c;
-        lv[(j, i)] = c;
-    }
+    let lv = spec.dsn_covariance_lvlh();
     let l = lvlh_to_mci(&x0.r, &x0.v);
     let mut t = SMatrix::<f64, 6, 6>::zeros();
     t.fixed_view_mut::<3, 3>(0, 0).copy_from(&l);
@@ -118,6 +108,22 @@ pub fn initial_covariance(spec: &ErrorSpec, x0: &Estimate) -> Cov {
         p[(j, j)] = (s * s).max(1e-30);
     }
     p
+}
+
+/// The navigation message guidance consumes, from the estimate.
+pub fn nav_state(x: &Estimate, now: TimeNs) -> NavState {
+    NavState {
+        time: now,
+        r_mci_m: x.r.into(),
+        v_mci_m_s: x.v.into(),
+        q_body_to_mci: to_thesis(&x.q),
+        omega_body_rad_s: x.omega.into(),
+        r_site_mci_m: x.r_site.into(),
+        g_d_mci_m_s2: x.g_d.into(),
+        thrust_scale: x.thr.scale.into(),
+        thrust_misalignment_rad: x.thr.misalignment.into(),
+        thrust_bias_m_s2: x.thr.bias.into(),
+    }
 }
 
 /// One frame's output.
@@ -317,30 +323,36 @@ impl<'r> Partition<'r> {
                 self.record(Sensor::Altimeter, alt.time, out, 1);
             }
         }
-        let trn = f.trn_body_m;
-        if trn.present && self.fresh(Sensor::Trn, trn.time, now) {
-            if !finite(&trn.value) || Vec3::from(trn.value).norm() > 1e7 {
-                self.invalid(Sensor::Trn);
-            } else {
-                let pred = trn_model(&self.filter.x);
-                let y = Vec3::from(trn.value) - Vec3::new(pred.z[0], pred.z[1], pred.z[2]);
-                let r = SMatrix::<f64, 3, 3>::identity() * (spec.trn.noise * spec.trn.noise);
-                let out = self.filter.update(&SVector::<f64, 3>::from(y), &pred.h, &r, g3);
-                self.record(Sensor::Trn, trn.time, out, 3);
-            }
+        let trn_noise = spec.trn.noise;
+        self.vector_update(Sensor::Trn, &f.trn_body_m, now, 1e7, trn_model, trn_noise, g3);
+        let vel_noise = spec.velocimeter.noise;
+        self.vector_update(Sensor::Velocimeter, &f.velocimeter_body_m_s, now, 1e4, velocimeter_model, vel_noise, g3);
+    }
+
+    /// A three-axis aiding measurement: freshness, plausibility (norm below `max_norm`), then the
+    /// gated Joseph update with `model` and white noise `sigma` per axis.
+    fn vector_update(
+        &mut self,
+        sensor: Sensor,
+        sample: &Sample<[f64; 3]>,
+        now: TimeNs,
+        max_norm: f64,
+        model: fn(&Estimate) -> crate::nav::Prediction<3>,
+        sigma: f64,
+        gate: f64,
+    ) {
+        if !sample.present || !self.fresh(sensor, sample.time, now) {
+            return;
         }
-        let vel = f.velocimeter_body_m_s;
-        if vel.present && self.fresh(Sensor::Velocimeter, vel.time, now) {
-            if !finite(&vel.value) || Vec3::from(vel.value).norm() > 1e4 {
-                self.invalid(Sensor::Velocimeter);
-            } else {
-                let pred = velocimeter_model(&self.filter.x);
-                let y = Vec3::from(vel.value) - Vec3::new(pred.z[0], pred.z[1], pred.z[2]);
-                let r = SMatrix::<f64, 3, 3>::identity() * (spec.velocimeter.noise * spec.velocimeter.noise);
-                let out = self.filter.update(&SVector::<f64, 3>::from(y), &pred.h, &r, g3);
-                self.record(Sensor::Velocimeter, vel.time, out, 3);
-            }
+        if !finite(&sample.value) || Vec3::from(sample.value).norm() > max_norm {
+            self.invalid(sensor);
+            return;
         }
+        let pred = model(&self.filter.x);
+        let y = Vec3::from(sample.value) - Vec3::new(pred.z[0], pred.z[1], pred.z[2]);
+        let r = SMatrix::<f64, 3, 3>::identity() * (sigma * sigma);
+        let out = self.filter.update(&SVector::<f64, 3>::from(y), &pred.h, &r, gate);
+        self.record(sensor, sample.time, out, 3);
     }
 
     fn silence_check(&mut self) {
@@ -410,19 +422,7 @@ impl<'r> Partition<'r> {
         self.aiding(f);
         let _ = self.filter.end_of_frame_check();
         self.silence_check();
-        let x = &self.filter.x;
-        let nav = NavState {
-            time: now,
-            r_mci_m: x.r.into(),
-            v_mci_m_s: x.v.into(),
-            q_body_to_mci: to_thesis(&x.q),
-            omega_body_rad_s: x.omega.into(),
-            r_site_mci_m: x.r_site.into(),
-            g_d_mci_m_s2: x.g_d.into(),
-            thrust_scale: x.thr.scale.into(),
-            thrust_misalignment_rad: x.thr.misalignment.into(),
-            thrust_bias_m_s2: x.thr.bias.into(),
-        };
+        let nav = nav_state(&self.filter.x, now);
         match self.gnc.step(&nav) {
             Ok(out) => {
                 self.last_cmd = out.cmd;
@@ -456,18 +456,7 @@ impl<'r> Partition<'r> {
                 time: now,
                 phase: self.gnc.phase(),
                 t_pdi: self.t_pdi,
-                nav: NavState {
-                    time: now,
-                    r_mci_m: x.r.into(),
-                    v_mci_m_s: x.v.into(),
-                    q_body_to_mci: to_thesis(&x.q),
-                    omega_body_rad_s: x.omega.into(),
-                    r_site_mci_m: x.r_site.into(),
-                    g_d_mci_m_s2: x.g_d.into(),
-                    thrust_scale: x.thr.scale.into(),
-                    thrust_misalignment_rad: x.thr.misalignment.into(),
-                    thrust_bias_m_s2: x.thr.bias.into(),
-                },
+                nav: nav_state(x, now),
                 dv_estimate_m_s: x.dv,
                 cov_diag,
                 cov_pos_vel_att: block,

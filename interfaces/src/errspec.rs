@@ -238,6 +238,24 @@ impl ErrorSpec {
         }
     }
 
+    /// The DSN initial-condition covariance in LVLH (downrange, crossrange, altitude, then their
+    /// rates) with the correlations of Table 8.1 (erratum 2 applied): DR ↔ ALT-rate, CR ↔ CR-rate,
+    /// ALT ↔ DR-rate.
+    pub fn dsn_covariance_lvlh(&self) -> nalgebra::Matrix6<f64> {
+        let [sr, sc, sa] = self.dsn_position_m;
+        let [srr, scr, sar] = self.dsn_velocity_m_s;
+        let rho = self.dsn_correlation;
+        let mut p = nalgebra::Matrix6::<f64>::zeros();
+        for (i, s) in [sr, sc, sa, srr, scr, sar].iter().enumerate() {
+            p[(i, i)] = s * s;
+        }
+        for (i, j, c) in [(0, 5, rho * sr * sar), (1, 4, rho * sc * scr), (2, 3, rho * sa * srr)] {
+            p[(i, j)] = c;
+            p[(j, i)] = c;
+        }
+        p
+    }
+
     /// Altimeter noise 1σ at `altitude_m` (altitude bands of Table 8.2).
     pub fn altimeter_noise_m(&self, altitude_m: f64) -> f64 {
         if altitude_m > 20_000.0 {

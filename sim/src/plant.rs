@@ -124,22 +124,9 @@ pub fn nominal_initial_state(s: &Scenario) -> TruthState {
     TruthState { r_mci: r, v_mci: v, q_body_to_mci: q, omega_body: q.inverse() * rate, dv_m_s: 0.0 }
 }
 
-/// The DSN initial-condition covariance in LVLH (downrange, crossrange, altitude, and rates), with
-/// the correlations of Table 8.1 (erratum 2 applied).
+/// The DSN initial-condition covariance in LVLH (see [`ErrorSpec::dsn_covariance_lvlh`]).
 pub fn dsn_covariance_lvlh(spec: &ErrorSpec) -> nalgebra::Matrix6<f64> {
-    let [sr, sc, sa] = spec.dsn_position_m;
-    let [srr, scr, sar] = spec.dsn_velocity_m_s;
-    let rho = spec.dsn_correlation;
-    let mut p = nalgebra::Matrix6::<f64>::zeros();
-    for (i, s) in [sr, sc, sa, srr, scr, sar].iter().enumerate() {
-        p[(i, i)] = s * s;
-    }
-    // DR ↔ ALT-rate, CR ↔ CR-rate, ALT ↔ DR-rate.
-    for (i, j, c) in [(0, 5, rho * sr * sar), (1, 4, rho * sc * scr), (2, 3, rho * sa * srr)] {
-        p[(i, j)] = c;
-        p[(j, i)] = c;
-    }
-    p
+    spec.dsn_covariance_lvlh()
 }
 
 /// The plant.
