@@ -50,8 +50,8 @@ pub struct PartitionConfig {
     pub spec: ErrorSpec,
     /// Covariance propagation every this many frames.
     pub covariance_divider: u32,
-    /// Gates: 1 and 3 degrees of freedom.
-    pub gates: [f64; 2],
+    /// Chi-square gates: star tracker, altimeter, TRN, velocimeter.
+    pub gates: [f64; 4],
     /// IMU limits: rate \[rad/s\], specific force \[m/s²\].
     pub imu_limits: [f64; 2],
     /// Silence threshold in sensor periods.
@@ -66,7 +66,7 @@ impl PartitionConfig {
             gnc: GncConfig::from_scenario(s, false),
             spec: ErrorSpec::from_scenario(s),
             covariance_divider: n.covariance_divider.max(1),
-            gates: [n.gate_chi2_1dof, n.gate_chi2_3dof],
+            gates: [n.gate_star_tracker, n.gate_altimeter, n.gate_trn, n.gate_velocimeter],
             imu_limits: [n.imu_max_rate_deg_s * interfaces::constants::DEG_RAD, n.imu_max_accel_m_s2],
             silence_periods: n.silence_periods.max(1),
         }
@@ -282,7 +282,7 @@ impl<'r> Partition<'r> {
     fn aiding(&mut self, f: &SensorFrame) {
         let now = f.time;
         let spec = self.cfg.spec;
-        let [g1, g3] = self.cfg.gates;
+        let [g_st, g_alt, g_trn, g_vel] = self.cfg.gates;
         // Switches of the measurement models, latched once on the estimate.
         let range = self.estimated_range();
         if !self.near_site && range < spec.altimeter_near_site_range_m {
@@ -306,7 +306,7 @@ impl<'r> Partition<'r> {
                 let (pred, h) = star_tracker_model(&self.filter.x);
                 let y = attitude_error_body(&from_thesis(st.value), &pred);
                 let r = SMatrix::<f64, 3, 3>::identity() * (spec.star_tracker_noise_rad * spec.star_tracker_noise_rad);
-                let out = self.filter.update(&SVector::<f64, 3>::from(y), &h, &r, g3);
+                let out = self.filter.update(&SVector::<f64, 3>::from(y), &h, &r, g_st);
                 self.record(Sensor::StarTracker, st.time, out, 3);
             }
         }
@@ -319,14 +319,14 @@ impl<'r> Partition<'r> {
                 let sigma = spec.altimeter_noise_m(self.estimated_altitude());
                 let y = SVector::<f64, 1>::new(alt.value - pred.z[0]);
                 let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
-                let out = self.filter.update(&y, &pred.h, &r, g1);
+                let out = self.filter.update(&y, &pred.h, &r, g_alt);
                 self.record(Sensor::Altimeter, alt.time, out, 1);
             }
         }
         let trn_noise = spec.trn.noise;
-        self.vector_update(Sensor::Trn, &f.trn_body_m, now, 1e7, trn_model, trn_noise, g3);
+        self.vector_update(Sensor::Trn, &f.trn_body_m, now, 1e7, trn_model, trn_noise, g_trn);
         let vel_noise = spec.velocimeter.noise;
-        self.vector_update(Sensor::Velocimeter, &f.velocimeter_body_m_s, now, 1e4, velocimeter_model, vel_noise, g3);
+        self.vector_update(Sensor::Velocimeter, &f.velocimeter_body_m_s, now, 1e4, velocimeter_model, vel_noise, g_vel);
     }
 
     /// A three-axis aiding measurement: freshness, plausibility (norm below `max_norm`), then the

@@ -47,10 +47,14 @@ pub struct Scenario {
 pub struct NavigationConfig {
     /// The covariance is propagated every this many minor frames (the state every frame).
     pub covariance_divider: u32,
-    /// Chi-square gate on the normalized innovation squared, 1-dimensional measurements.
-    pub gate_chi2_1dof: f64,
-    /// Chi-square gate, 3-dimensional measurements.
-    pub gate_chi2_3dof: f64,
+    /// Chi-square gate on the star tracker's normalized innovation squared (3 dof).
+    pub gate_star_tracker: f64,
+    /// Chi-square gate, altimeter (1 dof).
+    pub gate_altimeter: f64,
+    /// Chi-square gate, TRN (3 dof).
+    pub gate_trn: f64,
+    /// Chi-square gate, velocimeter (3 dof).
+    pub gate_velocimeter: f64,
     /// IMU samples implying a body rate above this are refused \[deg/s\].
     pub imu_max_rate_deg_s: f64,
     /// IMU samples implying a specific force above this are refused \[m/s²\].
@@ -808,8 +812,10 @@ impl Scenario {
                 allowed: "a divisor of every sensor period in frames (updates fall on covariance epochs)",
             });
         }
-        Check::range("navigation.gate_chi2_1dof", n.gate_chi2_1dof, 1.0, 1e6, "1 ..= 1e6")?;
-        Check::range("navigation.gate_chi2_3dof", n.gate_chi2_3dof, 1.0, 1e6, "1 ..= 1e6")?;
+        Check::range("navigation.gate_star_tracker", n.gate_star_tracker, 1.0, 1e6, "1 ..= 1e6")?;
+        Check::range("navigation.gate_altimeter", n.gate_altimeter, 1.0, 1e6, "1 ..= 1e6")?;
+        Check::range("navigation.gate_trn", n.gate_trn, 1.0, 1e6, "1 ..= 1e6")?;
+        Check::range("navigation.gate_velocimeter", n.gate_velocimeter, 1.0, 1e6, "1 ..= 1e6")?;
         Check::range("navigation.imu_max_rate_deg_s", n.imu_max_rate_deg_s, 1.0, 3600.0, "1 ..= 3600 deg/s")?;
         Check::range("navigation.imu_max_accel_m_s2", n.imu_max_accel_m_s2, 1.0, 1000.0, "1 ..= 1000 m/s²")?;
         Check::range("navigation.silence_periods", n.silence_periods as f64, 1.0, 1000.0, "1 ..= 1000")?;

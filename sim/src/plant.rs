@@ -151,7 +151,15 @@ pub struct Plant {
     rng_vel: Stream,
     periods: [u64; 4],
     last_thrust_body: Vec3,
+    param_frames: u64,
+    param_dt: f64,
+    param_ds: f64,
 }
+
+/// Period at which the error parameters are advanced \[s\]. CHOICE: their shortest correlation
+/// (100 s in time; the 10 km terrain bias, ~6 s at orbital speed) is far longer, and the exact
+/// transition over the period keeps their statistics exact; the value is held in between.
+pub const PARAM_STEP_S: f64 = 1.0;
 
 impl Plant {
     /// A plant for run `run` of a campaign seeded `seed`. With `dispersed` false every error and
@@ -232,6 +240,9 @@ impl Plant {
             rng_trn: Stream::new(seed, run, StreamId::Trn),
             rng_vel: Stream::new(seed, run, StreamId::Velocimeter),
             last_thrust_body: Vec3::zeros(),
+            param_frames: ((PARAM_STEP_S / frame_s).round() as u64).max(1),
+            param_dt: 0.0,
+            param_ds: 0.0,
         }
     }
 
@@ -382,13 +393,20 @@ impl Plant {
         let dv = apply_errors(&a_thr_body, &e.accel.params()) * dt + vrw;
         self.pending_imu = Some(ImuSample { delta_theta_body_rad: dtheta.into(), delta_v_body_m_s: dv.into() });
         self.last_thrust_body = a_thr_body;
-        // Error processes: time and surface distance covered this frame (Eq. 3.40).
+        // Error processes: advanced every `PARAM_STEP_S` with the exact transition over the time
+        // and surface distance covered (Eq. 3.40) since the last step.
         if noisy {
             let r = self.x.r_mci;
             let v = self.x.v_mci;
             let ir = r.normalize();
             let v_surf = (v - ir * ir.dot(&v) - omega_moon_mci().cross(&r)).norm();
-            let ds = v_surf * dt;
+            self.param_dt += dt;
+            self.param_ds += v_surf * dt;
+        }
+        if noisy && (self.k + 1).is_multiple_of(self.param_frames) {
+            let (dt, ds) = (self.param_dt, self.param_ds);
+            self.param_dt = 0.0;
+            self.param_ds = 0.0;
             let rng = &mut self.rng_params;
             let er = &mut self.errors;
             er.gyro.step(dt, ds, rng);

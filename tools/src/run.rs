@@ -175,7 +175,7 @@ pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&
     };
     let frame_s = plant.frame_s();
     let max_frames = (s.time.max_flight_time_s / frame_s).ceil() as u64;
-    let mut frames = Vec::new();
+    let mut frames = Vec::with_capacity(max_frames.min(1 << 20) as usize);
     let mut all_finite = true;
     let mut last_tel = None;
     let mut touchdown = None;
