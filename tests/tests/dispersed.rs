@@ -158,3 +158,45 @@ fn sixty_second_trn_dropout_is_counted_and_the_run_lands() {
     assert!(c.silences >= 1, "TRN silence not detected: {c:?}");
     check_landing(&r, 5_000.0);
 }
+
+#[test]
+fn missing_imu_sample_and_stale_or_repeated_aiding_samples_are_counted() {
+    // An IMU sample that never arrives is bridged on the last good one; a star-tracker sample
+    // whose time repeats the previous one, and an altimeter sample older than the frame, are
+    // refused on time; a non-finite TRN sample is refused as invalid. The run still lands.
+    let s = tests::baseline();
+    let (mut imu_dropped, mut st_repeated, mut alt_stale, mut trn_nan) = (false, false, false, false);
+    let mut last_st = None;
+    let r = run_dispersed(&s, 9, 0, &mut |f: &mut SensorFrame| {
+        let t = f.time.as_secs_f64();
+        if !imu_dropped && t >= 3450.0 && f.imu.present {
+            f.imu.present = false;
+            imu_dropped = true;
+        }
+        if f.star_tracker.present {
+            if !st_repeated && t >= 3500.0 {
+                if let Some(prev) = last_st {
+                    f.star_tracker.time = prev;
+                    st_repeated = true;
+                }
+            } else {
+                last_st = Some(f.star_tracker.time);
+            }
+        }
+        if !alt_stale && t >= 3550.0 && f.altimeter_m.present {
+            f.altimeter_m.time = interfaces::conventions::TimeNs(f.time.0 - 3 * 20_000_000);
+            alt_stale = true;
+        }
+        if !trn_nan && f.trn_body_m.present {
+            f.trn_body_m.value[0] = f64::INFINITY;
+            trn_nan = true;
+        }
+    })
+    .unwrap();
+    assert!(imu_dropped && st_repeated && alt_stale && trn_nan);
+    assert_eq!(counters(&r, Sensor::Imu).silences, 1);
+    assert_eq!(counters(&r, Sensor::StarTracker).rejected_time, 1);
+    assert_eq!(counters(&r, Sensor::Altimeter).rejected_time, 1);
+    assert_eq!(counters(&r, Sensor::Trn).rejected_invalid, 1);
+    check_landing(&r, 50.0);
+}
