@@ -407,28 +407,6 @@ pub fn error_dynamics(x: &Estimate, imu: &ImuData) -> (CoreMat, Coupling) {
     (fcc, fcp)
 }
 
-/// ∫₀^Δt (Δt − s)^{k−1}/(k−1)! e^{−λ s} ds for k = 1, 2 (series for small λΔt).
-fn phi12(lambda: f64, dt: f64) -> (f64, f64) {
-    let x = lambda * dt;
-    if x < 0.1 {
-        // Alternating series Σ (−x)^n / (n+k)!; eight terms leave < 0.1⁸/8! relative error.
-        let (mut p1, mut p2, mut term) = (0.0, 0.0, 1.0);
-        let mut fact1 = 1.0; // (n+1)!
-        let mut fact2 = 2.0; // (n+2)!
-        for n in 0..8 {
-            p1 += term / fact1;
-            p2 += term / fact2;
-            term *= -x;
-            fact1 *= (n + 2) as f64;
-            fact2 *= (n + 3) as f64;
-        }
-        (p1 * dt, p2 * dt * dt)
-    } else {
-        let e = libm::exp(-x);
-        ((1.0 - e) / lambda, (x - 1.0 + e) / (lambda * lambda))
-    }
-}
-
 /// The non-identity 3×3 blocks of one frame's core transition `A` (see [`frame_transition`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CoreTransition {
@@ -436,6 +414,7 @@ pub struct CoreTransition {
     pp: Mat3,
     pv: Mat3,
     pa: Mat3,
+    pr: Mat3,
     vp: Mat3,
     vv: Mat3,
     va: Mat3,
@@ -451,7 +430,7 @@ impl CoreTransition {
         let (s, p, v, a, r) = (row(idx::SITE), row(idx::POS), row(idx::VEL), row(idx::ATT), row(idx::RATE));
         let mut out = SMatrix::<f64, NC, C>::zeros();
         out.fixed_rows_mut::<3>(idx::SITE).copy_from(&(self.ss * s));
-        out.fixed_rows_mut::<3>(idx::POS).copy_from(&(self.pp * p + self.pv * v + self.pa * a));
+        out.fixed_rows_mut::<3>(idx::POS).copy_from(&(self.pp * p + self.pv * v + self.pa * a + self.pr * r));
         out.fixed_rows_mut::<3>(idx::VEL).copy_from(&(self.vp * p + self.vv * v + self.va * a + self.vr * r));
         out.fixed_rows_mut::<3>(idx::ATT).copy_from(&(self.aa * a + self.ar * r));
         out
@@ -468,18 +447,30 @@ impl CoreTransition {
     }
 }
 
-/// One frame's transition in block form: `A = I + F Δt + (F² + Ḟ) Δt²/2` of the core (second
-/// order; |F_cc| Δt ≤ 2e-3), the coupling `B` to the parameters of [`COUPLED`] with columns
-/// `φ₁ F_cp,j + φ₂ (F_cc F_cp,j + Ḟ_cp,j)` (exact in each parameter's decay), and the exact
-/// Markov factors `D_j = exp(−λ_j Δt)` of all 66 parameters.
+/// Right Jacobian of the rotation vector: `exp(φ + δ) = exp(φ) exp(J_r(φ) δ)` to first order in δ.
+fn right_jacobian(phi: &Vec3) -> Mat3 {
+    let t = phi.norm();
+    let k = skew(phi);
+    if t < 1e-4 {
+        // Series to the terms the frame's |φ| ≤ 2e-3 can see (next term ~t⁴/120 ≈ 1e-13).
+        return Mat3::identity() - k * 0.5 + k * k * (1.0 / 6.0);
+    }
+    Mat3::identity() - k * ((1.0 - libm::cos(t)) / (t * t)) + k * k * ((t - libm::sin(t)) / (t * t * t))
+}
+
+/// One frame's transition in block form: the exact Jacobian of [`propagate_state`] (the error
+/// state after the frame as a function of the error state before it), as `A` (core), `B` (the
+/// coupled parameters of [`COUPLED`], taken at the frame start as the propagation uses them) and
+/// `D` (the exact Markov factors `exp(−λ_j Δt)` of all 66 parameters).
 ///
-/// F has the blocks of [`error_dynamics`]: `F_SS = [ω_moon×]`, `F_PV = I`, `F_VP = G_r`,
-/// `F_VA = M = −T̂[â×]`, `F_AA = Ω = −[ω̂×]`, `F_AR = I`; so F² has `W²`, `F²_PP = F²_VV = G_r`,
-/// `F²_PA = M`, `F²_VA = M Ω`, `F²_VR = M`, `F²_AA = Ω²`, `F²_AR = Ω`, which is what is assembled
-/// here without forming F² densely. Ḟ is the rate of change of F over the frame: the specific force
-/// is fixed in the rotating body frame, so `M` and the accelerometer coupling `T̂ ∂e⁻¹/∂ξ̂` turn with
-/// `Ṫ̂ = T̂[ω̂×]`. Leaving it out would miss a relative `ω̂ Δt / 2` (1e-3 at the reference's peak
-/// rate) of the attitude-to-velocity coupling that the midpoint-attitude propagation carries.
+/// The propagation is the midpoint scheme `r_mid = r + v Δt/2 + a Δt²/8`,
+/// `a = T̂ R_h â + g(r_mid) + ĝ_d` (thrust applied at the mid-frame attitude `R_h = exp(ω̂ Δt/2)`),
+/// `v' = v + a Δt`, `r' = r + v Δt + a Δt²/2`, `q' = q exp(ω̂ Δt)`. Its derivatives are:
+/// `∂a_thr/∂δθ = −T̂[(R_h â)×]`, `∂a_thr/∂δω = −T̂ R_h [â×] J_r(ω̂Δt/2) Δt/2`,
+/// `∂a_thr/∂ξ̂_acc = T̂ R_h ∂e⁻¹/∂ξ̂`, every one carried through `r_mid` by `G_r(r_mid)`;
+/// `δθ' = R(ω̂Δt)ᵀ δθ + J_r(ω̂Δt) Δt δω`; the site rotates exactly with the Moon. These are the
+/// thesis' continuous Jacobians (Eqs. 3.4, 3.32-3.34, 3.62-3.63, 3.67, 5.16) integrated exactly
+/// over the frame as the flight software integrates them.
 pub fn frame_transition_blocks(
     x: &Estimate,
     imu: &ImuData,
@@ -488,51 +479,61 @@ pub fn frame_transition_blocks(
 ) -> (CoreTransition, Coupling, SVector<f64, NP>) {
     let a_c = remove_errors(&imu.accel_raw, &x.acc);
     let t_ib = *x.q.to_rotation_matrix().matrix();
-    let wm = skew(&omega_moon_mci());
-    let g = crate::control::gravity_gradient(&x.r);
-    let m = -t_ib * skew(&a_c);
-    let om = -skew(&x.omega);
-    let turn = t_ib * skew(&x.omega) * t_ib.transpose();
-    let (h, h2) = (dt, dt * dt * 0.5);
+    let half = x.omega * (dt * 0.5);
+    let r_h = *Quat::from_scaled_axis(half).to_rotation_matrix().matrix();
+    let a_h = r_h * a_c;
+    let a_i = t_ib * a_h;
+    let r_mid = x.r + x.v * (dt * 0.5) + (gravity(&x.r) + x.g_d + a_i) * (dt * dt * 0.125);
+    let gm = crate::control::gravity_gradient(&r_mid);
+    let g0 = crate::control::gravity_gradient(&x.r);
     let i3 = Mat3::identity();
+    // ∂a/∂(·) through r_mid: the thrust and g_d terms also move r_mid by Δt²/8.
+    let through = i3 + gm * (dt * dt * 0.125);
+    let m_theta = through * (-t_ib * skew(&a_h));
+    let m_omega = through * (-t_ib * r_h * skew(&a_c) * right_jacobian(&half) * (dt * 0.5));
+    let dadr = gm * (i3 + g0 * (dt * dt * 0.125));
+    let dadv = gm * (dt * 0.5);
+    let (h, h2) = (dt, dt * dt * 0.5);
+    let ang = OMEGA_MOON_RAD_S * dt;
+    let rz = Mat3::new(libm::cos(ang), -libm::sin(ang), 0.0, libm::sin(ang), libm::cos(ang), 0.0, 0.0, 0.0, 1.0);
+    let step = x.omega * dt;
+    let r_step = *Quat::from_scaled_axis(step).to_rotation_matrix().matrix();
     let tr = CoreTransition {
-        ss: wm * h + wm * wm * h2,
-        pp: g * h2,
-        pv: i3 * h,
-        pa: m * h2,
-        vp: g * h,
-        vv: g * h2,
-        va: m * h + (m * om + turn * m) * h2,
-        vr: m * h2,
-        aa: om * h + om * om * h2,
-        ar: i3 * h + om * h2,
+        ss: rz - i3,
+        pp: dadr * h2,
+        pv: i3 * h + dadv * h2,
+        pa: m_theta * h2,
+        pr: m_omega * h2,
+        vp: dadr * h,
+        vv: dadv * h,
+        va: m_theta * h,
+        vr: m_omega * h,
+        aa: r_step.transpose() - i3,
+        ar: right_jacobian(&step) * h,
     };
     let v_surf = surface_speed(&x.r, &x.v);
     let mut d = SVector::<f64, NP>::zeros();
     for j in 0..NP {
         d[j] = model.decay(j, v_surf, dt);
     }
-    let c = t_ib * remove_errors_xi(&imu.accel_raw, &x.acc);
-    let turn_c = turn * c;
+    let e_acc = remove_errors_xi(&imu.accel_raw, &x.acc);
+    let k_acc = through * t_ib * r_h * e_acc;
     let an = a_c.norm();
-    let dv_row = if imu.engine_on && an > 1e-9 {
-        (a_c / an).transpose() * remove_errors_xi(&imu.accel_raw, &x.acc)
-    } else {
-        SMatrix::<f64, 1, 9>::zeros()
-    };
+    let dv_row =
+        if imu.engine_on && an > 1e-9 { (a_c / an).transpose() * e_acc * dt } else { SMatrix::<f64, 1, 9>::zeros() };
     let mut b = Coupling::zeros();
-    for (col, &i) in COUPLED.iter().enumerate() {
-        let (p1, p2) = phi12(model.rate(i - NC, v_surf), dt);
+    for col in 0..NK {
+        for k in 0..3 {
+            let (kv, kp) = if col < 9 {
+                (k_acc[(k, col)], k_acc[(k, col)])
+            } else {
+                (through[(k, col - 9)], through[(k, col - 9)])
+            };
+            b[(idx::VEL + k, col)] = kv * h;
+            b[(idx::POS + k, col)] = kp * h2;
+        }
         if col < 9 {
-            for k in 0..3 {
-                b[(idx::VEL + k, col)] = p1 * c[(k, col)] + p2 * turn_c[(k, col)];
-                b[(idx::POS + k, col)] = p2 * c[(k, col)];
-            }
-            b[(idx::DV, col)] = p1 * dv_row[(0, col)];
-        } else {
-            let k = col - 9;
-            b[(idx::VEL + k, col)] = p1;
-            b[(idx::POS + k, col)] = p2;
+            b[(idx::DV, col)] = dv_row[(0, col)];
         }
     }
     (tr, b, d)
@@ -1030,12 +1031,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn phi_series_and_closed_form_agree_at_the_switch() {
-        let dt = 1.0;
-        let (a1, a2) = phi12(0.0999999, dt);
-        let (b1, b2) = phi12(0.1000001, dt);
-        assert!((a1 - b1).abs() < 1e-7 && (a2 - b2).abs() < 1e-7);
-        let (z1, z2) = phi12(0.0, 0.02);
-        assert!((z1 - 0.02).abs() < 1e-18 && (z2 - 0.0002).abs() < 1e-18);
+    fn right_jacobian_series_and_closed_form_agree() {
+        let a = right_jacobian(&Vec3::new(0.99e-4, 0.0, 0.0));
+        let b = right_jacobian(&Vec3::new(1.01e-4, 0.0, 0.0));
+        assert!((a - b).abs().max() < 1e-5);
+        // exp(φ + δ) = exp(φ) exp(J_r δ) to first order.
+        let phi = Vec3::new(0.3, -0.2, 0.5);
+        let d = Vec3::new(1e-7, -2e-7, 3e-7);
+        let lhs = Quat::from_scaled_axis(phi + d);
+        let rhs = Quat::from_scaled_axis(phi) * Quat::from_scaled_axis(right_jacobian(&phi) * d);
+        assert!((lhs.inverse() * rhs).scaled_axis().norm() < 1e-12);
     }
 }

@@ -84,6 +84,14 @@ fn frame_transition_matches_central_differences_of_the_state_propagation() {
             propagate_state(&mut xp, &imu, &m, dt, vs);
             propagate_state(&mut xm, &imu, &m, dt, vs);
             let fd = (xp.minus(&base) - xm.minus(&base)) / (2.0 * h);
+            // Position rows respond to angle, rate and parameter columns with entries of 1e-6 to
+            // 1e-4, which the round-off of 1.7e6 m positions hides at small steps: they are also
+            // checked with a step 1e4 times larger (below), where that floor is 1.5e-7.
+            let big = if j >= 9 { h * 1e4 } else { h };
+            let (mut bp, mut bm) = (perturbed(&x0, j, big), perturbed(&x0, j, -big));
+            propagate_state(&mut bp, &imu, &m, dt, vs);
+            propagate_state(&mut bm, &imu, &m, dt, vs);
+            let fd_big = (bp.minus(&base) - bm.minus(&base)) / (2.0 * big);
             for i in 0..N {
                 let analytic = if i < NC && j < NC {
                     a[(i, j)]
@@ -106,12 +114,22 @@ fn frame_transition_matches_central_differences_of_the_state_propagation() {
                 let floor = 8.0 * f64::EPSILON * magnitude / (2.0 * h);
                 let err = ((fd[i] - analytic).abs() - floor).max(0.0) / (1.0 + analytic.abs());
                 worst = worst.max(err);
-                // The transition is exp(F dt) to second order with |F| dt ≤ 2e-3, so its
-                // truncation is ~|F dt|³ ≈ 1e-8 relative to the identity; the RK2 integrator
-                // differs from the exponential at the same order; difference-quotient round-off
-                // is ≤ 1e-9. 1e-7 is an order above all three and well below every term that
-                // could be wrong (the smallest coupling checked here, velocity from g_d, is dt =
-                // 2e-2; the gravity gradient is checked separately below).
+                if (3..6).contains(&i) && j >= 9 {
+                    // Large-step check of the position rows: round-off floor at the large step,
+                    // plus the central difference's truncation (step² / 6 relative, ≤ 2e-5 at
+                    // 1e-2 rad; zero for the scale factors and biases, which enter linearly).
+                    let floor_big = 8.0 * f64::EPSILON * magnitude / (2.0 * big);
+                    let tol = floor_big + 1e-4 * analytic.abs() + 1e-12;
+                    assert!(
+                        (fd_big[i] - analytic).abs() < tol,
+                        "engine {engine_on}: Φ[{i},{j}] analytic {analytic:e}, fd (large step) {:e}",
+                        fd_big[i]
+                    );
+                }
+                // The transition is the exact Jacobian of the propagation, so the difference is
+                // the central difference's own error: truncation O(ε²) (≤ 1e-12 relative at the
+                // steps used) and round-off (the floor). 1e-7 leaves margin and still catches any
+                // missing term above it (the gravity gradient, ~2e-8, is checked separately).
                 assert!(err < 1e-7, "engine {engine_on}: Φ[{i},{j}] analytic {analytic:e}, fd {:e}", fd[i]);
             }
         }
