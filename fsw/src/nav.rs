@@ -15,7 +15,8 @@
 //! * every minor frame (50 Hz): the state is propagated with the compensated IMU increments
 //!   (Eqs. 3.51-3.57, 3.64), the gyro correction of Eqs. 3.68-3.73 is applied to state and
 //!   covariance, and the frame's transition matrix and process noise are accumulated in block
-//!   form (16×16 core, 16×66 coupling, 66 diagonal Markov factors);
+//!   form (16×16 core, 16×12 coupling to the accelerometer ξ and g_d, 66 diagonal Markov
+//!   factors); the frame's transition is the exact Jacobian of the frame's propagation;
 //! * every `covariance_divider` frames (1 s): `P ← Φ P Φᵀ + Q` with the accumulated blocks. The
 //!   Markov factors are the exact `exp(−∫λ dt)` (Eqs. 3.35-3.43; λ = v⊥/d for distance-correlated
 //!   parameters) and their noise the exact `σ²(1 − exp(−2∫λ dt))`;

@@ -4,10 +4,11 @@
 //!
 //! Rate groups (chosen so that a flight computer of the thesis' era could afford them):
 //! * 50 Hz minor frame: input checks, gyro correction, IMU state propagation and transition
-//!   accumulation (about 30 k floating-point operations), guidance hold, thrust command, steering;
+//!   accumulation (block-sparse 16×16 and 16×12 products, a few thousand multiply-adds), guidance
+//!   hold, thrust command, steering;
 //! * 10 Hz: guidance law (`time.guidance_divider`);
-//! * 1 Hz: 82-state covariance propagation in block form (about 0.2 M operations) and the
-//!   covariance invariant check (Cholesky, about 0.2 M);
+//! * 1 Hz: 82-state covariance propagation in block form and the covariance invariant check
+//!   (Cholesky, ~n³/6 ≈ 9e4 multiply-adds), once per frame in which the covariance changed;
 //! * sensor rates (0.5 Hz star tracker, altimeter, velocimeter; 0.1 Hz TRN): Joseph updates,
 //!   O(n² m) each.
 //!
