@@ -5,6 +5,7 @@
 //! The plant never calls flight code; the closed loop is assembled in `tools`.
 
 pub mod dynamics;
+pub mod linear;
 pub mod orbit;
 pub mod plant;
 pub mod processes;
