@@ -381,33 +381,6 @@ pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt:
     scale3(&mut x.g_d, idx::GD);
 }
 
-/// Continuous core dynamics F_cc (16×16) and core-parameter coupling F_cp (16×12, the columns of
-/// [`COUPLED`]; every other parameter enters no core equation) of the error state at the
-/// estimate (Eqs. 3.4, 3.32-3.34, 3.62-3.63, 3.67, 3.73, 5.16).
-pub fn error_dynamics(x: &Estimate, imu: &ImuData) -> (CoreMat, Coupling) {
-    let mut fcc = CoreMat::zeros();
-    let mut fcp = Coupling::zeros();
-    let a_c = remove_errors(&imu.accel_raw, &x.acc);
-    let t_ib = *x.q.to_rotation_matrix().matrix();
-    let set = |m: &mut CoreMat, i: usize, j: usize, b: &Mat3| m.fixed_view_mut::<3, 3>(i, j).copy_from(b);
-    set(&mut fcc, idx::SITE, idx::SITE, &skew(&omega_moon_mci()));
-    set(&mut fcc, idx::POS, idx::VEL, &Mat3::identity());
-    set(&mut fcc, idx::VEL, idx::POS, &crate::control::gravity_gradient(&x.r));
-    set(&mut fcc, idx::VEL, idx::ATT, &(-t_ib * skew(&a_c)));
-    set(&mut fcc, idx::ATT, idx::ATT, &(-skew(&x.omega)));
-    set(&mut fcc, idx::ATT, idx::RATE, &Mat3::identity());
-    // ∂a_c/∂ξ̂ exactly at the estimate (Eq. 3.60 gives −E_ξ at ξ̂ = 0).
-    let e = remove_errors_xi(&imu.accel_raw, &x.acc);
-    fcp.fixed_view_mut::<3, 9>(idx::VEL, 0).copy_from(&(t_ib * e));
-    fcp.fixed_view_mut::<3, 3>(idx::VEL, 9).copy_from(&Mat3::identity());
-    let an = a_c.norm();
-    if imu.engine_on && an > 1e-9 {
-        let row = (a_c / an).transpose() * e;
-        fcp.fixed_view_mut::<1, 9>(idx::DV, 0).copy_from(&row);
-    }
-    (fcc, fcp)
-}
-
 /// The non-identity 3×3 blocks of one frame's core transition `A` (see [`frame_transition`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CoreTransition {

@@ -124,11 +124,6 @@ pub fn nominal_initial_state(s: &Scenario) -> TruthState {
     TruthState { r_mci: r, v_mci: v, q_body_to_mci: q, omega_body: q.inverse() * rate, dv_m_s: 0.0 }
 }
 
-/// The DSN initial-condition covariance in LVLH (see [`ErrorSpec::dsn_covariance_lvlh`]).
-pub fn dsn_covariance_lvlh(spec: &ErrorSpec) -> nalgebra::Matrix6<f64> {
-    spec.dsn_covariance_lvlh()
-}
-
 /// The plant.
 #[derive(Clone, Debug)]
 pub struct Plant {
@@ -183,7 +178,7 @@ impl Plant {
         if dispersed {
             // Vehicle translational state: DSN covariance in LVLH, rotated to MCI.
             let l = lvlh_to_mci(&x.r_mci, &x.v_mci);
-            let chol = dsn_covariance_lvlh(&spec).cholesky().map(|c| c.l()).unwrap_or_else(nalgebra::Matrix6::zeros);
+            let chol = spec.dsn_covariance_lvlh().cholesky().map(|c| c.l()).unwrap_or_else(nalgebra::Matrix6::zeros);
             let n = nalgebra::Vector6::from_iterator((0..6).map(|_| rng_ic.normal()));
             let d = chol * n;
             x.r_mci += l * Vec3::new(d[0], d[1], d[2]);

@@ -5,7 +5,7 @@ use fsw::nav::idx;
 use interfaces::conventions::lvlh_to_mci;
 use interfaces::errspec::ErrorSpec;
 use nalgebra::{Matrix6, Vector6};
-use sim::plant::{Plant, dsn_covariance_lvlh, nominal_initial_state};
+use sim::plant::{Plant, nominal_initial_state};
 
 #[test]
 fn dsn_initial_condition_sampling_matches_the_filter_covariance() {
@@ -23,7 +23,7 @@ fn dsn_initial_condition_sampling_matches_the_filter_covariance() {
         cov += d * d.transpose();
     }
     cov /= n as f64;
-    let expected = dsn_covariance_lvlh(&spec);
+    let expected = spec.dsn_covariance_lvlh();
     // Sample variances of n = 4000 draws: relative standard error √(2/n) = 2.2 %; 5σ = 11 %.
     // Correlation coefficients: standard error (1 − ρ²)/√n = 0.003 at ρ = −0.9; bound 0.02.
     for i in 0..6 {

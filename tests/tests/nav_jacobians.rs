@@ -3,8 +3,8 @@
 //! Jacobian against its prediction, and the gyro correction against e⁻¹.
 
 use fsw::nav::{
-    ErrVec, Estimate, ImuData, MarkovModel, N, NC, NP, altimeter_model, error_dynamics, frame_transition, idx,
-    propagate_state, star_tracker_model, trn_model, velocimeter_model,
+    ErrVec, Estimate, ImuData, MarkovModel, N, NC, NP, altimeter_model, frame_transition, idx, propagate_state,
+    star_tracker_model, trn_model, velocimeter_model,
 };
 use interfaces::conventions::attitude_error_body;
 use interfaces::errmodel::{ErrorParams, e_xi, remove_errors};
@@ -160,9 +160,6 @@ fn gravity_gradient_block_matches_central_differences() {
             assert!((a[(idx::VEL + i, idx::POS + j)] - g[(i, j)] * dt).abs() < 1e-3 * g.abs().max() * dt);
         }
     }
-    // And the continuous F carries it directly.
-    let (fcc, _) = error_dynamics(&x0, &imu);
-    assert!((fcc.fixed_view::<3, 3>(idx::VEL, idx::POS) - g).abs().max() < 1e-20);
 }
 
 fn check_h<const M: usize>(
