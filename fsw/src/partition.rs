@@ -38,8 +38,8 @@ use nalgebra::{SMatrix, SVector};
 
 const _: () = assert!(N == NAV_STATES);
 
-/// Longest gap bridged in one frame, in frames (20 s at 50 Hz); a longer gap is bridged over
-/// this many frames and the rest is counted as missed.
+/// Most propagation steps spent bridging a gap (20 s at 50 Hz): a longer gap is bridged in this
+/// many equal, longer steps, so the work stays bounded and the estimate stays on time.
 pub const MAX_GAP_FRAMES: u64 = 1000;
 
 /// Partition configuration, SI.
@@ -142,7 +142,7 @@ pub struct Partition<'r> {
     cfg: PartitionConfig,
     filter: Filter,
     gnc: Gnc<'r>,
-    frames: u64,
+    propagated_ns: u64,
     last_frame_time: Option<TimeNs>,
     last_imu: ImuData,
     counters: [SensorCounters; 5],
@@ -176,7 +176,7 @@ impl<'r> Partition<'r> {
             cfg,
             filter,
             gnc,
-            frames: 0,
+            propagated_ns: 0,
             last_frame_time: None,
             last_imu: ImuData { omega_raw: x0.omega, accel_raw: Vec3::zeros(), engine_on: false },
             counters: [SensorCounters::default(); 5],
@@ -397,10 +397,8 @@ impl<'r> Partition<'r> {
             return self.output(now);
         }
         let frame_ns = self.cfg.gnc.frame_ns;
-        let gap_frames = match self.last_frame_time {
-            Some(last) => (now.0 - last.0).div_ceil(frame_ns),
-            None => 0,
-        };
+        let prev = self.last_frame_time;
+        let gap_frames = prev.map_or(0, |last| (now.0 - last.0).div_ceil(frame_ns));
         if gap_frames > 1 {
             self.frames_missed = self.frames_missed.saturating_add((gap_frames - 1).min(u64::from(u32::MAX)) as u32);
         }
@@ -408,17 +406,20 @@ impl<'r> Partition<'r> {
         let mut imu = if gap_frames == 0 { self.last_imu } else { self.imu_sample(&f.imu, now) };
         // The engine state over the frame just ended is the one last commanded.
         imu.engine_on = Vec3::from(self.last_cmd.thrust_accel_body_m_s2).norm() > 0.0;
-        let frame_s = self.frame_s();
-        for _ in 0..gap_frames.min(MAX_GAP_FRAMES) {
+        // Propagate over the whole elapsed time: one step per frame, or, for a gap longer than
+        // MAX_GAP_FRAMES, that many equal steps (bounded work; the estimate stays on time).
+        let elapsed_ns = prev.map_or(0, |l| now.0 - l.0);
+        let steps = gap_frames.min(MAX_GAP_FRAMES);
+        let epoch_ns = frame_ns.saturating_mul(u64::from(self.cfg.covariance_divider));
+        for i in 0..steps {
+            let step_ns = elapsed_ns * (i + 1) / steps - elapsed_ns * i / steps;
             self.filter.gyro_correction(&imu.omega_raw);
-            self.filter.propagate_frame(&imu, frame_s);
-            self.frames += 1;
-            if self.frames.is_multiple_of(u64::from(self.cfg.covariance_divider)) {
+            self.filter.propagate_frame(&imu, step_ns as f64 * 1e-9);
+            let before = self.propagated_ns / epoch_ns;
+            self.propagated_ns = self.propagated_ns.saturating_add(step_ns);
+            if self.propagated_ns / epoch_ns > before {
                 self.filter.propagate_covariance();
             }
-        }
-        if gap_frames > 0 {
-            self.filter.gyro_correction(&imu.omega_raw);
         }
         self.aiding(f);
         let _ = self.filter.end_of_frame_check();

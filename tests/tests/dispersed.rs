@@ -5,6 +5,7 @@
 //! definite; run after every propagation and update, and with `strict-invariants` panicking on a
 //! violation) never fail.
 
+use interfaces::Vec3;
 use interfaces::msgs::{Sensor, SensorFrame};
 use tools::run::{RunResult, run_dispersed};
 
@@ -199,4 +200,29 @@ fn missing_imu_sample_and_stale_or_repeated_aiding_samples_are_counted() {
     assert_eq!(counters(&r, Sensor::Altimeter).rejected_time, 1);
     assert_eq!(counters(&r, Sensor::Trn).rejected_invalid, 1);
     check_landing(&r, 50.0);
+}
+
+#[test]
+fn a_forty_second_gap_is_bridged_in_bounded_steps_and_the_estimate_stays_on_time() {
+    // Nominal plant (no errors), so the only navigation error is what the bridging makes. 40 s is
+    // twice MAX_GAP_FRAMES: the filter propagates the whole gap in 1000 longer steps on the last
+    // IMU sample (the coast: no thrust, a steady turn at the orbit rate).
+    let s = tests::baseline();
+    let cfg = fsw::partition::PartitionConfig::from_scenario(&s);
+    let mut plant = sim::plant::Plant::new(&s, 0, 0, false);
+    let mut part = Box::new(fsw::partition::Partition::new(cfg, tools::run::initial_estimate(&s), None).unwrap());
+    let mut cmd = interfaces::msgs::ActuatorCmd::default();
+    for k in 0..(100 * 50 + 2000) {
+        let sf = plant.sensor_frame();
+        if !(5_000..7_000).contains(&k) {
+            cmd = part.step(&sf).cmd;
+        }
+        plant.step(&cmd);
+    }
+    let out = part.step(&plant.sensor_frame());
+    assert_eq!(out.telemetry.frames_missed, 2000, "the 2000 frames not delivered");
+    let err = (Vec3::from(out.telemetry.nav.r_mci_m) - plant.truth().r_mci).norm();
+    // 40 s of coast at 1.6 km/s: an estimate left 20 s behind would be ~32 km off.
+    assert!(err < 5.0, "position error after the gap: {err} m");
+    assert_eq!(out.telemetry.covariance_faults, 0);
 }
