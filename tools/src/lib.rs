@@ -6,5 +6,6 @@ pub mod bench;
 pub mod closed_loop;
 pub mod design;
 pub mod mc;
+pub mod plots;
 pub mod report;
 pub mod run;

@@ -25,6 +25,9 @@ enum Cmd {
         /// Write the full time history (every minor frame) to this CSV file.
         #[arg(long)]
         csv: Option<PathBuf>,
+        /// Write SVG figures (altitude against range, the final approach, thrust and pitch) here.
+        #[arg(long)]
+        plots: Option<PathBuf>,
     },
     /// One dispersed closed-loop run: every error source on, the flight software navigating
     /// itself. Prints touchdown (truth), navigation error, ΔV, PDI time and sensor counts.
@@ -129,12 +132,17 @@ fn main() {
 fn run() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Reference { scenario, json, csv } => {
+        Cmd::Reference { scenario, json, csv, plots } => {
             let s = load(&scenario)?;
             let traj = tools::closed_loop::fly_reference(&s)?;
             let sum = tools::report::summarize(&s, &traj);
             if let Some(path) = csv {
                 tools::report::write_csv(&s, &traj, &path).with_context(|| format!("writing {}", path.display()))?;
+            }
+            if let Some(dir) = plots {
+                for p in tools::plots::reference_plots(&s, &traj, &dir)? {
+                    eprintln!("wrote {}", p.display());
+                }
             }
             if json {
                 println!("{}", serde_json::to_string_pretty(&sum)?);
