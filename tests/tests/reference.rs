@@ -57,6 +57,16 @@ fn reference_reproduces_the_section_8_1_profile() {
     assert!(sum.touchdown_miss_m < 1.0, "touchdown miss {}", sum.touchdown_miss_m);
     assert!((sum.dv_total_m_s - 1934.4).abs() <= 60.0, "dV {}", sum.dv_total_m_s);
     assert!(sum.thrust_accel_min_powered_m_s2 > 0.0, "thrust went to {}", sum.thrust_accel_min_powered_m_s2);
+    // The descent descends: from PDI to touchdown the altitude never climbs back by more than
+    // 0.1 m above its running minimum (a polynomial braking path flown from the orbit tangent can
+    // climb kilometres over the curving surface; the design rules that out).
+    let i_pdi = traj.phase_start[Phase::Braking as usize].unwrap();
+    let mut lowest = f64::INFINITY;
+    for smp in &traj.samples[i_pdi..] {
+        let alt = smp.x.r_mci.norm() - interfaces::constants::R_MOON_M;
+        assert!(alt < lowest + 0.1, "altitude climbs to {alt} m at t = {} s", smp.time.as_secs_f64());
+        lowest = lowest.min(alt);
+    }
 }
 
 #[test]

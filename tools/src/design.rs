@@ -16,9 +16,11 @@
 //!    vertical that a 0.9 m/s final descent with no horizontal velocity forces: a path cannot
 //!    stay on a 15° line and arrive moving straight down.
 //! 3. **Pitch-up** (cubic): back from that state to the braking-end position; fixes the braking-end
-//!    velocity and acceleration (acceleration is continuous across both switches).
+//!    velocity (the acceleration is continuous into the approach; the pitch-up itself starts with
+//!    a throttle and attitude step).
 //! 4. **Braking** (quartic, E-guidance): from the PDI state actually reached by the coast (flown
-//!    with the plant) to the braking-end state.
+//!    with the plant) to the braking-end position and velocity, starting with retrograde thrust
+//!    whose magnitude is the smallest-ΔV one that keeps the altitude falling monotonically.
 //!
 //! Each phase's target is its polynomial continued to `target_time_s`, beyond the switch, and
 //! expressed relative to the site in the landing frame with the inverse of
@@ -56,9 +58,9 @@ pub struct ProfileSpec {
 }
 
 /// Section 8.1: PDI at 22.65 km; 412 m at 1368 m to go; 136 m at 389 m; 30 m above the site at
-/// just under 1 m/s (0.9 m/s chosen). The approach-start speed, 22 m/s, is chosen so that the
-/// total ΔV comes out at the thesis' 1934.4 m/s (a 1-m/s scan: 18 → 1959, 20 → 1941, 22 → 1933,
-/// 24 → 1930 m/s).
+/// just under 1 m/s (0.9 m/s chosen). The approach-start speed, 22 m/s, gives the lowest peak
+/// thrust (7.3 m/s²) and the glide slope nearest 15° of a 18-22 m/s scan, over which the total ΔV
+/// moves by only 2 m/s (1931 → 1929 m/s; the thesis: 1934.4 m/s).
 pub const SECTION_8_1: ProfileSpec = ProfileSpec {
     pdi_altitude_m: 22_650.0,
     braking_end_lf_m: (-1368.0, 412.0),
@@ -196,6 +198,53 @@ fn approach_shape(spec: &ProfileSpec, dur: f64) -> (f64, f64, f64) {
     (best.1, best.2, best.3)
 }
 
+/// Quartic from (r0, v0, a0) to (r_T, v_T) over `t`: position, velocity, acceleration at `s`.
+fn quartic_from_start(r0: &Vec3, v0: &Vec3, a0: &Vec3, end: &Target, t: f64) -> impl Fn(f64) -> Target + use<> {
+    let (r0, v0, a0) = (*r0, *v0, *a0);
+    let dr = end.r_mci - r0 - v0 * t - a0 * (t * t / 2.0);
+    let dv = end.v_mci - v0 - a0 * t;
+    let j = dr * (24.0 / t.powi(3)) - dv * (6.0 / (t * t));
+    let q = dr * (-72.0 / t.powi(4)) + dv * (24.0 / t.powi(3));
+    move |s: f64| Target {
+        r_mci: r0 + v0 * s + a0 * (s * s / 2.0) + j * (s.powi(3) / 6.0) + q * (s.powi(4) / 24.0),
+        v_mci: v0 + a0 * s + j * (s * s / 2.0) + q * (s.powi(3) / 6.0),
+        a_mci: a0 + j * s + q * (s * s / 2.0),
+    }
+}
+
+/// The braking quartic (see `design`): initial thrust retrograde, magnitude scanned 0.5-10 m/s²
+/// in 0.01 m/s² steps (bounded), smallest thrust-ΔV among the paths whose altitude never rises.
+fn braking_quartic(r0: &Vec3, v0: &Vec3, end: &Target, t: f64) -> Result<impl Fn(f64) -> Target + use<>> {
+    let back = -v0.normalize();
+    let mut best: Option<(f64, f64)> = None;
+    for k in 50..=1000 {
+        let thrust = k as f64 * 0.01;
+        let a0 = gravity(r0) + back * thrust;
+        let p = quartic_from_start(r0, v0, &a0, end, t);
+        let n = t.ceil() as usize;
+        let (mut dv, mut prev_alt, mut monotone) = (0.0, f64::INFINITY, true);
+        for i in 0..=n {
+            let s_ = (i as f64).min(t);
+            let st = p(s_);
+            let alt = st.r_mci.norm();
+            if alt > prev_alt + 1e-6 {
+                monotone = false;
+                break;
+            }
+            prev_alt = alt;
+            dv += (st.a_mci - gravity(&st.r_mci)).norm();
+        }
+        if monotone && best.is_none_or(|(b, _)| dv < b) {
+            best = Some((dv, thrust));
+        }
+    }
+    let Some((_, thrust)) = best else {
+        bail!("no initial braking thrust gives a monotonically descending braking path")
+    };
+    let a0 = gravity(r0) + back * thrust;
+    Ok(quartic_from_start(r0, v0, &a0, end, t))
+}
+
 /// Designs the site, coast attitude and targets of `s` to reproduce `spec`.
 pub fn design(s: &Scenario, spec: &ProfileSpec) -> Result<Design> {
     let el = Elements::from_config(&s.orbit);
@@ -284,9 +333,13 @@ pub fn design(s: &Scenario, spec: &ProfileSpec) -> Result<Design> {
     let pitch_up = cubic_back(&app0, &r_pu0, g.pitch_up.duration_s);
     let pu0 = pitch_up(g.pitch_up.duration_s);
 
-    // 4b. Braking quartic from the PDI state to the pitch-up start.
-    let c = quadratic_coefficients(&pdi.x.r_mci, &pdi.x.v_mci, &pu0, g.braking.duration_s);
-    let brake = |s_: f64| forward(&pdi.x.r_mci, &pdi.x.v_mci, &c, s_);
+    // 4b. Braking quartic from the PDI state to the pitch-up start position and velocity, with
+    // its initial thrust retrograde: the one free parameter, the initial thrust magnitude, is the
+    // smallest-ΔV value whose path descends monotonically (a polynomial in inertial space flown
+    // from the orbit tangent otherwise climbs over the curving surface). The braking-end
+    // acceleration is then the quartic's own; the pitch-up starts with a throttle and attitude
+    // step, as Apollo's P63 → P64 transition did.
+    let brake = braking_quartic(&pdi.x.r_mci, &pdi.x.v_mci, &pu0, g.braking.duration_s)?;
 
     // Targets: each polynomial continued to its target time.
     let lead = |p: &interfaces::scenario::PhaseConfig| p.target_time_s - p.duration_s;
@@ -300,7 +353,7 @@ pub fn design(s: &Scenario, spec: &ProfileSpec) -> Result<Design> {
     ];
 
     // Coast pitch: the braking law's first thrust direction, above anti-velocity toward up.
-    let thrust0 = c[0] - gravity(&pdi.x.r_mci);
+    let thrust0 = brake(0.0).a_mci - gravity(&pdi.x.r_mci);
     let back = -pdi.x.v_mci.normalize();
     let up_perp = (pdi.x.r_mci - pdi.x.v_mci.normalize() * pdi.x.r_mci.dot(&pdi.x.v_mci.normalize())).normalize();
     d.coast_pitch_deg = round_to(thrust0.dot(&up_perp).atan2(thrust0.dot(&back)).to_degrees(), 6);

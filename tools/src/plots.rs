@@ -2,7 +2,7 @@
 //! range to the site (whole descent and the final 2 km), and thrust acceleration and pitch against
 //! time from PDI, with the phase changes marked.
 
-use crate::closed_loop::{relative, Trajectory};
+use crate::closed_loop::{Trajectory, relative};
 use anyhow::{Context, Result};
 use interfaces::msgs::Phase;
 use interfaces::scenario::Scenario;
@@ -16,7 +16,14 @@ struct Series {
     color: RGBColor,
 }
 
-fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series], marks: &[(f64, &str)]) -> Result<()> {
+fn line_plot(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    marks: &[(f64, &str)],
+) -> Result<()> {
     let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
     root.fill(&WHITE)?;
     let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
@@ -38,7 +45,10 @@ fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[S
     chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
     for s in series {
         let c = s.color;
-        chart.draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))?.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+        chart
+            .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))?
+            .label(s.name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
     }
     for &(x, label) in marks {
         if x >= x0 && x <= x1 {
@@ -56,11 +66,17 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let t_pdi = traj.t_pdi_s.unwrap_or(0.0);
     let powered: Vec<_> = traj.samples.iter().filter(|x| x.phase != Phase::Coast).step_by(10).collect();
-    let rel: Vec<_> = powered.iter().map(|x| (x.time.as_secs_f64(), relative(s, x.time.as_secs_f64(), &x.x, &x.r_site_mci), x)).collect();
-    let marks: Vec<(f64, &str)> = [(Phase::PitchUp, "pitch-up"), (Phase::Approach, "approach"), (Phase::TerminalDescent, "terminal")]
+    let rel: Vec<_> = powered
         .iter()
-        .filter_map(|(p, n)| traj.phase_start[*p as usize].map(|i| (traj.samples[i].time.as_secs_f64() - t_pdi, *n)))
+        .map(|x| (x.time.as_secs_f64(), relative(s, x.time.as_secs_f64(), &x.x, &x.r_site_mci), x))
         .collect();
+    let marks: Vec<(f64, &str)> =
+        [(Phase::PitchUp, "pitch-up"), (Phase::Approach, "approach"), (Phase::TerminalDescent, "terminal")]
+            .iter()
+            .filter_map(|(p, n)| {
+                traj.phase_start[*p as usize].map(|i| (traj.samples[i].time.as_secs_f64() - t_pdi, *n))
+            })
+            .collect();
     let mut out = Vec::new();
     let p = dir.join("altitude_vs_range.svg");
     line_plot(
@@ -68,7 +84,11 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
         "Reference descent: altitude against range to the site",
         "range to site [km]",
         "altitude [km]",
-        &[Series { name: "reference", points: rel.iter().map(|(_, r, _)| (r.range_m / 1e3, r.altitude_m / 1e3)).collect(), color: BLUE }],
+        &[Series {
+            name: "reference",
+            points: rel.iter().map(|(_, r, _)| (r.range_m / 1e3, r.altitude_m / 1e3)).collect(),
+            color: BLUE,
+        }],
         &[],
     )?;
     out.push(p);
@@ -80,7 +100,11 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
         "height above the site [m]",
         &[Series {
             name: "reference",
-            points: rel.iter().filter(|(_, r, _)| r.pos_lf_m.x > -2000.0 && r.height_m < 600.0).map(|(_, r, _)| (r.pos_lf_m.x, r.height_m)).collect(),
+            points: rel
+                .iter()
+                .filter(|(_, r, _)| r.pos_lf_m.x > -2000.0 && r.height_m < 600.0)
+                .map(|(_, r, _)| (r.pos_lf_m.x, r.height_m))
+                .collect(),
             color: BLUE,
         }],
         &[],
@@ -103,7 +127,10 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
         "Thrust acceleration and pitch from PDI",
         "time from PDI [s]",
         "thrust acceleration [m/s²]; engine-axis elevation [10 deg]",
-        &[Series { name: "thrust acceleration [m/s²]", points: thrust, color: RED }, Series { name: "engine axis above horizontal [10 deg]", points: pitch, color: BLUE }],
+        &[
+            Series { name: "thrust acceleration [m/s²]", points: thrust, color: RED },
+            Series { name: "engine axis above horizontal [10 deg]", points: pitch, color: BLUE },
+        ],
         &marks,
     )?;
     out.push(p);
