@@ -147,7 +147,7 @@ fn sixty_second_trn_dropout_is_counted_and_the_run_lands() {
     let mut dropped = 0;
     let r = run_dispersed(&s, 8, 0, &mut |f: &mut SensorFrame| {
         let t = f.time.as_secs_f64();
-        if (3780.0..3840.0).contains(&t) && f.trn_body_m.present {
+        if (3750.0..3810.0).contains(&t) && f.trn_body_m.present {
             f.trn_body_m.present = false;
             dropped += 1;
         }
