@@ -3,28 +3,11 @@
 
 use crate::config::PdGains;
 use crate::{Mat3, Quat, Vec3};
-use interfaces::constants::MU_MOON_M3_S2;
 use interfaces::conventions::dcm_mci_to_body;
 use interfaces::errmodel::{ErrorParams, remove_errors};
 
-/// Two-body gravity `−μ r / r³` (Eq. 3.53) \[m/s²\].
-pub fn gravity(r_mci: &Vec3) -> Vec3 {
-    let rn = r_mci.norm();
-    if rn <= 0.0 {
-        return Vec3::zeros();
-    }
-    -r_mci * (MU_MOON_M3_S2 / (rn * rn * rn))
-}
-
-/// Gravity gradient `G_r = −μ/r³ (I − 3 î_r î_rᵀ)` (Eq. 3.34) \[1/s²\].
-pub fn gravity_gradient(r_mci: &Vec3) -> Mat3 {
-    let rn = r_mci.norm();
-    if rn <= 0.0 {
-        return Mat3::zeros();
-    }
-    let u = r_mci / rn;
-    (Mat3::identity() - u * u.transpose() * 3.0) * (-MU_MOON_M3_S2 / (rn * rn * rn))
-}
+/// Two-body gravity (Eq. 3.53) and its gradient (Eq. 3.34): the shared definitions.
+pub use interfaces::gravity::{gradient as gravity_gradient, point_mass as gravity};
 
 /// The thrust command and the quantities the steering law needs.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -17,6 +17,7 @@ pub mod constants;
 pub mod conventions;
 pub mod errmodel;
 pub mod errspec;
+pub mod gravity;
 pub mod msgs;
 pub mod scenario;
 

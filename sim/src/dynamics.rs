@@ -10,7 +10,6 @@
 //! flight computer's command is). The quaternion is renormalized after every step.
 
 use crate::{Mat3, Quat, Vec3};
-use interfaces::constants::MU_MOON_M3_S2;
 use interfaces::conventions::quat_rate;
 use interfaces::errmodel::{ErrorParams, apply_errors};
 use nalgebra::Quaternion;
@@ -85,11 +84,8 @@ impl Vehicle {
     }
 }
 
-/// Two-body gravity −μ r / r³ \[m/s²\] (Eq. 3.8 without g_d).
-pub fn point_mass_gravity(r_mci: &Vec3) -> Vec3 {
-    let rn = r_mci.norm();
-    -r_mci * (MU_MOON_M3_S2 / (rn * rn * rn))
-}
+/// Two-body gravity −μ r / r³ (Eq. 3.8 without g_d): the shared definition.
+pub use interfaces::gravity::point_mass as point_mass_gravity;
 
 #[derive(Clone, Copy)]
 struct Deriv {

@@ -12,7 +12,6 @@
 
 use crate::dynamics::{StepInputs, TruthState, Vehicle, point_mass_gravity};
 use crate::{Mat3, Vec3};
-use interfaces::constants::MU_MOON_M3_S2;
 use interfaces::conventions::skew;
 use interfaces::errmodel::{ErrorParams, apply_errors, e_xi_at, misalignment_dcm};
 use nalgebra::{Matrix4, Quaternion, SMatrix, SVector, Vector4};
@@ -127,9 +126,7 @@ fn f_and_jac(
     out[DV] = a_thr.norm();
     let mut j = SMatrix::<f64, 14, 14>::zeros();
     j.fixed_view_mut::<3, 3>(R, V).copy_from(&Mat3::identity());
-    let rn = r.norm();
-    let ur = r / rn;
-    let g = (Mat3::identity() - ur * ur.transpose() * 3.0) * (-MU_MOON_M3_S2 / (rn * rn * rn));
+    let g = interfaces::gravity::gradient(&r);
     j.fixed_view_mut::<3, 3>(V, R).copy_from(&g);
     j.fixed_view_mut::<3, 4>(V, Q).copy_from(&dq);
     j.fixed_view_mut::<4, 4>(Q, Q).copy_from(&(right(&Quaternion::from_parts(0.0, w)) * 0.5));
