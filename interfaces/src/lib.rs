@@ -20,6 +20,7 @@ pub mod errspec;
 pub mod gravity;
 pub mod msgs;
 pub mod scenario;
+pub mod serde_arrays;
 
 pub use nalgebra;
 

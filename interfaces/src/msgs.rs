@@ -195,7 +195,7 @@ pub struct Residual {
 pub const NAV_STATES: usize = 82;
 
 /// What the flight-software partition reports each minor frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Telemetry {
     /// Frame time.
@@ -209,6 +209,7 @@ pub struct Telemetry {
     /// Estimated ΔV \[m/s\] (Eqs. 5.14-5.15).
     pub dv_estimate_m_s: f64,
     /// Diagonal of the error covariance, filter order.
+    #[serde(with = "crate::serde_arrays")]
     pub cov_diag: [f64; NAV_STATES],
     /// Full covariance block of position, velocity and attitude error (filter states 3..12:
     /// MCI position, MCI velocity, body attitude).
