@@ -47,7 +47,7 @@ fn partition_step_never_allocates_over_a_whole_descent() {
     let mut gnc = Gnc::new(cfg, None).unwrap();
     let vehicle = sim::dynamics::Vehicle::new(cfg.inertia_body);
     let site = sim::site::Site::from_scenario(&s);
-    let mut x = tools::closed_loop::initial_state(&s, &cfg);
+    let mut x = sim::plant::nominal_initial_state(&s);
     let dt = cfg.frame_ns as f64 * 1e-9;
     let (mut counted, mut frames) = (0u64, 0u64);
     for k in 0..(s.time.max_flight_time_s / dt) as u64 {

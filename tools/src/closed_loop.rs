@@ -4,15 +4,14 @@
 
 use anyhow::{Result, bail};
 use fsw::config::GncConfig;
-use fsw::gnc::{Gnc, coast_direction};
+use fsw::gnc::Gnc;
 use fsw::reference::{Knot, ReferenceTable};
+use interfaces::Vec3;
 use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{TimeNs, mcmf_to_mci, omega_moon_mci, to_thesis};
 use interfaces::msgs::{NavState, Phase};
 use interfaces::scenario::Scenario;
-use interfaces::{Quat, Vec3};
 use sim::dynamics::{StepInputs, TruthState, Vehicle, rk4_step};
-use sim::orbit::Elements;
 use sim::site::Site;
 
 /// One recorded frame (state at the start of the frame and the command applied over it).
@@ -65,19 +64,6 @@ pub struct Trajectory {
     pub touchdown: Option<Touchdown>,
 }
 
-/// Initial truth state: on the scenario orbit at its start anomaly, engine axis on the coast
-/// attitude, rotating with the coast direction.
-pub fn initial_state(s: &Scenario, cfg: &GncConfig) -> TruthState {
-    let el = Elements::from_config(&s.orbit);
-    let (r, v) = el.state_at_true_anomaly(s.orbit.start_true_anomaly_deg.to_radians());
-    let (d, rate) = coast_direction(&r, &v, cfg.coast_pitch_rad);
-    // Engine axis onto the coast direction; roll fixed by putting body z along the orbit normal
-    // when the engine axis is body x (the baseline), else the shortest rotation.
-    let axis = cfg.engine_axis_body;
-    let q = Quat::rotation_between(&axis, &d).unwrap_or_else(Quat::identity);
-    TruthState { r_mci: r, v_mci: v, q_body_to_mci: q, omega_body: q.inverse() * rate, dv_m_s: 0.0 }
-}
-
 /// The navigation message built from the truth (perfect navigation).
 pub fn perfect_nav(time: TimeNs, x: &TruthState, r_site: &Vec3) -> NavState {
     NavState {
@@ -103,7 +89,7 @@ pub fn fly(s: &Scenario, use_reference_laws: bool, reference: Option<&ReferenceT
     let site = Site::from_scenario(s);
     let frame_s = cfg.frame_ns as f64 * 1e-9;
     let max_frames = (s.time.max_flight_time_s / frame_s).ceil() as u64;
-    let mut x = initial_state(s, &cfg);
+    let mut x = sim::plant::nominal_initial_state(s);
     let mut traj = Trajectory { frame_s, samples: Vec::new(), phase_start: [None; 6], t_pdi_s: None, touchdown: None };
     for k in 0..max_frames {
         let time = TimeNs(k * cfg.frame_ns);
