@@ -61,6 +61,21 @@ pub struct StepOutput {
     pub telemetry: GncTelemetry,
 }
 
+/// The thrust command and steering of one frame ([`Gnc::command_at`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Command {
+    /// Ideal thrust acceleration, body \[m/s²\].
+    pub a_ideal_body: Vec3,
+    /// Commanded thrust acceleration (compensated for the estimated engine errors), body \[m/s²\].
+    pub a_cmd_body: Vec3,
+    /// Desired thrust direction, body.
+    pub d_body: Vec3,
+    /// Commanded body rate \[rad/s\].
+    pub omega_cmd_body: Vec3,
+    /// Commanded torque, body \[N m\].
+    pub torque_body: Vec3,
+}
+
 /// The partition's state.
 #[derive(Clone, Debug)]
 pub struct Gnc<'r> {
@@ -157,12 +172,7 @@ impl<'r> Gnc<'r> {
         }
         self.last_time = Some(nav.time);
         let r = Vec3::from(nav.r_mci_m);
-        let v = Vec3::from(nav.v_mci_m_s);
-        let q = from_thesis(nav.q_body_to_mci);
-        let omega = Vec3::from(nav.omega_body_rad_s);
         let site = Vec3::from(nav.r_site_mci_m);
-        let g_d = Vec3::from(nav.g_d_mci_m_s2);
-        let t_s = nav.time.as_secs_f64();
 
         // --- Sequencer -------------------------------------------------------------------------
         let range = trigger::range(self.cfg.pdi_trigger, &r, &site, self.cfg.range_radius_m);
@@ -210,40 +220,15 @@ impl<'r> Gnc<'r> {
         // --- Guidance (rate group, and at every phase change) ---------------------------------
         let guidance_frame = self.frames.is_multiple_of(u64::from(self.cfg.guidance_divider));
         if guidance_frame || phase_changed {
-            // Estimated acceleration: gravity model plus the thrust last commanded.
-            let a_est = crate::control::gravity(&r) + g_d + q * self.last_thrust_body;
-            self.guidance = self.guide(&r, &v, &site, t_s, nav.time, &a_est)?;
+            self.guidance = self.guidance_at(nav, &self.last_thrust_body)?;
         }
         self.frames = self.frames.wrapping_add(1);
 
         // --- Thrust command and steering (every frame) -----------------------------------------
-        let xi_thr = ErrorParams {
-            scale: Vec3::from(nav.thrust_scale),
-            misalignment: Vec3::from(nav.thrust_misalignment_rad),
-            bias: Vec3::from(nav.thrust_bias_m_s2),
-        };
+        let c = self.command_at(nav, &self.guidance);
+        let (a_ideal_body, a_cmd_body, d_body, omega_cmd_body, torque) =
+            (c.a_ideal_body, c.a_cmd_body, c.d_body, c.omega_cmd_body, c.torque_body);
         let axis = self.cfg.engine_axis_body;
-        let (a_ideal_body, a_cmd_body, d_body, omega_cmd_body) = match self.phase {
-            Phase::Touchdown => (Vec3::zeros(), Vec3::zeros(), axis, Vec3::zeros()),
-            Phase::Coast => {
-                let (d_mci, rate_mci) = coast_direction(&r, &v, self.cfg.coast_pitch_rad);
-                let d_body = q.inverse() * d_mci;
-                (Vec3::zeros(), Vec3::zeros(), d_body, q.inverse() * rate_mci)
-            }
-            _ => {
-                let tc = thrust_command(&self.guidance.a_mci, &r, &g_d, &q, &xi_thr, &axis);
-                let a_ideal_mci = q * tc.a_ideal_body;
-                let rate_mci = ideal_direction_rate_mci(&a_ideal_mci, &self.guidance.jerk_mci, &r, &v);
-                let n = tc.a_ideal_body.norm();
-                let d_body = if n > 1e-9 { tc.a_ideal_body / n } else { axis };
-                (tc.a_ideal_body, tc.a_cmd_body, d_body, q.inverse() * rate_mci)
-            }
-        };
-        let torque = if self.phase == Phase::Touchdown {
-            Vec3::zeros()
-        } else {
-            steering_torque(&d_body, &omega_cmd_body, &omega, &self.cfg.inertia_body, &self.cfg.attitude, &axis)
-        };
         let pointing = libm::acos(axis.dot(&d_body).clamp(-1.0, 1.0));
         let out = StepOutput {
             cmd: ActuatorCmd {
@@ -266,6 +251,75 @@ impl<'r> Gnc<'r> {
         self.last_output = Some(out);
         self.last_thrust_body = a_cmd_body;
         Ok(out)
+    }
+
+    /// The guidance law of the current phase on `nav`, with the estimated acceleration built from
+    /// `last_thrust_body` (the thrust commanded in the previous frame): what [`Gnc::step`] computes
+    /// on a guidance frame. A pure function of its inputs and the sequencer state (for
+    /// linearization by the covariance analysis).
+    pub fn guidance_at(&self, nav: &NavState, last_thrust_body: &Vec3) -> Result<GuidanceCmd, StepError> {
+        let r = Vec3::from(nav.r_mci_m);
+        let v = Vec3::from(nav.v_mci_m_s);
+        let q = from_thesis(nav.q_body_to_mci);
+        let site = Vec3::from(nav.r_site_mci_m);
+        let g_d = Vec3::from(nav.g_d_mci_m_s2);
+        // Estimated acceleration: gravity model plus the thrust last commanded.
+        let a_est = crate::control::gravity(&r) + g_d + q * last_thrust_body;
+        self.guide(&r, &v, &site, nav.time.as_secs_f64(), nav.time, &a_est)
+    }
+
+    /// Thrust command and steering torque of the current phase on `nav` with the held guidance
+    /// `guidance`: what [`Gnc::step`] computes every frame. A pure function of its inputs and the
+    /// sequencer state.
+    pub fn command_at(&self, nav: &NavState, guidance: &GuidanceCmd) -> Command {
+        let r = Vec3::from(nav.r_mci_m);
+        let v = Vec3::from(nav.v_mci_m_s);
+        let q = from_thesis(nav.q_body_to_mci);
+        let omega = Vec3::from(nav.omega_body_rad_s);
+        let g_d = Vec3::from(nav.g_d_mci_m_s2);
+        let xi_thr = ErrorParams {
+            scale: Vec3::from(nav.thrust_scale),
+            misalignment: Vec3::from(nav.thrust_misalignment_rad),
+            bias: Vec3::from(nav.thrust_bias_m_s2),
+        };
+        let axis = self.cfg.engine_axis_body;
+        let (a_ideal_body, a_cmd_body, d_body, omega_cmd_body) = match self.phase {
+            Phase::Touchdown => (Vec3::zeros(), Vec3::zeros(), axis, Vec3::zeros()),
+            Phase::Coast => {
+                let (d_mci, rate_mci) = coast_direction(&r, &v, self.cfg.coast_pitch_rad);
+                let d_body = q.inverse() * d_mci;
+                (Vec3::zeros(), Vec3::zeros(), d_body, q.inverse() * rate_mci)
+            }
+            _ => {
+                let tc = thrust_command(&guidance.a_mci, &r, &g_d, &q, &xi_thr, &axis);
+                let a_ideal_mci = q * tc.a_ideal_body;
+                let rate_mci = ideal_direction_rate_mci(&a_ideal_mci, &guidance.jerk_mci, &r, &v);
+                let n = tc.a_ideal_body.norm();
+                let d_body = if n > 1e-9 { tc.a_ideal_body / n } else { axis };
+                (tc.a_ideal_body, tc.a_cmd_body, d_body, q.inverse() * rate_mci)
+            }
+        };
+        let torque_body = if self.phase == Phase::Touchdown {
+            Vec3::zeros()
+        } else {
+            steering_torque(&d_body, &omega_cmd_body, &omega, &self.cfg.inertia_body, &self.cfg.attitude, &axis)
+        };
+        Command { a_ideal_body, a_cmd_body, d_body, omega_cmd_body, torque_body }
+    }
+
+    /// The held guidance command.
+    pub fn guidance(&self) -> GuidanceCmd {
+        self.guidance
+    }
+
+    /// The thrust acceleration commanded in the last frame, body \[m/s²\].
+    pub fn last_thrust_body(&self) -> Vec3 {
+        self.last_thrust_body
+    }
+
+    /// Whether the next [`Gnc::step`] is on the guidance rate group (phase changes also run it).
+    pub fn next_is_guidance_frame(&self) -> bool {
+        self.frames.is_multiple_of(u64::from(self.cfg.guidance_divider))
     }
 
     /// Estimated height above the estimated site along the site's vertical \[m\].

@@ -934,6 +934,33 @@ impl Filter {
         self.acc_qc = SVector::<f64, NC>::zeros();
     }
 
+    /// `H P`, the inverse innovation covariance `(H P Hᵀ + R)⁻¹` and the Kalman gain
+    /// `K = P Hᵀ (H P Hᵀ + R)⁻¹` (Eq. 2.45) of a measurement, as [`Filter::update`] computes them;
+    /// `None` if the innovation covariance is singular.
+    #[allow(clippy::type_complexity)]
+    fn gain_parts<const M: usize>(
+        &mut self,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+    ) -> Option<(SMatrix<f64, M, N>, SMatrix<f64, M, M>, SMatrix<f64, N, M>)> {
+        self.flush_rate_rows();
+        let hp = h * self.p;
+        let s = hp * h.transpose() + r;
+        let s_inv = s.try_inverse()?;
+        let k = hp.transpose() * s_inv;
+        Some((hp, s_inv, k))
+    }
+
+    /// The Kalman gain the next [`Filter::update`] with `h` and `r` would apply (for the covariance
+    /// analysis, which applies it to the dispersions).
+    pub fn kalman_gain<const M: usize>(
+        &mut self,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+    ) -> Option<SMatrix<f64, N, M>> {
+        self.gain_parts(h, r).map(|(_, _, k)| k)
+    }
+
     /// Joseph-form update (Eq. 2.44) with residual `y`, Jacobian `h`, noise `r`, gated at
     /// `gate` on the normalized innovation squared. Evaluated in factored form,
     /// `P₁ = P − K (H P)`, `P₂ = P₁ − (P₁ Hᵀ) Kᵀ + K R Kᵀ`, which equals
@@ -950,16 +977,13 @@ impl Filter {
         for (k, slot) in res.iter_mut().enumerate().take(M) {
             *slot = y[k];
         }
-        let hp = h * self.p;
-        let s = hp * h.transpose() + r;
-        let Some(s_inv) = s.try_inverse() else {
+        let Some((hp, s_inv, k)) = self.gain_parts(h, r) else {
             return UpdateOutcome { residual: res, nis: f64::INFINITY, accepted: false };
         };
         let nis = (y.transpose() * s_inv * y)[(0, 0)];
         if !(nis.is_finite() && nis <= gate) {
             return UpdateOutcome { residual: res, nis, accepted: false };
         }
-        let k = hp.transpose() * s_inv;
         let dx = k * y;
         let p1 = self.p - k * hp;
         let p2 = p1 - (p1 * h.transpose()) * k.transpose() + k * r * k.transpose();

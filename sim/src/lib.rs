@@ -11,6 +11,7 @@ pub mod plant;
 pub mod processes;
 pub mod random;
 pub mod scenario;
+pub mod sensors;
 pub mod site;
 
 pub use interfaces::{Mat3, Quat, Vec3};

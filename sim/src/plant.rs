@@ -24,13 +24,12 @@ use crate::dynamics::{StepInputs, TruthState, Vehicle, rk4_step};
 use crate::orbit::Elements;
 use crate::processes::{Correlation, Markov3};
 use crate::random::{Stream, StreamId};
+use crate::sensors;
 use crate::site::Site;
 use crate::{Mat3, Quat, Vec3};
 use interfaces::constants::R_MOON_M;
-use interfaces::conventions::{
-    TimeNs, coast_direction, dcm_mci_to_body, enu_axes, lvlh_to_mci, omega_moon_mci, to_thesis,
-};
-use interfaces::errmodel::{ErrorParams, apply_errors};
+use interfaces::conventions::{TimeNs, coast_direction, enu_axes, lvlh_to_mci, omega_moon_mci, to_thesis};
+use interfaces::errmodel::ErrorParams;
 use interfaces::errspec::{Corr, DeviceSpec, ErrorSpec, MarkovSpec, WindowSpec};
 use interfaces::msgs::{ActuatorCmd, ImuSample, Sample, SensorFrame};
 use interfaces::scenario::Scenario;
@@ -302,12 +301,9 @@ impl Plant {
         let x = self.x;
         let noisy = self.dispersed;
         let alt = self.altitude_m();
-        let t_bi = dcm_mci_to_body(&x.q_body_to_mci);
         if self.due(0) {
             let eta = if noisy { self.rng_st.normal3() * self.spec.star_tracker_noise_rad } else { Vec3::zeros() };
-            let q = x.q_body_to_mci
-                * Quat::from_scaled_axis(self.errors.star_tracker_alignment.value)
-                * Quat::from_scaled_axis(eta);
+            let q = sensors::star_tracker(&x, &self.errors.star_tracker_alignment.value, &eta);
             f.star_tracker = Sample { present: true, time, value: to_thesis(&q) };
         }
         if self.due(1) && self.spec.altimeter_window.contains(alt) {
@@ -315,12 +311,9 @@ impl Plant {
             let sigma = self.spec.altimeter_noise_m(alt);
             let eta = if noisy { self.rng_alt.normal() * sigma } else { 0.0 };
             let e = &self.errors;
-            let (h, terr) = if self.range_to_site_m() < self.spec.altimeter_near_site_range_m {
-                ((x.r_mci - site).dot(&site.normalize()), e.terrain_near_m)
-            } else {
-                (alt, e.terrain.value.x)
-            };
-            let value = (1.0 + e.alt_scale.value.x) * h + e.alt_bias.value.x + terr + eta;
+            let near = self.range_to_site_m() < self.spec.altimeter_near_site_range_m;
+            let terr = if near { e.terrain_near_m } else { e.terrain.value.x };
+            let value = sensors::altimeter(&x, &site, near, e.alt_scale.value.x, e.alt_bias.value.x, terr, eta);
             f.altimeter_m = Sample { present: true, time, value };
         }
         if self.due(2) && self.spec.trn_window.contains(alt) {
@@ -329,15 +322,13 @@ impl Plant {
             } else {
                 self.errors.map_near_mci
             };
-            let rel = x.r_mci - (self.site.r_mci(t_s) + map);
             let eta = if noisy { self.rng_trn.normal3() * self.spec.trn.noise } else { Vec3::zeros() };
-            let z = apply_errors(&(t_bi * rel), &self.errors.trn.params()) + eta;
+            let z = sensors::trn(&x, &self.site.r_mci(t_s), &map, &self.errors.trn.params(), &eta);
             f.trn_body_m = Sample { present: true, time, value: z.into() };
         }
         if self.due(3) && self.spec.velocimeter_window.contains(alt) {
-            let v_surf = x.v_mci - omega_moon_mci().cross(&x.r_mci);
             let eta = if noisy { self.rng_vel.normal3() * self.spec.velocimeter.noise } else { Vec3::zeros() };
-            let z = apply_errors(&(t_bi * v_surf), &self.errors.velocimeter.params()) + eta;
+            let z = sensors::velocimeter(&x, &self.errors.velocimeter.params(), &eta);
             f.velocimeter_body_m_s = Sample { present: true, time, value: z.into() };
         }
         f
@@ -381,11 +372,10 @@ impl Plant {
         let a_thr_body = crate::dynamics::true_thrust_body(&inputs);
         let next = rk4_step(&self.vehicle, &self.x, &inputs, dt);
         // IMU increments over this frame.
-        let dtheta_true = (self.x.q_body_to_mci.inverse() * next.q_body_to_mci).scaled_axis();
         let arw = if noisy { self.rng_imu.normal3() * (self.spec.gyro.noise * dt.sqrt()) } else { Vec3::zeros() };
         let vrw = if noisy { self.rng_imu.normal3() * (self.spec.accel.noise * dt.sqrt()) } else { Vec3::zeros() };
-        let dtheta = apply_errors(&(dtheta_true / dt), &e.gyro.params()) * dt + arw;
-        let dv = apply_errors(&a_thr_body, &e.accel.params()) * dt + vrw;
+        let dtheta = sensors::imu_delta_theta(&self.x.q_body_to_mci, &next.q_body_to_mci, &e.gyro.params(), dt, &arw);
+        let dv = sensors::imu_delta_v(&a_thr_body, &e.accel.params(), dt, &vrw);
         self.pending_imu = Some(ImuSample { delta_theta_body_rad: dtheta.into(), delta_v_body_m_s: dv.into() });
         self.last_thrust_body = a_thr_body;
         // Error processes: advanced every `PARAM_STEP_S` with the exact transition over the time
