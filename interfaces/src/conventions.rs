@@ -309,3 +309,8 @@ mod tests {
         assert_eq!(TimeNs(5).secs_since(TimeNs(10)), -5e-9);
     }
 }
+
+/// Height above the site along its local vertical \[m\].
+pub fn height_above_site(r: &Vec3, r_site: &Vec3) -> f64 {
+    (r - r_site).dot(&r_site.normalize())
+}

@@ -123,6 +123,13 @@ pub fn nominal_initial_state(s: &Scenario) -> TruthState {
     TruthState { r_mci: r, v_mci: v, q_body_to_mci: q, omega_body: q.inverse() * rate, dv_m_s: 0.0 }
 }
 
+/// Horizontal speed over the rotating surface \[m/s\]: the rate at which the distance-correlated
+/// processes (gravity disturbance, terrain) decorrelate (Eq. 3.40).
+pub fn horizontal_surface_speed(r: &Vec3, v: &Vec3) -> f64 {
+    let ir = r.normalize();
+    (v - ir * ir.dot(v) - omega_moon_mci().cross(r)).norm()
+}
+
 /// The plant.
 #[derive(Clone, Debug)]
 pub struct Plant {
@@ -248,6 +255,16 @@ impl Plant {
     /// Minor frame \[s\].
     pub fn frame_s(&self) -> f64 {
         self.frame_s
+    }
+
+    /// Vehicle mass properties.
+    pub fn vehicle(&self) -> &Vehicle {
+        &self.vehicle
+    }
+
+    /// The error specification the plant draws from.
+    pub fn spec(&self) -> &ErrorSpec {
+        &self.spec
     }
 
     /// Truth state.
@@ -381,10 +398,7 @@ impl Plant {
         // Error processes: advanced every `PARAM_STEP_S` with the exact transition over the time
         // and surface distance covered (Eq. 3.40) since the last step.
         if noisy {
-            let r = self.x.r_mci;
-            let v = self.x.v_mci;
-            let ir = r.normalize();
-            let v_surf = (v - ir * ir.dot(&v) - omega_moon_mci().cross(&r)).norm();
+            let v_surf = horizontal_surface_speed(&self.x.r_mci, &self.x.v_mci);
             self.param_dt += dt;
             self.param_ds += v_surf * dt;
         }

@@ -149,10 +149,7 @@ pub fn fly(s: &Scenario, use_reference_laws: bool, reference: Option<&ReferenceT
     Ok(traj)
 }
 
-/// Height above the site along its local vertical \[m\].
-pub fn height_above_site(r: &Vec3, r_site: &Vec3) -> f64 {
-    (r - r_site).dot(&r_site.normalize())
-}
+pub use interfaces::conventions::height_above_site;
 
 /// Flies the scenario as specified: if any phase uses PD guidance, first flies the reference laws
 /// to build the onboard reference table, then flies PD about it.

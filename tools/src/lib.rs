@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod closed_loop;
 pub mod design;
+pub mod lincov_report;
 pub mod mc;
 pub mod plots;
 pub mod report;

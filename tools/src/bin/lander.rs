@@ -45,6 +45,22 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Linear covariance analysis along the reference: true dispersions, true navigation errors and
+    /// the onboard covariance (Eqs. 2.61-2.63), with the PDI trigger modelled by covariance shaping.
+    Lincov {
+        /// Scenario TOML file (default: the embedded baseline).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Print the whole analysis as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write the time history (3σ per axis) as lincov.csv in this directory.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Do not shape the covariance at a range-triggered PDI (the trigger's time slip ignored).
+        #[arg(long)]
+        no_shaping: bool,
+    },
     /// Monte Carlo campaign: N dispersed runs in parallel, ensemble statistics and the filter's
     /// NEES/NIS consistency. Run i equals `lander run --seed S --run i`.
     Mc {
@@ -165,6 +181,23 @@ fn run() -> Result<()> {
             }
             if !sum.landed {
                 anyhow::bail!("the run did not reach touchdown within time.max_flight_time_s");
+            }
+        }
+        Cmd::Lincov { scenario, json, csv, no_shaping } => {
+            let s = load(&scenario)?;
+            let opts = covariance::Options { shaping: !no_shaping, ..covariance::Options::default() };
+            let l = covariance::run(&s, &opts)?;
+            if let Some(dir) = csv {
+                std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                let path = dir.join("lincov.csv");
+                std::fs::write(&path, tools::lincov_report::csv(&l))
+                    .with_context(|| format!("writing {}", path.display()))?;
+                eprintln!("wrote {}", path.display());
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&l)?);
+            } else {
+                print!("{}", tools::lincov_report::event_table(&l));
             }
         }
         Cmd::Mc { runs, seed, scenario, threads, shard, json, out, merge } => {

@@ -1,0 +1,1185 @@
+//! The LinCov run (thesis section 5.3): along the noise-free reference flown by the real
+//! partition on the noise-free plant, the augmented covariance `C_A` of true and navigation
+//! dispersions and the guidance memory is propagated with the closed loop's exact per-frame
+//! linearization, updated where the flight software updates (Eq. 2.59), shaped at a range-
+//! triggered PDI (Eqs. 6.1-6.11, β = 0), and the onboard covariance `P̂` is carried alongside by
+//! the flight software's own filter code on the flight software's rate groups.
+//!
+//! Per frame `k−1 → k` the map is, in the order the closed loop runs it: the command of frame
+//! `k−1` (a linear function of the estimate and the held guidance), the plant's RK4 step under
+//! it (truth, with thrust and torque errors and white accelerations), the IMU increments the plant
+//! produces, the gyro correction and the filter's midpoint propagation on them; at a covariance
+//! epoch `C_A` is propagated with the product of the frames' maps and the measurement updates of
+//! the frame applied; then the guidance memory (on the guidance rate group). Within an interval
+//! the fast block (35 states) is composed exactly frame by frame; sites rotate and parameters
+//! decay exactly; the frames' white noise is accumulated exactly through the same products.
+
+use crate::layout::{H, LOCAL_TO_AUG, M, N, NA, T, aug_to_local, loc, mem};
+use crate::lin::{self, LocalRows};
+use crate::sources::{Group, Sources};
+use anyhow::{Result, bail};
+use fsw::nav::{Estimate, Filter, ImuData, MarkovModel, frame_transition_blocks, idx};
+use fsw::partition::{Partition, PartitionConfig, initial_covariance};
+use interfaces::constants::R_MOON_M;
+use interfaces::conventions::{
+    LandingFrame, TimeNs, attitude_error_body, enu_axes, height_above_site, lvlh_to_mci, mcmf_to_mci, omega_moon_mci,
+};
+use interfaces::errmodel::ErrorParams;
+use interfaces::errspec::ErrorSpec;
+use interfaces::msgs::{Phase, Sensor, SensorFrame};
+use interfaces::scenario::{PdiTrigger, Scenario};
+use interfaces::{Mat3, Vec3};
+use nalgebra::{DMatrix, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+use sim::dynamics::{StepInputs, TruthState};
+use sim::plant::{Plant, horizontal_surface_speed, nominal_initial_state};
+use sim::processes::Markov3;
+
+/// White noise inputs of one frame: thrust noise, torque noise (body), random translational
+/// acceleration (MCI), random angular acceleration (body), gyro and accelerometer random walk.
+const NW: usize = 18;
+
+/// The ground's initial state vector for the filter: the nominal initial state, nominal site,
+/// zero error parameters (what every run's filter starts from).
+pub fn initial_estimate(s: &Scenario) -> Estimate {
+    let x = nominal_initial_state(s);
+    let site = sim::site::Site::from_scenario(s);
+    let z = ErrorParams::ZERO;
+    Estimate {
+        r_site: site.r_mci(0.0),
+        map: Vec3::zeros(),
+        r: x.r_mci,
+        v: x.v_mci,
+        q: x.q_body_to_mci,
+        omega: x.omega_body,
+        gyro: z,
+        star: Vec3::zeros(),
+        torq: z,
+        thr: z,
+        velm: z,
+        trn: z,
+        acc: z,
+        alt: Vec3::zeros(),
+        g_d: Vec3::zeros(),
+        dv: 0.0,
+    }
+}
+
+/// LinCov options.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Options {
+    /// Model a range-triggered PDI by covariance shaping (ignored for the time trigger).
+    pub shaping: bool,
+    /// Spacing of the output grid \[s\].
+    pub sample_every_s: f64,
+    /// Error sources on in the truth model.
+    pub sources: Sources,
+    /// Assert that `C_A` and `P̂` stay symmetric positive semi-definite at every epoch.
+    pub check_psd: bool,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options { shaping: true, sample_every_s: 10.0, sources: Sources::all(), check_psd: true }
+    }
+}
+
+/// Key events.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Event {
+    /// Powered descent initiation (after shaping).
+    Pdi,
+    /// Start of terminal descent.
+    TerminalDescent,
+    /// Touchdown (contact: the height dispersion shaped out, Eq. 6.9 with the truth's height).
+    Touchdown,
+}
+
+/// A 3×3 covariance block.
+pub type Cov3 = [[f64; 3]; 3];
+
+fn to_cov3(m: &Mat3) -> Cov3 {
+    let mut c = [[0.0; 3]; 3];
+    for (i, row) in c.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = m[(i, j)];
+        }
+    }
+    c
+}
+
+/// The analysis at one time: covariance blocks of the thesis' performance measures
+/// (Eqs. 2.61-2.63) for position, velocity and attitude, and ΔV.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    /// Time \[s\].
+    pub t_s: f64,
+    /// Reference phase.
+    pub phase: Phase,
+    /// Event at this record, if any.
+    pub event: Option<Event>,
+    /// D_true: true position dispersion, LVLH of the reference (downrange, crossrange, up) \[m²\].
+    pub d_true_pos: Cov3,
+    /// D_true: true velocity dispersion, LVLH \[m²/s²\].
+    pub d_true_vel: Cov3,
+    /// D_true: true attitude dispersion, body \[rad²\].
+    pub d_true_att: Cov3,
+    /// D_true of the position relative to the site, LVLH \[m²\].
+    pub d_true_rel: Cov3,
+    /// D_nav: estimated position dispersion, LVLH \[m²\].
+    pub d_nav_pos: Cov3,
+    /// D_nav: estimated velocity dispersion, LVLH \[m²/s²\].
+    pub d_nav_vel: Cov3,
+    /// P_true: navigation error (estimate minus truth), position, LVLH \[m²\].
+    pub p_true_pos: Cov3,
+    /// P_true: velocity, LVLH.
+    pub p_true_vel: Cov3,
+    /// P_true: attitude, body.
+    pub p_true_att: Cov3,
+    /// P_true: position relative to the site, LVLH.
+    pub p_true_rel: Cov3,
+    /// P̂: the onboard filter's position covariance, LVLH.
+    pub p_hat_pos: Cov3,
+    /// P̂: velocity.
+    pub p_hat_vel: Cov3,
+    /// P̂: attitude.
+    pub p_hat_att: Cov3,
+    /// P̂: position relative to the site.
+    pub p_hat_rel: Cov3,
+    /// Variance of the true ΔV dispersion \[m²/s²\].
+    pub dv_true_var: f64,
+    /// Variance of the ΔV estimate's error.
+    pub dv_nav_err_var: f64,
+    /// Onboard ΔV variance.
+    pub dv_hat_var: f64,
+    /// At touchdown: true position relative to the site and surface-relative velocity in the
+    /// landing frame at the site (downrange, crossrange, up), and the relative navigation error
+    /// there.
+    pub landing_frame: Option<LandingBlocks>,
+}
+
+/// Touchdown covariances in the landing frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LandingBlocks {
+    /// True position relative to the site \[m²\].
+    pub position: Cov3,
+    /// True surface-relative velocity \[m²/s²\].
+    pub velocity: Cov3,
+    /// Relative navigation error \[m²\].
+    pub relative_nav_error: Cov3,
+    /// Velocity navigation error \[m²/s²\].
+    pub velocity_nav_error: Cov3,
+}
+
+/// A LinCov run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LinCov {
+    /// Records on the grid and at events, in time order.
+    pub records: Vec<Record>,
+    /// Reference PDI time \[s\].
+    pub t_pdi_s: f64,
+    /// 1σ PDI time slip (Eq. 6.5) \[s\]; 0 for the time trigger or without shaping.
+    pub pdi_time_sigma_s: f64,
+    /// Whether the PDI was shaped.
+    pub shaped: bool,
+    /// Largest relative difference, over every frame and every diagonal element, between the
+    /// LinCov onboard covariance P̂ and the covariance the flight software carried on the reference.
+    pub p_hat_vs_fsw_max_rel: f64,
+    /// Frames analysed.
+    pub frames: u64,
+    /// Smallest eigenvalue of C_A relative to its largest diagonal element, over the epochs.
+    pub min_rel_eigenvalue: f64,
+}
+
+impl LinCov {
+    /// The record of `e`.
+    pub fn event(&self, e: Event) -> Option<&Record> {
+        self.records.iter().find(|r| r.event == Some(e))
+    }
+}
+
+/// The accumulated map of the current covariance interval.
+struct Acc {
+    /// Fast rows over the local vector at the interval start.
+    phi: LocalRows<{ loc::NF }>,
+    /// Fast white-noise covariance accumulated over the interval.
+    q: SMatrix<f64, { loc::NF }, { loc::NF }>,
+    /// Diagonal factors of the slow states (sites excepted).
+    slow: Vec<f64>,
+    /// Accumulated rotations of the truth and estimated sites.
+    rot_t: Mat3,
+    rot_h: Mat3,
+    dirty: bool,
+}
+
+impl Acc {
+    fn new() -> Acc {
+        let mut phi = LocalRows::<{ loc::NF }>::zeros();
+        for i in 0..loc::NF {
+            phi[(i, i)] = 1.0;
+        }
+        Acc {
+            phi,
+            q: SMatrix::zeros(),
+            slow: vec![1.0; NA],
+            rot_t: Mat3::identity(),
+            rot_h: Mat3::identity(),
+            dirty: false,
+        }
+    }
+
+    /// Composes a map `m` (fast rows over the local vector now) and its noise.
+    fn apply(&mut self, m: &LocalRows<{ loc::NF }>, gamma: &SMatrix<f64, { loc::NF }, NW>, w: &[f64; NW]) {
+        let m_ff = m.fixed_columns::<{ loc::NF }>(0).into_owned();
+        let mut new_phi = m_ff * self.phi;
+        for c in 0..loc::NCP {
+            let lc = loc::NF + c;
+            let a = LOCAL_TO_AUG[lc];
+            if (loc::H_SITE..loc::H_SITE + 3).contains(&lc) {
+                continue;
+            }
+            let f = self.slow[a];
+            for r in 0..loc::NF {
+                new_phi[(r, lc)] += m[(r, lc)] * f;
+            }
+        }
+        let ms = m.fixed_columns::<3>(loc::H_SITE) * self.rot_h;
+        for r in 0..loc::NF {
+            for k in 0..3 {
+                new_phi[(r, loc::H_SITE + k)] += ms[(r, k)];
+            }
+        }
+        self.phi = new_phi;
+        let gw = gamma * SMatrix::<f64, NW, NW>::from_diagonal(&SVector::<f64, NW>::from_column_slice(w));
+        self.q = m_ff * self.q * m_ff.transpose() + gw * gamma.transpose();
+        self.dirty = true;
+    }
+
+    /// Composes the slow part of one frame: parameter factors (augmented index, factor) and the
+    /// site rotation.
+    fn slow_frame(&mut self, nav_decay: &SVector<f64, { fsw::nav::NP }>, rz: &Mat3) {
+        for j in 0..fsw::nav::NP {
+            self.slow[H + fsw::nav::NC + j] *= nav_decay[j];
+        }
+        self.rot_t = rz * self.rot_t;
+        self.rot_h = rz * self.rot_h;
+        self.dirty = true;
+    }
+}
+
+/// `C ← Φ C Φᵀ + Q` with the interval's map.
+fn flush(c: &mut DMatrix<f64>, acc: &mut Acc) {
+    if !acc.dirty {
+        return;
+    }
+    let nl = loc::NL;
+    // Y = Φ C.
+    let mut c_l = DMatrix::<f64>::zeros(nl, NA);
+    for (l, &a) in LOCAL_TO_AUG.iter().enumerate() {
+        c_l.row_mut(l).copy_from(&c.row(a));
+    }
+    let phi = DMatrix::<f64>::from_fn(loc::NF, nl, |i, j| acc.phi[(i, j)]);
+    let y_fast = &phi * &c_l;
+    let mut y = c.clone();
+    let fast_aug: Vec<usize> = LOCAL_TO_AUG[..loc::NF].to_vec();
+    for a in 0..NA {
+        if fast_aug.contains(&a) {
+            continue;
+        }
+        let f = acc.slow[a];
+        if f != 1.0 {
+            y.row_mut(a).scale_mut(f);
+        }
+    }
+    for (base, rot) in [(T + idx::SITE, acc.rot_t), (H + idx::SITE, acc.rot_h)] {
+        let rows = DMatrix::<f64>::from_fn(3, NA, |i, j| c[(base + i, j)]);
+        let rm = DMatrix::<f64>::from_fn(3, 3, |i, j| rot[(i, j)]);
+        let rr = rm * rows;
+        for i in 0..3 {
+            y.row_mut(base + i).copy_from(&rr.row(i));
+        }
+    }
+    for (i, &a) in fast_aug.iter().enumerate() {
+        y.row_mut(a).copy_from(&y_fast.row(i));
+    }
+    // C' = Y Φᵀ.
+    let mut y_l = DMatrix::<f64>::zeros(NA, nl);
+    for (l, &a) in LOCAL_TO_AUG.iter().enumerate() {
+        y_l.column_mut(l).copy_from(&y.column(a));
+    }
+    let c_fast = &y_l * phi.transpose();
+    let mut out = y;
+    for a in 0..NA {
+        if fast_aug.contains(&a) {
+            continue;
+        }
+        let f = acc.slow[a];
+        if f != 1.0 {
+            out.column_mut(a).scale_mut(f);
+        }
+    }
+    for (base, rot) in [(T + idx::SITE, acc.rot_t), (H + idx::SITE, acc.rot_h)] {
+        let cols = DMatrix::<f64>::from_fn(NA, 3, |i, j| out[(i, base + j)]);
+        let rm = DMatrix::<f64>::from_fn(3, 3, |i, j| rot[(j, i)]);
+        let rr = cols * rm;
+        for j in 0..3 {
+            out.column_mut(base + j).copy_from(&rr.column(j));
+        }
+    }
+    for (i, &a) in fast_aug.iter().enumerate() {
+        out.column_mut(a).copy_from(&c_fast.column(i));
+    }
+    for (i, &a) in fast_aug.iter().enumerate() {
+        for (j, &b) in fast_aug.iter().enumerate() {
+            out[(a, b)] += acc.q[(i, j)];
+        }
+    }
+    symmetrize(&mut out);
+    *c = out;
+    *acc = Acc::new();
+}
+
+fn symmetrize(c: &mut DMatrix<f64>) {
+    let n = c.nrows();
+    for i in 0..n {
+        for j in 0..i {
+            let m = 0.5 * (c[(i, j)] + c[(j, i)]);
+            c[(i, j)] = m;
+            c[(j, i)] = m;
+        }
+    }
+}
+
+/// Zeroes rows and columns `first..first+k` and sets their block to `block`.
+fn reset_block(c: &mut DMatrix<f64>, first: usize, k: usize, block: &DMatrix<f64>) {
+    for i in first..first + k {
+        c.row_mut(i).fill(0.0);
+        c.column_mut(i).fill(0.0);
+    }
+    for i in 0..k {
+        for j in 0..k {
+            c[(first + i, first + j)] = block[(i, j)];
+        }
+    }
+}
+
+/// Covariance of `W X` for a sparse `W` given as rows of (augmented index, coefficient).
+fn quad(c: &DMatrix<f64>, w: &[Vec<(usize, f64)>]) -> DMatrix<f64> {
+    let n = w.len();
+    let mut out = DMatrix::<f64>::zeros(n, n);
+    for (i, wi) in w.iter().enumerate() {
+        for (j, wj) in w.iter().enumerate() {
+            let mut s = 0.0;
+            for &(a, ca) in wi {
+                for &(b, cb) in wj {
+                    s += ca * cb * c[(a, b)];
+                }
+            }
+            out[(i, j)] = s;
+        }
+    }
+    out
+}
+
+/// Rows `rot · (Σ_k coeff_k · x_{base_k..base_k+3})`.
+fn rows3(rot: &Mat3, terms: &[(usize, f64)]) -> Vec<Vec<(usize, f64)>> {
+    (0..3)
+        .map(|i| {
+            let mut row = Vec::new();
+            for &(base, coeff) in terms {
+                for j in 0..3 {
+                    let v = rot[(i, j)] * coeff;
+                    if v != 0.0 {
+                        row.push((base + j, v));
+                    }
+                }
+            }
+            row
+        })
+        .collect()
+}
+
+fn mat3_of(d: &DMatrix<f64>) -> Mat3 {
+    Mat3::from_fn(|i, j| d[(i, j)])
+}
+
+/// The IMU data the partition derives from a sensor frame (increments over the frame divided by
+/// it; the engine state is the last command's).
+fn imu_of(f: &SensorFrame, dt: f64, engine_on: bool) -> ImuData {
+    ImuData {
+        omega_raw: Vec3::from(f.imu.value.delta_theta_body_rad) / dt,
+        accel_raw: Vec3::from(f.imu.value.delta_v_body_m_s) / dt,
+        engine_on,
+    }
+}
+
+/// The per-frame map of frame `k−1 → k` before the flight software's measurement updates.
+struct PreMap {
+    m: LocalRows<{ loc::NF }>,
+    gamma: SMatrix<f64, { loc::NF }, NW>,
+    nav_decay: SVector<f64, { fsw::nav::NP }>,
+}
+
+/// Builds the pre-update map of one frame.
+#[allow(clippy::too_many_lines)]
+fn pre_map(
+    vehicle: &sim::dynamics::Vehicle,
+    x_prev: &TruthState,
+    cmd_prev: &interfaces::msgs::ActuatorCmd,
+    s_prev: &LocalRows<6>,
+    x_now: &TruthState,
+    nav_prev: &Estimate,
+    imu: &ImuData,
+    model: &MarkovModel,
+    dt: f64,
+) -> PreMap {
+    use sim::linear::{col, row};
+    const NU: usize = loc::NL + NW;
+    type U<const R: usize> = SMatrix<f64, R, NU>;
+    let thrust_cmd = Vec3::from(cmd_prev.thrust_accel_body_m_s2);
+    let firing = thrust_cmd.norm() > 0.0;
+    let inputs = StepInputs::ideal(thrust_cmd, Vec3::from(cmd_prev.torque_body_n_m));
+    let (_, j) = sim::linear::rk4_step_with_jacobian(vehicle, x_prev, &inputs, dt);
+    // Noise columns in U.
+    const W_THR: usize = loc::NL;
+    const W_TRQ: usize = loc::NL + 3;
+    const W_V: usize = loc::NL + 6;
+    const W_W: usize = loc::NL + 9;
+    const W_ARW: usize = loc::NL + 12;
+    const W_VRW: usize = loc::NL + 15;
+    // The command of the previous frame.
+    let mut cmd = U::<6>::zeros();
+    cmd.fixed_columns_mut::<{ loc::NL }>(0).copy_from(s_prev);
+    let a_cmd = cmd.fixed_rows::<3>(0).into_owned();
+    let torque = cmd.fixed_rows::<3>(3).into_owned();
+    // Truth.
+    let mut tr = U::<13>::zeros();
+    for k in 0..13 {
+        tr.set_column(loc::T_POS + k, &j.fixed_view::<13, 1>(0, col::STATE + k));
+    }
+    let jt = j.fixed_columns::<3>(col::THRUST_CMD).into_owned();
+    let jq = j.fixed_columns::<3>(col::TORQUE_CMD).into_owned();
+    tr += jt * a_cmd + jq * torque;
+    for k in 0..9 {
+        if firing {
+            let c = j.column(col::THR + k);
+            for r in 0..13 {
+                tr[(r, loc::T_THR + k)] += c[r];
+            }
+        }
+        let c = j.column(col::TORQ + k);
+        for r in 0..13 {
+            tr[(r, loc::T_TORQ + k)] += c[r];
+        }
+    }
+    for k in 0..3 {
+        for r in 0..13 {
+            tr[(r, loc::T_GD + k)] += j[(r, col::GD + k)];
+            // Thrust noise is additive like the bias; the torquer noise rides in its bias slot.
+            if firing {
+                tr[(r, W_THR + k)] += j[(r, col::THR + 6 + k)];
+            }
+            tr[(r, W_TRQ + k)] += j[(r, col::TORQ + 6 + k)];
+            tr[(r, W_V + k)] += j[(r, col::W_V + k)];
+            tr[(r, W_W + k)] += j[(r, col::W_W + k)];
+        }
+    }
+    // IMU: Δθ from the attitudes before and after, through the gyro errors.
+    let z = ErrorParams::ZERO;
+    let f_dth = |q0: &interfaces::Quat, q1: &interfaces::Quat, xi: &ErrorParams| {
+        SMatrix::<f64, 3, 1>::from(sim::sensors::imu_delta_theta(q0, q1, xi, dt, &Vec3::zeros()))
+    };
+    let (q0, q1) = (x_prev.q_body_to_mci, x_now.q_body_to_mci);
+    let d0 = lin::d3(|d| f_dth(&lin::rotate_body(&q0, d), &q1, &z), &Vec3::zeros(), 1e-6);
+    let d1 = lin::d3(|d| f_dth(&q0, &lin::rotate_body(&q1, d), &z), &Vec3::zeros(), 1e-6);
+    let dxi = lin::d_xi(|xi| f_dth(&q0, &q1, xi), &z);
+    let mut dth = d1 * tr.fixed_rows::<3>(row::ATT);
+    for k in 0..3 {
+        for r in 0..3 {
+            dth[(r, loc::T_ATT + k)] += d0[(r, k)];
+        }
+        dth[(k, W_ARW + k)] += 1.0;
+    }
+    for k in 0..9 {
+        for r in 0..3 {
+            dth[(r, loc::T_GYRO + k)] += dxi[(r, k)];
+        }
+    }
+    // Δv from the true thrust acceleration through the accelerometer errors.
+    let mk_inputs =
+        |c: &Vec3, xi: &ErrorParams| StepInputs { thrust_errors: *xi, ..StepInputs::ideal(*c, Vec3::zeros()) };
+    let a_thr =
+        |c: &Vec3, xi: &ErrorParams| SMatrix::<f64, 3, 1>::from(sim::dynamics::true_thrust_body(&mk_inputs(c, xi)));
+    let ta_c = lin::d3(|c| a_thr(c, &z), &thrust_cmd, 1e-6);
+    let ta_xi = lin::d_xi(|xi| a_thr(&thrust_cmd, xi), &z);
+    let a_true = sim::dynamics::true_thrust_body(&inputs);
+    let mut athr = ta_c * a_cmd;
+    if firing {
+        for k in 0..9 {
+            for r in 0..3 {
+                athr[(r, loc::T_THR + k)] += ta_xi[(r, k)];
+            }
+        }
+        for k in 0..3 {
+            athr[(k, W_THR + k)] += 1.0;
+        }
+    }
+    let f_dv =
+        |a: &Vec3, xi: &ErrorParams| SMatrix::<f64, 3, 1>::from(sim::sensors::imu_delta_v(a, xi, dt, &Vec3::zeros()));
+    let dv_a = lin::d3(|a| f_dv(a, &z), &a_true, 1e-6);
+    let dv_xi = lin::d_xi(|xi| f_dv(&a_true, xi), &z);
+    let mut dvel = dv_a * athr;
+    for k in 0..9 {
+        for r in 0..3 {
+            dvel[(r, loc::T_ACC + k)] += dv_xi[(r, k)];
+        }
+    }
+    for k in 0..3 {
+        dvel[(k, W_VRW + k)] += 1.0;
+    }
+    // Gyro correction: ω̂ = e⁻¹(Δθ/Δt, ξ̂_gyro).
+    let rem = |w: &Vec3, xi: &ErrorParams| SMatrix::<f64, 3, 1>::from(interfaces::errmodel::remove_errors(w, xi));
+    let rz = lin::d3(|w| rem(w, &nav_prev.gyro), &imu.omega_raw, 1e-7);
+    let rxi = interfaces::errmodel::remove_errors_xi(&imu.omega_raw, &nav_prev.gyro);
+    let mut om = rz * dth * (1.0 / dt);
+    for k in 0..9 {
+        for r in 0..3 {
+            om[(r, loc::H_GYRO + k)] += rxi[(r, k)];
+        }
+    }
+    // Filter propagation from the corrected estimate.
+    let mut xc = *nav_prev;
+    xc.omega = interfaces::errmodel::remove_errors(&imu.omega_raw, &nav_prev.gyro);
+    let (a, b, d) = frame_transition_blocks(&xc, imu, model, dt);
+    let a = a.dense();
+    let pa = lin::propagation_accel_jacobian(&xc, imu, model, dt);
+    // Navigation core before the frame, with the rate replaced by the correction.
+    let mut n0 = U::<16>::zeros();
+    for k in 0..3 {
+        n0[(idx::SITE + k, loc::H_SITE + k)] = 1.0;
+        n0[(idx::POS + k, loc::H_POS + k)] = 1.0;
+        n0[(idx::VEL + k, loc::H_VEL + k)] = 1.0;
+        n0[(idx::ATT + k, loc::H_ATT + k)] = 1.0;
+    }
+    n0[(idx::DV, loc::H_DV)] = 1.0;
+    n0.fixed_rows_mut::<3>(idx::RATE).copy_from(&om);
+    let mut n1 = a * n0;
+    for (c, &i) in fsw::nav::COUPLED.iter().enumerate() {
+        let l = aug_to_local(H + i).unwrap_or(0);
+        for r in 0..16 {
+            n1[(r, l)] += b[(r, c)];
+        }
+    }
+    let pa16 = pa.fixed_rows::<16>(0).into_owned();
+    n1 += pa16 * dvel * (1.0 / dt);
+    // Assemble the fast rows.
+    let mut full = U::<{ loc::NF }>::zeros();
+    full.fixed_rows_mut::<13>(loc::T_POS).copy_from(&tr);
+    full.fixed_rows_mut::<13>(loc::H_POS).copy_from(&n1.fixed_rows::<13>(idx::POS));
+    for k in 0..6 {
+        full[(loc::M_GA + k, loc::M_GA + k)] = 1.0;
+    }
+    full.fixed_rows_mut::<3>(loc::M_CMD).copy_from(&a_cmd);
+    PreMap {
+        m: full.fixed_columns::<{ loc::NL }>(0).into_owned(),
+        gamma: full.fixed_columns::<NW>(loc::NL).into_owned(),
+        nav_decay: d,
+    }
+}
+
+/// A measurement's residual as a function of the truth (for its truth sensitivity).
+struct TruthParams {
+    site: Vec3,
+    map: Vec3,
+    star: Vec3,
+    alt: [f64; 3],
+    trn: ErrorParams,
+    velm: ErrorParams,
+}
+
+/// Truth sensitivity `∂y/∂δx` of a residual `y(truth, params)` (columns: augmented indices).
+fn truth_sensitivity<const R: usize>(
+    x: &TruthState,
+    p: &TruthParams,
+    y: impl Fn(&TruthState, &TruthParams) -> SMatrix<f64, R, 1>,
+) -> Vec<(usize, SMatrix<f64, R, 1>)> {
+    let mut out = Vec::new();
+    let jt = lin::d_truth(|xx| y(xx, p), x);
+    for k in 0..13 {
+        out.push((T + idx::POS + k, jt.column(k).into_owned()));
+    }
+    let mut push3 = |base: usize, set: &dyn Fn(&mut TruthParams, &Vec3), at: Vec3, h: f64| {
+        let j = lin::d3(
+            |d| {
+                let mut pp = TruthParams { ..*p };
+                set(&mut pp, &(at + d));
+                y(x, &pp)
+            },
+            &Vec3::zeros(),
+            h,
+        );
+        for k in 0..3 {
+            out.push((base + k, j.column(k).into_owned()));
+        }
+    };
+    push3(T + idx::SITE, &|pp, v| pp.site = *v, p.site, 1.0);
+    push3(T + idx::MAP, &|pp, v| pp.map = *v, p.map, 1.0);
+    push3(T + idx::STAR, &|pp, v| pp.star = *v, p.star, 1e-6);
+    push3(T + idx::ALT_SCALE, &|pp, v| pp.alt = [v.x, v.y, v.z], Vec3::from(p.alt), 1e-6);
+    let jtrn = lin::d_xi(|xi| y(x, &TruthParams { trn: *xi, ..*p }), &p.trn);
+    let jvel = lin::d_xi(|xi| y(x, &TruthParams { velm: *xi, ..*p }), &p.velm);
+    for k in 0..9 {
+        out.push((T + idx::TRN + k, jtrn.column(k).into_owned()));
+        out.push((T + idx::VELM + k, jvel.column(k).into_owned()));
+    }
+    out.retain(|(_, c)| c.iter().any(|v| *v != 0.0));
+    out
+}
+
+impl Clone for TruthParams {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl Copy for TruthParams {}
+
+/// `C_A` update (Eq. 2.59) with gain `k`, truth sensitivity `ht`, filter sensitivity `hh` and
+/// noise covariance `r` (masked by the sources).
+fn update_ca<const R: usize>(
+    c: &mut DMatrix<f64>,
+    k: &SMatrix<f64, N, R>,
+    ht: &[(usize, SMatrix<f64, R, 1>)],
+    hh: &SMatrix<f64, R, N>,
+    r: &SMatrix<f64, R, R>,
+) {
+    let mut w = DMatrix::<f64>::zeros(R, NA);
+    for (a, col) in ht {
+        for i in 0..R {
+            w[(i, *a)] += col[i];
+        }
+    }
+    for i in 0..R {
+        for j in 0..N {
+            w[(i, H + j)] -= hh[(i, j)];
+        }
+    }
+    let wc = &w * &*c; // R × NA
+    let wcw = &wc * w.transpose() + DMatrix::<f64>::from_fn(R, R, |i, j| r[(i, j)]);
+    let mut e = DMatrix::<f64>::zeros(NA, R);
+    for i in 0..N {
+        for j in 0..R {
+            e[(H + i, j)] = k[(i, j)];
+        }
+    }
+    let ewc = &e * &wc;
+    let out = &*c + &ewc + ewc.transpose() + &e * wcw * e.transpose();
+    *c = out;
+    symmetrize(c);
+}
+
+/// Smallest eigenvalue of `c` relative to its largest diagonal element.
+fn min_rel_eig(c: &DMatrix<f64>) -> f64 {
+    let dmax = (0..c.nrows()).map(|i| c[(i, i)]).fold(0.0f64, f64::max);
+    if dmax <= 0.0 {
+        return 0.0;
+    }
+    // Scale by the diagonal so that the test is about correlations, not units.
+    let n = c.nrows();
+    let s: Vec<f64> = (0..n).map(|i| if c[(i, i)] > 0.0 { 1.0 / c[(i, i)].sqrt() } else { 0.0 }).collect();
+    let cs = DMatrix::<f64>::from_fn(n, n, |i, j| c[(i, j)] * s[i] * s[j]);
+    cs.symmetric_eigenvalues().iter().copied().fold(f64::INFINITY, f64::min)
+}
+
+/// Runs LinCov on scenario `s`.
+#[allow(clippy::too_many_lines)]
+pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
+    let cfg = PartitionConfig::from_scenario(s);
+    if cfg.gnc.needs_reference() {
+        bail!("PD guidance needs the onboard reference table; LinCov supports the polynomial laws");
+    }
+    let spec = ErrorSpec::from_scenario(s);
+    let src = opts.sources;
+    let mut plant = Plant::new(s, 0, 0, false);
+    let vehicle = *plant.vehicle();
+    let x0 = initial_estimate(s);
+    let Some(mut fsw) = Partition::new(cfg, x0, None) else { bail!("flight software refused its configuration") };
+    let frame_ns = cfg.gnc.frame_ns;
+    let dt = frame_ns as f64 * 1e-9;
+    let p0 = initial_covariance(&spec, &x0);
+    let mut phat = Filter::new(x0, p0, &spec, dt);
+    let model = *phat.model();
+    // C_A(0): the true dispersions are the initial errors (the filter starts at the nominal state).
+    let mut c = DMatrix::<f64>::zeros(NA, NA);
+    for i in 0..N {
+        for j in 0..N {
+            let on = src.factor(Group::of_state(i)) * src.factor(Group::of_state(j));
+            c[(T + i, T + j)] = p0[(i, j)] * on;
+        }
+    }
+    c[(T + idx::DV, T + idx::DV)] = 0.0;
+    let mut acc = Acc::new();
+    let epoch_ns = frame_ns * u64::from(cfg.covariance_divider);
+    let max_frames = (s.time.max_flight_time_s / dt).ceil() as u64;
+    let every = (opts.sample_every_s / dt).round().max(1.0) as u64;
+    let w_var: [f64; NW] = {
+        let [wg, wa] = spec.random_accel_m_s_rtsec;
+        let thr = spec.thrust.noise.powi(2) * src.factor(Group::Actuators);
+        let trq = spec.torquer.noise.powi(2) * src.factor(Group::Actuators);
+        let wv = (wg * wg + wa * wa) / dt * src.factor(Group::Gravity);
+        let ww = spec.random_angular_rad_s_rtsec.powi(2) / dt * src.factor(Group::Gravity);
+        let arw = spec.gyro.noise.powi(2) * dt * src.factor(Group::Imu);
+        let vrw = spec.accel.noise.powi(2) * dt * src.factor(Group::Imu);
+        let mut w = [0.0; NW];
+        for k in 0..3 {
+            w[k] = thr;
+            w[3 + k] = trq;
+            w[6 + k] = wv;
+            w[9 + k] = ww;
+            w[12 + k] = arw;
+            w[15 + k] = vrw;
+        }
+        w
+    };
+    let markov = MarkovModel::new(&spec);
+    let param_corr = |j: usize| -> (f64, sim::processes::Correlation) {
+        // Truth parameter j (0-based within the parameters): the plant's process.
+        let sigma = markov.sigma(j);
+        let rate0 = markov.rate(j, 0.0);
+        let rate1 = markov.rate(j, 1.0);
+        let corr = if rate1 != rate0 {
+            sim::processes::Correlation::Distance(1.0 / (rate1 - rate0))
+        } else if rate0 > 0.0 {
+            sim::processes::Correlation::Time(1.0 / rate0)
+        } else {
+            sim::processes::Correlation::Constant
+        };
+        (sigma, corr)
+    };
+
+    let mut records = Vec::new();
+    let mut prev_truth = *plant.truth();
+    let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
+    let mut s_prev = LocalRows::<6>::zeros();
+    let mut propagated_ns: u64 = 0;
+    let mut last_time: Option<u64> = None;
+    let mut param_ds = 0.0;
+    let mut param_dt = 0.0;
+    let (mut near_site, mut near_map) = (false, false);
+    let (mut truth_near_site, mut truth_near_map) = (false, false);
+    let mut prev_phase = Phase::Coast;
+    let mut t_pdi_s = f64::NAN;
+    let mut pdi_sigma = 0.0;
+    let mut shaped = false;
+    let mut max_rel = 0.0f64;
+    let mut min_eig = f64::INFINITY;
+    let mut prev_nav_omega = x0.omega;
+    let mut frames = 0;
+    let lf_axes = LandingFrame::new(&plant.site().r_mcmf, s.site.approach_azimuth_deg.to_radians()).lf_to_mcmf;
+    let initial_meridian = cfg.gnc.initial_meridian_rad;
+    for k in 0..max_frames {
+        frames = k + 1;
+        let sf = plant.sensor_frame();
+        let now = sf.time;
+        let truth = *plant.truth();
+        let nav_prev = fsw.filter().x;
+        let gap = last_time.map_or(0, |l| (now.0 - l).div_ceil(frame_ns));
+        last_time = Some(now.0);
+        let engine_on = Vec3::from(prev_cmd.thrust_accel_body_m_s2).norm() > 0.0;
+        let imu = imu_of(&sf, dt, engine_on);
+        let guidance_due = fsw.gnc().next_is_guidance_frame();
+        let c_prev = fsw.gnc().last_thrust_body();
+        // --- The frame's propagation (truth, IMU, filter) ----------------------------------------
+        let mut epoch = false;
+        if gap > 0 {
+            let pm = pre_map(&vehicle, &prev_truth, &prev_cmd, &s_prev, &truth, &nav_prev, &imu, &model, dt);
+            acc.apply(&pm.m, &pm.gamma, &w_var);
+            let ang = interfaces::constants::OMEGA_MOON_RAD_S * dt;
+            let rz = Mat3::new(ang.cos(), -ang.sin(), 0.0, ang.sin(), ang.cos(), 0.0, 0.0, 0.0, 1.0);
+            acc.slow_frame(&pm.nav_decay, &rz);
+            // The plant's parameter processes: time and surface distance since their last step.
+            param_dt += dt;
+            param_ds += horizontal_surface_speed(&prev_truth.r_mci, &prev_truth.v_mci) * dt;
+            // The onboard covariance, on the flight software's schedule.
+            phat.x = nav_prev;
+            phat.gyro_correction(&imu.omega_raw);
+            phat.propagate_frame(&imu, dt);
+            let before = propagated_ns / epoch_ns;
+            propagated_ns += frame_ns;
+            if propagated_ns / epoch_ns > before {
+                phat.propagate_covariance();
+                epoch = true;
+            }
+        }
+        let out = fsw.step(&sf);
+        let tel = out.telemetry;
+        if epoch {
+            flush(&mut c, &mut acc);
+            // The plant advanced its parameters at the end of the last frame of the interval.
+            for j in 0..fsw::nav::NP {
+                let a = T + fsw::nav::NC + j;
+                let (sigma, corr) = param_corr(j);
+                if matches!(corr, sim::processes::Correlation::Constant) || (idx::MAP..idx::MAP + 3).contains(&(a - T))
+                {
+                    continue;
+                }
+                let phi = Markov3::phi(corr, param_dt, param_ds);
+                c.row_mut(a).scale_mut(phi);
+                c.column_mut(a).scale_mut(phi);
+                c[(a, a)] += sigma * sigma * (1.0 - phi * phi) * src.factor(Group::of_state(a - T));
+            }
+            param_dt = 0.0;
+            param_ds = 0.0;
+        }
+        // --- Model switches: the plant's (truth range) and the filter's (estimated range) -------
+        let site_t = plant.site_mci();
+        let truth_range = plant.range_to_site_m();
+        if !truth_near_site && truth_range < spec.altimeter_near_site_range_m {
+            truth_near_site = true;
+            flush(&mut c, &mut acc);
+            let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
+            let v = s_t * s_t * src.factor(Group::Altimeter);
+            reset_block(&mut c, T + idx::TERRAIN, 1, &DMatrix::from_element(1, 1, v));
+        }
+        if !truth_near_map && truth_range <= spec.map_switch_range_m {
+            truth_near_map = true;
+            flush(&mut c, &mut acc);
+            let e = enu_axes(&plant.site().r_mci(0.0).normalize());
+            let [hh, vv] = spec.map_near_m;
+            let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
+            let f = src.factor(Group::Trn);
+            reset_block(&mut c, T + idx::MAP, 3, &DMatrix::from_fn(3, 3, |i, j| cov[(i, j)] * f));
+        }
+        let est_range = fsw::trigger::great_circle(&phat.x.r, &phat.x.r_site, R_MOON_M).rho_m;
+        if !near_site && est_range < spec.altimeter_near_site_range_m {
+            near_site = true;
+            flush(&mut c, &mut acc);
+            let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
+            phat.reset_terrain(s_t * s_t);
+            reset_block(&mut c, H + idx::TERRAIN, 1, &DMatrix::zeros(1, 1));
+        }
+        if !near_map && est_range < spec.map_switch_range_m {
+            near_map = true;
+            flush(&mut c, &mut acc);
+            let e = enu_axes(&phat.x.r_site);
+            let [hh, vv] = spec.map_near_m;
+            let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
+            phat.reset_map(&cov);
+            reset_block(&mut c, H + idx::MAP, 3, &DMatrix::zeros(3, 3));
+        }
+        // --- Measurement updates, where and as the flight software made them ----------------------
+        let tp = TruthParams {
+            site: site_t,
+            map: Vec3::zeros(),
+            star: Vec3::zeros(),
+            alt: [0.0; 3],
+            trn: ErrorParams::ZERO,
+            velm: ErrorParams::ZERO,
+        };
+        let used = |i: Sensor| {
+            let r = tel.residuals[i as usize];
+            r.dim > 0 && r.time == now && r.accepted
+        };
+        if sf.star_tracker.present && used(Sensor::StarTracker) {
+            flush(&mut c, &mut acc);
+            let (pred, h) = fsw::nav::star_tracker_model(&phat.x);
+            let sig = spec.star_tracker_noise_rad;
+            let r = SMatrix::<f64, 3, 3>::identity() * (sig * sig);
+            if let Some(kg) = phat.kalman_gain(&h, &r) {
+                let ht = truth_sensitivity(&truth, &tp, |x, p| {
+                    let q = sim::sensors::star_tracker(x, &p.star, &Vec3::zeros());
+                    SMatrix::<f64, 3, 1>::from(attitude_error_body(&q, &pred))
+                });
+                update_ca(&mut c, &kg, &ht, &h, &(r * src.factor(Group::StarTracker)));
+                phat.update(&SVector::<f64, 3>::zeros(), &h, &r, f64::INFINITY);
+            }
+        }
+        if sf.altimeter_m.present && used(Sensor::Altimeter) {
+            flush(&mut c, &mut acc);
+            let pred = fsw::nav::altimeter_model(&phat.x, near_site);
+            let sigma = spec.altimeter_noise_m(phat.x.r.norm() - R_MOON_M);
+            let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+            if let Some(kg) = phat.kalman_gain(&pred.h, &r) {
+                let near = truth_range < spec.altimeter_near_site_range_m;
+                let ht = truth_sensitivity(&truth, &tp, |x, p| {
+                    SMatrix::<f64, 1, 1>::new(sim::sensors::altimeter(
+                        x, &p.site, near, p.alt[0], p.alt[1], p.alt[2], 0.0,
+                    ))
+                });
+                update_ca(&mut c, &kg, &ht, &pred.h, &(r * src.factor(Group::Altimeter)));
+                phat.update(&SVector::<f64, 1>::zeros(), &pred.h, &r, f64::INFINITY);
+            }
+        }
+        if sf.trn_body_m.present && used(Sensor::Trn) {
+            flush(&mut c, &mut acc);
+            let pred = fsw::nav::trn_model(&phat.x);
+            let sig = spec.trn.noise;
+            let r = SMatrix::<f64, 3, 3>::identity() * (sig * sig);
+            if let Some(kg) = phat.kalman_gain(&pred.h, &r) {
+                let ht = truth_sensitivity(&truth, &tp, |x, p| {
+                    SMatrix::<f64, 3, 1>::from(sim::sensors::trn(x, &p.site, &p.map, &p.trn, &Vec3::zeros()))
+                });
+                update_ca(&mut c, &kg, &ht, &pred.h, &(r * src.factor(Group::Trn)));
+                phat.update(&SVector::<f64, 3>::zeros(), &pred.h, &r, f64::INFINITY);
+            }
+        }
+        if sf.velocimeter_body_m_s.present && used(Sensor::Velocimeter) {
+            flush(&mut c, &mut acc);
+            let pred = fsw::nav::velocimeter_model(&phat.x);
+            let sig = spec.velocimeter.noise;
+            let r = SMatrix::<f64, 3, 3>::identity() * (sig * sig);
+            if let Some(kg) = phat.kalman_gain(&pred.h, &r) {
+                let ht = truth_sensitivity(&truth, &tp, |x, p| {
+                    SMatrix::<f64, 3, 1>::from(sim::sensors::velocimeter(x, &p.velm, &Vec3::zeros()))
+                });
+                update_ca(&mut c, &kg, &ht, &pred.h, &(r * src.factor(Group::Velocimeter)));
+                phat.update(&SVector::<f64, 3>::zeros(), &pred.h, &r, f64::INFINITY);
+            }
+        }
+        // The onboard covariance against the flight software's.
+        {
+            let p = phat.covariance();
+            for i in 0..N {
+                let (a, b) = (p[(i, i)], tel.cov_diag[i]);
+                let rel = (a - b).abs() / b.abs().max(1e-300);
+                max_rel = max_rel.max(rel);
+            }
+        }
+        let nav_now = fsw.filter().x;
+        // --- PDI -----------------------------------------------------------------------------------
+        let mut event = None;
+        if prev_phase == Phase::Coast && tel.phase != Phase::Coast {
+            flush(&mut c, &mut acc);
+            t_pdi_s = now.as_secs_f64();
+            event = Some(Event::Pdi);
+            if opts.shaping && cfg.gnc.pdi_trigger != PdiTrigger::Time {
+                let rg = fsw::trigger::range(cfg.gnc.pdi_trigger, &nav_now.r, &nav_now.r_site, R_MOON_M);
+                if let Some(rg) = rg {
+                    let mut kv = DMatrix::<f64>::zeros(NA, 1);
+                    for i in 0..3 {
+                        kv[(H + idx::POS + i, 0)] = rg.d_r[i];
+                        kv[(H + idx::SITE + i, 0)] = rg.d_site[i];
+                    }
+                    let w = omega_moon_mci();
+                    let mut xd = DMatrix::<f64>::zeros(NA, 1);
+                    let mut put = |base: usize, v: &Vec3| {
+                        for i in 0..3 {
+                            xd[(base + i, 0)] = v[i];
+                        }
+                    };
+                    // Pre-event (coast) dynamics, β = 0 (Eq. 6.20).
+                    put(T + idx::SITE, &w.cross(&site_t));
+                    put(T + idx::POS, &truth.v_mci);
+                    put(T + idx::VEL, &interfaces::gravity::point_mass(&truth.r_mci));
+                    put(T + idx::ATT, &truth.omega_body);
+                    put(T + idx::RATE, &((truth.omega_body - prev_truth.omega_body) / dt));
+                    put(H + idx::SITE, &w.cross(&nav_now.r_site));
+                    put(H + idx::POS, &nav_now.v);
+                    put(H + idx::VEL, &(fsw::control::gravity(&nav_now.r) + nav_now.g_d));
+                    put(H + idx::ATT, &nav_now.omega);
+                    put(H + idx::RATE, &((nav_now.omega - prev_nav_omega) / dt));
+                    let kxf = (kv.transpose() * &xd)[(0, 0)];
+                    if kxf.abs() > 0.0 {
+                        let u = &xd / kxf;
+                        let kc = kv.transpose() * &c; // 1 × NA
+                        let kck = (&kc * &kv)[(0, 0)];
+                        pdi_sigma = kck.max(0.0).sqrt() / kxf.abs();
+                        let out = &c - &u * &kc - kc.transpose() * u.transpose() + &u * u.transpose() * kck;
+                        c = out;
+                        symmetrize(&mut c);
+                        shaped = true;
+                    }
+                }
+            }
+        }
+        if prev_phase != Phase::TerminalDescent && tel.phase == Phase::TerminalDescent {
+            flush(&mut c, &mut acc);
+            event = Some(Event::TerminalDescent);
+        }
+        // --- Guidance memory (rate group and phase changes) -----------------------------------------
+        let phase_changed = tel.phase != prev_phase;
+        if (guidance_due || phase_changed) && tel.phase != Phase::Coast {
+            let g = lin::guidance_jacobian(fsw.gnc(), &nav_now, now, &c_prev);
+            let mut m = LocalRows::<{ loc::NF }>::zeros();
+            for i in 0..loc::NF {
+                m[(i, i)] = 1.0;
+            }
+            for r in 0..6 {
+                for col in 0..loc::NL {
+                    m[(loc::M_GA + r, col)] = g[(r, col)];
+                }
+            }
+            acc.apply(&m, &SMatrix::zeros(), &[0.0; NW]);
+        }
+        s_prev = lin::command_jacobian(fsw.gnc(), &nav_now, now, &fsw.gnc().guidance());
+        prev_phase = tel.phase;
+        prev_nav_omega = nav_now.omega;
+        // --- Records -----------------------------------------------------------------------------------
+        let grid = k.is_multiple_of(every);
+        if grid || event.is_some() {
+            flush(&mut c, &mut acc);
+            records.push(record(&c, &mut phat, now, tel.phase, event, &truth, &site_t, None));
+        }
+        if epoch && opts.check_psd {
+            let e = min_rel_eig(&c);
+            min_eig = min_eig.min(e);
+            if e < -1e-6 {
+                bail!(
+                    "C_A lost positive semi-definiteness at t = {:.1} s (min scaled eigenvalue {e:.3e})",
+                    now.as_secs_f64()
+                );
+            }
+        }
+        // --- The plant's frame and touchdown ------------------------------------------------------------
+        prev_truth = truth;
+        prev_cmd = out.cmd;
+        let h0 = height_above_site(&truth.r_mci, &site_t);
+        let powered = tel.phase != Phase::Coast;
+        plant.step(&out.cmd);
+        let h1 = height_above_site(&plant.truth().r_mci, &plant.site_mci());
+        if powered && h0 > 0.0 && h1 <= 0.0 {
+            // Contact: the height above the true site is zero by definition, so the touchdown
+            // dispersions are those at the (dispersed) contact time (Eq. 6.9 with the truth's
+            // height as the condition and the reference's descent rate).
+            flush(&mut c, &mut acc);
+            let up = site_t.normalize();
+            let mut kv = DMatrix::<f64>::zeros(NA, 1);
+            for i in 0..3 {
+                kv[(T + idx::POS + i, 0)] = up[i];
+                kv[(T + idx::SITE + i, 0)] = -up[i];
+            }
+            let w = omega_moon_mci();
+            let mut xd = DMatrix::<f64>::zeros(NA, 1);
+            let v_t = truth.v_mci;
+            let a_t = (plant.truth().v_mci - truth.v_mci) / dt;
+            for i in 0..3 {
+                xd[(T + idx::POS + i, 0)] = v_t[i];
+                xd[(T + idx::VEL + i, 0)] = a_t[i];
+                xd[(T + idx::SITE + i, 0)] = w.cross(&site_t)[i];
+                xd[(H + idx::POS + i, 0)] = nav_now.v[i];
+                xd[(H + idx::VEL + i, 0)] = a_t[i];
+                xd[(H + idx::SITE + i, 0)] = w.cross(&nav_now.r_site)[i];
+            }
+            let kxf = (kv.transpose() * &xd)[(0, 0)];
+            let mut ct = c.clone();
+            if kxf.abs() > 0.0 {
+                let u = &xd / kxf;
+                let kc = kv.transpose() * &c;
+                let kck = (&kc * &kv)[(0, 0)];
+                ct = &c - &u * &kc - kc.transpose() * u.transpose() + &u * u.transpose() * kck;
+                symmetrize(&mut ct);
+            }
+            let t_s = now.as_secs_f64();
+            let rot = mcmf_to_mci(t_s, initial_meridian);
+            let lf = (rot * lf_axes).transpose();
+            records.push(record(&ct, &mut phat, now, tel.phase, Some(Event::Touchdown), &truth, &site_t, Some(&lf)));
+            break;
+        }
+    }
+    Ok(LinCov {
+        records,
+        t_pdi_s,
+        pdi_time_sigma_s: pdi_sigma,
+        shaped,
+        p_hat_vs_fsw_max_rel: max_rel,
+        frames,
+        min_rel_eigenvalue: min_eig,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn record(
+    c: &DMatrix<f64>,
+    phat: &mut Filter,
+    now: TimeNs,
+    phase: Phase,
+    event: Option<Event>,
+    truth: &TruthState,
+    site: &Vec3,
+    lf: Option<&Mat3>,
+) -> Record {
+    let l = lvlh_to_mci(&truth.r_mci, &truth.v_mci).transpose();
+    let i3 = Mat3::identity();
+    let blk = |terms: &[(usize, f64)], rot: &Mat3| to_cov3(&mat3_of(&quad(c, &rows3(rot, terms))));
+    let p = *phat.covariance();
+    let ph = |terms: &[(usize, f64)], rot: &Mat3| {
+        let w = rows3(rot, terms);
+        let n = w.len();
+        let mut out = Mat3::zeros();
+        for i in 0..n {
+            for j in 0..n {
+                let mut s = 0.0;
+                for &(a, ca) in &w[i] {
+                    for &(b, cb) in &w[j] {
+                        s += ca * cb * p[(a, b)];
+                    }
+                }
+                out[(i, j)] = s;
+            }
+        }
+        to_cov3(&out)
+    };
+    let err = |i: usize| [(H + i, 1.0), (T + i, -1.0)];
+    let rel_err = [(H + idx::POS, 1.0), (H + idx::SITE, -1.0), (T + idx::POS, -1.0), (T + idx::SITE, 1.0)];
+    let dv = |w: &[(usize, f64)]| {
+        let mut s = 0.0;
+        for &(a, ca) in w {
+            for &(b, cb) in w {
+                s += ca * cb * c[(a, b)];
+            }
+        }
+        s
+    };
+    let landing_frame = lf.map(|lf| {
+        let w = omega_moon_mci();
+        // Surface-relative velocity: δv − ω × δr.
+        let wx = interfaces::conventions::skew(&w);
+        let vel_rows: Vec<Vec<(usize, f64)>> = (0..3)
+            .map(|i| {
+                let mut row = Vec::new();
+                for j in 0..3 {
+                    row.push((T + idx::VEL + j, lf[(i, j)]));
+                    let m = (lf * wx)[(i, j)];
+                    if m != 0.0 {
+                        row.push((T + idx::POS + j, -m));
+                    }
+                }
+                row
+            })
+            .collect();
+        LandingBlocks {
+            position: blk(&[(T + idx::POS, 1.0), (T + idx::SITE, -1.0)], lf),
+            velocity: to_cov3(&mat3_of(&quad(c, &vel_rows))),
+            relative_nav_error: blk(&rel_err, lf),
+            velocity_nav_error: blk(&err(idx::VEL), lf),
+        }
+    });
+    let _ = site;
+    Record {
+        t_s: now.as_secs_f64(),
+        phase,
+        event,
+        d_true_pos: blk(&[(T + idx::POS, 1.0)], &l),
+        d_true_vel: blk(&[(T + idx::VEL, 1.0)], &l),
+        d_true_att: blk(&[(T + idx::ATT, 1.0)], &i3),
+        d_true_rel: blk(&[(T + idx::POS, 1.0), (T + idx::SITE, -1.0)], &l),
+        d_nav_pos: blk(&[(H + idx::POS, 1.0)], &l),
+        d_nav_vel: blk(&[(H + idx::VEL, 1.0)], &l),
+        p_true_pos: blk(&err(idx::POS), &l),
+        p_true_vel: blk(&err(idx::VEL), &l),
+        p_true_att: blk(&err(idx::ATT), &i3),
+        p_true_rel: blk(&rel_err, &l),
+        p_hat_pos: ph(&[(idx::POS, 1.0)], &l),
+        p_hat_vel: ph(&[(idx::VEL, 1.0)], &l),
+        p_hat_att: ph(&[(idx::ATT, 1.0)], &i3),
+        p_hat_rel: ph(&[(idx::POS, 1.0), (idx::SITE, -1.0)], &l),
+        dv_true_var: dv(&[(T + idx::DV, 1.0)]),
+        dv_nav_err_var: dv(&[(H + idx::DV, 1.0), (T + idx::DV, -1.0)]),
+        dv_hat_var: p[(idx::DV, idx::DV)],
+        landing_frame,
+    }
+}
+
+/// Memory offset (for tests).
+pub const MEMORY: usize = M;
+/// Memory size.
+pub const MEMORY_LEN: usize = mem::N;

@@ -1,0 +1,15 @@
+//! `covariance`: linear covariance analysis (LinCov) of the closed-loop powered descent, after
+//! Moesser (2010) chapters 2.3, 5 and 6: one deterministic run that predicts the dispersions, the
+//! navigation errors and the onboard covariance that a Monte Carlo campaign of the same flight
+//! software and plant would show.
+//!
+//! It linearizes the real code: the plant's truth models ([`sim`]) and the flight software's
+//! onboard models ([`fsw`]) are called, never copied ([`lin`]); the reference is the noise-free
+//! closed loop of the real partition on the noise-free plant ([`engine`]).
+
+pub mod engine;
+pub mod layout;
+pub mod lin;
+pub mod sources;
+
+pub use engine::{Event, LinCov, Options, Record, initial_estimate, run};
