@@ -677,6 +677,40 @@ fn update_ca<const R: usize>(
     symmetrize(c);
 }
 
+/// Tolerance of the positive semi-definiteness check: the smallest eigenvalue of the covariance
+/// scaled to unit diagonal may be this far below zero (round-off of ~1e5 operations on entries of
+/// order one is ~1e-11; a real loss of definiteness from a wrong transition is of order one).
+pub const PSD_TOL: f64 = 1e-9;
+
+/// Whether `c` is symmetric positive semi-definite to `tol`: the Cholesky factorization of the
+/// unit-diagonal scaled matrix plus `tol·I` succeeds (states with zero variance are skipped, and
+/// must then have zero covariances too).
+pub fn psd_within(c: &DMatrix<f64>, tol: f64) -> bool {
+    let n = c.nrows();
+    if !c.iter().all(|v| v.is_finite()) {
+        return false;
+    }
+    let live: Vec<usize> = (0..n).filter(|&i| c[(i, i)] > 0.0).collect();
+    for i in 0..n {
+        if c[(i, i)] < 0.0 {
+            return false;
+        }
+        if c[(i, i)] == 0.0 && (0..n).any(|j| c[(i, j)] != 0.0) {
+            return false;
+        }
+        for j in 0..i {
+            if (c[(i, j)] - c[(j, i)]).abs() > 1e-12 * (c[(i, i)] * c[(j, j)]).sqrt().max(1e-300) {
+                return false;
+            }
+        }
+    }
+    let s: Vec<f64> = live.iter().map(|&i| 1.0 / c[(i, i)].sqrt()).collect();
+    let m = live.len();
+    let scaled =
+        DMatrix::<f64>::from_fn(m, m, |i, j| c[(live[i], live[j])] * s[i] * s[j] + if i == j { tol } else { 0.0 });
+    scaled.cholesky().is_some()
+}
+
 /// Smallest eigenvalue of `c` relative to its largest diagonal element.
 fn min_rel_eig(c: &DMatrix<f64>) -> f64 {
     let dmax = (0..c.nrows()).map(|i| c[(i, i)]).fold(0.0f64, f64::max);
@@ -1019,15 +1053,15 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             flush(&mut c, &mut acc);
             records.push(record(&c, &mut phat, now, tel.phase, event, &truth, &site_t, None));
         }
-        if epoch && opts.check_psd {
-            let e = min_rel_eig(&c);
-            min_eig = min_eig.min(e);
-            if e < -1e-6 {
-                bail!(
-                    "C_A lost positive semi-definiteness at t = {:.1} s (min scaled eigenvalue {e:.3e})",
-                    now.as_secs_f64()
-                );
-            }
+        if epoch && opts.check_psd && !psd_within(&c, PSD_TOL) {
+            bail!(
+                "C_A lost positive semi-definiteness at t = {:.1} s (min scaled eigenvalue {:.3e})",
+                now.as_secs_f64(),
+                min_rel_eig(&c)
+            );
+        }
+        if event.is_some() {
+            min_eig = min_eig.min(min_rel_eig(&c));
         }
         // --- The plant's frame and touchdown ------------------------------------------------------------
         prev_truth = truth;
@@ -1183,3 +1217,223 @@ fn record(
 pub const MEMORY: usize = M;
 /// Memory size.
 pub const MEMORY_LEN: usize = mem::N;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fsw::nav::{propagate_state, surface_speed};
+    use fsw::partition::nav_state;
+    use sim::dynamics::rk4_step;
+
+    /// The reference partition and plant flown to frame `k_stop`, with what the frame map of the
+    /// next frame needs.
+    struct At {
+        plant: Plant,
+        fsw: Partition<'static>,
+        vehicle: sim::dynamics::Vehicle,
+        prev_truth: TruthState,
+        prev_cmd: interfaces::msgs::ActuatorCmd,
+    }
+
+    fn fly_to(s: &Scenario, k_stop: u64) -> At {
+        let cfg = PartitionConfig::from_scenario(s);
+        let mut plant = Plant::new(s, 0, 0, false);
+        let vehicle = *plant.vehicle();
+        let mut fsw = Partition::new(cfg, initial_estimate(s), None).unwrap();
+        let mut prev_truth = *plant.truth();
+        let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
+        for _ in 0..k_stop {
+            let sf = plant.sensor_frame();
+            let out = fsw.step(&sf);
+            prev_truth = *plant.truth();
+            prev_cmd = out.cmd;
+            plant.step(&out.cmd);
+        }
+        At { plant, fsw, vehicle, prev_truth, prev_cmd }
+    }
+
+    /// A random-looking but deterministic perturbation of the local vector, scaled per component
+    /// to the size of a typical dispersion.
+    fn perturbation(eps: f64) -> SVector<f64, { loc::NL }> {
+        let scale = |l: usize| -> f64 {
+            match l {
+                0..3 | 13..16 | 74..77 => 10.0,
+                3..6 | 16..19 => 0.01,
+                6..9 | 19..22 => 1e-4,
+                9..12 | 22..25 => 1e-5,
+                12 | 25 => 0.01,
+                26..35 => 1e-3,
+                _ => 1e-4,
+            }
+        };
+        SVector::<f64, { loc::NL }>::from_fn(|l, _| eps * scale(l) * (((l * 7919 + 13) % 97) as f64 / 48.5 - 1.0))
+    }
+
+    fn seg(v: &SVector<f64, { loc::NL }>, l: usize) -> Vec3 {
+        Vec3::new(v[l], v[l + 1], v[l + 2])
+    }
+
+    fn params(v: &SVector<f64, { loc::NL }>, l: usize) -> ErrorParams {
+        ErrorParams { scale: seg(v, l), misalignment: seg(v, l + 3), bias: seg(v, l + 6) }
+    }
+
+    /// The frame `k−1 → k` of the closed loop from a perturbed state, nonlinearly, with the same
+    /// functions the closed loop calls; returns the fast part after it.
+    fn frame_from(
+        at: &At,
+        gnc: &fsw::gnc::Gnc,
+        nav_prev: &Estimate,
+        g: &fsw::guidance::GuidanceCmd,
+        d: &SVector<f64, { loc::NL }>,
+        dt: f64,
+        model: &MarkovModel,
+    ) -> (TruthState, Estimate, Vec3) {
+        let mut xh = *nav_prev;
+        let mut dx = fsw::nav::ErrVec::zeros();
+        for k in 0..13 {
+            dx[idx::POS + k] = d[loc::H_POS + k];
+        }
+        for k in 0..3 {
+            dx[idx::SITE + k] = d[loc::H_SITE + k];
+            dx[idx::GD + k] = d[loc::H_GD + k];
+        }
+        for k in 0..9 {
+            dx[idx::GYRO + k] = d[loc::H_GYRO + k];
+            dx[idx::ACC + k] = d[loc::H_ACC + k];
+            dx[idx::THR + k] = d[loc::H_THR + k];
+        }
+        xh.inject(&dx);
+        let mut gg = *g;
+        gg.a_mci += seg(d, loc::M_GA);
+        gg.jerk_mci += seg(d, loc::M_GJ);
+        let c = gnc.command_at(&nav_state(&xh, TimeNs(at.plant.time().0 - (dt * 1e9) as u64)), &gg);
+        let firing = Vec3::from(at.prev_cmd.thrust_accel_body_m_s2).norm() > 0.0;
+        let mut tdx = [0.0; 13];
+        tdx.copy_from_slice(&d.as_slice()[0..13]);
+        let x0 = lin::truth_plus(&at.prev_truth, &tdx);
+        let inputs = StepInputs {
+            thrust_cmd_body: c.a_cmd_body,
+            torque_cmd_body: c.torque_body,
+            g_d_mci: seg(d, loc::T_GD),
+            thrust_errors: if firing { params(d, loc::T_THR) } else { ErrorParams::ZERO },
+            torque_errors: params(d, loc::T_TORQ),
+            thrust_noise_body: Vec3::zeros(),
+            accel_noise_mci: Vec3::zeros(),
+            angular_noise_body: Vec3::zeros(),
+        };
+        let x1 = rk4_step(&at.vehicle, &x0, &inputs, dt);
+        let dth = sim::sensors::imu_delta_theta(
+            &x0.q_body_to_mci,
+            &x1.q_body_to_mci,
+            &params(d, loc::T_GYRO),
+            dt,
+            &Vec3::zeros(),
+        );
+        let a_thr = sim::dynamics::true_thrust_body(&inputs);
+        let dv = sim::sensors::imu_delta_v(&a_thr, &params(d, loc::T_ACC), dt, &Vec3::zeros());
+        let imu = ImuData { omega_raw: dth / dt, accel_raw: dv / dt, engine_on: firing };
+        xh.omega = interfaces::errmodel::remove_errors(&imu.omega_raw, &xh.gyro);
+        let vs = surface_speed(&xh.r, &xh.v);
+        propagate_state(&mut xh, &imu, model, dt, vs);
+        (x1, xh, c.a_cmd_body)
+    }
+
+    fn fast_of(
+        x1: &TruthState,
+        xr: &TruthState,
+        n1: &Estimate,
+        nr: &Estimate,
+        c1: &Vec3,
+        cr: &Vec3,
+    ) -> SVector<f64, 29> {
+        let mut out = SVector::<f64, 29>::zeros();
+        let put = |o: &mut SVector<f64, 29>, i: usize, v: &Vec3| {
+            for k in 0..3 {
+                o[i + k] = v[k];
+            }
+        };
+        put(&mut out, 0, &(x1.r_mci - xr.r_mci));
+        put(&mut out, 3, &(x1.v_mci - xr.v_mci));
+        put(&mut out, 6, &(xr.q_body_to_mci.inverse() * x1.q_body_to_mci).scaled_axis());
+        put(&mut out, 9, &(x1.omega_body - xr.omega_body));
+        out[12] = x1.dv_m_s - xr.dv_m_s;
+        let e = n1.minus(nr);
+        for k in 0..13 {
+            out[13 + k] = e[idx::POS + k];
+        }
+        put(&mut out, 26, &(c1 - cr));
+        out
+    }
+
+    #[test]
+    fn frame_map_matches_the_nonlinear_closed_loop_frame() {
+        let s = sim::scenario::baseline();
+        let dt = 0.02;
+        // A braking-phase frame (thrusting, turning) and a coast frame.
+        for t_s in [3450.0, 2000.0] {
+            let at = fly_to(&s, (t_s / dt) as u64);
+            let gnc = at.fsw.gnc().clone();
+            let nav_prev = at.fsw.filter().x;
+            let g = gnc.guidance();
+            let now = TimeNs(at.plant.time().0 - 20_000_000);
+            let s_prev = lin::command_jacobian(&gnc, &nav_prev, now, &g);
+            let model = MarkovModel::new(&ErrorSpec::from_scenario(&s)).with_frame(dt);
+            let zero = SVector::<f64, { loc::NL }>::zeros();
+            let (xr, nr, cr) = frame_from(&at, &gnc, &nav_prev, &g, &zero, dt, &model);
+            // The reference IMU of this frame, as the plant produced it.
+            let ref_inputs = StepInputs::ideal(
+                Vec3::from(at.prev_cmd.thrust_accel_body_m_s2),
+                Vec3::from(at.prev_cmd.torque_body_n_m),
+            );
+            let x_now = rk4_step(&at.vehicle, &at.prev_truth, &ref_inputs, dt);
+            let firing = Vec3::from(at.prev_cmd.thrust_accel_body_m_s2).norm() > 0.0;
+            let imu = ImuData {
+                omega_raw: sim::sensors::imu_delta_theta(
+                    &at.prev_truth.q_body_to_mci,
+                    &x_now.q_body_to_mci,
+                    &ErrorParams::ZERO,
+                    dt,
+                    &Vec3::zeros(),
+                ) / dt,
+                accel_raw: Vec3::from(at.prev_cmd.thrust_accel_body_m_s2),
+                engine_on: firing,
+            };
+            let pm = pre_map(&at.vehicle, &at.prev_truth, &at.prev_cmd, &s_prev, &x_now, &nav_prev, &imu, &model, dt);
+            let mut abs_res = Vec::new();
+            let mut rel_res = Vec::new();
+            for eps in [1.0, 0.5] {
+                let d = perturbation(eps);
+                let (x1, n1, c1) = frame_from(&at, &gnc, &nav_prev, &g, &d, dt, &model);
+                let actual = fast_of(&x1, &xr, &n1, &nr, &c1, &cr);
+                let pred_full = pm.m * d;
+                let mut pred = SVector::<f64, 29>::zeros();
+                for k in 0..26 {
+                    pred[k] = pred_full[k];
+                }
+                for k in 0..3 {
+                    pred[26 + k] = pred_full[loc::M_CMD + k];
+                }
+                let res = actual - pred;
+                let rel = (0..29)
+                    .map(|k| res[k].abs() / actual[k].abs().max(pred[k].abs()).max(1e-12))
+                    .fold(0.0f64, f64::max);
+                eprintln!("t {t_s} eps {eps}: worst relative residual {rel:.3e}");
+                abs_res.push(res);
+                rel_res.push(rel);
+            }
+            // The linear map predicts the nonlinear frame to 1e-3 of every component at
+            // dispersion-sized perturbations (the perturbation moves the attitude by 1e-4 rad and
+            // the position by 10 m) ...
+            assert!(rel_res[0] < 1e-3, "t {t_s}: residual {:.3e}", rel_res[0]);
+            // ... and the residual is second order: halving the perturbation quarters it (ratio
+            // above 3, allowing for the O(ε³) terms), for every component whose residual is above
+            // the round-off of its value. A missing or wrong first-order term would only halve it.
+            for (k, (a0, a1)) in abs_res[0].iter().zip(abs_res[1].iter()).enumerate() {
+                let (r1, r2) = (a0.abs(), a1.abs());
+                if r1 > 1e-9 {
+                    assert!(r1 / r2 > 3.0, "t {t_s} component {k}: residual {r1:.3e} → {r2:.3e} is not second order");
+                }
+            }
+        }
+    }
+}

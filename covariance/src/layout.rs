@@ -161,8 +161,8 @@ mod tests {
             assert!(!seen[a], "augmented index {a} mapped twice");
             seen[a] = true;
         }
-        for l in 0..loc::NF {
-            assert!(is_fast(LOCAL_TO_AUG[l]));
+        for &a in &LOCAL_TO_AUG[..loc::NF] {
+            assert!(is_fast(a));
         }
         // The truth and estimated rate and ΔV are fast; sites and parameters are not.
         assert!(is_fast(T + idx::DV) && is_fast(H + idx::RATE));

@@ -803,6 +803,23 @@ impl Filter {
         &self.p
     }
 
+    /// Diagonal of the covariance as it stands, with any pending rate rows taken into account
+    /// (what [`Filter::covariance`] would show, without writing them).
+    pub fn diagonal(&self) -> [f64; N] {
+        let mut d = [0.0; N];
+        for (i, v) in d.iter_mut().enumerate() {
+            *v = self.p[(i, i)];
+        }
+        if let Some(e) = self.pending_rate {
+            let pgg = self.p.fixed_view::<9, 9>(idx::GYRO, idx::GYRO);
+            let ww = e * pgg * e.transpose();
+            for i in 0..3 {
+                d[idx::RATE + i] = ww[(i, i)] + self.rate_noise_var;
+            }
+        }
+        d
+    }
+
     fn flush_rate_rows(&mut self) {
         let Some(e) = self.pending_rate.take() else { return };
         let rows = e * self.p.fixed_view::<9, N>(idx::GYRO, 0);

@@ -442,10 +442,7 @@ impl<'r> Partition<'r> {
 
     fn output(&self, now: TimeNs) -> FrameOutput {
         let x = &self.filter.x;
-        let mut cov_diag = [0.0; NAV_STATES];
-        for (i, c) in cov_diag.iter_mut().enumerate() {
-            *c = self.filter.p[(i, i)];
-        }
+        let cov_diag: [f64; NAV_STATES] = self.filter.diagonal();
         let mut block = [[0.0; 9]; 9];
         for (i, row) in block.iter_mut().enumerate() {
             for (j, c) in row.iter_mut().enumerate() {

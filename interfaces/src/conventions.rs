@@ -221,6 +221,11 @@ impl LandingFrame {
     }
 }
 
+/// Height above the site along its local vertical \[m\].
+pub fn height_above_site(r: &Vec3, r_site: &Vec3) -> f64 {
+    (r - r_site).dot(&r_site.normalize())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -308,9 +313,4 @@ mod tests {
         assert_eq!(t.as_secs_f64(), 3423.00000002);
         assert_eq!(TimeNs(5).secs_since(TimeNs(10)), -5e-9);
     }
-}
-
-/// Height above the site along its local vertical \[m\].
-pub fn height_above_site(r: &Vec3, r_site: &Vec3) -> f64 {
-    (r - r_site).dot(&r_site.normalize())
 }

@@ -68,9 +68,12 @@ pub fn event_table(l: &LinCov) -> String {
     out
 }
 
+/// Selects one covariance block of a record.
+type Block = fn(&Record) -> &Cov3;
+
 /// CSV of the records: 3σ per axis of every block.
 pub fn csv(l: &LinCov) -> String {
-    let blocks: [(&str, fn(&Record) -> &Cov3); 12] = [
+    let blocks: [(&str, Block); 12] = [
         ("d_true_pos", |r| &r.d_true_pos),
         ("d_true_vel", |r| &r.d_true_vel),
         ("d_true_att", |r| &r.d_true_att),

@@ -3,40 +3,14 @@
 
 use crate::closed_loop::height_above_site;
 use anyhow::{Result, bail};
-use fsw::nav::Estimate;
 use fsw::partition::{Partition, PartitionConfig};
 use interfaces::Vec3;
-use interfaces::errmodel::ErrorParams;
 use interfaces::msgs::{Phase, SensorCounters, SensorFrame, Telemetry};
 use interfaces::scenario::Scenario;
 use serde::{Deserialize, Serialize};
-use sim::plant::{Plant, nominal_initial_state};
+use sim::plant::Plant;
 
-/// The ground's initial state vector for the filter: the nominal initial state, nominal site,
-/// zero error parameters.
-pub fn initial_estimate(s: &Scenario) -> Estimate {
-    let x = nominal_initial_state(s);
-    let site = sim::site::Site::from_scenario(s);
-    let z = ErrorParams::ZERO;
-    Estimate {
-        r_site: site.r_mci(0.0),
-        map: Vec3::zeros(),
-        r: x.r_mci,
-        v: x.v_mci,
-        q: x.q_body_to_mci,
-        omega: x.omega_body,
-        gyro: z,
-        star: Vec3::zeros(),
-        torq: z,
-        thr: z,
-        velm: z,
-        trn: z,
-        acc: z,
-        alt: Vec3::zeros(),
-        g_d: Vec3::zeros(),
-        dv: 0.0,
-    }
-}
+pub use covariance::initial_estimate;
 
 /// Per-frame record kept by a run (enough for statistics and plots).
 #[derive(Clone, Copy, Debug, PartialEq)]
