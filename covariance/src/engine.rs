@@ -74,13 +74,18 @@ pub struct Options {
     pub sample_every_s: f64,
     /// Error sources on in the truth model.
     pub sources: Sources,
-    /// Assert that `C_A` and `P̂` stay symmetric positive semi-definite at every epoch.
+    /// Assert that `C_A` stays symmetric positive semi-definite at every epoch.
     pub check_psd: bool,
+    /// Hold each coast interval's first frame map over the interval's coast frames (composed by
+    /// binary powering) instead of linearizing every frame: the coast's linearization changes by
+    /// ~1e-6 per second (orbit rate 1e-3 rad/s, fixed pitch), so this loses nothing measurable
+    /// (`lander bench --lincov` reports the difference) and saves most of the run time.
+    pub hold_coast: bool,
 }
 
 impl Default for Options {
     fn default() -> Options {
-        Options { shaping: true, sample_every_s: 10.0, sources: Sources::all(), check_psd: true }
+        Options { shaping: true, sample_every_s: 10.0, sources: Sources::all(), check_psd: true, hold_coast: true }
     }
 }
 
@@ -210,6 +215,143 @@ struct Acc {
     rot_t: Mat3,
     rot_h: Mat3,
     dirty: bool,
+    /// A frame map held over consecutive coast frames, their count, and the inputs of the latest
+    /// of them (its map is evaluated when the run of frames is composed).
+    held: Option<(Frame, u32, Option<Box<PreInputs>>)>,
+}
+
+/// What [`pre_map`] needs for one frame.
+#[derive(Clone)]
+struct PreInputs {
+    x_prev: TruthState,
+    cmd_prev: interfaces::msgs::ActuatorCmd,
+    s_prev: LocalRows<6>,
+    x_now: TruthState,
+    nav_prev: Estimate,
+    imu: ImuData,
+}
+
+/// The fixed context of the frame maps.
+#[derive(Clone, Copy)]
+struct FrameCtx {
+    vehicle: sim::dynamics::Vehicle,
+    model: MarkovModel,
+    dt: f64,
+    w: [f64; NW],
+    rz: Mat3,
+}
+
+impl FrameCtx {
+    fn frame(&self, i: &PreInputs) -> Frame {
+        let pm = pre_map(
+            &self.vehicle,
+            &i.x_prev,
+            &i.cmd_prev,
+            &i.s_prev,
+            &i.x_now,
+            &i.nav_prev,
+            &i.imu,
+            &self.model,
+            self.dt,
+        );
+        Frame::new(&pm, &self.w, &self.rz)
+    }
+}
+
+/// One frame's (or several identical frames') map in composable form: fast rows `[A | B]` over
+/// the local vector, the coupled states' per-frame factors (the estimated site rotates by `rot`),
+/// the other navigation parameters' factors, and the white noise added.
+#[derive(Clone)]
+struct Frame {
+    a: SMatrix<f64, { loc::NF }, { loc::NF }>,
+    b: SMatrix<f64, { loc::NF }, { loc::NCP }>,
+    dc: [f64; loc::NCP],
+    decay: SVector<f64, { fsw::nav::NP }>,
+    rot: Mat3,
+    q: SMatrix<f64, { loc::NF }, { loc::NF }>,
+}
+
+impl Frame {
+    fn new(pm: &PreMap, w: &[f64; NW], rz: &Mat3) -> Frame {
+        let mut dc = [1.0; loc::NCP];
+        for (c, f) in dc.iter_mut().enumerate() {
+            let a = LOCAL_TO_AUG[loc::NF + c];
+            if a >= H + fsw::nav::NC && a < H + N {
+                *f = pm.nav_decay[a - H - fsw::nav::NC];
+            }
+        }
+        let gw = pm.gamma * SMatrix::<f64, NW, NW>::from_diagonal(&SVector::<f64, NW>::from_column_slice(w));
+        Frame {
+            a: pm.m.fixed_columns::<{ loc::NF }>(0).into_owned(),
+            b: pm.m.fixed_columns::<{ loc::NCP }>(loc::NF).into_owned(),
+            dc,
+            decay: pm.nav_decay,
+            rot: *rz,
+            q: gw * pm.gamma.transpose(),
+        }
+    }
+
+    /// `self` then `y`.
+    fn then(&self, y: &Frame) -> Frame {
+        let mut by = y.b;
+        for c in 0..loc::NCP {
+            let lc = loc::NF + c;
+            if (loc::H_SITE..loc::H_SITE + 3).contains(&lc) {
+                continue;
+            }
+            by.column_mut(c).scale_mut(self.dc[c]);
+        }
+        let site = loc::H_SITE - loc::NF;
+        let bs = y.b.fixed_columns::<3>(site) * self.rot;
+        by.fixed_columns_mut::<3>(site).copy_from(&bs);
+        let mut dc = [1.0; loc::NCP];
+        for (c, f) in dc.iter_mut().enumerate() {
+            *f = self.dc[c] * y.dc[c];
+        }
+        Frame {
+            a: y.a * self.a,
+            b: y.a * self.b + by,
+            dc,
+            decay: self.decay.component_mul(&y.decay),
+            rot: y.rot * self.rot,
+            q: y.a * self.q * y.a.transpose() + y.q,
+        }
+    }
+
+    /// The mean of two frame maps.
+    fn mean(&self, o: &Frame) -> Frame {
+        let mut dc = [1.0; loc::NCP];
+        for (c, f) in dc.iter_mut().enumerate() {
+            *f = 0.5 * (self.dc[c] + o.dc[c]);
+        }
+        Frame {
+            a: (self.a + o.a) * 0.5,
+            b: (self.b + o.b) * 0.5,
+            dc,
+            decay: (self.decay + o.decay) * 0.5,
+            rot: self.rot,
+            q: (self.q + o.q) * 0.5,
+        }
+    }
+
+    /// `n` identical frames (binary powering: the powers of one map commute).
+    fn power(&self, mut n: u32) -> Frame {
+        let mut base = self.clone();
+        let mut out: Option<Frame> = None;
+        while n > 0 {
+            if n & 1 == 1 {
+                out = Some(match out {
+                    None => base.clone(),
+                    Some(o) => o.then(&base),
+                });
+            }
+            n >>= 1;
+            if n > 0 {
+                base = base.then(&base);
+            }
+        }
+        out.unwrap_or_else(|| self.clone())
+    }
 }
 
 impl Acc {
@@ -225,11 +367,51 @@ impl Acc {
             rot_t: Mat3::identity(),
             rot_h: Mat3::identity(),
             dirty: false,
+            held: None,
         }
     }
 
-    /// Composes a map `m` (fast rows over the local vector now) and its noise.
-    fn apply(&mut self, m: &LocalRows<{ loc::NF }>, gamma: &SMatrix<f64, { loc::NF }, NW>, w: &[f64; NW]) {
+    /// Holds the map of a coast frame: the first of a run of frames is linearized now, the last
+    /// when the run is composed; the run is the power of their mean (second-order accurate in the
+    /// map's drift over the run).
+    fn hold(&mut self, ctx: &FrameCtx, inputs: PreInputs) {
+        match &mut self.held {
+            Some((_, n, last)) => {
+                *n += 1;
+                *last = Some(Box::new(inputs));
+            }
+            None => self.held = Some((ctx.frame(&inputs), 1, None)),
+        }
+        self.dirty = true;
+    }
+
+    /// Composes the held frames into the accumulator.
+    fn materialize(&mut self, ctx: &FrameCtx) {
+        let Some((f, n, last)) = self.held.take() else { return };
+        let f = match last {
+            Some(i) => f.mean(&ctx.frame(&i)),
+            None => f,
+        };
+        let p = f.power(n);
+        let mut m = LocalRows::<{ loc::NF }>::zeros();
+        m.fixed_columns_mut::<{ loc::NF }>(0).copy_from(&p.a);
+        m.fixed_columns_mut::<{ loc::NCP }>(loc::NF).copy_from(&p.b);
+        self.compose(&m, &p.q);
+        self.slow_frame(&p.decay, &p.rot);
+    }
+
+    /// Composes one frame given directly.
+    fn apply_frame(&mut self, f: &Frame) {
+        let mut m = LocalRows::<{ loc::NF }>::zeros();
+        m.fixed_columns_mut::<{ loc::NF }>(0).copy_from(&f.a);
+        m.fixed_columns_mut::<{ loc::NCP }>(loc::NF).copy_from(&f.b);
+        self.compose(&m, &f.q);
+        self.slow_frame(&f.decay, &f.rot);
+    }
+
+    /// Composes a map `m` (fast rows over the local vector now) and the white noise `q_add` it
+    /// adds to the fast states.
+    fn compose(&mut self, m: &LocalRows<{ loc::NF }>, q_add: &SMatrix<f64, { loc::NF }, { loc::NF }>) {
         let m_ff = m.fixed_columns::<{ loc::NF }>(0).into_owned();
         let mut new_phi = m_ff * self.phi;
         for c in 0..loc::NCP {
@@ -250,8 +432,7 @@ impl Acc {
             }
         }
         self.phi = new_phi;
-        let gw = gamma * SMatrix::<f64, NW, NW>::from_diagonal(&SVector::<f64, NW>::from_column_slice(w));
-        self.q = m_ff * self.q * m_ff.transpose() + gw * gamma.transpose();
+        self.q = m_ff * self.q * m_ff.transpose() + q_add;
         self.dirty = true;
     }
 
@@ -268,7 +449,8 @@ impl Acc {
 }
 
 /// `C ← Φ C Φᵀ + Q` with the interval's map.
-fn flush(c: &mut DMatrix<f64>, acc: &mut Acc) {
+fn flush(c: &mut DMatrix<f64>, acc: &mut Acc, ctx: &FrameCtx) {
+    acc.materialize(ctx);
     if !acc.dirty {
         return;
     }
@@ -774,6 +956,11 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         }
         w
     };
+    let ctx = {
+        let ang = interfaces::constants::OMEGA_MOON_RAD_S * dt;
+        let rz = Mat3::new(ang.cos(), -ang.sin(), 0.0, ang.sin(), ang.cos(), 0.0, 0.0, 0.0, 1.0);
+        FrameCtx { vehicle, model, dt, w: w_var, rz }
+    };
     let markov = MarkovModel::new(&spec);
     let param_corr = |j: usize| -> (f64, sim::processes::Correlation) {
         // Truth parameter j (0-based within the parameters): the plant's process.
@@ -825,11 +1012,13 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         // --- The frame's propagation (truth, IMU, filter) ----------------------------------------
         let mut epoch = false;
         if gap > 0 {
-            let pm = pre_map(&vehicle, &prev_truth, &prev_cmd, &s_prev, &truth, &nav_prev, &imu, &model, dt);
-            acc.apply(&pm.m, &pm.gamma, &w_var);
-            let ang = interfaces::constants::OMEGA_MOON_RAD_S * dt;
-            let rz = Mat3::new(ang.cos(), -ang.sin(), 0.0, ang.sin(), ang.cos(), 0.0, 0.0, 0.0, 1.0);
-            acc.slow_frame(&pm.nav_decay, &rz);
+            let inputs = PreInputs { x_prev: prev_truth, cmd_prev: prev_cmd, s_prev, x_now: truth, nav_prev, imu };
+            if opts.hold_coast && prev_phase == Phase::Coast && !engine_on {
+                acc.hold(&ctx, inputs);
+            } else {
+                acc.materialize(&ctx);
+                acc.apply_frame(&ctx.frame(&inputs));
+            }
             // The plant's parameter processes: time and surface distance since their last step.
             param_dt += dt;
             param_ds += horizontal_surface_speed(&prev_truth.r_mci, &prev_truth.v_mci) * dt;
@@ -847,7 +1036,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         let out = fsw.step(&sf);
         let tel = out.telemetry;
         if epoch {
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             // The plant advanced its parameters at the end of the last frame of the interval.
             for j in 0..fsw::nav::NP {
                 let a = T + fsw::nav::NC + j;
@@ -869,14 +1058,14 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         let truth_range = plant.range_to_site_m();
         if !truth_near_site && truth_range < spec.altimeter_near_site_range_m {
             truth_near_site = true;
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
             let v = s_t * s_t * src.factor(Group::Altimeter);
             reset_block(&mut c, T + idx::TERRAIN, 1, &DMatrix::from_element(1, 1, v));
         }
         if !truth_near_map && truth_range <= spec.map_switch_range_m {
             truth_near_map = true;
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             let e = enu_axes(&plant.site().r_mci(0.0).normalize());
             let [hh, vv] = spec.map_near_m;
             let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
@@ -886,14 +1075,14 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         let est_range = fsw::trigger::great_circle(&phat.x.r, &phat.x.r_site, R_MOON_M).rho_m;
         if !near_site && est_range < spec.altimeter_near_site_range_m {
             near_site = true;
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
             phat.reset_terrain(s_t * s_t);
             reset_block(&mut c, H + idx::TERRAIN, 1, &DMatrix::zeros(1, 1));
         }
         if !near_map && est_range < spec.map_switch_range_m {
             near_map = true;
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             let e = enu_axes(&phat.x.r_site);
             let [hh, vv] = spec.map_near_m;
             let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
@@ -914,7 +1103,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             r.dim > 0 && r.time == now && r.accepted
         };
         if sf.star_tracker.present && used(Sensor::StarTracker) {
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             let (pred, h) = fsw::nav::star_tracker_model(&phat.x);
             let sig = spec.star_tracker_noise_rad;
             let r = SMatrix::<f64, 3, 3>::identity() * (sig * sig);
@@ -928,7 +1117,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             }
         }
         if sf.altimeter_m.present && used(Sensor::Altimeter) {
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             let pred = fsw::nav::altimeter_model(&phat.x, near_site);
             let sigma = spec.altimeter_noise_m(phat.x.r.norm() - R_MOON_M);
             let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
@@ -944,7 +1133,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             }
         }
         if sf.trn_body_m.present && used(Sensor::Trn) {
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             let pred = fsw::nav::trn_model(&phat.x);
             let sig = spec.trn.noise;
             let r = SMatrix::<f64, 3, 3>::identity() * (sig * sig);
@@ -957,7 +1146,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             }
         }
         if sf.velocimeter_body_m_s.present && used(Sensor::Velocimeter) {
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             let pred = fsw::nav::velocimeter_model(&phat.x);
             let sig = spec.velocimeter.noise;
             let r = SMatrix::<f64, 3, 3>::identity() * (sig * sig);
@@ -982,7 +1171,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         // --- PDI -----------------------------------------------------------------------------------
         let mut event = None;
         if prev_phase == Phase::Coast && tel.phase != Phase::Coast {
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             t_pdi_s = now.as_secs_f64();
             event = Some(Event::Pdi);
             if opts.shaping && cfg.gnc.pdi_trigger != PdiTrigger::Time {
@@ -1026,7 +1215,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             }
         }
         if prev_phase != Phase::TerminalDescent && tel.phase == Phase::TerminalDescent {
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             event = Some(Event::TerminalDescent);
         }
         // --- Guidance memory (rate group and phase changes) -----------------------------------------
@@ -1042,15 +1231,20 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
                     m[(loc::M_GA + r, col)] = g[(r, col)];
                 }
             }
-            acc.apply(&m, &SMatrix::zeros(), &[0.0; NW]);
+            acc.materialize(&ctx);
+            acc.compose(&m, &SMatrix::zeros());
         }
-        s_prev = lin::command_jacobian(fsw.gnc(), &nav_now, now, &fsw.gnc().guidance());
+        // The next frame's map needs this frame's command Jacobian unless it reuses a held map.
+        let reuse = opts.hold_coast && acc.held.is_some() && tel.phase == Phase::Coast;
+        if !reuse {
+            s_prev = lin::command_jacobian(fsw.gnc(), &nav_now, now, &fsw.gnc().guidance());
+        }
         prev_phase = tel.phase;
         prev_nav_omega = nav_now.omega;
         // --- Records -----------------------------------------------------------------------------------
         let grid = k.is_multiple_of(every);
         if grid || event.is_some() {
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             records.push(record(&c, &mut phat, now, tel.phase, event, &truth, &site_t, None));
         }
         if epoch && opts.check_psd && !psd_within(&c, PSD_TOL) {
@@ -1074,7 +1268,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             // Contact: the height above the true site is zero by definition, so the touchdown
             // dispersions are those at the (dispersed) contact time (Eq. 6.9 with the truth's
             // height as the condition and the reference's descent rate).
-            flush(&mut c, &mut acc);
+            flush(&mut c, &mut acc, &ctx);
             let up = site_t.normalize();
             let mut kv = DMatrix::<f64>::zeros(NA, 1);
             for i in 0..3 {
