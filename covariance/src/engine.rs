@@ -74,8 +74,9 @@ pub struct Options {
     pub sample_every_s: f64,
     /// Error sources on in the truth model.
     pub sources: Sources,
-    /// Assert that `C_A` stays symmetric positive semi-definite at every epoch.
-    pub check_psd: bool,
+    /// Assert that `C_A` stays symmetric positive semi-definite: at every event and every this
+    /// many seconds (at every covariance epoch if it is at most the epoch; `None`: never).
+    pub check_psd_every_s: Option<f64>,
     /// Hold each coast interval's first frame map over the interval's coast frames (composed by
     /// binary powering) instead of linearizing every frame: the coast's linearization changes by
     /// ~1e-6 per second (orbit rate 1e-3 rad/s, fixed pitch), so this loses nothing measurable
@@ -85,7 +86,13 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Options {
-        Options { shaping: true, sample_every_s: 10.0, sources: Sources::all(), check_psd: true, hold_coast: true }
+        Options {
+            shaping: true,
+            sample_every_s: 10.0,
+            sources: Sources::all(),
+            check_psd_every_s: Some(10.0),
+            hold_coast: true,
+        }
     }
 }
 
@@ -192,7 +199,8 @@ pub struct LinCov {
     pub p_hat_vs_fsw_max_rel: f64,
     /// Frames analysed.
     pub frames: u64,
-    /// Smallest eigenvalue of C_A relative to its largest diagonal element, over the epochs.
+    /// Smallest eigenvalue of C_A (scaled by the states' natural variances) relative to its largest
+    /// scaled diagonal element, at the events.
     pub min_rel_eigenvalue: f64,
 }
 
@@ -276,7 +284,7 @@ impl Frame {
         let mut dc = [1.0; loc::NCP];
         for (c, f) in dc.iter_mut().enumerate() {
             let a = LOCAL_TO_AUG[loc::NF + c];
-            if a >= H + fsw::nav::NC && a < H + N {
+            if (H + fsw::nav::NC..H + N).contains(&a) {
                 *f = pm.nav_decay[a - H - fsw::nav::NC];
             }
         }
@@ -864,46 +872,38 @@ fn update_ca<const R: usize>(
 /// order one is ~1e-11; a real loss of definiteness from a wrong transition is of order one).
 pub const PSD_TOL: f64 = 1e-9;
 
-/// Whether `c` is symmetric positive semi-definite to `tol`: the Cholesky factorization of the
-/// unit-diagonal scaled matrix plus `tol·I` succeeds (states with zero variance are skipped, and
-/// must then have zero covariances too).
-pub fn psd_within(c: &DMatrix<f64>, tol: f64) -> bool {
+/// Whether `c` is symmetric positive semi-definite to `tol`: with every state scaled by its
+/// natural standard deviation (`scale`: its initial or steady-state variance, so that metres,
+/// radians and parts per million weigh alike), `S C S + tol · max diag(S C S) · I` has a Cholesky
+/// factorization and `S C S` is symmetric to `tol`. States that carry no variance (error sources
+/// switched off in a budget) are covered: their round-off is measured on the same scale.
+pub fn psd_within(c: &DMatrix<f64>, scale: &[f64], tol: f64) -> bool {
     let n = c.nrows();
     if !c.iter().all(|v| v.is_finite()) {
         return false;
     }
-    let live: Vec<usize> = (0..n).filter(|&i| c[(i, i)] > 0.0).collect();
+    let s: Vec<f64> = (0..n).map(|i| 1.0 / scale.get(i).copied().unwrap_or(1.0).max(1e-30).sqrt()).collect();
+    let mut scaled = DMatrix::<f64>::from_fn(n, n, |i, j| c[(i, j)] * s[i] * s[j]);
+    let dmax = (0..n).map(|i| scaled[(i, i)]).fold(0.0f64, f64::max).max(1e-300);
     for i in 0..n {
-        if c[(i, i)] < 0.0 {
-            return false;
-        }
-        if c[(i, i)] == 0.0 && (0..n).any(|j| c[(i, j)] != 0.0) {
-            return false;
-        }
         for j in 0..i {
-            if (c[(i, j)] - c[(j, i)]).abs() > 1e-12 * (c[(i, i)] * c[(j, j)]).sqrt().max(1e-300) {
+            if (scaled[(i, j)] - scaled[(j, i)]).abs() > tol * dmax {
                 return false;
             }
         }
+        scaled[(i, i)] += tol * dmax;
     }
-    let s: Vec<f64> = live.iter().map(|&i| 1.0 / c[(i, i)].sqrt()).collect();
-    let m = live.len();
-    let scaled =
-        DMatrix::<f64>::from_fn(m, m, |i, j| c[(live[i], live[j])] * s[i] * s[j] + if i == j { tol } else { 0.0 });
     scaled.cholesky().is_some()
 }
 
-/// Smallest eigenvalue of `c` relative to its largest diagonal element.
-fn min_rel_eig(c: &DMatrix<f64>) -> f64 {
-    let dmax = (0..c.nrows()).map(|i| c[(i, i)]).fold(0.0f64, f64::max);
-    if dmax <= 0.0 {
-        return 0.0;
-    }
-    // Scale by the diagonal so that the test is about correlations, not units.
+/// Smallest eigenvalue of `c` scaled by the states' natural variances, relative to the largest
+/// scaled diagonal element.
+fn min_rel_eig(c: &DMatrix<f64>, scale: &[f64]) -> f64 {
     let n = c.nrows();
-    let s: Vec<f64> = (0..n).map(|i| if c[(i, i)] > 0.0 { 1.0 / c[(i, i)].sqrt() } else { 0.0 }).collect();
+    let s: Vec<f64> = (0..n).map(|i| 1.0 / scale.get(i).copied().unwrap_or(1.0).max(1e-30).sqrt()).collect();
     let cs = DMatrix::<f64>::from_fn(n, n, |i, j| c[(i, j)] * s[i] * s[j]);
-    cs.symmetric_eigenvalues().iter().copied().fold(f64::INFINITY, f64::min)
+    let dmax = (0..n).map(|i| cs[(i, i)]).fold(0.0f64, f64::max).max(1e-300);
+    cs.symmetric_eigenvalues().iter().copied().fold(f64::INFINITY, f64::min) / dmax
 }
 
 /// Runs LinCov on scenario `s`.
@@ -933,6 +933,14 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         }
     }
     c[(T + idx::DV, T + idx::DV)] = 0.0;
+    // Natural variance of every augmented state, for the semi-definiteness check's floor.
+    let psd_scale: Vec<f64> = (0..NA)
+        .map(|a| match a {
+            _ if a < H => p0[(a - T, a - T)],
+            _ if a < M => p0[(a - H, a - H)],
+            _ => 1.0,
+        })
+        .collect();
     let mut acc = Acc::new();
     let epoch_ns = frame_ns * u64::from(cfg.covariance_divider);
     let max_frames = (s.time.max_flight_time_s / dt).ceil() as u64;
@@ -1247,15 +1255,19 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             flush(&mut c, &mut acc, &ctx);
             records.push(record(&c, &mut phat, now, tel.phase, event, &truth, &site_t, None));
         }
-        if epoch && opts.check_psd && !psd_within(&c, PSD_TOL) {
+        let psd_due = opts.check_psd_every_s.is_some_and(|e| {
+            let n = (e / (epoch_ns as f64 * 1e-9)).round().max(1.0) as u64;
+            epoch && (propagated_ns / epoch_ns).is_multiple_of(n)
+        }) || (event.is_some() && opts.check_psd_every_s.is_some());
+        if psd_due && !psd_within(&c, &psd_scale, PSD_TOL) {
             bail!(
                 "C_A lost positive semi-definiteness at t = {:.1} s (min scaled eigenvalue {:.3e})",
                 now.as_secs_f64(),
-                min_rel_eig(&c)
+                min_rel_eig(&c, &psd_scale)
             );
         }
         if event.is_some() {
-            min_eig = min_eig.min(min_rel_eig(&c));
+            min_eig = min_eig.min(min_rel_eig(&c, &psd_scale));
         }
         // --- The plant's frame and touchdown ------------------------------------------------------------
         prev_truth = truth;

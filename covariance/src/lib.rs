@@ -7,6 +7,7 @@
 //! onboard models ([`fsw`]) are called, never copied ([`lin`]); the reference is the noise-free
 //! closed loop of the real partition on the noise-free plant ([`engine`]).
 
+pub mod budget;
 pub mod engine;
 pub mod layout;
 pub mod lin;

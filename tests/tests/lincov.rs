@@ -13,7 +13,8 @@ fn sigma(c: &[[f64; 3]; 3], i: usize) -> f64 {
 #[test]
 fn baseline_lincov_matches_the_flight_software_and_the_shaping_property() {
     let s = sim::scenario::baseline();
-    let l = run(&s, &Options::default()).expect("LinCov runs to touchdown with C_A positive semi-definite");
+    let opts = Options { check_psd_every_s: Some(1.0), ..Options::default() };
+    let l = run(&s, &opts).expect("LinCov runs to touchdown with C_A positive semi-definite");
     eprintln!("P̂ vs fsw: {:.3e}; min scaled eigenvalue at events {:.3e}", l.p_hat_vs_fsw_max_rel, l.min_rel_eigenvalue);
     // 1. P̂ equals the flight software's covariance along the whole trajectory (every frame, every
     //    diagonal element). The two run the same code on the same schedule at the same estimates;

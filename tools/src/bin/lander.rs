@@ -61,6 +61,17 @@ enum Cmd {
         #[arg(long)]
         no_shaping: bool,
     },
+    /// Error budget: LinCov with one error-source group on at a time (IMU, star tracker,
+    /// altimeter, TRN, velocimeter, actuators, gravity, initial conditions, site), each group's 3σ
+    /// at PDI, start of terminal descent and touchdown, and the root-sum-square check.
+    Budget {
+        /// Scenario TOML file (default: the embedded baseline).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Print the budget as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Monte Carlo campaign: N dispersed runs in parallel, ensemble statistics and the filter's
     /// NEES/NIS consistency. Run i equals `lander run --seed S --run i`.
     Mc {
@@ -198,6 +209,15 @@ fn run() -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&l)?);
             } else {
                 print!("{}", tools::lincov_report::event_table(&l));
+            }
+        }
+        Cmd::Budget { scenario, json } => {
+            let s = load(&scenario)?;
+            let b = covariance::budget::budget(&s, &covariance::Options::default())?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&b)?);
+            } else {
+                print!("{}", covariance::budget::text(&b));
             }
         }
         Cmd::Mc { runs, seed, scenario, threads, shard, json, out, merge } => {

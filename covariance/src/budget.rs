@@ -1,0 +1,143 @@
+//! Error budget (thesis section 2.3, "sensitivity analysis"): the same analysis with one error
+//! source group on at a time. The closed loop is linear in the dispersions and the groups are
+//! independent, so the groups' variances add up to the full run's exactly: the root-sum-square
+//! column checks that.
+
+use crate::engine::{Event, LinCov, Options, run};
+use crate::sources::{Group, Sources};
+use anyhow::Result;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The quantities a budget (and a trade study) reports, as variances, with their names.
+pub fn quantities(l: &LinCov) -> Vec<(String, f64)> {
+    let mut out = Vec::new();
+    let ax = ["downrange", "crossrange", "altitude"];
+    let mut put = |name: String, v: f64| out.push((name, v));
+    if let Some(r) = l.event(Event::Pdi) {
+        for i in 0..3 {
+            put(format!("PDI nav error rel. position {} [m]", ax[i]), r.p_true_rel[i][i]);
+        }
+        for i in 0..3 {
+            put(format!("PDI dispersion rel. position {} [m]", ax[i]), r.d_true_rel[i][i]);
+        }
+    }
+    if let Some(r) = l.event(Event::TerminalDescent) {
+        for i in 0..3 {
+            put(format!("terminal nav error rel. position {} [m]", ax[i]), r.p_true_rel[i][i]);
+        }
+    }
+    if let Some(r) = l.event(Event::Touchdown) {
+        if let Some(lf) = &r.landing_frame {
+            for i in 0..2 {
+                put(format!("touchdown position {} [m]", ax[i]), lf.position[i][i]);
+            }
+            for (i, a) in ["downrange", "crossrange", "vertical"].iter().enumerate() {
+                put(format!("touchdown velocity {a} [m/s]"), lf.velocity[i][i]);
+            }
+            for i in 0..3 {
+                put(format!("touchdown nav error rel. position {} [m]", ax[i]), lf.relative_nav_error[i][i]);
+            }
+        }
+        put("ΔV dispersion [m/s]".to_owned(), r.dv_true_var);
+    }
+    out
+}
+
+/// One row of the budget: 3σ per quantity.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// Group name (or "all", "root-sum-square").
+    pub group: String,
+    /// 3σ of each quantity.
+    pub sigma3: Vec<f64>,
+}
+
+/// An error budget.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Budget {
+    /// Quantity names.
+    pub quantities: Vec<String>,
+    /// One row per group.
+    pub groups: Vec<Row>,
+    /// Root-sum-square of the groups.
+    pub rss: Row,
+    /// The full run, every group on.
+    pub all: Row,
+    /// Largest |RSS / all − 1| over the quantities whose full 3σ is above 1e-6 of its largest.
+    pub rss_mismatch: f64,
+}
+
+/// Runs the budget: the full analysis and one per group, in parallel.
+pub fn budget(s: &interfaces::scenario::Scenario, opts: &Options) -> Result<Budget> {
+    let mut cases: Vec<Option<Group>> = vec![None];
+    cases.extend(Group::ALL.iter().map(|&g| Some(g)));
+    let runs: Vec<Result<(Option<Group>, Vec<(String, f64)>)>> = cases
+        .par_iter()
+        .map(|g| {
+            let sources = g.map_or_else(Sources::all, Sources::only);
+            let l = run(s, &Options { sources, ..*opts })
+                .map_err(|e| e.context(format!("group {}", g.map_or("all", |g| g.name()))))?;
+            Ok((*g, quantities(&l)))
+        })
+        .collect();
+    let mut full = None;
+    let mut groups = Vec::new();
+    for r in runs {
+        let (g, q) = r?;
+        match g {
+            None => full = Some(q),
+            Some(g) => groups.push((g, q)),
+        }
+    }
+    let full = full.unwrap_or_default();
+    let names: Vec<String> = full.iter().map(|(n, _)| n.clone()).collect();
+    let s3 = |v: f64| 3.0 * v.max(0.0).sqrt();
+    let mut rss_var = vec![0.0; names.len()];
+    let rows: Vec<Row> = groups
+        .iter()
+        .map(|(g, q)| {
+            for (i, (_, v)) in q.iter().enumerate() {
+                if let Some(r) = rss_var.get_mut(i) {
+                    *r += v;
+                }
+            }
+            Row { group: g.name().to_owned(), sigma3: q.iter().map(|(_, v)| s3(*v)).collect() }
+        })
+        .collect();
+    let all = Row { group: "all".to_owned(), sigma3: full.iter().map(|(_, v)| s3(*v)).collect() };
+    let rss = Row { group: "root-sum-square".to_owned(), sigma3: rss_var.iter().map(|v| s3(*v)).collect() };
+    let top = all.sigma3.iter().copied().fold(0.0f64, f64::max);
+    let rss_mismatch = all
+        .sigma3
+        .iter()
+        .zip(rss.sigma3.iter())
+        .filter(|(a, _)| **a > 1e-6 * top)
+        .map(|(a, b)| (b / a - 1.0).abs())
+        .fold(0.0f64, f64::max);
+    Ok(Budget { quantities: names, groups: rows, rss, all, rss_mismatch })
+}
+
+/// The budget as a text table (3σ), one line per quantity, one column per group.
+pub fn text(b: &Budget) -> String {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    let _ = write!(out, "{:<44}", "3σ");
+    for r in &b.groups {
+        let _ = write!(out, " {:>12}", r.group);
+    }
+    let _ = writeln!(out, " {:>12} {:>12}", "RSS", "all");
+    for (i, q) in b.quantities.iter().enumerate() {
+        let _ = write!(out, "{q:<44}");
+        for r in &b.groups {
+            let _ = write!(out, " {:>12.4}", r.sigma3.get(i).copied().unwrap_or(f64::NAN));
+        }
+        let _ = writeln!(out, " {:>12.4} {:>12.4}", b.rss.sigma3[i], b.all.sigma3[i]);
+    }
+    let _ = writeln!(
+        out,
+        "root-sum-square of the groups vs the full run: largest relative difference {:.2e}",
+        b.rss_mismatch
+    );
+    out
+}
