@@ -101,6 +101,9 @@ impl Default for Options {
 pub enum Event {
     /// Powered descent initiation (after shaping).
     Pdi,
+    /// Start of the final descent: the reference first below 3 km altitude after PDI (the
+    /// inertial-navigation study's middle point, thesis section 7.1).
+    FinalDescent3Km,
     /// Start of terminal descent.
     TerminalDescent,
     /// Touchdown (contact: the height dispersion shaped out, Eq. 6.9 with the truth's height).
@@ -906,6 +909,26 @@ fn min_rel_eig(c: &DMatrix<f64>, scale: &[f64]) -> f64 {
     cs.symmetric_eigenvalues().iter().copied().fold(f64::INFINITY, f64::min) / dmax
 }
 
+/// Time of the PDI on the noise-free reference \[s\] (the partition on the noise-free plant).
+pub fn reference_pdi_time(s: &Scenario) -> Result<f64> {
+    let cfg = PartitionConfig::from_scenario(s);
+    let mut plant = Plant::new(s, 0, 0, false);
+    let Some(mut fsw) = Partition::new(cfg, initial_estimate(s), None) else {
+        bail!("flight software refused its configuration")
+    };
+    let dt = cfg.gnc.frame_ns as f64 * 1e-9;
+    let max_frames = (s.time.max_flight_time_s / dt).ceil() as u64;
+    for _ in 0..max_frames {
+        let sf = plant.sensor_frame();
+        let out = fsw.step(&sf);
+        if out.telemetry.phase != Phase::Coast {
+            return Ok(sf.time.as_secs_f64());
+        }
+        plant.step(&out.cmd);
+    }
+    bail!("the reference never reached PDI")
+}
+
 /// Runs LinCov on scenario `s`.
 #[allow(clippy::too_many_lines)]
 pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
@@ -996,6 +1019,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
     let (mut near_site, mut near_map) = (false, false);
     let (mut truth_near_site, mut truth_near_map) = (false, false);
     let mut prev_phase = Phase::Coast;
+    let mut below_3km = false;
     let mut t_pdi_s = f64::NAN;
     let mut pdi_sigma = 0.0;
     let mut shaped = false;
@@ -1222,9 +1246,29 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
                 }
             }
         }
+        if !below_3km && tel.phase != Phase::Coast && plant.altitude_m() < 3000.0 {
+            below_3km = true;
+            flush(&mut c, &mut acc, &ctx);
+            if event.is_none() {
+                event = Some(Event::FinalDescent3Km);
+            } else {
+                records.push(record(
+                    &c,
+                    &mut phat,
+                    now,
+                    tel.phase,
+                    Some(Event::FinalDescent3Km),
+                    &truth,
+                    &site_t,
+                    None,
+                ));
+            }
+        }
         if prev_phase != Phase::TerminalDescent && tel.phase == Phase::TerminalDescent {
             flush(&mut c, &mut acc, &ctx);
-            event = Some(Event::TerminalDescent);
+            if let Some(e) = event.replace(Event::TerminalDescent) {
+                records.push(record(&c, &mut phat, now, tel.phase, Some(e), &truth, &site_t, None));
+            }
         }
         // --- Guidance memory (rate group and phase changes) -----------------------------------------
         let phase_changed = tel.phase != prev_phase;

@@ -12,5 +12,6 @@ pub mod engine;
 pub mod layout;
 pub mod lin;
 pub mod sources;
+pub mod trade;
 
 pub use engine::{Event, LinCov, Options, Record, initial_estimate, run};

@@ -72,6 +72,26 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Trade study: a set of LinCov runs over scenario variations, in parallel, tabulated like
+    /// the thesis (multi-parameter: Table 8.5; thrust-accel: Table 8.4; trn-altitude: section 8.3;
+    /// inertial-nav: Tables 7.1-7.2).
+    Trade {
+        /// multi-parameter, thrust-accel, trn-altitude or inertial-nav.
+        #[arg(long)]
+        study: String,
+        /// Scenario TOML file the variations start from (default: the embedded baseline).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Print the results as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Also write the table to this CSV file.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Monte Carlo campaign: N dispersed runs in parallel, ensemble statistics and the filter's
     /// NEES/NIS consistency. Run i equals `lander run --seed S --run i`.
     Mc {
@@ -218,6 +238,34 @@ fn run() -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&b)?);
             } else {
                 print!("{}", covariance::budget::text(&b));
+            }
+        }
+        Cmd::Trade { study, scenario, json, csv, threads } => {
+            let s = load(&scenario)?;
+            let st = covariance::trade::Study::from_name(&study)?;
+            let n = covariance::trade::case_count(st, &s)?;
+            let bar = indicatif::ProgressBar::new(n as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{prefix} [{bar:30}] {pos}/{len} cases, {elapsed} elapsed, eta {eta}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            bar.set_prefix(st.name());
+            let t0 = std::time::Instant::now();
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads.unwrap_or(0)).build()?;
+            let r =
+                pool.install(|| covariance::trade::run_study(st, &s, &covariance::Options::default(), &|| bar.inc(1)))?;
+            bar.finish_and_clear();
+            eprintln!("{} cases in {:.1} s", r.cases.len(), t0.elapsed().as_secs_f64());
+            if let Some(path) = csv {
+                std::fs::write(&path, covariance::trade::csv(&r))
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                print!("{}", covariance::trade::text(&r));
             }
         }
         Cmd::Mc { runs, seed, scenario, threads, shard, json, out, merge } => {

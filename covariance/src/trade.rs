@@ -1,0 +1,359 @@
+//! Trade studies (thesis chapters 7-8, `thesis-map.md` "Studies"): sets of LinCov runs over
+//! scenario variations, in parallel, each reduced to the numbers the thesis tabulates.
+
+use crate::engine::{Event, LinCov, Options, run};
+use anyhow::{Context, Result, bail};
+use interfaces::scenario::{PdiTrigger, Scenario};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// A named study.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Study {
+    /// Table 8.5: PDI trigger × TRN cycle × gravity × DSN quality (36 runs).
+    MultiParameter,
+    /// Table 8.4: main-engine error levels, with and without the trigger (8 runs).
+    ThrustAccel,
+    /// Section 8.3: TRN upper limit raised (lower fixed at 4 km) and lower limit lowered (upper
+    /// fixed at 6 km), with and without the trigger.
+    TrnAltitude,
+    /// Tables 7.1-7.2: inertial navigation (TRN off) and five one-at-a-time variations.
+    InertialNav,
+}
+
+impl Study {
+    /// Every study.
+    pub const ALL: [Study; 4] = [Study::MultiParameter, Study::ThrustAccel, Study::TrnAltitude, Study::InertialNav];
+
+    /// Command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Study::MultiParameter => "multi-parameter",
+            Study::ThrustAccel => "thrust-accel",
+            Study::TrnAltitude => "trn-altitude",
+            Study::InertialNav => "inertial-nav",
+        }
+    }
+
+    /// The study called `name`.
+    pub fn from_name(name: &str) -> Result<Study> {
+        Study::ALL.iter().copied().find(|s| s.name() == name).with_context(|| {
+            let names: Vec<&str> = Study::ALL.iter().map(|s| s.name()).collect();
+            format!("unknown study {name:?}; the studies are {}", names.join(", "))
+        })
+    }
+}
+
+/// One case: its parameters (name, value) and the scenario it runs.
+#[derive(Clone, Debug)]
+pub struct Case {
+    /// Parameter values, for the table.
+    pub params: Vec<(String, String)>,
+    /// The scenario.
+    pub scenario: Scenario,
+}
+
+/// DSN quality levels (Table 8.1 with erratum 2): DR, CR, ALT \[m\], DR-, CR-, ALT-rate \[m/s\].
+fn dsn(s: &mut Scenario, quality: &str) -> Result<()> {
+    let v: [f64; 6] = match quality {
+        "high" => [86.0, 70.0, 10.0, 0.0095, 0.07, 0.08],
+        "medium" => [1500.0, 200.0, 50.0, 0.047, 0.2, 1.5],
+        "low" => [10000.0, 1000.0, 300.0, 0.28, 1.0, 9.5],
+        _ => bail!("unknown DSN quality {quality}"),
+    };
+    let d = &mut s.initial_conditions.dsn;
+    d.quality = heapless::String::try_from(quality).unwrap_or_default();
+    [d.downrange_m, d.crossrange_m, d.altitude_m, d.downrange_rate_m_s, d.crossrange_rate_m_s, d.altitude_rate_m_s] = v;
+    Ok(())
+}
+
+/// Replaces the range trigger by a time trigger at the reference PDI time `t_pdi_s` ("no
+/// trigger": the same reference, PDI on the clock).
+fn time_trigger(s: &mut Scenario, t_pdi_s: f64) {
+    s.pdi.trigger = PdiTrigger::Time;
+    // The time trigger fires on the first frame at or after the time.
+    s.pdi.time_s = t_pdi_s - 1e-3;
+}
+
+fn trn_off(s: &mut Scenario) {
+    // Above the orbit's apoapsis: never in the window.
+    s.sensors.trn.min_altitude_km = 1000.0;
+    s.sensors.trn.max_altitude_km = 1000.0;
+}
+
+/// The cases of `study` on `base`, whose range-triggered reference PDI is at `t_pdi_s`.
+pub fn cases(study: Study, base: &Scenario, t_pdi_s: f64) -> Result<Vec<Case>> {
+    let mut out = Vec::new();
+    let trig = |s: &mut Scenario, on: bool| {
+        if !on {
+            time_trigger(s, t_pdi_s);
+        }
+    };
+    let tname = |on: bool| if on { "great circle" } else { "none" }.to_owned();
+    match study {
+        Study::MultiParameter => {
+            for on in [false, true] {
+                for cycle in [10.0, 30.0, 60.0] {
+                    for g in [20.0, 2.0] {
+                        for q in ["high", "medium", "low"] {
+                            let mut s = base.clone();
+                            trig(&mut s, on);
+                            s.sensors.trn.period_s = cycle;
+                            s.environment.gravity_disturbance.sigma_mgal = g;
+                            dsn(&mut s, q)?;
+                            out.push(Case {
+                                params: vec![
+                                    ("trigger".into(), tname(on)),
+                                    ("TRN cycle [s]".into(), format!("{cycle}")),
+                                    ("gravity [mGal]".into(), format!("{g}")),
+                                    ("DSN".into(), q.into()),
+                                ],
+                                scenario: s,
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        Study::ThrustAccel => {
+            // 3σ scale [%], alignment [mrad], bias and noise [mm/s²] (Table 8.4).
+            for (name, sc, al, bi) in [
+                ("perfect", 0.0, 0.0, 0.0),
+                ("nominal", 0.1, 1.0, 1.0),
+                ("large", 1.0, 10.0, 10.0),
+                ("largest", 2.0, 200.0, 200.0),
+            ] {
+                for on in [false, true] {
+                    let mut s = base.clone();
+                    trig(&mut s, on);
+                    let e = &mut s.actuators.main_engine;
+                    e.scale_ppm.sigma = sc * 1e4 / 3.0;
+                    e.alignment_mrad.sigma = al / 3.0;
+                    e.bias_mm_s2.sigma = bi / 3.0;
+                    e.noise_mm_s2 = bi / 3.0;
+                    out.push(Case {
+                        params: vec![("case".into(), name.into()), ("trigger".into(), tname(on))],
+                        scenario: s,
+                    });
+                }
+            }
+        }
+        Study::TrnAltitude => {
+            for on in [false, true] {
+                for hi in [6.0, 8.0, 10.0, 12.0, 15.0] {
+                    let mut s = base.clone();
+                    trig(&mut s, on);
+                    s.sensors.trn.min_altitude_km = 4.0;
+                    s.sensors.trn.max_altitude_km = hi;
+                    out.push(Case {
+                        params: vec![
+                            ("trigger".into(), tname(on)),
+                            ("TRN on [km]".into(), format!("{hi}")),
+                            ("TRN off [km]".into(), "4".into()),
+                        ],
+                        scenario: s,
+                    });
+                }
+                for lo in [3.0, 2.0, 1.0, 0.5] {
+                    let mut s = base.clone();
+                    trig(&mut s, on);
+                    s.sensors.trn.min_altitude_km = lo;
+                    s.sensors.trn.max_altitude_km = 6.0;
+                    out.push(Case {
+                        params: vec![
+                            ("trigger".into(), tname(on)),
+                            ("TRN on [km]".into(), "6".into()),
+                            ("TRN off [km]".into(), format!("{lo}")),
+                        ],
+                        scenario: s,
+                    });
+                }
+            }
+        }
+        Study::InertialNav => {
+            // Table 7.1/7.2 nominal: TRN off, 20 mGal gravity, altimeter from 20 km with a 0.5 m
+            // bias and 1/5/10 m noise bands.
+            let mut nominal = base.clone();
+            trn_off(&mut nominal);
+            nominal.environment.gravity_disturbance.sigma_mgal = 20.0;
+            let a = &mut nominal.sensors.altimeter;
+            a.max_altitude_m = 20_000.0;
+            a.bias_m.sigma = 0.5;
+            a.noise_below_2km_m = 1.0;
+            a.noise_2_to_20km_m = 5.0;
+            a.noise_above_20km_m = 10.0;
+            let mut add = |label: &str, f: &dyn Fn(&mut Scenario)| {
+                let mut s = nominal.clone();
+                f(&mut s);
+                out.push(Case { params: vec![("variation".into(), label.into())], scenario: s });
+            };
+            add("nominal", &|_| {});
+            add("gravity 2 mGal", &|s| s.environment.gravity_disturbance.sigma_mgal = 2.0);
+            add("DSN improved", &|s| {
+                let d = &mut s.initial_conditions.dsn;
+                [d.downrange_m, d.crossrange_m, d.altitude_m] = [100.0, 100.0, 10.0];
+                [d.downrange_rate_m_s, d.crossrange_rate_m_s, d.altitude_rate_m_s] = [0.01, 0.1, 0.08];
+            });
+            for h in [30.0, 25.0, 15.0] {
+                add(&format!("altimeter on at {h} km"), &|s| s.sensors.altimeter.max_altitude_m = h * 1e3);
+            }
+            for t in [6.67, 66.7] {
+                add(&format!("terrain {t} m"), &|s| s.sensors.altimeter.terrain_bias.sigma_m = t);
+            }
+            // "Perfect": no scale or bias, 1 mm noise (a zero noise would make the filter's
+            // innovation covariance singular once the altitude is known exactly).
+            add("perfect altimeter", &|s| {
+                let a = &mut s.sensors.altimeter;
+                a.scale_pct.sigma = 0.0;
+                a.bias_m.sigma = 0.0;
+                a.noise_below_2km_m = 1e-3;
+                a.noise_2_to_20km_m = 1e-3;
+                a.noise_above_20km_m = 1e-3;
+            });
+        }
+    }
+    for c in &out {
+        c.scenario.validate().map_err(|e| anyhow::anyhow!("a {} case is not a valid scenario: {e}", study.name()))?;
+    }
+    Ok(out)
+}
+
+/// One case's results: 3σ.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CaseResult {
+    /// Parameters.
+    pub params: Vec<(String, String)>,
+    /// (quantity, 3σ).
+    pub values: Vec<(String, f64)>,
+}
+
+/// A study's results.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StudyResult {
+    /// Study name.
+    pub study: String,
+    /// Cases, in order.
+    pub cases: Vec<CaseResult>,
+}
+
+fn s3(v: f64) -> f64 {
+    3.0 * v.max(0.0).sqrt()
+}
+
+/// The numbers a study reports from one run.
+fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
+    let mut out = Vec::new();
+    let ax = ["DR", "CR", "ALT"];
+    let rel = |out: &mut Vec<(String, f64)>, label: &str, e: Event| {
+        if let Some(r) = l.event(e) {
+            let c = &r.p_true_rel;
+            for i in 0..3 {
+                out.push((format!("{label} nav error {} [m]", ax[i]), s3(c[i][i])));
+            }
+            out.push((format!("{label} nav error |r| [m]"), s3(c[0][0] + c[1][1] + c[2][2])));
+        }
+    };
+    let touchdown = |out: &mut Vec<(String, f64)>| {
+        if let Some(lf) = l.event(Event::Touchdown).and_then(|r| r.landing_frame.as_ref()) {
+            out.push(("touchdown position DR [m]".into(), s3(lf.position[0][0])));
+            out.push(("touchdown position CR [m]".into(), s3(lf.position[1][1])));
+        }
+    };
+    let dv = |out: &mut Vec<(String, f64)>| {
+        if let Some(r) = l.event(Event::Touchdown) {
+            out.push(("ΔV dispersion [m/s]".into(), s3(r.dv_true_var)));
+        }
+    };
+    match study {
+        Study::InertialNav => {
+            rel(&mut out, "PDI", Event::Pdi);
+            rel(&mut out, "3 km", Event::FinalDescent3Km);
+            if let Some(lf) = l.event(Event::Touchdown).and_then(|r| r.landing_frame.as_ref()) {
+                let c = &lf.relative_nav_error;
+                for i in 0..3 {
+                    out.push((format!("touchdown nav error {} [m]", ax[i]), s3(c[i][i])));
+                }
+                out.push(("touchdown nav error |r| [m]".into(), s3(c[0][0] + c[1][1] + c[2][2])));
+            }
+        }
+        _ => {
+            touchdown(&mut out);
+            dv(&mut out);
+            rel(&mut out, "PDI", Event::Pdi);
+            if let Some(lf) = l.event(Event::Touchdown).and_then(|r| r.landing_frame.as_ref()) {
+                let c = &lf.relative_nav_error;
+                for i in 0..3 {
+                    out.push((format!("touchdown nav error {} [m]", ax[i]), s3(c[i][i])));
+                }
+            }
+            out.push(("PDI time slip [s]".into(), 3.0 * l.pdi_time_sigma_s));
+        }
+    }
+    out
+}
+
+/// Runs `study` on `base` in parallel; `done` is called after each case.
+pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn() + Sync)) -> Result<StudyResult> {
+    let t_pdi = crate::engine::reference_pdi_time(base)?;
+    let cs = cases(study, base, t_pdi)?;
+    let results: Vec<Result<CaseResult>> = cs
+        .par_iter()
+        .map(|c| {
+            let l = run(&c.scenario, opts).with_context(|| format!("case {:?}", c.params))?;
+            done();
+            Ok(CaseResult { params: c.params.clone(), values: reduce(study, &l) })
+        })
+        .collect();
+    let cases = results.into_iter().collect::<Result<Vec<_>>>()?;
+    Ok(StudyResult { study: study.name().to_owned(), cases })
+}
+
+/// Number of cases of `study`.
+pub fn case_count(study: Study, base: &Scenario) -> Result<usize> {
+    Ok(cases(study, base, base.pdi.time_s + 1e-3)?.len())
+}
+
+/// The study as a table (one row per case).
+pub fn text(r: &StudyResult) -> String {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    let Some(first) = r.cases.first() else { return out };
+    let _ = writeln!(out, "{} (3σ)", r.study);
+    for (n, _) in &first.params {
+        let _ = write!(out, "{n:>14} ");
+    }
+    for (n, _) in &first.values {
+        let _ = write!(out, "| {n} ");
+    }
+    out.push('\n');
+    for c in &r.cases {
+        for (_, v) in &c.params {
+            let _ = write!(out, "{v:>14} ");
+        }
+        for (n, v) in &c.values {
+            let _ = write!(out, "| {:>w$.2} ", v, w = n.chars().count());
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// The study as CSV.
+pub fn csv(r: &StudyResult) -> String {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    let Some(first) = r.cases.first() else { return out };
+    let names: Vec<String> =
+        first.params.iter().map(|(n, _)| n.clone()).chain(first.values.iter().map(|(n, _)| n.clone())).collect();
+    let _ = writeln!(out, "{}", names.iter().map(|n| format!("\"{n}\"")).collect::<Vec<_>>().join(","));
+    for c in &r.cases {
+        let cells: Vec<String> = c
+            .params
+            .iter()
+            .map(|(_, v)| format!("\"{v}\""))
+            .chain(c.values.iter().map(|(_, v)| format!("{v:.6e}")))
+            .collect();
+        let _ = writeln!(out, "{}", cells.join(","));
+    }
+    out
+}
