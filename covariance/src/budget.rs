@@ -9,8 +9,11 @@ use anyhow::Result;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+/// Named values.
+pub type Quantities = Vec<(String, f64)>;
+
 /// The quantities a budget (and a trade study) reports, as variances, with their names.
-pub fn quantities(l: &LinCov) -> Vec<(String, f64)> {
+pub fn quantities(l: &LinCov) -> Quantities {
     let mut out = Vec::new();
     let ax = ["downrange", "crossrange", "altitude"];
     let mut put = |name: String, v: f64| out.push((name, v));
@@ -72,7 +75,7 @@ pub struct Budget {
 pub fn budget(s: &interfaces::scenario::Scenario, opts: &Options) -> Result<Budget> {
     let mut cases: Vec<Option<Group>> = vec![None];
     cases.extend(Group::ALL.iter().map(|&g| Some(g)));
-    let runs: Vec<Result<(Option<Group>, Vec<(String, f64)>)>> = cases
+    let runs: Vec<Result<(Option<Group>, Quantities)>> = cases
         .par_iter()
         .map(|g| {
             let sources = g.map_or_else(Sources::all, Sources::only);

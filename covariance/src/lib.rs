@@ -7,6 +7,9 @@
 //! onboard models ([`fsw`]) are called, never copied ([`lin`]); the reference is the noise-free
 //! closed loop of the real partition on the noise-free plant ([`engine`]).
 
+// Index loops over matrix rows and columns read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod budget;
 pub mod engine;
 pub mod layout;
