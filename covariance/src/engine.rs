@@ -82,6 +82,9 @@ pub struct Options {
     /// ~1e-6 per second (orbit rate 1e-3 rad/s, fixed pitch), so this loses nothing measurable
     /// (`lander bench --lincov` reports the difference) and saves most of the run time.
     pub hold_coast: bool,
+    /// The plain dense implementation, for benchmarks and for checking the structured one: every
+    /// frame's map is formed as a full `n × n` transition and applied as `Φ C Φᵀ + Q`.
+    pub dense: bool,
 }
 
 impl Default for Options {
@@ -92,6 +95,7 @@ impl Default for Options {
             sources: Sources::all(),
             check_psd_every_s: Some(10.0),
             hold_coast: true,
+            dense: false,
         }
     }
 }
@@ -320,12 +324,12 @@ impl Frame {
             *f = self.dc[c] * y.dc[c];
         }
         Frame {
-            a: y.a * self.a,
-            b: y.a * self.b + by,
+            a: crate::mm::mul(&y.a, &self.a),
+            b: crate::mm::mul(&y.a, &self.b) + by,
             dc,
             decay: self.decay.component_mul(&y.decay),
             rot: y.rot * self.rot,
-            q: y.a * self.q * y.a.transpose() + y.q,
+            q: crate::mm::sandwich(&y.a, &self.q) + y.q,
         }
     }
 
@@ -424,7 +428,7 @@ impl Acc {
     /// adds to the fast states.
     fn compose(&mut self, m: &LocalRows<{ loc::NF }>, q_add: &SMatrix<f64, { loc::NF }, { loc::NF }>) {
         let m_ff = m.fixed_columns::<{ loc::NF }>(0).into_owned();
-        let mut new_phi = m_ff * self.phi;
+        let mut new_phi = crate::mm::mul(&m_ff, &self.phi);
         for c in 0..loc::NCP {
             let lc = loc::NF + c;
             let a = LOCAL_TO_AUG[lc];
@@ -443,7 +447,7 @@ impl Acc {
             }
         }
         self.phi = new_phi;
-        self.q = m_ff * self.q * m_ff.transpose() + q_add;
+        self.q = crate::mm::sandwich(&m_ff, &self.q) + q_add;
         self.dirty = true;
     }
 
@@ -529,6 +533,43 @@ fn flush(c: &mut DMatrix<f64>, acc: &mut Acc, ctx: &FrameCtx) {
     }
     symmetrize(&mut out);
     *c = out;
+    *acc = Acc::new();
+}
+
+/// `C ← Φ C Φᵀ + Q` with the interval's map formed as a full transition matrix (the dense
+/// reference implementation).
+fn flush_dense(c: &mut DMatrix<f64>, acc: &mut Acc, ctx: &FrameCtx) {
+    acc.materialize(ctx);
+    if !acc.dirty {
+        return;
+    }
+    let mut phi = DMatrix::<f64>::zeros(NA, NA);
+    for a in 0..NA {
+        phi[(a, a)] = acc.slow[a];
+    }
+    for (base, rot) in [(T + idx::SITE, acc.rot_t), (H + idx::SITE, acc.rot_h)] {
+        for i in 0..3 {
+            for j in 0..3 {
+                phi[(base + i, base + j)] = rot[(i, j)];
+            }
+        }
+    }
+    let mut q = DMatrix::<f64>::zeros(NA, NA);
+    for i in 0..loc::NF {
+        let a = LOCAL_TO_AUG[i];
+        for col in 0..NA {
+            phi[(a, col)] = 0.0;
+        }
+        for (l, &b) in LOCAL_TO_AUG.iter().enumerate() {
+            phi[(a, b)] = acc.phi[(i, l)];
+        }
+        for j in 0..loc::NF {
+            q[(a, LOCAL_TO_AUG[j])] = acc.q[(i, j)];
+        }
+    }
+    let out = &phi * &*c * phi.transpose() + q;
+    *c = out;
+    symmetrize(c);
     *acc = Acc::new();
 }
 
@@ -1051,6 +1092,9 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
                 acc.materialize(&ctx);
                 acc.apply_frame(&ctx.frame(&inputs));
             }
+            if opts.dense {
+                flush_dense(&mut c, &mut acc, &ctx);
+            }
             // The plant's parameter processes: time and surface distance since their last step.
             param_dt += dt;
             param_ds += horizontal_surface_speed(&prev_truth.r_mci, &prev_truth.v_mci) * dt;
@@ -1285,6 +1329,9 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             }
             acc.materialize(&ctx);
             acc.compose(&m, &SMatrix::zeros());
+            if opts.dense {
+                flush_dense(&mut c, &mut acc, &ctx);
+            }
         }
         // The next frame's map needs this frame's command Jacobian unless it reuses a held map.
         let reuse = opts.hold_coast && acc.held.is_some() && tel.phase == Phase::Coast;
@@ -1613,6 +1660,77 @@ mod tests {
         }
         put(&mut out, 26, &(c1 - cr));
         out
+    }
+
+    /// A deterministic pseudo-random number in [-1, 1).
+    fn rnd(k: &mut u64) -> f64 {
+        *k = k.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((*k >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    fn random_frame(k: &mut u64) -> Frame {
+        let a =
+            SMatrix::<f64, { loc::NF }, { loc::NF }>::from_fn(|i, j| if i == j { 1.0 } else { 0.0 } + 0.05 * rnd(k));
+        let b = SMatrix::<f64, { loc::NF }, { loc::NCP }>::from_fn(|_, _| 0.05 * rnd(k));
+        let decay = SVector::<f64, { fsw::nav::NP }>::from_fn(|_, _| 0.95 + 0.05 * rnd(k).abs());
+        let mut dc = [1.0; loc::NCP];
+        for (c, f) in dc.iter_mut().enumerate() {
+            let a = LOCAL_TO_AUG[loc::NF + c];
+            if (H + fsw::nav::NC..H + N).contains(&a) {
+                *f = decay[a - H - fsw::nav::NC];
+            }
+        }
+        let g = SMatrix::<f64, { loc::NF }, { loc::NF }>::from_fn(|_, _| 0.01 * rnd(k));
+        let ang = 0.1 * rnd(k);
+        Frame {
+            a,
+            b,
+            dc,
+            decay,
+            rot: Mat3::new(ang.cos(), -ang.sin(), 0.0, ang.sin(), ang.cos(), 0.0, 0.0, 0.0, 1.0),
+            q: g * g.transpose(),
+        }
+    }
+
+    #[test]
+    fn structured_propagation_equals_the_dense_one() {
+        let mut k = 7u64;
+        let g = DMatrix::<f64>::from_fn(NA, NA, |_, _| rnd(&mut k));
+        let c0 = &g * g.transpose() / NA as f64;
+        let frames: Vec<Frame> = (0..4).map(|_| random_frame(&mut k)).collect();
+        let s = sim::scenario::baseline();
+        let spec = ErrorSpec::from_scenario(&s);
+        let plant = Plant::new(&s, 0, 0, false);
+        let ctx = FrameCtx {
+            vehicle: *plant.vehicle(),
+            model: MarkovModel::new(&spec),
+            dt: 0.02,
+            w: [0.0; NW],
+            rz: Mat3::identity(),
+        };
+        // Structured: the frames composed, then one propagation.
+        let mut c_s = c0.clone();
+        let mut acc = Acc::new();
+        for f in &frames {
+            acc.apply_frame(f);
+        }
+        flush(&mut c_s, &mut acc, &ctx);
+        // Dense: every frame a full n × n transition.
+        let mut c_d = c0.clone();
+        for f in &frames {
+            acc.apply_frame(f);
+            flush_dense(&mut c_d, &mut acc, &ctx);
+        }
+        let scale = c_d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let diff = (&c_s - &c_d).iter().fold(0.0f64, |m, v| m.max(v.abs())) / scale;
+        // Round-off of a few hundred-term sums on entries of order one.
+        assert!(diff < 1e-12, "structured vs dense: {diff:.3e}");
+        // Binary powering equals repeated composition.
+        let f = &frames[0];
+        let p = f.power(5);
+        let r = f.then(f).then(f).then(f).then(f);
+        let d = (p.a - r.a).abs().max() + (p.b - r.b).abs().max() + (p.q - r.q).abs().max();
+        assert!(d < 1e-12, "power vs composition: {d:.3e}");
     }
 
     #[test]

@@ -14,7 +14,8 @@ pub mod budget;
 pub mod engine;
 pub mod layout;
 pub mod lin;
+pub mod mm;
 pub mod sources;
 pub mod trade;
 
-pub use engine::{Event, LinCov, Options, Record, initial_estimate, run};
+pub use engine::{Event, LinCov, Options, Record, initial_estimate, reference_pdi_time, run};

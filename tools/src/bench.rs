@@ -140,3 +140,101 @@ pub fn bench_text(b: &BenchReport) -> String {
     ));
     out
 }
+
+/// LinCov speed: the structured implementation against the plain dense one (every frame a full
+/// `n × n` transition, `Φ C Φᵀ + Q`) over the same window, both measured here; and whole runs.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LincovBench {
+    /// Window both implementations cover, from the start of the scenario \[s\].
+    pub window_s: f64,
+    /// Dense implementation over the window \[s\].
+    pub dense_window_wall_s: f64,
+    /// Structured, frame-by-frame (no held coast maps) over the window \[s\].
+    pub structured_exact_window_wall_s: f64,
+    /// Structured with held coast maps (the default) over the window \[s\].
+    pub structured_window_wall_s: f64,
+    /// Dense / structured-exact wall time.
+    pub speedup_exact: f64,
+    /// Dense / structured (default) wall time.
+    pub speedup: f64,
+    /// Largest relative difference of the window's final 3σ (position, velocity, attitude
+    /// dispersions and navigation errors) between dense and structured-exact.
+    pub dense_vs_structured_max_rel: f64,
+    /// Whole baseline LinCov run, default options \[s\].
+    pub full_run_wall_s: f64,
+    /// Whole baseline LinCov run, frame by frame through the coast \[s\].
+    pub full_run_exact_wall_s: f64,
+    /// Largest relative difference of the event 3σ between those two runs.
+    pub held_vs_exact_max_rel: f64,
+}
+
+fn max_rel_3sigma(a: &covariance::Record, b: &covariance::Record) -> f64 {
+    let blocks =
+        |r: &covariance::Record| [r.d_true_pos, r.d_true_vel, r.d_true_att, r.p_true_pos, r.p_true_vel, r.p_true_att];
+    let (ba, bb) = (blocks(a), blocks(b));
+    let mut m = 0.0f64;
+    for (x, y) in ba.iter().zip(bb.iter()) {
+        for i in 0..3 {
+            let (sx, sy) = (x[i][i].max(0.0).sqrt(), y[i][i].max(0.0).sqrt());
+            if sx.max(sy) > 0.0 {
+                m = m.max((sx - sy).abs() / sx.max(sy));
+            }
+        }
+    }
+    m
+}
+
+/// Runs the LinCov benchmark with a dense window of `window_s` seconds.
+pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
+    use covariance::Options;
+    let mut w = s.clone();
+    w.time.max_flight_time_s = window_s;
+    let timed = |sc: &Scenario, o: &Options| -> Result<(f64, covariance::LinCov)> {
+        let t0 = Instant::now();
+        let l = covariance::run(sc, o)?;
+        Ok((t0.elapsed().as_secs_f64(), l))
+    };
+    let base = Options { check_psd_every_s: None, ..Options::default() };
+    let (t_dense, l_dense) = timed(&w, &Options { dense: true, hold_coast: false, ..base })?;
+    let (t_exact, l_exact) = timed(&w, &Options { hold_coast: false, ..base })?;
+    let (t_held, _) = timed(&w, &base)?;
+    let last = |l: &covariance::LinCov| l.records.last().cloned();
+    let (Some(a), Some(b)) = (last(&l_dense), last(&l_exact)) else { bail!("no records in the window") };
+    let (t_full, l_full) = timed(s, &base)?;
+    let (t_full_exact, l_full_exact) = timed(s, &Options { hold_coast: false, ..base })?;
+    let mut held_vs_exact = 0.0f64;
+    for e in [covariance::Event::Pdi, covariance::Event::TerminalDescent, covariance::Event::Touchdown] {
+        if let (Some(x), Some(y)) = (l_full.event(e), l_full_exact.event(e)) {
+            held_vs_exact = held_vs_exact.max(max_rel_3sigma(x, y));
+        }
+    }
+    Ok(LincovBench {
+        window_s,
+        dense_window_wall_s: t_dense,
+        structured_exact_window_wall_s: t_exact,
+        structured_window_wall_s: t_held,
+        speedup_exact: t_dense / t_exact,
+        speedup: t_dense / t_held,
+        dense_vs_structured_max_rel: max_rel_3sigma(&a, &b),
+        full_run_wall_s: t_full,
+        full_run_exact_wall_s: t_full_exact,
+        held_vs_exact_max_rel: held_vs_exact,
+    })
+}
+
+/// The LinCov benchmark as text.
+pub fn lincov_bench_text(b: &LincovBench) -> String {
+    format!(
+        "LinCov over the first {:.0} s (same window, measured in this invocation):\n  dense n×n every frame   {:>8.3} s\n  structured, exact       {:>8.3} s  ({:.1}× faster)\n  structured, held coast  {:>8.3} s  ({:.1}× faster)\n  dense vs structured: largest relative 3σ difference {:.2e}\nwhole baseline run: {:.2} s (frame by frame through the coast: {:.2} s; event 3σ differ by at most {:.2e})\n",
+        b.window_s,
+        b.dense_window_wall_s,
+        b.structured_exact_window_wall_s,
+        b.speedup_exact,
+        b.structured_window_wall_s,
+        b.speedup,
+        b.dense_vs_structured_max_rel,
+        b.full_run_wall_s,
+        b.full_run_exact_wall_s,
+        b.held_vs_exact_max_rel
+    )
+}

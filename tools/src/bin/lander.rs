@@ -131,6 +131,10 @@ enum Cmd {
         /// Print JSON.
         #[arg(long)]
         json: bool,
+        /// Benchmark LinCov instead: structured against dense over a window of this many seconds,
+        /// and whole runs.
+        #[arg(long)]
+        lincov: Option<f64>,
     },
     /// Scenario presets and design.
     Scenario {
@@ -309,7 +313,17 @@ fn run() -> Result<()> {
                 }
             }
         }
-        Cmd::Bench { scenario, runs, json } => {
+        Cmd::Bench { scenario, runs, json, lincov: Some(window) } => {
+            let s = load(&scenario)?;
+            let b = tools::bench::lincov_bench(&s, window)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&b)?);
+            } else {
+                print!("{}", tools::bench::lincov_bench_text(&b));
+            }
+            let _ = runs;
+        }
+        Cmd::Bench { scenario, runs, json, lincov: None } => {
             let s = load(&scenario)?;
             let b = tools::bench::bench(&s, runs)?;
             if json {
