@@ -136,3 +136,210 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
     out.push(p);
     Ok(out)
 }
+
+/// A figure with a logarithmic y axis (dispersions and errors span kilometres to centimetres).
+fn log_plot(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    marks: &[(f64, &str)],
+) -> Result<()> {
+    let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for s in series {
+        for &(x, y) in &s.points {
+            if y > 0.0 && y.is_finite() {
+                x0 = x0.min(x);
+                x1 = x1.max(x);
+                y0 = y0.min(y);
+                y1 = y1.max(y);
+            }
+        }
+    }
+    if !(x0 < x1 && y0 < y1) {
+        (x0, x1, y0, y1) = (0.0, 1.0, 1e-3, 1.0);
+    }
+    let (y0, y1) = (y0 / 1.5, y1 * 1.5);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
+    chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
+    for s in series {
+        let c = s.color;
+        let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|(_, y)| *y > 0.0 && y.is_finite()).collect();
+        chart
+            .draw_series(LineSeries::new(pts, c.stroke_width(2)))?
+            .label(s.name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+    }
+    for &(x, label) in marks {
+        if x >= x0 && x <= x1 {
+            chart.draw_series(LineSeries::new(vec![(x, y0), (x, y1)], BLACK.mix(0.3)))?;
+            chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y1 / 1.3), ("sans-serif", 13))))?;
+        }
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// Figures of a LinCov run in the manner of thesis Figs. 8.3-8.5, from shortly before PDI to
+/// touchdown against time from PDI, phase changes marked: 3σ magnitudes of the true dispersion,
+/// the true navigation error and the filter's covariance (position relative to the site,
+/// velocity, attitude); their LVLH components; the ΔV dispersion; and, when `untriggered` is
+/// given, the run without the PDI trigger beside it.
+pub fn lincov_plots(
+    l: &covariance::LinCov,
+    untriggered: Option<&covariance::LinCov>,
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
+    use covariance::engine::Cov3;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let t_pdi = l.t_pdi_s;
+    let window = |l: &covariance::LinCov| -> Vec<covariance::Record> {
+        l.records.iter().filter(|r| r.t_s >= l.t_pdi_s - 300.0).cloned().collect()
+    };
+    let recs = window(l);
+    let mag = |c: &Cov3| 3.0 * (c[0][0] + c[1][1] + c[2][2]).max(0.0).sqrt();
+    let comp = |c: &Cov3, i: usize| 3.0 * c[i][i].max(0.0).sqrt();
+    let series_of = |recs: &[covariance::Record], f: &dyn Fn(&covariance::Record) -> f64| -> Vec<(f64, f64)> {
+        recs.iter().map(|r| (r.t_s - t_pdi, f(r))).collect()
+    };
+    let mut marks: Vec<(f64, &str)> = vec![(0.0, "PDI")];
+    let mut last = Phase::Braking;
+    for r in &recs {
+        if r.phase != last {
+            let name = match r.phase {
+                Phase::PitchUp => "pitch-up",
+                Phase::Approach => "approach",
+                Phase::TerminalDescent => "terminal",
+                _ => "",
+            };
+            if !name.is_empty() {
+                marks.push((r.t_s - t_pdi, name));
+            }
+            last = r.phase;
+        }
+    }
+    let mut out = Vec::new();
+    let figs: [(&str, &str, &str, fn(&covariance::Record) -> [&Cov3; 3], f64); 3] = [
+        (
+            "lincov_position.svg",
+            "Position relative to the site: 3σ magnitude",
+            "3σ [m]",
+            |r| [&r.d_true_rel, &r.p_true_rel, &r.p_hat_rel],
+            1.0,
+        ),
+        (
+            "lincov_velocity.svg",
+            "Velocity: 3σ magnitude",
+            "3σ [m/s]",
+            |r| [&r.d_true_vel, &r.p_true_vel, &r.p_hat_vel],
+            1.0,
+        ),
+        (
+            "lincov_attitude.svg",
+            "Attitude: 3σ magnitude",
+            "3σ [arcsec]",
+            |r| [&r.d_true_att, &r.p_true_att, &r.p_hat_att],
+            1.0 / interfaces::constants::ARCSEC_RAD,
+        ),
+    ];
+    for (file, title, unit, pick, k) in figs {
+        let p = dir.join(file);
+        log_plot(
+            &p,
+            title,
+            "time from PDI [s]",
+            unit,
+            &[
+                Series { name: "true dispersion", points: series_of(&recs, &|r| mag(pick(r)[0]) * k), color: RED },
+                Series {
+                    name: "navigation error (true)",
+                    points: series_of(&recs, &|r| mag(pick(r)[1]) * k),
+                    color: BLUE,
+                },
+                Series {
+                    name: "navigation error (filter)",
+                    points: series_of(&recs, &|r| mag(pick(r)[2]) * k),
+                    color: GREEN,
+                },
+            ],
+            &marks,
+        )?;
+        out.push(p);
+    }
+    let names = ["downrange", "crossrange", "altitude"];
+    let colors = [RED, BLUE, GREEN];
+    for (file, title, pick) in [
+        (
+            "lincov_dispersion_lvlh.svg",
+            "True dispersion of the position relative to the site, LVLH 3σ",
+            (|r: &covariance::Record| r.d_true_rel) as fn(&covariance::Record) -> Cov3,
+        ),
+        ("lincov_nav_error_lvlh.svg", "Navigation error of the position relative to the site, LVLH 3σ", |r| {
+            r.p_true_rel
+        }),
+    ] {
+        let p = dir.join(file);
+        let series: Vec<Series> = (0..3)
+            .map(|i| Series { name: names[i], points: series_of(&recs, &|r| comp(&pick(r), i)), color: colors[i] })
+            .collect();
+        log_plot(&p, title, "time from PDI [s]", "3σ [m]", &series, &marks)?;
+        out.push(p);
+    }
+    let p = dir.join("lincov_delta_v.svg");
+    let mut series = vec![
+        Series {
+            name: "ΔV dispersion (trigger)",
+            points: series_of(&recs, &|r| 3.0 * r.dv_true_var.max(0.0).sqrt()),
+            color: RED,
+        },
+        Series {
+            name: "ΔV estimate error",
+            points: series_of(&recs, &|r| 3.0 * r.dv_nav_err_var.max(0.0).sqrt()),
+            color: BLUE,
+        },
+    ];
+    if let Some(u) = untriggered {
+        let ur = window(u);
+        series.push(Series {
+            name: "ΔV dispersion (no trigger)",
+            points: ur.iter().map(|r| (r.t_s - u.t_pdi_s, 3.0 * r.dv_true_var.max(0.0).sqrt())).collect(),
+            color: MAGENTA,
+        });
+    }
+    log_plot(&p, "ΔV: 3σ", "time from PDI [s]", "3σ [m/s]", &series, &marks)?;
+    out.push(p);
+    if let Some(u) = untriggered {
+        let ur = window(u);
+        let p = dir.join("lincov_trigger.svg");
+        log_plot(
+            &p,
+            "Position dispersion relative to the site with and without the PDI trigger, 3σ magnitude",
+            "time from PDI [s]",
+            "3σ [m]",
+            &[
+                Series {
+                    name: "range trigger (shaped)",
+                    points: series_of(&recs, &|r| mag(&r.d_true_rel)),
+                    color: RED,
+                },
+                Series {
+                    name: "time trigger",
+                    points: ur.iter().map(|r| (r.t_s - u.t_pdi_s, mag(&r.d_true_rel))).collect(),
+                    color: BLUE,
+                },
+            ],
+            &marks,
+        )?;
+        out.push(p);
+    }
+    Ok(out)
+}

@@ -60,6 +60,10 @@ enum Cmd {
         /// Do not shape the covariance at a range-triggered PDI (the trigger's time slip ignored).
         #[arg(long)]
         no_shaping: bool,
+        /// Write SVG figures (3σ magnitudes and LVLH components of dispersions and navigation
+        /// errors, ΔV, with and without the PDI trigger) into this directory.
+        #[arg(long)]
+        plots: Option<PathBuf>,
     },
     /// Error budget: LinCov with one error-source group on at a time (IMU, star tracker,
     /// altimeter, TRN, velocimeter, actuators, gravity, initial conditions, site), each group's 3σ
@@ -218,10 +222,22 @@ fn run() -> Result<()> {
                 anyhow::bail!("the run did not reach touchdown within time.max_flight_time_s");
             }
         }
-        Cmd::Lincov { scenario, json, csv, no_shaping } => {
+        Cmd::Lincov { scenario, json, csv, no_shaping, plots } => {
             let s = load(&scenario)?;
-            let opts = covariance::Options { shaping: !no_shaping, ..covariance::Options::default() };
+            let every = if plots.is_some() { 2.0 } else { 10.0 };
+            let opts =
+                covariance::Options { shaping: !no_shaping, sample_every_s: every, ..covariance::Options::default() };
             let l = covariance::run(&s, &opts)?;
+            if let Some(dir) = &plots {
+                // The same reference with PDI on the clock at the reference PDI time.
+                let mut st = s.clone();
+                st.pdi.trigger = interfaces::scenario::PdiTrigger::Time;
+                st.pdi.time_s = l.t_pdi_s - 1e-3;
+                let u = covariance::run(&st, &opts)?;
+                for p in tools::plots::lincov_plots(&l, Some(&u), dir)? {
+                    eprintln!("wrote {}", p.display());
+                }
+            }
             if let Some(dir) = csv {
                 std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
                 let path = dir.join("lincov.csv");
