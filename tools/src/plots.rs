@@ -228,7 +228,8 @@ pub fn lincov_plots(
         }
     }
     let mut out = Vec::new();
-    let figs: [(&str, &str, &str, fn(&covariance::Record) -> [&Cov3; 3], f64); 3] = [
+    type Pick = fn(&covariance::Record) -> [&Cov3; 3];
+    let figs: [(&str, &str, &str, Pick, f64); 3] = [
         (
             "lincov_position.svg",
             "Position relative to the site: 3σ magnitude",
