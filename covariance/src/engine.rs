@@ -1390,6 +1390,11 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
                 xd[(H + idx::VEL + i, 0)] = a_t[i];
                 xd[(H + idx::SITE + i, 0)] = w.cross(&nav_now.r_site)[i];
             }
+            // ΔV keeps accumulating the thrust magnitude (the engine hovers the vehicle down at
+            // 1 m/s): a later contact spends more.
+            let a_thr = Vec3::from(out.cmd.thrust_accel_body_m_s2).norm();
+            xd[(T + idx::DV, 0)] = a_thr;
+            xd[(H + idx::DV, 0)] = a_thr;
             let kxf = (kv.transpose() * &xd)[(0, 0)];
             let mut ct = c.clone();
             if kxf.abs() > 0.0 {

@@ -58,3 +58,28 @@ fn chi_square_quantiles_are_accurate() {
     assert!((q(30.0, -1.96) / 16.791 - 1.0).abs() < 2e-3 && (q(30.0, 1.96) / 46.979 - 1.0).abs() < 2e-3);
     assert!((q(100.0, -1.96) / 74.222 - 1.0).abs() < 1e-3 && (q(100.0, 1.96) / 129.561 - 1.0).abs() < 1e-3);
 }
+
+/// A CI-sized campaign agrees with LinCov: every compared quantity (navigation errors at PDI and
+/// at the start of terminal descent, PDI time, touchdown position, velocity, relative navigation
+/// error and ΔV: 28 rows) has its Monte Carlo σ / LinCov σ inside the interval 40 runs allow.
+/// The intervals are family-wise: z = 3.04 gives each row 1 − 0.05/28 (Bonferroni), so the
+/// whole table has at least 95 % coverage if LinCov is right; 5 % is added on each side for the
+/// linearization (the filter's and the guidance's nonlinearity over kilometre-sized errors).
+#[test]
+fn ci_campaign_agrees_with_lincov() {
+    let s = sim::scenario::baseline();
+    let (seed, runs) = (2027, 40);
+    let shard = run_shard(&s, seed, runs, 0, 1, false).unwrap();
+    let st = statistics(shard.members, seed, runs).unwrap();
+    let l = covariance::run(&s, &covariance::Options::default()).unwrap();
+    let c = tools::compare::compare(&l, &st, 3.04, 0.05);
+    eprintln!("{}", tools::compare::text(&c));
+    assert_eq!(c.rows.len(), 28);
+    for r in &c.rows {
+        assert!(
+            r.agrees,
+            "{} {}: ratio {:.3} outside [{:.3}, {:.3}]",
+            r.event, r.quantity, r.ratio, r.interval[0], r.interval[1]
+        );
+    }
+}

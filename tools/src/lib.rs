@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod closed_loop;
+pub mod compare;
 pub mod design;
 pub mod lincov_report;
 pub mod mc;

@@ -213,6 +213,44 @@ pub struct CampaignStats {
     /// Per sensor (star tracker, altimeter, TRN, velocimeter): samples, mean NIS per degree of
     /// freedom, and the two-sided 95 % bounds of that mean.
     pub nis: Vec<(String, usize, f64, [f64; 2])>,
+    /// Touchdown at contact (the runs' summaries, interpolated to zero height), landing frame.
+    pub touchdown: TouchdownStats,
+}
+
+/// Sample standard deviations at contact, landing frame at the true site (downrange,
+/// crossrange, up).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TouchdownStats {
+    /// Runs that landed.
+    pub n: usize,
+    /// Position relative to the site \[m\].
+    pub position_sigma: [f64; 3],
+    /// Surface-relative velocity \[m/s\].
+    pub velocity_sigma: [f64; 3],
+    /// Relative navigation error \[m\].
+    pub relative_nav_error_sigma: [f64; 3],
+    /// ΔV from PDI to contact \[m/s\].
+    pub dv_sigma: f64,
+}
+
+fn touchdown_stats(runs: &[CampaignRun]) -> TouchdownStats {
+    let landed: Vec<&RunSummary> = runs.iter().map(|r| &r.summary).filter(|s| s.landed).collect();
+    let n = landed.len();
+    let sigma = |f: &dyn Fn(&RunSummary) -> f64| {
+        if n < 2 {
+            return f64::NAN;
+        }
+        let m = landed.iter().map(|s| f(s)).sum::<f64>() / n as f64;
+        (landed.iter().map(|s| (f(s) - m).powi(2)).sum::<f64>() / (n as f64 - 1.0)).sqrt()
+    };
+    let v3 = |f: &dyn Fn(&RunSummary) -> [f64; 3]| [sigma(&|s| f(s)[0]), sigma(&|s| f(s)[1]), sigma(&|s| f(s)[2])];
+    TouchdownStats {
+        n,
+        position_sigma: v3(&|s| s.touchdown_position_lf_m),
+        velocity_sigma: v3(&|s| s.touchdown_velocity_lf_m_s),
+        relative_nav_error_sigma: v3(&|s| s.nav_error_relative_position_lf_m),
+        dv_sigma: sigma(&|s| s.dv_true_m_s),
+    }
 }
 
 /// Wilson-Hilferty quantile of the χ² distribution with `k` degrees of freedom at standard normal
@@ -310,6 +348,7 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
         nees_bounds,
         nees_fraction_inside,
         nis,
+        touchdown: touchdown_stats(&runs),
     })
 }
 

@@ -123,6 +123,13 @@ enum Cmd {
         /// Merge shard files (or directories of them) instead of running.
         #[arg(long, num_args = 1..)]
         merge: Vec<PathBuf>,
+        /// Also run LinCov on the scenario and compare: LinCov 3σ, campaign 3σ, ratio, the
+        /// interval N runs allow, verdict per row (the exit code is 1 if any row disagrees).
+        #[arg(long)]
+        compare: bool,
+        /// Relative linearization allowance added to each side of the comparison's intervals.
+        #[arg(long, default_value_t = 0.05)]
+        allowance: f64,
     },
     /// Benchmark the flight-software partition's step time and whole-run wall time.
     Bench {
@@ -288,7 +295,7 @@ fn run() -> Result<()> {
                 print!("{}", covariance::trade::text(&r));
             }
         }
-        Cmd::Mc { runs, seed, scenario, threads, shard, json, out, merge } => {
+        Cmd::Mc { runs, seed, scenario, threads, shard, json, out, merge, compare, allowance } => {
             if let Some(t) = threads {
                 rayon::ThreadPoolBuilder::new().num_threads(t).build_global()?;
             }
@@ -322,10 +329,29 @@ fn run() -> Result<()> {
                 if let Some(dir) = &out {
                     std::fs::write(dir.join("campaign.json"), serde_json::to_string_pretty(&st)?)?;
                 }
+                let cmp = if compare {
+                    let s = load(&scenario)?;
+                    let l = covariance::run(&s, &covariance::Options::default())?;
+                    Some(tools::compare::compare(&l, &st, 1.96, allowance))
+                } else {
+                    None
+                };
                 if json {
-                    println!("{}", serde_json::to_string_pretty(&st)?);
+                    match &cmp {
+                        Some(c) => println!(
+                            "{}",
+                            serde_json::to_string_pretty(&serde_json::json!({"campaign": st, "comparison": c}))?
+                        ),
+                        None => println!("{}", serde_json::to_string_pretty(&st)?),
+                    }
                 } else {
                     print!("{}", tools::mc::stats_text(&st));
+                    if let Some(c) = &cmp {
+                        print!("\n{}", tools::compare::text(c));
+                    }
+                }
+                if cmp.is_some_and(|c| !c.all_agree()) {
+                    std::process::exit(1);
                 }
             }
         }
