@@ -1,6 +1,8 @@
 //! LinCov against Monte Carlo (`lander mc --compare`): per quantity and event, the LinCov 3σ,
 //! the campaign's 3σ, their ratio, the interval that N runs allow for that ratio, and a verdict.
 
+#![allow(clippy::needless_range_loop)] // Axis loops index several parallel arrays.
+
 use crate::mc::{CampaignStats, chi2_quantile};
 use covariance::{Event, LinCov};
 use serde::Serialize;
