@@ -470,69 +470,68 @@ fn flush(c: &mut DMatrix<f64>, acc: &mut Acc, ctx: &FrameCtx) {
         return;
     }
     let nl = loc::NL;
-    // Y = Φ C.
+    let fast = &LOCAL_TO_AUG[..loc::NF];
+    let mut is_fast = [false; NA];
+    for &a in fast {
+        is_fast[a] = true;
+    }
+    let sites = [(T + idx::SITE, acc.rot_t), (H + idx::SITE, acc.rot_h)];
+    let is_site = |a: usize| sites.iter().any(|(b, _)| (*b..*b + 3).contains(&a));
+    let phi = DMatrix::<f64>::from_fn(loc::NF, nl, |i, j| acc.phi[(i, j)]);
+    // Y = Φ C, in place: the fast rows from the local rows, the slow rows scaled or rotated.
     let mut c_l = DMatrix::<f64>::zeros(nl, NA);
     for (l, &a) in LOCAL_TO_AUG.iter().enumerate() {
         c_l.row_mut(l).copy_from(&c.row(a));
     }
-    let phi = DMatrix::<f64>::from_fn(loc::NF, nl, |i, j| acc.phi[(i, j)]);
     let y_fast = &phi * &c_l;
-    let mut y = c.clone();
-    let fast_aug: Vec<usize> = LOCAL_TO_AUG[..loc::NF].to_vec();
     for a in 0..NA {
-        if fast_aug.contains(&a) {
-            continue;
-        }
         let f = acc.slow[a];
-        if f != 1.0 {
-            y.row_mut(a).scale_mut(f);
+        if !is_fast[a] && !is_site(a) && f != 1.0 {
+            c.row_mut(a).scale_mut(f);
         }
     }
-    for (base, rot) in [(T + idx::SITE, acc.rot_t), (H + idx::SITE, acc.rot_h)] {
-        let rows = DMatrix::<f64>::from_fn(3, NA, |i, j| c[(base + i, j)]);
-        let rm = DMatrix::<f64>::from_fn(3, 3, |i, j| rot[(i, j)]);
-        let rr = rm * rows;
-        for i in 0..3 {
-            y.row_mut(base + i).copy_from(&rr.row(i));
+    for (base, rot) in sites {
+        for j in 0..NA {
+            let v = Vec3::new(c[(base, j)], c[(base + 1, j)], c[(base + 2, j)]);
+            let w = rot * v;
+            for i in 0..3 {
+                c[(base + i, j)] = w[i];
+            }
         }
     }
-    for (i, &a) in fast_aug.iter().enumerate() {
-        y.row_mut(a).copy_from(&y_fast.row(i));
+    for (i, &a) in fast.iter().enumerate() {
+        c.row_mut(a).copy_from(&y_fast.row(i));
     }
-    // C' = Y Φᵀ.
+    // C' = Y Φᵀ, in place by columns.
     let mut y_l = DMatrix::<f64>::zeros(NA, nl);
     for (l, &a) in LOCAL_TO_AUG.iter().enumerate() {
-        y_l.column_mut(l).copy_from(&y.column(a));
+        y_l.column_mut(l).copy_from(&c.column(a));
     }
     let c_fast = &y_l * phi.transpose();
-    let mut out = y;
     for a in 0..NA {
-        if fast_aug.contains(&a) {
-            continue;
-        }
         let f = acc.slow[a];
-        if f != 1.0 {
-            out.column_mut(a).scale_mut(f);
+        if !is_fast[a] && !is_site(a) && f != 1.0 {
+            c.column_mut(a).scale_mut(f);
         }
     }
-    for (base, rot) in [(T + idx::SITE, acc.rot_t), (H + idx::SITE, acc.rot_h)] {
-        let cols = DMatrix::<f64>::from_fn(NA, 3, |i, j| out[(i, base + j)]);
-        let rm = DMatrix::<f64>::from_fn(3, 3, |i, j| rot[(j, i)]);
-        let rr = cols * rm;
-        for j in 0..3 {
-            out.column_mut(base + j).copy_from(&rr.column(j));
+    for (base, rot) in sites {
+        for i in 0..NA {
+            let v = Vec3::new(c[(i, base)], c[(i, base + 1)], c[(i, base + 2)]);
+            let w = rot * v;
+            for j in 0..3 {
+                c[(i, base + j)] = w[j];
+            }
         }
     }
-    for (i, &a) in fast_aug.iter().enumerate() {
-        out.column_mut(a).copy_from(&c_fast.column(i));
+    for (i, &a) in fast.iter().enumerate() {
+        c.column_mut(a).copy_from(&c_fast.column(i));
     }
-    for (i, &a) in fast_aug.iter().enumerate() {
-        for (j, &b) in fast_aug.iter().enumerate() {
-            out[(a, b)] += acc.q[(i, j)];
+    for (i, &a) in fast.iter().enumerate() {
+        for (j, &b) in fast.iter().enumerate() {
+            c[(a, b)] += acc.q[(i, j)];
         }
     }
-    symmetrize(&mut out);
-    *c = out;
+    symmetrize(c);
     *acc = Acc::new();
 }
 
