@@ -8,6 +8,8 @@
 //!   its estimate of them).
 //! * [`msgs`]: fixed-size `#[repr(C)]` message payloads.
 //! * [`scenario`]: the scenario parameter types and their validation.
+//! * [`wire`]: the fixed-size payloads of the software-in-the-loop connections (iceoryx2
+//!   `ZeroCopySend` with the `ipc` feature).
 //!
 //! The crate is `no_std` and allocation-free so that the flight software can depend on it.
 #![no_std]
@@ -21,6 +23,7 @@ pub mod gravity;
 pub mod msgs;
 pub mod scenario;
 pub mod serde_arrays;
+pub mod wire;
 
 pub use nalgebra;
 
