@@ -7,9 +7,12 @@ use fsw::nav::Estimate;
 use fsw::partition::{Partition, PartitionConfig};
 use interfaces::Vec3;
 use interfaces::errmodel::ErrorParams;
-use interfaces::msgs::{Phase, SensorCounters, SensorFrame, Telemetry};
+use interfaces::conventions::TimeNs;
+use interfaces::msgs::{ActuatorCmd, Phase, SensorCounters, SensorFrame, Telemetry};
 use interfaces::scenario::Scenario;
+use interfaces::wire::EndReason;
 use serde::{Deserialize, Serialize};
+use sim::dynamics::TruthState;
 use sim::plant::{Plant, nominal_initial_state};
 
 /// The ground's initial state vector for the filter: the nominal initial state, nominal site,
@@ -157,47 +160,250 @@ pub struct RunResult {
     pub nis: Vec<NisSample>,
     /// Telemetry of the last frame.
     pub last_telemetry: Telemetry,
+    /// [`digest_command`] over every command, in order.
+    pub commands_digest: u64,
+    /// Truth after the last command.
+    pub final_truth: TruthState,
+    /// Why the run ended.
+    pub end_reason: EndReason,
 }
 
 /// Spacing of the navigation samples \[s\] (the statistics grid).
 pub const SAMPLE_EVERY_S: f64 = 10.0;
 
-/// Flies run `run` of the campaign seeded `seed`. `inject` may alter each sensor frame before the
-/// flight software sees it (fault tests).
-pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&mut SensorFrame)) -> Result<RunResult> {
+/// The flight software of a dispersed run: the partition configured from the scenario, starting
+/// from the ground's initial state vector. The in-process loop, the SIL flight-software host and
+/// `lander replay` all build it here, so they fly the same code from the same state.
+pub fn flight_software(s: &Scenario) -> Result<Partition<'static>> {
     let cfg = PartitionConfig::from_scenario(s);
     if cfg.gnc.needs_reference() {
         bail!("PD guidance in a dispersed run needs the onboard reference; not supported by `lander run` yet");
     }
-    let mut plant = Plant::new(s, seed, run, true);
-    let Some(mut fsw) = Partition::new(cfg, initial_estimate(s), None) else {
+    let Some(fsw) = Partition::new(cfg, initial_estimate(s), None) else {
         bail!("flight software refused its configuration")
     };
-    let frame_s = plant.frame_s();
-    let max_frames = (s.time.max_flight_time_s / frame_s).ceil() as u64;
-    let mut frames = Vec::with_capacity(max_frames.min(1 << 20) as usize);
-    let mut all_finite = true;
-    let mut last_tel = None;
-    let mut touchdown = None;
-    let mut samples = Vec::new();
-    let mut events = [None; 3];
-    let mut nis = Vec::new();
-    let mut last_phase = Phase::Coast;
-    let every = (SAMPLE_EVERY_S / frame_s).round() as u64;
-    for k in 0..max_frames {
-        let mut sf = plant.sensor_frame();
-        inject(&mut sf);
-        let out = fsw.step(&sf);
-        let tel = out.telemetry;
-        let x = *plant.truth();
+    Ok(fsw)
+}
+
+/// The truth at one frame, before that frame's command applies.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameTruth {
+    /// Frame index k.
+    pub k: u64,
+    /// Frame time.
+    pub time: TimeNs,
+    /// Truth state.
+    pub x: TruthState,
+    /// True site, MCI \[m\].
+    pub site_mci: Vec3,
+    /// True thrust acceleration applied over the previous frame, body \[m/s²\].
+    pub thrust_body: Vec3,
+}
+
+/// Touchdown, interpolated to the instant the height above the true site crossed zero.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Touchdown {
+    /// Time \[s\].
+    pub t_s: f64,
+    /// Position, MCI \[m\].
+    pub r_mci: Vec3,
+    /// Velocity, MCI \[m/s\].
+    pub v_mci: Vec3,
+    /// True site, MCI \[m\].
+    pub site_mci: Vec3,
+    /// ΔV spent by the end of the touchdown frame \[m/s\].
+    pub dv_m_s: f64,
+}
+
+/// How the plant side of a run ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantEnd {
+    /// Frames flown.
+    pub frames: u64,
+    /// Why it ended.
+    pub reason: EndReason,
+    /// Touchdown, when reached.
+    pub touchdown: Option<Touchdown>,
+    /// Truth after the last command.
+    pub final_x: TruthState,
+    /// True site, MCMF \[m\].
+    pub site_mcmf: Vec3,
+}
+
+/// Whether one frame's truth and estimate are finite (a run stops at the first frame where not).
+pub fn frame_finite(x: &TruthState, tel: &Telemetry) -> bool {
+    x.r_mci.iter().chain(x.v_mci.iter()).all(|c| c.is_finite())
+        && tel.nav.r_mci_m.iter().chain(tel.nav.v_mci_m_s.iter()).all(|c| c.is_finite())
+        && tel.cov_diag.iter().all(|c| c.is_finite())
+}
+
+/// The plant side of the frame loop: sensor frames out, commands in, touchdown detection and the
+/// stopping rule. The in-process loop and the SIL plant process both drive the plant only through
+/// this, so the two make the same calls in the same order.
+#[derive(Debug)]
+pub struct PlantLoop {
+    plant: Plant,
+    frame_s: f64,
+    max_frames: u64,
+    k: u64,
+    touchdown: Option<Touchdown>,
+}
+
+impl PlantLoop {
+    /// The dispersed plant of run `run` of the campaign seeded `seed`; at most `frame_limit`
+    /// frames (and never more than `time.max_flight_time_s`).
+    pub fn new(s: &Scenario, seed: u64, run: u64, frame_limit: Option<u64>) -> PlantLoop {
+        let plant = Plant::new(s, seed, run, true);
+        let frame_s = plant.frame_s();
+        let max_frames = (s.time.max_flight_time_s / frame_s).ceil() as u64;
+        let max_frames = frame_limit.map_or(max_frames, |n| n.min(max_frames));
+        PlantLoop { plant, frame_s, max_frames, k: 0, touchdown: None }
+    }
+
+    /// Minor frame \[s\].
+    pub fn frame_s(&self) -> f64 {
+        self.frame_s
+    }
+
+    /// Most frames this run may fly.
+    pub fn max_frames(&self) -> u64 {
+        self.max_frames
+    }
+
+    /// The sensor frame of the next frame and the truth it was taken from; `None` once the frame
+    /// limit is reached.
+    pub fn next_frame(&mut self) -> Option<(SensorFrame, FrameTruth)> {
+        if self.k >= self.max_frames {
+            return None;
+        }
+        let sf = self.plant.sensor_frame();
+        let truth = FrameTruth {
+            k: self.k,
+            time: self.plant.time(),
+            x: *self.plant.truth(),
+            site_mci: self.plant.site_mci(),
+            thrust_body: self.plant.last_thrust_body(),
+        };
+        Some((sf, truth))
+    }
+
+    /// Applies `cmd`, the flight software's answer to the frame of `truth` (whose telemetry is
+    /// `tel`), over one frame. Returns why the run ends, if it does: touchdown (the height above
+    /// the true site crossed zero in powered flight) or a non-finite truth or estimate.
+    pub fn apply(&mut self, truth: &FrameTruth, cmd: &ActuatorCmd, tel: &Telemetry) -> Option<EndReason> {
+        let x = truth.x;
+        let site0 = truth.site_mci;
+        let h0 = height_above_site(&x.r_mci, &site0);
+        let t0 = truth.time.as_secs_f64();
+        let powered = !matches!(tel.phase, Phase::Coast);
+        let finite = frame_finite(&x, tel);
+        self.plant.step(cmd);
+        self.k += 1;
+        let x1 = *self.plant.truth();
+        let site1 = self.plant.site_mci();
+        let h1 = height_above_site(&x1.r_mci, &site1);
+        if powered && h0 > 0.0 && h1 <= 0.0 {
+            let f = h0 / (h0 - h1);
+            self.touchdown = Some(Touchdown {
+                t_s: t0 + f * self.frame_s,
+                r_mci: x.r_mci + (x1.r_mci - x.r_mci) * f,
+                v_mci: x.v_mci + (x1.v_mci - x.v_mci) * f,
+                site_mci: site0 + (site1 - site0) * f,
+                dv_m_s: x1.dv_m_s,
+            });
+            return Some(EndReason::Touchdown);
+        }
+        if !finite {
+            return Some(EndReason::NonFinite);
+        }
+        None
+    }
+
+    /// The end of the run, for `reason`.
+    pub fn end(&self, reason: EndReason) -> PlantEnd {
+        PlantEnd {
+            frames: self.k,
+            reason,
+            touchdown: self.touchdown,
+            final_x: *self.plant.truth(),
+            site_mcmf: self.plant.site().r_mcmf,
+        }
+    }
+}
+
+/// FNV-1a over every bit of a command: time, thrust, torque, phase. Two runs with the same digest
+/// over the same number of frames issued the same commands bit for bit (to the strength of a
+/// 64-bit hash; the SIL tests also compare the recorded commands one by one).
+pub fn digest_command(h: u64, c: &ActuatorCmd) -> u64 {
+    let mut h = h;
+    let mut eat = |word: u64| {
+        for b in word.to_le_bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    eat(c.time.0);
+    for v in c.thrust_accel_body_m_s2.iter().chain(c.torque_body_n_m.iter()) {
+        eat(v.to_bits());
+    }
+    eat(c.phase as u64);
+    h
+}
+
+/// Initial value of [`digest_command`] (the FNV-1a offset basis).
+pub const DIGEST_START: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// The analysis side of the frame loop: what a run keeps of each frame (records, statistics grid,
+/// events, NIS, command digest) and the summary at the end. It sees the truth and the telemetry;
+/// the in-process loop and the SIL checker both feed it the same frames.
+#[derive(Debug)]
+pub struct RunRecord {
+    every: u64,
+    frames: Vec<FrameRecord>,
+    samples: Vec<NavSample>,
+    events: [Option<usize>; 3],
+    nis: Vec<NisSample>,
+    all_finite: bool,
+    last_phase: Phase,
+    last: Option<(Telemetry, NavSample)>,
+    digest: u64,
+}
+
+impl RunRecord {
+    /// An empty record for frames of `frame_s` seconds, at most `max_frames` of them.
+    pub fn new(frame_s: f64, max_frames: u64) -> RunRecord {
+        RunRecord {
+            every: (SAMPLE_EVERY_S / frame_s).round() as u64,
+            frames: Vec::with_capacity(max_frames.min(1 << 20) as usize),
+            samples: Vec::new(),
+            events: [None; 3],
+            nis: Vec::new(),
+            all_finite: true,
+            last_phase: Phase::Coast,
+            last: None,
+            digest: DIGEST_START,
+        }
+    }
+
+    /// Frames observed so far.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Whether no frame was observed.
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Takes one frame: its truth, the flight software's telemetry and command.
+    pub fn observe(&mut self, truth: &FrameTruth, tel: &Telemetry, cmd: &ActuatorCmd) {
+        let x = truth.x;
+        let t_s = truth.time.as_secs_f64();
         let r_est = Vec3::from(tel.nav.r_mci_m);
         let v_est = Vec3::from(tel.nav.v_mci_m_s);
-        all_finite &=
-            x.r_mci.iter().chain(x.v_mci.iter()).chain(r_est.iter()).chain(v_est.iter()).all(|c| c.is_finite())
-                && tel.cov_diag.iter().all(|c| c.is_finite());
+        self.all_finite &= frame_finite(&x, tel);
         let d = &tel.cov_diag;
-        frames.push(FrameRecord {
-            t_s: plant.time().as_secs_f64(),
+        self.frames.push(FrameRecord {
+            t_s,
             phase: tel.phase,
             r_true: x.r_mci,
             v_true: x.v_mci,
@@ -207,7 +413,7 @@ pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&
         });
         for (i, res) in tel.residuals.iter().enumerate() {
             if res.dim > 0 && res.time == tel.time && i > 0 {
-                nis.push(NisSample {
+                self.nis.push(NisSample {
                     sensor: interfaces::msgs::Sensor::ALL[i],
                     t_s: res.time.as_secs_f64(),
                     nis: res.nis,
@@ -217,12 +423,12 @@ pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&
             }
         }
         let sample = NavSample {
-            t_s: plant.time().as_secs_f64(),
+            t_s,
             phase: tel.phase,
             r_true: x.r_mci,
             v_true: x.v_mci,
             q_true: x.q_body_to_mci,
-            site_true: plant.site_mci(),
+            site_true: truth.site_mci,
             r_est,
             v_est,
             q_est: interfaces::conventions::from_thesis(tel.nav.q_body_to_mci),
@@ -230,102 +436,129 @@ pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&
             cov: tel.cov_pos_vel_att,
             dv_true: x.dv_m_s,
         };
-        let event = match (last_phase, tel.phase) {
+        let event = match (self.last_phase, tel.phase) {
             (Phase::Coast, Phase::Braking) => Some(0),
             (Phase::Approach, Phase::TerminalDescent) => Some(1),
             _ => None,
         };
-        last_phase = tel.phase;
+        self.last_phase = tel.phase;
         if let Some(e) = event {
-            events[e] = Some(samples.len());
-            samples.push(sample);
-        } else if k.is_multiple_of(every) {
-            samples.push(sample);
+            self.events[e] = Some(self.samples.len());
+            self.samples.push(sample);
+        } else if truth.k.is_multiple_of(self.every) {
+            self.samples.push(sample);
         }
-        let site0 = plant.site_mci();
-        let h0 = height_above_site(&x.r_mci, &site0);
-        let t0 = plant.time().as_secs_f64();
-        let powered = !matches!(tel.phase, Phase::Coast);
-        plant.step(&out.cmd);
-        last_tel = Some(tel);
-        let x1 = *plant.truth();
-        let site1 = plant.site_mci();
-        let h1 = height_above_site(&x1.r_mci, &site1);
-        if powered && h0 > 0.0 && h1 <= 0.0 {
-            events[2] = Some(samples.len());
-            samples.push(sample);
-            let f = h0 / (h0 - h1);
-            touchdown = Some((
-                t0 + f * frame_s,
-                x.r_mci + (x1.r_mci - x.r_mci) * f,
-                x.v_mci + (x1.v_mci - x.v_mci) * f,
-                site0 + (site1 - site0) * f,
-                x1.dv_m_s,
-                tel,
-            ));
-            break;
+        self.digest = digest_command(self.digest, cmd);
+        self.last = Some((*tel, sample));
+    }
+
+    /// The run's result, given how the plant side ended.
+    pub fn finish(mut self, s: &Scenario, seed: u64, run: u64, end: &PlantEnd) -> Result<RunResult> {
+        let Some((last_telemetry, last_sample)) = self.last else { bail!("no frame was flown") };
+        if end.touchdown.is_some() {
+            self.events[2] = Some(self.samples.len());
+            self.samples.push(last_sample);
         }
-        if !all_finite {
+        let pdi = if last_telemetry.t_pdi.0 == u64::MAX { f64::NAN } else { last_telemetry.t_pdi.as_secs_f64() };
+        let names = interfaces::msgs::Sensor::ALL.iter().map(|s| s.name().to_owned());
+        let counters = names.zip(last_telemetry.counters.iter().copied()).collect();
+        let frame_health = [
+            last_telemetry.frames_rejected_time,
+            last_telemetry.frames_missed,
+            last_telemetry.covariance_faults,
+            last_telemetry.guidance_rejects,
+        ];
+        let mut summary = RunSummary {
+            seed,
+            run,
+            landed: end.touchdown.is_some(),
+            touchdown_time_s: f64::NAN,
+            pdi_time_s: pdi,
+            touchdown_position_lf_m: [f64::NAN; 3],
+            touchdown_miss_m: f64::NAN,
+            touchdown_velocity_lf_m_s: [f64::NAN; 3],
+            touchdown_horizontal_speed_m_s: f64::NAN,
+            nav_error_relative_position_lf_m: [f64::NAN; 3],
+            nav_error_velocity_lf_m_s: [f64::NAN; 3],
+            nav_error_attitude_arcsec: f64::NAN,
+            dv_true_m_s: f64::NAN,
+            dv_estimated_m_s: last_telemetry.dv_estimate_m_s,
+            counters,
+            frame_health,
+            all_finite: self.all_finite,
+        };
+        if let Some(td) = end.touchdown {
+            let tel = last_telemetry;
+            let (t, r, v, site) = (td.t_s, td.r_mci, td.v_mci, td.site_mci);
+            let gcfg = fsw::config::GncConfig::from_scenario(s, false);
+            let rot = interfaces::conventions::mcmf_to_mci(t, gcfg.initial_meridian_rad);
+            let lf = landing_frame_at(s, &end.site_mcmf);
+            let to_lf = |w: &Vec3| lf.transpose() * (rot.transpose() * w);
+            let w = interfaces::conventions::omega_moon_mci();
+            let pos = to_lf(&(r - site));
+            let vel = to_lf(&(v - w.cross(&r)));
+            let rel_est = Vec3::from(tel.nav.r_mci_m) - Vec3::from(tel.nav.r_site_mci_m);
+            let nav_rel = to_lf(&(rel_est - (r - site)));
+            let nav_vel = to_lf(&(Vec3::from(tel.nav.v_mci_m_s) - v));
+            let q_est = interfaces::conventions::from_thesis(tel.nav.q_body_to_mci);
+            let att = interfaces::conventions::attitude_error_body(&q_est, &end.final_x.q_body_to_mci).norm()
+                / interfaces::constants::ARCSEC_RAD;
+            summary.touchdown_time_s = t;
+            summary.touchdown_position_lf_m = pos.into();
+            summary.touchdown_miss_m = pos.xy().norm();
+            summary.touchdown_velocity_lf_m_s = vel.into();
+            summary.touchdown_horizontal_speed_m_s = vel.xy().norm();
+            summary.nav_error_relative_position_lf_m = nav_rel.into();
+            summary.nav_error_velocity_lf_m_s = nav_vel.into();
+            summary.nav_error_attitude_arcsec = att;
+            summary.dv_true_m_s = td.dv_m_s;
+        }
+        Ok(RunResult {
+            summary,
+            frames: self.frames,
+            samples: self.samples,
+            events: self.events,
+            nis: self.nis,
+            last_telemetry,
+            commands_digest: self.digest,
+            final_truth: end.final_x,
+            end_reason: end.reason,
+        })
+    }
+}
+
+/// Flies run `run` of the campaign seeded `seed`. `inject` may alter each sensor frame before the
+/// flight software sees it (fault tests).
+pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&mut SensorFrame)) -> Result<RunResult> {
+    run_dispersed_observed(s, seed, run, inject, &mut |_, _| {})
+}
+
+/// [`run_dispersed`], also handing every frame's (sensor frame as flown, command) to `observe`.
+pub fn run_dispersed_observed(
+    s: &Scenario,
+    seed: u64,
+    run: u64,
+    inject: &mut dyn FnMut(&mut SensorFrame),
+    observe: &mut dyn FnMut(&SensorFrame, &ActuatorCmd),
+) -> Result<RunResult> {
+    let mut fsw = flight_software(s)?;
+    let mut plant = PlantLoop::new(s, seed, run, None);
+    let mut record = RunRecord::new(plant.frame_s(), plant.max_frames());
+    let mut reason = EndReason::FrameLimit;
+    while let Some((mut sf, truth)) = plant.next_frame() {
+        inject(&mut sf);
+        let out = fsw.step(&sf);
+        observe(&sf, &out.cmd);
+        record.observe(&truth, &out.telemetry, &out.cmd);
+        if let Some(r) = plant.apply(&truth, &out.cmd, &out.telemetry) {
+            reason = r;
             break;
         }
     }
-    let Some(last_telemetry) = last_tel else { bail!("no frame was flown") };
-    let pdi = if last_telemetry.t_pdi.0 == u64::MAX { f64::NAN } else { last_telemetry.t_pdi.as_secs_f64() };
-    let names = interfaces::msgs::Sensor::ALL.iter().map(|s| s.name().to_owned());
-    let counters = names.zip(last_telemetry.counters.iter().copied()).collect();
-    let frame_health = [
-        last_telemetry.frames_rejected_time,
-        last_telemetry.frames_missed,
-        last_telemetry.covariance_faults,
-        last_telemetry.guidance_rejects,
-    ];
-    let mut summary = RunSummary {
-        seed,
-        run,
-        landed: touchdown.is_some(),
-        touchdown_time_s: f64::NAN,
-        pdi_time_s: pdi,
-        touchdown_position_lf_m: [f64::NAN; 3],
-        touchdown_miss_m: f64::NAN,
-        touchdown_velocity_lf_m_s: [f64::NAN; 3],
-        touchdown_horizontal_speed_m_s: f64::NAN,
-        nav_error_relative_position_lf_m: [f64::NAN; 3],
-        nav_error_velocity_lf_m_s: [f64::NAN; 3],
-        nav_error_attitude_arcsec: f64::NAN,
-        dv_true_m_s: f64::NAN,
-        dv_estimated_m_s: last_telemetry.dv_estimate_m_s,
-        counters,
-        frame_health,
-        all_finite,
-    };
-    if let Some((t, r, v, site, dv, tel)) = touchdown {
-        let gcfg = fsw::config::GncConfig::from_scenario(s, false);
-        let rot = interfaces::conventions::mcmf_to_mci(t, gcfg.initial_meridian_rad);
-        let lf = plant_landing_frame(s, plant.site());
-        let to_lf = |w: &Vec3| lf.transpose() * (rot.transpose() * w);
-        let w = interfaces::conventions::omega_moon_mci();
-        let pos = to_lf(&(r - site));
-        let vel = to_lf(&(v - w.cross(&r)));
-        let rel_est = Vec3::from(tel.nav.r_mci_m) - Vec3::from(tel.nav.r_site_mci_m);
-        let nav_rel = to_lf(&(rel_est - (r - site)));
-        let nav_vel = to_lf(&(Vec3::from(tel.nav.v_mci_m_s) - v));
-        let q_est = interfaces::conventions::from_thesis(tel.nav.q_body_to_mci);
-        let att = interfaces::conventions::attitude_error_body(&q_est, &plant.truth().q_body_to_mci).norm()
-            / interfaces::constants::ARCSEC_RAD;
-        summary.touchdown_time_s = t;
-        summary.touchdown_position_lf_m = pos.into();
-        summary.touchdown_miss_m = pos.xy().norm();
-        summary.touchdown_velocity_lf_m_s = vel.into();
-        summary.touchdown_horizontal_speed_m_s = vel.xy().norm();
-        summary.nav_error_relative_position_lf_m = nav_rel.into();
-        summary.nav_error_velocity_lf_m_s = nav_vel.into();
-        summary.nav_error_attitude_arcsec = att;
-        summary.dv_true_m_s = dv;
-    }
-    Ok(RunResult { summary, frames, samples, events, nis, last_telemetry })
+    record.finish(s, seed, run, &plant.end(reason))
 }
 
 /// Landing frame at the true site (the one touchdown errors are measured in).
-fn plant_landing_frame(s: &Scenario, site: &sim::site::Site) -> interfaces::Mat3 {
-    interfaces::conventions::LandingFrame::new(&site.r_mcmf, s.site.approach_azimuth_deg.to_radians()).lf_to_mcmf
+fn landing_frame_at(s: &Scenario, site_mcmf: &Vec3) -> interfaces::Mat3 {
+    interfaces::conventions::LandingFrame::new(site_mcmf, s.site.approach_azimuth_deg.to_radians()).lf_to_mcmf
 }
