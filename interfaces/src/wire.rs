@@ -596,8 +596,20 @@ mod tests {
         let w = SensorFrameMsg::encode(7, &f);
         assert_eq!(w.frame, 7);
         let back = w.decode().unwrap();
-        // NaN != NaN: compare the encodings.
-        assert_eq!(SensorFrameMsg::encode(7, &back), w);
+        // NaN != NaN: compare the bits of every value.
+        let again = SensorFrameMsg::encode(7, &back);
+        let bits = |m: &SensorFrameMsg| {
+            let mut v: heapless::Vec<u64, 17> = heapless::Vec::new();
+            for x in m.imu.value.iter().chain(&m.star_tracker.value).chain(&m.altimeter.value).chain(&m.trn.value) {
+                let _ = v.push(x.to_bits());
+            }
+            for x in &m.velocimeter.value {
+                let _ = v.push(x.to_bits());
+            }
+            v
+        };
+        assert_eq!(bits(&again), bits(&w));
+        assert_eq!((again.imu.present, again.altimeter.present, again.velocimeter.time_ns), (1, 0, 5));
         assert!(back.trn_body_m.value[0].is_nan());
         assert_eq!(back.velocimeter_body_m_s, f.velocimeter_body_m_s);
     }
