@@ -106,7 +106,7 @@ fn point(smp: &NavSample, reference: Option<&crate::closed_loop::Sample>) -> Poi
 }
 
 /// Reference sample nearest in time (the reference is sampled every frame).
-fn ref_at(traj: &Trajectory, t_s: f64) -> Option<&crate::closed_loop::Sample> {
+pub fn ref_at(traj: &Trajectory, t_s: f64) -> Option<&crate::closed_loop::Sample> {
     let k = (t_s / traj.frame_s).round() as usize;
     traj.samples.get(k)
 }

@@ -10,13 +10,14 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// One curve.
-struct Series {
-    name: &'static str,
-    points: Vec<(f64, f64)>,
-    color: RGBColor,
+pub(crate) struct Series {
+    pub(crate) name: &'static str,
+    pub(crate) points: Vec<(f64, f64)>,
+    pub(crate) color: RGBColor,
 }
 
-fn line_plot(
+/// A line chart of `series` with vertical `marks`, as SVG.
+pub(crate) fn line_plot(
     path: &Path,
     title: &str,
     x_label: &str,

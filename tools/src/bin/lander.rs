@@ -73,6 +73,30 @@ enum Cmd {
         #[arg(long, num_args = 1..)]
         merge: Vec<PathBuf>,
     },
+    /// Software in the loop: the plant, the flight-software host and the recorder as separate
+    /// processes over iceoryx2, lockstepped; the navigation error checked live against the
+    /// filter's 3-sigma and a LinCov envelope. Same seed and run as `lander run`, same result.
+    Sil(tools::sil::supervisor::SilArgs),
+    /// Summary and plots of a SIL recording (also of one whose recorder died).
+    Report {
+        /// The MCAP recording.
+        file: PathBuf,
+        /// Write SVG figures (navigation error with its envelopes, ΔV, thrust) here.
+        #[arg(long)]
+        plots: Option<PathBuf>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the flight software again on a recording's sensor frames and check every command bit
+    /// for bit.
+    Replay {
+        /// The MCAP recording.
+        file: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Benchmark the flight-software partition's step time and whole-run wall time.
     Bench {
         /// Scenario TOML file (default: the embedded baseline).
@@ -206,6 +230,45 @@ fn run() -> Result<()> {
                 } else {
                     print!("{}", tools::mc::stats_text(&st));
                 }
+            }
+        }
+        Cmd::Sil(args) => {
+            let sum = tools::sil::supervisor::run(&args)?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&sum)?);
+            } else {
+                print!("{}", tools::sil::supervisor::summary_text(&sum));
+            }
+            if sum.exit_code != 0 {
+                std::process::exit(sum.exit_code);
+            }
+        }
+        Cmd::Report { file, plots, json } => {
+            let r = tools::sil::replay::report(&file, plots.as_deref())?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                print!("{}", tools::sil::replay::report_text(&r));
+            }
+        }
+        Cmd::Replay { file, json } => {
+            let r = tools::sil::replay::replay(&file)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!(
+                    "replay of {}: {} commands, {} identical bit for bit, {} held frames, first mismatch: {}, digest {}{}",
+                    file.display(),
+                    r.commands,
+                    r.identical,
+                    r.held,
+                    r.first_mismatch.map_or("none".to_owned(), |k| format!("frame {k}")),
+                    r.commands_digest,
+                    if r.recording_complete { "" } else { " (incomplete recording)" }
+                );
+            }
+            if r.first_mismatch.is_some() || r.commands == 0 {
+                anyhow::bail!("replay did not reproduce the recorded commands");
             }
         }
         Cmd::Bench { scenario, runs, json } => {

@@ -1,0 +1,410 @@
+//! The MCAP recording of a SIL run: the channel list, the schemas, a writer that keeps the file
+//! readable when its process dies, and a tolerant reader.
+//!
+//! Foxglove channels use Foxglove's well-known schemas (`foxglove.FrameTransform`,
+//! `foxglove.SceneUpdate`, `foxglove.Log`) encoded as JSON with a JSON Schema; plot channels are
+//! JSON with their own `lander.*` schemas (Foxglove plots any JSON field). The raw sensor frames
+//! and commands are postcard encodings of `interfaces::msgs::{SensorFrame, ActuatorCmd}` for exact
+//! replay. Every message's `sequence` is its frame index k and its log time the flight time
+//! \[ns since the scenario epoch\].
+
+use anyhow::{Context, Result, bail};
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Seek, Write};
+
+/// One channel of the recording.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ChannelSpec {
+    /// Topic.
+    pub topic: &'static str,
+    /// Schema name (empty: no schema).
+    pub schema: &'static str,
+    /// Message encoding.
+    pub encoding: &'static str,
+    /// What it carries.
+    pub doc: &'static str,
+}
+
+/// Raw sensor frames.
+pub const SENSOR_FRAME: ChannelSpec = ChannelSpec {
+    topic: "/sil/sensor_frame",
+    schema: "",
+    encoding: "postcard",
+    doc: "every sensor frame the flight software flew, postcard `interfaces::msgs::SensorFrame` (a frame the host refused is absent)",
+};
+/// Raw commands.
+pub const ACTUATOR_CMD: ChannelSpec = ChannelSpec {
+    topic: "/sil/actuator_cmd",
+    schema: "",
+    encoding: "postcard",
+    doc: "every command the host sent, postcard `interfaces::msgs::ActuatorCmd`",
+};
+/// Frames the host refused.
+pub const HELD: ChannelSpec = ChannelSpec {
+    topic: "/sil/held",
+    schema: "lander.Held",
+    encoding: "json",
+    doc: "frames the host refused and answered with its previous command",
+};
+/// Poses.
+pub const TF: ChannelSpec = ChannelSpec {
+    topic: "/tf",
+    schema: "foxglove.FrameTransform",
+    encoding: "json",
+    doc: "true (`lander`) and estimated (`lander_estimate`) body poses in the frame `site` (landing frame at the true site: x downrange, y crossrange, z up), 5 Hz",
+};
+/// 3D scene.
+pub const SCENE: ChannelSpec = ChannelSpec {
+    topic: "/scene",
+    schema: "foxglove.SceneUpdate",
+    encoding: "json",
+    doc: "the site, the Moon, the vehicle, and the true and estimated trajectories as lines (every 10 s and at the end)",
+};
+/// Navigation error.
+pub const NAV_ERROR: ChannelSpec = ChannelSpec {
+    topic: "/nav/error",
+    schema: "lander.NavError",
+    encoding: "json",
+    doc: "truth minus estimate (position, velocity: LVLH m, m/s; attitude: body arcsec) with the filter's and LinCov's ±3σ, 5 Hz",
+};
+/// Dispersions.
+pub const DISPERSION: ChannelSpec = ChannelSpec {
+    topic: "/gnc/dispersion",
+    schema: "lander.Dispersion",
+    encoding: "json",
+    doc: "truth minus the reference trajectory at the same time (LVLH of the reference) and the ΔV dispersion, 5 Hz",
+};
+/// ΔV.
+pub const DV: ChannelSpec =
+    ChannelSpec { topic: "/gnc/dv", schema: "lander.DeltaV", encoding: "json", doc: "true and estimated ΔV, 5 Hz" };
+/// Thrust.
+pub const THRUST: ChannelSpec = ChannelSpec {
+    topic: "/gnc/thrust",
+    schema: "lander.Thrust",
+    encoding: "json",
+    doc: "commanded and true thrust acceleration, commanded torque, phase, 5 Hz",
+};
+/// Residuals of each aiding sensor.
+pub const RESIDUALS: [ChannelSpec; 4] = [
+    ChannelSpec {
+        topic: "/nav/residual/star_tracker",
+        schema: "lander.Residual",
+        encoding: "json",
+        doc: "star-tracker residual [rad], NIS and the gate's decision, per measurement",
+    },
+    ChannelSpec {
+        topic: "/nav/residual/altimeter",
+        schema: "lander.Residual",
+        encoding: "json",
+        doc: "altimeter residual [m], NIS and the gate's decision, per measurement",
+    },
+    ChannelSpec {
+        topic: "/nav/residual/trn",
+        schema: "lander.Residual",
+        encoding: "json",
+        doc: "TRN residual [m], NIS and the gate's decision, per measurement",
+    },
+    ChannelSpec {
+        topic: "/nav/residual/velocimeter",
+        schema: "lander.Residual",
+        encoding: "json",
+        doc: "velocimeter residual [m/s], NIS and the gate's decision, per measurement",
+    },
+];
+/// Log.
+pub const LOG: ChannelSpec = ChannelSpec {
+    topic: "/log",
+    schema: "foxglove.Log",
+    encoding: "json",
+    doc: "phase changes, PDI, rejected measurements, refused frames and commands, envelope violations, faults, the end",
+};
+/// Summary.
+pub const SUMMARY: ChannelSpec = ChannelSpec {
+    topic: "/sil/summary",
+    schema: "lander.SilSummary",
+    encoding: "json",
+    doc: "written once at the end: how the run ended and the envelope check",
+};
+
+/// Every channel, in the order they are created.
+pub fn channels() -> Vec<ChannelSpec> {
+    let mut v = vec![SENSOR_FRAME, ACTUATOR_CMD, HELD, TF, SCENE, NAV_ERROR, DISPERSION, DV, THRUST];
+    v.extend(RESIDUALS);
+    v.push(LOG);
+    v.push(SUMMARY);
+    v
+}
+
+/// Name of the attachment that holds the scenario (TOML) of the run.
+pub const SCENARIO_ATTACHMENT: &str = "scenario.toml";
+/// Name of the metadata record with the run's identity.
+pub const RUN_METADATA: &str = "lander.run";
+
+fn vec3_schema() -> Value {
+    json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}})
+}
+
+fn lvlh_schema() -> Value {
+    json!({"type": "object", "properties": {
+        "downrange": {"type": "number"}, "crossrange": {"type": "number"}, "up": {"type": "number"}}})
+}
+
+fn time_schema() -> Value {
+    json!({"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}})
+}
+
+fn pose_schema() -> Value {
+    json!({"type": "object", "properties": {"position": vec3_schema(), "orientation": {"type": "object", "properties": {
+        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}}}})
+}
+
+fn color_schema() -> Value {
+    json!({"type": "object", "properties": {"r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"}, "a": {"type": "number"}}})
+}
+
+/// The JSON Schema of a schema name.
+pub fn schema_json(name: &str) -> Value {
+    let axes3 = json!({"type": "object", "properties": {"pos_m": lvlh_schema(), "vel_m_s": lvlh_schema(), "att_arcsec": vec3_schema()}});
+    let body = match name {
+        "foxglove.FrameTransform" => json!({"type": "object", "properties": {
+            "timestamp": time_schema(), "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
+            "translation": vec3_schema(), "rotation": pose_schema()["properties"]["orientation"].clone()}}),
+        "foxglove.SceneUpdate" => {
+            let prim = |extra: Value| {
+                let mut p = json!({"pose": pose_schema(), "color": color_schema()});
+                if let (Some(p), Some(e)) = (p.as_object_mut(), extra.as_object()) {
+                    p.extend(e.clone());
+                }
+                json!({"type": "array", "items": {"type": "object", "properties": p}})
+            };
+            json!({"type": "object", "properties": {
+                "deletions": {"type": "array", "items": {"type": "object", "properties": {
+                    "timestamp": time_schema(), "type": {"type": "integer"}, "id": {"type": "string"}}}},
+                "entities": {"type": "array", "items": {"type": "object", "properties": {
+                    "timestamp": time_schema(), "frame_id": {"type": "string"}, "id": {"type": "string"},
+                    "lifetime": time_schema(), "frame_locked": {"type": "boolean"},
+                    "metadata": {"type": "array", "items": {"type": "object", "properties": {
+                        "key": {"type": "string"}, "value": {"type": "string"}}}},
+                    "arrows": prim(json!({"shaft_length": {"type": "number"}, "shaft_diameter": {"type": "number"},
+                        "head_length": {"type": "number"}, "head_diameter": {"type": "number"}})),
+                    "cubes": prim(json!({"size": vec3_schema()})),
+                    "spheres": prim(json!({"size": vec3_schema()})),
+                    "cylinders": prim(json!({"size": vec3_schema(), "bottom_scale": {"type": "number"}, "top_scale": {"type": "number"}})),
+                    "lines": prim(json!({"type": {"type": "integer"}, "thickness": {"type": "number"},
+                        "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": vec3_schema()},
+                        "colors": {"type": "array", "items": color_schema()}, "indices": {"type": "array", "items": {"type": "integer"}}})),
+                    "triangles": prim(json!({"points": {"type": "array", "items": vec3_schema()},
+                        "colors": {"type": "array", "items": color_schema()}, "indices": {"type": "array", "items": {"type": "integer"}}})),
+                    "texts": prim(json!({"billboard": {"type": "boolean"}, "font_size": {"type": "number"},
+                        "scale_invariant": {"type": "boolean"}, "text": {"type": "string"}})),
+                    "models": prim(json!({"scale": vec3_schema(), "url": {"type": "string"}, "media_type": {"type": "string"},
+                        "data": {"type": "string", "contentEncoding": "base64"}, "override_color": {"type": "boolean"}}))
+                }}}}})
+        }
+        "foxglove.Log" => json!({"type": "object", "properties": {
+            "timestamp": time_schema(), "level": {"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
+            "message": {"type": "string"}, "name": {"type": "string"}, "file": {"type": "string"}, "line": {"type": "integer"}}}),
+        "lander.NavError" => json!({"type": "object", "properties": {
+            "t_s": {"type": "number"}, "phase": {"type": "string"}, "error": axes3.clone(),
+            "filter_plus_3sigma": axes3.clone(), "filter_minus_3sigma": axes3.clone(),
+            "lincov_plus_3sigma": axes3.clone(), "lincov_minus_3sigma": axes3,
+            "attitude_error_arcsec": {"type": "number"}}}),
+        "lander.Dispersion" => json!({"type": "object", "properties": {
+            "t_s": {"type": "number"}, "pos_m": lvlh_schema(), "vel_m_s": lvlh_schema(), "dv_m_s": {"type": "number"}}}),
+        "lander.DeltaV" => json!({"type": "object", "properties": {
+            "t_s": {"type": "number"}, "true_m_s": {"type": "number"}, "estimate_m_s": {"type": "number"}, "error_m_s": {"type": "number"}}}),
+        "lander.Thrust" => json!({"type": "object", "properties": {
+            "t_s": {"type": "number"}, "phase": {"type": "string"}, "commanded_m_s2": {"type": "number"},
+            "true_m_s2": {"type": "number"}, "commanded_body_m_s2": vec3_schema(), "torque_body_n_m": vec3_schema()}}),
+        "lander.Residual" => json!({"type": "object", "properties": {
+            "t_s": {"type": "number"}, "residual": {"type": "array", "items": {"type": "number"}},
+            "nis": {"type": "number"}, "dim": {"type": "integer"}, "accepted": {"type": "boolean"}, "gate": {"type": "number"}}}),
+        "lander.Held" => json!({"type": "object", "properties": {"frame": {"type": "integer"}, "t_s": {"type": "number"}}}),
+        "lander.SilSummary" => json!({"type": "object"}),
+        _ => json!({"type": "object"}),
+    };
+    let mut b = body;
+    if let Some(o) = b.as_object_mut() {
+        o.insert("$schema".into(), json!("https://json-schema.org/draft/2020-12/schema"));
+        o.insert("title".into(), json!(name));
+    }
+    b
+}
+
+/// The recording writer.
+pub struct RecordingWriter<W: Write + Seek> {
+    w: mcap::Writer<W>,
+    ids: BTreeMap<&'static str, u16>,
+}
+
+impl<W: Write + Seek> std::fmt::Debug for RecordingWriter<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordingWriter").field("channels", &self.ids).finish_non_exhaustive()
+    }
+}
+
+/// Foxglove time of `t_ns`.
+pub fn stamp(t_ns: u64) -> Value {
+    json!({"sec": t_ns / 1_000_000_000, "nsec": t_ns % 1_000_000_000})
+}
+
+impl RecordingWriter<BufWriter<std::fs::File>> {
+    /// Creates `path` with every channel, the scenario attachment and the run metadata.
+    pub fn create(path: &std::path::Path, scenario_toml: &str, meta: BTreeMap<String, String>) -> Result<Self> {
+        let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        Self::new(BufWriter::new(f), scenario_toml, meta)
+    }
+}
+
+impl<W: Write + Seek> RecordingWriter<W> {
+    /// A recording on `w`.
+    pub fn new(w: W, scenario_toml: &str, meta: BTreeMap<String, String>) -> Result<Self> {
+        // zstd, single-threaded (the recorder shares two cores with three other processes);
+        // chunks of 1 MiB with message indexes; summary, chunk and statistics records at the end.
+        let mut w = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
+            .chunk_size(Some(1 << 20))
+            .profile("")
+            .create(w)?;
+        w.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: SCENARIO_ATTACHMENT.into(),
+            media_type: "application/toml".into(),
+            data: std::borrow::Cow::Owned(scenario_toml.as_bytes().to_vec()),
+        })?;
+        w.write_metadata(&mcap::records::Metadata { name: RUN_METADATA.into(), metadata: meta })?;
+        let mut ids = BTreeMap::new();
+        let mut schema_ids: BTreeMap<&str, u16> = BTreeMap::new();
+        for c in channels() {
+            let schema_id = if c.schema.is_empty() {
+                0
+            } else if let Some(id) = schema_ids.get(c.schema) {
+                *id
+            } else {
+                let data = serde_json::to_vec(&schema_json(c.schema))?;
+                let id = w.add_schema(c.schema, "jsonschema", &data)?;
+                schema_ids.insert(c.schema, id);
+                id
+            };
+            let mut md = BTreeMap::new();
+            if c.encoding == "postcard" {
+                md.insert("rust_type".to_owned(), c.doc.to_owned());
+            }
+            let id = w.add_channel(schema_id, c.topic, c.encoding, &md)?;
+            ids.insert(c.topic, id);
+        }
+        Ok(RecordingWriter { w, ids })
+    }
+
+    /// Writes raw bytes on `channel`.
+    pub fn write_bytes(&mut self, channel: &ChannelSpec, frame: u64, t_ns: u64, data: &[u8]) -> Result<()> {
+        let Some(&channel_id) = self.ids.get(channel.topic) else { bail!("no channel {}", channel.topic) };
+        self.w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id,
+                sequence: frame.min(u64::from(u32::MAX)) as u32,
+                log_time: t_ns,
+                publish_time: t_ns,
+            },
+            data,
+        )?;
+        Ok(())
+    }
+
+    /// Writes a JSON value on `channel`.
+    pub fn write_json(&mut self, channel: &ChannelSpec, frame: u64, t_ns: u64, v: &Value) -> Result<()> {
+        let bytes = serde_json::to_vec(v)?;
+        self.write_bytes(channel, frame, t_ns, &bytes)
+    }
+
+    /// Ends the current chunk and pushes everything to the file: after this the file is readable
+    /// up to here even if the process dies.
+    pub fn flush(&mut self) -> Result<()> {
+        self.w.flush()?;
+        Ok(())
+    }
+
+    /// Writes the summary section and the footer.
+    pub fn finish(mut self) -> Result<()> {
+        self.w.finish()?;
+        Ok(())
+    }
+}
+
+/// A message read back.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Message {
+    /// Topic.
+    pub topic: String,
+    /// Schema name ("" without a schema).
+    pub schema: String,
+    /// Message encoding.
+    pub encoding: String,
+    /// Sequence (frame index).
+    pub sequence: u32,
+    /// Log time \[ns\].
+    pub log_time: u64,
+    /// Payload.
+    pub data: Vec<u8>,
+}
+
+/// What a tolerant read found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReadBack {
+    /// The messages, in file order.
+    pub messages: Vec<Message>,
+    /// The scenario attachment, if found.
+    pub scenario_toml: Option<String>,
+    /// The run metadata, if found.
+    pub metadata: BTreeMap<String, String>,
+    /// Whether the file ended properly (footer and end magic); false for a recording whose
+    /// process died, which is then read up to its last complete record.
+    pub complete: bool,
+    /// Why reading stopped early, if it did.
+    pub truncated: Option<String>,
+}
+
+/// Reads a recording, also one whose writer died: every complete record up to the first damaged
+/// or missing one.
+pub fn read_tolerant(bytes: &[u8]) -> Result<ReadBack> {
+    let complete = mcap::read::footer(bytes).is_ok();
+    let mut out =
+        ReadBack { messages: Vec::new(), scenario_toml: None, metadata: BTreeMap::new(), complete, truncated: None };
+    let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
+    // Attachments and metadata live outside chunks: a linear pass over the top-level records.
+    let reader = mcap::read::LinearReader::new_with_options(bytes, opts)?;
+    for rec in reader {
+        match rec {
+            Ok(mcap::records::Record::Attachment { header, data, .. }) if header.name == SCENARIO_ATTACHMENT => {
+                out.scenario_toml = Some(String::from_utf8_lossy(&data).into_owned());
+            }
+            Ok(mcap::records::Record::Metadata(m)) if m.name == RUN_METADATA => out.metadata = m.metadata,
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    let stream = mcap::MessageStream::new_with_options(bytes, opts)?;
+    for m in stream {
+        match m {
+            Ok(m) => out.messages.push(Message {
+                topic: m.channel.topic.clone(),
+                schema: m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone()),
+                encoding: m.channel.message_encoding.clone(),
+                sequence: m.sequence,
+                log_time: m.log_time,
+                data: m.data.into_owned(),
+            }),
+            Err(e) => {
+                out.truncated = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    if !complete && out.truncated.is_none() {
+        out.truncated = Some("no footer (the recorder did not finish the file)".into());
+    }
+    Ok(out)
+}
