@@ -555,6 +555,11 @@ pub struct PlantEndMsg {
 pub struct AckMsg {
     /// Frames fully consumed.
     pub frames_done: u64,
+    /// 1 once the consumer has taken the end of the run and everything before it; the plant and
+    /// the host keep their publishers until then, so nothing they sent is lost with them.
+    pub finished: u32,
+    /// Zero.
+    pub reserved: u32,
 }
 
 // Layouts are part of the type names: a change here needs a new `.vN`.
@@ -567,7 +572,7 @@ const _: () = assert!(
 );
 const _: () = assert!(core::mem::size_of::<TruthMsg>() == 16 + 112 + 48);
 const _: () = assert!(core::mem::size_of::<PlantEndMsg>() == 8 + 8 + 8 + 72 + 8 + 112 + 24 + 8);
-const _: () = assert!(core::mem::size_of::<AckMsg>() == 8);
+const _: () = assert!(core::mem::size_of::<AckMsg>() == 16);
 
 #[cfg(test)]
 mod tests {

@@ -45,6 +45,7 @@ pub struct Consumer {
     q_tel: VecDeque<TelemetryMsg>,
     done: u64,
     acked: u64,
+    acked_final: bool,
     end_msg: Option<PlantEndMsg>,
     finished: bool,
     /// Messages dropped because another topic had already passed their frame.
@@ -77,6 +78,7 @@ impl Consumer {
             q_tel: VecDeque::new(),
             done: 0,
             acked: 0,
+            acked_final: false,
             end_msg: None,
             finished: false,
             incomplete: 0,
@@ -115,10 +117,12 @@ impl Consumer {
             self.q_tel.clear();
             self.finished = true;
         }
-        if self.done > self.acked {
-            super::send(&self.ack, AckMsg { frames_done: self.done })?;
+        if self.done > self.acked || (self.finished && !self.acked_final) {
+            let finished = u32::from(self.finished);
+            super::send(&self.ack, AckMsg { frames_done: self.done, finished, reserved: 0 })?;
             super::notify(&self.ack_ready, ids::DATA)?;
             self.acked = self.done;
+            self.acked_final = self.finished;
         }
         Ok(())
     }

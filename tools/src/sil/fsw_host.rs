@@ -20,6 +20,9 @@ pub struct FswArgs {
     /// Scenario TOML file (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// A consumer (node name) that must have taken the host's last messages before it leaves.
+    #[arg(long = "consumer")]
+    pub consumers: Vec<String>,
     /// Fault to inject (nonfinite-cmd@K).
     #[arg(long = "fault")]
     pub faults: Vec<Fault>,
@@ -53,6 +56,9 @@ pub fn main(args: FswArgs) -> Result<i32> {
     let tel_out = super::publisher::<TelemetryMsg>(&node, topic::TELEMETRY, 0)?;
     let cmd_ready = super::notifier(&node, topic::CMD_READY)?;
     let frame_ready = super::listener(&node, topic::FRAME_READY)?;
+    let ack_ready = super::listener(&node, topic::ACK_READY)?;
+    let mut consumers = super::Consumers::new(&node, &args.consumers)?;
+    let _ = consumers.check(&cfg);
     let mut fsw = flight_software(&s)?;
     let mut plant = Peer::new(role::PLANT);
     super::announce_ready()?;
@@ -96,6 +102,7 @@ pub fn main(args: FswArgs) -> Result<i32> {
             break 3;
         };
         last_frame_at = Instant::now();
+        plant.mark_seen();
         let k = msg.frame;
         let decoded = msg.decode();
         let out = match decoded {
@@ -127,6 +134,17 @@ pub fn main(args: FswArgs) -> Result<i32> {
         last = Some(out);
         expected = k + 1;
     };
+    if code == 0 {
+        // Keep the publishers until the consumers have taken the last command and telemetry.
+        let all_read = super::linger(&ack_ready, || {
+            consumers.drain()?;
+            let _ = consumers.check(&cfg);
+            Ok(consumers.all_finished())
+        })?;
+        if !all_read {
+            eprintln!("[fsw] the consumers did not finish within {:?}; leaving anyway", super::LINGER_MAX);
+        }
+    }
     report.step_median_us = super::percentiles_us(&mut steps).median_us;
     super::announce_report(&report)?;
     Ok(code)

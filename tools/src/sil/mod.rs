@@ -302,6 +302,11 @@ impl Peer {
         Peer { role, seen: false, since: std::time::Instant::now() }
     }
 
+    /// Notes that the peer was seen working (a message from it arrived).
+    pub fn mark_seen(&mut self) {
+        self.seen = true;
+    }
+
     /// Checks the peer; an error says why it is considered lost.
     pub fn check(&mut self, cfg: &Config) -> Result<()> {
         match liveness(cfg, self.role) {
@@ -319,6 +324,96 @@ impl Peer {
     }
 }
 
+/// Consumers (the recorder, the checker) as their producers see them: progress from their
+/// acknowledgements, liveness from iceoryx2.
+#[derive(Debug)]
+pub struct Consumers {
+    list: Vec<ConsumerState>,
+}
+
+#[derive(Debug)]
+struct ConsumerState {
+    name: &'static str,
+    acks: Subscriber<Ipc, interfaces::wire::AckMsg, ()>,
+    done: u64,
+    finished: bool,
+    peer: Peer,
+    lost: bool,
+}
+
+impl Consumers {
+    /// Subscribes to the acknowledgements of `names` (each `recorder` or `checker`).
+    pub fn new(node: &Node<Ipc>, names: &[String]) -> Result<Consumers> {
+        let mut list = Vec::new();
+        for c in names {
+            let name: &'static str = match c.as_str() {
+                role::RECORDER => role::RECORDER,
+                role::CHECKER => role::CHECKER,
+                other => bail!("unknown consumer `{other}` (expected {} or {})", role::RECORDER, role::CHECKER),
+            };
+            let acks = subscriber(node, &format!("{}{name}", topic::ACK_PREFIX), 1, 4)?;
+            list.push(ConsumerState { name, acks, done: 0, finished: false, peer: Peer::new(name), lost: false });
+        }
+        Ok(Consumers { list })
+    }
+
+    /// Takes the acknowledgements waiting.
+    pub fn drain(&mut self) -> Result<()> {
+        for c in &mut self.list {
+            while let Some(a) = ix(c.acks.receive(), "acknowledgement")? {
+                c.done = c.done.max(a.frames_done);
+                c.finished |= a.finished == 1;
+                c.peer.mark_seen();
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks every consumer not yet finished or lost; returns the names of those found lost now
+    /// (dead, or gone without finishing).
+    pub fn check(&mut self, cfg: &Config) -> Vec<(&'static str, String)> {
+        let mut lost = Vec::new();
+        for c in self.list.iter_mut().filter(|c| !c.lost && !c.finished) {
+            if let Err(e) = c.peer.check(cfg) {
+                c.lost = true;
+                lost.push((c.name, format!("{e:#}")));
+            }
+        }
+        lost
+    }
+
+    /// Whether every live consumer is less than [`WINDOW`] frames behind frame `k`.
+    pub fn within_window(&self, k: u64) -> bool {
+        self.list.iter().all(|c| c.lost || c.finished || k < c.done.saturating_add(WINDOW))
+    }
+
+    /// Whether every consumer has finished or is lost.
+    pub fn all_finished(&self) -> bool {
+        self.list.iter().all(|c| c.lost || c.finished)
+    }
+
+    /// Names of the consumers lost.
+    pub fn lost(&self) -> Vec<String> {
+        self.list.iter().filter(|c| c.lost).map(|c| c.name.to_owned()).collect()
+    }
+}
+
+/// How long a producer waits at the end for its readers to finish before it leaves anyway.
+pub const LINGER_MAX: Duration = Duration::from_secs(10);
+
+/// Blocks (on `ready`, bounded by [`LINGER_MAX`]) until `done()` holds; `tick` runs after every
+/// wake-up, e.g. to check peers. Returns whether `done()` held.
+pub fn linger(ready: &Listener<Ipc>, mut done: impl FnMut() -> Result<bool>) -> Result<bool> {
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < LINGER_MAX {
+        if done()? {
+            return Ok(true);
+        }
+        ix(ready.timed_wait(|_| {}, LIVENESS_PERIOD), "lingering")?;
+    }
+    Ok(false)
+}
+
 /// Removes the stale resources of every dead node in the domain of `cfg`; returns how many.
 pub fn cleanup_dead_nodes(cfg: &Config) -> usize {
     let mut dead = Vec::new();
@@ -331,14 +426,29 @@ pub fn cleanup_dead_nodes(cfg: &Config) -> usize {
     dead.into_iter().filter(|v| v.clone().try_remove_stale_resources().is_ok()).count()
 }
 
+/// Removes everything a domain left behind: its root directory and every shared-memory object
+/// under its prefix (among them iceoryx2's per-domain management segment, which no node owns).
+/// Only for a domain none of whose processes runs any more: the prefix is unique to one run, so
+/// nothing else can be under it.
+pub fn remove_domain(d: &Domain) {
+    let _ = std::fs::remove_dir_all(d.root());
+    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(d.name()) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
 fn pid_alive(pid: u32) -> bool {
     // Linux: a process exists while /proc/<pid> does (iceoryx2's ipc service is POSIX anyway).
     StdPath::new("/proc").join(pid.to_string()).exists()
 }
 
 /// Removes domains left behind by supervisors that died: their dead nodes' resources, then the
-/// directory. Domains of live supervisors (parallel runs) are not touched. Returns how many were
-/// removed.
+/// directory and shared memory. Domains of live supervisors (parallel runs), and domains in which
+/// some node is still alive, are not touched. Returns how many were removed.
 pub fn cleanup_stale_domains() -> usize {
     let Ok(entries) = std::fs::read_dir(Domain::base_dir()) else { return 0 };
     let mut removed = 0;
@@ -349,12 +459,19 @@ pub fn cleanup_stale_domains() -> usize {
         if pid == std::process::id() || pid_alive(pid) {
             continue;
         }
-        if let Ok(cfg) = d.config() {
-            cleanup_dead_nodes(&cfg);
+        let Ok(cfg) = d.config() else { continue };
+        // A process of the dead supervisor may still run (an orphan): leave its domain alone.
+        let mut alive = false;
+        let _ = Node::<Ipc>::list(&cfg, |n| {
+            alive |= matches!(n, NodeState::Alive(_));
+            CallbackProgression::Continue
+        });
+        if alive {
+            continue;
         }
-        if std::fs::remove_dir_all(d.root()).is_ok() {
-            removed += 1;
-        }
+        cleanup_dead_nodes(&cfg);
+        remove_domain(&d);
+        removed += 1;
     }
     removed
 }

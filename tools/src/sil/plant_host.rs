@@ -3,13 +3,13 @@
 //! it gets back, and ends the run.
 
 use super::{
-    Domain, Fault, FaultKind, Ipc, LIVENESS_PERIOD, Latency, NOTIFY_EVERY, Peer, WINDOW, ids, role, topic,
+    Domain, Fault, FaultKind, Ipc, LIVENESS_PERIOD, Latency, NOTIFY_EVERY, Peer, ids, role, topic,
 };
-use crate::run::{FrameTruth, PlantLoop};
+use crate::run::PlantLoop;
 use anyhow::{Result, bail};
 use iceoryx2::port::subscriber::Subscriber;
 use interfaces::msgs::{ActuatorCmd, Telemetry};
-use interfaces::wire::{AckMsg, ActuatorCmdMsg, EndReason, PlantEndMsg, SensorFrameMsg, TelemetryMsg, TruthMsg};
+use interfaces::wire::{ActuatorCmdMsg, EndReason, PlantEndMsg, SensorFrameMsg, TelemetryMsg, TruthMsg};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -66,18 +66,12 @@ pub struct PlantReport {
     pub out_of_sequence: u32,
     /// Consumers found dead during the run (the run went on without them).
     pub consumers_lost: Vec<String>,
+    /// Wall time from the last answer to noticing that the host was lost \[ms\].
+    pub fsw_lost_after_ms: Option<f64>,
     /// Frames whose command arrived after the frame's wall-clock deadline (`--realtime`).
     pub deadline_misses: u64,
     /// Faults injected.
     pub faults: Vec<String>,
-}
-
-struct Consumer {
-    name: String,
-    acks: Subscriber<Ipc, AckMsg, ()>,
-    done: u64,
-    peer: Peer,
-    lost: bool,
 }
 
 /// Runs the plant process; returns its exit code (0: run ended normally; 3: host lost).
@@ -95,16 +89,10 @@ pub fn main(args: PlantArgs) -> Result<i32> {
     let data_ready = super::notifier(&node, topic::DATA_READY)?;
     let cmd_ready = super::listener(&node, topic::CMD_READY)?;
     let ack_ready = super::listener(&node, topic::ACK_READY)?;
-    let mut consumers = Vec::new();
-    for c in &args.consumers {
-        let name: &'static str = match c.as_str() {
-            role::RECORDER => role::RECORDER,
-            role::CHECKER => role::CHECKER,
-            other => bail!("unknown consumer `{other}` (expected {} or {})", role::RECORDER, role::CHECKER),
-        };
-        let acks = super::subscriber::<AckMsg>(&node, &format!("{}{name}", topic::ACK_PREFIX), 1, 4)?;
-        consumers.push(Consumer { name: c.clone(), acks, done: 0, peer: Peer::new(name), lost: false });
-    }
+    let mut consumers = super::Consumers::new(&node, &args.consumers)?;
+    // The supervisor starts the consumers before the plant: they are alive now, and from here on
+    // their absence means they left.
+    let _ = consumers.check(&cfg);
     let mut fsw = Peer::new(role::FSW);
     let mut lp = PlantLoop::new(&s, args.seed, args.run, args.frames);
     let frame_ns = (lp.frame_s() * 1e9).round() as u64;
@@ -123,12 +111,14 @@ pub fn main(args: PlantArgs) -> Result<i32> {
         telemetry_refused: 0,
         out_of_sequence: 0,
         consumers_lost: Vec::new(),
+        fsw_lost_after_ms: None,
         deadline_misses: 0,
         faults: args.faults.iter().map(|f| f.to_string()).collect(),
     };
     let mut last_cmd = ActuatorCmd::default();
     let mut last_tel: Option<Telemetry> = None;
     let t0 = Instant::now();
+    let mut last_answer = Instant::now();
     let mut reason = EndReason::FrameLimit;
     let mut exit = 0;
     while let Some((mut sf, truth)) = lp.next_frame() {
@@ -137,7 +127,7 @@ pub fn main(args: PlantArgs) -> Result<i32> {
         if fault(FaultKind::NonFiniteFrame) {
             sf.imu.value.delta_v_body_m_s[0] = f64::NAN;
         }
-        wait_for_consumers(&cfg, k, &mut consumers, &ack_ready, &data_ready, &mut report)?;
+        wait_for_consumers(&cfg, k, &mut consumers, &ack_ready, &data_ready)?;
         if args.realtime {
             let due = t0 + Duration::from_nanos(k * frame_ns);
             if let Some(d) = due.checked_duration_since(Instant::now()) {
@@ -157,10 +147,12 @@ pub fn main(args: PlantArgs) -> Result<i32> {
         }
         let Some((cmd_msg, tel_msg)) = await_answer(&cfg, k, &cmd_in, &tel_in, &cmd_ready, &mut fsw, &mut report)?
         else {
+            report.fsw_lost_after_ms = Some(last_answer.elapsed().as_secs_f64() * 1e3);
             reason = EndReason::FswLost;
             exit = 3;
             break;
         };
+        last_answer = Instant::now();
         let elapsed = sent.elapsed().as_nanos() as u64;
         rtt.push(elapsed);
         transport.push(elapsed.saturating_sub(cmd_msg.step_wall_ns));
@@ -182,7 +174,7 @@ pub fn main(args: PlantArgs) -> Result<i32> {
             }
         }
         let Some(tel) = last_tel else { bail!("frame {k}: no valid telemetry yet") };
-        if let Some(r) = apply(&mut lp, &truth, &last_cmd, &tel) {
+        if let Some(r) = lp.apply(&truth, &last_cmd, &tel) {
             reason = r;
             break;
         }
@@ -191,55 +183,55 @@ pub fn main(args: PlantArgs) -> Result<i32> {
     super::send(&end_out, super::end_msg(&end, report.commands_refused))?;
     super::notify(&frame_ready, ids::END)?;
     super::notify(&data_ready, ids::END)?;
+    // Keep the publishers until every reader has what they carry: the consumers say so with a
+    // final acknowledgement, the host by leaving (it leaves only once it has the end).
+    let all_read = super::linger(&ack_ready, || {
+        consumers.drain()?;
+        for (name, why) in consumers.check(&cfg) {
+            eprintln!("[plant] consumer {name} lost at the end ({why})");
+        }
+        Ok(consumers.all_finished() && super::liveness(&cfg, role::FSW) != super::Liveness::Alive)
+    })?;
+    if !all_read {
+        eprintln!("[plant] the readers did not finish within {:?}; leaving anyway", super::LINGER_MAX);
+    }
     report.frames = end.frames;
     report.end = reason.name().to_owned();
     report.wall_s = t0.elapsed().as_secs_f64();
     report.flight_s = end.frames as f64 * lp.frame_s();
     report.round_trip = super::percentiles_us(&mut rtt);
     report.transport = super::percentiles_us(&mut transport);
-    report.consumers_lost = consumers.iter().filter(|c| c.lost).map(|c| c.name.clone()).collect();
+    report.consumers_lost = consumers.lost();
     super::announce_report(&report)?;
     Ok(exit)
 }
 
-fn apply(lp: &mut PlantLoop, truth: &FrameTruth, cmd: &ActuatorCmd, tel: &Telemetry) -> Option<EndReason> {
-    lp.apply(truth, cmd, tel)
-}
-
-/// Blocks until every live consumer is less than [`WINDOW`] frames behind frame `k`.
+/// Blocks until every live consumer is less than [`super::WINDOW`] frames behind frame `k`.
 fn wait_for_consumers(
     cfg: &iceoryx2::config::Config,
     k: u64,
-    consumers: &mut [Consumer],
+    consumers: &mut super::Consumers,
     ack_ready: &iceoryx2::port::listener::Listener<Ipc>,
     data_ready: &iceoryx2::port::notifier::Notifier<Ipc>,
-    report: &mut PlantReport,
 ) -> Result<()> {
-    for c in consumers.iter_mut() {
-        let mut woke = false;
-        loop {
-            while let Some(a) = super::ix(c.acks.receive(), "ack")? {
-                c.done = c.done.max(a.frames_done);
-            }
-            if c.lost || k < c.done + WINDOW {
-                break;
-            }
-            if !woke {
-                // The consumer may be asleep between two data notifications: wake it once.
-                super::notify(data_ready, ids::DATA)?;
-                woke = true;
-            }
-            let n = super::ix(ack_ready.timed_wait(|_| {}, LIVENESS_PERIOD), "waiting for acknowledgements")?;
-            if n == 0
-                && let Err(e) = c.peer.check(cfg)
-            {
-                eprintln!("[plant] frame {k}: consumer {} lost ({e:#}); going on without it", c.name);
-                c.lost = true;
-                report.consumers_lost.push(c.name.clone());
+    let mut woke = false;
+    loop {
+        consumers.drain()?;
+        if consumers.within_window(k) {
+            return Ok(());
+        }
+        if !woke {
+            // A consumer may be asleep between two data notifications: wake it once.
+            super::notify(data_ready, ids::DATA)?;
+            woke = true;
+        }
+        let n = super::ix(ack_ready.timed_wait(|_| {}, LIVENESS_PERIOD), "waiting for acknowledgements")?;
+        if n == 0 {
+            for (name, why) in consumers.check(cfg) {
+                eprintln!("[plant] frame {k}: consumer {name} lost ({why}); going on without it");
             }
         }
     }
-    Ok(())
 }
 
 /// Waits for the command and telemetry answering frame `k`; `None` when the host is lost.

@@ -32,8 +32,9 @@ pub const TRACK_EVERY: u64 = 50;
 pub const SCENE_EVERY: u64 = 500;
 /// Envelope violations written to the log at most (the summary counts them all).
 pub const VIOLATIONS_LOGGED_MAX: u64 = 500;
-/// The recording is flushed (chunk closed, file written) at least this often.
-pub const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_secs(1);
+/// The recording is flushed (chunk closed, file written) at least this often: what a killed
+/// recorder loses is at most this much wall time of data (a few thousand frames at full speed).
+pub const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
 
 /// Arguments of `lander-recorder`.
 #[derive(clap::Args, Debug, Clone)]

@@ -251,17 +251,19 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
             await_ready(&mut c, &lines, &mut children)?;
             children.push(c);
         }
+        let mut consumers = vec!["--consumer".to_owned(), role::CHECKER.to_owned()];
+        if a.record.is_some() {
+            consumers.extend(["--consumer".to_owned(), role::RECORDER.to_owned()]);
+        }
         let mut args = common_args(&domain, a);
+        args.extend(consumers.iter().cloned());
         args.extend(faults_of(a, &[FaultKind::NonFiniteCmd]));
         let mut c = spawn(role::FSW, "lander-fsw", &args, &tx)?;
         await_ready(&mut c, &lines, &mut children)?;
         children.push(c);
         let mut args = common_args(&domain, a);
         args.extend(seedrun.iter().cloned());
-        args.extend(["--consumer".to_owned(), role::CHECKER.to_owned()]);
-        if a.record.is_some() {
-            args.extend(["--consumer".to_owned(), role::RECORDER.to_owned()]);
-        }
+        args.extend(consumers);
         if let Some(n) = a.frames {
             args.extend(["--frames".to_owned(), n.to_string()]);
         }
@@ -284,7 +286,7 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
     drop(data_ready);
     drop(consumer);
     super::cleanup_dead_nodes(&cfg);
-    let _ = std::fs::remove_dir_all(domain.root());
+    super::remove_domain(&domain);
     result
 }
 
