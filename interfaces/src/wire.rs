@@ -654,7 +654,8 @@ mod tests {
     #[test]
     fn telemetry_round_trips() {
         let mut counters = [SensorCounters::default(); 5];
-        counters[Sensor::Trn as usize] = SensorCounters { accepted: 3, rejected_invalid: 1, rejected_time: 2, rejected_gate: 4, silences: 5 };
+        counters[Sensor::Trn as usize] =
+            SensorCounters { accepted: 3, rejected_invalid: 1, rejected_time: 2, rejected_gate: 4, silences: 5 };
         let mut residuals = [Residual::default(); 5];
         residuals[Sensor::Altimeter as usize] =
             Residual { time: TimeNs(9), value: [0.5, 0.0, 0.0], nis: 0.25, dim: 1, accepted: true };

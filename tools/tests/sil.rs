@@ -111,7 +111,8 @@ fn decode_recording(path: &Path) -> Decoded {
         json: BTreeMap::new(),
     };
     for c in summary.channels.values() {
-        let (name, enc) = c.schema.as_ref().map_or((String::new(), String::new()), |s| (s.name.clone(), s.encoding.clone()));
+        let (name, enc) =
+            c.schema.as_ref().map_or((String::new(), String::new()), |s| (s.name.clone(), s.encoding.clone()));
         d.schemas.insert(c.topic.clone(), (name, enc, c.message_encoding.clone()));
         d.counts.insert(c.topic.clone(), 0);
     }
@@ -232,8 +233,12 @@ fn two_sil_runs_at_once_land_bit_identical_to_in_process_and_the_recording_repla
     for (code, v, r) in [(code_a, &va, &r1), (code_b, &vb, &r2)] {
         println!(
             "seed {}: {:.2} s wall for {:.1} s flight ({:.0}x), IPC round trip median {} us p99 {} us",
-            v["seed"], v["wall_s"].as_f64().unwrap(), v["flight_s"].as_f64().unwrap(),
-            v["speedup"].as_f64().unwrap(), v["ipc_round_trip"]["median_us"], v["ipc_round_trip"]["p99_us"]
+            v["seed"],
+            v["wall_s"].as_f64().unwrap(),
+            v["flight_s"].as_f64().unwrap(),
+            v["speedup"].as_f64().unwrap(),
+            v["ipc_round_trip"]["median_us"],
+            v["ipc_round_trip"]["p99_us"]
         );
         assert_eq!(code, 0, "{v}");
         assert_eq!(v["end"], "touchdown");
@@ -308,7 +313,8 @@ fn an_envelope_that_is_too_tight_fails_the_check_and_the_exit_code() {
 #[test]
 fn killing_the_plant_is_noticed_by_the_host_within_a_second() {
     let record = tmp("kill-plant.mcap");
-    let (code, v) = sil(&["--seed", "4", "--frames", "40000", "--fault", "kill-plant@3000", "--record", record.to_str().unwrap()]);
+    let (code, v) =
+        sil(&["--seed", "4", "--frames", "40000", "--fault", "kill-plant@3000", "--record", record.to_str().unwrap()]);
     assert_eq!(code, 2, "{v}");
     assert!(v["end"].is_null() && v["summary"].is_null());
     let plant = process(&v, "plant");
@@ -345,8 +351,16 @@ fn killing_the_host_is_noticed_by_the_plant_which_ends_the_run() {
 fn killing_the_recorder_leaves_the_run_going_and_the_recording_readable() {
     let record = tmp("kill-recorder.mcap");
     let frames = 30000;
-    let (code, v) =
-        sil(&["--seed", "6", "--frames", &frames.to_string(), "--fault", "kill-recorder@5000", "--record", record.to_str().unwrap()]);
+    let (code, v) = sil(&[
+        "--seed",
+        "6",
+        "--frames",
+        &frames.to_string(),
+        "--fault",
+        "kill-recorder@5000",
+        "--record",
+        record.to_str().unwrap(),
+    ]);
     // The run itself completed; only the recorder failed.
     assert_eq!(code, 3, "{v}");
     assert_eq!(v["end"], "frame limit");

@@ -2,7 +2,11 @@
 use clap::Parser;
 
 #[derive(Parser, Debug)]
-#[command(name = "lander-fsw", version, about = "The SIL flight-software host: the `fsw` partition in its own process (started by `lander sil`).")]
+#[command(
+    name = "lander-fsw",
+    version,
+    about = "The SIL flight-software host: the `fsw` partition in its own process (started by `lander sil`)."
+)]
 struct Cli {
     #[command(flatten)]
     args: tools::sil::fsw_host::FswArgs,

@@ -2,7 +2,11 @@
 use clap::Parser;
 
 #[derive(Parser, Debug)]
-#[command(name = "lander-plant", version, about = "The SIL plant process: the dispersed plant, driving the lockstep (started by `lander sil`).")]
+#[command(
+    name = "lander-plant",
+    version,
+    about = "The SIL plant process: the dispersed plant, driving the lockstep (started by `lander sil`)."
+)]
 struct Cli {
     #[command(flatten)]
     args: tools::sil::plant_host::PlantArgs,

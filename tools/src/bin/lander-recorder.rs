@@ -2,7 +2,11 @@
 use clap::Parser;
 
 #[derive(Parser, Debug)]
-#[command(name = "lander-recorder", version, about = "The SIL recorder: every frame of a run into an MCAP file (started by `lander sil --record`).")]
+#[command(
+    name = "lander-recorder",
+    version,
+    about = "The SIL recorder: every frame of a run into an MCAP file (started by `lander sil --record`)."
+)]
 struct Cli {
     #[command(flatten)]
     args: tools::sil::recorder::RecorderArgs,

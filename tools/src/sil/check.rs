@@ -83,7 +83,13 @@ impl Envelope {
         for i in 0..n {
             let row = self.row(i);
             if let Some(j) = row.iter().position(|b| !(b.is_finite() && *b >= 0.0)) {
-                bail!("envelope `{}`: {} at t = {} s is {} (must be finite and >= 0)", self.source, AXES[j], self.t_s[i], row[j]);
+                bail!(
+                    "envelope `{}`: {} at t = {} s is {} (must be finite and >= 0)",
+                    self.source,
+                    AXES[j],
+                    self.t_s[i],
+                    row[j]
+                );
             }
         }
         Ok(())
@@ -283,14 +289,26 @@ impl EnvelopeCheck {
         let mut out = Vec::new();
         let left = self.filter.count(&e.error, &e.filter_3sigma);
         for (axis, _) in left.iter().enumerate().filter(|(_, l)| **l) {
-            out.push(Violation { t_s: e.t_s, envelope: "filter", axis, error: e.error[axis], bound: e.filter_3sigma[axis] });
+            out.push(Violation {
+                t_s: e.t_s,
+                envelope: "filter",
+                axis,
+                error: e.error[axis],
+                bound: e.filter_3sigma[axis],
+            });
         }
         if let Some(env) = &self.lincov {
             match env.at(e.t_s) {
                 Some(bound) => {
                     let left = self.lincov_tally.count(&e.error, &bound);
                     for (axis, _) in left.iter().enumerate().filter(|(_, l)| **l) {
-                        out.push(Violation { t_s: e.t_s, envelope: "lincov", axis, error: e.error[axis], bound: bound[axis] });
+                        out.push(Violation {
+                            t_s: e.t_s,
+                            envelope: "lincov",
+                            axis,
+                            error: e.error[axis],
+                            bound: bound[axis],
+                        });
                     }
                 }
                 None => self.off_grid += 1,

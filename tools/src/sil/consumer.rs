@@ -140,7 +140,8 @@ impl Consumer {
             let b = if with_frames { b } else { a };
             let k = a.max(b).max(c).max(d);
             if a == k && b == k && c == k && d == k {
-                let (Some(truth), Some(cmd), Some(tel)) = (self.q_truth.pop_front(), self.q_cmd.pop_front(), self.q_tel.pop_front())
+                let (Some(truth), Some(cmd), Some(tel)) =
+                    (self.q_truth.pop_front(), self.q_cmd.pop_front(), self.q_tel.pop_front())
                 else {
                     return;
                 };

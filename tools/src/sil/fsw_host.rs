@@ -8,18 +8,13 @@ use anyhow::{Result, bail};
 use fsw::partition::FrameOutput;
 use interfaces::wire::{ActuatorCmdMsg, PlantEndMsg, SensorFrameMsg, TelemetryMsg};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
 use std::time::Instant;
 
 /// Arguments of `lander-fsw`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct FswArgs {
-    /// iceoryx2 domain of the run.
-    #[arg(long)]
-    pub domain: String,
-    /// Scenario TOML file (default: the embedded baseline).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    #[command(flatten)]
+    pub child: super::ChildArgs,
     /// A consumer (node name) that must have taken the host's last messages before it leaves.
     #[arg(long = "consumer")]
     pub consumers: Vec<String>,
@@ -46,8 +41,8 @@ pub struct FswReport {
 
 /// Runs the host; returns its exit code (0: end of run; 3: plant lost).
 pub fn main(args: FswArgs) -> Result<i32> {
-    let s = super::load_scenario(args.scenario.as_deref())?;
-    let domain = Domain::named(&args.domain)?;
+    let s = super::load_scenario(args.child.scenario.as_deref())?;
+    let domain = Domain::named(&args.child.domain)?;
     let cfg = domain.config()?;
     let node = super::node(&domain, role::FSW)?;
     let frame_in = super::subscriber::<SensorFrameMsg>(&node, topic::SENSOR_FRAME, 0, 4)?;
@@ -118,7 +113,9 @@ pub fn main(args: FswArgs) -> Result<i32> {
                 report.frames_refused += 1;
                 match other {
                     Err(e) => eprintln!("[fsw] frame {k}: refused ({e}); holding the last command"),
-                    Ok(_) => eprintln!("[fsw] frame {k}: refused (expected frame {expected}); holding the last command"),
+                    Ok(_) => {
+                        eprintln!("[fsw] frame {k}: refused (expected frame {expected}); holding the last command")
+                    }
                 }
                 last.map(|o| (o, 0, true))
             }

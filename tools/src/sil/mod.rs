@@ -210,8 +210,15 @@ pub fn event(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_fac
 }
 
 /// A publisher on `name`.
-pub fn publisher<T: Debug + ZeroCopySend>(node: &Node<Ipc>, name: &str, history: usize) -> Result<Publisher<Ipc, T, ()>> {
-    ix(pubsub::<T>(node, name, history)?.publisher_builder().max_loaned_samples(2).create(), &format!("publisher {name}"))
+pub fn publisher<T: Debug + ZeroCopySend>(
+    node: &Node<Ipc>,
+    name: &str,
+    history: usize,
+) -> Result<Publisher<Ipc, T, ()>> {
+    ix(
+        pubsub::<T>(node, name, history)?.publisher_builder().max_loaned_samples(2).create(),
+        &format!("publisher {name}"),
+    )
 }
 
 /// A subscriber on `name` with a queue of `buffer` samples.
@@ -221,7 +228,10 @@ pub fn subscriber<T: Debug + ZeroCopySend>(
     history: usize,
     buffer: usize,
 ) -> Result<Subscriber<Ipc, T, ()>> {
-    ix(pubsub::<T>(node, name, history)?.subscriber_builder().buffer_size(buffer).create(), &format!("subscriber {name}"))
+    ix(
+        pubsub::<T>(node, name, history)?.subscriber_builder().buffer_size(buffer).create(),
+        &format!("subscriber {name}"),
+    )
 }
 
 /// A notifier on event `name`.
@@ -542,6 +552,28 @@ impl std::fmt::Display for Fault {
     }
 }
 
+/// What every child process is told: its domain and the scenario.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ChildArgs {
+    /// iceoryx2 domain of the run.
+    #[arg(long)]
+    pub domain: String,
+    /// Scenario TOML file (default: the embedded baseline).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+}
+
+/// Which run of which campaign.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct RunId {
+    /// Campaign seed (the run equals `lander run --seed N --run I`).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Run index within the campaign.
+    #[arg(long, default_value_t = 0)]
+    pub run: u64,
+}
+
 /// The scenario from a file or the embedded baseline.
 pub fn load_scenario(path: Option<&StdPath>) -> Result<Scenario> {
     Ok(match path {
@@ -676,5 +708,11 @@ pub fn plant_end(m: &PlantEndMsg) -> Result<PlantEnd> {
         }),
         v => bail!("end message: landed flag {v}"),
     };
-    Ok(PlantEnd { frames: m.frames, reason, touchdown, final_x: state(&m.final_x), site_mcmf: Vec3::from(m.site_mcmf_m) })
+    Ok(PlantEnd {
+        frames: m.frames,
+        reason,
+        touchdown,
+        final_x: state(&m.final_x),
+        site_mcmf: Vec3::from(m.site_mcmf_m),
+    })
 }

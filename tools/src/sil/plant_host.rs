@@ -2,33 +2,22 @@
 //! the lockstep. It owns the frame clock, publishes truth and sensor frames, applies the commands
 //! it gets back, and ends the run.
 
-use super::{
-    Domain, Fault, FaultKind, Ipc, LIVENESS_PERIOD, Latency, NOTIFY_EVERY, Peer, ids, role, topic,
-};
+use super::{Domain, Fault, FaultKind, Ipc, LIVENESS_PERIOD, Latency, NOTIFY_EVERY, Peer, ids, role, topic};
 use crate::run::PlantLoop;
 use anyhow::{Result, bail};
 use iceoryx2::port::subscriber::Subscriber;
 use interfaces::msgs::{ActuatorCmd, Telemetry};
 use interfaces::wire::{ActuatorCmdMsg, EndReason, PlantEndMsg, SensorFrameMsg, TelemetryMsg, TruthMsg};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Arguments of `lander-plant`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct PlantArgs {
-    /// iceoryx2 domain of the run.
-    #[arg(long)]
-    pub domain: String,
-    /// Scenario TOML file (default: the embedded baseline).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
-    /// Campaign seed.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Run index.
-    #[arg(long, default_value_t = 0)]
-    pub run: u64,
+    #[command(flatten)]
+    pub child: super::ChildArgs,
+    #[command(flatten)]
+    pub id: super::RunId,
     /// Stop after this many frames.
     #[arg(long)]
     pub frames: Option<u64>,
@@ -76,8 +65,8 @@ pub struct PlantReport {
 
 /// Runs the plant process; returns its exit code (0: run ended normally; 3: host lost).
 pub fn main(args: PlantArgs) -> Result<i32> {
-    let s = super::load_scenario(args.scenario.as_deref())?;
-    let domain = Domain::named(&args.domain)?;
+    let s = super::load_scenario(args.child.scenario.as_deref())?;
+    let domain = Domain::named(&args.child.domain)?;
     let cfg = domain.config()?;
     let node = super::node(&domain, role::PLANT)?;
     let truth_out = super::publisher::<TruthMsg>(&node, topic::TRUTH, 0)?;
@@ -94,7 +83,7 @@ pub fn main(args: PlantArgs) -> Result<i32> {
     // their absence means they left.
     let _ = consumers.check(&cfg);
     let mut fsw = Peer::new(role::FSW);
-    let mut lp = PlantLoop::new(&s, args.seed, args.run, args.frames);
+    let mut lp = PlantLoop::new(&s, args.id.seed, args.id.run, args.frames);
     let frame_ns = (lp.frame_s() * 1e9).round() as u64;
     super::announce_ready()?;
 

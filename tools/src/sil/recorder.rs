@@ -39,18 +39,11 @@ pub const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_millis(25
 /// Arguments of `lander-recorder`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct RecorderArgs {
-    /// iceoryx2 domain of the run.
-    #[arg(long)]
-    pub domain: String,
-    /// Scenario TOML file (default: the embedded baseline).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
-    /// Seed (recorded as metadata).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Run index (recorded as metadata).
-    #[arg(long, default_value_t = 0)]
-    pub run: u64,
+    #[command(flatten)]
+    pub child: super::ChildArgs,
+    /// Seed and run (recorded as metadata).
+    #[command(flatten)]
+    pub id: super::RunId,
     /// The recording to write.
     #[arg(long)]
     pub record: PathBuf,
@@ -234,7 +227,12 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             self.log(k, t_ns, WARNING, &format!("frame {k}: the host refused the frame and held its last command"))?;
         }
         if fs.cmd.decode().is_err() {
-            self.log(k, t_ns, ERROR, &format!("frame {k}: command not finite; the plant refuses it and holds the last one"))?;
+            self.log(
+                k,
+                t_ns,
+                ERROR,
+                &format!("frame {k}: command not finite; the plant refuses it and holds the last one"),
+            )?;
         }
         let tel = match fs.tel.decode() {
             Ok(t) => t,
@@ -324,7 +322,11 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         let Some(prev) = self.last_tel else { return Ok(()) };
         if prev.phase != tel.phase {
             let msg = if prev.phase == Phase::Coast {
-                format!("PDI: powered descent initiated at t = {:.2} s (phase {})", tel.t_pdi.as_secs_f64(), tel.phase.name())
+                format!(
+                    "PDI: powered descent initiated at t = {:.2} s (phase {})",
+                    tel.t_pdi.as_secs_f64(),
+                    tel.phase.name()
+                )
             } else {
                 format!("phase change: {} -> {}", prev.phase.name(), tel.phase.name())
             };
@@ -340,7 +342,11 @@ impl<W: Write + std::io::Seek> Recorder<W> {
                 ("silent inside its window", a.silences, b.silences, WARNING),
             ] {
                 if after > before {
-                    let nis = if what.contains("gate") { format!(" (NIS {:.2}, dimension {})", r.nis, r.dim) } else { String::new() };
+                    let nis = if what.contains("gate") {
+                        format!(" (NIS {:.2}, dimension {})", r.nis, r.dim)
+                    } else {
+                        String::new()
+                    };
                     self.log(k, t_ns, level, &format!("{} measurement {what}{nis}; {after} so far", s.name()))?;
                 }
             }
@@ -393,19 +399,34 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         };
         let mut site = entity(t_ns, "site", "site", false);
         site.insert("cubes".into(), json!([{"pose": pose(&Vec3::zeros(), &id), "size": v3(&Vec3::repeat(10.0)), "color": color(1.0, 0.8, 0.0)}]));
-        site.insert("texts".into(), json!([{"pose": pose(&Vec3::new(0.0, 0.0, 20.0), &id), "billboard": true,
-            "font_size": 14.0, "scale_invariant": true, "color": color(1.0, 1.0, 1.0), "text": "site"}]));
+        site.insert(
+            "texts".into(),
+            json!([{"pose": pose(&Vec3::new(0.0, 0.0, 20.0), &id), "billboard": true,
+            "font_size": 14.0, "scale_invariant": true, "color": color(1.0, 1.0, 1.0), "text": "site"}]),
+        );
         let mut moon = entity(t_ns, "site", "moon", false);
         let d = 2.0 * self.moon_radius_m;
-        moon.insert("spheres".into(), json!([{"pose": pose(&Vec3::new(0.0, 0.0, -self.moon_radius_m), &id),
-            "size": v3(&Vec3::repeat(d)), "color": {"r": 0.5, "g": 0.5, "b": 0.5, "a": 0.6}}]));
+        moon.insert(
+            "spheres".into(),
+            json!([{"pose": pose(&Vec3::new(0.0, 0.0, -self.moon_radius_m), &id),
+            "size": v3(&Vec3::repeat(d)), "color": {"r": 0.5, "g": 0.5, "b": 0.5, "a": 0.6}}]),
+        );
         let mut traj = entity(t_ns, "site", "trajectory", false);
-        traj.insert("lines".into(), json!([line(&self.track_true, color(0.1, 0.9, 0.2)), line(&self.track_est, color(0.2, 0.5, 1.0))]));
+        traj.insert(
+            "lines".into(),
+            json!([line(&self.track_true, color(0.1, 0.9, 0.2)), line(&self.track_est, color(0.2, 0.5, 1.0))]),
+        );
         let mut vehicle = entity(t_ns, "lander", "vehicle", true);
         let axis = Quat::rotation_between(&Vec3::x(), &self.engine_axis_body).unwrap_or(id);
-        vehicle.insert("cubes".into(), json!([{"pose": pose(&Vec3::zeros(), &id), "size": v3(&Vec3::repeat(4.0)), "color": color(0.9, 0.9, 0.9)}]));
-        vehicle.insert("arrows".into(), json!([{"pose": pose(&Vec3::zeros(), &axis), "shaft_length": 8.0,
-            "shaft_diameter": 1.0, "head_length": 3.0, "head_diameter": 2.0, "color": color(1.0, 0.3, 0.1)}]));
+        vehicle.insert(
+            "cubes".into(),
+            json!([{"pose": pose(&Vec3::zeros(), &id), "size": v3(&Vec3::repeat(4.0)), "color": color(0.9, 0.9, 0.9)}]),
+        );
+        vehicle.insert(
+            "arrows".into(),
+            json!([{"pose": pose(&Vec3::zeros(), &axis), "shaft_length": 8.0,
+            "shaft_diameter": 1.0, "head_length": 3.0, "head_diameter": 2.0, "color": color(1.0, 0.3, 0.1)}]),
+        );
         let update = json!({"deletions": [], "entities": [site, moon, traj, vehicle]});
         self.out.write_json(&rec::SCENE, k, t_ns, &update)
     }
@@ -464,20 +485,21 @@ pub fn scenario_text(path: Option<&std::path::Path>) -> Result<String> {
 /// Runs the recorder; returns its exit code (0: the run ended and the file is complete; 3: the
 /// plant was lost, the file is complete up to then).
 pub fn main(args: RecorderArgs) -> Result<i32> {
-    let s = super::load_scenario(args.scenario.as_deref())?;
-    let toml = scenario_text(args.scenario.as_deref())?;
+    let s = super::load_scenario(args.child.scenario.as_deref())?;
+    let toml = scenario_text(args.child.scenario.as_deref())?;
     let envelope = args.envelope.as_deref().map(Envelope::load).transpose()?;
-    let domain = Domain::named(&args.domain)?;
+    let domain = Domain::named(&args.child.domain)?;
     let (mut consumer, data_ready) = Consumer::new(&domain, role::RECORDER, true)?;
     let meta = BTreeMap::from([
-        ("seed".to_owned(), args.seed.to_string()),
-        ("run".to_owned(), args.run.to_string()),
+        ("seed".to_owned(), args.id.seed.to_string()),
+        ("run".to_owned(), args.id.run.to_string()),
         ("scenario".to_owned(), s.name.to_string()),
-        ("domain".to_owned(), args.domain.clone()),
+        ("domain".to_owned(), args.child.domain.clone()),
         ("recorder".to_owned(), format!("lander-recorder {}", env!("CARGO_PKG_VERSION"))),
     ]);
     let out = RecordingWriter::create(&args.record, &toml, meta)?;
-    let mut r: Recorder<BufWriter<std::fs::File>> = Recorder::new(&s, out, envelope, &args.record.display().to_string())?;
+    let mut r: Recorder<BufWriter<std::fs::File>> =
+        Recorder::new(&s, out, envelope, &args.record.display().to_string())?;
     let mut plant = Peer::new(role::PLANT);
     super::announce_ready()?;
     let mut last_flush = Instant::now();

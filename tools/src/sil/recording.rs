@@ -179,28 +179,28 @@ pub fn schema_json(name: &str) -> Value {
                 json!({"type": "array", "items": {"type": "object", "properties": p}})
             };
             json!({"type": "object", "properties": {
-                "deletions": {"type": "array", "items": {"type": "object", "properties": {
-                    "timestamp": time_schema(), "type": {"type": "integer"}, "id": {"type": "string"}}}},
-                "entities": {"type": "array", "items": {"type": "object", "properties": {
-                    "timestamp": time_schema(), "frame_id": {"type": "string"}, "id": {"type": "string"},
-                    "lifetime": time_schema(), "frame_locked": {"type": "boolean"},
-                    "metadata": {"type": "array", "items": {"type": "object", "properties": {
-                        "key": {"type": "string"}, "value": {"type": "string"}}}},
-                    "arrows": prim(json!({"shaft_length": {"type": "number"}, "shaft_diameter": {"type": "number"},
-                        "head_length": {"type": "number"}, "head_diameter": {"type": "number"}})),
-                    "cubes": prim(json!({"size": vec3_schema()})),
-                    "spheres": prim(json!({"size": vec3_schema()})),
-                    "cylinders": prim(json!({"size": vec3_schema(), "bottom_scale": {"type": "number"}, "top_scale": {"type": "number"}})),
-                    "lines": prim(json!({"type": {"type": "integer"}, "thickness": {"type": "number"},
-                        "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": vec3_schema()},
-                        "colors": {"type": "array", "items": color_schema()}, "indices": {"type": "array", "items": {"type": "integer"}}})),
-                    "triangles": prim(json!({"points": {"type": "array", "items": vec3_schema()},
-                        "colors": {"type": "array", "items": color_schema()}, "indices": {"type": "array", "items": {"type": "integer"}}})),
-                    "texts": prim(json!({"billboard": {"type": "boolean"}, "font_size": {"type": "number"},
-                        "scale_invariant": {"type": "boolean"}, "text": {"type": "string"}})),
-                    "models": prim(json!({"scale": vec3_schema(), "url": {"type": "string"}, "media_type": {"type": "string"},
-                        "data": {"type": "string", "contentEncoding": "base64"}, "override_color": {"type": "boolean"}}))
-                }}}}})
+            "deletions": {"type": "array", "items": {"type": "object", "properties": {
+                "timestamp": time_schema(), "type": {"type": "integer"}, "id": {"type": "string"}}}},
+            "entities": {"type": "array", "items": {"type": "object", "properties": {
+                "timestamp": time_schema(), "frame_id": {"type": "string"}, "id": {"type": "string"},
+                "lifetime": time_schema(), "frame_locked": {"type": "boolean"},
+                "metadata": {"type": "array", "items": {"type": "object", "properties": {
+                    "key": {"type": "string"}, "value": {"type": "string"}}}},
+                "arrows": prim(json!({"shaft_length": {"type": "number"}, "shaft_diameter": {"type": "number"},
+                    "head_length": {"type": "number"}, "head_diameter": {"type": "number"}})),
+                "cubes": prim(json!({"size": vec3_schema()})),
+                "spheres": prim(json!({"size": vec3_schema()})),
+                "cylinders": prim(json!({"size": vec3_schema(), "bottom_scale": {"type": "number"}, "top_scale": {"type": "number"}})),
+                "lines": prim(json!({"type": {"type": "integer"}, "thickness": {"type": "number"},
+                    "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": vec3_schema()},
+                    "colors": {"type": "array", "items": color_schema()}, "indices": {"type": "array", "items": {"type": "integer"}}})),
+                "triangles": prim(json!({"points": {"type": "array", "items": vec3_schema()},
+                    "colors": {"type": "array", "items": color_schema()}, "indices": {"type": "array", "items": {"type": "integer"}}})),
+                "texts": prim(json!({"billboard": {"type": "boolean"}, "font_size": {"type": "number"},
+                    "scale_invariant": {"type": "boolean"}, "text": {"type": "string"}})),
+                "models": prim(json!({"scale": vec3_schema(), "url": {"type": "string"}, "media_type": {"type": "string"},
+                    "data": {"type": "string", "contentEncoding": "base64"}, "override_color": {"type": "boolean"}}))
+            }}}}})
         }
         "foxglove.Log" => json!({"type": "object", "properties": {
             "timestamp": time_schema(), "level": {"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
@@ -220,7 +220,9 @@ pub fn schema_json(name: &str) -> Value {
         "lander.Residual" => json!({"type": "object", "properties": {
             "t_s": {"type": "number"}, "residual": {"type": "array", "items": {"type": "number"}},
             "nis": {"type": "number"}, "dim": {"type": "integer"}, "accepted": {"type": "boolean"}, "gate": {"type": "number"}}}),
-        "lander.Held" => json!({"type": "object", "properties": {"frame": {"type": "integer"}, "t_s": {"type": "number"}}}),
+        "lander.Held" => {
+            json!({"type": "object", "properties": {"frame": {"type": "integer"}, "t_s": {"type": "number"}}})
+        }
         "lander.SilSummary" => json!({"type": "object"}),
         _ => json!({"type": "object"}),
     };

@@ -167,7 +167,8 @@ pub fn report(path: &Path, plots: Option<&Path>) -> Result<RecordingReport> {
             *out.log_levels.entry(level).or_insert(0) += 1;
             if level >= 3 && out.first_warnings.len() < 20 {
                 let t = m.log_time as f64 * 1e-9;
-                out.first_warnings.push(format!("t = {t:.2} s: {}", v.get("message").and_then(Value::as_str).unwrap_or("")));
+                out.first_warnings
+                    .push(format!("t = {t:.2} s: {}", v.get("message").and_then(Value::as_str).unwrap_or("")));
             }
         }
         if m.topic == rec::SUMMARY.topic {
@@ -184,7 +185,11 @@ fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let nav: Vec<Value> = rb.messages.iter().filter(|m| m.topic == rec::NAV_ERROR.topic).filter_map(json_of).collect();
     let mut written = Vec::new();
-    let groups = [("pos_m", "position", "m", ["downrange", "crossrange", "up"]), ("vel_m_s", "velocity", "m/s", ["downrange", "crossrange", "up"]), ("att_arcsec", "attitude", "arcsec", ["x", "y", "z"])];
+    let groups = [
+        ("pos_m", "position", "m", ["downrange", "crossrange", "up"]),
+        ("vel_m_s", "velocity", "m/s", ["downrange", "crossrange", "up"]),
+        ("att_arcsec", "attitude", "arcsec", ["x", "y", "z"]),
+    ];
     let red = RGBColor(200, 30, 30);
     let blue = RGBColor(30, 80, 200);
     let green = RGBColor(20, 150, 60);
@@ -210,7 +215,14 @@ fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
                 continue;
             }
             let p = dir.join(format!("nav_error_{what}_{axis}.svg"));
-            line_plot(&p, &format!("navigation error, {what} {axis}"), "time since epoch [s]", &format!("[{unit}]"), &series, &[])?;
+            line_plot(
+                &p,
+                &format!("navigation error, {what} {axis}"),
+                "time since epoch [s]",
+                &format!("[{unit}]"),
+                &series,
+                &[],
+            )?;
             written.push(p);
         }
     }
@@ -267,7 +279,9 @@ pub fn report_text(r: &RecordingReport) -> String {
                 s.get("end").and_then(Value::as_str).unwrap_or("?"),
                 s.get("landed").and_then(Value::as_bool).unwrap_or(false)
             ));
-            if let Some(c) = s.get("check").and_then(|c| serde_json::from_value::<super::check::CheckSummary>(c.clone()).ok()) {
+            if let Some(c) =
+                s.get("check").and_then(|c| serde_json::from_value::<super::check::CheckSummary>(c.clone()).ok())
+            {
                 out.push_str(&super::check::summary_text(&c));
             }
         }

@@ -41,12 +41,8 @@ pub struct SilArgs {
     /// Scenario TOML file (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// Campaign seed (the run equals `lander run --seed N --run I`).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Run index.
-    #[arg(long, default_value_t = 0)]
-    pub run: u64,
+    #[command(flatten)]
+    pub id: super::RunId,
     /// Record the run into this MCAP file (starts the recorder).
     #[arg(long)]
     pub record: Option<PathBuf>,
@@ -136,6 +132,39 @@ pub struct SilSummary {
     pub exit_code: i32,
 }
 
+/// The analysis side in the supervisor: the run's record and the envelope check.
+struct Checker {
+    record: RunRecord,
+    check: EnvelopeCheck,
+    /// The command the plant applies: the last one it could decode (it holds it otherwise).
+    applied: ActuatorCmd,
+    violations: u64,
+}
+
+impl Checker {
+    /// Takes one frame; returns its index.
+    fn frame(&mut self, fs: &super::consumer::FrameSet) -> u64 {
+        let truth = super::frame_truth(&fs.truth);
+        if let Ok(c) = fs.cmd.decode() {
+            self.applied = c;
+        }
+        let Ok(tel) = fs.tel.decode() else { return truth.k };
+        self.record.observe(&truth, &tel, &self.applied);
+        // A held frame repeats the telemetry of an earlier frame: no estimate for this one.
+        if fs.tel.held == 0 {
+            for v in self.check.frame(&truth, &tel).1 {
+                self.violations += 1;
+                if self.violations <= VIOLATIONS_PRINTED_MAX {
+                    eprintln!("[check] {v}");
+                } else if self.violations == VIOLATIONS_PRINTED_MAX + 1 {
+                    eprintln!("[check] further violations are counted, not printed");
+                }
+            }
+        }
+        truth.k
+    }
+}
+
 struct Child {
     role: &'static str,
     proc: std::process::Child,
@@ -156,7 +185,12 @@ fn sibling(name: &str) -> Result<PathBuf> {
     Ok(p)
 }
 
-fn spawn(role: &'static str, exe: &str, args: &[String], lines: &mpsc::Sender<(&'static str, String)>) -> Result<Child> {
+fn spawn(
+    role: &'static str,
+    exe: &str,
+    args: &[String],
+    lines: &mpsc::Sender<(&'static str, String)>,
+) -> Result<Child> {
     let path = sibling(exe)?;
     let mut proc = Command::new(&path)
         .args(args)
@@ -232,14 +266,14 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
     if removed > 0 {
         eprintln!("[sil] removed {removed} stale domain(s) of dead runs");
     }
-    let domain = Domain::unique(a.seed);
+    let domain = Domain::unique(a.id.seed);
     let cfg = domain.config()?;
     // The checker's ports first: the services exist before any child opens them.
     let (mut consumer, data_ready) = Consumer::new(&domain, role::CHECKER, false)?;
     let (tx, lines) = mpsc::channel();
     let mut children: Vec<Child> = Vec::new();
     let result = (|| -> Result<SilSummary> {
-        let seedrun = ["--seed".to_owned(), a.seed.to_string(), "--run".to_owned(), a.run.to_string()];
+        let seedrun = ["--seed".to_owned(), a.id.seed.to_string(), "--run".to_owned(), a.id.run.to_string()];
         if let Some(path) = &a.record {
             let mut args = common_args(&domain, a);
             args.extend(seedrun.iter().cloned());
@@ -290,7 +324,6 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
     result
 }
 
-#[allow(clippy::too_many_lines)]
 fn supervise(
     a: &SilArgs,
     s: &interfaces::scenario::Scenario,
@@ -305,22 +338,25 @@ fn supervise(
 ) -> Result<SilSummary> {
     let frame_s = 1.0 / f64::from(s.time.minor_frame_hz.max(1));
     let max_frames = (s.time.max_flight_time_s / frame_s).ceil() as u64;
-    let mut record = RunRecord::new(frame_s, a.frames.map_or(max_frames, |n| n.min(max_frames)));
-    let mut check = EnvelopeCheck::new(envelope);
-    let mut applied = ActuatorCmd::default();
-    let mut violations = 0u64;
+    let mut checker = Checker {
+        record: RunRecord::new(frame_s, a.frames.map_or(max_frames, |n| n.min(max_frames))),
+        check: EnvelopeCheck::new(envelope),
+        applied: ActuatorCmd::default(),
+        violations: 0,
+    };
     let mut kills: Vec<(Fault, Option<Instant>)> = a
         .faults
         .iter()
         .filter(|f| matches!(f.kind, FaultKind::KillPlant | FaultKind::KillFsw | FaultKind::KillRecorder))
         .map(|f| (*f, None))
         .collect();
-    let waitset = super::ix(WaitSetBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>(), "waitset")?;
+    let waitset =
+        super::ix(WaitSetBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>(), "waitset")?;
     let data_guard = super::ix(waitset.attach_notification(data_ready), "attaching the data listener")?;
     let tick = super::ix(waitset.attach_interval(LIVENESS_PERIOD), "attaching the tick")?;
     let mut failure: Option<anyhow::Error> = None;
     let mut ended_at: Option<Instant> = None;
-    let mut on_event = |id: WaitSetAttachmentId<Ipc>| -> CallbackProgression {
+    let on_event = |id: WaitSetAttachmentId<Ipc>| -> CallbackProgression {
         let mut step = || -> Result<bool> {
             if id.has_event_from(&data_guard) {
                 super::ix(data_ready.try_wait(|_| {}), "data notification")?;
@@ -328,27 +364,9 @@ fn supervise(
             let mut frames = Vec::new();
             consumer.poll(&mut |fs| frames.push(*fs))?;
             for fs in &frames {
-                let truth = super::frame_truth(&fs.truth);
-                match fs.cmd.decode() {
-                    Ok(c) => applied = c,
-                    // The plant holds its last good command; so does the record of what it flew.
-                    Err(_) => {}
-                }
-                let Ok(tel) = fs.tel.decode() else { continue };
-                record.observe(&truth, &tel, &applied);
-                if fs.tel.held == 0 {
-                    let (_, v) = check.frame(&truth, &tel);
-                    for v in v {
-                        violations += 1;
-                        if violations <= VIOLATIONS_PRINTED_MAX {
-                            eprintln!("[check] {v}");
-                        } else if violations == VIOLATIONS_PRINTED_MAX + 1 {
-                            eprintln!("[check] further violations are counted, not printed");
-                        }
-                    }
-                }
+                let k = checker.frame(fs);
                 for (f, fired) in kills.iter_mut() {
-                    if fired.is_none() && truth.k >= f.frame {
+                    if fired.is_none() && k >= f.frame {
                         let r = match f.kind {
                             FaultKind::KillPlant => role::PLANT,
                             FaultKind::KillFsw => role::FSW,
@@ -375,7 +393,8 @@ fn supervise(
                         c.exited_at = Some(Instant::now());
                     }
                 }
-                let main_ended = children.iter().any(|c| (c.role == role::PLANT || c.role == role::FSW) && c.status.is_some());
+                let main_ended =
+                    children.iter().any(|c| (c.role == role::PLANT || c.role == role::FSW) && c.status.is_some());
                 if main_ended && ended_at.is_none() {
                     ended_at = Some(Instant::now());
                 }
@@ -405,8 +424,7 @@ fn supervise(
             }
         }
     };
-    super::ix(waitset.wait_and_process(&mut on_event), "waiting")?;
-    drop(on_event);
+    super::ix(waitset.wait_and_process(on_event), "waiting")?;
     if let Some(e) = failure {
         return Err(e);
     }
@@ -414,16 +432,7 @@ fn supervise(
     let mut tail = Vec::new();
     consumer.poll(&mut |fs| tail.push(*fs))?;
     for fs in &tail {
-        let truth = super::frame_truth(&fs.truth);
-        if let Ok(c) = fs.cmd.decode() {
-            applied = c;
-        }
-        if let Ok(tel) = fs.tel.decode() {
-            record.observe(&truth, &tel, &applied);
-            if fs.tel.held == 0 {
-                violations += check.frame(&truth, &tel).1.len() as u64;
-            }
-        }
+        checker.frame(fs);
     }
     while let Ok((r, line)) = lines.try_recv() {
         if let Some(c) = children.iter_mut().find(|c| c.role == r) {
@@ -431,10 +440,11 @@ fn supervise(
         }
     }
     let wall_s = t_start.elapsed().as_secs_f64();
+    let Checker { record, check, violations, .. } = checker;
     let frames_checked = record.len() as u64;
     let end = consumer.end().map(|m| super::plant_end(&m)).transpose()?;
     let result = match &end {
-        Some(e) if !record.is_empty() => Some(record.finish(s, a.seed, a.run, e)?),
+        Some(e) if !record.is_empty() => Some(record.finish(s, a.id.seed, a.id.run, e)?),
         _ => None,
     };
     let report = |r: &str| children.iter().find(|c| c.role == r).and_then(|c| c.report.clone());
@@ -453,7 +463,9 @@ fn supervise(
                 killed_by_fault: c.killed_by_fault,
                 hung: c.hung,
                 exited_after_kill_ms: match (kill_time, c.exited_at) {
-                    (Some(k), Some(e)) if !c.killed_by_fault => Some(e.saturating_duration_since(k).as_secs_f64() * 1e3),
+                    (Some(k), Some(e)) if !c.killed_by_fault => {
+                        Some(e.saturating_duration_since(k).as_secs_f64() * 1e3)
+                    }
                     _ => None,
                 },
             }
@@ -482,8 +494,8 @@ fn supervise(
     let _ = cfg;
     Ok(SilSummary {
         scenario: s.name.to_string(),
-        seed: a.seed,
-        run: a.run,
+        seed: a.id.seed,
+        run: a.id.run,
         domain: domain.name().to_owned(),
         end: end.map(|e| e.reason.name().to_owned()),
         summary: result.as_ref().map(|r| r.summary.clone()),
