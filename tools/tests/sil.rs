@@ -230,6 +230,9 @@ fn two_sil_runs_at_once_land_bit_identical_to_in_process_and_the_recording_repla
     let (code_a, va) = a.join().unwrap();
     let (code_b, vb) = b.join().unwrap();
     assert_ne!(va["domain"], vb["domain"], "two runs shared a domain");
+    // The truth topic is read by the checker and the recorder, never by the host.
+    assert_eq!(va["truth_readers"], serde_json::json!(["checker", "recorder"]));
+    assert_eq!(vb["truth_readers"], serde_json::json!(["checker"]));
     for (code, v, r) in [(code_a, &va, &r1), (code_b, &vb, &r2)] {
         println!(
             "seed {}: {:.2} s wall for {:.1} s flight ({:.0}x), IPC round trip median {} us p99 {} us",

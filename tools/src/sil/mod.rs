@@ -298,6 +298,31 @@ pub fn liveness(cfg: &Config, role: &str) -> Liveness {
     state
 }
 
+/// Names of the live nodes subscribed to the truth topic. The supervisor checks at start-up that
+/// the flight-software host is not among them.
+pub fn truth_readers(node: &Node<Ipc>, cfg: &Config) -> Result<Vec<String>> {
+    let service = pubsub::<interfaces::wire::TruthMsg>(node, topic::TRUTH, 0)?;
+    let mut ids = Vec::new();
+    service.dynamic_config().list_subscribers(|d| {
+        ids.push(d.node_id);
+        CallbackProgression::Continue
+    });
+    let mut names = Vec::new();
+    ix(
+        Node::<Ipc>::list(cfg, |n| {
+            if let NodeState::Alive(v) = &n
+                && ids.contains(n.node_id())
+            {
+                names.push(v.details().as_ref().map_or_else(|| "?".to_owned(), |d| d.name().as_str().to_owned()));
+            }
+            CallbackProgression::Continue
+        }),
+        "listing nodes",
+    )?;
+    names.sort();
+    Ok(names)
+}
+
 /// Tracks a peer: lost when its node is dead, or absent after it was once seen.
 #[derive(Debug)]
 pub struct Peer {

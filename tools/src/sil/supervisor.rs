@@ -92,6 +92,8 @@ pub struct SilSummary {
     pub run: u64,
     /// iceoryx2 domain of the run.
     pub domain: String,
+    /// Nodes subscribed to the truth topic once every process was up (never the host).
+    pub truth_readers: Vec<String>,
     /// How the plant ended the run (absent if the plant was lost).
     pub end: Option<String>,
     /// The run's summary, built exactly as `lander run` builds it (absent if the plant was lost).
@@ -308,7 +310,15 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
         let mut c = spawn(role::PLANT, "lander-plant", &args, &tx)?;
         await_ready(&mut c, &lines, &mut children)?;
         children.push(c);
-        supervise(a, &s, envelope, &cfg, &domain, &mut consumer, &data_ready, &mut children, &lines, t_start)
+        // Truth is for the recorder and the checker only: assert it on the live system.
+        let readers = super::truth_readers(&consumer.node, &cfg)?;
+        if readers.iter().any(|r| r == role::FSW || r == role::PLANT) {
+            bail!("the truth topic is read by {readers:?}; only the recorder and the checker may read it");
+        }
+        let mut sum =
+            supervise(a, &s, envelope, &cfg, &domain, &mut consumer, &data_ready, &mut children, &lines, t_start)?;
+        sum.truth_readers = readers;
+        Ok(sum)
     })();
     // Whatever happened, no child outlives the supervisor.
     for c in children.iter_mut() {
@@ -497,6 +507,7 @@ fn supervise(
         seed: a.id.seed,
         run: a.id.run,
         domain: domain.name().to_owned(),
+        truth_readers: Vec::new(),
         end: end.map(|e| e.reason.name().to_owned()),
         summary: result.as_ref().map(|r| r.summary.clone()),
         frames_checked,
