@@ -332,8 +332,12 @@ fn killing_the_plant_is_noticed_by_the_host_within_a_second() {
     // The recorder closes the file; it is complete and ends where the run stopped.
     assert_eq!(process(&v, "recorder")["exit_code"], 3);
     let d = decode_recording(&record);
+    // The kill came when the checker had seen frame 3000; the plant is never more than a window
+    // ahead of any consumer, so the recorder had taken at least 3000 - WINDOW frames, and at most
+    // what the plant had flown, 3000 + WINDOW.
     let n = d.counts[rec::SENSOR_FRAME.topic];
-    assert!((3000..3000 + tools::sil::WINDOW + 1).contains(&n), "{n} frames recorded");
+    let w = tools::sil::WINDOW;
+    assert!((3000 - w..=3000 + w).contains(&n), "{n} frames recorded");
     assert_eq!(d.counts[rec::ACTUATOR_CMD.topic], n);
     assert_eq!(d.json["/sil/summary"][0]["end"], "plant lost");
 }
