@@ -117,6 +117,33 @@ impl Envelope {
         Some(out)
     }
 
+    /// The envelope of a LinCov run: 3σ of the true navigation error (P_true, Eq. 2.63) per
+    /// axis at every record (position and velocity in LVLH, attitude in body axes). Records at
+    /// the same time (an event on a grid time) keep the later one.
+    pub fn from_lincov(l: &covariance::LinCov, source: &str) -> Envelope {
+        let mut e = Envelope {
+            source: source.to_owned(),
+            t_s: Vec::new(),
+            pos_3sigma_lvlh_m: Vec::new(),
+            vel_3sigma_lvlh_m_s: Vec::new(),
+            att_3sigma_body_rad: Vec::new(),
+        };
+        let s3 = |c: &covariance::engine::Cov3| [0, 1, 2].map(|i| 3.0 * c[i][i].max(0.0).sqrt());
+        for r in &l.records {
+            if e.t_s.last().is_some_and(|&t| r.t_s <= t) {
+                e.t_s.pop();
+                e.pos_3sigma_lvlh_m.pop();
+                e.vel_3sigma_lvlh_m_s.pop();
+                e.att_3sigma_body_rad.pop();
+            }
+            e.t_s.push(r.t_s);
+            e.pos_3sigma_lvlh_m.push(s3(&r.p_true_pos));
+            e.vel_3sigma_lvlh_m_s.push(s3(&r.p_true_vel));
+            e.att_3sigma_body_rad.push(s3(&r.p_true_att));
+        }
+        e
+    }
+
     /// Reads an envelope from a JSON file and validates it.
     pub fn load(path: &std::path::Path) -> Result<Envelope> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;

@@ -55,9 +55,13 @@ pub struct SilArgs {
     /// Stop after this many frames.
     #[arg(long)]
     pub frames: Option<u64>,
-    /// LinCov 3-sigma envelope (JSON, see `tools::sil::check::Envelope`) to check against.
+    /// LinCov 3-sigma envelope (JSON, see `tools::sil::check::Envelope`) to check against
+    /// (default: LinCov is run on the scenario before the flight and its envelope used).
     #[arg(long)]
     pub envelope: Option<PathBuf>,
+    /// Do not run LinCov before the flight (no LinCov envelope unless `--envelope` gives one).
+    #[arg(long)]
+    pub no_lincov: bool,
     /// Inject a fault: kill-plant@K, kill-fsw@K, kill-recorder@K (SIGKILL once the checker has
     /// seen frame K), malformed-frame@K, nonfinite-frame@K, nonfinite-cmd@K.
     #[arg(long = "fault")]
@@ -263,7 +267,22 @@ fn faults_of(a: &SilArgs, kinds: &[FaultKind]) -> Vec<String> {
 pub fn run(a: &SilArgs) -> Result<SilSummary> {
     let t_start = Instant::now();
     let s = super::load_scenario(a.scenario.as_deref())?;
-    let envelope = a.envelope.as_deref().map(Envelope::load).transpose()?;
+    // The LinCov envelope: from a file, or computed now along the scenario's reference and written
+    // where the recorder can read it.
+    let mut envelope_file = a.envelope.clone();
+    let mut generated = None;
+    if envelope_file.is_none() && !a.no_lincov {
+        let t0 = Instant::now();
+        let opts = covariance::Options { sample_every_s: 2.0, ..covariance::Options::default() };
+        let l = covariance::run(&s, &opts)?;
+        let e = Envelope::from_lincov(&l, &format!("lincov {}", s.name));
+        let path = std::env::temp_dir().join(format!("lander-envelope-{}-{}.json", std::process::id(), a.id.seed));
+        std::fs::write(&path, serde_json::to_string(&e)?).with_context(|| format!("writing {}", path.display()))?;
+        eprintln!("[sil] LinCov envelope computed in {:.1} s", t0.elapsed().as_secs_f64());
+        envelope_file = Some(path.clone());
+        generated = Some(path);
+    }
+    let envelope = envelope_file.as_deref().map(Envelope::load).transpose()?;
     let removed = super::cleanup_stale_domains();
     if removed > 0 {
         eprintln!("[sil] removed {removed} stale domain(s) of dead runs");
@@ -280,7 +299,7 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
             let mut args = common_args(&domain, a);
             args.extend(seedrun.iter().cloned());
             args.extend(["--record".to_owned(), path.display().to_string()]);
-            if let Some(e) = &a.envelope {
+            if let Some(e) = &envelope_file {
                 args.extend(["--envelope".to_owned(), e.display().to_string()]);
             }
             let mut c = spawn(role::RECORDER, "lander-recorder", &args, &tx)?;
@@ -331,6 +350,9 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
     drop(consumer);
     super::cleanup_dead_nodes(&cfg);
     super::remove_domain(&domain);
+    if let Some(p) = generated {
+        let _ = std::fs::remove_file(p);
+    }
     result
 }
 
