@@ -72,9 +72,15 @@ fn sil(args: &[&str]) -> (i32, Value) {
     sil_unlocked(args)
 }
 
+/// Runs without the pre-flight LinCov (7 s each) unless `args` holds the marker `+lincov` (or
+/// supplies an envelope file).
 fn sil_unlocked(args: &[&str]) -> (i32, Value) {
     let mut all = vec!["sil", "--json"];
-    all.extend_from_slice(args);
+    let with_lincov = args.contains(&"+lincov");
+    if !with_lincov && !args.contains(&"--envelope") {
+        all.push("--no-lincov");
+    }
+    all.extend(args.iter().filter(|a| **a != "+lincov"));
     let (code, out) = lander(&all);
     let v: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("summary of sil {args:?}: {e}\n{out}"));
     assert_eq!(v["exit_code"].as_i64(), Some(i64::from(code)), "exit code and summary disagree");
@@ -222,7 +228,7 @@ fn two_sil_runs_at_once_land_bit_identical_to_in_process_and_the_recording_repla
     let s = sim::scenario::baseline();
     let record = tmp("seed1.mcap");
     let record_s = record.to_str().unwrap().to_owned();
-    let a = std::thread::spawn(move || sil(&["--seed", "1", "--record", &record_s]));
+    let a = std::thread::spawn(move || sil(&["--seed", "1", "--record", &record_s, "+lincov"]));
     let b = std::thread::spawn(|| sil(&["--seed", "2"]));
     let mut cmds1 = Vec::new();
     let r1 = run_dispersed_observed(&s, 1, 0, &mut |_| {}, &mut |_, c| cmds1.push(*c)).unwrap();
@@ -252,9 +258,14 @@ fn two_sil_runs_at_once_land_bit_identical_to_in_process_and_the_recording_repla
         let bits: Vec<u64> = serde_json::from_value(v["final_truth_bits"].clone()).unwrap();
         assert_eq!(bits, truth_bits(&r.final_truth), "final truth differs");
         assert_eq!(v["frames_checked"].as_u64().unwrap() as usize, r.frames.len());
-        // The baseline filter is consistent: the live check passes.
+        // The baseline filter is consistent: the live check passes, against the filter's own 3σ
+        // and (seed 1) against the envelope LinCov computed before the flight.
         assert_eq!(v["check"]["pass"], true, "{}", v["check"]);
-        assert!(v["check"]["lincov"].is_null());
+        if v["seed"] == 1 {
+            assert_eq!(v["check"]["lincov"]["pass"], true, "{}", v["check"]);
+        } else {
+            assert!(v["check"]["lincov"].is_null());
+        }
         assert_eq!(v["plant"]["out_of_sequence"], 0);
         assert_eq!(v["fsw"]["frames_refused"], 0);
         assert!(v["ipc_round_trip"]["samples"].as_u64().unwrap() as usize == r.frames.len());
