@@ -60,9 +60,9 @@ fn chi_square_quantiles_are_accurate() {
 }
 
 /// A CI-sized campaign agrees with LinCov: every compared quantity (navigation errors at PDI and
-/// at the start of terminal descent, PDI time, touchdown position, velocity, relative navigation
-/// error and ΔV: 28 rows) has its Monte Carlo σ / LinCov σ inside the interval 40 runs allow.
-/// The intervals are family-wise: z = 3.04 gives each row 1 − 0.05/28 (Bonferroni), so the
+/// at the start of terminal descent (position, velocity, relative position, attitude), PDI time,
+/// touchdown position, velocity, relative navigation error and ΔV: 34 rows) has its Monte Carlo σ / LinCov σ inside the interval 40 runs allow.
+/// The intervals are family-wise: z = 3.09 gives each row 1 − 0.05/34 (Bonferroni), so the
 /// whole table has at least 95 % coverage if LinCov is right; 5 % is added on each side for the
 /// linearization (the filter's and the guidance's nonlinearity over kilometre-sized errors).
 #[test]
@@ -72,9 +72,9 @@ fn ci_campaign_agrees_with_lincov() {
     let shard = run_shard(&s, seed, runs, 0, 1, false).unwrap();
     let st = statistics(shard.members, seed, runs).unwrap();
     let l = covariance::run(&s, &covariance::Options::default()).unwrap();
-    let c = tools::compare::compare(&l, &st, 3.04, 0.05);
+    let c = tools::compare::compare(&l, &st, 3.09, 0.05);
     eprintln!("{}", tools::compare::text(&c));
-    assert_eq!(c.rows.len(), 28);
+    assert_eq!(c.rows.len(), 34);
     for r in &c.rows {
         assert!(
             r.agrees,

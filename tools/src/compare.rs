@@ -97,6 +97,16 @@ pub fn compare(l: &LinCov, mc: &CampaignStats, z: f64, allowance: f64) -> Compar
                 m.n,
             );
         }
+        for (i, b) in ["x", "y", "z"].iter().enumerate() {
+            let k = 1.0 / interfaces::constants::ARCSEC_RAD;
+            push(
+                name,
+                format!("nav error attitude body {b} [arcsec]"),
+                s3(r.p_true_att[i][i]) * k,
+                m.nav_error_sigma[6 + i] * k,
+                m.n,
+            );
+        }
     }
     if let (Some(_), Some(m)) = (l.event(Event::Pdi), mc.events.first())
         && l.shaped
