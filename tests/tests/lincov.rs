@@ -48,3 +48,39 @@ fn baseline_lincov_matches_the_flight_software_and_the_shaping_property() {
     assert!(sigma(&lf.position, 0) > 1.0 && sigma(&lf.position, 1) > 1.0);
     assert!(l.min_rel_eigenvalue > -PSD_TOL);
 }
+
+/// The error budget is exact: the closed loop is linear in the dispersions and the groups are
+/// independent, so their variances add up to the full run's (1e-6: round-off of ~1e5 operations;
+/// a source missed by every group, or counted twice, would be off by its whole share).
+#[test]
+fn budget_groups_add_up_to_the_full_run() {
+    let s = sim::scenario::baseline();
+    let b = covariance::budget::budget(&s, &Options::default()).expect("budget runs");
+    eprintln!("{}", covariance::budget::text(&b));
+    assert_eq!(b.groups.len(), 9);
+    assert!(b.rss_mismatch < 1e-6, "RSS of the groups differs from the full run by {:.3e}", b.rss_mismatch);
+    // Every group contributes somewhere, and the touchdown footprint is the TRN's (its map error
+    // and noise set the last position fix).
+    for g in &b.groups {
+        assert!(g.sigma3.iter().any(|&v| v > 0.0), "group {} contributes nothing", g.group);
+    }
+    let i = b.quantities.iter().position(|q| q.starts_with("touchdown position downrange")).unwrap();
+    let trn = b.groups.iter().find(|g| g.group == "trn").unwrap().sigma3[i];
+    assert!(trn / b.all.sigma3[i] > 0.9, "TRN share of the touchdown footprint {:.2}", trn / b.all.sigma3[i]);
+}
+
+/// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
+#[test]
+fn trade_studies_have_their_cases() {
+    use covariance::trade::{Study, case_count, cases};
+    let s = sim::scenario::baseline();
+    assert_eq!(case_count(Study::MultiParameter, &s).unwrap(), 36);
+    assert_eq!(case_count(Study::ThrustAccel, &s).unwrap(), 8);
+    assert_eq!(case_count(Study::InertialNav, &s).unwrap(), 9);
+    assert!(case_count(Study::TrnAltitude, &s).unwrap() >= 8);
+    // "No trigger" is the time trigger at the reference PDI time.
+    let c = cases(Study::MultiParameter, &s, 3328.72).unwrap();
+    let untriggered = c.iter().filter(|c| c.scenario.pdi.trigger == interfaces::scenario::PdiTrigger::Time).count();
+    assert_eq!(untriggered, 18);
+    assert!(Study::from_name("nope").is_err());
+}
