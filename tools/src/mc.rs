@@ -33,6 +33,8 @@ pub struct Point {
     pub relative_nav_error: [f64; 3],
     /// NEES of position, velocity and attitude error (3 degrees of freedom each).
     pub nees: [f64; 3],
+    /// The filter's own 1σ of the navigation error, in the axes of `nav_error`.
+    pub filter_sigma: [f64; 9],
     /// ΔV dispersion \[m/s\].
     pub dv_dispersion: f64,
 }
@@ -102,7 +104,28 @@ fn point(smp: &NavSample, reference: Option<&crate::closed_loop::Sample>) -> Poi
             nees(&[ea.x, ea.y, ea.z], &smp.cov, 6),
         ],
         dv_dispersion: dv,
+        filter_sigma: filter_sigma(&smp.cov, &l_true),
     }
+}
+
+/// 1σ per axis of the filter's position and velocity covariance rotated into `l` (MCI → LVLH),
+/// and of its attitude covariance (body).
+fn filter_sigma(cov: &[[f64; 9]; 9], l: &interfaces::Mat3) -> [f64; 9] {
+    let block = |first: usize| interfaces::Mat3::from_fn(|i, j| cov[first + i][first + j]);
+    let (p, v, a) = (block(0), block(3), block(6));
+    let (pl, vl) = (l * p * l.transpose(), l * v * l.transpose());
+    let s = |x: f64| x.max(0.0).sqrt();
+    [
+        s(pl[(0, 0)]),
+        s(pl[(1, 1)]),
+        s(pl[(2, 2)]),
+        s(vl[(0, 0)]),
+        s(vl[(1, 1)]),
+        s(vl[(2, 2)]),
+        s(a[(0, 0)]),
+        s(a[(1, 1)]),
+        s(a[(2, 2)]),
+    ]
 }
 
 /// Reference sample nearest in time (the reference is sampled every frame).

@@ -345,3 +345,162 @@ pub fn lincov_plots(
     }
     Ok(out)
 }
+
+/// Figures of a campaign against LinCov: each run's navigation error per axis (thin lines, at
+/// most `max_runs` of them) with the LinCov ±3σ of the true navigation error and the filter's own
+/// ±3σ (the campaign's mean), and each run's position dispersion with the LinCov ±3σ of the true
+/// dispersion; over the whole flight and over the last 200 s.
+pub fn campaign_plots(
+    l: &covariance::LinCov,
+    runs: &[crate::mc::CampaignRun],
+    max_runs: usize,
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
+    use covariance::engine::Cov3;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let t_end = l.records.last().map_or(0.0, |r| r.t_s);
+    let s3 = |c: &Cov3, i: usize| 3.0 * c[i][i].max(0.0).sqrt();
+    let axes = ["downrange", "crossrange", "altitude"];
+    let body = ["x", "y", "z"];
+    type Pick = fn(&covariance::Record) -> Cov3;
+    /// File stem, title, unit, scale, index into the Point arrays, LinCov block, axis, whether a
+    /// dispersion.
+    type Fig<'a> = (String, String, &'a str, f64, usize, Pick, usize, bool);
+    let mut figs: Vec<Fig> = Vec::new();
+    for i in 0..3 {
+        figs.push((
+            format!("mc_nav_position_{}", axes[i]),
+            format!("Position navigation error, {}", axes[i]),
+            "m",
+            1.0,
+            i,
+            |r| r.p_true_pos,
+            i,
+            false,
+        ));
+        figs.push((
+            format!("mc_nav_velocity_{}", axes[i]),
+            format!("Velocity navigation error, {}", axes[i]),
+            "m/s",
+            1.0,
+            3 + i,
+            |r| r.p_true_vel,
+            i,
+            false,
+        ));
+        figs.push((
+            format!("mc_nav_attitude_{}", body[i]),
+            format!("Attitude navigation error, body {}", body[i]),
+            "arcsec",
+            1.0 / interfaces::constants::ARCSEC_RAD,
+            6 + i,
+            |r| r.p_true_att,
+            i,
+            false,
+        ));
+        figs.push((
+            format!("mc_dispersion_position_{}", axes[i]),
+            format!("True position dispersion, {}", axes[i]),
+            "m",
+            1.0,
+            i,
+            |r| r.d_true_pos,
+            i,
+            true,
+        ));
+    }
+    let mut out = Vec::new();
+    for (stem, title, unit, k, idx, pick, ax, disp) in figs {
+        for (suffix, t0, label) in [("", f64::NEG_INFINITY, "whole flight"), ("_final", t_end - 200.0, "last 200 s")] {
+            let mut series = Vec::new();
+            for r in runs.iter().take(max_runs) {
+                let pts: Vec<(f64, f64)> = r
+                    .grid
+                    .iter()
+                    .flatten()
+                    .filter(|p| p.t_s >= t0)
+                    .map(|p| (p.t_s, k * if disp { p.dispersion[idx] } else { p.nav_error[idx] }))
+                    .filter(|(_, y)| y.is_finite())
+                    .collect();
+                series.push(Series { name: "", points: pts, color: RGBColor(150, 150, 150) });
+            }
+            let lin: Vec<(f64, f64)> =
+                l.records.iter().filter(|r| r.t_s >= t0).map(|r| (r.t_s, k * s3(&pick(r), ax))).collect();
+            series.push(Series { name: "LinCov +3σ", points: lin.clone(), color: RED });
+            series.push(Series {
+                name: "LinCov −3σ", points: lin.iter().map(|&(t, y)| (t, -y)).collect(), color: RED
+            });
+            if !disp {
+                // The filter's own 3σ, averaged over the runs at each grid time.
+                let n_grid = runs.iter().map(|r| r.grid.len()).max().unwrap_or(0);
+                let mut fs = Vec::new();
+                for g in 0..n_grid {
+                    let vals: Vec<(f64, f64)> = runs
+                        .iter()
+                        .filter_map(|r| r.grid.get(g).copied().flatten())
+                        .map(|p| (p.t_s, p.filter_sigma[idx]))
+                        .collect();
+                    if let Some(&(t, _)) = vals.first()
+                        && t >= t0
+                    {
+                        let m = vals.iter().map(|v| v.1).sum::<f64>() / vals.len() as f64;
+                        fs.push((t, 3.0 * k * m));
+                    }
+                }
+                series.push(Series { name: "filter +3σ", points: fs.clone(), color: BLUE });
+                series.push(Series {
+                    name: "filter −3σ",
+                    points: fs.iter().map(|&(t, y)| (t, -y)).collect(),
+                    color: BLUE,
+                });
+            }
+            let p = dir.join(format!("{stem}{suffix}.svg"));
+            line_plot_quiet(
+                &p,
+                &format!("{title} ({label}, {} runs)", runs.len().min(max_runs)),
+                "time [s]",
+                unit,
+                &series,
+            )?;
+            out.push(p);
+        }
+    }
+    Ok(out)
+}
+
+/// [`line_plot`] with a legend only for the named series (the runs are unnamed).
+fn line_plot_quiet(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<()> {
+    let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for s in series {
+        for &(x, y) in &s.points {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+    }
+    if !(x0 < x1 && y0 < y1) {
+        (x0, x1, y0, y1) = (0.0, 1.0, -1.0, 1.0);
+    }
+    let pad = (y1 - y0) * 0.05;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
+    chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
+    for s in series {
+        let c = s.color;
+        let width = if s.name.is_empty() { 1 } else { 2 };
+        let drawn = chart.draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(width)))?;
+        if !s.name.is_empty() {
+            drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+        }
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
+}

@@ -130,6 +130,10 @@ enum Cmd {
         /// Relative linearization allowance added to each side of the comparison's intervals.
         #[arg(long, default_value_t = 0.05)]
         allowance: f64,
+        /// Write SVG figures overlaying the runs' navigation errors and dispersions on the LinCov
+        /// ±3σ and the filter's own ±3σ into this directory (runs LinCov; not with --merge).
+        #[arg(long)]
+        plots: Option<PathBuf>,
     },
     /// Software in the loop: the plant, the flight-software host and the recorder as separate
     /// processes over iceoryx2, lockstepped; the navigation error checked live against the
@@ -319,7 +323,7 @@ fn run() -> Result<()> {
                 print!("{}", covariance::trade::text(&r));
             }
         }
-        Cmd::Mc { runs, seed, scenario, threads, shard, json, out, merge, compare, allowance } => {
+        Cmd::Mc { runs, seed, scenario, threads, shard, json, out, merge, compare, allowance, plots } => {
             if let Some(t) = threads {
                 rayon::ThreadPoolBuilder::new().num_threads(t).build_global()?;
             }
@@ -346,6 +350,18 @@ fn run() -> Result<()> {
                     eprintln!("wrote {}", p.display());
                 } else if k > 1 {
                     anyhow::bail!("a shard needs --out DIR to write its runs to");
+                }
+                if let Some(dir) = &plots {
+                    if k != 1 {
+                        anyhow::bail!("--plots needs the whole campaign (no --shard)");
+                    }
+                    let l = covariance::run(
+                        &s,
+                        &covariance::Options { sample_every_s: 2.0, ..covariance::Options::default() },
+                    )?;
+                    for p in tools::plots::campaign_plots(&l, &sh.members, 50, dir)? {
+                        eprintln!("wrote {}", p.display());
+                    }
                 }
                 if k == 1 { Some(tools::mc::statistics(sh.members, seed, runs)?) } else { None }
             };
