@@ -232,7 +232,7 @@ struct Acc {
     dirty: bool,
     /// A frame map held over consecutive coast frames, their count, and the inputs of the latest
     /// of them (its map is evaluated when the run of frames is composed).
-    held: Option<(Frame, u32, Option<Box<PreInputs>>)>,
+    held: Option<(Frame, u32, Option<PreInputs>)>,
 }
 
 /// What [`pre_map`] needs for one frame.
@@ -240,7 +240,8 @@ struct Acc {
 struct PreInputs {
     x_prev: TruthState,
     cmd_prev: interfaces::msgs::ActuatorCmd,
-    s_prev: LocalRows<6>,
+    /// Shared: a run of held coast frames keeps the same command Jacobian.
+    s_prev: std::rc::Rc<LocalRows<6>>,
     x_now: TruthState,
     nav_prev: Estimate,
     imu: ImuData,
@@ -393,7 +394,7 @@ impl Acc {
         match &mut self.held {
             Some((_, n, last)) => {
                 *n += 1;
-                *last = Some(Box::new(inputs));
+                *last = Some(inputs);
             }
             None => self.held = Some((ctx.frame(&inputs), 1, None)),
         }
@@ -1051,7 +1052,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
     let mut records = Vec::new();
     let mut prev_truth = *plant.truth();
     let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
-    let mut s_prev = LocalRows::<6>::zeros();
+    let mut s_prev = std::rc::Rc::new(LocalRows::<6>::zeros());
     let mut propagated_ns: u64 = 0;
     let mut last_time: Option<u64> = None;
     let mut param_ds = 0.0;
@@ -1084,7 +1085,14 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         // --- The frame's propagation (truth, IMU, filter) ----------------------------------------
         let mut epoch = false;
         if gap > 0 {
-            let inputs = PreInputs { x_prev: prev_truth, cmd_prev: prev_cmd, s_prev, x_now: truth, nav_prev, imu };
+            let inputs = PreInputs {
+                x_prev: prev_truth,
+                cmd_prev: prev_cmd,
+                s_prev: s_prev.clone(),
+                x_now: truth,
+                nav_prev,
+                imu,
+            };
             if opts.hold_coast && prev_phase == Phase::Coast && !engine_on {
                 acc.hold(&ctx, inputs);
             } else {
@@ -1335,7 +1343,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         // The next frame's map needs this frame's command Jacobian unless it reuses a held map.
         let reuse = opts.hold_coast && acc.held.is_some() && tel.phase == Phase::Coast;
         if !reuse {
-            s_prev = lin::command_jacobian(fsw.gnc(), &nav_now, now, &fsw.gnc().guidance());
+            s_prev = std::rc::Rc::new(lin::command_jacobian(fsw.gnc(), &nav_now, now, &fsw.gnc().guidance()));
         }
         prev_phase = tel.phase;
         prev_nav_omega = nav_now.omega;
