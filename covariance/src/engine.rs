@@ -1745,6 +1745,188 @@ mod tests {
         assert!(d < 1e-12, "power vs composition: {d:.3e}");
     }
 
+    /// Second-order check of a linear prediction: the residual of `f(ε d) − f(0) ≈ ε J d` falls
+    /// at least 3× when ε halves (4× for a smooth function; a wrong first-order term halves it),
+    /// and is below `rel` of the change at ε = 1.
+    fn assert_second_order<const R: usize>(
+        what: &str,
+        f: impl Fn(f64) -> SVector<f64, R>,
+        pred: impl Fn(f64) -> SVector<f64, R>,
+        rel: f64,
+    ) {
+        let r1 = f(1.0) - pred(1.0);
+        let r2 = f(0.5) - pred(0.5);
+        let change = f(1.0).norm();
+        eprintln!("{what}: change {change:.3e}, residual {:.3e} → {:.3e}", r1.norm(), r2.norm());
+        assert!(r1.norm() <= rel * change, "{what}: residual {:.3e} of a change {change:.3e}", r1.norm());
+        if r1.norm() > 1e-12 * (1.0 + change) {
+            assert!(
+                r1.norm() / r2.norm() > 3.0,
+                "{what}: residual not second order ({:.3e} → {:.3e})",
+                r1.norm(),
+                r2.norm()
+            );
+        }
+    }
+
+    #[test]
+    fn guidance_map_and_truth_measurement_sensitivities_match_their_functions() {
+        let s = sim::scenario::baseline();
+        // Braking (quadratic guidance) and terminal descent.
+        for t_s in [3450.0, 3950.0] {
+            let at = fly_to(&s, (t_s / 0.02) as u64);
+            let gnc = at.fsw.gnc().clone();
+            let nav = at.fsw.filter().x;
+            let now = TimeNs(at.plant.time().0 - 20_000_000);
+            let c_prev = gnc.last_thrust_body();
+            let g = lin::guidance_jacobian(&gnc, &nav, now, &c_prev);
+            let d = perturbation(1.0);
+            let out = |eps: f64| -> SVector<f64, 6> {
+                let mut x = nav;
+                let mut dx = fsw::nav::ErrVec::zeros();
+                for k in 0..13 {
+                    dx[idx::POS + k] = eps * d[loc::H_POS + k];
+                }
+                for k in 0..3 {
+                    dx[idx::SITE + k] = eps * d[loc::H_SITE + k];
+                    dx[idx::GD + k] = eps * d[loc::H_GD + k];
+                }
+                x.inject(&dx);
+                let c = c_prev + seg(&d, loc::M_CMD) * eps;
+                let gg = gnc.guidance_at(&fsw::partition::nav_state(&x, now), &c).unwrap();
+                let g0 = gnc.guidance_at(&fsw::partition::nav_state(&nav, now), &c_prev).unwrap();
+                SVector::<f64, 6>::from_iterator(
+                    (gg.a_mci - g0.a_mci).iter().chain((gg.jerk_mci - g0.jerk_mci).iter()).copied(),
+                )
+            };
+            let mut dn = d;
+            // Only the inputs guidance reads (the estimate's fast and coupled parts and c).
+            for l in [loc::M_GA, loc::M_GJ] {
+                for k in 0..3 {
+                    dn[l + k] = 0.0;
+                }
+            }
+            for l in 0..loc::NL {
+                let keep = (loc::H_POS..loc::H_DV).contains(&l)
+                    || (loc::M_CMD..loc::M_CMD + 3).contains(&l)
+                    || (loc::H_SITE..loc::H_SITE + 3).contains(&l)
+                    || (loc::H_GD..loc::H_GD + 3).contains(&l);
+                if !keep {
+                    dn[l] = 0.0;
+                }
+            }
+            assert_second_order(&format!("guidance at {t_s} s"), out, |eps| g * dn * eps, 1e-3);
+        }
+        // Truth sensitivities of the aiding measurements, at a TRN-window frame.
+        let at = fly_to(&s, (3770.0 / 0.02) as u64);
+        let x = *at.plant.truth();
+        let site = at.plant.site_mci();
+        let tp = TruthParams {
+            site,
+            map: Vec3::zeros(),
+            star: Vec3::zeros(),
+            alt: [0.0; 3],
+            trn: ErrorParams::ZERO,
+            velm: ErrorParams::ZERO,
+        };
+        let d13 = [3.0, -2.0, 1.0, 0.02, -0.01, 0.015, 2e-5, -1e-5, 3e-5, 1e-6, -2e-6, 1e-6, 0.0];
+        let dp = |eps: f64| TruthParams {
+            site: site + Vec3::new(1.0, -2.0, 0.5) * eps,
+            map: Vec3::new(0.5, 0.3, -0.2) * eps,
+            star: Vec3::new(1e-5, -2e-5, 1e-5) * eps,
+            alt: [1e-4 * eps, 0.1 * eps, 2.0 * eps],
+            trn: ErrorParams {
+                scale: Vec3::repeat(1e-4 * eps),
+                misalignment: Vec3::new(1e-5, -1e-5, 2e-5) * eps,
+                bias: Vec3::new(0.5, -0.5, 0.2) * eps,
+            },
+            velm: ErrorParams {
+                scale: Vec3::repeat(1e-3 * eps),
+                misalignment: Vec3::new(-1e-4, 1e-4, 2e-4) * eps,
+                bias: Vec3::new(1e-3, -1e-3, 2e-3) * eps,
+            },
+        };
+        let moved = |eps: f64| {
+            let mut dd = d13;
+            for v in dd.iter_mut() {
+                *v *= eps;
+            }
+            lin::truth_plus(&x, &dd)
+        };
+        // The perturbation in the sensitivity's columns.
+        let dvec = |eps: f64| -> Vec<(usize, f64)> {
+            let p = dp(eps);
+            let mut v: Vec<(usize, f64)> = (0..13).map(|k| (T + idx::POS + k, d13[k] * eps)).collect();
+            for k in 0..3 {
+                v.push((T + idx::SITE + k, (p.site - site)[k]));
+                v.push((T + idx::MAP + k, p.map[k]));
+                v.push((T + idx::STAR + k, p.star[k]));
+                v.push((T + idx::ALT_SCALE + k, p.alt[k]));
+            }
+            for k in 0..9 {
+                let at9 = |e: &ErrorParams| [e.scale, e.misalignment, e.bias][k / 3][k % 3];
+                v.push((T + idx::TRN + k, at9(&p.trn)));
+                v.push((T + idx::VELM + k, at9(&p.velm)));
+            }
+            v
+        };
+        let predict = |h: &[(usize, SMatrix<f64, 3, 1>)], eps: f64| -> SVector<f64, 3> {
+            let dv = dvec(eps);
+            let mut out = SVector::<f64, 3>::zeros();
+            for (a, col) in h {
+                if let Some((_, v)) = dv.iter().find(|(b, _)| b == a) {
+                    out += col * *v;
+                }
+            }
+            out
+        };
+        let trn = |xx: &TruthState, p: &TruthParams| {
+            SMatrix::<f64, 3, 1>::from(sim::sensors::trn(xx, &p.site, &p.map, &p.trn, &Vec3::zeros()))
+        };
+        let h = truth_sensitivity(&x, &tp, trn);
+        assert_second_order(
+            "TRN truth sensitivity",
+            |eps| trn(&moved(eps), &dp(eps)) - trn(&x, &tp),
+            |eps| predict(&h, eps),
+            1e-3,
+        );
+        let vel = |xx: &TruthState, p: &TruthParams| {
+            SMatrix::<f64, 3, 1>::from(sim::sensors::velocimeter(xx, &p.velm, &Vec3::zeros()))
+        };
+        let h = truth_sensitivity(&x, &tp, vel);
+        assert_second_order(
+            "velocimeter truth sensitivity",
+            |eps| vel(&moved(eps), &dp(eps)) - vel(&x, &tp),
+            |eps| predict(&h, eps),
+            1e-3,
+        );
+        let q_ref = sim::sensors::star_tracker(&x, &Vec3::zeros(), &Vec3::zeros());
+        let st = |xx: &TruthState, p: &TruthParams| {
+            SMatrix::<f64, 3, 1>::from(attitude_error_body(
+                &sim::sensors::star_tracker(xx, &p.star, &Vec3::zeros()),
+                &q_ref,
+            ))
+        };
+        let h = truth_sensitivity(&x, &tp, st);
+        assert_second_order(
+            "star tracker truth sensitivity",
+            |eps| st(&moved(eps), &dp(eps)) - st(&x, &tp),
+            |eps| predict(&h, eps),
+            1e-3,
+        );
+        let alt = |xx: &TruthState, p: &TruthParams| {
+            let v = sim::sensors::altimeter(xx, &p.site, false, p.alt[0], p.alt[1], p.alt[2], 0.0);
+            SMatrix::<f64, 3, 1>::new(v, 0.0, 0.0)
+        };
+        let h = truth_sensitivity(&x, &tp, alt);
+        assert_second_order(
+            "altimeter truth sensitivity",
+            |eps| alt(&moved(eps), &dp(eps)) - alt(&x, &tp),
+            |eps| predict(&h, eps),
+            1e-3,
+        );
+    }
+
     #[test]
     fn frame_map_matches_the_nonlinear_closed_loop_frame() {
         let s = sim::scenario::baseline();
