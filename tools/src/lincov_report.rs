@@ -71,7 +71,8 @@ pub fn event_table(l: &LinCov) -> String {
 /// Selects one covariance block of a record.
 type Block = fn(&Record) -> &Cov3;
 
-/// CSV of the records: 3σ per axis of every block.
+/// CSV of the records: 3σ per axis of every block (LVLH downrange, crossrange, altitude; attitude
+/// in body axes, radians).
 pub fn csv(l: &LinCov) -> String {
     let blocks: [(&str, Block); 12] = [
         ("d_true_pos", |r| &r.d_true_pos),
@@ -89,7 +90,9 @@ pub fn csv(l: &LinCov) -> String {
     ];
     let mut out = String::from("t_s,phase,event");
     for (n, _) in &blocks {
-        for ax in ["dr", "cr", "alt"] {
+        // Attitude blocks are in body axes; the others in LVLH.
+        let axes = if n.ends_with("att") { ["body_x", "body_y", "body_z"] } else { ["dr", "cr", "alt"] };
+        for ax in axes {
             let _ = write!(out, ",{n}_{ax}_3sigma");
         }
     }
