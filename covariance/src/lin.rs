@@ -56,6 +56,19 @@ fn unit(i: usize, h: f64) -> ErrVec {
     d
 }
 
+/// Central differences of `f` with respect to the estimate's components read by guidance and
+/// steering ([`GNC_INPUTS`]), written into their local columns of `j`.
+fn nav_columns<const R: usize>(f: impl Fn(&Estimate) -> SMatrix<f64, R, 1>, x: &Estimate, j: &mut LocalRows<R>) {
+    for &i in &GNC_INPUTS {
+        let Some(l) = nav_local(i) else { continue };
+        let h = nav_step(i);
+        let (mut xp, mut xm) = (*x, *x);
+        xp.inject(&unit(i, h));
+        xm.inject(&unit(i, -h));
+        j.set_column(l, &((f(&xp) - f(&xm)) / (2.0 * h)));
+    }
+}
+
 fn cmd_vec(gnc: &Gnc, x: &Estimate, now: TimeNs, g: &GuidanceCmd) -> SMatrix<f64, 6, 1> {
     let c = gnc.command_at(&nav_state(x, now), g);
     SMatrix::<f64, 6, 1>::from_iterator(c.a_cmd_body.iter().chain(c.torque_body.iter()).copied())
@@ -65,28 +78,12 @@ fn cmd_vec(gnc: &Gnc, x: &Estimate, now: TimeNs, g: &GuidanceCmd) -> SMatrix<f64
 /// the estimate's components read by [`Gnc::command_at`] and the held guidance command.
 pub fn command_jacobian(gnc: &Gnc, x: &Estimate, now: TimeNs, g: &GuidanceCmd) -> LocalRows<6> {
     let mut j = LocalRows::<6>::zeros();
-    for &i in &GNC_INPUTS {
-        let Some(l) = nav_local(i) else { continue };
-        let h = nav_step(i);
-        let (mut xp, mut xm) = (*x, *x);
-        xp.inject(&unit(i, h));
-        xm.inject(&unit(i, -h));
-        let col = (cmd_vec(gnc, &xp, now, g) - cmd_vec(gnc, &xm, now, g)) / (2.0 * h);
-        j.set_column(l, &col);
-    }
-    for k in 0..6 {
-        let h = 1e-6;
-        let (mut gp, mut gm) = (*g, *g);
-        if k < 3 {
-            gp.a_mci[k] += h;
-            gm.a_mci[k] -= h;
-        } else {
-            gp.jerk_mci[k - 3] += h;
-            gm.jerk_mci[k - 3] -= h;
-        }
-        let col = (cmd_vec(gnc, x, now, &gp) - cmd_vec(gnc, x, now, &gm)) / (2.0 * h);
-        j.set_column(loc::M_GA + k, &col);
-    }
+    nav_columns(|xx| cmd_vec(gnc, xx, now, g), x, &mut j);
+    let held = [g.a_mci, g.jerk_mci];
+    let cols = d3(|v| cmd_vec(gnc, x, now, &GuidanceCmd { a_mci: *v, ..*g }), &held[0], 1e-6);
+    j.fixed_columns_mut::<3>(loc::M_GA).copy_from(&cols);
+    let cols = d3(|v| cmd_vec(gnc, x, now, &GuidanceCmd { jerk_mci: *v, ..*g }), &held[1], 1e-6);
+    j.fixed_columns_mut::<3>(loc::M_GJ).copy_from(&cols);
     j
 }
 
@@ -101,23 +98,9 @@ fn guid_vec(gnc: &Gnc, x: &Estimate, now: TimeNs, c: &Vec3) -> SMatrix<f64, 6, 1
 /// estimate's components read by [`Gnc::guidance_at`] and the previous thrust command.
 pub fn guidance_jacobian(gnc: &Gnc, x: &Estimate, now: TimeNs, c_prev: &Vec3) -> LocalRows<6> {
     let mut j = LocalRows::<6>::zeros();
-    for &i in &GNC_INPUTS {
-        let Some(l) = nav_local(i) else { continue };
-        let h = nav_step(i);
-        let (mut xp, mut xm) = (*x, *x);
-        xp.inject(&unit(i, h));
-        xm.inject(&unit(i, -h));
-        let col = (guid_vec(gnc, &xp, now, c_prev) - guid_vec(gnc, &xm, now, c_prev)) / (2.0 * h);
-        j.set_column(l, &col);
-    }
-    for k in 0..3 {
-        let h = 1e-6;
-        let (mut cp, mut cm) = (*c_prev, *c_prev);
-        cp[k] += h;
-        cm[k] -= h;
-        let col = (guid_vec(gnc, x, now, &cp) - guid_vec(gnc, x, now, &cm)) / (2.0 * h);
-        j.set_column(loc::M_CMD + k, &col);
-    }
+    nav_columns(|xx| guid_vec(gnc, xx, now, c_prev), x, &mut j);
+    let cols = d3(|c| guid_vec(gnc, x, now, c), c_prev, 1e-6);
+    j.fixed_columns_mut::<3>(loc::M_CMD).copy_from(&cols);
     j
 }
 
