@@ -45,11 +45,13 @@ pub(crate) fn line_plot(
         .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
     chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
     for s in series {
+        // Unnamed series (e.g. the individual runs of a campaign) are thin and not in the legend.
         let c = s.color;
-        chart
-            .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))?
-            .label(s.name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+        let width = if s.name.is_empty() { 1 } else { 2 };
+        let drawn = chart.draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(width)))?;
+        if !s.name.is_empty() {
+            drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+        }
     }
     for &(x, label) in marks {
         if x >= x0 && x <= x1 {
@@ -455,52 +457,16 @@ pub fn campaign_plots(
                 });
             }
             let p = dir.join(format!("{stem}{suffix}.svg"));
-            line_plot_quiet(
+            line_plot(
                 &p,
                 &format!("{title} ({label}, {} runs)", runs.len().min(max_runs)),
                 "time [s]",
                 unit,
                 &series,
+                &[],
             )?;
             out.push(p);
         }
     }
     Ok(out)
-}
-
-/// [`line_plot`] with a legend only for the named series (the runs are unnamed).
-fn line_plot_quiet(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<()> {
-    let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for s in series {
-        for &(x, y) in &s.points {
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
-    }
-    if !(x0 < x1 && y0 < y1) {
-        (x0, x1, y0, y1) = (0.0, 1.0, -1.0, 1.0);
-    }
-    let pad = (y1 - y0) * 0.05;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
-    chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
-    for s in series {
-        let c = s.color;
-        let width = if s.name.is_empty() { 1 } else { 2 };
-        let drawn = chart.draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(width)))?;
-        if !s.name.is_empty() {
-            drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
-        }
-    }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
-    root.present()?;
-    Ok(())
 }
