@@ -246,8 +246,7 @@ fn gravity(r: &Vec3) -> Vec3 {
 
 /// Surface speed v⊥ (Eq. 3.40/3.76) \[m/s\].
 pub fn surface_speed(r: &Vec3, v: &Vec3) -> f64 {
-    let ir = r.normalize();
-    (v - ir * ir.dot(v) - omega_moon_mci().cross(r)).norm()
+    interfaces::conventions::horizontal_surface_speed(r, v)
 }
 
 /// Decay rates λ of the 66 Markov parameters at surface speed `v_surf` \[1/s\], and their σ.

@@ -226,6 +226,14 @@ pub fn height_above_site(r: &Vec3, r_site: &Vec3) -> f64 {
     (r - r_site).dot(&r_site.normalize())
 }
 
+/// Horizontal speed over the rotating surface \[m/s\] (Eq. 3.40/3.76): the rate at which the
+/// distance-correlated processes (gravity disturbance, terrain) decorrelate, for the plant's
+/// processes and the filter's model alike.
+pub fn horizontal_surface_speed(r: &Vec3, v: &Vec3) -> f64 {
+    let ir = r.normalize();
+    (v - ir * ir.dot(v) - omega_moon_mci().cross(r)).norm()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

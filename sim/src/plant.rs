@@ -28,7 +28,7 @@ use crate::sensors;
 use crate::site::Site;
 use crate::{Mat3, Quat, Vec3};
 use interfaces::constants::R_MOON_M;
-use interfaces::conventions::{TimeNs, coast_direction, enu_axes, lvlh_to_mci, omega_moon_mci, to_thesis};
+use interfaces::conventions::{TimeNs, coast_direction, enu_axes, lvlh_to_mci, to_thesis};
 use interfaces::errmodel::ErrorParams;
 use interfaces::errspec::{Corr, DeviceSpec, ErrorSpec, MarkovSpec, WindowSpec};
 use interfaces::msgs::{ActuatorCmd, ImuSample, Sample, SensorFrame};
@@ -123,12 +123,7 @@ pub fn nominal_initial_state(s: &Scenario) -> TruthState {
     TruthState { r_mci: r, v_mci: v, q_body_to_mci: q, omega_body: q.inverse() * rate, dv_m_s: 0.0 }
 }
 
-/// Horizontal speed over the rotating surface \[m/s\]: the rate at which the distance-correlated
-/// processes (gravity disturbance, terrain) decorrelate (Eq. 3.40).
-pub fn horizontal_surface_speed(r: &Vec3, v: &Vec3) -> f64 {
-    let ir = r.normalize();
-    (v - ir * ir.dot(v) - omega_moon_mci().cross(r)).norm()
-}
+pub use interfaces::conventions::horizontal_surface_speed;
 
 /// The plant.
 #[derive(Clone, Debug)]
