@@ -1034,19 +1034,10 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         FrameCtx { vehicle, model, dt, w: w_var, rz }
     };
     let markov = MarkovModel::new(&spec);
+    // Truth parameter j (0-based within the parameters): the plant's process for the same
+    // specification the filter's model holds.
     let param_corr = |j: usize| -> (f64, sim::processes::Correlation) {
-        // Truth parameter j (0-based within the parameters): the plant's process.
-        let sigma = markov.sigma(j);
-        let rate0 = markov.rate(j, 0.0);
-        let rate1 = markov.rate(j, 1.0);
-        let corr = if rate1 != rate0 {
-            sim::processes::Correlation::Distance(1.0 / (rate1 - rate0))
-        } else if rate0 > 0.0 {
-            sim::processes::Correlation::Time(1.0 / rate0)
-        } else {
-            sim::processes::Correlation::Constant
-        };
-        (sigma, corr)
+        markov.spec(j).map_or((0.0, sim::processes::Correlation::Constant), |m| (m.sigma, sim::plant::corr(m.corr)))
     };
 
     let mut records = Vec::new();

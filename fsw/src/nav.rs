@@ -319,6 +319,11 @@ impl MarkovModel {
         }
     }
 
+    /// The specification of parameter `j` (0-based within the parameters).
+    pub fn spec(&self, j: usize) -> Option<MarkovSpec> {
+        self.specs.get(j).copied()
+    }
+
     /// Steady-state σ of parameter `j` (0-based within the parameters).
     pub fn sigma(&self, j: usize) -> f64 {
         self.specs.get(j).map_or(0.0, |s| s.sigma)

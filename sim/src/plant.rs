@@ -34,7 +34,8 @@ use interfaces::errspec::{Corr, DeviceSpec, ErrorSpec, MarkovSpec, WindowSpec};
 use interfaces::msgs::{ActuatorCmd, ImuSample, Sample, SensorFrame};
 use interfaces::scenario::Scenario;
 
-fn corr(c: Corr) -> Correlation {
+/// The plant's correlation model of an error specification's correlation.
+pub fn corr(c: Corr) -> Correlation {
     match c {
         Corr::Time(t) => Correlation::Time(t),
         Corr::Distance(d) => Correlation::Distance(d),
