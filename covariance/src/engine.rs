@@ -14,7 +14,7 @@
 //! the fast block (35 states) is composed exactly frame by frame; sites rotate and parameters
 //! decay exactly; the frames' white noise is accumulated exactly through the same products.
 
-use crate::layout::{H, LOCAL_TO_AUG, M, N, NA, T, aug_to_local, loc, mem};
+use crate::layout::{H, LOCAL_TO_AUG, M, N, NA, T, aug_to_local, loc};
 use crate::lin::{self, LocalRows};
 use crate::sources::{Group, Sources};
 use anyhow::{Result, bail};
@@ -1294,22 +1294,13 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             if event.is_none() {
                 event = Some(Event::FinalDescent3Km);
             } else {
-                records.push(record(
-                    &c,
-                    &mut phat,
-                    now,
-                    tel.phase,
-                    Some(Event::FinalDescent3Km),
-                    &truth,
-                    &site_t,
-                    None,
-                ));
+                records.push(record(&c, &mut phat, now, tel.phase, Some(Event::FinalDescent3Km), &truth, None));
             }
         }
         if prev_phase != Phase::TerminalDescent && tel.phase == Phase::TerminalDescent {
             flush(&mut c, &mut acc, &ctx);
             if let Some(e) = event.replace(Event::TerminalDescent) {
-                records.push(record(&c, &mut phat, now, tel.phase, Some(e), &truth, &site_t, None));
+                records.push(record(&c, &mut phat, now, tel.phase, Some(e), &truth, None));
             }
         }
         // --- Guidance memory (rate group and phase changes) -----------------------------------------
@@ -1342,7 +1333,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         let grid = k.is_multiple_of(every);
         if grid || event.is_some() {
             flush(&mut c, &mut acc, &ctx);
-            records.push(record(&c, &mut phat, now, tel.phase, event, &truth, &site_t, None));
+            records.push(record(&c, &mut phat, now, tel.phase, event, &truth, None));
         }
         let psd_due = opts.check_psd_every_s.is_some_and(|e| {
             let n = (e / (epoch_ns as f64 * 1e-9)).round().max(1.0) as u64;
@@ -1405,7 +1396,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             let t_s = now.as_secs_f64();
             let rot = mcmf_to_mci(t_s, initial_meridian);
             let lf = (rot * lf_axes).transpose();
-            records.push(record(&ct, &mut phat, now, tel.phase, Some(Event::Touchdown), &truth, &site_t, Some(&lf)));
+            records.push(record(&ct, &mut phat, now, tel.phase, Some(Event::Touchdown), &truth, Some(&lf)));
             break;
         }
     }
@@ -1428,7 +1419,6 @@ fn record(
     phase: Phase,
     event: Option<Event>,
     truth: &TruthState,
-    site: &Vec3,
     lf: Option<&Mat3>,
 ) -> Record {
     let l = lvlh_to_mci(&truth.r_mci, &truth.v_mci).transpose();
@@ -1487,7 +1477,6 @@ fn record(
             velocity_nav_error: blk(&err(idx::VEL), lf),
         }
     });
-    let _ = site;
     Record {
         t_s: now.as_secs_f64(),
         phase,
@@ -1512,11 +1501,6 @@ fn record(
         landing_frame,
     }
 }
-
-/// Memory offset (for tests).
-pub const MEMORY: usize = M;
-/// Memory size.
-pub const MEMORY_LEN: usize = mem::N;
 
 #[cfg(test)]
 mod tests {
