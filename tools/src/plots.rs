@@ -16,6 +16,18 @@ pub(crate) struct Series {
     pub(crate) color: RGBColor,
 }
 
+/// Extent of the points of `series` whose y satisfies `keep`: (x min, x max, y min, y max).
+fn bounds(series: &[Series], keep: impl Fn(f64) -> bool) -> (f64, f64, f64, f64) {
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for &(x, y) in series.iter().flat_map(|s| s.points.iter()).filter(|p| keep(p.1)) {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    (x0, x1, y0, y1)
+}
+
 /// A line chart of `series` with vertical `marks`, as SVG.
 pub(crate) fn line_plot(
     path: &Path,
@@ -27,15 +39,7 @@ pub(crate) fn line_plot(
 ) -> Result<()> {
     let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
     root.fill(&WHITE)?;
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for s in series {
-        for &(x, y) in &s.points {
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
-    }
+    let (x0, x1, y0, y1) = bounds(series, |_| true);
     let pad = (y1 - y0).abs().max(1e-9) * 0.05;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 20))
@@ -151,17 +155,7 @@ fn log_plot(
 ) -> Result<()> {
     let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
     root.fill(&WHITE)?;
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for s in series {
-        for &(x, y) in &s.points {
-            if y > 0.0 && y.is_finite() {
-                x0 = x0.min(x);
-                x1 = x1.max(x);
-                y0 = y0.min(y);
-                y1 = y1.max(y);
-            }
-        }
-    }
+    let (mut x0, mut x1, mut y0, mut y1) = bounds(series, |y| y > 0.0 && y.is_finite());
     if !(x0 < x1 && y0 < y1) {
         (x0, x1, y0, y1) = (0.0, 1.0, 1e-3, 1.0);
     }
