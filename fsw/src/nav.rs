@@ -216,12 +216,13 @@ impl Estimate {
 
     /// Whether every component is finite and the quaternion is a unit quaternion.
     pub fn is_valid(&self) -> bool {
+        // Branch-free folds (the same work every frame, and they vectorize).
+        let finite = |acc: bool, v: &Vec3| acc & v.x.is_finite() & v.y.is_finite() & v.z.is_finite();
         let v = [self.r_site, self.map, self.r, self.v, self.omega, self.star, self.alt, self.g_d];
         let p = [self.gyro, self.torq, self.thr, self.velm, self.trn, self.acc];
-        v.iter().all(|x| x.iter().all(|c| c.is_finite()))
-            && p.iter().all(|e| e.scale.iter().chain(e.misalignment.iter()).chain(e.bias.iter()).all(|c| c.is_finite()))
-            && self.dv.is_finite()
-            && (self.q.norm() - 1.0).abs() < 1e-9
+        let vectors_ok = v.iter().fold(true, finite);
+        let params_ok = p.iter().fold(true, |acc, e| finite(finite(finite(acc, &e.scale), &e.misalignment), &e.bias));
+        vectors_ok & params_ok & self.dv.is_finite() & ((self.q.norm() - 1.0).abs() < 1e-9)
     }
 }
 
@@ -343,6 +344,13 @@ impl MarkovModel {
 /// decay does not depend on the state being propagated; that is the function
 /// [`frame_transition`] linearizes.
 pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt: f64, v_surf: f64) {
+    let d = SVector::<f64, NP>::from_fn(|j, _| model.decay(j, v_surf, dt));
+    propagate_state_decaying(x, imu, dt, &d);
+}
+
+/// [`propagate_state`] with the parameters' decay factors over the frame given (`d[j]` for
+/// parameter `j`).
+fn propagate_state_decaying(x: &mut Estimate, imu: &ImuData, dt: f64, d: &SVector<f64, NP>) {
     let a_c = remove_errors(&imu.accel_raw, &x.acc);
     let q_mid = x.q * Quat::from_scaled_axis(x.omega * (dt * 0.5));
     let a_i = q_mid * a_c;
@@ -360,7 +368,7 @@ pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt:
         x.dv += a_c.norm() * dt;
     }
     // Markov parameters decay exactly (Eq. 3.74-3.75).
-    let decay = |j: usize| model.decay(j - NC, v_surf, dt);
+    let decay = |j: usize| d[j - NC];
     let scale3 = |v: &mut Vec3, i: usize| {
         for k in 0..3 {
             v[k] *= decay(i + k);
@@ -422,6 +430,112 @@ impl CoreTransition {
     /// `A` as a dense matrix.
     pub fn dense(&self) -> CoreMat {
         self.apply(&CoreMat::identity())
+    }
+}
+
+/// The product of the frame transitions of the current covariance interval, `Φ = Φ_k ⋯ Φ_1`, kept
+/// in the block structure every frame's transition has and every product of them keeps: the core
+/// rows of `A` (see [`CoreTransition`]) couple the site to itself, position and velocity to
+/// position, velocity, attitude and rate, attitude to attitude and rate; the rate and ΔV rows are
+/// the identity; the coupled parameters ([`COUPLED`]) reach position, velocity and ΔV only. The
+/// zero blocks are not stored and not multiplied (a third of the work of dense 16 × 16 and 16 × 12
+/// products per frame).
+#[derive(Clone, Copy, Debug)]
+struct IntervalTransition {
+    /// Site ← site.
+    ss: Mat3,
+    /// [position; velocity] ← [position; velocity].
+    u: SMatrix<f64, 6, 6>,
+    /// [position; velocity] ← [attitude; rate].
+    v: SMatrix<f64, 6, 6>,
+    /// Attitude ← attitude.
+    w1: Mat3,
+    /// Attitude ← rate.
+    w2: Mat3,
+    /// [position; velocity] ← coupled parameters.
+    b_pv: SMatrix<f64, 6, NK>,
+    /// ΔV ← coupled parameters.
+    b_dv: SMatrix<f64, 1, NK>,
+}
+
+impl IntervalTransition {
+    const IDENTITY: IntervalTransition = IntervalTransition {
+        ss: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        u: SMatrix::<f64, 6, 6>::from_array_storage(nalgebra::ArrayStorage([
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        ])),
+        v: SMatrix::<f64, 6, 6>::from_array_storage(nalgebra::ArrayStorage([[0.0; 6]; 6])),
+        w1: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        w2: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        b_pv: SMatrix::<f64, 6, NK>::from_array_storage(nalgebra::ArrayStorage([[0.0; 6]; NK])),
+        b_dv: SMatrix::<f64, 1, NK>::from_array_storage(nalgebra::ArrayStorage([[0.0; 1]; NK])),
+    };
+
+    /// `Φ ← Φ_k Φ` for a frame with core transition `tr` and coupling `b` (whose columns act on
+    /// the coupled parameters as they stand at the frame start, i.e. after the interval's decay
+    /// so far, `decayed`).
+    fn push(&mut self, tr: &CoreTransition, b: &Coupling, decayed: &[f64; NK]) {
+        let mut x = SMatrix::<f64, 6, 6>::zeros();
+        let mut y = SMatrix::<f64, 6, 6>::zeros();
+        x.fixed_view_mut::<3, 3>(0, 0).copy_from(&tr.pp);
+        x.fixed_view_mut::<3, 3>(0, 3).copy_from(&tr.pv);
+        x.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr.vp);
+        x.fixed_view_mut::<3, 3>(3, 3).copy_from(&tr.vv);
+        y.fixed_view_mut::<3, 3>(0, 0).copy_from(&tr.pa);
+        y.fixed_view_mut::<3, 3>(0, 3).copy_from(&tr.pr);
+        y.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr.va);
+        y.fixed_view_mut::<3, 3>(3, 3).copy_from(&tr.vr);
+        let ya = y.fixed_columns::<3>(0);
+        let yr = y.fixed_columns::<3>(3);
+        let mut yw = SMatrix::<f64, 6, 6>::zeros();
+        yw.fixed_columns_mut::<3>(0).copy_from(&(ya * self.w1));
+        yw.fixed_columns_mut::<3>(3).copy_from(&(ya * self.w2 + yr));
+        self.v += x * self.v + yw;
+        self.u += x * self.u;
+        self.w2 += tr.aa * self.w2 + tr.ar;
+        self.w1 += tr.aa * self.w1;
+        self.ss += tr.ss * self.ss;
+        let mut bd_pv = SMatrix::<f64, 6, NK>::zeros();
+        let mut bd_dv = SMatrix::<f64, 1, NK>::zeros();
+        for (c, &f) in decayed.iter().enumerate() {
+            for r in 0..3 {
+                bd_pv[(r, c)] = b[(idx::POS + r, c)] * f;
+                bd_pv[(3 + r, c)] = b[(idx::VEL + r, c)] * f;
+            }
+            bd_dv[(0, c)] = b[(idx::DV, c)] * f;
+        }
+        self.b_pv += x * self.b_pv + bd_pv;
+        self.b_dv += bd_dv;
+    }
+
+    /// The core transition and the coupling as dense matrices.
+    fn dense(&self) -> (CoreMat, Coupling) {
+        let mut a = CoreMat::zeros();
+        a.fixed_view_mut::<3, 3>(idx::SITE, idx::SITE).copy_from(&self.ss);
+        a.fixed_view_mut::<3, 3>(idx::POS, idx::POS).copy_from(&self.u.fixed_view::<3, 3>(0, 0));
+        a.fixed_view_mut::<3, 3>(idx::POS, idx::VEL).copy_from(&self.u.fixed_view::<3, 3>(0, 3));
+        a.fixed_view_mut::<3, 3>(idx::VEL, idx::POS).copy_from(&self.u.fixed_view::<3, 3>(3, 0));
+        a.fixed_view_mut::<3, 3>(idx::VEL, idx::VEL).copy_from(&self.u.fixed_view::<3, 3>(3, 3));
+        a.fixed_view_mut::<3, 3>(idx::POS, idx::ATT).copy_from(&self.v.fixed_view::<3, 3>(0, 0));
+        a.fixed_view_mut::<3, 3>(idx::POS, idx::RATE).copy_from(&self.v.fixed_view::<3, 3>(0, 3));
+        a.fixed_view_mut::<3, 3>(idx::VEL, idx::ATT).copy_from(&self.v.fixed_view::<3, 3>(3, 0));
+        a.fixed_view_mut::<3, 3>(idx::VEL, idx::RATE).copy_from(&self.v.fixed_view::<3, 3>(3, 3));
+        a.fixed_view_mut::<3, 3>(idx::ATT, idx::ATT).copy_from(&self.w1);
+        a.fixed_view_mut::<3, 3>(idx::ATT, idx::RATE).copy_from(&self.w2);
+        for k in 0..3 {
+            a[(idx::RATE + k, idx::RATE + k)] = 1.0;
+        }
+        a[(idx::DV, idx::DV)] = 1.0;
+        let mut b = Coupling::zeros();
+        b.fixed_rows_mut::<3>(idx::POS).copy_from(&self.b_pv.fixed_rows::<3>(0));
+        b.fixed_rows_mut::<3>(idx::VEL).copy_from(&self.b_pv.fixed_rows::<3>(3));
+        b.fixed_rows_mut::<1>(idx::DV).copy_from(&self.b_dv);
+        (a, b)
     }
 }
 
@@ -634,12 +748,8 @@ pub struct Filter {
     pub p: Cov,
     model: MarkovModel,
     spec: ErrorSpec,
-    acc_a: CoreMat,
-    acc_b: Coupling,
+    acc: IntervalTransition,
     acc_d: SVector<f64, NP>,
-    acc_qcc: CoreMat,
-    acc_qcp: Coupling,
-    acc_qpp: SVector<f64, NP>,
     /// Variance of the white part of the corrected body rate (gyro noise over one frame).
     rate_noise_var: f64,
     /// ∂e⁻¹/∂ξ̂_gyro of the latest correction whose covariance rows are not yet written.
@@ -665,13 +775,22 @@ pub enum CovarianceFault {
 
 /// Checks that `p` is finite, symmetric and positive definite (Cholesky, bounded: n pivots).
 pub fn check_covariance(p: &Cov) -> Result<(), CovarianceFault> {
-    if !p.iter().all(|c| c.is_finite()) {
+    // Finite: no entry has the all-ones exponent of an infinity or a NaN (an integer OR over the
+    // storage, without an early exit, so that it vectorizes).
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    let non_finite = p.as_slice().iter().fold(0u64, |acc, c| acc | u64::from(c.to_bits() & EXP == EXP));
+    if non_finite != 0 {
         return Err(CovarianceFault::NonFinite);
     }
-    for i in 0..N {
-        for j in 0..i {
-            let (a, b) = (p[(i, j)], p[(j, i)]);
-            if (a - b).abs() > 1e-9 * libm::sqrt(p[(i, i)] * p[(j, j)]).max(1e-300) {
+    // Symmetry, compared squared (no square roots): |a − b| ≤ 1e-9 √(p_ii p_jj). Column j of the
+    // column-major storage holds p[(·, j)]; its entry i is compared with entry j of column i.
+    let data = p.as_slice();
+    for j in 0..N {
+        let pjj = data[j * N + j];
+        for i in (j + 1)..N {
+            let (a, b) = (data[j * N + i], data[i * N + j]);
+            let tol2 = 1e-18 * (data[i * N + i] * pjj).max(1e-300);
+            if (a - b) * (a - b) > tol2 {
                 return Err(CovarianceFault::Asymmetric);
             }
         }
@@ -682,21 +801,24 @@ pub fn check_covariance(p: &Cov) -> Result<(), CovarianceFault> {
     let mut l = *p;
     let data = l.as_mut_slice();
     for j in 0..N {
-        let d = data[j * N + j];
+        let (left, right) = data.split_at_mut((j + 1) * N);
+        let col_j = &mut left[j * N..];
+        let d = col_j[j];
         if d.is_nan() || d <= 0.0 {
             return Err(CovarianceFault::NotPositiveDefinite);
         }
-        let d = libm::sqrt(d);
-        let inv = 1.0 / d;
-        for i in j..N {
-            data[j * N + i] *= inv;
+        let inv = 1.0 / libm::sqrt(d);
+        for c in col_j[j..].iter_mut() {
+            *c *= inv;
         }
+        let col_j = &*col_j;
         // Trailing update: column k (k > j) of the lower triangle loses l_kj · column j.
-        for k in (j + 1)..N {
-            let lkj = data[j * N + k];
+        for (m, col_k) in right.chunks_exact_mut(N).enumerate() {
+            let k = j + 1 + m;
+            let lkj = col_j[k];
             if lkj != 0.0 {
-                for i in k..N {
-                    data[k * N + i] -= lkj * data[j * N + i];
+                for (x, &y) in col_k[k..].iter_mut().zip(col_j[k..].iter()) {
+                    *x -= lkj * y;
                 }
             }
         }
@@ -712,12 +834,8 @@ impl Filter {
             p: p0,
             model: MarkovModel::new(spec).with_frame(frame_s),
             spec: *spec,
-            acc_a: CoreMat::identity(),
-            acc_b: Coupling::zeros(),
+            acc: IntervalTransition::IDENTITY,
             acc_d: SVector::<f64, NP>::repeat(1.0),
-            acc_qcc: CoreMat::zeros(),
-            acc_qcp: Coupling::zeros(),
-            acc_qpp: SVector::<f64, NP>::zeros(),
             rate_noise_var: spec.gyro.noise * spec.gyro.noise / frame_s,
             pending_rate: None,
             acc_qc: SVector::<f64, NC>::zeros(),
@@ -777,7 +895,12 @@ impl Filter {
     /// propagation and measurement update.
     #[allow(clippy::panic)] // Only with `strict-invariants`: a defect, not bad input.
     pub fn assert_invariants_cheap(&mut self) -> Result<(), CovarianceFault> {
-        let diag_ok = (0..N).all(|i| self.p[(i, i)].is_finite() && self.p[(i, i)] > 0.0);
+        // Branch-free over the diagonal (no early exit: the check is the same work every frame).
+        let p = self.p.as_slice();
+        let diag_ok = (0..N).fold(true, |ok, i| {
+            let d = p[i * (N + 1)];
+            ok & d.is_finite() & (d > 0.0)
+        });
         if !diag_ok || !self.x.is_valid() {
             self.covariance_faults = self.covariance_faults.saturating_add(1);
             #[cfg(feature = "strict-invariants")]
@@ -844,25 +967,18 @@ impl Filter {
 
     /// Propagates the state one frame and accumulates the frame's transition and noise.
     pub fn propagate_frame(&mut self, imu: &ImuData, dt: f64) {
+        // The transition's decay factors are the propagation's (same surface speed, same frame).
         let (a, b, d) = frame_transition_blocks(&self.x, imu, &self.model, dt);
-        let v_surf = surface_speed(&self.x.r, &self.x.v);
-        propagate_state(&mut self.x, imu, &self.model, dt, v_surf);
+        propagate_state_decaying(&mut self.x, imu, dt, &d);
         // Φ_total ← Φ_k Φ_total in block form.
-        let new_b = a.apply(&self.acc_b) + {
-            let mut bd = b;
-            for (c, &i) in COUPLED.iter().enumerate() {
-                let f = self.acc_d[i - NC];
-                for r in 0..NC {
-                    bd[(r, c)] *= f;
-                }
-            }
-            bd
-        };
-        self.acc_a = a.apply(&self.acc_a);
-        self.acc_b = new_b;
+        let mut decayed = [0.0; NK];
+        for (f, &i) in decayed.iter_mut().zip(COUPLED.iter()) {
+            *f = self.acc_d[i - NC];
+        }
+        self.acc.push(&a, &b, &decayed);
         self.acc_d.component_mul_assign(&d);
-        // Noise: the Markov parameters' exactly, per frame (diagonal); the core's white-noise
-        // intensity is summed and mapped through the interval's transition at the epoch.
+        // Noise: the core's white-noise intensity is summed and mapped through the interval's
+        // transition at the epoch; the Markov parameters' follows from their decay (below).
         let spec = &self.spec;
         let [wg, wa] = spec.random_accel_m_s_rtsec;
         let qv = (wg * wg + wa * wa + spec.accel.noise * spec.accel.noise) * dt;
@@ -874,10 +990,14 @@ impl Filter {
         if imu.engine_on {
             self.acc_qc[idx::DV] += spec.accel.noise * spec.accel.noise * dt;
         }
-        for j in 0..NP {
-            let s = self.model.sigma(j);
-            self.acc_qpp[j] = d[j] * d[j] * self.acc_qpp[j] + s * s * (1.0 - d[j] * d[j]);
-        }
+    }
+
+    /// The transition accumulated over the covariance interval so far, `Φ = Φ_k ⋯ Φ_1`: its core
+    /// block, its coupling of the [`COUPLED`] parameters (as they stood at the interval start)
+    /// into the core, and the parameters' decay factors.
+    pub fn interval_transition(&self) -> (CoreMat, Coupling, SVector<f64, NP>) {
+        let (a, b) = self.acc.dense();
+        (a, b, self.acc_d)
     }
 
     /// `P ← Φ P Φᵀ + Q` with the accumulated blocks, then resets the accumulators.
@@ -889,22 +1009,25 @@ impl Filter {
     /// interval at the reference's peak body rate); the Markov variances themselves are exact.
     pub fn propagate_covariance(&mut self) {
         self.flush_rate_rows();
-        {
+        let (a, b) = self.acc.dense();
+        let d = self.acc_d;
+        // The Markov parameters' noise over the interval, exactly: the per-frame recursion
+        // `q ← d² q + σ² (1 − d²)` from `q = 0` telescopes to `q = σ² (1 − Π d²)`.
+        let qpp = SVector::<f64, NP>::from_fn(|j, _| {
+            let s = self.model.sigma(j);
+            s * s * (1.0 - d[j] * d[j])
+        });
+        let (qcc, qcp) = {
             let qc = CoreMat::from_diagonal(&self.acc_qc);
-            let qpp_c = SVector::<f64, NK>::from_fn(|c, _| COUPLED.get(c).map_or(0.0, |&i| self.acc_qpp[i - NC]));
-            let bq = self.acc_b * SMatrix::<f64, NK, NK>::from_diagonal(&qpp_c);
-            self.acc_qcc =
-                (self.acc_a * qc * self.acc_a.transpose() + qc) * 0.5 + bq * self.acc_b.transpose() * (1.0 / 3.0);
-            self.acc_qcp = bq * 0.5;
-        }
+            let qpp_c = SVector::<f64, NK>::from_fn(|c, _| COUPLED.get(c).map_or(0.0, |&i| qpp[i - NC]));
+            let bq = b * SMatrix::<f64, NK, NK>::from_diagonal(&qpp_c);
+            ((a * qc * a.transpose() + qc) * 0.5 + bq * b.transpose() * (1.0 / 3.0), bq * 0.5)
+        };
         // The white part of the body-rate error is not carried across the interval (its effect
         // on attitude is the angle random walk in Q).
         for k in 0..3 {
             self.p[(idx::RATE + k, idx::RATE + k)] -= self.rate_noise_var;
         }
-        let a = self.acc_a;
-        let b = self.acc_b;
-        let d = self.acc_d;
         let pcc = self.p.fixed_view::<NC, NC>(0, 0).into_owned();
         let pcp = self.p.fixed_view::<NC, NP>(0, NC).into_owned();
         let mut pcp_c = Coupling::zeros();
@@ -919,7 +1042,7 @@ impl Filter {
         for (c, &i) in COUPLED.iter().enumerate() {
             m2_c.set_column(c, &m2.column(i - NC));
         }
-        let new_cc = m1 * a.transpose() + m2_c * b.transpose() + self.acc_qcc;
+        let new_cc = m1 * a.transpose() + m2_c * b.transpose() + qcc;
         let mut new_cp = m2;
         for j in 0..NP {
             let f = d[j];
@@ -929,47 +1052,76 @@ impl Filter {
         }
         for (c, &i) in COUPLED.iter().enumerate() {
             for r in 0..NC {
-                new_cp[(r, i - NC)] += self.acc_qcp[(r, c)];
+                new_cp[(r, i - NC)] += qcp[(r, c)];
             }
         }
         self.p.fixed_view_mut::<NC, NC>(0, 0).copy_from(&new_cc);
         self.p.fixed_view_mut::<NC, NP>(0, NC).copy_from(&new_cp);
         self.p.fixed_view_mut::<NP, NC>(NC, 0).copy_from(&new_cp.transpose());
-        for i in 0..NP {
-            for j in 0..NP {
+        // Column by column (contiguous in the column-major storage).
+        for j in 0..NP {
+            for i in 0..NP {
                 self.p[(NC + i, NC + j)] *= d[i] * d[j];
             }
-            self.p[(NC + i, NC + i)] += self.acc_qpp[i];
+            self.p[(NC + j, NC + j)] += qpp[j];
         }
         for k in 0..3 {
             self.p[(idx::RATE + k, idx::RATE + k)] += self.rate_noise_var;
         }
-        self.symmetrize();
+        // The parameter blocks were written symmetric exactly (the cross block and its transpose,
+        // the parameter block scaled by d_i d_j); only the core block's products can differ from
+        // their transposes by rounding.
+        for i in 0..NC {
+            for j in 0..i {
+                let m = 0.5 * (self.p[(i, j)] + self.p[(j, i)]);
+                self.p[(i, j)] = m;
+                self.p[(j, i)] = m;
+            }
+        }
         self.changed = true;
-        self.acc_a = CoreMat::identity();
-        self.acc_b = Coupling::zeros();
+        self.acc = IntervalTransition::IDENTITY;
         self.acc_d = SVector::<f64, NP>::repeat(1.0);
-        self.acc_qcc = CoreMat::zeros();
-        self.acc_qcp = Coupling::zeros();
-        self.acc_qpp = SVector::<f64, NP>::zeros();
         self.acc_qc = SVector::<f64, NC>::zeros();
     }
 
-    /// `H P`, the inverse innovation covariance `(H P Hᵀ + R)⁻¹` and the Kalman gain
-    /// `K = P Hᵀ (H P Hᵀ + R)⁻¹` (Eq. 2.45) of a measurement, as [`Filter::update`] computes them;
-    /// `None` if the innovation covariance is singular.
+    /// `P Hᵀ`, the innovation covariance `S = H P Hᵀ + R`, its inverse and the Kalman gain
+    /// `K = P Hᵀ S⁻¹` (Eq. 2.45) of a measurement, as [`Filter::update`] computes them; `None` if
+    /// `S` is singular. `P Hᵀ` is summed over the columns `H` uses (a measurement sees a few
+    /// states), down contiguous columns of `P` (symmetric, so column j is row j).
     #[allow(clippy::type_complexity)]
     fn gain_parts<const M: usize>(
         &mut self,
         h: &SMatrix<f64, M, N>,
         r: &SMatrix<f64, M, M>,
-    ) -> Option<(SMatrix<f64, M, N>, SMatrix<f64, M, M>, SMatrix<f64, N, M>)> {
+    ) -> Option<(SMatrix<f64, N, M>, SMatrix<f64, M, M>, SMatrix<f64, M, M>, SMatrix<f64, N, M>)> {
         self.flush_rate_rows();
-        let hp = h * self.p;
-        let s = hp * h.transpose() + r;
+        let mut pht = SMatrix::<f64, N, M>::zeros();
+        let p = self.p.as_slice();
+        for j in 0..N {
+            for m in 0..M {
+                let hmj = h[(m, j)];
+                if hmj != 0.0 {
+                    let col = &p[j * N..(j + 1) * N];
+                    for (o, &c) in pht.column_mut(m).iter_mut().zip(col.iter()) {
+                        *o += hmj * c;
+                    }
+                }
+            }
+        }
+        let mut s = *r;
+        for j in 0..N {
+            for a in 0..M {
+                let haj = h[(a, j)];
+                if haj != 0.0 {
+                    for b in 0..M {
+                        s[(a, b)] += haj * pht[(j, b)];
+                    }
+                }
+            }
+        }
         let s_inv = s.try_inverse()?;
-        let k = hp.transpose() * s_inv;
-        Some((hp, s_inv, k))
+        let k = pht * s_inv;
+        Some((pht, s, s_inv, k))
     }
 
     /// The Kalman gain the next [`Filter::update`] with `h` and `r` would apply (for the covariance
@@ -979,13 +1131,15 @@ impl Filter {
         h: &SMatrix<f64, M, N>,
         r: &SMatrix<f64, M, M>,
     ) -> Option<SMatrix<f64, N, M>> {
-        self.gain_parts(h, r).map(|(_, _, k)| k)
+        self.gain_parts(h, r).map(|(_, _, _, k)| k)
     }
 
     /// Joseph-form update (Eq. 2.44) with residual `y`, Jacobian `h`, noise `r`, gated at
-    /// `gate` on the normalized innovation squared. Evaluated in factored form,
-    /// `P₁ = P − K (H P)`, `P₂ = P₁ − (P₁ Hᵀ) Kᵀ + K R Kᵀ`, which equals
-    /// `(I − KH) P (I − KH)ᵀ + K R Kᵀ` exactly and costs O(n² m).
+    /// `gate` on the normalized innovation squared. `(I − KH) P (I − KH)ᵀ + K R Kᵀ` expands, for
+    /// any gain, to `P − K (P Hᵀ)ᵀ − F Kᵀ` with `F = P Hᵀ − K S` (the Joseph form's stabilizing
+    /// term, zero for the optimal gain up to rounding, evaluated explicitly). The update is a
+    /// symmetric rank-2m correction, computed on the lower triangle down contiguous columns and
+    /// mirrored: O(n² m), and symmetric by construction.
     pub fn update<const M: usize>(
         &mut self,
         y: &SVector<f64, M>,
@@ -998,7 +1152,7 @@ impl Filter {
         for (k, slot) in res.iter_mut().enumerate().take(M) {
             *slot = y[k];
         }
-        let Some((hp, s_inv, k)) = self.gain_parts(h, r) else {
+        let Some((pht, s, s_inv, k)) = self.gain_parts(h, r) else {
             return UpdateOutcome { residual: res, nis: f64::INFINITY, accepted: false };
         };
         let nis = (y.transpose() * s_inv * y)[(0, 0)];
@@ -1006,10 +1160,24 @@ impl Filter {
             return UpdateOutcome { residual: res, nis, accepted: false };
         }
         let dx = k * y;
-        let p1 = self.p - k * hp;
-        let p2 = p1 - (p1 * h.transpose()) * k.transpose() + k * r * k.transpose();
-        self.p = p2;
-        self.symmetrize();
+        let f = pht - k * s;
+        let data = self.p.as_mut_slice();
+        for j in 0..N {
+            let col = &mut data[j * N..(j + 1) * N];
+            for m in 0..M {
+                let (a, b) = (pht[(j, m)], k[(j, m)]);
+                let (kc, fc) = (k.column(m), f.column(m));
+                for ((o, &ki), &fi) in col[j..].iter_mut().zip(kc.as_slice()[j..].iter()).zip(fc.as_slice()[j..].iter())
+                {
+                    *o -= ki * a + fi * b;
+                }
+            }
+        }
+        for j in 0..N {
+            for i in (j + 1)..N {
+                data[i * N + j] = data[j * N + i];
+            }
+        }
         self.x.inject(&dx);
         self.changed = true;
         UpdateOutcome { residual: res, nis, accepted: true }

@@ -55,23 +55,10 @@ fn same_seed_reproduces_the_run_bit_for_bit() {
     let a = run_dispersed(&s, 42, 3, &mut |_| {}).unwrap();
     let b = run_dispersed(&s, 42, 3, &mut |_| {}).unwrap();
     assert_eq!(a.summary, b.summary);
-    assert_eq!(a.frames.len(), b.frames.len());
-    let bits = |r: &RunResult| -> Vec<u64> {
-        r.frames
-            .iter()
-            .flat_map(|f| {
-                f.r_true
-                    .iter()
-                    .chain(f.v_true.iter())
-                    .chain(f.r_est.iter())
-                    .chain(f.v_est.iter())
-                    .chain(f.pos_vel_var.iter())
-                    .map(|x| x.to_bits())
-                    .collect::<Vec<_>>()
-            })
-            .collect()
-    };
-    assert!(bits(&a) == bits(&b), "same seed, different trajectory");
+    assert_eq!(a.frames, b.frames);
+    assert_eq!(a.trajectory_digest, b.trajectory_digest, "same seed, different trajectory");
+    assert_eq!(a.commands_digest, b.commands_digest, "same seed, different commands");
+    assert_eq!(a.final_truth, b.final_truth);
     let c = run_dispersed(&s, 42, 4, &mut |_| {}).unwrap();
     assert_ne!(
         a.summary.touchdown_position_lf_m, c.summary.touchdown_position_lf_m,

@@ -15,25 +15,6 @@ use sim::plant::Plant;
 
 pub use covariance::initial_estimate;
 
-/// Per-frame record kept by a run (enough for statistics and plots).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FrameRecord {
-    /// Time \[s\].
-    pub t_s: f64,
-    /// Phase.
-    pub phase: Phase,
-    /// Truth position, MCI \[m\].
-    pub r_true: Vec3,
-    /// Truth velocity, MCI \[m/s\].
-    pub v_true: Vec3,
-    /// Estimated position, MCI \[m\].
-    pub r_est: Vec3,
-    /// Estimated velocity, MCI \[m/s\].
-    pub v_est: Vec3,
-    /// Covariance diagonal of position and velocity.
-    pub pos_vel_var: [f64; 6],
-}
-
 /// Summary of a dispersed run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
@@ -123,8 +104,12 @@ pub struct NisSample {
 pub struct RunResult {
     /// Summary.
     pub summary: RunSummary,
-    /// Per-frame record.
-    pub frames: Vec<FrameRecord>,
+    /// Frames flown.
+    pub frames: u64,
+    /// [`digest_frame`] over every frame's truth and estimate (position, velocity) and position
+    /// and velocity variances, in order: two runs with the same digest flew the same trajectory
+    /// and estimate bit for bit (to the strength of a 64-bit hash).
+    pub trajectory_digest: u64,
     /// Navigation samples every [`SAMPLE_EVERY_S`] and at PDI, start of terminal descent and
     /// touchdown (flagged by `events`).
     pub samples: Vec<NavSample>,
@@ -305,26 +290,57 @@ impl PlantLoop {
     }
 }
 
-/// FNV-1a over every bit of a command: time, thrust, torque, phase. Two runs with the same digest
-/// over the same number of frames issued the same commands bit for bit (to the strength of a
-/// 64-bit hash; the SIL tests also compare the recorded commands one by one).
+/// One 64-bit word into a running digest: FNV-1a's multiply applied word-wise, with a shift-xor
+/// so that high bits reach the low ones (equality, not security, is what the digests are for).
+fn eat_word(h: u64, word: u64) -> u64 {
+    let h = (h ^ word).wrapping_mul(0x0000_0100_0000_01b3);
+    h ^ (h >> 29)
+}
+
+/// A digest over every bit of a command: time, thrust, torque, phase. Two runs with the same
+/// digest over the same number of frames issued the same commands bit for bit (to the strength of
+/// a 64-bit hash; the SIL tests also compare the recorded commands one by one).
 pub fn digest_command(h: u64, c: &ActuatorCmd) -> u64 {
-    let mut h = h;
-    let mut eat = |word: u64| {
-        for b in word.to_le_bytes() {
-            h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    };
-    eat(c.time.0);
+    let mut h = eat_word(h, c.time.0);
     for v in c.thrust_accel_body_m_s2.iter().chain(c.torque_body_n_m.iter()) {
-        eat(v.to_bits());
+        h = eat_word(h, v.to_bits());
     }
-    eat(c.phase as u64);
+    eat_word(h, c.phase as u64)
+}
+
+/// The same digest over one frame's truth and estimate (position and velocity, MCI) and the
+/// position and velocity variances.
+pub fn digest_frame(h: u64, truth: &TruthState, tel: &Telemetry) -> u64 {
+    let mut h = h;
+    let words = truth.r_mci.iter().chain(truth.v_mci.iter());
+    let words = words.chain(tel.nav.r_mci_m.iter()).chain(tel.nav.v_mci_m_s.iter()).chain(tel.cov_diag[3..9].iter());
+    for &x in words {
+        h = eat_word(h, x.to_bits());
+    }
     h
 }
 
-/// Initial value of [`digest_command`] (the FNV-1a offset basis).
+/// Initial value of [`digest_command`] and [`digest_frame`] (the FNV-1a offset basis).
 pub const DIGEST_START: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// The navigation sample of one frame.
+fn nav_sample(truth: &FrameTruth, tel: &Telemetry) -> NavSample {
+    let x = &truth.x;
+    NavSample {
+        t_s: truth.time.as_secs_f64(),
+        phase: tel.phase,
+        r_true: x.r_mci,
+        v_true: x.v_mci,
+        q_true: x.q_body_to_mci,
+        site_true: truth.site_mci,
+        r_est: Vec3::from(tel.nav.r_mci_m),
+        v_est: Vec3::from(tel.nav.v_mci_m_s),
+        q_est: interfaces::conventions::from_thesis(tel.nav.q_body_to_mci),
+        site_est: Vec3::from(tel.nav.r_site_mci_m),
+        cov: tel.cov_pos_vel_att,
+        dv_true: x.dv_m_s,
+    }
+}
 
 /// The analysis side of the frame loop: what a run keeps of each frame (records, statistics grid,
 /// events, NIS, command digest) and the summary at the end. It sees the truth and the telemetry;
@@ -332,22 +348,24 @@ pub const DIGEST_START: u64 = 0xcbf2_9ce4_8422_2325;
 #[derive(Debug)]
 pub struct RunRecord {
     every: u64,
-    frames: Vec<FrameRecord>,
+    frames: u64,
+    trajectory_digest: u64,
     samples: Vec<NavSample>,
     events: [Option<usize>; 3],
     nis: Vec<NisSample>,
     all_finite: bool,
     last_phase: Phase,
-    last: Option<(Telemetry, NavSample)>,
+    last: Option<(Telemetry, FrameTruth)>,
     digest: u64,
 }
 
 impl RunRecord {
-    /// An empty record for frames of `frame_s` seconds, at most `max_frames` of them.
-    pub fn new(frame_s: f64, max_frames: u64) -> RunRecord {
+    /// An empty record for frames of `frame_s` seconds.
+    pub fn new(frame_s: f64) -> RunRecord {
         RunRecord {
             every: (SAMPLE_EVERY_S / frame_s).round() as u64,
-            frames: Vec::with_capacity(max_frames.min(1 << 20) as usize),
+            frames: 0,
+            trajectory_digest: DIGEST_START,
             samples: Vec::new(),
             events: [None; 3],
             nis: Vec::new(),
@@ -360,31 +378,19 @@ impl RunRecord {
 
     /// Frames observed so far.
     pub fn len(&self) -> usize {
-        self.frames.len()
+        self.frames as usize
     }
 
     /// Whether no frame was observed.
     pub fn is_empty(&self) -> bool {
-        self.frames.is_empty()
+        self.frames == 0
     }
 
     /// Takes one frame: its truth, the flight software's telemetry and command.
     pub fn observe(&mut self, truth: &FrameTruth, tel: &Telemetry, cmd: &ActuatorCmd) {
-        let x = truth.x;
-        let t_s = truth.time.as_secs_f64();
-        let r_est = Vec3::from(tel.nav.r_mci_m);
-        let v_est = Vec3::from(tel.nav.v_mci_m_s);
-        self.all_finite &= frame_finite(&x, tel);
-        let d = &tel.cov_diag;
-        self.frames.push(FrameRecord {
-            t_s,
-            phase: tel.phase,
-            r_true: x.r_mci,
-            v_true: x.v_mci,
-            r_est,
-            v_est,
-            pos_vel_var: [d[3], d[4], d[5], d[6], d[7], d[8]],
-        });
+        self.all_finite &= frame_finite(&truth.x, tel);
+        self.frames += 1;
+        self.trajectory_digest = digest_frame(self.trajectory_digest, &truth.x, tel);
         for (i, res) in tel.residuals.iter().enumerate() {
             if res.dim > 0 && res.time == tel.time && i > 0 {
                 self.nis.push(NisSample {
@@ -396,20 +402,6 @@ impl RunRecord {
                 });
             }
         }
-        let sample = NavSample {
-            t_s,
-            phase: tel.phase,
-            r_true: x.r_mci,
-            v_true: x.v_mci,
-            q_true: x.q_body_to_mci,
-            site_true: truth.site_mci,
-            r_est,
-            v_est,
-            q_est: interfaces::conventions::from_thesis(tel.nav.q_body_to_mci),
-            site_est: Vec3::from(tel.nav.r_site_mci_m),
-            cov: tel.cov_pos_vel_att,
-            dv_true: x.dv_m_s,
-        };
         let event = match (self.last_phase, tel.phase) {
             (Phase::Coast, Phase::Braking) => Some(0),
             (Phase::Approach, Phase::TerminalDescent) => Some(1),
@@ -418,17 +410,18 @@ impl RunRecord {
         self.last_phase = tel.phase;
         if let Some(e) = event {
             self.events[e] = Some(self.samples.len());
-            self.samples.push(sample);
+            self.samples.push(nav_sample(truth, tel));
         } else if truth.k.is_multiple_of(self.every) {
-            self.samples.push(sample);
+            self.samples.push(nav_sample(truth, tel));
         }
         self.digest = digest_command(self.digest, cmd);
-        self.last = Some((*tel, sample));
+        self.last = Some((*tel, *truth));
     }
 
     /// The run's result, given how the plant side ended.
     pub fn finish(mut self, s: &Scenario, seed: u64, run: u64, end: &PlantEnd) -> Result<RunResult> {
-        let Some((last_telemetry, last_sample)) = self.last else { bail!("no frame was flown") };
+        let Some((last_telemetry, last_truth)) = self.last else { bail!("no frame was flown") };
+        let last_sample = nav_sample(&last_truth, &last_telemetry);
         if end.touchdown.is_some() {
             self.events[2] = Some(self.samples.len());
             self.samples.push(last_sample);
@@ -490,6 +483,7 @@ impl RunRecord {
         Ok(RunResult {
             summary,
             frames: self.frames,
+            trajectory_digest: self.trajectory_digest,
             samples: self.samples,
             events: self.events,
             nis: self.nis,
@@ -517,7 +511,7 @@ pub fn run_dispersed_observed(
 ) -> Result<RunResult> {
     let mut fsw = flight_software(s)?;
     let mut plant = PlantLoop::new(s, seed, run, None);
-    let mut record = RunRecord::new(plant.frame_s(), plant.max_frames());
+    let mut record = RunRecord::new(plant.frame_s());
     let mut reason = EndReason::FrameLimit;
     while let Some((mut sf, truth)) = plant.next_frame() {
         inject(&mut sf);

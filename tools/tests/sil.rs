@@ -257,7 +257,7 @@ fn two_sil_runs_at_once_land_bit_identical_to_in_process_and_the_recording_repla
         assert_eq!(v["commands_digest"].as_str().unwrap(), format!("{:016x}", r.commands_digest));
         let bits: Vec<u64> = serde_json::from_value(v["final_truth_bits"].clone()).unwrap();
         assert_eq!(bits, truth_bits(&r.final_truth), "final truth differs");
-        assert_eq!(v["frames_checked"].as_u64().unwrap() as usize, r.frames.len());
+        assert_eq!(v["frames_checked"].as_u64().unwrap(), r.frames);
         // The baseline filter is consistent: the live check passes, against the filter's own 3σ
         // and (seed 1) against the envelope LinCov computed before the flight.
         assert_eq!(v["check"]["pass"], true, "{}", v["check"]);
@@ -268,12 +268,12 @@ fn two_sil_runs_at_once_land_bit_identical_to_in_process_and_the_recording_repla
         }
         assert_eq!(v["plant"]["out_of_sequence"], 0);
         assert_eq!(v["fsw"]["frames_refused"], 0);
-        assert!(v["ipc_round_trip"]["samples"].as_u64().unwrap() as usize == r.frames.len());
+        assert!(v["ipc_round_trip"]["samples"].as_u64().unwrap() == r.frames);
     }
-    assert_eq!(va["recorder"]["frames"].as_u64().unwrap() as usize, r1.frames.len());
+    assert_eq!(va["recorder"]["frames"].as_u64().unwrap(), r1.frames);
     assert_eq!(va["recorder"]["incomplete"], 0);
     let d = decode_recording(&record);
-    check_recording(&d, r1.frames.len() as u64, &cmds1);
+    check_recording(&d, r1.frames, &cmds1);
     let digest = cmds1.iter().fold(DIGEST_START, digest_command);
     assert_eq!(digest, r1.commands_digest);
 

@@ -104,7 +104,7 @@ pub struct SilSummary {
     pub summary: Option<RunSummary>,
     /// Frames the checker took.
     pub frames_checked: u64,
-    /// Hex FNV-1a digest of every command the plant applied (`tools::run::digest_command`).
+    /// Hex digest of every command the plant applied (`tools::run::digest_command`).
     pub commands_digest: Option<String>,
     /// Bits of the final truth (r, v, q xyzw, ω, ΔV) as the plant reported it.
     pub final_truth_bits: Option<Vec<u64>>,
@@ -369,9 +369,8 @@ fn supervise(
     t_start: Instant,
 ) -> Result<SilSummary> {
     let frame_s = 1.0 / f64::from(s.time.minor_frame_hz.max(1));
-    let max_frames = (s.time.max_flight_time_s / frame_s).ceil() as u64;
     let mut checker = Checker {
-        record: RunRecord::new(frame_s, a.frames.map_or(max_frames, |n| n.min(max_frames))),
+        record: RunRecord::new(frame_s),
         check: EnvelopeCheck::new(envelope),
         applied: ActuatorCmd::default(),
         violations: 0,

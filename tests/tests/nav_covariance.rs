@@ -1,0 +1,219 @@
+//! The onboard filter's covariance arithmetic against plain dense references: the interval's
+//! accumulated transition against the dense product of the frames' transitions, the Markov
+//! parameters' interval noise against the per-frame recursion, the measurement update against the
+//! textbook Joseph form, and the invariant check against matrices that break each invariant.
+
+use fsw::nav::{COUPLED, Cov, Estimate, Filter, ImuData, N, NC, NP, check_covariance, frame_transition, idx};
+use interfaces::errmodel::ErrorParams;
+use interfaces::errspec::ErrorSpec;
+use interfaces::{Quat, Vec3};
+use nalgebra::{DMatrix, SMatrix};
+
+fn spec() -> ErrorSpec {
+    ErrorSpec::from_scenario(&tests::baseline())
+}
+
+/// A powered-flight estimate (5 km up, rotating, parameters near 1σ).
+fn estimate() -> Estimate {
+    let p = |s: f64| ErrorParams {
+        scale: Vec3::new(1e-4, -2e-4, 5e-5) * s,
+        misalignment: Vec3::new(2e-4, 1e-4, -1e-4) * s,
+        bias: Vec3::new(1e-3, -2e-3, 3e-3) * s,
+    };
+    let ang: f64 = 60_000.0 / 1_737_400.0;
+    Estimate {
+        r_site: Vec3::new(1_737_400.0, 0.0, 0.0),
+        map: Vec3::new(3.0, -2.0, 0.5),
+        r: Vec3::new(ang.cos(), -ang.sin(), 0.02) * (1_737_400.0 + 5_000.0),
+        v: Vec3::new(20.0, 600.0, -5.0),
+        q: Quat::from_scaled_axis(Vec3::new(0.4, -1.1, 0.7)),
+        omega: Vec3::new(0.02, -0.05, 0.08),
+        gyro: p(1.0),
+        star: Vec3::new(1e-4, -5e-5, 2e-5),
+        torq: p(0.1),
+        thr: p(2.0),
+        velm: p(0.5),
+        trn: p(0.3),
+        acc: p(1.5),
+        alt: Vec3::new(1e-3, 0.1, 5.0),
+        g_d: Vec3::new(1e-5, -2e-5, 1e-5),
+        dv: 100.0,
+    }
+}
+
+/// Frame `k`'s IMU data: a rotating body with varying thrust (every block of the transition
+/// non-trivial).
+fn imu(k: usize) -> ImuData {
+    let t = k as f64 * 0.02;
+    ImuData {
+        omega_raw: Vec3::new(0.03 * t.sin(), -0.05 + 0.01 * t, 0.08 * t.cos()),
+        accel_raw: Vec3::new(2.5 + 0.3 * t, -0.2, 0.4 * t.sin()),
+        engine_on: true,
+    }
+}
+
+/// A symmetric positive definite covariance with correlations everywhere: L Lᵀ + diag.
+fn covariance(seed: u64) -> Cov {
+    let mut z = seed;
+    let mut next = || {
+        z = z.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        ((z >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let l = Cov::from_fn(|_, _| next());
+    let s = Cov::from_fn(|i, j| if i == j { 1.0 + i as f64 * 0.1 } else { 0.0 });
+    let p = l * l.transpose() * 0.1 + s;
+    (p + p.transpose()) * 0.5
+}
+
+/// The frame's full 82-state transition from its blocks.
+fn dense_frame(x: &Estimate, imu: &ImuData, f: &Filter, dt: f64) -> DMatrix<f64> {
+    let (a, b, d) = frame_transition(x, imu, f.model(), dt);
+    let mut phi = DMatrix::<f64>::zeros(N, N);
+    phi.view_mut((0, 0), (NC, NC)).copy_from(&a);
+    for (c, &i) in COUPLED.iter().enumerate() {
+        for r in 0..NC {
+            phi[(r, i)] = b[(r, c)];
+        }
+    }
+    for j in 0..NP {
+        phi[(NC + j, NC + j)] = d[j];
+    }
+    phi
+}
+
+#[test]
+fn interval_transition_equals_the_dense_product_of_the_frames() {
+    let dt = 0.02;
+    let mut f = Filter::new(estimate(), covariance(1), &spec(), dt);
+    let mut total = DMatrix::<f64>::identity(N, N);
+    for k in 0..50 {
+        let imu = imu(k);
+        f.gyro_correction(&imu.omega_raw);
+        // The transition at the state the frame starts from, after the gyro correction.
+        total = dense_frame(&f.x, &imu, &f, dt) * total;
+        f.propagate_frame(&imu, dt);
+    }
+    let (a, b, d) = f.interval_transition();
+    // Only the summation order differs (structured products against dense ones): 1e-12 of the
+    // block's largest entry is a thousand times the round-off of 50 products of 16 terms.
+    let scale = total.abs().max();
+    let mut worst: f64 = 0.0;
+    for r in 0..NC {
+        for c in 0..NC {
+            worst = worst.max((a[(r, c)] - total[(r, c)]).abs());
+        }
+        for (c, &i) in COUPLED.iter().enumerate() {
+            worst = worst.max((b[(r, c)] - total[(r, i)]).abs());
+        }
+    }
+    for j in 0..NP {
+        worst = worst.max((d[j] - total[(NC + j, NC + j)]).abs());
+    }
+    assert!(worst <= 1e-12 * scale, "largest difference {worst:e} of {scale:e}");
+    // And the structure is real: the zero blocks are zero in the dense product too.
+    for c in 0..NC {
+        for &r in &[idx::RATE, idx::RATE + 1, idx::RATE + 2, idx::DV] {
+            let expect = if r == c { 1.0 } else { 0.0 };
+            assert_eq!(total[(r, c)], expect, "row {r} column {c}");
+        }
+    }
+}
+
+#[test]
+fn parameter_noise_over_the_interval_equals_the_per_frame_recursion() {
+    // From zero parameter covariance, n frames of q ← d² q + σ² (1 − d²) give the parameter
+    // variances at the epoch. The filter sums them in closed form, σ² (1 − Π d²).
+    let dt = 0.02;
+    let s = spec();
+    let p0 = Cov::identity() * 1e-30;
+    let mut f = Filter::new(estimate(), p0, &s, dt);
+    let mut q = [0.0; NP];
+    let n = 50;
+    for k in 0..n {
+        let imu = imu(k);
+        f.gyro_correction(&imu.omega_raw);
+        let (_, _, d) = frame_transition(&f.x, &imu, f.model(), dt);
+        for j in 0..NP {
+            let sg = f.model().sigma(j);
+            q[j] = d[j] * d[j] * q[j] + sg * sg * (1.0 - d[j] * d[j]);
+        }
+        f.propagate_frame(&imu, dt);
+    }
+    let (_, _, d) = f.interval_transition();
+    f.propagate_covariance();
+    let p = f.covariance();
+    let mut checked = 0;
+    for j in 0..NP {
+        let expect = q[j] + 1e-30 * d[j] * d[j];
+        // Both evaluations subtract a number near one from one (Π d² here, d² per frame in the
+        // recursion) and keep only the digits of 1 − Π d²: n frames of round-off ε each leave a
+        // relative error of about n ε / (1 − Π d²); four times that is the bound.
+        let lost = 1.0 - d[j] * d[j];
+        let tol = if lost > 0.0 { 4.0 * n as f64 * f64::EPSILON / lost } else { 0.0 };
+        let got = p[(NC + j, NC + j)];
+        assert!((got - expect).abs() <= tol.max(1e-13) * expect.max(1e-300), "parameter {j}: {got:e} vs {expect:e}");
+        if q[j] > 0.0 {
+            checked += 1;
+        }
+    }
+    assert!(checked > 40, "only {checked} parameters carry process noise");
+}
+
+#[test]
+fn measurement_update_equals_the_textbook_joseph_form() {
+    let s = spec();
+    for (seed, sparse) in [(3, true), (4, false)] {
+        let p0 = covariance(seed);
+        let mut f = Filter::new(estimate(), p0, &s, 0.02);
+        // A star-tracker-like H (attitude and alignment columns only) and a dense one.
+        let h = SMatrix::<f64, 3, N>::from_fn(|r, c| {
+            if sparse {
+                if c == idx::ATT + r || c == idx::STAR + r {
+                    1.0
+                } else if c == idx::ATT + (r + 1) % 3 {
+                    0.3
+                } else {
+                    0.0
+                }
+            } else {
+                ((r * N + c) as f64 * 0.37).sin()
+            }
+        });
+        let r = SMatrix::<f64, 3, 3>::new(0.5, 0.1, 0.0, 0.1, 0.4, 0.05, 0.0, 0.05, 0.6);
+        let y = nalgebra::SVector::<f64, 3>::new(0.1, -0.2, 0.05);
+        let out = f.update(&y, &h, &r, f64::INFINITY);
+        assert!(out.accepted);
+        let p = f.covariance();
+        // Reference: K = P Hᵀ (H P Hᵀ + R)⁻¹, (I − KH) P (I − KH)ᵀ + K R Kᵀ, densely.
+        let sm = h * p0 * h.transpose() + r;
+        let k = p0 * h.transpose() * sm.try_inverse().unwrap();
+        let ikh = Cov::identity() - k * h;
+        let reference = ikh * p0 * ikh.transpose() + k * r * k.transpose();
+        // Two evaluations of the same O(n² m) expression: 1e-12 of the largest entry.
+        let diff = (p - reference).abs().max();
+        assert!(diff <= 1e-12 * p0.abs().max(), "sparse {sparse}: {diff:e}");
+        assert_eq!(*p, p.transpose(), "the update is symmetric by construction");
+        assert!(check_covariance(p).is_ok());
+    }
+}
+
+#[test]
+fn covariance_check_flags_each_broken_invariant() {
+    let good = covariance(5);
+    assert_eq!(check_covariance(&good), Ok(()));
+    let mut nan = good;
+    nan[(40, 3)] = f64::NAN;
+    assert_eq!(check_covariance(&nan), Err(fsw::nav::CovarianceFault::NonFinite));
+    let mut inf = good;
+    inf[(3, 40)] = f64::INFINITY;
+    assert_eq!(check_covariance(&inf), Err(fsw::nav::CovarianceFault::NonFinite));
+    let mut asym = good;
+    asym[(10, 70)] += 1e-6;
+    assert_eq!(check_covariance(&asym), Err(fsw::nav::CovarianceFault::Asymmetric));
+    // Indefinite: a symmetric perturbation that makes a 2 × 2 minor negative.
+    let mut indef = good;
+    let c = 2.0 * (good[(20, 20)] * good[(60, 60)]).sqrt();
+    indef[(20, 60)] = c;
+    indef[(60, 20)] = c;
+    assert_eq!(check_covariance(&indef), Err(fsw::nav::CovarianceFault::NotPositiveDefinite));
+}
