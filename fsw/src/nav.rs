@@ -312,6 +312,21 @@ impl MarkovModel {
         self
     }
 
+    /// Decay factors `exp(−λ_j Δt)` of every parameter over `dt` at surface speed `v_surf`
+    /// (the same values as [`MarkovModel::decay`], the cached ones copied in one go).
+    pub fn decays(&self, v_surf: f64, dt: f64) -> SVector<f64, NP> {
+        if dt != self.cached_dt {
+            return SVector::<f64, NP>::from_fn(|j, _| self.decay(j, v_surf, dt));
+        }
+        let mut d = SVector::<f64, NP>::from(self.cached);
+        for (j, c) in d.iter_mut().enumerate() {
+            if c.is_nan() {
+                *c = libm::exp(-self.rate(j, v_surf) * dt);
+            }
+        }
+        d
+    }
+
     /// Decay factor `exp(−λ_j Δt)` of parameter `j` over `dt` at surface speed `v_surf`.
     pub fn decay(&self, j: usize, v_surf: f64, dt: f64) -> f64 {
         match self.cached.get(j) {
@@ -344,7 +359,7 @@ impl MarkovModel {
 /// decay does not depend on the state being propagated; that is the function
 /// [`frame_transition`] linearizes.
 pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt: f64, v_surf: f64) {
-    let d = SVector::<f64, NP>::from_fn(|j, _| model.decay(j, v_surf, dt));
+    let d = model.decays(v_surf, dt);
     propagate_state_decaying(x, imu, dt, &d);
 }
 
@@ -513,6 +528,27 @@ impl IntervalTransition {
         self.b_dv += bd_dv;
     }
 
+    /// `A m` for a matrix whose rows are core states, by the blocks `A` has.
+    fn a_mul<const C: usize>(&self, m: &SMatrix<f64, NC, C>) -> SMatrix<f64, NC, C> {
+        let mut out = SMatrix::<f64, NC, C>::zeros();
+        out.fixed_rows_mut::<3>(idx::SITE).copy_from(&(self.ss * m.fixed_rows::<3>(idx::SITE)));
+        let pv = self.u * m.fixed_rows::<6>(idx::POS) + self.v * m.fixed_rows::<6>(idx::ATT);
+        out.fixed_rows_mut::<6>(idx::POS).copy_from(&pv);
+        let att = self.w1 * m.fixed_rows::<3>(idx::ATT) + self.w2 * m.fixed_rows::<3>(idx::RATE);
+        out.fixed_rows_mut::<3>(idx::ATT).copy_from(&att);
+        out.fixed_rows_mut::<4>(idx::RATE).copy_from(&m.fixed_rows::<4>(idx::RATE));
+        out
+    }
+
+    /// `B m` for a matrix whose rows are the coupled parameters (only the position, velocity and
+    /// ΔV rows of `B` are non-zero).
+    fn b_mul<const C: usize>(&self, m: &SMatrix<f64, NK, C>) -> SMatrix<f64, NC, C> {
+        let mut out = SMatrix::<f64, NC, C>::zeros();
+        out.fixed_rows_mut::<6>(idx::POS).copy_from(&(self.b_pv * m));
+        out.fixed_rows_mut::<1>(idx::DV).copy_from(&(self.b_dv * m));
+        out
+    }
+
     /// The core transition and the coupling as dense matrices.
     fn dense(&self) -> (CoreMat, Coupling) {
         let mut a = CoreMat::zeros();
@@ -604,10 +640,7 @@ pub fn frame_transition_blocks(
         ar: right_jacobian(&step) * h,
     };
     let v_surf = surface_speed(&x.r, &x.v);
-    let mut d = SVector::<f64, NP>::zeros();
-    for j in 0..NP {
-        d[j] = model.decay(j, v_surf, dt);
-    }
+    let d = model.decays(v_surf, dt);
     let e_acc = remove_errors_xi(&imu.accel_raw, &x.acc);
     let k_acc = through * t_ib * r_h * e_acc;
     let an = a_c.norm();
@@ -812,14 +845,29 @@ pub fn check_covariance(p: &Cov) -> Result<(), CovarianceFault> {
             *c *= inv;
         }
         let col_j = &*col_j;
-        // Trailing update: column k (k > j) of the lower triangle loses l_kj · column j.
-        for (m, col_k) in right.chunks_exact_mut(N).enumerate() {
-            let k = j + 1 + m;
-            let lkj = col_j[k];
-            if lkj != 0.0 {
-                for (x, &y) in col_k[k..].iter_mut().zip(col_j[k..].iter()) {
-                    *x -= lkj * y;
+        // Trailing update: column k (k > j) of the lower triangle loses l_kj · column j. Two
+        // columns per pass share the loads of column j; columns whose l_kj is zero (parameters
+        // uncorrelated with column j) are skipped. Bounded: N/2 passes.
+        let mut rest = right;
+        let mut k = j + 1;
+        while rest.len() >= 2 * N {
+            let (pair, tail) = rest.split_at_mut(2 * N);
+            let (ck, ck1) = pair.split_at_mut(N);
+            let (a, b) = (col_j[k], col_j[k + 1]);
+            if a != 0.0 || b != 0.0 {
+                ck[k] -= a * col_j[k];
+                for ((x, y), &c) in ck[k + 1..].iter_mut().zip(ck1[k + 1..].iter_mut()).zip(col_j[k + 1..].iter()) {
+                    *x -= a * c;
+                    *y -= b * c;
                 }
+            }
+            rest = tail;
+            k += 2;
+        }
+        if rest.len() == N {
+            let a = col_j[k];
+            for (x, &c) in rest[k..].iter_mut().zip(col_j[k..].iter()) {
+                *x -= a * c;
             }
         }
     }
@@ -1036,13 +1084,15 @@ impl Filter {
             pcp_c.set_column(c, &self.p.fixed_view::<NC, 1>(0, i));
             ppp_c.set_row(c, &self.p.fixed_view::<1, NP>(i, NC));
         }
-        let m1 = a * pcc + b * pcp_c.transpose();
-        let m2 = a * pcp + b * ppp_c;
+        // The products by A and B use their blocks (a third of the dense work).
+        let acc = &self.acc;
+        let m1 = acc.a_mul(&pcc) + acc.b_mul(&pcp_c.transpose());
+        let m2 = acc.a_mul(&pcp) + acc.b_mul(&ppp_c);
         let mut m2_c = Coupling::zeros();
         for (c, &i) in COUPLED.iter().enumerate() {
             m2_c.set_column(c, &m2.column(i - NC));
         }
-        let new_cc = m1 * a.transpose() + m2_c * b.transpose() + qcc;
+        let new_cc = (acc.a_mul(&m1.transpose()) + acc.b_mul(&m2_c.transpose())).transpose() + qcc;
         let mut new_cp = m2;
         for j in 0..NP {
             let f = d[j];

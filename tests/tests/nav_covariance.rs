@@ -217,3 +217,71 @@ fn covariance_check_flags_each_broken_invariant() {
     indef[(60, 20)] = c;
     assert_eq!(check_covariance(&indef), Err(fsw::nav::CovarianceFault::NotPositiveDefinite));
 }
+
+#[test]
+fn covariance_propagation_equals_the_dense_transition_and_noise() {
+    // With the white noises off, the epoch's propagation is P' = Φ P Φᵀ + Q with only the Markov
+    // parameters' noise: Q_pp = σ² (1 − Π d²), reaching the core through the coupling as
+    // Q_cp = ½ B q and Q_cc = ⅓ B q Bᵀ. The reference evaluates that densely from the
+    // accumulated Φ.
+    let mut s = spec();
+    s.gyro.noise = 0.0;
+    s.accel.noise = 0.0;
+    s.random_accel_m_s_rtsec = [0.0, 0.0];
+    let dt = 0.02;
+    let p0 = covariance(6);
+    let mut f = Filter::new(estimate(), p0, &s, dt);
+    for k in 0..50 {
+        let imu = imu(k);
+        f.gyro_correction(&imu.omega_raw);
+        f.propagate_frame(&imu, dt);
+    }
+    let (a, b, d) = f.interval_transition();
+    // The covariance the propagation starts from: P0 with the latest gyro correction's rate rows.
+    let p_start = *f.covariance();
+    let mut phi = DMatrix::<f64>::zeros(N, N);
+    phi.view_mut((0, 0), (NC, NC)).copy_from(&a);
+    let mut bq = DMatrix::<f64>::zeros(N, N);
+    for (c, &i) in COUPLED.iter().enumerate() {
+        for r in 0..NC {
+            phi[(r, i)] = b[(r, c)];
+        }
+    }
+    let mut q = DMatrix::<f64>::zeros(N, N);
+    for j in 0..NP {
+        phi[(NC + j, NC + j)] = d[j];
+        let sg = f.model().sigma(j);
+        q[(NC + j, NC + j)] = sg * sg * (1.0 - d[j] * d[j]);
+    }
+    for (c, &i) in COUPLED.iter().enumerate() {
+        for r in 0..NC {
+            bq[(r, i)] = b[(r, c)] * q[(i, i)];
+        }
+    }
+    let bqbt = &bq * &phi.transpose();
+    for r in 0..NC {
+        for c in 0..NC {
+            q[(r, c)] += bqbt[(r, c)] / 3.0;
+        }
+        for &i in COUPLED.iter() {
+            q[(r, i)] += 0.5 * bq[(r, i)];
+            q[(i, r)] += 0.5 * bq[(r, i)];
+        }
+    }
+    let p_dense = DMatrix::<f64>::from_column_slice(N, N, p_start.as_slice());
+    let reference = &phi * &p_dense * phi.transpose() + q;
+    f.propagate_covariance();
+    let p = f.covariance();
+    // Structured against dense products of the same matrices: 1e-12 of the largest entry.
+    let mut worst: f64 = 0.0;
+    for r in 0..N {
+        for c in 0..N {
+            worst = worst.max((p[(r, c)] - reference[(r, c)]).abs());
+        }
+    }
+    let scale = reference.abs().max();
+    assert!(worst <= 1e-12 * scale, "largest difference {worst:e} of {scale:e}");
+    // (No positive-definiteness check here: without gyro noise the rate rows are an exact linear
+    // function of the gyro rows, so this P is singular by construction.)
+    assert_eq!(*p, p.transpose());
+}
