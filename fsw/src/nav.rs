@@ -258,6 +258,8 @@ pub struct MarkovModel {
     /// distance-correlated ones, whose rate depends on the surface speed).
     cached: [f64; NP],
     cached_dt: f64,
+    /// The Moon's rotation about MCI z over `cached_dt` (the site's motion over one frame).
+    cached_rz: Mat3,
 }
 
 impl MarkovModel {
@@ -297,7 +299,7 @@ impl MarkovModel {
         if let Some(s) = specs.get_mut(idx::TERRAIN - NC) {
             *s = spec.terrain;
         }
-        MarkovModel { specs, cached: [f64::NAN; NP], cached_dt: f64::NAN }
+        MarkovModel { specs, cached: [f64::NAN; NP], cached_dt: f64::NAN, cached_rz: Mat3::identity() }
     }
 
     /// The same model with the time-correlated decay factors precomputed for frames of `dt`.
@@ -309,7 +311,13 @@ impl MarkovModel {
             };
         }
         self.cached_dt = dt;
+        self.cached_rz = moon_rotation(dt);
         self
+    }
+
+    /// The Moon's rotation about MCI z over `dt` (cached for the frame).
+    pub fn moon_rotation(&self, dt: f64) -> Mat3 {
+        if dt == self.cached_dt { self.cached_rz } else { moon_rotation(dt) }
     }
 
     /// Decay factors `exp(−λ_j Δt)` of every parameter over `dt` at surface speed `v_surf`
@@ -351,6 +359,12 @@ impl MarkovModel {
     }
 }
 
+/// The Moon's rotation about MCI z over `dt` seconds.
+fn moon_rotation(dt: f64) -> Mat3 {
+    let ang = OMEGA_MOON_RAD_S * dt;
+    Mat3::new(libm::cos(ang), -libm::sin(ang), 0.0, libm::sin(ang), libm::cos(ang), 0.0, 0.0, 0.0, 1.0)
+}
+
 /// Propagates the estimate over one frame of `dt` seconds with compensated IMU data (Eqs. 3.49,
 /// 3.51-3.57, 3.64, 3.74-3.76, 5.14-5.15). The body rate is the one in the estimate (the gyro
 /// correction of Eq. 3.68 is a separate step, [`Filter::gyro_correction`]; Eq. 3.70 holds in
@@ -360,12 +374,12 @@ impl MarkovModel {
 /// [`frame_transition`] linearizes.
 pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt: f64, v_surf: f64) {
     let d = model.decays(v_surf, dt);
-    propagate_state_decaying(x, imu, dt, &d);
+    propagate_state_decaying(x, imu, dt, &d, &model.moon_rotation(dt));
 }
 
 /// [`propagate_state`] with the parameters' decay factors over the frame given (`d[j]` for
-/// parameter `j`).
-fn propagate_state_decaying(x: &mut Estimate, imu: &ImuData, dt: f64, d: &SVector<f64, NP>) {
+/// parameter `j`) and the Moon's rotation over the frame `rz`.
+fn propagate_state_decaying(x: &mut Estimate, imu: &ImuData, dt: f64, d: &SVector<f64, NP>, rz: &Mat3) {
     let a_c = remove_errors(&imu.accel_raw, &x.acc);
     let q_mid = x.q * Quat::from_scaled_axis(x.omega * (dt * 0.5));
     let a_i = q_mid * a_c;
@@ -376,8 +390,6 @@ fn propagate_state_decaying(x: &mut Estimate, imu: &ImuData, dt: f64, d: &SVecto
     x.v = v_new;
     x.q *= Quat::from_scaled_axis(x.omega * dt);
     x.q.renormalize();
-    let ang = OMEGA_MOON_RAD_S * dt;
-    let rz = Mat3::new(libm::cos(ang), -libm::sin(ang), 0.0, libm::sin(ang), libm::cos(ang), 0.0, 0.0, 0.0, 1.0);
     x.r_site = rz * x.r_site;
     if imu.engine_on {
         x.dv += a_c.norm() * dt;
@@ -622,8 +634,7 @@ pub fn frame_transition_blocks(
     let dadr = gm * (i3 + g0 * (dt * dt * 0.125));
     let dadv = gm * (dt * 0.5);
     let (h, h2) = (dt, dt * dt * 0.5);
-    let ang = OMEGA_MOON_RAD_S * dt;
-    let rz = Mat3::new(libm::cos(ang), -libm::sin(ang), 0.0, libm::sin(ang), libm::cos(ang), 0.0, 0.0, 0.0, 1.0);
+    let rz = model.moon_rotation(dt);
     let step = x.omega * dt;
     let r_step = *Quat::from_scaled_axis(step).to_rotation_matrix().matrix();
     let tr = CoreTransition {
@@ -1017,7 +1028,7 @@ impl Filter {
     pub fn propagate_frame(&mut self, imu: &ImuData, dt: f64) {
         // The transition's decay factors are the propagation's (same surface speed, same frame).
         let (a, b, d) = frame_transition_blocks(&self.x, imu, &self.model, dt);
-        propagate_state_decaying(&mut self.x, imu, dt, &d);
+        propagate_state_decaying(&mut self.x, imu, dt, &d, &self.model.moon_rotation(dt));
         // Φ_total ← Φ_k Φ_total in block form.
         let mut decayed = [0.0; NK];
         for (f, &i) in decayed.iter_mut().zip(COUPLED.iter()) {

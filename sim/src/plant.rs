@@ -132,6 +132,8 @@ pub struct Plant {
     spec: ErrorSpec,
     vehicle: Vehicle,
     site: Site,
+    /// The true site in MCI at the current time (recomputed when the time advances).
+    site_now: Vec3,
     frame_ns: u64,
     frame_s: f64,
     k: u64,
@@ -221,6 +223,7 @@ impl Plant {
             ],
             spec,
             vehicle,
+            site_now: site.r_mci(0.0),
             site,
             frame_ns,
             frame_s,
@@ -275,7 +278,7 @@ impl Plant {
 
     /// True site position, MCI, now.
     pub fn site_mci(&self) -> Vec3 {
-        self.site.r_mci(self.time().as_secs_f64())
+        self.site_now
     }
 
     /// The true site.
@@ -418,5 +421,6 @@ impl Plant {
         }
         self.x = next;
         self.k += 1;
+        self.site_now = self.site.r_mci(self.time().as_secs_f64());
     }
 }
