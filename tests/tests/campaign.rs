@@ -28,23 +28,30 @@ fn shards_merge_to_the_unsharded_campaign_and_runs_reproduce_alone() {
     let _ = std::fs::remove_dir_all(&dir);
 
     // Consistency of the filter on this small campaign: the average NEES of each block sits in
-    // its two-sided 95 % χ² band for N = 8 at most grid epochs, and every sensor's mean NIS per
-    // degree of freedom in its band. With 8 runs the NEES band is wide ([1.5, 4.9]); 80 % of
-    // epochs is the bar here (the larger campaigns in the note clear 90 %). Four NIS checks at
-    // 95 % would fail one in five seeds by chance alone, so the NIS bands checked here are the
-    // two-sided 99.9 % ones.
+    // its two-sided 95 % χ² band for N = 8 at most grid epochs, and so does each sensor's average
+    // NIS at its measurement epochs. With 8 runs the NEES band is wide ([1.5, 4.9]); 80 % of
+    // epochs is the bar here (a 95 % band misses 5 % of independent epochs; the grid's epochs are
+    // correlated, so one campaign's fraction scatters far more than that). The pooled mean NIS
+    // per degree of freedom is checked against its two-sided 99.9 % band: four checks at 95 %
+    // would fail one in five seeds by chance alone.
     println!("{}", tools::mc::stats_text(&direct));
     for k in 0..3 {
         assert!(direct.nees_fraction_inside[k] >= 0.8, "NEES block {k}: {:?}", direct.nees_fraction_inside);
     }
-    for (name, n, mean, _) in &direct.nis {
-        if *n >= 20 {
-            let dof: f64 = match name.as_str() {
-                "altimeter" => *n as f64,
-                _ => 3.0 * *n as f64,
+    for n in &direct.nis {
+        if n.samples >= 20 {
+            let dof: f64 = match n.sensor.as_str() {
+                "altimeter" => n.samples as f64,
+                _ => 3.0 * n.samples as f64,
             };
             let b = [tools::mc::chi2_quantile(dof, -3.29) / dof, tools::mc::chi2_quantile(dof, 3.29) / dof];
-            assert!(*mean >= b[0] && *mean <= b[1], "NIS {name}: {mean} outside {b:?}");
+            assert!(
+                n.mean_per_dof >= b[0] && n.mean_per_dof <= b[1],
+                "NIS {}: {} outside {b:?}",
+                n.sensor,
+                n.mean_per_dof
+            );
+            assert!(n.epoch_fraction_inside >= 0.8, "NIS {}: epochs inside {}", n.sensor, n.epoch_fraction_inside);
         }
     }
     assert_eq!(direct.landed, runs);

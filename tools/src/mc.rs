@@ -50,8 +50,9 @@ pub struct CampaignRun {
     pub grid: Vec<Option<Point>>,
     /// PDI, start of terminal descent, touchdown.
     pub events: [Option<Point>; 3],
-    /// NIS per sensor (star tracker, altimeter, TRN, velocimeter): (NIS, dimension).
-    pub nis: [Vec<(f64, u8)>; 4],
+    /// NIS per sensor (star tracker, altimeter, TRN, velocimeter): (measurement time \[ms\],
+    /// NIS, dimension).
+    pub nis: [Vec<(u64, f64, u8)>; 4],
 }
 
 /// A shard file.
@@ -161,10 +162,10 @@ pub fn campaign_run(s: &Scenario, reference: &Trajectory, seed: u64, run: u64) -
     for (e, slot) in events.iter_mut().enumerate() {
         *slot = r.events[e].and_then(|i| r.samples.get(i)).map(|smp| point(smp, ref_event(reference, e)));
     }
-    let mut nis: [Vec<(f64, u8)>; 4] = Default::default();
+    let mut nis: [Vec<(u64, f64, u8)>; 4] = Default::default();
     for n in &r.nis {
         if let Some(v) = nis.get_mut(n.sensor as usize - 1) {
-            v.push((n.nis, n.dim));
+            v.push(((n.t_s * 1e3).round() as u64, n.nis, n.dim));
         }
     }
     Ok(CampaignRun { run, summary: r.summary, grid, events, nis })
@@ -233,11 +234,28 @@ pub struct CampaignStats {
     /// Fraction of grid epochs whose average NEES lies inside the bounds: position, velocity,
     /// attitude.
     pub nees_fraction_inside: [f64; 3],
-    /// Per sensor (star tracker, altimeter, TRN, velocimeter): samples, mean NIS per degree of
-    /// freedom, and the two-sided 95 % bounds of that mean.
-    pub nis: Vec<(String, usize, f64, [f64; 2])>,
+    /// Per sensor (star tracker, altimeter, TRN, velocimeter).
+    pub nis: Vec<NisStats>,
     /// Touchdown at contact (the runs' summaries, interpolated to zero height), landing frame.
     pub touchdown: TouchdownStats,
+}
+
+/// One sensor's normalized innovations over a campaign.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NisStats {
+    /// Sensor name.
+    pub sensor: String,
+    /// Samples, all runs.
+    pub samples: usize,
+    /// Mean NIS per degree of freedom over every sample of every run, pooled.
+    pub mean_per_dof: f64,
+    /// Two-sided 95 % χ² bounds of the pooled mean (for independent samples).
+    pub bounds: [f64; 2],
+    /// Measurement epochs: times at which at least half the runs measured.
+    pub epochs: usize,
+    /// Fraction of those epochs whose average NIS per degree of freedom over the runs that
+    /// measured then lies inside its two-sided 95 % χ² band for that many runs.
+    pub epoch_fraction_inside: f64,
 }
 
 /// Sample standard deviations at contact, landing frame at the true site (downrange,
@@ -351,15 +369,36 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
     let names = ["star_tracker", "altimeter", "trn", "velocimeter"];
     let nis = (0..4)
         .map(|k| {
-            let all: Vec<(f64, u8)> = runs.iter().flat_map(|r| r.nis[k].iter().copied()).collect();
-            let dof: f64 = all.iter().map(|x| f64::from(x.1)).sum();
-            let mean = if dof > 0.0 { all.iter().map(|x| x.0).sum::<f64>() / dof } else { f64::NAN };
-            let bounds = if dof > 0.0 {
-                [chi2_quantile(dof, -1.96) / dof, chi2_quantile(dof, 1.96) / dof]
-            } else {
-                [f64::NAN; 2]
-            };
-            (names[k].to_owned(), all.len(), mean, bounds)
+            let all: Vec<(u64, f64, u8)> = runs.iter().flat_map(|r| r.nis[k].iter().copied()).collect();
+            let dof: f64 = all.iter().map(|x| f64::from(x.2)).sum();
+            let mean = if dof > 0.0 { all.iter().map(|x| x.1).sum::<f64>() / dof } else { f64::NAN };
+            let band = |dof: f64| [chi2_quantile(dof, -1.96) / dof, chi2_quantile(dof, 1.96) / dof];
+            let bounds = if dof > 0.0 { band(dof) } else { [f64::NAN; 2] };
+            // Per measurement epoch (in run order, so that merged shards sum identically).
+            let mut epochs: std::collections::BTreeMap<u64, (f64, f64, usize)> = std::collections::BTreeMap::new();
+            for &(t, v, d) in &all {
+                let e = epochs.entry(t).or_insert((0.0, 0.0, 0));
+                e.0 += v;
+                e.1 += f64::from(d);
+                e.2 += 1;
+            }
+            let sampled: Vec<&(f64, f64, usize)> = epochs.values().filter(|e| 2 * e.2 >= runs.len()).collect();
+            let inside = sampled
+                .iter()
+                .filter(|e| {
+                    let b = band(e.1);
+                    let m = e.0 / e.1;
+                    m >= b[0] && m <= b[1]
+                })
+                .count();
+            NisStats {
+                sensor: names[k].to_owned(),
+                samples: all.len(),
+                mean_per_dof: mean,
+                bounds,
+                epochs: sampled.len(),
+                epoch_fraction_inside: if sampled.is_empty() { f64::NAN } else { inside as f64 / sampled.len() as f64 },
+            }
         })
         .collect();
     Ok(CampaignStats {
@@ -458,10 +497,16 @@ pub fn stats_text(c: &CampaignStats) -> String {
         "average NEES 95 % bounds [{:.2}, {:.2}]; grid epochs inside: position {:.0} %, velocity {:.0} %, attitude {:.0} %\n",
         c.nees_bounds[0], c.nees_bounds[1], 100.0 * c.nees_fraction_inside[0], 100.0 * c.nees_fraction_inside[1], 100.0 * c.nees_fraction_inside[2]
     ));
-    for (name, n, mean, b) in &c.nis {
+    for n in &c.nis {
         out.push_str(&format!(
-            "NIS {name:<13}: {n:>7} samples, mean per dof {mean:.3} (95 % bounds [{:.3}, {:.3}])\n",
-            b[0], b[1]
+            "NIS {:<13}: {:>7} samples, epochs inside their 95 % band {:>3.0} % of {:>5}; pooled mean per dof {:.3} (95 % bounds for independent samples [{:.3}, {:.3}])\n",
+            n.sensor,
+            n.samples,
+            100.0 * n.epoch_fraction_inside,
+            n.epochs,
+            n.mean_per_dof,
+            n.bounds[0],
+            n.bounds[1]
         ));
     }
     out
