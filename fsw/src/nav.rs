@@ -326,13 +326,13 @@ impl MarkovModel {
         if dt != self.cached_dt {
             return SVector::<f64, NP>::from_fn(|j, _| self.decay(j, v_surf, dt));
         }
-        let mut d = SVector::<f64, NP>::from(self.cached);
-        for (j, c) in d.iter_mut().enumerate() {
-            if c.is_nan() {
-                *c = libm::exp(-self.rate(j, v_surf) * dt);
+        let mut d = self.cached;
+        for j in 0..NP {
+            if d[j].is_nan() {
+                d[j] = libm::exp(-self.rate(j, v_surf) * dt);
             }
         }
-        d
+        SVector::<f64, NP>::from(d)
     }
 
     /// Decay factor `exp(−λ_j Δt)` of parameter `j` over `dt` at surface speed `v_surf`.
@@ -365,6 +365,32 @@ fn moon_rotation(dt: f64) -> Mat3 {
     Mat3::new(libm::cos(ang), -libm::sin(ang), 0.0, libm::sin(ang), libm::cos(ang), 0.0, 0.0, 0.0, 1.0)
 }
 
+/// The parts of one frame's propagation that its transition uses too, computed once per frame.
+#[derive(Clone, Copy, Debug)]
+struct FrameKinematics {
+    /// Corrected specific force, body.
+    a_c: Vec3,
+    /// `exp(ω̂ Δt/2)`.
+    q_half: Quat,
+    /// `exp(ω̂ Δt)`.
+    q_step: Quat,
+    /// Specific force at the mid-frame attitude, MCI.
+    a_i: Vec3,
+    /// Midpoint position.
+    r_mid: Vec3,
+}
+
+impl FrameKinematics {
+    fn new(x: &Estimate, imu: &ImuData, dt: f64) -> FrameKinematics {
+        let a_c = remove_errors(&imu.accel_raw, &x.acc);
+        let q_half = Quat::from_scaled_axis(x.omega * (dt * 0.5));
+        let a_i = (x.q * q_half) * a_c;
+        // Midpoint (RK2) translation: gravity at the midpoint position.
+        let r_mid = x.r + x.v * (dt * 0.5) + (gravity(&x.r) + x.g_d + a_i) * (dt * dt * 0.125);
+        FrameKinematics { a_c, q_half, q_step: Quat::from_scaled_axis(x.omega * dt), a_i, r_mid }
+    }
+}
+
 /// Propagates the estimate over one frame of `dt` seconds with compensated IMU data (Eqs. 3.49,
 /// 3.51-3.57, 3.64, 3.74-3.76, 5.14-5.15). The body rate is the one in the estimate (the gyro
 /// correction of Eq. 3.68 is a separate step, [`Filter::gyro_correction`]; Eq. 3.70 holds in
@@ -374,21 +400,26 @@ fn moon_rotation(dt: f64) -> Mat3 {
 /// [`frame_transition`] linearizes.
 pub fn propagate_state(x: &mut Estimate, imu: &ImuData, model: &MarkovModel, dt: f64, v_surf: f64) {
     let d = model.decays(v_surf, dt);
-    propagate_state_decaying(x, imu, dt, &d, &model.moon_rotation(dt));
+    let k = FrameKinematics::new(x, imu, dt);
+    propagate_state_decaying(x, imu, dt, &d, &model.moon_rotation(dt), &k);
 }
 
 /// [`propagate_state`] with the parameters' decay factors over the frame given (`d[j]` for
-/// parameter `j`) and the Moon's rotation over the frame `rz`.
-fn propagate_state_decaying(x: &mut Estimate, imu: &ImuData, dt: f64, d: &SVector<f64, NP>, rz: &Mat3) {
-    let a_c = remove_errors(&imu.accel_raw, &x.acc);
-    let q_mid = x.q * Quat::from_scaled_axis(x.omega * (dt * 0.5));
-    let a_i = q_mid * a_c;
-    // Midpoint (RK2) translation: gravity at the midpoint position.
-    let r_mid = x.r + x.v * (dt * 0.5) + (gravity(&x.r) + x.g_d + a_i) * (dt * dt * 0.125);
-    let v_new = x.v + (a_i + gravity(&r_mid) + x.g_d) * dt;
+/// parameter `j`), the Moon's rotation over the frame `rz` and the frame's kinematics `k` (of
+/// `x` as it stands).
+fn propagate_state_decaying(
+    x: &mut Estimate,
+    imu: &ImuData,
+    dt: f64,
+    d: &SVector<f64, NP>,
+    rz: &Mat3,
+    k: &FrameKinematics,
+) {
+    let (a_c, a_i) = (k.a_c, k.a_i);
+    let v_new = x.v + (a_i + gravity(&k.r_mid) + x.g_d) * dt;
     x.r += (x.v + v_new) * (dt * 0.5);
     x.v = v_new;
-    x.q *= Quat::from_scaled_axis(x.omega * dt);
+    x.q *= k.q_step;
     x.q.renormalize();
     x.r_site = rz * x.r_site;
     if imu.engine_on {
@@ -617,13 +648,23 @@ pub fn frame_transition_blocks(
     model: &MarkovModel,
     dt: f64,
 ) -> (CoreTransition, Coupling, SVector<f64, NP>) {
-    let a_c = remove_errors(&imu.accel_raw, &x.acc);
+    frame_transition_with(x, imu, model, dt, &FrameKinematics::new(x, imu, dt))
+}
+
+/// [`frame_transition_blocks`] from the frame's kinematics.
+fn frame_transition_with(
+    x: &Estimate,
+    imu: &ImuData,
+    model: &MarkovModel,
+    dt: f64,
+    kin: &FrameKinematics,
+) -> (CoreTransition, Coupling, SVector<f64, NP>) {
+    let a_c = kin.a_c;
     let t_ib = *x.q.to_rotation_matrix().matrix();
     let half = x.omega * (dt * 0.5);
-    let r_h = *Quat::from_scaled_axis(half).to_rotation_matrix().matrix();
+    let r_h = *kin.q_half.to_rotation_matrix().matrix();
     let a_h = r_h * a_c;
-    let a_i = t_ib * a_h;
-    let r_mid = x.r + x.v * (dt * 0.5) + (gravity(&x.r) + x.g_d + a_i) * (dt * dt * 0.125);
+    let r_mid = kin.r_mid;
     let gm = crate::control::gravity_gradient(&r_mid);
     let g0 = crate::control::gravity_gradient(&x.r);
     let i3 = Mat3::identity();
@@ -636,7 +677,7 @@ pub fn frame_transition_blocks(
     let (h, h2) = (dt, dt * dt * 0.5);
     let rz = model.moon_rotation(dt);
     let step = x.omega * dt;
-    let r_step = *Quat::from_scaled_axis(step).to_rotation_matrix().matrix();
+    let r_step = *kin.q_step.to_rotation_matrix().matrix();
     let tr = CoreTransition {
         ss: rz - i3,
         pp: dadr * h2,
@@ -804,6 +845,9 @@ pub struct Filter {
     pub covariance_faults: u32,
     /// Whether the covariance changed (propagation, update, reset) since the last full check.
     changed: bool,
+    /// The covariance's diagonal as of the last full check (kept current by the rate-row
+    /// writes); read per frame instead of the strided diagonal of `p` while `p` is unchanged.
+    diag: [f64; N],
 }
 
 /// Result of the covariance invariant check.
@@ -900,6 +944,7 @@ impl Filter {
             acc_qc: SVector::<f64, NC>::zeros(),
             covariance_faults: 0,
             changed: true,
+            diag: [0.0; N],
         };
         f.symmetrize();
         f
@@ -943,6 +988,9 @@ impl Filter {
         if self.changed {
             self.changed = false;
             self.flush_rate_rows();
+            for (i, d) in self.diag.iter_mut().enumerate() {
+                *d = self.p[(i, i)];
+            }
             self.assert_invariants()
         } else {
             self.assert_invariants_cheap()
@@ -951,15 +999,12 @@ impl Filter {
 
     /// The per-frame part of the invariant check (finite estimate and diagonal, unit quaternion;
     /// O(n)). The full check, with the Cholesky factorization, runs after every covariance
-    /// propagation and measurement update.
+    /// propagation and measurement update; between them the covariance is unchanged except for
+    /// the rate rows, and the diagonal checked is the one kept since the full check.
     #[allow(clippy::panic)] // Only with `strict-invariants`: a defect, not bad input.
     pub fn assert_invariants_cheap(&mut self) -> Result<(), CovarianceFault> {
         // Branch-free over the diagonal (no early exit: the check is the same work every frame).
-        let p = self.p.as_slice();
-        let diag_ok = (0..N).fold(true, |ok, i| {
-            let d = p[i * (N + 1)];
-            ok & d.is_finite() & (d > 0.0)
-        });
+        let diag_ok = self.diag.iter().fold(true, |ok, &d| ok & d.is_finite() & (d > 0.0));
         if !diag_ok || !self.x.is_valid() {
             self.covariance_faults = self.covariance_faults.saturating_add(1);
             #[cfg(feature = "strict-invariants")]
@@ -992,9 +1037,11 @@ impl Filter {
     /// Diagonal of the covariance as it stands, with any pending rate rows taken into account
     /// (what [`Filter::covariance`] would show, without writing them).
     pub fn diagonal(&self) -> [f64; N] {
-        let mut d = [0.0; N];
-        for (i, v) in d.iter_mut().enumerate() {
-            *v = self.p[(i, i)];
+        let mut d = self.diag;
+        if self.changed {
+            for (i, v) in d.iter_mut().enumerate() {
+                *v = self.p[(i, i)];
+            }
         }
         if let Some(e) = self.pending_rate {
             let pgg = self.p.fixed_view::<9, 9>(idx::GYRO, idx::GYRO);
@@ -1021,14 +1068,16 @@ impl Filter {
                 let n = if i == j { self.rate_noise_var } else { 0.0 };
                 self.p[(idx::RATE + i, idx::RATE + j)] = 0.5 * (ww[(i, j)] + ww[(j, i)]) + n;
             }
+            self.diag[idx::RATE + i] = self.p[(idx::RATE + i, idx::RATE + i)];
         }
     }
 
     /// Propagates the state one frame and accumulates the frame's transition and noise.
     pub fn propagate_frame(&mut self, imu: &ImuData, dt: f64) {
         // The transition's decay factors are the propagation's (same surface speed, same frame).
-        let (a, b, d) = frame_transition_blocks(&self.x, imu, &self.model, dt);
-        propagate_state_decaying(&mut self.x, imu, dt, &d, &self.model.moon_rotation(dt));
+        let kin = FrameKinematics::new(&self.x, imu, dt);
+        let (a, b, d) = frame_transition_with(&self.x, imu, &self.model, dt, &kin);
+        propagate_state_decaying(&mut self.x, imu, dt, &d, &self.model.moon_rotation(dt), &kin);
         // Φ_total ← Φ_k Φ_total in block form.
         let mut decayed = [0.0; NK];
         for (f, &i) in decayed.iter_mut().zip(COUPLED.iter()) {

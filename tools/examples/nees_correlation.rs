@@ -2,7 +2,8 @@
 //!
 //! 1. How strongly each run's NEES at one epoch predicts its NEES at another (correlation over
 //!    the runs): strongly correlated epochs are not independent trials of the per-epoch bounds.
-//! 2. During the coast the position and velocity errors are a linear image of the initial errors
+//! 2. Each sensor's average NIS per measurement epoch, by windows of epochs.
+//! 3. During the coast the position and velocity errors are a linear image of the initial errors
 //!    (no position or velocity measurement, process noise negligible), so the campaign's average
 //!    NEES of each 3-state block is `tr(Π_t W)`, with `Π_t` a rank-3 projector and `W` the
 //!    whitened sample covariance of the runs' initial 6-state errors. It therefore lies between
@@ -43,6 +44,41 @@ fn main() -> anyhow::Result<()> {
                 row += &format!(" {:6.2}", cov / (vx * vy).sqrt());
             }
             println!("{row}");
+        }
+    }
+    // Per-epoch NIS per sensor, in windows of 50 epochs: where the epochs outside their band are.
+    for (k, name) in ["star tracker", "altimeter", "TRN", "velocimeter"].iter().enumerate() {
+        let mut epochs: std::collections::BTreeMap<u64, (f64, f64, usize)> = std::collections::BTreeMap::new();
+        for r in &runs {
+            for &(t, v, d) in &r.nis[k] {
+                let e = epochs.entry(t).or_insert((0.0, 0.0, 0));
+                e.0 += v;
+                e.1 += f64::from(d);
+                e.2 += 1;
+            }
+        }
+        let rows: Vec<(u64, f64, bool)> = epochs
+            .iter()
+            .filter(|(_, e)| 2 * e.2 >= runs.len())
+            .map(|(&t, e)| {
+                let lo = tools::mc::chi2_quantile(e.1, -1.96) / e.1;
+                let hi = tools::mc::chi2_quantile(e.1, 1.96) / e.1;
+                let m = e.0 / e.1;
+                (t, m, m >= lo && m <= hi)
+            })
+            .collect();
+        println!("{name}: epochs, time span [s], mean NIS per dof, fraction inside (windows of 50 epochs)");
+        for w in rows.chunks(50) {
+            let inside = w.iter().filter(|r| r.2).count() as f64 / w.len() as f64;
+            let mean = w.iter().map(|r| r.1).sum::<f64>() / w.len() as f64;
+            println!(
+                "  {:>4}  {:>7.1}-{:>7.1}  {:.3}  {:.2}",
+                w.len(),
+                w[0].0 as f64 * 1e-3,
+                w[w.len() - 1].0 as f64 * 1e-3,
+                mean,
+                inside
+            );
         }
     }
     // Initial errors (grid epoch 0), position and velocity, LVLH; the filter's P0 in the same axes.
