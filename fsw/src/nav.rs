@@ -327,9 +327,9 @@ impl MarkovModel {
             return SVector::<f64, NP>::from_fn(|j, _| self.decay(j, v_surf, dt));
         }
         let mut d = self.cached;
-        for j in 0..NP {
-            if d[j].is_nan() {
-                d[j] = libm::exp(-self.rate(j, v_surf) * dt);
+        for (j, c) in d.iter_mut().enumerate() {
+            if c.is_nan() {
+                *c = libm::exp(-self.rate(j, v_surf) * dt);
             }
         }
         SVector::<f64, NP>::from(d)
