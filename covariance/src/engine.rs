@@ -1028,7 +1028,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         }
         w
     };
-    let ctx = {
+    let mut ctx = {
         let ang = interfaces::constants::OMEGA_MOON_RAD_S * dt;
         let rz = Mat3::new(ang.cos(), -ang.sin(), 0.0, ang.sin(), ang.cos(), 0.0, 0.0, 0.0, 1.0);
         FrameCtx { vehicle, model, dt, w: w_var, rz }
@@ -1115,7 +1115,11 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             for j in 0..fsw::nav::NP {
                 let a = T + fsw::nav::NC + j;
                 let (sigma, corr) = param_corr(j);
-                if matches!(corr, sim::processes::Correlation::Constant) || (idx::MAP..idx::MAP + 3).contains(&(a - T))
+                // The maps are constants; so is the near-site terrain bias once the plant uses it.
+                let near_terrain = truth_near_site && a - T == idx::TERRAIN;
+                if matches!(corr, sim::processes::Correlation::Constant)
+                    || (idx::MAP..idx::MAP + 3).contains(&(a - T))
+                    || near_terrain
                 {
                     continue;
                 }
@@ -1152,6 +1156,9 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             flush(&mut c, &mut acc, &ctx);
             let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
             phat.reset_terrain(s_t * s_t);
+            // The filter's terrain model is a constant from now on: the navigation side's frame
+            // maps take the filter's model as it now stands.
+            ctx.model = *phat.model();
             reset_block(&mut c, H + idx::TERRAIN, 1, &DMatrix::zeros(1, 1));
         }
         if !near_map && est_range < spec.map_switch_range_m {

@@ -315,6 +315,14 @@ impl MarkovModel {
         self
     }
 
+    /// Parameter `j` (0-based within the parameters) becomes a random constant of σ `sigma`.
+    pub fn set_constant(&mut self, j: usize, sigma: f64) {
+        if let (Some(s), Some(c)) = (self.specs.get_mut(j), self.cached.get_mut(j)) {
+            *s = MarkovSpec { sigma, corr: interfaces::errspec::Corr::Constant };
+            *c = 1.0;
+        }
+    }
+
     /// The Moon's rotation about MCI z over `dt` (cached for the frame).
     pub fn moon_rotation(&self, dt: f64) -> Mat3 {
         if dt == self.cached_dt { self.cached_rz } else { moon_rotation(dt) }
@@ -1314,11 +1322,14 @@ impl Filter {
     }
 
     /// The altimeter becomes site-relative: the terrain-bias estimate restarts at zero with
-    /// variance `var` and no correlations.
+    /// variance `var` and no correlations, and from now on it is a random constant of that σ
+    /// (the surveyed terrain at the site does not decorrelate along the track as the far terrain
+    /// does; the plant's near-site terrain bias is one draw).
     pub fn reset_terrain(&mut self, var: f64) {
         self.clear_rows(idx::TERRAIN, 1);
         self.p[(idx::TERRAIN, idx::TERRAIN)] = var;
         self.x.alt.z = 0.0;
+        self.model.set_constant(idx::TERRAIN - NC, libm::sqrt(var));
         self.changed = true;
     }
 }

@@ -280,6 +280,29 @@ impl<'r> Partition<'r> {
         crate::trigger::great_circle(&self.filter.x.r, &self.filter.x.r_site, R_MOON_M).rho_m
     }
 
+    /// Whether the estimated range to the site is within 3σ (of its own uncertainty, horizontal,
+    /// relative to the site) of the range at which the altimeter's terrain switches from the
+    /// far terrain to the site's: the vehicle may be on either side, so the measurement model is
+    /// ambiguous.
+    fn altimeter_model_ambiguous(&self, range: f64) -> bool {
+        let x = &self.filter.x;
+        let p = &self.filter.p;
+        let up = x.r_site.normalize();
+        let d = x.r - x.r_site;
+        let horiz = d - up * d.dot(&up);
+        let n = horiz.norm();
+        if n < 1e-6 {
+            return false;
+        }
+        let hdir = horiz / n;
+        let pp = p.fixed_view::<3, 3>(idx::POS, idx::POS);
+        let ss = p.fixed_view::<3, 3>(idx::SITE, idx::SITE);
+        let ps = p.fixed_view::<3, 3>(idx::POS, idx::SITE);
+        let rel = pp + ss - ps - ps.transpose();
+        let var = (hdir.transpose() * rel * hdir)[(0, 0)].max(0.0);
+        (range - self.cfg.spec.altimeter_near_site_range_m).abs() < 3.0 * libm::sqrt(var)
+    }
+
     fn aiding(&mut self, f: &SensorFrame) {
         let now = f.time;
         let spec = self.cfg.spec;
@@ -315,6 +338,10 @@ impl<'r> Partition<'r> {
         if alt.present && self.fresh(Sensor::Altimeter, alt.time, now) {
             if !alt.value.is_finite() || !(-1e3..=1e6).contains(&alt.value) {
                 self.invalid(Sensor::Altimeter);
+            } else if self.altimeter_model_ambiguous(range) {
+                // Near the switch range the altimeter may already see the site's terrain while
+                // the filter still models the far terrain, or the reverse: a sample there is
+                // valid but its model is unknown, so it is not used.
             } else {
                 let pred = altimeter_model(&self.filter.x, self.near_site);
                 let sigma = spec.altimeter_noise_m(self.estimated_altitude());

@@ -67,8 +67,11 @@ fn main() -> anyhow::Result<()> {
                 (t, m, m >= lo && m <= hi)
             })
             .collect();
-        println!("{name}: epochs, time span [s], mean NIS per dof, fraction inside (windows of 50 epochs)");
-        for w in rows.chunks(50) {
+        println!(
+            "{name}: epochs, time span [s], mean NIS per dof, fraction inside (windows of 50 epochs; 10 for the altimeter)"
+        );
+        let win = if k == 1 { 10 } else { 50 };
+        for w in rows.chunks(win) {
             let inside = w.iter().filter(|r| r.2).count() as f64 / w.len() as f64;
             let mean = w.iter().map(|r| r.1).sum::<f64>() / w.len() as f64;
             println!(
