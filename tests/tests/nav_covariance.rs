@@ -4,41 +4,16 @@
 //! textbook Joseph form, and the invariant check against matrices that break each invariant.
 
 use fsw::nav::{COUPLED, Cov, Estimate, Filter, ImuData, N, NC, NP, check_covariance, frame_transition, idx};
-use interfaces::errmodel::ErrorParams;
+use interfaces::Vec3;
 use interfaces::errspec::ErrorSpec;
-use interfaces::{Quat, Vec3};
 use nalgebra::{DMatrix, SMatrix};
 
 fn spec() -> ErrorSpec {
     ErrorSpec::from_scenario(&tests::baseline())
 }
 
-/// A powered-flight estimate (5 km up, rotating, parameters near 1σ).
 fn estimate() -> Estimate {
-    let p = |s: f64| ErrorParams {
-        scale: Vec3::new(1e-4, -2e-4, 5e-5) * s,
-        misalignment: Vec3::new(2e-4, 1e-4, -1e-4) * s,
-        bias: Vec3::new(1e-3, -2e-3, 3e-3) * s,
-    };
-    let ang: f64 = 60_000.0 / 1_737_400.0;
-    Estimate {
-        r_site: Vec3::new(1_737_400.0, 0.0, 0.0),
-        map: Vec3::new(3.0, -2.0, 0.5),
-        r: Vec3::new(ang.cos(), -ang.sin(), 0.02) * (1_737_400.0 + 5_000.0),
-        v: Vec3::new(20.0, 600.0, -5.0),
-        q: Quat::from_scaled_axis(Vec3::new(0.4, -1.1, 0.7)),
-        omega: Vec3::new(0.02, -0.05, 0.08),
-        gyro: p(1.0),
-        star: Vec3::new(1e-4, -5e-5, 2e-5),
-        torq: p(0.1),
-        thr: p(2.0),
-        velm: p(0.5),
-        trn: p(0.3),
-        acc: p(1.5),
-        alt: Vec3::new(1e-3, 0.1, 5.0),
-        g_d: Vec3::new(1e-5, -2e-5, 1e-5),
-        dv: 100.0,
-    }
+    tests::powered_estimate()
 }
 
 /// Frame `k`'s IMU data: a rotating body with varying thrust (every block of the transition
