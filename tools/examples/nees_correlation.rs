@@ -48,37 +48,19 @@ fn main() -> anyhow::Result<()> {
     }
     // Per-epoch NIS per sensor, in windows of 50 epochs: where the epochs outside their band are.
     for (k, name) in ["star tracker", "altimeter", "TRN", "velocimeter"].iter().enumerate() {
-        let mut epochs: std::collections::BTreeMap<u64, (f64, f64, usize)> = std::collections::BTreeMap::new();
-        for r in &runs {
-            for &(t, v, d) in &r.nis[k] {
-                let e = epochs.entry(t).or_insert((0.0, 0.0, 0));
-                e.0 += v;
-                e.1 += f64::from(d);
-                e.2 += 1;
-            }
-        }
-        let rows: Vec<(u64, f64, bool)> = epochs
-            .iter()
-            .filter(|(_, e)| 2 * e.2 >= runs.len())
-            .map(|(&t, e)| {
-                let lo = tools::mc::chi2_quantile(e.1, -1.96) / e.1;
-                let hi = tools::mc::chi2_quantile(e.1, 1.96) / e.1;
-                let m = e.0 / e.1;
-                (t, m, m >= lo && m <= hi)
-            })
-            .collect();
+        let rows = tools::mc::nis_epochs(&runs, k);
         println!(
             "{name}: epochs, time span [s], mean NIS per dof, fraction inside (windows of 50 epochs; 10 for the altimeter)"
         );
         let win = if k == 1 { 10 } else { 50 };
         for w in rows.chunks(win) {
-            let inside = w.iter().filter(|r| r.2).count() as f64 / w.len() as f64;
-            let mean = w.iter().map(|r| r.1).sum::<f64>() / w.len() as f64;
+            let inside = w.iter().filter(|r| r.inside).count() as f64 / w.len() as f64;
+            let mean = w.iter().map(|r| r.mean_per_dof).sum::<f64>() / w.len() as f64;
             println!(
                 "  {:>4}  {:>7.1}-{:>7.1}  {:.3}  {:.2}",
                 w.len(),
-                w[0].0 as f64 * 1e-3,
-                w[w.len() - 1].0 as f64 * 1e-3,
+                w[0].t_ms as f64 * 1e-3,
+                w[w.len() - 1].t_ms as f64 * 1e-3,
                 mean,
                 inside
             );

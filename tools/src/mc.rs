@@ -337,6 +337,43 @@ fn stats_of(points: &[Point]) -> PointStats {
     ps
 }
 
+/// One measurement epoch of one sensor over a campaign.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NisEpoch {
+    /// Measurement time \[ms\].
+    pub t_ms: u64,
+    /// Average NIS per degree of freedom over the runs that measured then.
+    pub mean_per_dof: f64,
+    /// Runs that measured then.
+    pub runs: usize,
+    /// Whether the average lies inside its two-sided 95 % χ² band for that many runs.
+    pub inside: bool,
+}
+
+/// Sensor `k`'s (star tracker, altimeter, TRN, velocimeter) measurement epochs at which at least
+/// half the runs measured, in time order. Sums run in run order, so that merged shards give the
+/// same values as one campaign.
+pub fn nis_epochs(runs: &[CampaignRun], k: usize) -> Vec<NisEpoch> {
+    let mut epochs: std::collections::BTreeMap<u64, (f64, f64, usize)> = std::collections::BTreeMap::new();
+    for r in runs {
+        for &(t, v, d) in r.nis.get(k).map_or(&[][..], |v| &v[..]) {
+            let e = epochs.entry(t).or_insert((0.0, 0.0, 0));
+            e.0 += v;
+            e.1 += f64::from(d);
+            e.2 += 1;
+        }
+    }
+    epochs
+        .iter()
+        .filter(|(_, e)| 2 * e.2 >= runs.len() && e.1 > 0.0)
+        .map(|(&t_ms, &(sum, dof, n))| {
+            let m = sum / dof;
+            let b = [chi2_quantile(dof, -1.96) / dof, chi2_quantile(dof, 1.96) / dof];
+            NisEpoch { t_ms, mean_per_dof: m, runs: n, inside: m >= b[0] && m <= b[1] }
+        })
+        .collect()
+}
+
 /// Statistics of a complete campaign (runs `0..runs`, each exactly once), in run order.
 pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<CampaignStats> {
     runs.sort_by_key(|r| r.run);
@@ -374,23 +411,8 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
             let mean = if dof > 0.0 { all.iter().map(|x| x.1).sum::<f64>() / dof } else { f64::NAN };
             let band = |dof: f64| [chi2_quantile(dof, -1.96) / dof, chi2_quantile(dof, 1.96) / dof];
             let bounds = if dof > 0.0 { band(dof) } else { [f64::NAN; 2] };
-            // Per measurement epoch (in run order, so that merged shards sum identically).
-            let mut epochs: std::collections::BTreeMap<u64, (f64, f64, usize)> = std::collections::BTreeMap::new();
-            for &(t, v, d) in &all {
-                let e = epochs.entry(t).or_insert((0.0, 0.0, 0));
-                e.0 += v;
-                e.1 += f64::from(d);
-                e.2 += 1;
-            }
-            let sampled: Vec<&(f64, f64, usize)> = epochs.values().filter(|e| 2 * e.2 >= runs.len()).collect();
-            let inside = sampled
-                .iter()
-                .filter(|e| {
-                    let b = band(e.1);
-                    let m = e.0 / e.1;
-                    m >= b[0] && m <= b[1]
-                })
-                .count();
+            let sampled = nis_epochs(&runs, k);
+            let inside = sampled.iter().filter(|e| e.inside).count();
             NisStats {
                 sensor: names[k].to_owned(),
                 samples: all.len(),
