@@ -1028,11 +1028,8 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         }
         w
     };
-    let mut ctx = {
-        let ang = interfaces::constants::OMEGA_MOON_RAD_S * dt;
-        let rz = Mat3::new(ang.cos(), -ang.sin(), 0.0, ang.sin(), ang.cos(), 0.0, 0.0, 0.0, 1.0);
-        FrameCtx { vehicle, model, dt, w: w_var, rz }
-    };
+    // The Moon's rotation over a frame: the flight software's (the site's frame map).
+    let mut ctx = FrameCtx { vehicle, model, dt, w: w_var, rz: model.moon_rotation(dt) };
     let markov = MarkovModel::new(&spec);
     // Truth parameter j (0-based within the parameters): the plant's process for the same
     // specification the filter's model holds.
