@@ -50,6 +50,8 @@ pub struct Consumer {
     finished: bool,
     /// Messages dropped because another topic had already passed their frame.
     pub incomplete: u64,
+    /// Truth messages received (the plant alone publishes them).
+    truth_received: u64,
 }
 
 impl Consumer {
@@ -82,6 +84,7 @@ impl Consumer {
             end_msg: None,
             finished: false,
             incomplete: 0,
+            truth_received: 0,
         };
         Ok((c, data_ready))
     }
@@ -96,6 +99,7 @@ impl Consumer {
         }
         while let Some(m) = super::ix(self.truth.receive(), "truth")? {
             self.q_truth.push_back(*m);
+            self.truth_received += 1;
         }
         if let Some(sub) = &self.frames {
             while let Some(m) = super::ix(sub.receive(), "sensor frame")? {
@@ -181,6 +185,12 @@ impl Consumer {
     /// Whether the run ended and every frame published before the end was taken.
     pub fn finished(&self) -> bool {
         self.finished
+    }
+
+    /// Whether anything from the plant has arrived (its truth). A peer that has been heard from
+    /// and is then absent has left; one never heard from may still be starting.
+    pub fn heard_from_plant(&self) -> bool {
+        self.truth_received > 0
     }
 
     /// Frames taken so far (one past the last complete frame).

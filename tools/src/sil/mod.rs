@@ -741,3 +741,25 @@ pub fn plant_end(m: &PlantEndMsg) -> Result<PlantEnd> {
         site_mcmf: Vec3::from(m.site_mcmf_m),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A peer that delivered data and whose node is then absent (its dead node already cleaned up
+    /// by another process, which iceoryx2 does when any node of the domain is dropped) is lost at
+    /// once; one never heard from is still starting. A receiver that forgot to note the data it got
+    /// from a peer would wait out the start-up timeout instead: the SIL recorder once did.
+    #[test]
+    fn a_peer_heard_from_and_then_absent_is_lost_at_once() {
+        let domain = Domain::unique(u64::from(std::process::id()));
+        let cfg = domain.config().unwrap();
+        let mut starting = Peer::new(role::PLANT);
+        assert!(starting.check(&cfg).is_ok(), "absent, never heard from: still starting");
+        let mut heard = Peer::new(role::PLANT);
+        heard.mark_seen();
+        let e = heard.check(&cfg).unwrap_err();
+        assert!(format!("{e:#}").contains("the plant process left"), "{e:#}");
+        let _ = std::fs::remove_dir_all(domain.root());
+    }
+}

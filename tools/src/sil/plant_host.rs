@@ -254,6 +254,8 @@ fn await_answer(
             }
         }
         if let (Some(c), Some(t)) = (cmd, tel) {
+            // The host answered: from here on its absence means it left, not that it is starting.
+            fsw.mark_seen();
             return Ok(Some((c, t)));
         }
         let waited = Instant::now();

@@ -516,6 +516,11 @@ pub fn main(args: RecorderArgs) -> Result<i32> {
         if let Some(e) = failed {
             return Err(e.context("recording a frame"));
         }
+        // Data from the plant proves it started: from here on its absence (its dead node already
+        // cleaned up by another process) means it is lost, not that it is still starting.
+        if consumer.heard_from_plant() {
+            plant.mark_seen();
+        }
         if consumer.finished() {
             break;
         }
