@@ -193,6 +193,59 @@ fn covariance_check_flags_each_broken_invariant() {
     assert_eq!(check_covariance(&indef), Err(fsw::nav::CovarianceFault::NotPositiveDefinite));
 }
 
+/// The check factorizes only the correlated states (an uncorrelated state is its own 1 × 1
+/// block). Against the dense criterion (nalgebra's Cholesky of the whole matrix) on symmetric
+/// matrices with the covariance's kind of sparsity: a third of the states uncorrelated, the rest
+/// sparsely coupled, shifted so that the smallest eigenvalue is ±10 % of the typical one away
+/// from zero (far from the boundary, where rounding could decide either way).
+#[test]
+fn covariance_check_on_the_correlated_states_equals_the_dense_criterion() {
+    let mut z = 11u64;
+    let mut next = || {
+        z = z.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut pd, mut not_pd) = (0, 0);
+    for case in 0..60 {
+        let uncorrelated: Vec<bool> = (0..N).map(|_| next() < 0.35).collect();
+        let mut l = Cov::zeros();
+        for i in 0..N {
+            for j in 0..=i {
+                let coupled = !uncorrelated[i] && !uncorrelated[j] && next() < 0.15;
+                if i == j || coupled {
+                    l[(i, j)] = next() - 0.5;
+                }
+            }
+        }
+        let p = l * l.transpose() + Cov::identity() * 0.05;
+        let lambda_min = p.symmetric_eigenvalues().min();
+        // Half the cases positive definite (λ_min → +0.1 · 0.05), half not (→ −0.1 · 0.05); an
+        // uncorrelated state's own variance crosses zero in the second half of the indefinite
+        // cases, exercising the 1 × 1 blocks.
+        let want_pd = case % 2 == 0;
+        let target = if want_pd { 0.005 } else { -0.005 };
+        let mut q = p + Cov::identity() * (target - lambda_min);
+        let uncorrelated_case = case % 4 == 3;
+        if uncorrelated_case {
+            q = p;
+            let i = uncorrelated.iter().position(|&u| u).unwrap();
+            q[(i, i)] = -0.01;
+        }
+        q = (q + q.transpose()) * 0.5;
+        let dense = nalgebra::Cholesky::new(q).is_some();
+        assert_eq!(dense, want_pd, "case {case}: the construction");
+        let got = check_covariance(&q);
+        if dense {
+            assert_eq!(got, Ok(()), "case {case}");
+            pd += 1;
+        } else {
+            assert_eq!(got, Err(fsw::nav::CovarianceFault::NotPositiveDefinite), "case {case}");
+            not_pd += 1;
+        }
+    }
+    assert_eq!((pd, not_pd), (30, 30));
+}
+
 #[test]
 fn covariance_propagation_equals_the_dense_transition_and_noise() {
     // With the white noises off, the epoch's propagation is P' = Φ P Φᵀ + Q with only the Markov

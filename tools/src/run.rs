@@ -229,6 +229,11 @@ impl PlantLoop {
         self.max_frames
     }
 
+    /// Frames still to fly before the frame limit.
+    pub fn frames_left(&self) -> u64 {
+        self.max_frames.saturating_sub(self.k)
+    }
+
     /// The sensor frame of the next frame and the truth it was taken from; `None` once the frame
     /// limit is reached.
     pub fn next_frame(&mut self) -> Option<(SensorFrame, FrameTruth)> {
@@ -355,7 +360,6 @@ pub struct RunRecord {
     nis: Vec<NisSample>,
     all_finite: bool,
     last_phase: Phase,
-    last: Option<(Telemetry, FrameTruth)>,
     digest: u64,
 }
 
@@ -371,7 +375,6 @@ impl RunRecord {
             nis: Vec::new(),
             all_finite: true,
             last_phase: Phase::Coast,
-            last: None,
             digest: DIGEST_START,
         }
     }
@@ -415,13 +418,20 @@ impl RunRecord {
             self.samples.push(nav_sample(truth, tel));
         }
         self.digest = digest_command(self.digest, cmd);
-        self.last = Some((*tel, *truth));
     }
 
-    /// The run's result, given how the plant side ended.
-    pub fn finish(mut self, s: &Scenario, seed: u64, run: u64, end: &PlantEnd) -> Result<RunResult> {
-        let Some((last_telemetry, last_truth)) = self.last else { bail!("no frame was flown") };
-        let last_sample = nav_sample(&last_truth, &last_telemetry);
+    /// The run's result, given how the plant side ended and the last frame observed (its truth
+    /// and telemetry: the caller keeps them, so that the frame loop copies nothing per frame).
+    pub fn finish(
+        mut self,
+        s: &Scenario,
+        seed: u64,
+        run: u64,
+        end: &PlantEnd,
+        last: Option<(&FrameTruth, &Telemetry)>,
+    ) -> Result<RunResult> {
+        let Some((last_truth, last_telemetry)) = last.filter(|_| self.frames > 0) else { bail!("no frame was flown") };
+        let last_sample = nav_sample(last_truth, last_telemetry);
         if end.touchdown.is_some() {
             self.events[2] = Some(self.samples.len());
             self.samples.push(last_sample);
@@ -487,7 +497,7 @@ impl RunRecord {
             samples: self.samples,
             events: self.events,
             nis: self.nis,
-            last_telemetry,
+            last_telemetry: *last_telemetry,
             commands_digest: self.digest,
             final_truth: end.final_x,
             end_reason: end.reason,
@@ -512,18 +522,18 @@ pub fn run_dispersed_observed(
     let mut fsw = flight_software(s)?;
     let mut plant = PlantLoop::new(s, seed, run, None);
     let mut record = RunRecord::new(plant.frame_s());
-    let mut reason = EndReason::FrameLimit;
     while let Some((mut sf, truth)) = plant.next_frame() {
         inject(&mut sf);
         let out = fsw.step(&sf);
         observe(&sf, &out.cmd);
         record.observe(&truth, &out.telemetry, &out.cmd);
-        if let Some(r) = plant.apply(&truth, &out.cmd, &out.telemetry) {
-            reason = r;
-            break;
+        let end = plant.apply(&truth, &out.cmd, &out.telemetry);
+        if end.is_some() || plant.frames_left() == 0 {
+            let reason = end.unwrap_or(EndReason::FrameLimit);
+            return record.finish(s, seed, run, &plant.end(reason), Some((&truth, &out.telemetry)));
         }
     }
-    record.finish(s, seed, run, &plant.end(reason))
+    record.finish(s, seed, run, &plant.end(EndReason::FrameLimit), None)
 }
 
 /// Landing frame at the true site (the one touchdown errors are measured in).

@@ -18,10 +18,11 @@ use super::fsw_host::FswReport;
 use super::plant_host::PlantReport;
 use super::recorder::RecorderReport;
 use super::{Domain, Fault, FaultKind, Ipc, LIVENESS_PERIOD, Latency, role};
-use crate::run::{RunRecord, RunSummary};
+use crate::run::{FrameTruth, RunRecord, RunSummary};
 use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::prelude::*;
-use interfaces::msgs::ActuatorCmd;
+use interfaces::msgs::{ActuatorCmd, Telemetry};
+
 use interfaces::wire::EndReason;
 use serde::{Deserialize, Serialize};
 use std::io::BufRead;
@@ -145,6 +146,8 @@ struct Checker {
     /// The command the plant applies: the last one it could decode (it holds it otherwise).
     applied: ActuatorCmd,
     violations: u64,
+    /// The last frame recorded (its truth and telemetry), for the run's summary.
+    last: Option<(FrameTruth, Telemetry)>,
 }
 
 impl Checker {
@@ -156,6 +159,7 @@ impl Checker {
         }
         let Ok(tel) = fs.tel.decode() else { return truth.k };
         self.record.observe(&truth, &tel, &self.applied);
+        self.last = Some((truth, tel));
         // A held frame repeats the telemetry of an earlier frame: no estimate for this one.
         if fs.tel.held == 0 {
             for v in self.check.frame(&truth, &tel).1 {
@@ -374,6 +378,7 @@ fn supervise(
         check: EnvelopeCheck::new(envelope),
         applied: ActuatorCmd::default(),
         violations: 0,
+        last: None,
     };
     let mut kills: Vec<(Fault, Option<Instant>)> = a
         .faults
@@ -471,11 +476,13 @@ fn supervise(
         }
     }
     let wall_s = t_start.elapsed().as_secs_f64();
-    let Checker { record, check, violations, .. } = checker;
+    let Checker { record, check, violations, last, .. } = checker;
     let frames_checked = record.len() as u64;
     let end = consumer.end().map(|m| super::plant_end(&m)).transpose()?;
     let result = match &end {
-        Some(e) if !record.is_empty() => Some(record.finish(s, a.id.seed, a.id.run, e)?),
+        Some(e) if !record.is_empty() => {
+            Some(record.finish(s, a.id.seed, a.id.run, e, last.as_ref().map(|(t, l)| (t, l)))?)
+        }
         _ => None,
     };
     let report = |r: &str| children.iter().find(|c| c.role == r).and_then(|c| c.report.clone());
