@@ -856,6 +856,14 @@ pub struct Filter {
     /// The covariance's diagonal as of the last full check (kept current by the rate-row
     /// writes); read per frame instead of the strided diagonal of `p` while `p` is unchanged.
     diag: [f64; N],
+    /// Whether every entry of `diag` is finite and positive, evaluated whenever `diag` is
+    /// written (the per-frame check reads it: between writes the answer cannot change).
+    diag_ok: bool,
+}
+
+/// Whether every variance is finite and positive (branch-free: the same work every call).
+fn variances_ok(d: &[f64; N]) -> bool {
+    d.iter().fold(true, |ok, &v| ok & v.is_finite() & (v > 0.0))
 }
 
 /// Result of the covariance invariant check.
@@ -989,6 +997,7 @@ impl Filter {
             covariance_faults: 0,
             changed: true,
             diag: [0.0; N],
+            diag_ok: false,
         };
         f.symmetrize();
         f
@@ -1035,6 +1044,7 @@ impl Filter {
             for (i, d) in self.diag.iter_mut().enumerate() {
                 *d = self.p[(i, i)];
             }
+            self.diag_ok = variances_ok(&self.diag);
             self.assert_invariants()
         } else {
             self.assert_invariants_cheap()
@@ -1047,8 +1057,8 @@ impl Filter {
     /// the rate rows, and the diagonal checked is the one kept since the full check.
     #[allow(clippy::panic)] // Only with `strict-invariants`: a defect, not bad input.
     pub fn assert_invariants_cheap(&mut self) -> Result<(), CovarianceFault> {
-        // Branch-free over the diagonal (no early exit: the check is the same work every frame).
-        let diag_ok = self.diag.iter().fold(true, |ok, &d| ok & d.is_finite() & (d > 0.0));
+        // The diagonal kept since the full check, as evaluated when it was last written.
+        let diag_ok = self.diag_ok;
         if !diag_ok || !self.x.is_valid() {
             self.covariance_faults = self.covariance_faults.saturating_add(1);
             #[cfg(feature = "strict-invariants")]
@@ -1114,6 +1124,7 @@ impl Filter {
             }
             self.diag[idx::RATE + i] = self.p[(idx::RATE + i, idx::RATE + i)];
         }
+        self.diag_ok = variances_ok(&self.diag);
     }
 
     /// Propagates the state one frame and accumulates the frame's transition and noise.
