@@ -341,7 +341,9 @@ impl<'r> Partition<'r> {
             } else if self.altimeter_model_ambiguous(range) {
                 // Near the switch range the altimeter may already see the site's terrain while
                 // the filter still models the far terrain, or the reverse: a sample there is
-                // valid but its model is unknown, so it is not used.
+                // valid but its model is unknown, so it is not used (and counted).
+                let c = &mut self.counters[Sensor::Altimeter as usize];
+                c.unused_ambiguous = c.unused_ambiguous.saturating_add(1);
             } else {
                 let pred = altimeter_model(&self.filter.x, self.near_site);
                 let sigma = spec.altimeter_noise_m(self.estimated_altitude());

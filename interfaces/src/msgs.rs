@@ -173,6 +173,10 @@ pub struct SensorCounters {
     /// the configured number of its periods without a sample while the estimate was inside its
     /// operating window.
     pub silences: u32,
+    /// Valid samples not used because their measurement model was ambiguous (the altimeter
+    /// while the estimated range is within 3σ of the range where its terrain switches to the
+    /// site's).
+    pub unused_ambiguous: u32,
 }
 
 /// The last residual of one sensor.

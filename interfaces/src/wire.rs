@@ -330,12 +330,12 @@ pub struct ResidualWire {
     pub accepted: u32,
 }
 
-/// [`SensorCounters`] on the wire: accepted, invalid, time, gate, silences.
-pub type CountersWire = [u32; 5];
+/// [`SensorCounters`] on the wire: accepted, invalid, time, gate, silences, unused (ambiguous).
+pub type CountersWire = [u32; 6];
 
 /// [`Telemetry`] for frame `frame`, flight-software host → recorder, checker, plant.
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.Telemetry.v1"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.Telemetry.v2"))]
 #[repr(C)]
 pub struct TelemetryMsg {
     /// Frame index k.
@@ -358,8 +358,6 @@ pub struct TelemetryMsg {
     pub cov_pos_vel_att: [[f64; 9]; 9],
     /// Per-sensor counters, indexed by [`crate::msgs::Sensor`].
     pub counters: [CountersWire; 5],
-    /// Zero (keeps `residuals` 8-aligned without implicit padding).
-    pub reserved: u32,
     /// Last residual per sensor.
     pub residuals: [ResidualWire; 5],
     /// Frames refused for time.
@@ -375,9 +373,9 @@ pub struct TelemetryMsg {
 impl TelemetryMsg {
     /// Encodes the telemetry of frame `frame`.
     pub fn encode(frame: u64, t: &Telemetry, held: bool) -> Self {
-        let mut counters = [[0u32; 5]; 5];
+        let mut counters = [[0u32; 6]; 5];
         for (w, c) in counters.iter_mut().zip(t.counters.iter()) {
-            *w = [c.accepted, c.rejected_invalid, c.rejected_time, c.rejected_gate, c.silences];
+            *w = [c.accepted, c.rejected_invalid, c.rejected_time, c.rejected_gate, c.silences, c.unused_ambiguous];
         }
         let residuals = t.residuals.map(|r| ResidualWire {
             time_ns: r.time.0,
@@ -397,7 +395,6 @@ impl TelemetryMsg {
             cov_diag: t.cov_diag,
             cov_pos_vel_att: t.cov_pos_vel_att,
             counters,
-            reserved: 0,
             residuals,
             frames_rejected_time: t.frames_rejected_time,
             frames_missed: t.frames_missed,
@@ -409,7 +406,6 @@ impl TelemetryMsg {
     /// Decodes; refuses bad flags, an unknown phase and a residual dimension above 3.
     pub fn decode(&self) -> Result<Telemetry, WireError> {
         flag("held", self.held)?;
-        reserved("reserved", self.reserved)?;
         let mut residuals = [Residual::default(); 5];
         for (r, w) in residuals.iter_mut().zip(self.residuals.iter()) {
             if w.dim > 3 {
@@ -429,6 +425,7 @@ impl TelemetryMsg {
             rejected_time: c[2],
             rejected_gate: c[3],
             silences: c[4],
+            unused_ambiguous: c[5],
         });
         Ok(Telemetry {
             time: TimeNs(self.time_ns),
@@ -568,7 +565,7 @@ const _: () = assert!(core::mem::size_of::<ActuatorCmdMsg>() == 16 + 48 + 8 + 8)
 const _: () = assert!(core::mem::size_of::<NavStateWire>() == 8 + 8 * 28);
 const _: () = assert!(core::mem::size_of::<ResidualWire>() == 48);
 const _: () = assert!(
-    core::mem::size_of::<TelemetryMsg>() == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 100 + 4 + 240 + 16
+    core::mem::size_of::<TelemetryMsg>() == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 120 + 240 + 16
 );
 const _: () = assert!(core::mem::size_of::<TruthMsg>() == 16 + 112 + 48);
 const _: () = assert!(core::mem::size_of::<PlantEndMsg>() == 8 + 8 + 8 + 72 + 8 + 112 + 24 + 8);
@@ -654,8 +651,14 @@ mod tests {
     #[test]
     fn telemetry_round_trips() {
         let mut counters = [SensorCounters::default(); 5];
-        counters[Sensor::Trn as usize] =
-            SensorCounters { accepted: 3, rejected_invalid: 1, rejected_time: 2, rejected_gate: 4, silences: 5 };
+        counters[Sensor::Trn as usize] = SensorCounters {
+            accepted: 3,
+            rejected_invalid: 1,
+            rejected_time: 2,
+            rejected_gate: 4,
+            silences: 5,
+            unused_ambiguous: 6,
+        };
         let mut residuals = [Residual::default(); 5];
         residuals[Sensor::Altimeter as usize] =
             Residual { time: TimeNs(9), value: [0.5, 0.0, 0.0], nis: 0.25, dim: 1, accepted: true };

@@ -86,6 +86,26 @@ fn nan_gyro_sample_is_rejected_and_bridged() {
     check_landing(&r, 50.0);
 }
 
+/// Every altimeter sample the plant delivers is accounted for: used, refused (and why), or not
+/// used because its model was ambiguous (near the range where the altimeter's terrain switches
+/// to the site's). The last happens on every baseline descent, for a few samples.
+#[test]
+fn every_altimeter_sample_is_used_refused_or_counted_as_ambiguous() {
+    let s = tests::baseline();
+    let mut delivered = 0u32;
+    let r = run_dispersed(&s, 8, 0, &mut |f: &mut SensorFrame| {
+        if f.altimeter_m.present {
+            delivered += 1;
+        }
+    })
+    .unwrap();
+    let c = counters(&r, Sensor::Altimeter);
+    let accounted = c.accepted + c.rejected_invalid + c.rejected_time + c.rejected_gate + c.unused_ambiguous;
+    assert_eq!(accounted, delivered, "{c:?}");
+    assert!((1..=20).contains(&c.unused_ambiguous), "{c:?}");
+    check_landing(&r, 50.0);
+}
+
 #[test]
 fn fifty_sigma_altimeter_outlier_is_gated() {
     let s = tests::baseline();

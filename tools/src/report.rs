@@ -352,7 +352,7 @@ pub fn run_text(r: &crate::run::RunSummary) -> String {
          navigation error at touchdown: site-relative position [{:.2}, {:.2}, {:.2}] m, velocity [{:.3}, {:.3}, {:.3}] m/s, attitude {:.1} arcsec\n\
          dV (PDI to touchdown): true {:.1} m/s, estimated {:.1} m/s\n\
          frames: refused (time) {}, missed {}; covariance faults {}; guidance rejects {}; all values finite: {}\n\
-         {:<13} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+         {:<13} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
         r.seed,
         r.run,
         if r.landed { "landed" } else { "DID NOT LAND" },
@@ -385,12 +385,13 @@ pub fn run_text(r: &crate::run::RunSummary) -> String {
         "invalid",
         "time",
         "gate",
-        "silences"
+        "silences",
+        "ambiguous"
     );
     for (name, c) in &r.counters {
         out.push_str(&format!(
-            "{:<13} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
-            name, c.accepted, c.rejected_invalid, c.rejected_time, c.rejected_gate, c.silences
+            "{:<13} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+            name, c.accepted, c.rejected_invalid, c.rejected_time, c.rejected_gate, c.silences, c.unused_ambiguous
         ));
     }
     out

@@ -340,6 +340,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
                 ("refused for its time (stale, repeated or out of order)", a.rejected_time, b.rejected_time, WARNING),
                 ("refused by the chi-square gate", a.rejected_gate, b.rejected_gate, WARNING),
                 ("silent inside its window", a.silences, b.silences, WARNING),
+                ("not used: its model is ambiguous here", a.unused_ambiguous, b.unused_ambiguous, INFO),
             ] {
                 if after > before {
                     let nis = if what.contains("gate") {
