@@ -564,9 +564,8 @@ const _: () = assert!(core::mem::size_of::<SensorFrameMsg>() == 16 + 16 * 5 + 8 
 const _: () = assert!(core::mem::size_of::<ActuatorCmdMsg>() == 16 + 48 + 8 + 8);
 const _: () = assert!(core::mem::size_of::<NavStateWire>() == 8 + 8 * 28);
 const _: () = assert!(core::mem::size_of::<ResidualWire>() == 48);
-const _: () = assert!(
-    core::mem::size_of::<TelemetryMsg>() == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 120 + 240 + 16
-);
+const _: () =
+    assert!(core::mem::size_of::<TelemetryMsg>() == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 120 + 240 + 16);
 const _: () = assert!(core::mem::size_of::<TruthMsg>() == 16 + 112 + 48);
 const _: () = assert!(core::mem::size_of::<PlantEndMsg>() == 8 + 8 + 8 + 72 + 8 + 112 + 24 + 8);
 const _: () = assert!(core::mem::size_of::<AckMsg>() == 16);

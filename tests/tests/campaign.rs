@@ -81,6 +81,13 @@ fn ci_campaign_agrees_with_lincov() {
     let l = covariance::run(&s, &covariance::Options::default()).unwrap();
     let c = tools::compare::compare(&l, &st, 3.09, 0.05);
     eprintln!("{}", tools::compare::text(&c));
+    // The NEES gate: each block's fraction of epochs inside its band, against the distribution
+    // of that fraction for a consistent filter with this campaign's correlation between epochs.
+    // A campaign with as few epochs inside in fewer than 0.1 % of consistent campaigns fails.
+    eprintln!("{}", tools::mc::stats_text(&st));
+    for (b, g) in st.nees_gate.iter().enumerate() {
+        assert!(g.p_as_few_inside >= 1e-3, "NEES block {b}: {g:?}");
+    }
     assert_eq!(c.rows.len(), 34);
     for r in &c.rows {
         assert!(

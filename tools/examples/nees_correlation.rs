@@ -3,11 +3,12 @@
 //! 1. How strongly each run's NEES at one epoch predicts its NEES at another (correlation over
 //!    the runs): strongly correlated epochs are not independent trials of the per-epoch bounds.
 //! 2. Each sensor's average NIS per measurement epoch, by windows of epochs.
-//! 3. During the coast the position and velocity errors are a linear image of the initial errors
-//!    (no position or velocity measurement, process noise negligible), so the campaign's average
-//!    NEES of each 3-state block is `tr(Π_t W)`, with `Π_t` a rank-3 projector and `W` the
-//!    whitened sample covariance of the runs' initial 6-state errors. It therefore lies between
-//!    the sums of the three smallest and three largest eigenvalues of `W`, whatever the filter does.
+//! 3. During the coast the position and velocity errors' share that comes from the initial
+//!    errors is a linear image of them, so that share of the campaign's average NEES of each
+//!    3-state block is `tr(Π_t W)`, with `Π_t` a rank-3 projector and `W` the whitened sample
+//!    covariance of the runs' initial 6-state errors: it lies between the sums of the three
+//!    smallest and three largest eigenvalues of `W`. (The process noise adds the rest: by the
+//!    end of the coast about half the error's variance, `examples/nees_criterion.rs`.)
 //!
 //! `cargo run --release -p tools --example nees_correlation -- DIR`
 use nalgebra::{SMatrix, SVector};

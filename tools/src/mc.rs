@@ -234,10 +234,89 @@ pub struct CampaignStats {
     /// Fraction of grid epochs whose average NEES lies inside the bounds: position, velocity,
     /// attitude.
     pub nees_fraction_inside: [f64; 3],
+    /// The fraction-inside criterion against its distribution for a consistent filter with this
+    /// campaign's correlation between epochs: position, velocity, attitude.
+    pub nees_gate: [NeesGate; 3],
     /// Per sensor (star tracker, altimeter, TRN, velocimeter).
     pub nis: Vec<NisStats>,
     /// Touchdown at contact (the runs' summaries, interpolated to zero height), landing frame.
     pub touchdown: TouchdownStats,
+}
+
+/// The "average NEES inside its band at most epochs" criterion for one block, with what it means
+/// for epochs that are not independent.
+///
+/// The runs are independent, so the campaign's average NEES `m(t)` has the per-run NEES's
+/// correlation `ρ` between epochs. For a consistent filter, `m(t)` at each epoch is inside its
+/// two-sided 95 % band with probability 0.95; the fraction of epochs inside then has the
+/// distribution of the fraction of `|g(t)| ≤ 1.96` for a Gaussian process `g` with correlation
+/// `ρ` (the Gaussian copula of `m`, which for many runs is nearly Gaussian itself). `ρ` is
+/// estimated over the runs: it describes how the errors persist, not whether the filter is
+/// consistent.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NeesGate {
+    /// Epochs (every run present).
+    pub epochs: usize,
+    /// Effective number of independent epochs, `E² / Σ ρ²`.
+    pub effective_epochs: f64,
+    /// Fraction of the epochs inside the band.
+    pub fraction_inside: f64,
+    /// Of consistent campaigns with this correlation: the average fraction inside (0.95 up to
+    /// the draws' sampling), the share with fewer than 90 % inside, and the share with as few
+    /// inside as this campaign (the criterion's p-value).
+    pub null_mean_fraction: f64,
+    /// See `null_mean_fraction`.
+    pub null_below_90: f64,
+    /// See `null_mean_fraction`.
+    pub p_as_few_inside: f64,
+}
+
+/// Draws of the null distribution in [`nees_gate`].
+pub const NEES_GATE_DRAWS: usize = 2000;
+
+/// The criterion for the per-run NEES `x` (runs × epochs) against `bounds`, with `draws` draws
+/// of the consistent filter's distribution from the stream `(seed, run)`.
+pub fn nees_gate(x: &nalgebra::DMatrix<f64>, bounds: [f64; 2], draws: usize, seed: u64, run: u64) -> NeesGate {
+    let (n, ne) = x.shape();
+    let mut z = x.clone();
+    let mut inside = 0usize;
+    for j in 0..ne {
+        let mut col = z.column_mut(j);
+        let mean = col.mean();
+        inside += usize::from(mean >= bounds[0] && mean <= bounds[1]);
+        col.add_scalar_mut(-mean);
+        let sd = (col.norm_squared() / (n as f64 - 1.0).max(1.0)).sqrt();
+        if sd > 0.0 {
+            col /= sd;
+        }
+    }
+    let fraction_inside = inside as f64 / ne.max(1) as f64;
+    let rho = (z.transpose() * &z) / (n as f64 - 1.0).max(1.0);
+    let sum_sq: f64 = rho.iter().map(|v| v * v).sum();
+    let effective_epochs = if sum_sq > 0.0 { (ne * ne) as f64 / sum_sq } else { f64::NAN };
+    // g ~ N(0, ρ) by the eigen-decomposition (ρ is positive semi-definite; rounding's negative
+    // eigenvalues are clipped).
+    let eig = rho.symmetric_eigen();
+    let scale = eig.eigenvalues.map(|l| l.max(0.0).sqrt());
+    let mut rng = sim::random::Stream::new(seed, run, sim::random::StreamId::InitialConditions);
+    let (mut mean, mut below, mut as_few) = (0.0, 0usize, 0usize);
+    for _ in 0..draws {
+        let u = nalgebra::DVector::<f64>::from_fn(ne, |_, _| rng.normal()).component_mul(&scale);
+        let g = &eig.eigenvectors * u;
+        let f = g.iter().filter(|v| v.abs() <= 1.959_964).count() as f64 / ne.max(1) as f64;
+        mean += f;
+        below += usize::from(f < 0.9);
+        as_few += usize::from(f <= fraction_inside);
+    }
+    let d = draws.max(1) as f64;
+    NeesGate {
+        epochs: ne,
+        effective_epochs,
+        fraction_inside,
+        null_mean_fraction: mean / d,
+        null_below_90: below as f64 / d,
+        p_as_few_inside: as_few as f64 / d,
+    }
 }
 
 /// One sensor's normalized innovations over a campaign.
@@ -403,6 +482,17 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
             full.iter().filter(|p| p.nees_mean[k] >= nees_bounds[0] && p.nees_mean[k] <= nees_bounds[1]).count();
         *slot = inside as f64 / full.len().max(1) as f64;
     }
+    // The same epochs (every run present) for the gate, per run.
+    let common: Vec<usize> =
+        (0..n_grid).filter(|&g| runs.iter().all(|r| r.grid.get(g).is_some_and(Option::is_some))).collect();
+    let nees_gate = [0, 1, 2].map(|b| {
+        let x = nalgebra::DMatrix::<f64>::from_fn(runs.len(), common.len(), |i, j| {
+            runs[i].grid[common[j]].map_or(f64::NAN, |p| p.nees[b])
+        });
+        // The stream is the campaign's own (seed, a run index past any campaign's), so the gate
+        // is the same for the merged shards as for the whole campaign.
+        nees_gate(&x, nees_bounds, NEES_GATE_DRAWS, seed, u64::MAX - b as u64)
+    });
     let names = ["star_tracker", "altimeter", "trn", "velocimeter"];
     let nis = (0..4)
         .map(|k| {
@@ -431,6 +521,7 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
         events,
         nees_bounds,
         nees_fraction_inside,
+        nees_gate,
         nis,
         touchdown: touchdown_stats(&runs),
     })
@@ -519,6 +610,17 @@ pub fn stats_text(c: &CampaignStats) -> String {
         "average NEES 95 % bounds [{:.2}, {:.2}]; grid epochs inside: position {:.0} %, velocity {:.0} %, attitude {:.0} %\n",
         c.nees_bounds[0], c.nees_bounds[1], 100.0 * c.nees_fraction_inside[0], 100.0 * c.nees_fraction_inside[1], 100.0 * c.nees_fraction_inside[2]
     ));
+    for (g, name) in c.nees_gate.iter().zip(["position", "velocity", "attitude"]) {
+        out.push_str(&format!(
+            "NEES {name:<9}: {:>3.0} % of {} epochs inside, {:.1} effective independent epochs; a consistent filter: {:.1} % inside on average, fewer than 90 % in {:.1} % of campaigns, as few as this in {:.1} %\n",
+            100.0 * g.fraction_inside,
+            g.epochs,
+            g.effective_epochs,
+            100.0 * g.null_mean_fraction,
+            100.0 * g.null_below_90,
+            100.0 * g.p_as_few_inside
+        ));
+    }
     for n in &c.nis {
         out.push_str(&format!(
             "NIS {:<13}: {:>7} samples, epochs inside their 95 % band {:>3.0} % of {:>5}; pooled mean per dof {:.3} (95 % bounds for independent samples [{:.3}, {:.3}])\n",
@@ -532,4 +634,63 @@ pub fn stats_text(c: &CampaignStats) -> String {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    /// Per-run NEES of 3 dof: `runs × epochs`, each epoch's value `χ²₃` built from the
+    /// normals `f(run, epoch, k)`.
+    fn nees(runs: usize, epochs: usize, mut f: impl FnMut(usize, usize, usize) -> f64) -> DMatrix<f64> {
+        DMatrix::from_fn(runs, epochs, |i, j| (0..3).map(|k| f(i, j, k).powi(2)).sum())
+    }
+
+    fn bounds(n: usize) -> [f64; 2] {
+        let k = 3.0 * n as f64;
+        [chi2_quantile(k, -1.96) / n as f64, chi2_quantile(k, 1.96) / n as f64]
+    }
+
+    #[test]
+    fn the_nees_gate_counts_independent_epochs_as_independent() {
+        let mut rng = sim::random::Stream::new(1, 2, sim::random::StreamId::Imu);
+        let (n, e) = (400, 100);
+        let x = nees(n, e, |_, _, _| rng.normal());
+        let g = nees_gate(&x, bounds(n), 2000, 7, 0);
+        // Σρ² = E + E(E − 1)/n from the sample correlations' noise: about 80 effective epochs.
+        assert!(g.effective_epochs > 60.0 && g.effective_epochs <= 100.0, "{g:?}");
+        // 2000 draws: the average fraction is 0.95 to ±0.005 (3σ of its sampling).
+        assert!((g.null_mean_fraction - 0.95).abs() < 0.005, "{g:?}");
+        // Fewer than 90 % of ~80 independent epochs at 95 %: a binomial tail of about 1 %.
+        assert!(g.null_below_90 < 0.04, "{g:?}");
+        // A consistent campaign's own fraction: inside at about 95 % of its epochs.
+        assert!(g.fraction_inside > 0.85, "{g:?}");
+    }
+
+    #[test]
+    fn the_nees_gate_counts_perfectly_correlated_epochs_as_one() {
+        let mut rng = sim::random::Stream::new(3, 4, sim::random::StreamId::Imu);
+        let (n, e) = (300, 60);
+        let draws: Vec<f64> = (0..3 * n).map(|_| rng.normal()).collect();
+        let x = nees(n, e, |i, _, k| draws[3 * i + k]);
+        let g = nees_gate(&x, bounds(n), 4000, 7, 0);
+        assert!((g.effective_epochs - 1.0).abs() < 1e-9, "{g:?}");
+        // One draw decides every epoch: the fraction inside is 0 or 1, below 90 % with
+        // probability 0.05 (4000 draws: ±0.01 at 3σ).
+        assert!((g.null_below_90 - 0.05).abs() < 0.012, "{g:?}");
+        assert!(g.fraction_inside == 0.0 || g.fraction_inside == 1.0, "{g:?}");
+    }
+
+    #[test]
+    fn an_inconsistent_campaign_fails_the_nees_gate_when_its_epochs_are_independent() {
+        // Errors 20 % larger than the covariance says: the average NEES is 4.3, outside the band
+        // at every epoch; with independent epochs a consistent filter essentially never does that.
+        let mut rng = sim::random::Stream::new(5, 6, sim::random::StreamId::Imu);
+        let (n, e) = (400, 100);
+        let x = nees(n, e, |_, _, _| 1.2 * rng.normal());
+        let g = nees_gate(&x, bounds(n), 2000, 7, 0);
+        assert_eq!(g.fraction_inside, 0.0, "{g:?}");
+        assert!(g.p_as_few_inside < 0.001, "{g:?}");
+    }
 }
