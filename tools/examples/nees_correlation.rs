@@ -12,18 +12,10 @@
 //!
 //! `cargo run --release -p tools --example nees_correlation -- DIR`
 use nalgebra::{SMatrix, SVector};
-use tools::mc::Shard;
 
 fn main() -> anyhow::Result<()> {
     let dir = std::env::args().nth(1).unwrap_or_else(|| ".".into());
-    let mut runs = Vec::new();
-    for e in std::fs::read_dir(&dir)? {
-        let p = e?.path();
-        if p.extension().is_some_and(|x| x == "bin") {
-            let s: Shard = postcard::from_bytes(&std::fs::read(&p)?)?;
-            runs.extend(s.members);
-        }
-    }
+    let (runs, _, _) = tools::mc::read_shards(&[std::path::PathBuf::from(&dir)])?;
     println!("{} runs from {dir}", runs.len());
     let at = |i: usize, t: usize, b: usize| runs[i].grid.get(t).copied().flatten().map(|p| p.nees[b]);
     let epochs = [0usize, 50, 100, 200, 300, 332, 360, 380, 395];

@@ -15,20 +15,13 @@
 //!
 //! `cargo run --release -p tools --example nees_criterion -- DIR`
 use nalgebra::{DMatrix, SMatrix, SVector};
-use tools::mc::{Shard, chi2_quantile};
+use tools::mc::chi2_quantile;
 
 type M6 = SMatrix<f64, 6, 6>;
 
 fn main() -> anyhow::Result<()> {
     let dir = std::env::args().nth(1).unwrap_or_else(|| ".".into());
-    let mut runs = Vec::new();
-    for e in std::fs::read_dir(&dir)? {
-        let p = e?.path();
-        if p.extension().is_some_and(|x| x == "bin") {
-            let s: Shard = postcard::from_bytes(&std::fs::read(&p)?)?;
-            runs.extend(s.members);
-        }
-    }
+    let (runs, _, _) = tools::mc::read_shards(&[std::path::PathBuf::from(&dir)])?;
     let n = runs.len();
     anyhow::ensure!(n >= 50, "{n} runs in {dir}: too few");
     // Whitened initial errors, in the axes of the filter's initial covariance (LVLH).

@@ -529,6 +529,13 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
 
 /// Reads shard files and merges them.
 pub fn merge(paths: &[std::path::PathBuf]) -> Result<CampaignStats> {
+    let (members, seed, runs) = read_shards(paths)?;
+    statistics(members, seed, runs)
+}
+
+/// Reads shard files (and the `shard-*.bin` files of directories) of one campaign: its runs, in
+/// file order, with the campaign's seed and size; shards of different campaigns are refused.
+pub fn read_shards(paths: &[std::path::PathBuf]) -> Result<(Vec<CampaignRun>, u64, u64)> {
     let mut members = Vec::new();
     let mut meta: Option<(u64, u64)> = None;
     for p in paths {
@@ -563,7 +570,7 @@ pub fn merge(paths: &[std::path::PathBuf]) -> Result<CampaignStats> {
         }
     }
     let Some((seed, runs)) = meta else { bail!("no shard files found") };
-    statistics(members, seed, runs)
+    Ok((members, seed, runs))
 }
 
 /// Writes a shard file `shard-I-of-K.bin` (postcard: exact floating-point values, NaN included)
