@@ -475,14 +475,7 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
     let events = (0..3).map(|e| stats_of(&runs.iter().filter_map(|r| r.events[e]).collect::<Vec<_>>())).collect();
     let n = runs.len() as f64;
     let nees_bounds = [chi2_quantile(3.0 * n, -1.96) / n, chi2_quantile(3.0 * n, 1.96) / n];
-    let full: Vec<&PointStats> = grid.iter().filter(|p| p.n == runs.len()).collect();
-    let mut nees_fraction_inside = [0.0; 3];
-    for (k, slot) in nees_fraction_inside.iter_mut().enumerate() {
-        let inside =
-            full.iter().filter(|p| p.nees_mean[k] >= nees_bounds[0] && p.nees_mean[k] <= nees_bounds[1]).count();
-        *slot = inside as f64 / full.len().max(1) as f64;
-    }
-    // The same epochs (every run present) for the gate, per run.
+    // The epochs every run reached: the criterion's fraction inside and its gate, per block.
     let common: Vec<usize> =
         (0..n_grid).filter(|&g| runs.iter().all(|r| r.grid.get(g).is_some_and(Option::is_some))).collect();
     let nees_gate = [0, 1, 2].map(|b| {
@@ -493,6 +486,7 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
         // is the same for the merged shards as for the whole campaign.
         nees_gate(&x, nees_bounds, NEES_GATE_DRAWS, seed, u64::MAX - b as u64)
     });
+    let nees_fraction_inside = nees_gate.map(|g| g.fraction_inside);
     let names = ["star_tracker", "altimeter", "trn", "velocimeter"];
     let nis = (0..4)
         .map(|k| {
