@@ -470,70 +470,131 @@ fn flush(c: &mut DMatrix<f64>, acc: &mut Acc, ctx: &FrameCtx) {
     if !acc.dirty {
         return;
     }
-    let nl = loc::NL;
-    let fast = &LOCAL_TO_AUG[..loc::NF];
+    propagate(c, &acc.phi, &acc.q, &acc.slow, &acc.rot_t, &acc.rot_h);
+    *acc = Acc::new();
+}
+
+/// `C ← Φ C Φᵀ + Q` for a map whose fast rows are `phi` (over the local vector), whose slow rows
+/// are the diagonal factors `slow` (sites excepted) and the site rotations, and whose white noise
+/// `q` reaches the fast states.
+///
+/// `C` is symmetric, so its columns at the local indices are its local rows: `Zᵀ = C_{:,l} Φᵀ`
+/// (`NA × 35`) gives the new fast columns, `Φ Zᵀ_l + Q` the new fast block; the slow-slow block
+/// is only scaled and rotated. Only the fast block is symmetrized: every other entry is written
+/// from the same operands on both sides.
+fn propagate(
+    c: &mut DMatrix<f64>,
+    phi: &LocalRows<{ loc::NF }>,
+    q: &SMatrix<f64, { loc::NF }, { loc::NF }>,
+    slow: &[f64],
+    rot_t: &Mat3,
+    rot_h: &Mat3,
+) {
+    const NF: usize = loc::NF;
+    let fast = &LOCAL_TO_AUG[..NF];
     let mut is_fast = [false; NA];
     for &a in fast {
         is_fast[a] = true;
     }
-    let sites = [(T + idx::SITE, acc.rot_t), (H + idx::SITE, acc.rot_h)];
-    let is_site = |a: usize| sites.iter().any(|(b, _)| (*b..*b + 3).contains(&a));
-    let phi = DMatrix::<f64>::from_fn(loc::NF, nl, |i, j| acc.phi[(i, j)]);
-    // Y = Φ C, in place: the fast rows from the local rows, the slow rows scaled or rotated.
-    let mut c_l = DMatrix::<f64>::zeros(nl, NA);
-    for (l, &a) in LOCAL_TO_AUG.iter().enumerate() {
-        c_l.row_mut(l).copy_from(&c.row(a));
+    let sites = [(T + idx::SITE, rot_t), (H + idx::SITE, rot_h)];
+    let mut is_site = [false; NA];
+    for (b, _) in sites {
+        is_site[b..b + 3].fill(true);
     }
-    let y_fast = &phi * &c_l;
-    for a in 0..NA {
-        let f = acc.slow[a];
-        if !is_fast[a] && !is_site(a) && f != 1.0 {
-            c.row_mut(a).scale_mut(f);
+    // Columns of C at the local indices (contiguous), then Zᵀ = G Φᵀ.
+    let mut g = DMatrix::<f64>::zeros(NA, loc::NL);
+    for (l, &a) in LOCAL_TO_AUG.iter().enumerate() {
+        g.column_mut(l).copy_from(&c.column(a));
+    }
+    let phi_t = phi.transpose();
+    let mut zt = DMatrix::<f64>::zeros(NA, NF);
+    zt.gemm(1.0, &g, &phi_t, 0.0);
+    // New fast block: Φ Zᵀ_l + Q, symmetrized.
+    let zt_l = SMatrix::<f64, { loc::NL }, NF>::from_fn(|l, i| zt[(LOCAL_TO_AUG[l], i)]);
+    let mut cff = crate::mm::mul(phi, &zt_l);
+    cff += q;
+    // Slow-slow block: D C D with the sites rotated (rows, then columns).
+    let f: Vec<f64> = (0..NA).map(|a| if is_fast[a] || is_site[a] { 1.0 } else { slow[a] }).collect();
+    if f.iter().any(|&v| v != 1.0) {
+        for j in 0..NA {
+            if is_fast[j] {
+                continue;
+            }
+            let fj = f[j];
+            let col = &mut c.as_mut_slice()[j * NA..(j + 1) * NA];
+            for (i, v) in col.iter_mut().enumerate() {
+                if !is_fast[i] {
+                    *v *= f[i] * fj;
+                }
+            }
         }
     }
     for (base, rot) in sites {
         for j in 0..NA {
-            let v = Vec3::new(c[(base, j)], c[(base + 1, j)], c[(base + 2, j)]);
-            let w = rot * v;
-            for i in 0..3 {
-                c[(base + i, j)] = w[i];
+            if is_fast[j] {
+                continue;
+            }
+            let v = rot * Vec3::new(c[(base, j)], c[(base + 1, j)], c[(base + 2, j)]);
+            for k in 0..3 {
+                c[(base + k, j)] = v[k];
+            }
+        }
+        for i in 0..NA {
+            if is_fast[i] {
+                continue;
+            }
+            let v = rot * Vec3::new(c[(i, base)], c[(i, base + 1)], c[(i, base + 2)]);
+            for k in 0..3 {
+                c[(i, base + k)] = v[k];
             }
         }
     }
-    for (i, &a) in fast.iter().enumerate() {
-        c.row_mut(a).copy_from(&y_fast.row(i));
+    for (b1, _) in sites {
+        for (b2, _) in sites {
+            for i in b1..b1 + 3 {
+                for j in b2..b2 + 3 {
+                    if (i, j) < (j, i) {
+                        let m = 0.5 * (c[(i, j)] + c[(j, i)]);
+                        c[(i, j)] = m;
+                        c[(j, i)] = m;
+                    }
+                }
+            }
+        }
     }
-    // C' = Y Φᵀ, in place by columns.
-    let mut y_l = DMatrix::<f64>::zeros(NA, nl);
-    for (l, &a) in LOCAL_TO_AUG.iter().enumerate() {
-        y_l.column_mut(l).copy_from(&c.column(a));
-    }
-    let c_fast = &y_l * phi.transpose();
+    // New fast columns and rows: the slow rows of Zᵀ scaled or rotated, the fast block.
     for a in 0..NA {
-        let f = acc.slow[a];
-        if !is_fast[a] && !is_site(a) && f != 1.0 {
-            c.column_mut(a).scale_mut(f);
+        if is_fast[a] || is_site[a] {
+            continue;
+        }
+        let fa = f[a];
+        if fa != 1.0 {
+            for i in 0..NF {
+                zt[(a, i)] *= fa;
+            }
         }
     }
     for (base, rot) in sites {
-        for i in 0..NA {
-            let v = Vec3::new(c[(i, base)], c[(i, base + 1)], c[(i, base + 2)]);
-            let w = rot * v;
-            for j in 0..3 {
-                c[(i, base + j)] = w[j];
+        for i in 0..NF {
+            let v = rot * Vec3::new(zt[(base, i)], zt[(base + 1, i)], zt[(base + 2, i)]);
+            for k in 0..3 {
+                zt[(base + k, i)] = v[k];
             }
         }
     }
-    for (i, &a) in fast.iter().enumerate() {
-        c.column_mut(a).copy_from(&c_fast.column(i));
-    }
-    for (i, &a) in fast.iter().enumerate() {
+    for i in 0..NF {
         for (j, &b) in fast.iter().enumerate() {
-            c[(a, b)] += acc.q[(i, j)];
+            zt[(b, i)] = 0.5 * (cff[(j, i)] + cff[(i, j)]);
         }
     }
-    symmetrize(c);
-    *acc = Acc::new();
+    for (i, &a) in fast.iter().enumerate() {
+        c.column_mut(a).copy_from(&zt.column(i));
+    }
+    for (i, &a) in fast.iter().enumerate() {
+        for r in 0..NA {
+            c[(a, r)] = zt[(r, i)];
+        }
+    }
 }
 
 /// `C ← Φ C Φᵀ + Q` with the interval's map formed as a full transition matrix (the dense
@@ -879,6 +940,11 @@ impl Copy for TruthParams {}
 
 /// `C_A` update (Eq. 2.59) with gain `k`, truth sensitivity `ht`, filter sensitivity `hh` and
 /// noise covariance `r` (masked by the sources).
+///
+/// With `W = [H_t, −Ĥ]` the residual's sensitivity and `U = [0; K; 0]` the gain's embedding,
+/// `C ← (I + U W) C (I + U W)ᵀ + U R Uᵀ = C + U Yᵀ + Y Uᵀ` with `V = C Wᵀ`, `S = W V + R` and
+/// `Y = V + ½ U S`: a symmetric rank-2m correction of the navigation rows and columns, written
+/// from the same terms on both sides (exactly symmetric).
 fn update_ca<const R: usize>(
     c: &mut DMatrix<f64>,
     k: &SMatrix<f64, N, R>,
@@ -886,29 +952,55 @@ fn update_ca<const R: usize>(
     hh: &SMatrix<f64, R, N>,
     r: &SMatrix<f64, R, R>,
 ) {
-    let mut w = DMatrix::<f64>::zeros(R, NA);
-    for (a, col) in ht {
+    // W as sparse columns: (augmented index, column of W).
+    let mut w: Vec<(usize, SMatrix<f64, R, 1>)> = ht.to_vec();
+    for j in 0..N {
+        let col = -hh.column(j);
+        if col.iter().any(|v| *v != 0.0) {
+            w.push((H + j, col.into_owned()));
+        }
+    }
+    // V = C Wᵀ (NA × m), from the columns of C (C symmetric).
+    let mut v = DMatrix::<f64>::zeros(NA, R);
+    for (a, wc) in &w {
+        let ca = c.column(*a);
         for i in 0..R {
-            w[(i, *a)] += col[i];
+            if wc[i] != 0.0 {
+                v.column_mut(i).axpy(wc[i], &ca, 1.0);
+            }
         }
     }
-    for i in 0..R {
-        for j in 0..N {
-            w[(i, H + j)] -= hh[(i, j)];
+    // S = W V + R.
+    let mut sm = *r;
+    for (a, wc) in &w {
+        for i in 0..R {
+            for j in 0..R {
+                sm[(i, j)] += wc[i] * v[(*a, j)];
+            }
         }
     }
-    let wc = &w * &*c; // R × NA
-    let wcw = &wc * w.transpose() + DMatrix::<f64>::from_fn(R, R, |i, j| r[(i, j)]);
-    let mut e = DMatrix::<f64>::zeros(NA, R);
+    // Y = V + ½ U S (U nonzero in the navigation rows only).
+    let ks = k * sm * 0.5;
+    let mut y = v;
     for i in 0..N {
         for j in 0..R {
-            e[(H + i, j)] = k[(i, j)];
+            y[(H + i, j)] += ks[(i, j)];
         }
     }
-    let ewc = &e * &wc;
-    let out = &*c + &ewc + ewc.transpose() + &e * wcw * e.transpose();
-    *c = out;
-    symmetrize(c);
+    let u = |a: usize, j: usize| if (H..H + N).contains(&a) { k[(a - H, j)] } else { 0.0 };
+    for col in 0..NA {
+        for i in 0..N {
+            let row = H + i;
+            let mut d = 0.0;
+            for j in 0..R {
+                d += k[(i, j)] * y[(col, j)] + y[(row, j)] * u(col, j);
+            }
+            c[(row, col)] += d;
+            if !(H..H + N).contains(&col) {
+                c[(col, row)] += d;
+            }
+        }
+    }
 }
 
 /// Tolerance of the positive semi-definiteness check: the smallest eigenvalue of the covariance
@@ -1722,6 +1814,50 @@ mod tests {
         let r = f.then(f).then(f).then(f).then(f);
         let d = (p.a - r.a).abs().max() + (p.b - r.b).abs().max() + (p.q - r.q).abs().max();
         assert!(d < 1e-12, "power vs composition: {d:.3e}");
+    }
+
+    #[test]
+    fn rank_update_equals_the_dense_joseph_form() {
+        let mut k = 11u64;
+        let g = DMatrix::<f64>::from_fn(NA, NA, |_, _| rnd(&mut k));
+        let c0 = &g * g.transpose() / NA as f64;
+        let kg = SMatrix::<f64, N, 3>::from_fn(|_, _| 0.3 * rnd(&mut k));
+        let hh = SMatrix::<f64, 3, N>::from_fn(|i, j| if (i + j) % 5 == 0 { rnd(&mut k) } else { 0.0 });
+        let ht: Vec<(usize, SMatrix<f64, 3, 1>)> =
+            [T + idx::POS, T + idx::ATT + 1, T + idx::TRN + 4, H + idx::POS + 2, M + 1]
+                .iter()
+                .map(|&a| (a, SMatrix::<f64, 3, 1>::from_fn(|_, _| rnd(&mut k))))
+                .collect();
+        let r = SMatrix::<f64, 3, 3>::from_diagonal(&SVector::<f64, 3>::new(0.5, 0.2, 0.1));
+        let mut c = c0.clone();
+        update_ca(&mut c, &kg, &ht, &hh, &r);
+        // Dense: (I + U W) C (I + U W)ᵀ + U R Uᵀ.
+        let mut w = DMatrix::<f64>::zeros(3, NA);
+        for (a, col) in &ht {
+            for i in 0..3 {
+                w[(i, *a)] += col[i];
+            }
+        }
+        for i in 0..3 {
+            for j in 0..N {
+                w[(i, H + j)] -= hh[(i, j)];
+            }
+        }
+        let mut u = DMatrix::<f64>::zeros(NA, 3);
+        for i in 0..N {
+            for j in 0..3 {
+                u[(H + i, j)] = kg[(i, j)];
+            }
+        }
+        let rd = DMatrix::<f64>::from_fn(3, 3, |i, j| r[(i, j)]);
+        let a = DMatrix::<f64>::identity(NA, NA) + &u * &w;
+        let dense = &a * &c0 * a.transpose() + &u * rd * u.transpose();
+        let scale = dense.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let diff = (&c - &dense).iter().fold(0.0f64, |m, v| m.max(v.abs())) / scale;
+        // Round-off of ~NA-term sums on entries of order one.
+        assert!(diff < 1e-12, "rank-2m update vs dense Joseph form: {diff:.3e}");
+        // Exactly symmetric.
+        assert!((0..NA).all(|i| (0..i).all(|j| c[(i, j)] == c[(j, i)])));
     }
 
     /// Second-order check of a linear prediction: the residual of `f(ε d) − f(0) ≈ ε J d` falls
