@@ -18,7 +18,7 @@ use crate::layout::{H, LOCAL_TO_AUG, M, N, NA, T, aug_to_local, loc};
 use crate::lin::{self, LocalRows};
 use crate::sources::{Group, Sources};
 use anyhow::{Result, bail};
-use fsw::nav::{Estimate, Filter, ImuData, MarkovModel, frame_transition_blocks, idx};
+use fsw::nav::{Estimate, Filter, ImuData, IntervalState, MarkovModel, frame_transition_blocks, idx};
 use fsw::partition::{Partition, PartitionConfig, initial_covariance};
 use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{
@@ -416,6 +416,12 @@ impl Acc {
         self.slow_frame(&p.decay, &p.rot);
     }
 
+    /// The interval's map as it stands (held frames composed).
+    fn map(&mut self, ctx: &FrameCtx) -> MapOp {
+        self.materialize(ctx);
+        MapOp { phi: self.phi, q: self.q, slow: self.slow.clone(), rot_t: self.rot_t, rot_h: self.rot_h }
+    }
+
     /// Composes one frame given directly.
     fn apply_frame(&mut self, f: &Frame) {
         let mut m = LocalRows::<{ loc::NF }>::zeros();
@@ -462,16 +468,6 @@ impl Acc {
         self.rot_h = rz * self.rot_h;
         self.dirty = true;
     }
-}
-
-/// `C ← Φ C Φᵀ + Q` with the interval's map.
-fn flush(c: &mut DMatrix<f64>, acc: &mut Acc, ctx: &FrameCtx) {
-    acc.materialize(ctx);
-    if !acc.dirty {
-        return;
-    }
-    propagate(c, &acc.phi, &acc.q, &acc.slow, &acc.rot_t, &acc.rot_h);
-    *acc = Acc::new();
 }
 
 /// `C ← Φ C Φᵀ + Q` for a map whose fast rows are `phi` (over the local vector), whose slow rows
@@ -599,16 +595,12 @@ fn propagate(
 
 /// `C ← Φ C Φᵀ + Q` with the interval's map formed as a full transition matrix (the dense
 /// reference implementation).
-fn flush_dense(c: &mut DMatrix<f64>, acc: &mut Acc, ctx: &FrameCtx) {
-    acc.materialize(ctx);
-    if !acc.dirty {
-        return;
-    }
+fn propagate_dense(c: &mut DMatrix<f64>, m: &MapOp) {
     let mut phi = DMatrix::<f64>::zeros(NA, NA);
     for a in 0..NA {
-        phi[(a, a)] = acc.slow[a];
+        phi[(a, a)] = m.slow[a];
     }
-    for (base, rot) in [(T + idx::SITE, acc.rot_t), (H + idx::SITE, acc.rot_h)] {
+    for (base, rot) in [(T + idx::SITE, m.rot_t), (H + idx::SITE, m.rot_h)] {
         for i in 0..3 {
             for j in 0..3 {
                 phi[(base + i, base + j)] = rot[(i, j)];
@@ -622,16 +614,15 @@ fn flush_dense(c: &mut DMatrix<f64>, acc: &mut Acc, ctx: &FrameCtx) {
             phi[(a, col)] = 0.0;
         }
         for (l, &b) in LOCAL_TO_AUG.iter().enumerate() {
-            phi[(a, b)] = acc.phi[(i, l)];
+            phi[(a, b)] = m.phi[(i, l)];
         }
         for j in 0..loc::NF {
-            q[(a, LOCAL_TO_AUG[j])] = acc.q[(i, j)];
+            q[(a, LOCAL_TO_AUG[j])] = m.q[(i, j)];
         }
     }
     let out = &phi * &*c * phi.transpose() + q;
     *c = out;
     symmetrize(c);
-    *acc = Acc::new();
 }
 
 fn symmetrize(c: &mut DMatrix<f64>) {
@@ -1062,9 +1053,436 @@ pub fn reference_pdi_time(s: &Scenario) -> Result<f64> {
     bail!("the reference never reached PDI")
 }
 
-/// Runs LinCov on scenario `s`.
-#[allow(clippy::too_many_lines)]
+/// One covariance interval's map as the replay applies it (see [`propagate`]).
+struct MapOp {
+    phi: LocalRows<{ loc::NF }>,
+    q: SMatrix<f64, { loc::NF }, { loc::NF }>,
+    slow: Vec<f64>,
+    rot_t: Mat3,
+    rot_h: Mat3,
+}
+
+/// A measurement the flight software used on the reference: its sensor, frame, filter
+/// sensitivity (`dim × N`, column-major), truth sensitivity and the altitude its noise level
+/// depends on.
+struct UpdateOp {
+    sensor: Sensor,
+    frame: u64,
+    dim: usize,
+    h: Vec<f64>,
+    ht: Vec<(usize, [f64; 3])>,
+    alt_m: f64,
+}
+
+/// A record: its time, phase, event, the reference truth (for the local frame), and at contact
+/// the landing frame and the contact shaping vectors (Eq. 6.9).
+struct RecordOp {
+    now: TimeNs,
+    phase: Phase,
+    event: Option<Event>,
+    truth: TruthState,
+    lf: Option<Mat3>,
+    contact: Option<(Vec<(usize, f64)>, Vec<(usize, f64)>)>,
+}
+
+/// One step of the covariance arithmetic along the reference, in the order the run makes it.
+/// Everything that depends on the reference trajectory (maps, sensitivities, schedule, event
+/// geometry) is in the step; everything that depends on the error levels (initial covariances,
+/// noise, Markov variances, gains) is the replay's.
+enum Op {
+    /// `C ← Φ C Φᵀ + Q` with the interval's map.
+    Map(Box<MapOp>),
+    /// The plant's parameter processes advanced over `dt` seconds and `ds` metres of surface.
+    ParamStep { dt: f64, ds: f64, truth_near_site: bool },
+    /// The plant switched to the near-site terrain bias.
+    TruthTerrainReset,
+    /// The plant switched to the near map (local axes at the site).
+    TruthMapReset(Mat3),
+    /// The filter switched to the near-site terrain model.
+    NavTerrainReset,
+    /// The filter switched to the near map (local axes at its site).
+    NavMapReset(Mat3),
+    /// The onboard filter's interval accumulators and estimate as they stood.
+    PhatSync(Box<IntervalState>),
+    /// The onboard covariance propagated over the interval.
+    PhatPropagate,
+    /// A measurement update.
+    Update(Box<UpdateOp>),
+    /// PDI: the shaping vectors of the recorded range trigger (empty for the time trigger).
+    Pdi { kv: Vec<(usize, f64)>, xd: Vec<(usize, f64)> },
+    /// A record.
+    Record(Box<RecordOp>),
+    /// The semi-definiteness assertion.
+    Psd(TimeNs),
+    /// The smallest scaled eigenvalue taken at an event.
+    MinEig,
+}
+
+/// The covariance arithmetic of one LinCov run on a reference: its own error levels, `C_A`, the
+/// onboard covariance `P̂` and what it reports.
+struct Replay {
+    spec: ErrorSpec,
+    opts: Options,
+    c: DMatrix<f64>,
+    phat: Filter,
+    psd_scale: Vec<f64>,
+    markov: MarkovModel,
+    periods: [u64; 4],
+    shape: bool,
+    records: Vec<Record>,
+    pdi_sigma: f64,
+    shaped: bool,
+    min_eig: f64,
+}
+
+impl Replay {
+    fn new(s: &Scenario, opts: &Options, dt: f64) -> Replay {
+        let cfg = PartitionConfig::from_scenario(s);
+        let spec = ErrorSpec::from_scenario(s);
+        let src = opts.sources;
+        let x0 = initial_estimate(s);
+        let p0 = initial_covariance(&spec, &x0);
+        // C_A(0): the true dispersions are the initial errors (the filter starts at the nominal state).
+        let mut c = DMatrix::<f64>::zeros(NA, NA);
+        for i in 0..N {
+            for j in 0..N {
+                let on = src.factor(Group::of_state(i)) * src.factor(Group::of_state(j));
+                c[(T + i, T + j)] = p0[(i, j)] * on;
+            }
+        }
+        c[(T + idx::DV, T + idx::DV)] = 0.0;
+        // Natural variance of every augmented state, for the semi-definiteness check's floor.
+        let psd_scale: Vec<f64> = (0..NA)
+            .map(|a| match a {
+                _ if a < H => p0[(a - T, a - T)],
+                _ if a < M => p0[(a - H, a - H)],
+                _ => 1.0,
+            })
+            .collect();
+        Replay {
+            spec,
+            opts: *opts,
+            c,
+            phat: Filter::new(x0, p0, &spec, dt),
+            psd_scale,
+            markov: MarkovModel::new(&spec),
+            periods: sim::plant::sample_periods(&spec, dt),
+            shape: opts.shaping && cfg.gnc.pdi_trigger != PdiTrigger::Time,
+            records: Vec::new(),
+            pdi_sigma: 0.0,
+            shaped: false,
+            min_eig: f64::INFINITY,
+        }
+    }
+
+    #[allow(clippy::too_many_lines)]
+    fn apply(&mut self, op: &Op) -> Result<()> {
+        let src = self.opts.sources;
+        let spec = &self.spec;
+        let c = &mut self.c;
+        match op {
+            Op::Map(m) => {
+                if self.opts.dense {
+                    propagate_dense(c, m);
+                } else {
+                    propagate(c, &m.phi, &m.q, &m.slow, &m.rot_t, &m.rot_h);
+                }
+            }
+            Op::ParamStep { dt, ds, truth_near_site } => {
+                // Truth parameter j: the plant's process for the same specification the filter's
+                // model holds. The maps are constants; so is the near-site terrain bias once the
+                // plant uses it.
+                let mut f = [1.0; NA];
+                let mut add = [0.0; NA];
+                for j in 0..fsw::nav::NP {
+                    let a = T + fsw::nav::NC + j;
+                    let Some(m) = self.markov.spec(j) else { continue };
+                    let corr = sim::plant::corr(m.corr);
+                    let near_terrain = *truth_near_site && a - T == idx::TERRAIN;
+                    if matches!(corr, sim::processes::Correlation::Constant)
+                        || (idx::MAP..idx::MAP + 3).contains(&(a - T))
+                        || near_terrain
+                    {
+                        continue;
+                    }
+                    let phi = Markov3::phi(corr, *dt, *ds);
+                    f[a] = phi;
+                    add[a] = m.sigma * m.sigma * (1.0 - phi * phi) * src.factor(Group::of_state(a - T));
+                }
+                // Scaled by f_i f_j (exactly symmetric), then the new variance.
+                for j in 0..NA {
+                    let col = &mut c.as_mut_slice()[j * NA..(j + 1) * NA];
+                    for (i, v) in col.iter_mut().enumerate() {
+                        *v *= f[i] * f[j];
+                    }
+                }
+                for a in 0..NA {
+                    c[(a, a)] += add[a];
+                }
+            }
+            Op::TruthTerrainReset => {
+                let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
+                let v = s_t * s_t * src.factor(Group::Altimeter);
+                reset_block(c, T + idx::TERRAIN, 1, &DMatrix::from_element(1, 1, v));
+            }
+            Op::TruthMapReset(e) => {
+                let [hh, vv] = spec.map_near_m;
+                let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
+                let f = src.factor(Group::Trn);
+                reset_block(c, T + idx::MAP, 3, &DMatrix::from_fn(3, 3, |i, j| cov[(i, j)] * f));
+            }
+            Op::NavTerrainReset => {
+                let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
+                self.phat.reset_terrain(s_t * s_t);
+                reset_block(c, H + idx::TERRAIN, 1, &DMatrix::zeros(1, 1));
+            }
+            Op::NavMapReset(e) => {
+                let [hh, vv] = spec.map_near_m;
+                let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
+                self.phat.reset_map(&cov);
+                reset_block(c, H + idx::MAP, 3, &DMatrix::zeros(3, 3));
+            }
+            Op::PhatSync(st) => self.phat.restore_interval_state(st),
+            Op::PhatPropagate => self.phat.propagate_covariance(),
+            Op::Update(u) => {
+                // The case's own schedule: a sensor with a longer period samples a subset of the
+                // recorded frames.
+                let i = u.sensor as usize - 1;
+                if !u.frame.is_multiple_of(self.periods[i]) {
+                    return Ok(());
+                }
+                let (sig, group) = match u.sensor {
+                    Sensor::StarTracker => (spec.star_tracker_noise_rad, Group::StarTracker),
+                    Sensor::Altimeter => (spec.altimeter_noise_m(u.alt_m), Group::Altimeter),
+                    Sensor::Trn => (spec.trn.noise, Group::Trn),
+                    Sensor::Velocimeter => (spec.velocimeter.noise, Group::Velocimeter),
+                    Sensor::Imu => return Ok(()),
+                };
+                match u.dim {
+                    1 => self.update::<1>(u, sig, group),
+                    _ => self.update::<3>(u, sig, group),
+                }
+            }
+            Op::Pdi { kv, xd } => {
+                if self.shape && !kv.is_empty() {
+                    let kvm = sparse_col(kv);
+                    let xdm = sparse_col(xd);
+                    let kxf = (kvm.transpose() * &xdm)[(0, 0)];
+                    if kxf.abs() > 0.0 {
+                        let u = &xdm / kxf;
+                        let kc = kvm.transpose() * &*c; // 1 × NA
+                        let kck = (&kc * &kvm)[(0, 0)];
+                        self.pdi_sigma = kck.max(0.0).sqrt() / kxf.abs();
+                        let out = &*c - &u * &kc - kc.transpose() * u.transpose() + &u * u.transpose() * kck;
+                        *c = out;
+                        symmetrize(c);
+                        self.shaped = true;
+                    }
+                }
+            }
+            Op::Record(r) => {
+                let rec = match &r.contact {
+                    Some((kv, xd)) => {
+                        let kvm = sparse_col(kv);
+                        let xdm = sparse_col(xd);
+                        let kxf = (kvm.transpose() * &xdm)[(0, 0)];
+                        let mut ct = c.clone();
+                        if kxf.abs() > 0.0 {
+                            let u = &xdm / kxf;
+                            let kc = kvm.transpose() * &*c;
+                            let kck = (&kc * &kvm)[(0, 0)];
+                            ct = &*c - &u * &kc - kc.transpose() * u.transpose() + &u * u.transpose() * kck;
+                            symmetrize(&mut ct);
+                        }
+                        record(&ct, &mut self.phat, r.now, r.phase, r.event, &r.truth, r.lf.as_ref())
+                    }
+                    None => record(c, &mut self.phat, r.now, r.phase, r.event, &r.truth, r.lf.as_ref()),
+                };
+                self.records.push(rec);
+            }
+            Op::Psd(now) => {
+                if !psd_within(c, &self.psd_scale, PSD_TOL) {
+                    bail!(
+                        "C_A lost positive semi-definiteness at t = {:.1} s (min scaled eigenvalue {:.3e})",
+                        now.as_secs_f64(),
+                        min_rel_eig(c, &self.psd_scale)
+                    );
+                }
+            }
+            Op::MinEig => self.min_eig = self.min_eig.min(min_rel_eig(c, &self.psd_scale)),
+        }
+        Ok(())
+    }
+
+    fn update<const R: usize>(&mut self, u: &UpdateOp, sig: f64, group: Group) {
+        let h = SMatrix::<f64, R, N>::from_column_slice(&u.h);
+        let r = SMatrix::<f64, R, R>::identity() * (sig * sig);
+        if let Some(kg) = self.phat.kalman_gain(&h, &r) {
+            let ht: Vec<(usize, SMatrix<f64, R, 1>)> =
+                u.ht.iter().map(|(a, v)| (*a, SMatrix::<f64, R, 1>::from_column_slice(&v[..R]))).collect();
+            update_ca(&mut self.c, &kg, &ht, &h, &(r * self.opts.sources.factor(group)));
+            self.phat.update(&SVector::<f64, R>::zeros(), &h, &r, f64::INFINITY);
+        }
+    }
+}
+
+fn sparse_col(v: &[(usize, f64)]) -> DMatrix<f64> {
+    let mut m = DMatrix::<f64>::zeros(NA, 1);
+    for &(a, x) in v {
+        m[(a, 0)] += x;
+    }
+    m
+}
+
+fn dense_entries(m: &DMatrix<f64>) -> Vec<(usize, f64)> {
+    m.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(i, v)| (i, *v)).collect()
+}
+
+/// Where the recording's steps go: applied at once (one run) or kept (a tape to replay with
+/// other error levels).
+enum Sink {
+    Live(Box<Replay>),
+    Tape(Vec<Op>),
+}
+
+impl Sink {
+    fn emit(&mut self, op: Op) -> Result<()> {
+        match self {
+            Sink::Live(r) => r.apply(&op),
+            Sink::Tape(v) => {
+                v.push(op);
+                Ok(())
+            }
+        }
+    }
+
+    /// Ends the interval: its map (if any frame or guidance step entered it) is emitted.
+    fn flush(&mut self, acc: &mut Acc, ctx: &FrameCtx) -> Result<()> {
+        let m = acc.map(ctx);
+        if !acc.dirty {
+            return Ok(());
+        }
+        *acc = Acc::new();
+        self.emit(Op::Map(Box::new(m)))
+    }
+}
+
+/// What the recording itself measured.
+struct Recorded {
+    t_pdi_s: f64,
+    /// Times of the PDI frame and of the frame before it \[ns\].
+    pdi_ns: (u64, u64),
+    frames: u64,
+    p_hat_vs_fsw_max_rel: f64,
+}
+
+/// The reference of a scenario and the covariance steps along it, recorded once and replayed
+/// for any scenario that differs only in the error levels the replay takes from it (the initial
+/// navigation quality, the gravity disturbance level), in a sensor cycle that is a multiple of
+/// the recorded one (a subset of the recorded measurements), or in a time trigger that fires at
+/// the recorded PDI frame. The multi-parameter study's 36 cases share one reference.
+pub struct Tape {
+    scenario: Scenario,
+    opts: Options,
+    ops: Vec<Op>,
+    rec: Recorded,
+}
+
+impl std::fmt::Debug for Tape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tape")
+            .field("steps", &self.ops.len())
+            .field("frames", &self.rec.frames)
+            .field("t_pdi_s", &self.rec.t_pdi_s)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Tape {
+    /// Records the reference of `s` with `opts`.
+    pub fn record(s: &Scenario, opts: &Options) -> Result<Tape> {
+        let mut sink = Sink::Tape(Vec::new());
+        let rec = record_run(s, opts, &mut sink)?;
+        let Sink::Tape(ops) = sink else { bail!("the tape's sink changed") };
+        Ok(Tape { scenario: s.clone(), opts: *opts, ops, rec })
+    }
+
+    /// Reference PDI time \[s\].
+    pub fn t_pdi_s(&self) -> f64 {
+        self.rec.t_pdi_s
+    }
+
+    /// Why `s` cannot be replayed on this tape, if it cannot.
+    pub fn compatible(&self, s: &Scenario) -> std::result::Result<(), String> {
+        let b = &self.scenario;
+        let mut n = s.clone();
+        n.initial_conditions.dsn = b.initial_conditions.dsn.clone();
+        n.environment.gravity_disturbance.sigma_mgal = b.environment.gravity_disturbance.sigma_mgal;
+        n.sensors.trn.period_s = b.sensors.trn.period_s;
+        n.pdi = b.pdi.clone();
+        if n != *b {
+            return Err("it differs from the recorded scenario beyond the DSN quality, the gravity disturbance \
+                        level, the TRN cycle and the PDI trigger"
+                .into());
+        }
+        let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
+        let pb = sim::plant::sample_periods(&ErrorSpec::from_scenario(b), dt)[Sensor::Trn as usize - 1];
+        let pc = sim::plant::sample_periods(&ErrorSpec::from_scenario(s), dt)[Sensor::Trn as usize - 1];
+        if !pc.is_multiple_of(pb) {
+            return Err(format!("its TRN cycle ({pc} frames) is not a multiple of the recorded one ({pb} frames)"));
+        }
+        if s.pdi != b.pdi {
+            let t = PartitionConfig::from_scenario(s).gnc.pdi_time_ns;
+            let (at, before) = self.rec.pdi_ns;
+            if s.pdi.trigger != PdiTrigger::Time || !(before < t && t <= at) {
+                return Err("its PDI trigger does not fire at the recorded PDI frame".into());
+            }
+        }
+        Ok(())
+    }
+
+    /// The LinCov run of `s` on this reference.
+    pub fn replay(&self, s: &Scenario) -> Result<LinCov> {
+        if let Err(why) = self.compatible(s) {
+            bail!("the scenario cannot be replayed on this reference: {why}");
+        }
+        let dt = PartitionConfig::from_scenario(s).gnc.frame_ns as f64 * 1e-9;
+        let mut r = Replay::new(s, &self.opts, dt);
+        for op in &self.ops {
+            r.apply(op)?;
+        }
+        // The comparison with the flight software holds for the recorded filter configuration.
+        let same_filter = s == &self.scenario;
+        Ok(finish(r, &self.rec, same_filter))
+    }
+}
+
+fn finish(r: Replay, rec: &Recorded, same_filter: bool) -> LinCov {
+    LinCov {
+        records: r.records,
+        t_pdi_s: rec.t_pdi_s,
+        pdi_time_sigma_s: r.pdi_sigma,
+        shaped: r.shaped,
+        p_hat_vs_fsw_max_rel: if same_filter { rec.p_hat_vs_fsw_max_rel } else { f64::NAN },
+        frames: rec.frames,
+        min_rel_eigenvalue: r.min_eig,
+    }
+}
+
+/// Runs LinCov on scenario `s` (the reference and its covariance steps at once).
 pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
+    let dt = PartitionConfig::from_scenario(s).gnc.frame_ns as f64 * 1e-9;
+    let mut sink = Sink::Live(Box::new(Replay::new(s, opts, dt)));
+    let rec = record_run(s, opts, &mut sink)?;
+    let Sink::Live(r) = sink else { bail!("the live sink changed") };
+    Ok(finish(*r, &rec, true))
+}
+
+/// Flies the reference of `s` (the partition on the noise-free plant) and emits the covariance
+/// steps along it; the onboard covariance is carried alongside by the flight software's filter
+/// code and compared with the flight software's at every frame.
+#[allow(clippy::too_many_lines)]
+fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded> {
     let cfg = PartitionConfig::from_scenario(s);
     if cfg.gnc.needs_reference() {
         bail!("PD guidance needs the onboard reference table; LinCov supports the polynomial laws");
@@ -1080,23 +1498,6 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
     let p0 = initial_covariance(&spec, &x0);
     let mut phat = Filter::new(x0, p0, &spec, dt);
     let model = *phat.model();
-    // C_A(0): the true dispersions are the initial errors (the filter starts at the nominal state).
-    let mut c = DMatrix::<f64>::zeros(NA, NA);
-    for i in 0..N {
-        for j in 0..N {
-            let on = src.factor(Group::of_state(i)) * src.factor(Group::of_state(j));
-            c[(T + i, T + j)] = p0[(i, j)] * on;
-        }
-    }
-    c[(T + idx::DV, T + idx::DV)] = 0.0;
-    // Natural variance of every augmented state, for the semi-definiteness check's floor.
-    let psd_scale: Vec<f64> = (0..NA)
-        .map(|a| match a {
-            _ if a < H => p0[(a - T, a - T)],
-            _ if a < M => p0[(a - H, a - H)],
-            _ => 1.0,
-        })
-        .collect();
     let mut acc = Acc::new();
     let epoch_ns = frame_ns * u64::from(cfg.covariance_divider);
     let max_frames = (s.time.max_flight_time_s / dt).ceil() as u64;
@@ -1122,14 +1523,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
     };
     // The Moon's rotation over a frame: the flight software's (the site's frame map).
     let mut ctx = FrameCtx { vehicle, model, dt, w: w_var, rz: model.moon_rotation(dt) };
-    let markov = MarkovModel::new(&spec);
-    // Truth parameter j (0-based within the parameters): the plant's process for the same
-    // specification the filter's model holds.
-    let param_corr = |j: usize| -> (f64, sim::processes::Correlation) {
-        markov.spec(j).map_or((0.0, sim::processes::Correlation::Constant), |m| (m.sigma, sim::plant::corr(m.corr)))
-    };
 
-    let mut records = Vec::new();
     let mut prev_truth = *plant.truth();
     let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
     let mut s_prev = std::rc::Rc::new(LocalRows::<6>::zeros());
@@ -1142,12 +1536,11 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
     let mut prev_phase = Phase::Coast;
     let mut below_3km = false;
     let mut t_pdi_s = f64::NAN;
-    let mut pdi_sigma = 0.0;
-    let mut shaped = false;
+    let mut pdi_ns = (0, 0);
     let mut max_rel = 0.0f64;
-    let mut min_eig = f64::INFINITY;
     let mut prev_nav_omega = x0.omega;
     let mut frames = 0;
+    let mut prev_time_ns = 0;
     let lf_axes = LandingFrame::new(&plant.site().r_mcmf, s.site.approach_azimuth_deg.to_radians()).lf_to_mcmf;
     let initial_meridian = cfg.gnc.initial_meridian_rad;
     for k in 0..max_frames {
@@ -1180,7 +1573,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
                 acc.apply_frame(&ctx.frame(&inputs));
             }
             if opts.dense {
-                flush_dense(&mut c, &mut acc, &ctx);
+                sink.flush(&mut acc, &ctx)?;
             }
             // The plant's parameter processes: time and surface distance since their last step.
             param_dt += dt;
@@ -1192,6 +1585,8 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             let before = propagated_ns / epoch_ns;
             propagated_ns += frame_ns;
             if propagated_ns / epoch_ns > before {
+                sink.emit(Op::PhatSync(Box::new(phat.interval_state())))?;
+                sink.emit(Op::PhatPropagate)?;
                 phat.propagate_covariance();
                 epoch = true;
             }
@@ -1199,24 +1594,9 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         let out = fsw.step(&sf);
         let tel = out.telemetry;
         if epoch {
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             // The plant advanced its parameters at the end of the last frame of the interval.
-            for j in 0..fsw::nav::NP {
-                let a = T + fsw::nav::NC + j;
-                let (sigma, corr) = param_corr(j);
-                // The maps are constants; so is the near-site terrain bias once the plant uses it.
-                let near_terrain = truth_near_site && a - T == idx::TERRAIN;
-                if matches!(corr, sim::processes::Correlation::Constant)
-                    || (idx::MAP..idx::MAP + 3).contains(&(a - T))
-                    || near_terrain
-                {
-                    continue;
-                }
-                let phi = Markov3::phi(corr, param_dt, param_ds);
-                c.row_mut(a).scale_mut(phi);
-                c.column_mut(a).scale_mut(phi);
-                c[(a, a)] += sigma * sigma * (1.0 - phi * phi) * src.factor(Group::of_state(a - T));
-            }
+            sink.emit(Op::ParamStep { dt: param_dt, ds: param_ds, truth_near_site })?;
             param_dt = 0.0;
             param_ds = 0.0;
         }
@@ -1225,39 +1605,35 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         let truth_range = plant.range_to_site_m();
         if !truth_near_site && truth_range < spec.altimeter_near_site_range_m {
             truth_near_site = true;
-            flush(&mut c, &mut acc, &ctx);
-            let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
-            let v = s_t * s_t * src.factor(Group::Altimeter);
-            reset_block(&mut c, T + idx::TERRAIN, 1, &DMatrix::from_element(1, 1, v));
+            sink.flush(&mut acc, &ctx)?;
+            sink.emit(Op::TruthTerrainReset)?;
         }
         if !truth_near_map && truth_range <= spec.map_switch_range_m {
             truth_near_map = true;
-            flush(&mut c, &mut acc, &ctx);
-            let e = enu_axes(&plant.site().r_mci(0.0).normalize());
-            let [hh, vv] = spec.map_near_m;
-            let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
-            let f = src.factor(Group::Trn);
-            reset_block(&mut c, T + idx::MAP, 3, &DMatrix::from_fn(3, 3, |i, j| cov[(i, j)] * f));
+            sink.flush(&mut acc, &ctx)?;
+            sink.emit(Op::TruthMapReset(enu_axes(&plant.site().r_mci(0.0).normalize())))?;
         }
         let est_range = fsw::trigger::great_circle(&phat.x.r, &phat.x.r_site, R_MOON_M).rho_m;
         if !near_site && est_range < spec.altimeter_near_site_range_m {
             near_site = true;
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
+            sink.emit(Op::PhatSync(Box::new(phat.interval_state())))?;
+            sink.emit(Op::NavTerrainReset)?;
             let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
             phat.reset_terrain(s_t * s_t);
             // The filter's terrain model is a constant from now on: the navigation side's frame
             // maps take the filter's model as it now stands.
             ctx.model = *phat.model();
-            reset_block(&mut c, H + idx::TERRAIN, 1, &DMatrix::zeros(1, 1));
         }
         if !near_map && est_range < spec.map_switch_range_m {
             near_map = true;
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             let e = enu_axes(&phat.x.r_site);
+            sink.emit(Op::PhatSync(Box::new(phat.interval_state())))?;
+            sink.emit(Op::NavMapReset(e))?;
             let [hh, vv] = spec.map_near_m;
             let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
             phat.reset_map(&cov);
-            reset_block(&mut c, H + idx::MAP, 3, &DMatrix::zeros(3, 3));
         }
         // --- Measurement updates, where and as the flight software made them ----------------------
         let tp = TruthParams {
@@ -1272,61 +1648,43 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             let r = tel.residuals[i as usize];
             r.dim > 0 && r.time == now && r.accepted
         };
+        let frame = plant_frame(now, frame_ns);
         if sf.star_tracker.present && used(Sensor::StarTracker) {
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             let (pred, h) = fsw::nav::star_tracker_model(&phat.x);
+            let ht = truth_sensitivity(&truth, &tp, |x, p| {
+                let q = sim::sensors::star_tracker(x, &p.star, &Vec3::zeros());
+                SMatrix::<f64, 3, 1>::from(attitude_error_body(&q, &pred))
+            });
             let sig = spec.star_tracker_noise_rad;
-            let r = SMatrix::<f64, 3, 3>::identity() * (sig * sig);
-            if let Some(kg) = phat.kalman_gain(&h, &r) {
-                let ht = truth_sensitivity(&truth, &tp, |x, p| {
-                    let q = sim::sensors::star_tracker(x, &p.star, &Vec3::zeros());
-                    SMatrix::<f64, 3, 1>::from(attitude_error_body(&q, &pred))
-                });
-                update_ca(&mut c, &kg, &ht, &h, &(r * src.factor(Group::StarTracker)));
-                phat.update(&SVector::<f64, 3>::zeros(), &h, &r, f64::INFINITY);
-            }
+            emit_update(sink, &mut phat, Sensor::StarTracker, frame, &h, &ht, 0.0, sig)?;
         }
         if sf.altimeter_m.present && used(Sensor::Altimeter) {
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             let pred = fsw::nav::altimeter_model(&phat.x, near_site);
-            let sigma = spec.altimeter_noise_m(phat.x.r.norm() - R_MOON_M);
-            let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
-            if let Some(kg) = phat.kalman_gain(&pred.h, &r) {
-                let near = truth_range < spec.altimeter_near_site_range_m;
-                let ht = truth_sensitivity(&truth, &tp, |x, p| {
-                    SMatrix::<f64, 1, 1>::new(sim::sensors::altimeter(
-                        x, &p.site, near, p.alt[0], p.alt[1], p.alt[2], 0.0,
-                    ))
-                });
-                update_ca(&mut c, &kg, &ht, &pred.h, &(r * src.factor(Group::Altimeter)));
-                phat.update(&SVector::<f64, 1>::zeros(), &pred.h, &r, f64::INFINITY);
-            }
+            let alt = phat.x.r.norm() - R_MOON_M;
+            let near = truth_range < spec.altimeter_near_site_range_m;
+            let ht = truth_sensitivity(&truth, &tp, |x, p| {
+                SMatrix::<f64, 1, 1>::new(sim::sensors::altimeter(x, &p.site, near, p.alt[0], p.alt[1], p.alt[2], 0.0))
+            });
+            let sig = spec.altimeter_noise_m(alt);
+            emit_update(sink, &mut phat, Sensor::Altimeter, frame, &pred.h, &ht, alt, sig)?;
         }
         if sf.trn_body_m.present && used(Sensor::Trn) {
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             let pred = fsw::nav::trn_model(&phat.x);
-            let sig = spec.trn.noise;
-            let r = SMatrix::<f64, 3, 3>::identity() * (sig * sig);
-            if let Some(kg) = phat.kalman_gain(&pred.h, &r) {
-                let ht = truth_sensitivity(&truth, &tp, |x, p| {
-                    SMatrix::<f64, 3, 1>::from(sim::sensors::trn(x, &p.site, &p.map, &p.trn, &Vec3::zeros()))
-                });
-                update_ca(&mut c, &kg, &ht, &pred.h, &(r * src.factor(Group::Trn)));
-                phat.update(&SVector::<f64, 3>::zeros(), &pred.h, &r, f64::INFINITY);
-            }
+            let ht = truth_sensitivity(&truth, &tp, |x, p| {
+                SMatrix::<f64, 3, 1>::from(sim::sensors::trn(x, &p.site, &p.map, &p.trn, &Vec3::zeros()))
+            });
+            emit_update(sink, &mut phat, Sensor::Trn, frame, &pred.h, &ht, 0.0, spec.trn.noise)?;
         }
         if sf.velocimeter_body_m_s.present && used(Sensor::Velocimeter) {
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             let pred = fsw::nav::velocimeter_model(&phat.x);
-            let sig = spec.velocimeter.noise;
-            let r = SMatrix::<f64, 3, 3>::identity() * (sig * sig);
-            if let Some(kg) = phat.kalman_gain(&pred.h, &r) {
-                let ht = truth_sensitivity(&truth, &tp, |x, p| {
-                    SMatrix::<f64, 3, 1>::from(sim::sensors::velocimeter(x, &p.velm, &Vec3::zeros()))
-                });
-                update_ca(&mut c, &kg, &ht, &pred.h, &(r * src.factor(Group::Velocimeter)));
-                phat.update(&SVector::<f64, 3>::zeros(), &pred.h, &r, f64::INFINITY);
-            }
+            let ht = truth_sensitivity(&truth, &tp, |x, p| {
+                SMatrix::<f64, 3, 1>::from(sim::sensors::velocimeter(x, &p.velm, &Vec3::zeros()))
+            });
+            emit_update(sink, &mut phat, Sensor::Velocimeter, frame, &pred.h, &ht, 0.0, spec.velocimeter.noise)?;
         }
         // The onboard covariance against the flight software's.
         {
@@ -1341,22 +1699,23 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         // --- PDI -----------------------------------------------------------------------------------
         let mut event = None;
         if prev_phase == Phase::Coast && tel.phase != Phase::Coast {
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             t_pdi_s = now.as_secs_f64();
+            pdi_ns = (now.0, prev_time_ns);
             event = Some(Event::Pdi);
-            if opts.shaping && cfg.gnc.pdi_trigger != PdiTrigger::Time {
+            let mut kv = Vec::new();
+            let mut xd = Vec::new();
+            if cfg.gnc.pdi_trigger != PdiTrigger::Time {
                 let rg = fsw::trigger::range(cfg.gnc.pdi_trigger, &nav_now.r, &nav_now.r_site, R_MOON_M);
                 if let Some(rg) = rg {
-                    let mut kv = DMatrix::<f64>::zeros(NA, 1);
                     for i in 0..3 {
-                        kv[(H + idx::POS + i, 0)] = rg.d_r[i];
-                        kv[(H + idx::SITE + i, 0)] = rg.d_site[i];
+                        kv.push((H + idx::POS + i, rg.d_r[i]));
+                        kv.push((H + idx::SITE + i, rg.d_site[i]));
                     }
                     let w = omega_moon_mci();
-                    let mut xd = DMatrix::<f64>::zeros(NA, 1);
                     let mut put = |base: usize, v: &Vec3| {
                         for i in 0..3 {
-                            xd[(base + i, 0)] = v[i];
+                            xd.push((base + i, v[i]));
                         }
                     };
                     // Pre-event (coast) dynamics, β = 0 (Eq. 6.20).
@@ -1370,33 +1729,26 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
                     put(H + idx::VEL, &(fsw::control::gravity(&nav_now.r) + nav_now.g_d));
                     put(H + idx::ATT, &nav_now.omega);
                     put(H + idx::RATE, &((nav_now.omega - prev_nav_omega) / dt));
-                    let kxf = (kv.transpose() * &xd)[(0, 0)];
-                    if kxf.abs() > 0.0 {
-                        let u = &xd / kxf;
-                        let kc = kv.transpose() * &c; // 1 × NA
-                        let kck = (&kc * &kv)[(0, 0)];
-                        pdi_sigma = kck.max(0.0).sqrt() / kxf.abs();
-                        let out = &c - &u * &kc - kc.transpose() * u.transpose() + &u * u.transpose() * kck;
-                        c = out;
-                        symmetrize(&mut c);
-                        shaped = true;
-                    }
                 }
             }
+            sink.emit(Op::Pdi { kv, xd })?;
         }
+        let record_op = |event: Option<Event>| {
+            Op::Record(Box::new(RecordOp { now, phase: tel.phase, event, truth, lf: None, contact: None }))
+        };
         if !below_3km && tel.phase != Phase::Coast && plant.altitude_m() < 3000.0 {
             below_3km = true;
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             if event.is_none() {
                 event = Some(Event::FinalDescent3Km);
             } else {
-                records.push(record(&c, &mut phat, now, tel.phase, Some(Event::FinalDescent3Km), &truth, None));
+                sink.emit(record_op(Some(Event::FinalDescent3Km)))?;
             }
         }
         if prev_phase != Phase::TerminalDescent && tel.phase == Phase::TerminalDescent {
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             if let Some(e) = event.replace(Event::TerminalDescent) {
-                records.push(record(&c, &mut phat, now, tel.phase, Some(e), &truth, None));
+                sink.emit(record_op(Some(e)))?;
             }
         }
         // --- Guidance memory (rate group and phase changes) -----------------------------------------
@@ -1415,7 +1767,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             acc.materialize(&ctx);
             acc.compose(&m, &SMatrix::zeros());
             if opts.dense {
-                flush_dense(&mut c, &mut acc, &ctx);
+                sink.flush(&mut acc, &ctx)?;
             }
         }
         // The next frame's map needs this frame's command Jacobian unless it reuses a held map.
@@ -1425,25 +1777,22 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
         }
         prev_phase = tel.phase;
         prev_nav_omega = nav_now.omega;
+        prev_time_ns = now.0;
         // --- Records -----------------------------------------------------------------------------------
         let grid = k.is_multiple_of(every);
         if grid || event.is_some() {
-            flush(&mut c, &mut acc, &ctx);
-            records.push(record(&c, &mut phat, now, tel.phase, event, &truth, None));
+            sink.flush(&mut acc, &ctx)?;
+            sink.emit(record_op(event))?;
         }
         let psd_due = opts.check_psd_every_s.is_some_and(|e| {
             let n = (e / (epoch_ns as f64 * 1e-9)).round().max(1.0) as u64;
             epoch && (propagated_ns / epoch_ns).is_multiple_of(n)
         }) || (event.is_some() && opts.check_psd_every_s.is_some());
-        if psd_due && !psd_within(&c, &psd_scale, PSD_TOL) {
-            bail!(
-                "C_A lost positive semi-definiteness at t = {:.1} s (min scaled eigenvalue {:.3e})",
-                now.as_secs_f64(),
-                min_rel_eig(&c, &psd_scale)
-            );
+        if psd_due {
+            sink.emit(Op::Psd(now))?;
         }
         if event.is_some() {
-            min_eig = min_eig.min(min_rel_eig(&c, &psd_scale));
+            sink.emit(Op::MinEig)?;
         }
         // --- The plant's frame and touchdown ------------------------------------------------------------
         prev_truth = truth;
@@ -1456,7 +1805,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             // Contact: the height above the true site is zero by definition, so the touchdown
             // dispersions are those at the (dispersed) contact time (Eq. 6.9 with the truth's
             // height as the condition and the reference's descent rate).
-            flush(&mut c, &mut acc, &ctx);
+            sink.flush(&mut acc, &ctx)?;
             let up = site_t.normalize();
             let mut kv = DMatrix::<f64>::zeros(NA, 1);
             for i in 0..3 {
@@ -1480,31 +1829,55 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             let a_thr = Vec3::from(out.cmd.thrust_accel_body_m_s2).norm();
             xd[(T + idx::DV, 0)] = a_thr;
             xd[(H + idx::DV, 0)] = a_thr;
-            let kxf = (kv.transpose() * &xd)[(0, 0)];
-            let mut ct = c.clone();
-            if kxf.abs() > 0.0 {
-                let u = &xd / kxf;
-                let kc = kv.transpose() * &c;
-                let kck = (&kc * &kv)[(0, 0)];
-                ct = &c - &u * &kc - kc.transpose() * u.transpose() + &u * u.transpose() * kck;
-                symmetrize(&mut ct);
-            }
             let t_s = now.as_secs_f64();
             let rot = mcmf_to_mci(t_s, initial_meridian);
             let lf = (rot * lf_axes).transpose();
-            records.push(record(&ct, &mut phat, now, tel.phase, Some(Event::Touchdown), &truth, Some(&lf)));
+            sink.emit(Op::Record(Box::new(RecordOp {
+                now,
+                phase: tel.phase,
+                event: Some(Event::Touchdown),
+                truth,
+                lf: Some(lf),
+                contact: Some((dense_entries(&kv), dense_entries(&xd))),
+            })))?;
             break;
         }
     }
-    Ok(LinCov {
-        records,
-        t_pdi_s,
-        pdi_time_sigma_s: pdi_sigma,
-        shaped,
-        p_hat_vs_fsw_max_rel: max_rel,
-        frames,
-        min_rel_eigenvalue: min_eig,
-    })
+    Ok(Recorded { t_pdi_s, pdi_ns, frames, p_hat_vs_fsw_max_rel: max_rel })
+}
+
+/// The plant's frame index at time `now`.
+fn plant_frame(now: TimeNs, frame_ns: u64) -> u64 {
+    now.0 / frame_ns
+}
+
+/// Emits a measurement update and applies it to the recording's onboard covariance.
+#[allow(clippy::too_many_arguments)]
+fn emit_update<const R: usize>(
+    sink: &mut Sink,
+    phat: &mut Filter,
+    sensor: Sensor,
+    frame: u64,
+    h: &SMatrix<f64, R, N>,
+    ht: &[(usize, SMatrix<f64, R, 1>)],
+    alt_m: f64,
+    sig: f64,
+) -> Result<()> {
+    sink.emit(Op::PhatSync(Box::new(phat.interval_state())))?;
+    let ht = ht
+        .iter()
+        .map(|(a, v)| {
+            let mut c = [0.0; 3];
+            c[..R].copy_from_slice(v.as_slice());
+            (*a, c)
+        })
+        .collect();
+    sink.emit(Op::Update(Box::new(UpdateOp { sensor, frame, dim: R, h: h.as_slice().to_vec(), ht, alt_m })))?;
+    let r = SMatrix::<f64, R, R>::identity() * (sig * sig);
+    if phat.kalman_gain(h, &r).is_some() {
+        phat.update(&SVector::<f64, R>::zeros(), h, &r, f64::INFINITY);
+    }
+    Ok(())
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -1797,12 +2170,14 @@ mod tests {
         for f in &frames {
             acc.apply_frame(f);
         }
-        flush(&mut c_s, &mut acc, &ctx);
+        let m = acc.map(&ctx);
+        propagate(&mut c_s, &m.phi, &m.q, &m.slow, &m.rot_t, &m.rot_h);
         // Dense: every frame a full n × n transition.
         let mut c_d = c0.clone();
         for f in &frames {
+            let mut acc = Acc::new();
             acc.apply_frame(f);
-            flush_dense(&mut c_d, &mut acc, &ctx);
+            propagate_dense(&mut c_d, &acc.map(&ctx));
         }
         let scale = c_d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let diff = (&c_s - &c_d).iter().fold(0.0f64, |m, v| m.max(v.abs())) / scale;

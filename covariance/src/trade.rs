@@ -1,7 +1,7 @@
 //! Trade studies (thesis chapters 7-8, `thesis-map.md` "Studies"): sets of LinCov runs over
 //! scenario variations, in parallel, each reduced to the numbers the thesis tabulates.
 
-use crate::engine::{Event, LinCov, Options, run};
+use crate::engine::{Event, LinCov, Options, Tape, run};
 use anyhow::{Context, Result, bail};
 use interfaces::scenario::{PdiTrigger, Scenario};
 use rayon::prelude::*;
@@ -293,13 +293,25 @@ fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
 }
 
 /// Runs `study` on `base` in parallel; `done` is called after each case.
+///
+/// The cases that share the base's reference (they differ from it only in error levels, in a
+/// multiple of its TRN cycle, or in a time trigger at its PDI frame: the whole multi-parameter
+/// study) are replayed on one recording of it ([`Tape`]); every other case is a run of its own.
 pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn() + Sync)) -> Result<StudyResult> {
     let t_pdi = crate::engine::reference_pdi_time(base)?;
     let cs = cases(study, base, t_pdi)?;
+    // Record the base's reference if cases can share it.
+    let tape = Tape::record(base, opts).context("recording the base reference")?;
+    let shared = cs.iter().filter(|c| tape.compatible(&c.scenario).is_ok()).count();
+    let tape = (shared > 1).then_some(tape);
     let results: Vec<Result<CaseResult>> = cs
         .par_iter()
         .map(|c| {
-            let l = run(&c.scenario, opts).with_context(|| format!("case {:?}", c.params))?;
+            let l = match &tape {
+                Some(t) if t.compatible(&c.scenario).is_ok() => t.replay(&c.scenario),
+                _ => run(&c.scenario, opts),
+            }
+            .with_context(|| format!("case {:?}", c.params))?;
             done();
             Ok(CaseResult { params: c.params.clone(), values: reduce(study, &l) })
         })

@@ -861,6 +861,20 @@ pub struct Filter {
     diag_ok: bool,
 }
 
+/// What the filter has accumulated over the current covariance interval (the frames' transition,
+/// decay and noise, the pending gyro-correction rows) and its estimate: everything its covariance
+/// arithmetic reads besides the covariance. An analysis that replays that arithmetic with another
+/// covariance and other noise levels on a recorded reference restores it before each propagation,
+/// update and reset ([`Filter::interval_state`], [`Filter::restore_interval_state`]).
+#[derive(Clone, Copy, Debug)]
+pub struct IntervalState {
+    x: Estimate,
+    acc: IntervalTransition,
+    acc_d: SVector<f64, NP>,
+    acc_qc: SVector<f64, NC>,
+    pending_rate: Option<SMatrix<f64, 3, 9>>,
+}
+
 /// Whether every variance is finite and positive (branch-free: the same work every call).
 fn variances_ok(d: &[f64; N]) -> bool {
     d.iter().fold(true, |ok, &v| ok & v.is_finite() & (v > 0.0))
@@ -1070,6 +1084,26 @@ impl Filter {
             return Err(CovarianceFault::NonFinite);
         }
         Ok(())
+    }
+
+    /// The interval's accumulators and the estimate, as they stand.
+    pub fn interval_state(&self) -> IntervalState {
+        IntervalState {
+            x: self.x,
+            acc: self.acc,
+            acc_d: self.acc_d,
+            acc_qc: self.acc_qc,
+            pending_rate: self.pending_rate,
+        }
+    }
+
+    /// Replaces the interval's accumulators and the estimate by `s` (the covariance is kept).
+    pub fn restore_interval_state(&mut self, s: &IntervalState) {
+        self.x = s.x;
+        self.acc = s.acc;
+        self.acc_d = s.acc_d;
+        self.acc_qc = s.acc_qc;
+        self.pending_rate = s.pending_rate;
     }
 
     /// Gyro correction (Eqs. 3.68-3.73): the body-rate estimate becomes the compensated gyro

@@ -160,6 +160,14 @@ pub struct Plant {
 /// transition over the period keeps their statistics exact; the value is held in between.
 pub const PARAM_STEP_S: f64 = 1.0;
 
+/// The aiding sensors' sample periods in frames (star tracker, altimeter, TRN, velocimeter:
+/// index `Sensor as usize - 1`): a sensor samples at the frames whose index is a multiple of its
+/// period (inside its window).
+pub fn sample_periods(spec: &ErrorSpec, frame_s: f64) -> [u64; 4] {
+    let per = |w: &WindowSpec| ((w.period_s / frame_s).round() as u64).max(1);
+    [per(&spec.star_tracker), per(&spec.altimeter_window), per(&spec.trn_window), per(&spec.velocimeter_window)]
+}
+
 impl Plant {
     /// A plant for run `run` of a campaign seeded `seed`. With `dispersed` false every error and
     /// noise source is off and the initial state is nominal (the reference run).
@@ -213,14 +221,8 @@ impl Plant {
             map_far_mci: map_far,
             map_near_mci: map_near,
         };
-        let per = |w: &WindowSpec| ((w.period_s / frame_s).round() as u64).max(1);
         Plant {
-            periods: [
-                per(&spec.star_tracker),
-                per(&spec.altimeter_window),
-                per(&spec.trn_window),
-                per(&spec.velocimeter_window),
-            ],
+            periods: sample_periods(&spec, frame_s),
             spec,
             vehicle,
             site_now: site.r_mci(0.0),

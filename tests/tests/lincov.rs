@@ -84,3 +84,102 @@ fn trade_studies_have_their_cases() {
     assert_eq!(untriggered, 18);
     assert!(Study::from_name("nope").is_err());
 }
+
+/// Largest relative difference of the 1σ values (diagonals of every block, and ΔV) of two runs'
+/// records, which must be on the same times with the same events.
+fn max_rel_records(a: &covariance::LinCov, b: &covariance::LinCov) -> f64 {
+    assert_eq!(a.records.len(), b.records.len());
+    let blocks = |r: &covariance::Record| {
+        vec![
+            r.d_true_pos,
+            r.d_true_vel,
+            r.d_true_att,
+            r.d_true_rel,
+            r.d_nav_pos,
+            r.d_nav_vel,
+            r.p_true_pos,
+            r.p_true_vel,
+            r.p_true_att,
+            r.p_true_rel,
+            r.p_hat_pos,
+            r.p_hat_vel,
+            r.p_hat_att,
+            r.p_hat_rel,
+            [[r.dv_true_var, 0.0, 0.0], [0.0, r.dv_nav_err_var, 0.0], [0.0, 0.0, r.dv_hat_var]],
+        ]
+    };
+    let mut m = 0.0f64;
+    for (ra, rb) in a.records.iter().zip(&b.records) {
+        assert_eq!((ra.t_s, ra.event), (rb.t_s, rb.event));
+        for (x, y) in blocks(ra).iter().zip(blocks(rb).iter()) {
+            let sd = |c: &[[f64; 3]; 3], i: usize| c[i][i].max(0.0).sqrt();
+            let top = (0..3).map(|i| sd(x, i).max(sd(y, i))).fold(0.0, f64::max);
+            for i in 0..3 {
+                let (sx, sy) = (sd(x, i), sd(y, i));
+                // A σ below 1e-6 of its block's largest is round-off (the height at contact,
+                // shaped out to ~1e-6 m against tens of metres across).
+                if sx.max(sy) > 1e-6 * top {
+                    m = m.max((sx - sy).abs() / sx.max(sy));
+                }
+            }
+        }
+    }
+    m
+}
+
+/// A case replayed on the base's recorded reference equals its own run: the base exactly (the
+/// same steps in the same order), and cases with other error levels, TRN cycles three and six
+/// times the base's and the time trigger to 1e-4. Their own references are the same nominal
+/// trajectory but not bit for bit the base's: on the noise-free plant the flight filter's estimate
+/// drifts ~0.1 mm from the truth (its midpoint propagation against the plant's RK4), and each
+/// case's gains pull it back differently (the base's and the low-DSN case's estimates are up to
+/// 2 mm apart), which moves their σ's by ~1e-5. The same case replayed on the base's TRN cycle
+/// differs from its own run by more than 1e-2: the bound resolves the schedule.
+#[test]
+fn replayed_cases_equal_their_own_runs() {
+    use covariance::trade::{Study, cases};
+    let base = sim::scenario::baseline();
+    let opts = Options::default();
+    let tape = covariance::Tape::record(&base, &opts).expect("the base reference records");
+    let own = run(&base, &opts).expect("base run");
+    assert_eq!(tape.replay(&base).expect("base replay"), own, "the base replayed differs from its run");
+    let all = cases(Study::MultiParameter, &base, tape.t_pdi_s()).unwrap();
+    let pick = |trig: &str, cycle: &str, g: &str, q: &str| {
+        all.iter()
+            .find(|c| {
+                let v: Vec<&str> = c.params.iter().map(|(_, v)| v.as_str()).collect();
+                v == [trig, cycle, g, q]
+            })
+            .expect("case")
+            .scenario
+            .clone()
+    };
+    for s in [pick("none", "60", "20", "low"), pick("great circle", "30", "2", "high")] {
+        let replayed = tape.replay(&s).expect("replay");
+        let alone = run(&s, &opts).expect("own run");
+        let d = max_rel_records(&replayed, &alone);
+        let mut base_cycle = s.clone();
+        base_cycle.sensors.trn.period_s = base.sensors.trn.period_s;
+        let wrong = max_rel_records(&tape.replay(&base_cycle).expect("replay"), &alone);
+        eprintln!(
+            "replay vs own run: {d:.3e}; on the base's TRN cycle {wrong:.3e} (PDI slip 3σ {:.4} vs {:.4} s)",
+            3.0 * replayed.pdi_time_sigma_s,
+            3.0 * alone.pdi_time_sigma_s
+        );
+        assert!(d < 1e-4, "replay differs from the case's own run by {d:.3e}");
+        assert!(wrong > 1e-2, "the wrong TRN schedule is not resolved: {wrong:.3e}");
+        assert!((replayed.pdi_time_sigma_s - alone.pdi_time_sigma_s).abs() <= 1e-4 * alone.pdi_time_sigma_s);
+    }
+    // Not on this reference: another TRN window, a cycle that is not a multiple, a time trigger
+    // off the recorded PDI frame.
+    let mut s = base.clone();
+    s.sensors.trn.min_altitude_km = 3.0;
+    assert!(tape.compatible(&s).is_err());
+    let mut s = base.clone();
+    s.sensors.trn.period_s = 15.0;
+    assert!(tape.compatible(&s).is_err());
+    let mut s = base.clone();
+    s.pdi.trigger = interfaces::scenario::PdiTrigger::Time;
+    s.pdi.time_s = tape.t_pdi_s() - 1.0;
+    assert!(tape.compatible(&s).is_err() && tape.replay(&s).is_err());
+}
