@@ -85,6 +85,10 @@ pub struct Options {
     /// The plain dense implementation, for benchmarks and for checking the structured one: every
     /// frame's map is formed as a full `n × n` transition and applied as `Φ C Φᵀ + Q`.
     pub dense: bool,
+    /// Compose every interval's map on the recording thread, in order, and apply it at once
+    /// (always so for `dense`). Otherwise the maps are composed in parallel while the reference
+    /// is flown and the steps applied after it; the results are the same bit for bit.
+    pub sequential: bool,
 }
 
 impl Default for Options {
@@ -96,6 +100,7 @@ impl Default for Options {
             check_psd_every_s: Some(10.0),
             hold_coast: true,
             dense: false,
+            sequential: false,
         }
     }
 }
@@ -241,7 +246,7 @@ struct PreInputs {
     x_prev: TruthState,
     cmd_prev: interfaces::msgs::ActuatorCmd,
     /// Shared: a run of held coast frames keeps the same command Jacobian.
-    s_prev: std::rc::Rc<LocalRows<6>>,
+    s_prev: std::sync::Arc<LocalRows<6>>,
     x_now: TruthState,
     nav_prev: Estimate,
     imu: ImuData,
@@ -419,7 +424,7 @@ impl Acc {
     /// The interval's map as it stands (held frames composed).
     fn map(&mut self, ctx: &FrameCtx) -> MapOp {
         self.materialize(ctx);
-        MapOp { phi: self.phi, q: self.q, slow: self.slow.clone(), rot_t: self.rot_t, rot_h: self.rot_h }
+        MapOp::new(self.phi, self.q, self.slow.clone(), self.rot_t, self.rot_h)
     }
 
     /// Composes one frame given directly.
@@ -470,6 +475,60 @@ impl Acc {
     }
 }
 
+/// `C[i, j] ← f_i f_j C[i, j]` (exactly symmetric: the factor is one product either way).
+fn scale_sym(c: &mut DMatrix<f64>, f: &[f64]) {
+    if f.iter().all(|&v| v == 1.0) {
+        return;
+    }
+    let n = c.nrows();
+    for (j, col) in c.as_mut_slice().chunks_exact_mut(n).enumerate() {
+        let fj = f[j];
+        for (v, fi) in col.iter_mut().zip(f) {
+            *v *= fi * fj;
+        }
+    }
+}
+
+/// `Zᵀ = C_{:,l} Φᵀ` by the blocked product, over the rows of `C` correlated with some local
+/// state (the others' rows of `Zᵀ` are zero: a sensor's parameters before its first use).
+fn zt_dense(c: &DMatrix<f64>, phi: &LocalRows<{ loc::NF }>) -> DMatrix<f64> {
+    const NF: usize = loc::NF;
+    // Columns of C at the local indices (contiguous), then Zᵀ = G Φᵀ, over the rows of C that
+    // are correlated with some local state (the others' rows of Zᵀ are zero: a sensor's
+    // parameters before its first use, about a third of the states in the coast).
+    let mut mag = [0.0f64; NA];
+    {
+        let cs = c.as_slice();
+        for &l in &LOCAL_TO_AUG {
+            for (m, v) in mag.iter_mut().zip(&cs[l * NA..(l + 1) * NA]) {
+                *m = m.max(v.abs());
+            }
+        }
+    }
+    let rows: Vec<usize> = (0..NA).filter(|&a| mag[a] != 0.0).collect();
+    let nr = rows.len();
+    let mut g = DMatrix::<f64>::zeros(nr, loc::NL);
+    {
+        let cs = c.as_slice();
+        for (gc, &a) in g.as_mut_slice().chunks_exact_mut(nr.max(1)).zip(LOCAL_TO_AUG.iter()) {
+            let col = &cs[a * NA..(a + 1) * NA];
+            for (v, &i) in gc.iter_mut().zip(&rows) {
+                *v = col[i];
+            }
+        }
+    }
+    let phi_t = phi.transpose();
+    let mut zr = DMatrix::<f64>::zeros(nr, NF);
+    zr.gemm(1.0, &g, &phi_t, 0.0);
+    let mut zt = DMatrix::<f64>::zeros(NA, NF);
+    for (dst, src) in zt.as_mut_slice().chunks_exact_mut(NA).zip(zr.as_slice().chunks_exact(nr.max(1))) {
+        for (v, &a) in src.iter().zip(&rows) {
+            dst[a] = *v;
+        }
+    }
+    zt
+}
+
 /// `C ← Φ C Φᵀ + Q` for a map whose fast rows are `phi` (over the local vector), whose slow rows
 /// are the diagonal factors `slow` (sites excepted) and the site rotations, and whose white noise
 /// `q` reaches the fast states.
@@ -478,15 +537,9 @@ impl Acc {
 /// (`NA × 35`) gives the new fast columns, `Φ Zᵀ_l + Q` the new fast block; the slow-slow block
 /// is only scaled and rotated. Only the fast block is symmetrized: every other entry is written
 /// from the same operands on both sides.
-fn propagate(
-    c: &mut DMatrix<f64>,
-    phi: &LocalRows<{ loc::NF }>,
-    q: &SMatrix<f64, { loc::NF }, { loc::NF }>,
-    slow: &[f64],
-    rot_t: &Mat3,
-    rot_h: &Mat3,
-) {
+fn propagate(c: &mut DMatrix<f64>, m: &MapOp) {
     const NF: usize = loc::NF;
+    let (phi, q, slow, rot_t, rot_h) = (&m.phi, &m.q, &m.slow, &m.rot_t, &m.rot_h);
     let fast = &LOCAL_TO_AUG[..NF];
     let mut is_fast = [false; NA];
     for &a in fast {
@@ -497,34 +550,35 @@ fn propagate(
     for (b, _) in sites {
         is_site[b..b + 3].fill(true);
     }
-    // Columns of C at the local indices (contiguous), then Zᵀ = G Φᵀ.
-    let mut g = DMatrix::<f64>::zeros(NA, loc::NL);
-    for (l, &a) in LOCAL_TO_AUG.iter().enumerate() {
-        g.column_mut(l).copy_from(&c.column(a));
-    }
-    let phi_t = phi.transpose();
-    let mut zt = DMatrix::<f64>::zeros(NA, NF);
-    zt.gemm(1.0, &g, &phi_t, 0.0);
+    let zt = match &m.sparse {
+        // Zᵀ[:, i] = Σ_l Φ[i, l] C[:, l]: an axpy down a column of C per nonzero of Φ.
+        Some(cols) => {
+            let mut zt = DMatrix::<f64>::zeros(NA, NF);
+            let cs = c.as_slice();
+            let zs = zt.as_mut_slice();
+            for (l, rows) in cols {
+                let a = LOCAL_TO_AUG[*l];
+                let col = &cs[a * NA..(a + 1) * NA];
+                for &i in rows {
+                    let f = phi[(i, *l)];
+                    for (z, v) in zs[i * NA..(i + 1) * NA].iter_mut().zip(col) {
+                        *z += f * v;
+                    }
+                }
+            }
+            zt
+        }
+        None => zt_dense(c, phi),
+    };
+    let mut zt = zt;
     // New fast block: Φ Zᵀ_l + Q, symmetrized.
     let zt_l = SMatrix::<f64, { loc::NL }, NF>::from_fn(|l, i| zt[(LOCAL_TO_AUG[l], i)]);
     let mut cff = crate::mm::mul(phi, &zt_l);
     cff += q;
     // Slow-slow block: D C D with the sites rotated (rows, then columns).
     let f: Vec<f64> = (0..NA).map(|a| if is_fast[a] || is_site[a] { 1.0 } else { slow[a] }).collect();
-    if f.iter().any(|&v| v != 1.0) {
-        for j in 0..NA {
-            if is_fast[j] {
-                continue;
-            }
-            let fj = f[j];
-            let col = &mut c.as_mut_slice()[j * NA..(j + 1) * NA];
-            for (i, v) in col.iter_mut().enumerate() {
-                if !is_fast[i] {
-                    *v *= f[i] * fj;
-                }
-            }
-        }
-    }
+    // (The fast rows and columns, whose factor is one, are rewritten below.)
+    scale_sym(c, &f);
     for (base, rot) in sites {
         for j in 0..NA {
             if is_fast[j] {
@@ -559,15 +613,9 @@ fn propagate(
         }
     }
     // New fast columns and rows: the slow rows of Zᵀ scaled or rotated, the fast block.
-    for a in 0..NA {
-        if is_fast[a] || is_site[a] {
-            continue;
-        }
-        let fa = f[a];
-        if fa != 1.0 {
-            for i in 0..NF {
-                zt[(a, i)] *= fa;
-            }
+    for col in zt.as_mut_slice().chunks_exact_mut(NA) {
+        for (v, fa) in col.iter_mut().zip(&f) {
+            *v *= fa;
         }
     }
     for (base, rot) in sites {
@@ -1010,15 +1058,32 @@ pub fn psd_within(c: &DMatrix<f64>, scale: &[f64], tol: f64) -> bool {
         return false;
     }
     let s: Vec<f64> = (0..n).map(|i| 1.0 / scale.get(i).copied().unwrap_or(1.0).max(1e-30).sqrt()).collect();
-    let mut scaled = DMatrix::<f64>::from_fn(n, n, |i, j| c[(i, j)] * s[i] * s[j]);
-    let dmax = (0..n).map(|i| scaled[(i, i)]).fold(0.0f64, f64::max).max(1e-300);
-    for i in 0..n {
-        for j in 0..i {
-            if (scaled[(i, j)] - scaled[(j, i)]).abs() > tol * dmax {
+    let dmax = (0..n).map(|i| c[(i, i)] * s[i] * s[i]).fold(0.0f64, f64::max).max(1e-300);
+    // Symmetric, and which states are correlated with another.
+    let mut coupled = vec![false; n];
+    for j in 0..n {
+        for i in 0..j {
+            let (a, b) = (c[(i, j)], c[(j, i)]);
+            if ((a - b) * s[i] * s[j]).abs() > tol * dmax {
                 return false;
             }
+            if a != 0.0 || b != 0.0 {
+                coupled[i] = true;
+                coupled[j] = true;
+            }
         }
-        scaled[(i, i)] += tol * dmax;
+    }
+    // A state correlated with no other is its own 1 × 1 block of the (permuted) block-diagonal
+    // matrix; the others are factorized together.
+    let shift = tol * dmax;
+    if (0..n).any(|i| !coupled[i] && c[(i, i)] * s[i] * s[i] + shift <= 0.0) {
+        return false;
+    }
+    let k: Vec<usize> = (0..n).filter(|&i| coupled[i]).collect();
+    let m = k.len();
+    let mut scaled = DMatrix::<f64>::from_fn(m, m, |i, j| c[(k[i], k[j])] * s[k[i]] * s[k[j]]);
+    for i in 0..m {
+        scaled[(i, i)] += shift;
     }
     scaled.cholesky().is_some()
 }
@@ -1060,6 +1125,29 @@ struct MapOp {
     slow: Vec<f64>,
     rot_t: Mat3,
     rot_h: Mat3,
+    /// The nonzero entries of `phi` by local column, (column, rows), if they are few enough for
+    /// the sparse product to be the cheaper (the coast's maps: about a tenth of the entries).
+    sparse: Option<Vec<(usize, Vec<usize>)>>,
+}
+
+impl MapOp {
+    fn new(
+        phi: LocalRows<{ loc::NF }>,
+        q: SMatrix<f64, { loc::NF }, { loc::NF }>,
+        slow: Vec<f64>,
+        rot_t: Mat3,
+        rot_h: Mat3,
+    ) -> MapOp {
+        let cols: Vec<(usize, Vec<usize>)> = (0..loc::NL)
+            .map(|l| (l, (0..loc::NF).filter(|&i| phi[(i, l)] != 0.0).collect::<Vec<_>>()))
+            .filter(|(_, r)| !r.is_empty())
+            .collect();
+        let nnz: usize = cols.iter().map(|(_, r)| r.len()).sum();
+        // An axpy per nonzero against the blocked product of the dense rows: the sparse form
+        // wins below about a quarter of the entries.
+        let sparse = (4 * nnz <= loc::NF * loc::NL).then_some(cols);
+        MapOp { phi, q, slow, rot_t, rot_h, sparse }
+    }
 }
 
 /// A measurement the flight software used on the reference: its sensor, frame, filter
@@ -1116,6 +1204,8 @@ enum Op {
     Psd(TimeNs),
     /// The smallest scaled eigenvalue taken at an event.
     MinEig,
+    /// A map still being composed (replaced by [`Op::Map`] when the recording ends).
+    MapSlot(usize),
 }
 
 /// The covariance arithmetic of one LinCov run on a reference: its own error levels, `C_A`, the
@@ -1175,8 +1265,15 @@ impl Replay {
         }
     }
 
-    #[allow(clippy::too_many_lines)]
     fn apply(&mut self, op: &Op) -> Result<()> {
+        let t0 = std::time::Instant::now();
+        let k = match op { Op::Map(_) => 0, Op::ParamStep{..} => 1, Op::PhatSync(_) => 2, Op::PhatPropagate => 3, Op::Update(_) => 4, Op::Record(_) => 5, Op::Psd(_) => 6, Op::MinEig => 7, _ => 8 };
+        let r = self.apply_(op);
+        PROF.lock().unwrap()[k] += t0.elapsed().as_secs_f64();
+        r
+    }
+    #[allow(clippy::too_many_lines)]
+    fn apply_(&mut self, op: &Op) -> Result<()> {
         let src = self.opts.sources;
         let spec = &self.spec;
         let c = &mut self.c;
@@ -1185,7 +1282,7 @@ impl Replay {
                 if self.opts.dense {
                     propagate_dense(c, m);
                 } else {
-                    propagate(c, &m.phi, &m.q, &m.slow, &m.rot_t, &m.rot_h);
+                    propagate(c, m);
                 }
             }
             Op::ParamStep { dt, ds, truth_near_site } => {
@@ -1210,12 +1307,7 @@ impl Replay {
                     add[a] = m.sigma * m.sigma * (1.0 - phi * phi) * src.factor(Group::of_state(a - T));
                 }
                 // Scaled by f_i f_j (exactly symmetric), then the new variance.
-                for j in 0..NA {
-                    let col = &mut c.as_mut_slice()[j * NA..(j + 1) * NA];
-                    for (i, v) in col.iter_mut().enumerate() {
-                        *v *= f[i] * f[j];
-                    }
-                }
+                scale_sym(c, &f);
                 for a in 0..NA {
                     c[(a, a)] += add[a];
                 }
@@ -1310,6 +1402,7 @@ impl Replay {
                 }
             }
             Op::MinEig => self.min_eig = self.min_eig.min(min_rel_eig(c, &self.psd_scale)),
+            Op::MapSlot(i) => bail!("map {i} of the recording was never composed"),
         }
         Ok(())
     }
@@ -1338,32 +1431,109 @@ fn dense_entries(m: &DMatrix<f64>) -> Vec<(usize, f64)> {
     m.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(i, v)| (i, *v)).collect()
 }
 
-/// Where the recording's steps go: applied at once (one run) or kept (a tape to replay with
-/// other error levels).
+pub static PROF: std::sync::Mutex<[f64;9]> = std::sync::Mutex::new([0.0;9]);
+/// What enters a covariance interval's map, in order: a frame linearized on its own, a coast
+/// frame whose map is held (see [`Acc::hold`]), a guidance step (rows of the held guidance over
+/// the local vector). The maps are composed from these when the interval ends.
+enum Job {
+    Frame(Box<PreInputs>),
+    Hold(Box<PreInputs>),
+    Guidance(Box<LocalRows<6>>),
+}
+
+/// The current covariance interval's jobs and the frame-map context they are composed in (it
+/// changes only between intervals: at the filter's terrain switch, right after a flush).
+#[derive(Default)]
+struct Interval {
+    jobs: Vec<Job>,
+    ctx: Option<FrameCtx>,
+}
+
+impl Interval {
+    fn push(&mut self, job: Job, ctx: &FrameCtx) {
+        self.jobs.push(job);
+        self.ctx = Some(*ctx);
+    }
+
+    /// Whether the latest job holds a coast map (the next coast frame reuses its command
+    /// Jacobian).
+    fn holding(&self) -> bool {
+        matches!(self.jobs.last(), Some(Job::Hold(_)))
+    }
+
+    /// The interval's map, composed frame by frame; `None` if nothing entered the interval.
+    fn compose(self) -> Option<MapOp> {
+        let ctx = self.ctx?;
+        let mut acc = Acc::new();
+        for j in self.jobs {
+            match j {
+                Job::Hold(i) => acc.hold(&ctx, *i),
+                Job::Frame(i) => {
+                    acc.materialize(&ctx);
+                    acc.apply_frame(&ctx.frame(&i));
+                }
+                Job::Guidance(g) => {
+                    let mut m = LocalRows::<{ loc::NF }>::zeros();
+                    for i in 0..loc::NF {
+                        m[(i, i)] = 1.0;
+                    }
+                    for r in 0..6 {
+                        for col in 0..loc::NL {
+                            m[(loc::M_GA + r, col)] = g[(r, col)];
+                        }
+                    }
+                    acc.materialize(&ctx);
+                    acc.compose(&m, &SMatrix::zeros());
+                }
+            }
+        }
+        Some(acc.map(&ctx))
+    }
+}
+
+/// Where the recording's steps go: applied at once (the maps composed in order on the
+/// recording thread), or kept, with the maps composed in parallel and filled in afterwards.
 enum Sink {
     Live(Box<Replay>),
-    Tape(Vec<Op>),
+    Tape { ops: Vec<Op>, maps: usize, tx: std::sync::mpsc::Sender<(usize, MapOp)> },
 }
 
 impl Sink {
     fn emit(&mut self, op: Op) -> Result<()> {
         match self {
             Sink::Live(r) => r.apply(&op),
-            Sink::Tape(v) => {
-                v.push(op);
+            Sink::Tape { ops, .. } => {
+                ops.push(op);
                 Ok(())
             }
         }
     }
 
     /// Ends the interval: its map (if any frame or guidance step entered it) is emitted.
-    fn flush(&mut self, acc: &mut Acc, ctx: &FrameCtx) -> Result<()> {
-        let m = acc.map(ctx);
-        if !acc.dirty {
+    fn flush<'s>(&mut self, iv: &mut Interval, scope: &rayon::Scope<'s>) -> Result<()> {
+        let iv = std::mem::take(iv);
+        if iv.jobs.is_empty() {
             return Ok(());
         }
-        *acc = Acc::new();
-        self.emit(Op::Map(Box::new(m)))
+        match self {
+            Sink::Live(r) => match iv.compose() {
+                Some(m) => r.apply(&Op::Map(Box::new(m))),
+                None => Ok(()),
+            },
+            Sink::Tape { ops, maps, tx } => {
+                let slot = *maps;
+                *maps += 1;
+                ops.push(Op::MapSlot(slot));
+                let tx = tx.clone();
+                scope.spawn(move |_| {
+                    if let Some(m) = iv.compose() {
+                        // The receiver outlives the scope; a send cannot fail.
+                        let _ = tx.send((slot, m));
+                    }
+                });
+                Ok(())
+            }
+        }
     }
 }
 
@@ -1401,9 +1571,21 @@ impl std::fmt::Debug for Tape {
 impl Tape {
     /// Records the reference of `s` with `opts`.
     pub fn record(s: &Scenario, opts: &Options) -> Result<Tape> {
-        let mut sink = Sink::Tape(Vec::new());
-        let rec = record_run(s, opts, &mut sink)?;
-        let Sink::Tape(ops) = sink else { bail!("the tape's sink changed") };
+        let (tx, rx) = std::sync::mpsc::channel();
+        let mut sink = Sink::Tape { ops: Vec::new(), maps: 0, tx };
+        let rec = rayon::scope(|sc| record_run(s, opts, &mut sink, sc))?;
+        let Sink::Tape { mut ops, maps, tx } = sink else { bail!("the tape's sink changed") };
+        drop(tx);
+        let mut done: Vec<Option<MapOp>> = (0..maps).map(|_| None).collect();
+        for (i, m) in rx {
+            done[i] = Some(m);
+        }
+        for op in &mut ops {
+            if let Op::MapSlot(i) = *op {
+                let Some(m) = done[i].take() else { bail!("map {i} of the recording was never composed") };
+                *op = Op::Map(Box::new(m));
+            }
+        }
         Ok(Tape { scenario: s.clone(), opts: *opts, ops, rec })
     }
 
@@ -1471,9 +1653,12 @@ fn finish(r: Replay, rec: &Recorded, same_filter: bool) -> LinCov {
 
 /// Runs LinCov on scenario `s` (the reference and its covariance steps at once).
 pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
+    if !(opts.sequential || opts.dense) {
+        return Tape::record(s, opts)?.replay(s);
+    }
     let dt = PartitionConfig::from_scenario(s).gnc.frame_ns as f64 * 1e-9;
     let mut sink = Sink::Live(Box::new(Replay::new(s, opts, dt)));
-    let rec = record_run(s, opts, &mut sink)?;
+    let rec = rayon::scope(|sc| record_run(s, opts, &mut sink, sc))?;
     let Sink::Live(r) = sink else { bail!("the live sink changed") };
     Ok(finish(*r, &rec, true))
 }
@@ -1482,7 +1667,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
 /// steps along it; the onboard covariance is carried alongside by the flight software's filter
 /// code and compared with the flight software's at every frame.
 #[allow(clippy::too_many_lines)]
-fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded> {
+fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Scope<'s>) -> Result<Recorded> {
     let cfg = PartitionConfig::from_scenario(s);
     if cfg.gnc.needs_reference() {
         bail!("PD guidance needs the onboard reference table; LinCov supports the polynomial laws");
@@ -1498,7 +1683,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
     let p0 = initial_covariance(&spec, &x0);
     let mut phat = Filter::new(x0, p0, &spec, dt);
     let model = *phat.model();
-    let mut acc = Acc::new();
+    let mut iv = Interval::default();
     let epoch_ns = frame_ns * u64::from(cfg.covariance_divider);
     let max_frames = (s.time.max_flight_time_s / dt).ceil() as u64;
     let every = (opts.sample_every_s / dt).round().max(1.0) as u64;
@@ -1526,7 +1711,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
 
     let mut prev_truth = *plant.truth();
     let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
-    let mut s_prev = std::rc::Rc::new(LocalRows::<6>::zeros());
+    let mut s_prev = std::sync::Arc::new(LocalRows::<6>::zeros());
     let mut propagated_ns: u64 = 0;
     let mut last_time: Option<u64> = None;
     let mut param_ds = 0.0;
@@ -1567,13 +1752,12 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
                 imu,
             };
             if opts.hold_coast && prev_phase == Phase::Coast && !engine_on {
-                acc.hold(&ctx, inputs);
+                iv.push(Job::Hold(Box::new(inputs)), &ctx);
             } else {
-                acc.materialize(&ctx);
-                acc.apply_frame(&ctx.frame(&inputs));
+                iv.push(Job::Frame(Box::new(inputs)), &ctx);
             }
             if opts.dense {
-                sink.flush(&mut acc, &ctx)?;
+                sink.flush(&mut iv, sc)?;
             }
             // The plant's parameter processes: time and surface distance since their last step.
             param_dt += dt;
@@ -1594,7 +1778,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
         let out = fsw.step(&sf);
         let tel = out.telemetry;
         if epoch {
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             // The plant advanced its parameters at the end of the last frame of the interval.
             sink.emit(Op::ParamStep { dt: param_dt, ds: param_ds, truth_near_site })?;
             param_dt = 0.0;
@@ -1605,18 +1789,18 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
         let truth_range = plant.range_to_site_m();
         if !truth_near_site && truth_range < spec.altimeter_near_site_range_m {
             truth_near_site = true;
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             sink.emit(Op::TruthTerrainReset)?;
         }
         if !truth_near_map && truth_range <= spec.map_switch_range_m {
             truth_near_map = true;
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             sink.emit(Op::TruthMapReset(enu_axes(&plant.site().r_mci(0.0).normalize())))?;
         }
         let est_range = fsw::trigger::great_circle(&phat.x.r, &phat.x.r_site, R_MOON_M).rho_m;
         if !near_site && est_range < spec.altimeter_near_site_range_m {
             near_site = true;
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             sink.emit(Op::PhatSync(Box::new(phat.interval_state())))?;
             sink.emit(Op::NavTerrainReset)?;
             let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
@@ -1627,7 +1811,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
         }
         if !near_map && est_range < spec.map_switch_range_m {
             near_map = true;
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             let e = enu_axes(&phat.x.r_site);
             sink.emit(Op::PhatSync(Box::new(phat.interval_state())))?;
             sink.emit(Op::NavMapReset(e))?;
@@ -1650,7 +1834,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
         };
         let frame = plant_frame(now, frame_ns);
         if sf.star_tracker.present && used(Sensor::StarTracker) {
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             let (pred, h) = fsw::nav::star_tracker_model(&phat.x);
             let ht = truth_sensitivity(&truth, &tp, |x, p| {
                 let q = sim::sensors::star_tracker(x, &p.star, &Vec3::zeros());
@@ -1660,7 +1844,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
             emit_update(sink, &mut phat, Sensor::StarTracker, frame, &h, &ht, 0.0, sig)?;
         }
         if sf.altimeter_m.present && used(Sensor::Altimeter) {
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             let pred = fsw::nav::altimeter_model(&phat.x, near_site);
             let alt = phat.x.r.norm() - R_MOON_M;
             let near = truth_range < spec.altimeter_near_site_range_m;
@@ -1671,7 +1855,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
             emit_update(sink, &mut phat, Sensor::Altimeter, frame, &pred.h, &ht, alt, sig)?;
         }
         if sf.trn_body_m.present && used(Sensor::Trn) {
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             let pred = fsw::nav::trn_model(&phat.x);
             let ht = truth_sensitivity(&truth, &tp, |x, p| {
                 SMatrix::<f64, 3, 1>::from(sim::sensors::trn(x, &p.site, &p.map, &p.trn, &Vec3::zeros()))
@@ -1679,7 +1863,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
             emit_update(sink, &mut phat, Sensor::Trn, frame, &pred.h, &ht, 0.0, spec.trn.noise)?;
         }
         if sf.velocimeter_body_m_s.present && used(Sensor::Velocimeter) {
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             let pred = fsw::nav::velocimeter_model(&phat.x);
             let ht = truth_sensitivity(&truth, &tp, |x, p| {
                 SMatrix::<f64, 3, 1>::from(sim::sensors::velocimeter(x, &p.velm, &Vec3::zeros()))
@@ -1699,7 +1883,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
         // --- PDI -----------------------------------------------------------------------------------
         let mut event = None;
         if prev_phase == Phase::Coast && tel.phase != Phase::Coast {
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             t_pdi_s = now.as_secs_f64();
             pdi_ns = (now.0, prev_time_ns);
             event = Some(Event::Pdi);
@@ -1738,7 +1922,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
         };
         if !below_3km && tel.phase != Phase::Coast && plant.altitude_m() < 3000.0 {
             below_3km = true;
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             if event.is_none() {
                 event = Some(Event::FinalDescent3Km);
             } else {
@@ -1746,7 +1930,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
             }
         }
         if prev_phase != Phase::TerminalDescent && tel.phase == Phase::TerminalDescent {
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             if let Some(e) = event.replace(Event::TerminalDescent) {
                 sink.emit(record_op(Some(e)))?;
             }
@@ -1755,25 +1939,15 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
         let phase_changed = tel.phase != prev_phase;
         if (guidance_due || phase_changed) && tel.phase != Phase::Coast {
             let g = lin::guidance_jacobian(fsw.gnc(), &nav_now, now, &c_prev);
-            let mut m = LocalRows::<{ loc::NF }>::zeros();
-            for i in 0..loc::NF {
-                m[(i, i)] = 1.0;
-            }
-            for r in 0..6 {
-                for col in 0..loc::NL {
-                    m[(loc::M_GA + r, col)] = g[(r, col)];
-                }
-            }
-            acc.materialize(&ctx);
-            acc.compose(&m, &SMatrix::zeros());
+            iv.push(Job::Guidance(Box::new(g)), &ctx);
             if opts.dense {
-                sink.flush(&mut acc, &ctx)?;
+                sink.flush(&mut iv, sc)?;
             }
         }
         // The next frame's map needs this frame's command Jacobian unless it reuses a held map.
-        let reuse = opts.hold_coast && acc.held.is_some() && tel.phase == Phase::Coast;
+        let reuse = opts.hold_coast && iv.holding() && tel.phase == Phase::Coast;
         if !reuse {
-            s_prev = std::rc::Rc::new(lin::command_jacobian(fsw.gnc(), &nav_now, now, &fsw.gnc().guidance()));
+            s_prev = std::sync::Arc::new(lin::command_jacobian(fsw.gnc(), &nav_now, now, &fsw.gnc().guidance()));
         }
         prev_phase = tel.phase;
         prev_nav_omega = nav_now.omega;
@@ -1781,7 +1955,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
         // --- Records -----------------------------------------------------------------------------------
         let grid = k.is_multiple_of(every);
         if grid || event.is_some() {
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             sink.emit(record_op(event))?;
         }
         let psd_due = opts.check_psd_every_s.is_some_and(|e| {
@@ -1805,7 +1979,7 @@ fn record_run(s: &Scenario, opts: &Options, sink: &mut Sink) -> Result<Recorded>
             // Contact: the height above the true site is zero by definition, so the touchdown
             // dispersions are those at the (dispersed) contact time (Eq. 6.9 with the truth's
             // height as the condition and the reference's descent rate).
-            sink.flush(&mut acc, &ctx)?;
+            sink.flush(&mut iv, sc)?;
             let up = site_t.normalize();
             let mut kv = DMatrix::<f64>::zeros(NA, 1);
             for i in 0..3 {
@@ -2171,7 +2345,7 @@ mod tests {
             acc.apply_frame(f);
         }
         let m = acc.map(&ctx);
-        propagate(&mut c_s, &m.phi, &m.q, &m.slow, &m.rot_t, &m.rot_h);
+        propagate(&mut c_s, &m);
         // Dense: every frame a full n × n transition.
         let mut c_d = c0.clone();
         for f in &frames {
@@ -2189,6 +2363,56 @@ mod tests {
         let r = f.then(f).then(f).then(f).then(f);
         let d = (p.a - r.a).abs().max() + (p.b - r.b).abs().max() + (p.q - r.q).abs().max();
         assert!(d < 1e-12, "power vs composition: {d:.3e}");
+    }
+
+    /// The sparse product (the coast's maps) and the blocked one agree with the dense
+    /// propagation, and each map takes the form its density calls for.
+    #[test]
+    fn sparse_and_blocked_propagation_equal_the_dense_one() {
+        let mut k = 3u64;
+        let g = DMatrix::<f64>::from_fn(NA, NA, |_, _| rnd(&mut k));
+        let c0 = &g * g.transpose() / NA as f64;
+        let s = sim::scenario::baseline();
+        let spec = ErrorSpec::from_scenario(&s);
+        let plant = Plant::new(&s, 0, 0, false);
+        let ctx = FrameCtx {
+            vehicle: *plant.vehicle(),
+            model: MarkovModel::new(&spec),
+            dt: 0.02,
+            w: [0.0; NW],
+            rz: Mat3::identity(),
+        };
+        for keep in [0.08, 1.0] {
+            let mut f = random_frame(&mut k);
+            let mut thin = |v: &mut f64| {
+                if rnd(&mut k).abs() > keep {
+                    *v = 0.0;
+                }
+            };
+            for i in 0..loc::NF {
+                for j in 0..loc::NF {
+                    if i != j {
+                        thin(&mut f.a[(i, j)]);
+                    }
+                }
+                for j in 0..loc::NCP {
+                    thin(&mut f.b[(i, j)]);
+                }
+            }
+            let mut acc = Acc::new();
+            acc.apply_frame(&f);
+            let m = acc.map(&ctx);
+            assert_eq!(m.sparse.is_some(), keep < 0.5, "density {keep}");
+            let mut c_s = c0.clone();
+            propagate(&mut c_s, &m);
+            let mut c_d = c0.clone();
+            propagate_dense(&mut c_d, &m);
+            let scale = c_d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let diff = (&c_s - &c_d).iter().fold(0.0f64, |a, v| a.max(v.abs())) / scale;
+            // Round-off of ~100-term sums on entries of order one.
+            assert!(diff < 1e-12, "density {keep}: structured vs dense {diff:.3e}");
+            assert!((0..NA).all(|i| (0..i).all(|j| c_s[(i, j)] == c_s[(j, i)])), "not exactly symmetric");
+        }
     }
 
     #[test]

@@ -128,7 +128,7 @@ fn max_rel_records(a: &covariance::LinCov, b: &covariance::LinCov) -> f64 {
 }
 
 /// A case replayed on the base's recorded reference equals its own run: the base exactly (the
-/// same steps in the same order), and cases with other error levels, TRN cycles three and six
+/// same steps in the same order, whether the maps are composed in parallel or in order), and cases with other error levels, TRN cycles three and six
 /// times the base's and the time trigger to 1e-4. Their own references are the same nominal
 /// trajectory but not bit for bit the base's: on the noise-free plant the flight filter's estimate
 /// drifts ~0.1 mm from the truth (its midpoint propagation against the plant's RK4), and each
@@ -141,7 +141,9 @@ fn replayed_cases_equal_their_own_runs() {
     let base = sim::scenario::baseline();
     let opts = Options::default();
     let tape = covariance::Tape::record(&base, &opts).expect("the base reference records");
-    let own = run(&base, &opts).expect("base run");
+    // The maps composed in order on the recording thread and applied at once, against the tape
+    // (maps composed in parallel, steps replayed after the flight): the same bit for bit.
+    let own = run(&base, &Options { sequential: true, ..opts }).expect("base run");
     assert_eq!(tape.replay(&base).expect("base replay"), own, "the base replayed differs from its run");
     let all = cases(Study::MultiParameter, &base, tape.t_pdi_s()).unwrap();
     let pick = |trig: &str, cycle: &str, g: &str, q: &str| {
