@@ -207,8 +207,10 @@ pub struct LinCov {
     /// Whether the PDI was shaped.
     pub shaped: bool,
     /// Largest relative difference, over every frame and every diagonal element, between the
-    /// LinCov onboard covariance P̂ and the covariance the flight software carried on the reference.
-    pub p_hat_vs_fsw_max_rel: f64,
+    /// LinCov onboard covariance P̂ and the covariance the flight software carried on the reference;
+    /// `None` for a run replayed on a reference recorded with another filter configuration (the
+    /// flight software flew that one).
+    pub p_hat_vs_fsw_max_rel: Option<f64>,
     /// Frames analysed.
     pub frames: u64,
     /// Smallest eigenvalue of C_A (scaled by the states' natural variances) relative to its largest
@@ -1026,17 +1028,28 @@ fn update_ca<const R: usize>(
             y[(H + i, j)] += ks[(i, j)];
         }
     }
-    let u = |a: usize, j: usize| if (H..H + N).contains(&a) { k[(a - H, j)] } else { 0.0 };
+    // Column by column: d = K y[col, :]ᵀ + Y_H u[col, :]ᵀ (contiguous down the navigation rows).
+    let yh = SMatrix::<f64, N, R>::from_fn(|i, j| y[(H + i, j)]);
+    let cn = c.nrows();
+    let cs = c.as_mut_slice();
+    let mut d = [0.0; N];
     for col in 0..NA {
-        for i in 0..N {
-            let row = H + i;
-            let mut d = 0.0;
-            for j in 0..R {
-                d += k[(i, j)] * y[(col, j)] + y[(row, j)] * u(col, j);
+        d.fill(0.0);
+        for j in 0..R {
+            let a = y[(col, j)];
+            let b = if (H..H + N).contains(&col) { k[(col - H, j)] } else { 0.0 };
+            let kj = &k.as_slice()[j * N..(j + 1) * N];
+            let hj = &yh.as_slice()[j * N..(j + 1) * N];
+            for ((di, ki), hi) in d.iter_mut().zip(kj).zip(hj) {
+                *di += ki * a + hi * b;
             }
-            c[(row, col)] += d;
-            if !(H..H + N).contains(&col) {
-                c[(col, row)] += d;
+        }
+        for (i, di) in d.iter().enumerate() {
+            cs[col * cn + H + i] += di;
+        }
+        if !(H..H + N).contains(&col) {
+            for (i, di) in d.iter().enumerate() {
+                cs[(H + i) * cn + col] += di;
             }
         }
     }
@@ -1210,6 +1223,7 @@ enum Op {
 
 /// The covariance arithmetic of one LinCov run on a reference: its own error levels, `C_A`, the
 /// onboard covariance `P̂` and what it reports.
+#[derive(Clone)]
 struct Replay {
     spec: ErrorSpec,
     opts: Options,
@@ -1637,6 +1651,60 @@ impl Tape {
         let same_filter = s == &self.scenario;
         Ok(finish(r, &self.rec, same_filter))
     }
+
+    /// The runs of scenarios, each compatible with this tape, that differ from each other only in
+    /// the TRN cycle and the PDI trigger. Their steps coincide up to the first measurement one of
+    /// them uses and another does not, or the PDI if their shaping differs (on the baseline: the
+    /// PDI, after five sixths of the steps), so they are replayed together to there and each on its
+    /// own from there. Each result equals [`Tape::replay`] of its scenario bit for bit.
+    pub fn replay_group(&self, group: &[&Scenario]) -> Result<Vec<LinCov>> {
+        let Some(first) = group.first() else { return Ok(Vec::new()) };
+        for s in group {
+            if let Err(why) = self.compatible(s) {
+                bail!("the scenario cannot be replayed on this reference: {why}");
+            }
+            let mut n = (*s).clone();
+            n.sensors.trn.period_s = first.sensors.trn.period_s;
+            n.pdi = first.pdi.clone();
+            if n != **first {
+                bail!("a group replays scenarios that differ only in the TRN cycle and the PDI trigger");
+            }
+        }
+        let dt = PartitionConfig::from_scenario(first).gnc.frame_ns as f64 * 1e-9;
+        let own: Vec<Replay> = group.iter().map(|s| Replay::new(s, &self.opts, dt)).collect();
+        let lead = &own[0];
+        let split = self
+            .ops
+            .iter()
+            .position(|op| match op {
+                Op::Pdi { .. } => own.iter().any(|r| r.shape != lead.shape),
+                Op::Update(u) => {
+                    let i = u.sensor as usize - 1;
+                    let due = |r: &Replay| u.frame.is_multiple_of(r.periods[i]);
+                    own.iter().any(|r| due(r) != due(lead))
+                }
+                _ => false,
+            })
+            .unwrap_or(self.ops.len());
+        let mut shared = lead.clone();
+        for op in &self.ops[..split] {
+            shared.apply(op)?;
+        }
+        group
+            .iter()
+            .zip(own)
+            .map(|(s, o)| {
+                let mut r = shared.clone();
+                r.spec = o.spec;
+                r.periods = o.periods;
+                r.shape = o.shape;
+                for op in &self.ops[split..] {
+                    r.apply(op)?;
+                }
+                Ok(finish(r, &self.rec, *s == &self.scenario))
+            })
+            .collect()
+    }
 }
 
 fn finish(r: Replay, rec: &Recorded, same_filter: bool) -> LinCov {
@@ -1645,7 +1713,7 @@ fn finish(r: Replay, rec: &Recorded, same_filter: bool) -> LinCov {
         t_pdi_s: rec.t_pdi_s,
         pdi_time_sigma_s: r.pdi_sigma,
         shaped: r.shaped,
-        p_hat_vs_fsw_max_rel: if same_filter { rec.p_hat_vs_fsw_max_rel } else { f64::NAN },
+        p_hat_vs_fsw_max_rel: same_filter.then_some(rec.p_hat_vs_fsw_max_rel),
         frames: rec.frames,
         min_rel_eigenvalue: r.min_eig,
     }

@@ -296,26 +296,65 @@ fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
 ///
 /// The cases that share the base's reference (they differ from it only in error levels, in a
 /// multiple of its TRN cycle, or in a time trigger at its PDI frame: the whole multi-parameter
-/// study) are replayed on one recording of it ([`Tape`]); every other case is a run of its own.
+/// study) are replayed on one recording of it ([`Tape`]), those with the same error levels
+/// together up to where their steps part ([`Tape::replay_group`]: the PDI); every other case is
+/// a run of its own.
 pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn() + Sync)) -> Result<StudyResult> {
     let t_pdi = crate::engine::reference_pdi_time(base)?;
     let cs = cases(study, base, t_pdi)?;
     // Record the base's reference if cases can share it.
     let tape = Tape::record(base, opts).context("recording the base reference")?;
-    let shared = cs.iter().filter(|c| tape.compatible(&c.scenario).is_ok()).count();
-    let tape = (shared > 1).then_some(tape);
-    let results: Vec<Result<CaseResult>> = cs
+    let shared: Vec<bool> = cs.iter().map(|c| tape.compatible(&c.scenario).is_ok()).collect();
+    // Groups of shared cases with the same error levels (they differ in the TRN cycle and the
+    // trigger only, and share their steps up to the PDI); every other case on its own.
+    let key = |s: &Scenario| {
+        let mut n = s.clone();
+        n.sensors.trn.period_s = base.sensors.trn.period_s;
+        n.pdi = base.pdi.clone();
+        n
+    };
+    let mut groups: Vec<(Scenario, Vec<usize>)> = Vec::new();
+    let mut alone = Vec::new();
+    for (i, c) in cs.iter().enumerate() {
+        if !shared[i] || shared.iter().filter(|&&x| x).count() < 2 {
+            alone.push(vec![i]);
+            continue;
+        }
+        let k = key(&c.scenario);
+        match groups.iter_mut().find(|(g, _)| *g == k) {
+            Some((_, v)) => v.push(i),
+            None => groups.push((k, vec![i])),
+        }
+    }
+    let n_groups = groups.len();
+    let jobs: Vec<Vec<usize>> = groups.into_iter().map(|(_, v)| v).chain(alone).collect();
+    let results: Vec<Result<Vec<(usize, CaseResult)>>> = jobs
         .par_iter()
-        .map(|c| {
-            let l = match &tape {
-                Some(t) if t.compatible(&c.scenario).is_ok() => t.replay(&c.scenario),
-                _ => run(&c.scenario, opts),
-            }
-            .with_context(|| format!("case {:?}", c.params))?;
-            done();
-            Ok(CaseResult { params: c.params.clone(), values: reduce(study, &l) })
+        .enumerate()
+        .map(|(j, idx)| {
+            let runs: Vec<LinCov> = if j < n_groups {
+                let group: Vec<&Scenario> = idx.iter().map(|&i| &cs[i].scenario).collect();
+                tape.replay_group(&group).with_context(|| format!("cases {:?}", cs[idx[0]].params))?
+            } else {
+                let c = &cs[idx[0]];
+                vec![run(&c.scenario, opts).with_context(|| format!("case {:?}", c.params))?]
+            };
+            Ok(idx
+                .iter()
+                .zip(runs)
+                .map(|(&i, l)| {
+                    done();
+                    (i, CaseResult { params: cs[i].params.clone(), values: reduce(study, &l) })
+                })
+                .collect())
         })
         .collect();
+    let mut flat: Vec<(usize, CaseResult)> = Vec::new();
+    for r in results {
+        flat.extend(r?);
+    }
+    flat.sort_by_key(|(i, _)| *i);
+    let results: Vec<Result<CaseResult>> = flat.into_iter().map(|(_, c)| Ok(c)).collect();
     let cases = results.into_iter().collect::<Result<Vec<_>>>()?;
     Ok(StudyResult { study: study.name().to_owned(), cases })
 }

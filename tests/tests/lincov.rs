@@ -15,11 +15,12 @@ fn baseline_lincov_matches_the_flight_software_and_the_shaping_property() {
     let s = sim::scenario::baseline();
     let opts = Options { check_psd_every_s: Some(1.0), ..Options::default() };
     let l = run(&s, &opts).expect("LinCov runs to touchdown with C_A positive semi-definite");
-    eprintln!("P̂ vs fsw: {:.3e}; min scaled eigenvalue at events {:.3e}", l.p_hat_vs_fsw_max_rel, l.min_rel_eigenvalue);
+    let d = l.p_hat_vs_fsw_max_rel.expect("the run's own reference");
+    eprintln!("P̂ vs fsw: {d:.3e}; min scaled eigenvalue at events {:.3e}", l.min_rel_eigenvalue);
     // 1. P̂ equals the flight software's covariance along the whole trajectory (every frame, every
     //    diagonal element). The two run the same code on the same schedule at the same estimates;
     //    1e-6 is the bound, round-off differences are ~1e-10.
-    assert!(l.p_hat_vs_fsw_max_rel < 1e-6, "P̂ differs from the flight software's by {:.3e}", l.p_hat_vs_fsw_max_rel);
+    assert!(d < 1e-6, "P̂ differs from the flight software's by {d:.3e}");
     // 2. Right after the great-circle-triggered PDI the estimated range is exactly the trigger
     //    value, so the true downrange position dispersion relative to the site is the downrange
     //    relative navigation error (thesis section 8.2). 1 %: the trigger's gradient is along the
@@ -172,6 +173,19 @@ fn replayed_cases_equal_their_own_runs() {
         assert!(wrong > 1e-2, "the wrong TRN schedule is not resolved: {wrong:.3e}");
         assert!((replayed.pdi_time_sigma_s - alone.pdi_time_sigma_s).abs() <= 1e-4 * alone.pdi_time_sigma_s);
     }
+    // A group (one error level: three TRN cycles, with and without the trigger) replayed
+    // together to where they part equals each replayed alone, bit for bit.
+    let group: Vec<&interfaces::scenario::Scenario> = all
+        .iter()
+        .filter(|c| c.params[2].1 == "20" && c.params[3].1 == "low")
+        .map(|c| &c.scenario)
+        .collect();
+    assert_eq!(group.len(), 6);
+    let together = tape.replay_group(&group).expect("group replay");
+    for (s, l) in group.iter().zip(&together) {
+        assert_eq!(&tape.replay(s).expect("replay"), l, "group replay differs from the case's own replay");
+    }
+    assert!(tape.replay_group(&[&base, &pick("none", "10", "20", "low")]).is_err(), "error levels differ");
     // Not on this reference: another TRN window, a cycle that is not a multiple, a time trigger
     // off the recorded PDI frame.
     let mut s = base.clone();

@@ -60,11 +60,13 @@ pub fn event_table(l: &LinCov) -> String {
             let _ = writeln!(out, "  {:<44} {}", "relative nav error [m]", fmt3(sigma3(&lf.relative_nav_error)));
         }
     }
-    let _ = writeln!(
-        out,
-        "\nonboard covariance vs flight software: max relative difference of the diagonal {:.2e} over {} frames",
-        l.p_hat_vs_fsw_max_rel, l.frames
-    );
+    if let Some(d) = l.p_hat_vs_fsw_max_rel {
+        let _ = writeln!(
+            out,
+            "\nonboard covariance vs flight software: max relative difference of the diagonal {d:.2e} over {} frames",
+            l.frames
+        );
+    }
     out
 }
 
