@@ -1175,6 +1175,9 @@ struct UpdateOp {
     alt_m: f64,
 }
 
+/// A sparse augmented vector: (index, value).
+type Sparse = Vec<(usize, f64)>;
+
 /// A record: its time, phase, event, the reference truth (for the local frame), and at contact
 /// the landing frame and the contact shaping vectors (Eq. 6.9).
 struct RecordOp {
@@ -1183,7 +1186,7 @@ struct RecordOp {
     event: Option<Event>,
     truth: TruthState,
     lf: Option<Mat3>,
-    contact: Option<(Vec<(usize, f64)>, Vec<(usize, f64)>)>,
+    contact: Option<(Sparse, Sparse)>,
 }
 
 /// One step of the covariance arithmetic along the reference, in the order the run makes it.
@@ -1281,7 +1284,17 @@ impl Replay {
 
     fn apply(&mut self, op: &Op) -> Result<()> {
         let t0 = std::time::Instant::now();
-        let k = match op { Op::Map(_) => 0, Op::ParamStep{..} => 1, Op::PhatSync(_) => 2, Op::PhatPropagate => 3, Op::Update(_) => 4, Op::Record(_) => 5, Op::Psd(_) => 6, Op::MinEig => 7, _ => 8 };
+        let k = match op {
+            Op::Map(_) => 0,
+            Op::ParamStep { .. } => 1,
+            Op::PhatSync(_) => 2,
+            Op::PhatPropagate => 3,
+            Op::Update(_) => 4,
+            Op::Record(_) => 5,
+            Op::Psd(_) => 6,
+            Op::MinEig => 7,
+            _ => 8,
+        };
         let r = self.apply_(op);
         PROF.lock().unwrap()[k] += t0.elapsed().as_secs_f64();
         r
@@ -1445,7 +1458,7 @@ fn dense_entries(m: &DMatrix<f64>) -> Vec<(usize, f64)> {
     m.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(i, v)| (i, *v)).collect()
 }
 
-pub static PROF: std::sync::Mutex<[f64;9]> = std::sync::Mutex::new([0.0;9]);
+pub static PROF: std::sync::Mutex<[f64; 9]> = std::sync::Mutex::new([0.0; 9]);
 /// What enters a covariance interval's map, in order: a frame linearized on its own, a coast
 /// frame whose map is held (see [`Acc::hold`]), a guidance step (rows of the held guidance over
 /// the local vector). The maps are composed from these when the interval ends.
@@ -1560,6 +1573,31 @@ struct Recorded {
     p_hat_vs_fsw_max_rel: f64,
 }
 
+/// Why a recording of `base` cannot serve `s` (PDI timing aside: a time trigger must fire at the
+/// recorded PDI frame, which only the recording knows), if it cannot: `s` may differ only in the
+/// DSN quality, the gravity disturbance level, a TRN cycle that is a multiple of the base's, and
+/// the PDI trigger.
+pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<(), String> {
+    let b = base;
+    let mut n = s.clone();
+    n.initial_conditions.dsn = b.initial_conditions.dsn.clone();
+    n.environment.gravity_disturbance.sigma_mgal = b.environment.gravity_disturbance.sigma_mgal;
+    n.sensors.trn.period_s = b.sensors.trn.period_s;
+    n.pdi = b.pdi;
+    if n != *b {
+        return Err("it differs from the recorded scenario beyond the DSN quality, the gravity disturbance \
+                    level, the TRN cycle and the PDI trigger"
+            .into());
+    }
+    let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
+    let pb = sim::plant::sample_periods(&ErrorSpec::from_scenario(b), dt)[Sensor::Trn as usize - 1];
+    let pc = sim::plant::sample_periods(&ErrorSpec::from_scenario(s), dt)[Sensor::Trn as usize - 1];
+    if !pc.is_multiple_of(pb) {
+        return Err(format!("its TRN cycle ({pc} frames) is not a multiple of the recorded one ({pb} frames)"));
+    }
+    Ok(())
+}
+
 /// The reference of a scenario and the covariance steps along it, recorded once and replayed
 /// for any scenario that differs only in the error levels the replay takes from it (the initial
 /// navigation quality, the gravity disturbance level), in a sensor cycle that is a multiple of
@@ -1610,23 +1648,8 @@ impl Tape {
 
     /// Why `s` cannot be replayed on this tape, if it cannot.
     pub fn compatible(&self, s: &Scenario) -> std::result::Result<(), String> {
+        shares_reference(&self.scenario, s)?;
         let b = &self.scenario;
-        let mut n = s.clone();
-        n.initial_conditions.dsn = b.initial_conditions.dsn.clone();
-        n.environment.gravity_disturbance.sigma_mgal = b.environment.gravity_disturbance.sigma_mgal;
-        n.sensors.trn.period_s = b.sensors.trn.period_s;
-        n.pdi = b.pdi.clone();
-        if n != *b {
-            return Err("it differs from the recorded scenario beyond the DSN quality, the gravity disturbance \
-                        level, the TRN cycle and the PDI trigger"
-                .into());
-        }
-        let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
-        let pb = sim::plant::sample_periods(&ErrorSpec::from_scenario(b), dt)[Sensor::Trn as usize - 1];
-        let pc = sim::plant::sample_periods(&ErrorSpec::from_scenario(s), dt)[Sensor::Trn as usize - 1];
-        if !pc.is_multiple_of(pb) {
-            return Err(format!("its TRN cycle ({pc} frames) is not a multiple of the recorded one ({pb} frames)"));
-        }
         if s.pdi != b.pdi {
             let t = PartitionConfig::from_scenario(s).gnc.pdi_time_ns;
             let (at, before) = self.rec.pdi_ns;
@@ -1665,7 +1688,7 @@ impl Tape {
             }
             let mut n = (*s).clone();
             n.sensors.trn.period_s = first.sensors.trn.period_s;
-            n.pdi = first.pdi.clone();
+            n.pdi = first.pdi;
             if n != **first {
                 bail!("a group replays scenarios that differ only in the TRN cycle and the PDI trigger");
             }

@@ -1,7 +1,7 @@
 //! Trade studies (thesis chapters 7-8, `thesis-map.md` "Studies"): sets of LinCov runs over
 //! scenario variations, in parallel, each reduced to the numbers the thesis tabulates.
 
-use crate::engine::{Event, LinCov, Options, Tape, run};
+use crate::engine::{Event, LinCov, Options, Tape, run, shares_reference};
 use anyhow::{Context, Result, bail};
 use interfaces::scenario::{PdiTrigger, Scenario};
 use rayon::prelude::*;
@@ -303,14 +303,16 @@ pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn()
     let t_pdi = crate::engine::reference_pdi_time(base)?;
     let cs = cases(study, base, t_pdi)?;
     // Record the base's reference if cases can share it.
-    let tape = Tape::record(base, opts).context("recording the base reference")?;
-    let shared: Vec<bool> = cs.iter().map(|c| tape.compatible(&c.scenario).is_ok()).collect();
+    let maybe = cs.iter().filter(|c| shares_reference(base, &c.scenario).is_ok()).count();
+    let tape = if maybe > 1 { Some(Tape::record(base, opts).context("recording the base reference")?) } else { None };
+    let shared: Vec<bool> =
+        cs.iter().map(|c| tape.as_ref().is_some_and(|t| t.compatible(&c.scenario).is_ok())).collect();
     // Groups of shared cases with the same error levels (they differ in the TRN cycle and the
     // trigger only, and share their steps up to the PDI); every other case on its own.
     let key = |s: &Scenario| {
         let mut n = s.clone();
         n.sensors.trn.period_s = base.sensors.trn.period_s;
-        n.pdi = base.pdi.clone();
+        n.pdi = base.pdi;
         n
     };
     let mut groups: Vec<(Scenario, Vec<usize>)> = Vec::new();
@@ -332,7 +334,7 @@ pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn()
         .par_iter()
         .enumerate()
         .map(|(j, idx)| {
-            let runs: Vec<LinCov> = if j < n_groups {
+            let runs: Vec<LinCov> = if let (true, Some(tape)) = (j < n_groups, &tape) {
                 let group: Vec<&Scenario> = idx.iter().map(|&i| &cs[i].scenario).collect();
                 tape.replay_group(&group).with_context(|| format!("cases {:?}", cs[idx[0]].params))?
             } else {

@@ -175,11 +175,8 @@ fn replayed_cases_equal_their_own_runs() {
     }
     // A group (one error level: three TRN cycles, with and without the trigger) replayed
     // together to where they part equals each replayed alone, bit for bit.
-    let group: Vec<&interfaces::scenario::Scenario> = all
-        .iter()
-        .filter(|c| c.params[2].1 == "20" && c.params[3].1 == "low")
-        .map(|c| &c.scenario)
-        .collect();
+    let group: Vec<&interfaces::scenario::Scenario> =
+        all.iter().filter(|c| c.params[2].1 == "20" && c.params[3].1 == "low").map(|c| &c.scenario).collect();
     assert_eq!(group.len(), 6);
     let together = tape.replay_group(&group).expect("group replay");
     for (s, l) in group.iter().zip(&together) {
