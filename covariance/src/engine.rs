@@ -2506,6 +2506,53 @@ mod tests {
         }
     }
 
+    /// The semi-definiteness check on the correlated states gives the dense criterion's verdict
+    /// (the whole scaled, shifted matrix factorized) on sparse symmetric matrices, half of them
+    /// indefinite: a state correlated with no other is its own 1 × 1 block.
+    #[test]
+    fn psd_check_on_the_correlated_states_equals_the_dense_criterion() {
+        let dense = |c: &DMatrix<f64>, scale: &[f64], tol: f64| {
+            let n = c.nrows();
+            let s: Vec<f64> = (0..n).map(|i| 1.0 / scale[i].max(1e-30).sqrt()).collect();
+            let mut m = DMatrix::<f64>::from_fn(n, n, |i, j| c[(i, j)] * s[i] * s[j]);
+            let dmax = (0..n).map(|i| m[(i, i)]).fold(0.0f64, f64::max).max(1e-300);
+            for i in 0..n {
+                m[(i, i)] += tol * dmax;
+            }
+            m.cholesky().is_some()
+        };
+        let mut k = 5u64;
+        let (mut yes, mut no) = (0, 0);
+        for t in 0..60 {
+            let n = 40;
+            // A few correlated states, the rest uncorrelated (some with zero variance).
+            let g = DMatrix::<f64>::from_fn(n, 6, |i, _| if i % 3 == 0 { rnd(&mut k) } else { 0.0 });
+            let mut c = &g * g.transpose();
+            for i in 0..n {
+                if i % 3 != 0 {
+                    c[(i, i)] = if i % 5 == 0 { 0.0 } else { rnd(&mut k).abs() };
+                }
+            }
+            if t % 2 == 1 {
+                // Indefinite: a negative direction in the correlated block or a negative variance.
+                if t % 4 == 1 {
+                    c[(0, 0)] -= 50.0;
+                } else {
+                    c[(4, 4)] = -1.0;
+                }
+            }
+            let scale: Vec<f64> = (0..n).map(|i| 0.5 + (i % 7) as f64).collect();
+            let v = psd_within(&c, &scale, PSD_TOL);
+            assert_eq!(v, dense(&c, &scale, PSD_TOL), "matrix {t}");
+            if v {
+                yes += 1;
+            } else {
+                no += 1;
+            }
+        }
+        assert!(yes >= 20 && no >= 20, "{yes} semi-definite, {no} not");
+    }
+
     #[test]
     fn rank_update_equals_the_dense_joseph_form() {
         let mut k = 11u64;

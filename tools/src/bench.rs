@@ -160,8 +160,10 @@ pub struct LincovBench {
     /// Largest relative difference of the window's final 3σ (position, velocity, attitude
     /// dispersions and navigation errors) between dense and structured-exact.
     pub dense_vs_structured_max_rel: f64,
-    /// Whole baseline LinCov run, default options \[s\].
+    /// Whole baseline LinCov run, default options (the maps composed on every core) \[s\].
     pub full_run_wall_s: f64,
+    /// Whole baseline LinCov run on one thread (maps composed in order) \[s\].
+    pub full_run_sequential_wall_s: f64,
     /// Whole baseline LinCov run, frame by frame through the coast \[s\].
     pub full_run_exact_wall_s: f64,
     /// Largest relative difference of the event 3σ between those two runs.
@@ -195,12 +197,16 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
         Ok((t0.elapsed().as_secs_f64(), l))
     };
     let base = Options { check_psd_every_s: None, ..Options::default() };
-    let (t_dense, l_dense) = timed(&w, &Options { dense: true, hold_coast: false, ..base })?;
-    let (t_exact, l_exact) = timed(&w, &Options { hold_coast: false, ..base })?;
-    let (t_held, _) = timed(&w, &base)?;
+    // The window on one thread each: the dense implementation and the structured one compared
+    // like for like.
+    let one = Options { sequential: true, ..base };
+    let (t_dense, l_dense) = timed(&w, &Options { dense: true, hold_coast: false, ..one })?;
+    let (t_exact, l_exact) = timed(&w, &Options { hold_coast: false, ..one })?;
+    let (t_held, _) = timed(&w, &one)?;
     let last = |l: &covariance::LinCov| l.records.last().cloned();
     let (Some(a), Some(b)) = (last(&l_dense), last(&l_exact)) else { bail!("no records in the window") };
     let (t_full, l_full) = timed(s, &base)?;
+    let (t_full_seq, _) = timed(s, &one)?;
     let (t_full_exact, l_full_exact) = timed(s, &Options { hold_coast: false, ..base })?;
     let mut held_vs_exact = 0.0f64;
     for e in [covariance::Event::Pdi, covariance::Event::TerminalDescent, covariance::Event::Touchdown] {
@@ -217,6 +223,7 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
         speedup: t_dense / t_held,
         dense_vs_structured_max_rel: max_rel_3sigma(&a, &b),
         full_run_wall_s: t_full,
+        full_run_sequential_wall_s: t_full_seq,
         full_run_exact_wall_s: t_full_exact,
         held_vs_exact_max_rel: held_vs_exact,
     })
@@ -225,7 +232,7 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
 /// The LinCov benchmark as text.
 pub fn lincov_bench_text(b: &LincovBench) -> String {
     format!(
-        "LinCov over the first {:.0} s (same window, measured in this invocation):\n  dense n×n every frame   {:>8.3} s\n  structured, exact       {:>8.3} s  ({:.1}× faster)\n  structured, held coast  {:>8.3} s  ({:.1}× faster)\n  dense vs structured: largest relative 3σ difference {:.2e}\nwhole baseline run: {:.2} s (frame by frame through the coast: {:.2} s; event 3σ differ by at most {:.2e})\n",
+        "LinCov over the first {:.0} s (same window, one thread each, measured in this invocation):\n  dense n×n every frame   {:>8.3} s\n  structured, exact       {:>8.3} s  ({:.1}× faster)\n  structured, held coast  {:>8.3} s  ({:.1}× faster)\n  dense vs structured: largest relative 3σ difference {:.2e}\nwhole baseline run: {:.2} s (one thread: {:.2} s; frame by frame through the coast: {:.2} s; event 3σ differ by at most {:.2e})\n",
         b.window_s,
         b.dense_window_wall_s,
         b.structured_exact_window_wall_s,
@@ -234,6 +241,7 @@ pub fn lincov_bench_text(b: &LincovBench) -> String {
         b.speedup,
         b.dense_vs_structured_max_rel,
         b.full_run_wall_s,
+        b.full_run_sequential_wall_s,
         b.full_run_exact_wall_s,
         b.held_vs_exact_max_rel
     )
