@@ -303,14 +303,17 @@ impl Frame {
                 *f = pm.nav_decay[a - H - fsw::nav::NC];
             }
         }
-        let gw = pm.gamma * SMatrix::<f64, NW, NW>::from_diagonal(&SVector::<f64, NW>::from_column_slice(w));
+        let mut gw = pm.gamma;
+        for (c, wc) in w.iter().enumerate() {
+            gw.column_mut(c).scale_mut(*wc);
+        }
         Frame {
             a: pm.m.fixed_columns::<{ loc::NF }>(0).into_owned(),
             b: pm.m.fixed_columns::<{ loc::NCP }>(loc::NF).into_owned(),
             dc,
             decay: pm.nav_decay,
             rot: *rz,
-            q: gw * pm.gamma.transpose(),
+            q: crate::mm::mul(&gw, &pm.gamma.transpose()),
         }
     }
 
@@ -890,16 +893,23 @@ fn pre_map(
     let a = a.dense();
     let pa = lin::propagation_accel_jacobian(&xc, imu, model, dt);
     // Navigation core before the frame, with the rate replaced by the correction.
-    let mut n0 = U::<16>::zeros();
-    for k in 0..3 {
-        n0[(idx::SITE + k, loc::H_SITE + k)] = 1.0;
-        n0[(idx::POS + k, loc::H_POS + k)] = 1.0;
-        n0[(idx::VEL + k, loc::H_VEL + k)] = 1.0;
-        n0[(idx::ATT + k, loc::H_ATT + k)] = 1.0;
+    // n1 = A n0 with n0 the unit rows of the core states and the corrected rate's rows: A's
+    // columns placed at the local columns, plus A's rate columns times the rate's rows.
+    let mut n1 = a.fixed_columns::<3>(idx::RATE) * om;
+    let units = [
+        (idx::SITE, loc::H_SITE, 3),
+        (idx::POS, loc::H_POS, 3),
+        (idx::VEL, loc::H_VEL, 3),
+        (idx::ATT, loc::H_ATT, 3),
+        (idx::DV, loc::H_DV, 1),
+    ];
+    for (i0, l0, n) in units {
+        for k in 0..n {
+            let col = a.column(i0 + k);
+            let mut dst = n1.column_mut(l0 + k);
+            dst += col;
+        }
     }
-    n0[(idx::DV, loc::H_DV)] = 1.0;
-    n0.fixed_rows_mut::<3>(idx::RATE).copy_from(&om);
-    let mut n1 = a * n0;
     for (c, &i) in fsw::nav::COUPLED.iter().enumerate() {
         let l = aug_to_local(H + i).unwrap_or(0);
         for r in 0..16 {
@@ -1282,25 +1292,8 @@ impl Replay {
         }
     }
 
-    fn apply(&mut self, op: &Op) -> Result<()> {
-        let t0 = std::time::Instant::now();
-        let k = match op {
-            Op::Map(_) => 0,
-            Op::ParamStep { .. } => 1,
-            Op::PhatSync(_) => 2,
-            Op::PhatPropagate => 3,
-            Op::Update(_) => 4,
-            Op::Record(_) => 5,
-            Op::Psd(_) => 6,
-            Op::MinEig => 7,
-            _ => 8,
-        };
-        let r = self.apply_(op);
-        PROF.lock().unwrap()[k] += t0.elapsed().as_secs_f64();
-        r
-    }
     #[allow(clippy::too_many_lines)]
-    fn apply_(&mut self, op: &Op) -> Result<()> {
+    fn apply(&mut self, op: &Op) -> Result<()> {
         let src = self.opts.sources;
         let spec = &self.spec;
         let c = &mut self.c;
@@ -1458,7 +1451,6 @@ fn dense_entries(m: &DMatrix<f64>) -> Vec<(usize, f64)> {
     m.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(i, v)| (i, *v)).collect()
 }
 
-pub static PROF: std::sync::Mutex<[f64; 9]> = std::sync::Mutex::new([0.0; 9]);
 /// What enters a covariance interval's map, in order: a frame linearized on its own, a coast
 /// frame whose map is held (see [`Acc::hold`]), a guidance step (rows of the held guidance over
 /// the local vector). The maps are composed from these when the interval ends.
