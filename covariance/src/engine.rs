@@ -1456,7 +1456,12 @@ fn dense_entries(m: &DMatrix<f64>) -> Vec<(usize, f64)> {
 /// the local vector). The maps are composed from these when the interval ends.
 enum Job {
     Frame(Box<PreInputs>),
-    Hold(Box<PreInputs>),
+    /// A run of `n` held coast frames: the inputs of its first and (if `n > 1`) its last.
+    Hold {
+        first: Box<PreInputs>,
+        last: Option<Box<PreInputs>>,
+        n: u32,
+    },
     Guidance(Box<LocalRows<6>>),
 }
 
@@ -1474,10 +1479,25 @@ impl Interval {
         self.ctx = Some(*ctx);
     }
 
+    /// Adds a held coast frame: it extends the latest run of held frames, if that is the latest
+    /// job, or starts one (only a run's first and last frames are linearized).
+    fn hold(&mut self, inputs: PreInputs, ctx: &FrameCtx) {
+        if let Some(Job::Hold { last, n, .. }) = self.jobs.last_mut() {
+            *n += 1;
+            match last {
+                Some(b) => **b = inputs,
+                None => *last = Some(Box::new(inputs)),
+            }
+            self.ctx = Some(*ctx);
+        } else {
+            self.push(Job::Hold { first: Box::new(inputs), last: None, n: 1 }, ctx);
+        }
+    }
+
     /// Whether the latest job holds a coast map (the next coast frame reuses its command
     /// Jacobian).
     fn holding(&self) -> bool {
-        matches!(self.jobs.last(), Some(Job::Hold(_)))
+        matches!(self.jobs.last(), Some(Job::Hold { .. }))
     }
 
     /// The interval's map, composed frame by frame; `None` if nothing entered the interval.
@@ -1486,7 +1506,13 @@ impl Interval {
         let mut acc = Acc::new();
         for j in self.jobs {
             match j {
-                Job::Hold(i) => acc.hold(&ctx, *i),
+                Job::Hold { first, last, n } => {
+                    acc.hold(&ctx, *first);
+                    if let (Some(l), Some((_, held_n, held_last))) = (last, &mut acc.held) {
+                        *held_n = n;
+                        *held_last = Some(*l);
+                    }
+                }
                 Job::Frame(i) => {
                     acc.materialize(&ctx);
                     acc.apply_frame(&ctx.frame(&i));
@@ -1835,7 +1861,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
                 imu,
             };
             if opts.hold_coast && prev_phase == Phase::Coast && !engine_on {
-                iv.push(Job::Hold(Box::new(inputs)), &ctx);
+                iv.hold(inputs, &ctx);
             } else {
                 iv.push(Job::Frame(Box::new(inputs)), &ctx);
             }
@@ -1955,9 +1981,10 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
         }
         // The onboard covariance against the flight software's.
         {
-            let p = phat.covariance();
+            // As the flight software reports it (the diagonal with the pending rate rows).
+            let p = phat.diagonal();
             for i in 0..N {
-                let (a, b) = (p[(i, i)], tel.cov_diag[i]);
+                let (a, b) = (p[i], tel.cov_diag[i]);
                 let rel = (a - b).abs() / b.abs().max(1e-300);
                 max_rel = max_rel.max(rel);
             }
