@@ -1376,36 +1376,19 @@ impl Replay {
                 }
             }
             Op::Pdi { kv, xd } => {
-                if self.shape && !kv.is_empty() {
-                    let kvm = sparse_col(kv);
-                    let xdm = sparse_col(xd);
-                    let kxf = (kvm.transpose() * &xdm)[(0, 0)];
-                    if kxf.abs() > 0.0 {
-                        let u = &xdm / kxf;
-                        let kc = kvm.transpose() * &*c; // 1 × NA
-                        let kck = (&kc * &kvm)[(0, 0)];
-                        self.pdi_sigma = kck.max(0.0).sqrt() / kxf.abs();
-                        let out = &*c - &u * &kc - kc.transpose() * u.transpose() + &u * u.transpose() * kck;
-                        *c = out;
-                        symmetrize(c);
-                        self.shaped = true;
-                    }
+                if self.shape
+                    && !kv.is_empty()
+                    && let Some((shaped, sigma)) = shape(c, kv, xd)
+                {
+                    *c = shaped;
+                    self.pdi_sigma = sigma;
+                    self.shaped = true;
                 }
             }
             Op::Record(r) => {
                 let rec = match &r.contact {
                     Some((kv, xd)) => {
-                        let kvm = sparse_col(kv);
-                        let xdm = sparse_col(xd);
-                        let kxf = (kvm.transpose() * &xdm)[(0, 0)];
-                        let mut ct = c.clone();
-                        if kxf.abs() > 0.0 {
-                            let u = &xdm / kxf;
-                            let kc = kvm.transpose() * &*c;
-                            let kck = (&kc * &kvm)[(0, 0)];
-                            ct = &*c - &u * &kc - kc.transpose() * u.transpose() + &u * u.transpose() * kck;
-                            symmetrize(&mut ct);
-                        }
+                        let ct = shape(c, kv, xd).map_or_else(|| c.clone(), |(ct, _)| ct);
                         record(&ct, &mut self.phat, r.now, r.phase, r.event, &r.truth, r.lf.as_ref())
                     }
                     None => record(c, &mut self.phat, r.now, r.phase, r.event, &r.truth, r.lf.as_ref()),
@@ -1437,6 +1420,23 @@ impl Replay {
             self.phat.update(&SVector::<f64, R>::zeros(), &h, &r, f64::INFINITY);
         }
     }
+}
+
+/// Covariance shaping at an event whose condition `kᵀ x = 0` has the rate `kᵀ ẋ` (Eqs. 6.1-6.11,
+/// β = 0): the dispersions at the dispersed event time, `C − u kᵀC − Ck uᵀ + u uᵀ (kᵀCk)` with
+/// `u = ẋ / kᵀẋ`, and the 1σ time slip `√(kᵀCk) / |kᵀẋ|`; `None` if the condition does not move.
+fn shape(c: &DMatrix<f64>, kv: &[(usize, f64)], xd: &[(usize, f64)]) -> Option<(DMatrix<f64>, f64)> {
+    let kvm = sparse_col(kv);
+    let xdm = sparse_col(xd);
+    let kxf = (kvm.transpose() * &xdm)[(0, 0)];
+    (kxf.abs() > 0.0).then(|| {
+        let u = &xdm / kxf;
+        let kc = kvm.transpose() * c; // 1 × NA
+        let kck = (&kc * &kvm)[(0, 0)];
+        let mut out = c - &u * &kc - kc.transpose() * u.transpose() + &u * u.transpose() * kck;
+        symmetrize(&mut out);
+        (out, kck.max(0.0).sqrt() / kxf.abs())
+    })
 }
 
 fn sparse_col(v: &[(usize, f64)]) -> DMatrix<f64> {
@@ -1591,6 +1591,15 @@ struct Recorded {
     p_hat_vs_fsw_max_rel: f64,
 }
 
+/// Whether `a` and `b` differ at most in the TRN cycle and the PDI trigger (cases that
+/// [`Tape::replay_group`] replays together).
+pub fn same_error_levels(a: &Scenario, b: &Scenario) -> bool {
+    let mut n = a.clone();
+    n.sensors.trn.period_s = b.sensors.trn.period_s;
+    n.pdi = b.pdi;
+    n == *b
+}
+
 /// Why a recording of `base` cannot serve `s` (PDI timing aside: a time trigger must fire at the
 /// recorded PDI frame, which only the recording knows), if it cannot: `s` may differ only in the
 /// DSN quality, the gravity disturbance level, a TRN cycle that is a multiple of the base's, and
@@ -1704,10 +1713,7 @@ impl Tape {
             if let Err(why) = self.compatible(s) {
                 bail!("the scenario cannot be replayed on this reference: {why}");
             }
-            let mut n = (*s).clone();
-            n.sensors.trn.period_s = first.sensors.trn.period_s;
-            n.pdi = first.pdi;
-            if n != **first {
+            if !same_error_levels(s, first) {
                 bail!("a group replays scenarios that differ only in the TRN cycle and the PDI trigger");
             }
         }

@@ -1,7 +1,7 @@
 //! Trade studies (thesis chapters 7-8, `thesis-map.md` "Studies"): sets of LinCov runs over
 //! scenario variations, in parallel, each reduced to the numbers the thesis tabulates.
 
-use crate::engine::{Event, LinCov, Options, Tape, run, shares_reference};
+use crate::engine::{Event, LinCov, Options, Tape, run, same_error_levels, shares_reference};
 use anyhow::{Context, Result, bail};
 use interfaces::scenario::{PdiTrigger, Scenario};
 use rayon::prelude::*;
@@ -309,27 +309,20 @@ pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn()
         cs.iter().map(|c| tape.as_ref().is_some_and(|t| t.compatible(&c.scenario).is_ok())).collect();
     // Groups of shared cases with the same error levels (they differ in the TRN cycle and the
     // trigger only, and share their steps up to the PDI); every other case on its own.
-    let key = |s: &Scenario| {
-        let mut n = s.clone();
-        n.sensors.trn.period_s = base.sensors.trn.period_s;
-        n.pdi = base.pdi;
-        n
-    };
-    let mut groups: Vec<(Scenario, Vec<usize>)> = Vec::new();
+    let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut alone = Vec::new();
     for (i, c) in cs.iter().enumerate() {
         if !shared[i] || shared.iter().filter(|&&x| x).count() < 2 {
             alone.push(vec![i]);
             continue;
         }
-        let k = key(&c.scenario);
-        match groups.iter_mut().find(|(g, _)| *g == k) {
-            Some((_, v)) => v.push(i),
-            None => groups.push((k, vec![i])),
+        match groups.iter_mut().find(|g| same_error_levels(&c.scenario, &cs[g[0]].scenario)) {
+            Some(g) => g.push(i),
+            None => groups.push(vec![i]),
         }
     }
     let n_groups = groups.len();
-    let jobs: Vec<Vec<usize>> = groups.into_iter().map(|(_, v)| v).chain(alone).collect();
+    let jobs: Vec<Vec<usize>> = groups.into_iter().chain(alone).collect();
     let results: Vec<Result<Vec<(usize, CaseResult)>>> = jobs
         .par_iter()
         .enumerate()
