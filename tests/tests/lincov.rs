@@ -134,7 +134,8 @@ fn max_rel_records(a: &covariance::LinCov, b: &covariance::LinCov) -> f64 {
 /// trajectory but not bit for bit the base's: on the noise-free plant the flight filter's estimate
 /// drifts ~0.1 mm from the truth (its midpoint propagation against the plant's RK4), and each
 /// case's gains pull it back differently (the base's and the low-DSN case's estimates are up to
-/// 2 mm apart), which moves their σ's by ~1e-5. The same case replayed on the base's TRN cycle
+/// 2.1 mm apart: `cargo run --release -p tools --example reference_spread`), which moves their
+/// σ's by ~1e-5. The same case replayed on the base's TRN cycle
 /// differs from its own run by more than 1e-2: the bound resolves the schedule.
 #[test]
 fn replayed_cases_equal_their_own_runs() {
