@@ -2438,22 +2438,27 @@ mod tests {
         }
     }
 
+    /// A frame-map context on the baseline vehicle (for maps given directly).
+    fn test_ctx() -> FrameCtx {
+        let s = sim::scenario::baseline();
+        let spec = ErrorSpec::from_scenario(&s);
+        let plant = Plant::new(&s, 0, 0, false);
+        FrameCtx {
+            vehicle: *plant.vehicle(),
+            model: MarkovModel::new(&spec),
+            dt: 0.02,
+            w: [0.0; NW],
+            rz: Mat3::identity(),
+        }
+    }
+
     #[test]
     fn structured_propagation_equals_the_dense_one() {
         let mut k = 7u64;
         let g = DMatrix::<f64>::from_fn(NA, NA, |_, _| rnd(&mut k));
         let c0 = &g * g.transpose() / NA as f64;
         let frames: Vec<Frame> = (0..4).map(|_| random_frame(&mut k)).collect();
-        let s = sim::scenario::baseline();
-        let spec = ErrorSpec::from_scenario(&s);
-        let plant = Plant::new(&s, 0, 0, false);
-        let ctx = FrameCtx {
-            vehicle: *plant.vehicle(),
-            model: MarkovModel::new(&spec),
-            dt: 0.02,
-            w: [0.0; NW],
-            rz: Mat3::identity(),
-        };
+        let ctx = test_ctx();
         // Structured: the frames composed, then one propagation.
         let mut c_s = c0.clone();
         let mut acc = Acc::new();
@@ -2488,16 +2493,7 @@ mod tests {
         let mut k = 3u64;
         let g = DMatrix::<f64>::from_fn(NA, NA, |_, _| rnd(&mut k));
         let c0 = &g * g.transpose() / NA as f64;
-        let s = sim::scenario::baseline();
-        let spec = ErrorSpec::from_scenario(&s);
-        let plant = Plant::new(&s, 0, 0, false);
-        let ctx = FrameCtx {
-            vehicle: *plant.vehicle(),
-            model: MarkovModel::new(&spec),
-            dt: 0.02,
-            w: [0.0; NW],
-            rz: Mat3::identity(),
-        };
+        let ctx = test_ctx();
         for keep in [0.08, 1.0] {
             let mut f = random_frame(&mut k);
             let mut thin = |v: &mut f64| {
