@@ -236,7 +236,6 @@ struct Acc {
     /// Accumulated rotations of the truth and estimated sites.
     rot_t: Mat3,
     rot_h: Mat3,
-    dirty: bool,
     /// A frame map held over consecutive coast frames, their count, and the inputs of the latest
     /// of them (its map is evaluated when the run of frames is composed).
     held: Option<(Frame, u32, Option<PreInputs>)>,
@@ -392,7 +391,6 @@ impl Acc {
             slow: vec![1.0; NA],
             rot_t: Mat3::identity(),
             rot_h: Mat3::identity(),
-            dirty: false,
             held: None,
         }
     }
@@ -408,7 +406,6 @@ impl Acc {
             }
             None => self.held = Some((ctx.frame(&inputs), 1, None)),
         }
-        self.dirty = true;
     }
 
     /// Composes the held frames into the accumulator.
@@ -465,7 +462,6 @@ impl Acc {
         }
         self.phi = new_phi;
         self.q = crate::mm::sandwich(&m_ff, &self.q) + q_add;
-        self.dirty = true;
     }
 
     /// Composes the slow part of one frame: parameter factors (augmented index, factor) and the
@@ -476,7 +472,6 @@ impl Acc {
         }
         self.rot_t = rz * self.rot_t;
         self.rot_h = rz * self.rot_h;
-        self.dirty = true;
     }
 }
 
