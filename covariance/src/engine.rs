@@ -246,11 +246,39 @@ struct Acc {
 struct PreInputs {
     x_prev: TruthState,
     cmd_prev: interfaces::msgs::ActuatorCmd,
-    /// Shared: a run of held coast frames keeps the same command Jacobian.
-    s_prev: std::sync::Arc<LocalRows<6>>,
+    /// Where the previous frame's command is linearized (shared: a run of held coast frames
+    /// keeps the same command Jacobian).
+    cmd_at: std::sync::Arc<CmdPoint>,
     x_now: TruthState,
     nav_prev: Estimate,
     imu: ImuData,
+}
+
+/// The flight software's state after one frame, at which the command Jacobian of that frame is
+/// evaluated when a frame map needs it: by the task that composes the map, not on the recording
+/// thread, and at most once (a run of held frames shares one point).
+struct CmdPoint {
+    at: Option<(fsw::gnc::Gnc<'static>, Estimate, TimeNs)>,
+    jac: std::sync::OnceLock<LocalRows<6>>,
+}
+
+impl CmdPoint {
+    /// Before the first frame: no command yet.
+    fn none() -> CmdPoint {
+        CmdPoint { at: None, jac: std::sync::OnceLock::new() }
+    }
+
+    fn new(gnc: &fsw::gnc::Gnc<'static>, nav: &Estimate, now: TimeNs) -> CmdPoint {
+        CmdPoint { at: Some((gnc.clone(), *nav, now)), jac: std::sync::OnceLock::new() }
+    }
+
+    /// Thrust command and torque with respect to the local vector ([`lin::command_jacobian`]).
+    fn jacobian(&self) -> &LocalRows<6> {
+        self.jac.get_or_init(|| match &self.at {
+            Some((gnc, nav, now)) => lin::command_jacobian(gnc, nav, *now, &gnc.guidance()),
+            None => LocalRows::<6>::zeros(),
+        })
+    }
 }
 
 /// The fixed context of the frame maps.
@@ -269,7 +297,7 @@ impl FrameCtx {
             &self.vehicle,
             &i.x_prev,
             &i.cmd_prev,
-            &i.s_prev,
+            i.cmd_at.jacobian(),
             &i.x_now,
             &i.nav_prev,
             &i.imu,
@@ -1787,7 +1815,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     let mut plant = Plant::new(s, 0, 0, false);
     let vehicle = *plant.vehicle();
     let x0 = initial_estimate(s);
-    let Some(mut fsw) = Partition::new(cfg, x0, None) else { bail!("flight software refused its configuration") };
+    let Some(mut fsw): Option<Partition<'static>> = Partition::new(cfg, x0, None) else { bail!("flight software refused its configuration") };
     let frame_ns = cfg.gnc.frame_ns;
     let dt = frame_ns as f64 * 1e-9;
     let p0 = initial_covariance(&spec, &x0);
@@ -1821,7 +1849,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
 
     let mut prev_truth = *plant.truth();
     let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
-    let mut s_prev = std::sync::Arc::new(LocalRows::<6>::zeros());
+    let mut cmd_at = std::sync::Arc::new(CmdPoint::none());
     let mut propagated_ns: u64 = 0;
     let mut last_time: Option<u64> = None;
     let mut param_ds = 0.0;
@@ -1856,7 +1884,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             let inputs = PreInputs {
                 x_prev: prev_truth,
                 cmd_prev: prev_cmd,
-                s_prev: s_prev.clone(),
+                cmd_at: cmd_at.clone(),
                 x_now: truth,
                 nav_prev,
                 imu,
@@ -2058,7 +2086,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
         // The next frame's map needs this frame's command Jacobian unless it reuses a held map.
         let reuse = opts.hold_coast && iv.holding() && tel.phase == Phase::Coast;
         if !reuse {
-            s_prev = std::sync::Arc::new(lin::command_jacobian(fsw.gnc(), &nav_now, now, &fsw.gnc().guidance()));
+            cmd_at = std::sync::Arc::new(CmdPoint::new(fsw.gnc(), &nav_now, now));
         }
         prev_phase = tel.phase;
         prev_nav_omega = nav_now.omega;
