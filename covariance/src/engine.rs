@@ -82,6 +82,15 @@ pub struct Options {
     /// ~1e-6 per second (orbit rate 1e-3 rad/s, fixed pitch), so this loses nothing measurable
     /// (`lander bench --lincov` reports the difference) and saves most of the run time.
     pub hold_coast: bool,
+    /// In powered flight, hold each guidance cycle's map (the frames between two guidance calls,
+    /// then the call): the cycle's central frame is linearized (the two central ones, averaged,
+    /// for an even frame count) and its map powered over the cycle's frames, then the guidance
+    /// step composed. With `k > 1`, runs of complete cycles within a covariance interval are
+    /// held too, in blocks of up to `k` cycles, each block the power of its central cycle's map.
+    /// `0`: frame by frame. Midpoint rule: second order in the maps' drift over a cycle (0.1 s)
+    /// or a block. `lander bench --lincov` reports each choice's speed and its difference from
+    /// frame by frame, and a test bounds the default's.
+    pub held_cycles: usize,
     /// The plain dense implementation, for benchmarks and for checking the structured one: every
     /// frame's map is formed as a full `n × n` transition and applied as `Φ C Φᵀ + Q`.
     pub dense: bool,
@@ -99,6 +108,7 @@ impl Default for Options {
             sources: Sources::all(),
             check_psd_every_s: Some(10.0),
             hold_coast: true,
+            held_cycles: 1,
             dense: false,
             sequential: false,
         }
@@ -223,6 +233,52 @@ impl LinCov {
     pub fn event(&self, e: Event) -> Option<&Record> {
         self.records.iter().find(|r| r.event == Some(e))
     }
+
+    /// Largest relative difference of the 1σ values (diagonals of every block, and ΔV) of two
+    /// runs' records, which must be on the same times with the same events. A σ below 1e-6 of
+    /// its block's largest is round-off and not compared (the height at contact, shaped out to
+    /// ~1e-6 m against tens of metres across).
+    pub fn max_rel_difference(&self, other: &LinCov) -> Result<f64> {
+        if self.records.len() != other.records.len() {
+            bail!("the runs have {} and {} records", self.records.len(), other.records.len());
+        }
+        let blocks = |r: &Record| {
+            [
+                r.d_true_pos,
+                r.d_true_vel,
+                r.d_true_att,
+                r.d_true_rel,
+                r.d_nav_pos,
+                r.d_nav_vel,
+                r.p_true_pos,
+                r.p_true_vel,
+                r.p_true_att,
+                r.p_true_rel,
+                r.p_hat_pos,
+                r.p_hat_vel,
+                r.p_hat_att,
+                r.p_hat_rel,
+                [[r.dv_true_var, 0.0, 0.0], [0.0, r.dv_nav_err_var, 0.0], [0.0, 0.0, r.dv_hat_var]],
+            ]
+        };
+        let sd = |c: &Cov3, i: usize| c[i][i].max(0.0).sqrt();
+        let mut m = 0.0f64;
+        for (ra, rb) in self.records.iter().zip(&other.records) {
+            if (ra.t_s, ra.event) != (rb.t_s, rb.event) {
+                bail!("records at {} s ({:?}) and {} s ({:?}) do not correspond", ra.t_s, ra.event, rb.t_s, rb.event);
+            }
+            for (x, y) in blocks(ra).iter().zip(blocks(rb).iter()) {
+                let top = (0..3).map(|i| sd(x, i).max(sd(y, i))).fold(0.0, f64::max);
+                for i in 0..3 {
+                    let (sx, sy) = (sd(x, i), sd(y, i));
+                    if sx.max(sy) > 1e-6 * top {
+                        m = m.max((sx - sy).abs() / sx.max(sy));
+                    }
+                }
+            }
+        }
+        Ok(m)
+    }
 }
 
 /// The accumulated map of the current covariance interval.
@@ -289,6 +345,10 @@ struct FrameCtx {
     dt: f64,
     w: [f64; NW],
     rz: Mat3,
+    /// Frames per guidance cycle when powered cycles are held, else 0.
+    cycle: usize,
+    /// The most guidance cycles one held map spans ([`Options::held_cycles`]).
+    block: usize,
 }
 
 impl FrameCtx {
@@ -1523,22 +1583,33 @@ impl Interval {
         matches!(self.jobs.last(), Some(Job::Hold { .. }))
     }
 
-    /// The interval's map, composed frame by frame; `None` if nothing entered the interval.
+    /// The interval's map, composed frame by frame (runs of held coast frames and of held
+    /// powered cycles as their powers); `None` if nothing entered the interval.
     fn compose(self) -> Option<MapOp> {
         let ctx = self.ctx?;
         let mut acc = Acc::new();
-        for j in self.jobs {
-            match j {
+        let jobs = self.jobs;
+        let mut i = 0;
+        while i < jobs.len() {
+            let n = held_cycles(&jobs[i..], ctx.cycle);
+            if n > 0 {
+                let len = n * (ctx.cycle + 1);
+                acc.materialize(&ctx);
+                acc.apply_frame(&cycles_map(&jobs[i..i + len], n, &ctx));
+                i += len;
+                continue;
+            }
+            match &jobs[i] {
                 Job::Hold { first, last, n } => {
-                    acc.hold(&ctx, *first);
+                    acc.hold(&ctx, (**first).clone());
                     if let (Some(l), Some((_, held_n, held_last))) = (last, &mut acc.held) {
-                        *held_n = n;
-                        *held_last = Some(*l);
+                        *held_n = *n;
+                        *held_last = Some((**l).clone());
                     }
                 }
-                Job::Frame(i) => {
+                Job::Frame(f) => {
                     acc.materialize(&ctx);
-                    acc.apply_frame(&ctx.frame(&i));
+                    acc.apply_frame(&ctx.frame(f));
                 }
                 Job::Guidance(g) => {
                     let mut m = LocalRows::<{ loc::NF }>::zeros();
@@ -1554,9 +1625,77 @@ impl Interval {
                     acc.compose(&m, &SMatrix::zeros());
                 }
             }
+            i += 1;
         }
         Some(acc.map(&ctx))
     }
+}
+
+/// How many complete guidance cycles (`cycle` frames, then the guidance step) the jobs start
+/// with (none if `cycle` is 0: powered cycles are not held).
+fn held_cycles(jobs: &[Job], cycle: usize) -> usize {
+    if cycle == 0 {
+        return 0;
+    }
+    jobs.chunks_exact(cycle + 1)
+        .take_while(|c| c[..cycle].iter().all(|j| matches!(j, Job::Frame(_))) && matches!(c[cycle], Job::Guidance(_)))
+        .count()
+}
+
+/// The guidance step as a frame map: the held command's rows replaced by the guidance
+/// Jacobian, no time passing.
+fn guidance_frame(g: &LocalRows<6>) -> Frame {
+    let mut a = SMatrix::<f64, { loc::NF }, { loc::NF }>::identity();
+    let mut b = SMatrix::<f64, { loc::NF }, { loc::NCP }>::zeros();
+    for r in 0..6 {
+        for c in 0..loc::NF {
+            a[(loc::M_GA + r, c)] = g[(r, c)];
+        }
+        for c in 0..loc::NCP {
+            b[(loc::M_GA + r, c)] = g[(r, loc::NF + c)];
+        }
+    }
+    Frame { a, b, dc: [1.0; loc::NCP], decay: SVector::repeat(1.0), rot: Mat3::identity(), q: SMatrix::zeros() }
+}
+
+/// The map of one complete guidance cycle (`jobs`: its frames, then its guidance step): the
+/// central frame's map (the mean of the two central ones for an even count) over every frame of
+/// the cycle, then the guidance step.
+fn cycle_map(jobs: &[Job], ctx: &FrameCtx) -> Frame {
+    let d = ctx.cycle;
+    let frame = |k: usize| match &jobs[k] {
+        Job::Frame(i) => Some(ctx.frame(i)),
+        _ => None,
+    };
+    let (lo, hi) = ((d - 1) / 2, d / 2);
+    let (Some(a), Some(b), Job::Guidance(g)) = (frame(lo), frame(hi), &jobs[d]) else {
+        unreachable!("held_cycles admits only complete cycles: frames, then the guidance step")
+    };
+    let f = if lo == hi { a } else { a.mean(&b) };
+    f.power(d as u32).then(&guidance_frame(g))
+}
+
+/// The map of `n` consecutive complete guidance cycles: split into blocks of at most
+/// `ctx.block` cycles, as even as can be, each block the power of its central cycle's map (the
+/// mean of the two central ones for an even count), composed in order.
+fn cycles_map(jobs: &[Job], n: usize, ctx: &FrameCtx) -> Frame {
+    let w = ctx.cycle + 1;
+    let cycle = |k: usize| cycle_map(&jobs[k * w..(k + 1) * w], ctx);
+    let blocks = n.div_ceil(ctx.block.max(1));
+    let mut out: Option<Frame> = None;
+    let mut start = 0;
+    for b in 0..blocks {
+        let len = n / blocks + usize::from(b < n % blocks);
+        let (lo, hi) = (start + (len - 1) / 2, start + len / 2);
+        let c = if lo == hi { cycle(lo) } else { cycle(lo).mean(&cycle(hi)) };
+        let p = c.power(len as u32);
+        out = Some(match out {
+            None => p,
+            Some(o) => o.then(&p),
+        });
+        start += len;
+    }
+    out.unwrap_or_else(|| cycle(0))
 }
 
 /// Where the recording's steps go: applied at once (the maps composed in order on the
@@ -1815,7 +1954,9 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     let mut plant = Plant::new(s, 0, 0, false);
     let vehicle = *plant.vehicle();
     let x0 = initial_estimate(s);
-    let Some(mut fsw): Option<Partition<'static>> = Partition::new(cfg, x0, None) else { bail!("flight software refused its configuration") };
+    let Some(mut fsw): Option<Partition<'static>> = Partition::new(cfg, x0, None) else {
+        bail!("flight software refused its configuration")
+    };
     let frame_ns = cfg.gnc.frame_ns;
     let dt = frame_ns as f64 * 1e-9;
     let p0 = initial_covariance(&spec, &x0);
@@ -1845,7 +1986,9 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
         w
     };
     // The Moon's rotation over a frame: the flight software's (the site's frame map).
-    let mut ctx = FrameCtx { vehicle, model, dt, w: w_var, rz: model.moon_rotation(dt) };
+    let cycle = if opts.held_cycles > 0 { cfg.gnc.guidance_divider as usize } else { 0 };
+    let block = opts.held_cycles;
+    let mut ctx = FrameCtx { vehicle, model, dt, w: w_var, rz: model.moon_rotation(dt), cycle, block };
 
     let mut prev_truth = *plant.truth();
     let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
@@ -2472,6 +2615,8 @@ mod tests {
             dt: 0.02,
             w: [0.0; NW],
             rz: Mat3::identity(),
+            cycle: 0,
+            block: 0,
         }
     }
 

@@ -86,46 +86,8 @@ fn trade_studies_have_their_cases() {
     assert!(Study::from_name("nope").is_err());
 }
 
-/// Largest relative difference of the 1σ values (diagonals of every block, and ΔV) of two runs'
-/// records, which must be on the same times with the same events.
 fn max_rel_records(a: &covariance::LinCov, b: &covariance::LinCov) -> f64 {
-    assert_eq!(a.records.len(), b.records.len());
-    let blocks = |r: &covariance::Record| {
-        vec![
-            r.d_true_pos,
-            r.d_true_vel,
-            r.d_true_att,
-            r.d_true_rel,
-            r.d_nav_pos,
-            r.d_nav_vel,
-            r.p_true_pos,
-            r.p_true_vel,
-            r.p_true_att,
-            r.p_true_rel,
-            r.p_hat_pos,
-            r.p_hat_vel,
-            r.p_hat_att,
-            r.p_hat_rel,
-            [[r.dv_true_var, 0.0, 0.0], [0.0, r.dv_nav_err_var, 0.0], [0.0, 0.0, r.dv_hat_var]],
-        ]
-    };
-    let mut m = 0.0f64;
-    for (ra, rb) in a.records.iter().zip(&b.records) {
-        assert_eq!((ra.t_s, ra.event), (rb.t_s, rb.event));
-        for (x, y) in blocks(ra).iter().zip(blocks(rb).iter()) {
-            let sd = |c: &[[f64; 3]; 3], i: usize| c[i][i].max(0.0).sqrt();
-            let top = (0..3).map(|i| sd(x, i).max(sd(y, i))).fold(0.0, f64::max);
-            for i in 0..3 {
-                let (sx, sy) = (sd(x, i), sd(y, i));
-                // A σ below 1e-6 of its block's largest is round-off (the height at contact,
-                // shaped out to ~1e-6 m against tens of metres across).
-                if sx.max(sy) > 1e-6 * top {
-                    m = m.max((sx - sy).abs() / sx.max(sy));
-                }
-            }
-        }
-    }
-    m
+    a.max_rel_difference(b).expect("the runs' records correspond")
 }
 
 /// A case replayed on the base's recorded reference equals its own run: the base exactly (the
@@ -196,4 +158,20 @@ fn replayed_cases_equal_their_own_runs() {
     s.pdi.trigger = interfaces::scenario::PdiTrigger::Time;
     s.pdi.time_s = tape.t_pdi_s() - 1.0;
     assert!(tape.compatible(&s).is_err() && tape.replay(&s).is_err());
+}
+
+/// The held maps (coast frames over an interval, powered frames over a guidance cycle, each the
+/// power of its midpoint map) stay within 1e-3 of frame-by-frame linearization in every σ of
+/// every record. Measured: 1.7e-4. The midpoint rule is second order in the maps' drift over the
+/// held span, so the bound resolves the span: holding powered cycles five at a time differs by
+/// 1.6e-3, ten at a time by 4.6e-3 (`lander bench --lincov 20` measures all three).
+#[test]
+fn held_maps_equal_frame_by_frame_linearization() {
+    let s = sim::scenario::baseline();
+    let base = Options { check_psd_every_s: None, ..Options::default() };
+    let held = run(&s, &base).expect("default run");
+    let exact = run(&s, &Options { hold_coast: false, held_cycles: 0, ..base }).expect("frame by frame");
+    let d = held.max_rel_difference(&exact).expect("same records");
+    eprintln!("held vs frame by frame: {d:.3e}");
+    assert!(d < 1e-3, "held maps differ from frame by frame by {d:.3e}");
 }

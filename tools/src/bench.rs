@@ -164,10 +164,16 @@ pub struct LincovBench {
     pub full_run_wall_s: f64,
     /// Whole baseline LinCov run on one thread (maps composed in order) \[s\].
     pub full_run_sequential_wall_s: f64,
-    /// Whole baseline LinCov run, frame by frame through the coast \[s\].
+    /// Whole baseline LinCov run, frame by frame (no held coast maps, no held powered cycles)
+    /// \[s\].
     pub full_run_exact_wall_s: f64,
-    /// Largest relative difference of the event 3σ between those two runs.
+    /// Largest relative difference of any record's 3σ between the default run and the frame by
+    /// frame one.
     pub held_vs_exact_max_rel: f64,
+    /// Whole runs with powered guidance cycles held in blocks of more cycles
+    /// ([`covariance::Options::held_cycles`]): (cycles per block, wall time \[s\], largest
+    /// relative 3σ difference from frame by frame).
+    pub held_cycles_trade: Vec<(usize, f64, f64)>,
 }
 
 fn max_rel_3sigma(a: &covariance::Record, b: &covariance::Record) -> f64 {
@@ -200,19 +206,20 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
     // The window on one thread each: the dense implementation and the structured one compared
     // like for like.
     let one = Options { sequential: true, ..base };
-    let (t_dense, l_dense) = timed(&w, &Options { dense: true, hold_coast: false, ..one })?;
-    let (t_exact, l_exact) = timed(&w, &Options { hold_coast: false, ..one })?;
+    let exact = Options { hold_coast: false, held_cycles: 0, ..one };
+    let (t_dense, l_dense) = timed(&w, &Options { dense: true, ..exact })?;
+    let (t_exact, l_exact) = timed(&w, &exact)?;
     let (t_held, _) = timed(&w, &one)?;
     let last = |l: &covariance::LinCov| l.records.last().cloned();
     let (Some(a), Some(b)) = (last(&l_dense), last(&l_exact)) else { bail!("no records in the window") };
     let (t_full, l_full) = timed(s, &base)?;
     let (t_full_seq, _) = timed(s, &one)?;
-    let (t_full_exact, l_full_exact) = timed(s, &Options { hold_coast: false, ..base })?;
-    let mut held_vs_exact = 0.0f64;
-    for e in [covariance::Event::Pdi, covariance::Event::TerminalDescent, covariance::Event::Touchdown] {
-        if let (Some(x), Some(y)) = (l_full.event(e), l_full_exact.event(e)) {
-            held_vs_exact = held_vs_exact.max(max_rel_3sigma(x, y));
-        }
+    let (t_full_exact, l_full_exact) = timed(s, &Options { hold_coast: false, held_cycles: 0, ..base })?;
+    let held_vs_exact = l_full.max_rel_difference(&l_full_exact)?;
+    let mut held_cycles_trade = Vec::new();
+    for k in [5, 10] {
+        let (t, l) = timed(s, &Options { held_cycles: k, ..base })?;
+        held_cycles_trade.push((k, t, l.max_rel_difference(&l_full_exact)?));
     }
     Ok(LincovBench {
         window_s,
@@ -226,13 +233,14 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
         full_run_sequential_wall_s: t_full_seq,
         full_run_exact_wall_s: t_full_exact,
         held_vs_exact_max_rel: held_vs_exact,
+        held_cycles_trade,
     })
 }
 
 /// The LinCov benchmark as text.
 pub fn lincov_bench_text(b: &LincovBench) -> String {
-    format!(
-        "LinCov over the first {:.0} s (same window, one thread each, measured in this invocation):\n  dense n×n every frame   {:>8.3} s\n  structured, exact       {:>8.3} s  ({:.1}× faster)\n  structured, held coast  {:>8.3} s  ({:.1}× faster)\n  dense vs structured: largest relative 3σ difference {:.2e}\nwhole baseline run: {:.2} s (one thread: {:.2} s; frame by frame through the coast: {:.2} s; event 3σ differ by at most {:.2e})\n",
+    let mut out = format!(
+        "LinCov over the first {:.0} s (same window, one thread each, measured in this invocation):\n  dense n×n every frame   {:>8.3} s\n  structured, exact       {:>8.3} s  ({:.1}× faster)\n  structured, held coast  {:>8.3} s  ({:.1}× faster)\n  dense vs structured: largest relative 3σ difference {:.2e}\nwhole baseline run: {:.2} s (one thread: {:.2} s; frame by frame: {:.2} s; every record's 3σ within {:.2e} of frame by frame)\n",
         b.window_s,
         b.dense_window_wall_s,
         b.structured_exact_window_wall_s,
@@ -244,5 +252,11 @@ pub fn lincov_bench_text(b: &LincovBench) -> String {
         b.full_run_sequential_wall_s,
         b.full_run_exact_wall_s,
         b.held_vs_exact_max_rel
-    )
+    );
+    for (k, t, d) in &b.held_cycles_trade {
+        out.push_str(&format!(
+            "  powered cycles held {k:>2} at a time: {t:.2} s, every record's 3σ within {d:.2e} of frame by frame\n"
+        ));
+    }
+    out
 }
