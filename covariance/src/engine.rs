@@ -315,7 +315,8 @@ struct PreInputs {
 /// thread, and at most once (a run of held frames shares one point).
 struct CmdPoint {
     at: Option<(fsw::gnc::Gnc<'static>, Estimate, TimeNs)>,
-    jac: std::sync::OnceLock<LocalRows<6>>,
+    /// Boxed: most points (powered frames not linearized) never evaluate it.
+    jac: std::sync::OnceLock<Box<LocalRows<6>>>,
 }
 
 impl CmdPoint {
@@ -331,8 +332,8 @@ impl CmdPoint {
     /// Thrust command and torque with respect to the local vector ([`lin::command_jacobian`]).
     fn jacobian(&self) -> &LocalRows<6> {
         self.jac.get_or_init(|| match &self.at {
-            Some((gnc, nav, now)) => lin::command_jacobian(gnc, nav, *now, &gnc.guidance()),
-            None => LocalRows::<6>::zeros(),
+            Some((gnc, nav, now)) => Box::new(lin::command_jacobian(gnc, nav, *now, &gnc.guidance())),
+            None => Box::new(LocalRows::<6>::zeros()),
         })
     }
 }
