@@ -77,15 +77,20 @@ pub struct Options {
     /// Assert that `C_A` stays symmetric positive semi-definite: at every event and every this
     /// many seconds (at every covariance epoch if it is at most the epoch; `None`: never).
     pub check_psd_every_s: Option<f64>,
-    /// Hold each coast interval's first frame map over the interval's coast frames (composed by
-    /// binary powering) instead of linearizing every frame: the coast's linearization changes by
-    /// ~1e-6 per second (orbit rate 1e-3 rad/s, fixed pitch), so this loses nothing measurable
-    /// (`lander bench --lincov` reports the difference) and saves most of the run time.
+    /// Hold the coast frames of each covariance interval: the run's first and last frames are
+    /// linearized and the mean of their maps is powered over the run (binary powering), instead
+    /// of linearizing every frame. Second order in the maps' drift over the interval (1 s).
     pub hold_coast: bool,
-    /// In powered flight, hold each guidance cycle's map (the frames between two guidance calls,
-    /// then the call): the cycle's central frame is linearized (the two central ones, averaged,
-    /// for an even frame count) and its map powered over the cycle's frames, then the guidance
-    /// step composed. With `k > 1`, runs of complete cycles within a covariance interval are
+    /// With `hold_coast`, consecutive covariance intervals of held coast frames alike (same
+    /// frame count, same context) share one map, their middle one's, in blocks of up to this many
+    /// (1: every interval its own map; an even block is split into an odd one and its last
+    /// interval). Midpoint rule over the block (5 s by default). `lander bench --lincov` reports
+    /// the held maps' difference from frame by frame, and a test bounds it.
+    pub coast_block: usize,
+    /// In powered flight, hold the frames between two guidance steps (`1`): the run's central
+    /// frame is linearized (the two central ones, averaged, for an even count) and its map
+    /// powered over the run; the guidance steps are composed as they come. With `k > 1`, runs of
+    /// complete guidance cycles (frames, then the guidance step) within a covariance interval are
     /// held too, in blocks of up to `k` cycles, each block the power of its central cycle's map.
     /// `0`: frame by frame. Midpoint rule: second order in the maps' drift over a cycle (0.1 s)
     /// or a block. `lander bench --lincov` reports each choice's speed and its difference from
@@ -108,6 +113,7 @@ impl Default for Options {
             sources: Sources::all(),
             check_psd_every_s: Some(10.0),
             hold_coast: true,
+            coast_block: COAST_BLOCK,
             held_cycles: 1,
             dense: false,
             sequential: false,
@@ -350,6 +356,8 @@ struct FrameCtx {
     cycle: usize,
     /// The most guidance cycles one held map spans ([`Options::held_cycles`]).
     block: usize,
+    /// Counts the context's changes (held coast intervals share a map only within one).
+    version: u32,
 }
 
 impl FrameCtx {
@@ -1288,8 +1296,8 @@ struct RecordOp {
 /// geometry) is in the step; everything that depends on the error levels (initial covariances,
 /// noise, Markov variances, gains) is the replay's.
 enum Op {
-    /// `C ← Φ C Φᵀ + Q` with the interval's map.
-    Map(Box<MapOp>),
+    /// `C ← Φ C Φᵀ + Q` with the interval's map (shared by a block of held coast intervals).
+    Map(std::sync::Arc<MapOp>),
     /// The plant's parameter processes advanced over `dt` seconds and `ds` metres of surface.
     ParamStep { dt: f64, ds: f64, truth_near_site: bool },
     /// The plant switched to the near-site terrain bias.
@@ -1578,6 +1586,15 @@ impl Interval {
         }
     }
 
+    /// The length of the interval's one run of held coast frames and its context, if that is all
+    /// the interval is (a candidate for a [`Block`]).
+    fn held_key(&self) -> Option<(u32, u32)> {
+        match (self.jobs.as_slice(), &self.ctx) {
+            ([Job::Hold { n, .. }], Some(ctx)) => Some((*n, ctx.version)),
+            _ => None,
+        }
+    }
+
     /// Whether the latest job holds a coast map (the next coast frame reuses its command
     /// Jacobian).
     fn holding(&self) -> bool {
@@ -1592,12 +1609,20 @@ impl Interval {
         let jobs = self.jobs;
         let mut i = 0;
         while i < jobs.len() {
-            let n = held_cycles(&jobs[i..], ctx.cycle);
+            let n = if ctx.block > 1 { held_cycles(&jobs[i..], ctx.cycle) } else { 0 };
             if n > 0 {
                 let len = n * (ctx.cycle + 1);
                 acc.materialize(&ctx);
                 acc.apply_frame(&cycles_map(&jobs[i..i + len], n, &ctx));
                 i += len;
+                continue;
+            }
+            let run =
+                if ctx.cycle > 0 { jobs[i..].iter().take_while(|j| matches!(j, Job::Frame(_))).count() } else { 0 };
+            if run > 1 {
+                acc.materialize(&ctx);
+                acc.apply_frame(&held_frames(&jobs[i..i + run], &ctx));
+                i += run;
                 continue;
             }
             match &jobs[i] {
@@ -1659,21 +1684,30 @@ fn guidance_frame(g: &LocalRows<6>) -> Frame {
     Frame { a, b, dc: [1.0; loc::NCP], decay: SVector::repeat(1.0), rot: Mat3::identity(), q: SMatrix::zeros() }
 }
 
-/// The map of one complete guidance cycle (`jobs`: its frames, then its guidance step): the
-/// central frame's map (the mean of the two central ones for an even count) over every frame of
-/// the cycle, then the guidance step.
-fn cycle_map(jobs: &[Job], ctx: &FrameCtx) -> Frame {
-    let d = ctx.cycle;
+/// The map of a run of powered frames (between guidance steps): the central frame's map (the
+/// mean of the two central ones for an even count) powered over the run.
+fn held_frames(jobs: &[Job], ctx: &FrameCtx) -> Frame {
+    let n = jobs.len();
     let frame = |k: usize| match &jobs[k] {
         Job::Frame(i) => Some(ctx.frame(i)),
         _ => None,
     };
-    let (lo, hi) = ((d - 1) / 2, d / 2);
-    let (Some(a), Some(b), Job::Guidance(g)) = (frame(lo), frame(hi), &jobs[d]) else {
-        unreachable!("held_cycles admits only complete cycles: frames, then the guidance step")
+    let (lo, hi) = ((n - 1) / 2, n / 2);
+    let (Some(a), Some(b)) = (frame(lo), frame(hi)) else {
+        unreachable!("a held run of powered frames has frames only")
     };
     let f = if lo == hi { a } else { a.mean(&b) };
-    f.power(d as u32).then(&guidance_frame(g))
+    f.power(n as u32)
+}
+
+/// The map of one complete guidance cycle (`jobs`: its frames, then its guidance step): its
+/// frames held ([`held_frames`]), then the guidance step.
+fn cycle_map(jobs: &[Job], ctx: &FrameCtx) -> Frame {
+    let d = ctx.cycle;
+    let Job::Guidance(g) = &jobs[d] else {
+        unreachable!("held_cycles admits only complete cycles: frames, then the guidance step")
+    };
+    held_frames(&jobs[..d], ctx).then(&guidance_frame(g))
 }
 
 /// The map of `n` consecutive complete guidance cycles: split into blocks of at most
@@ -1699,48 +1733,207 @@ fn cycles_map(jobs: &[Job], n: usize, ctx: &FrameCtx) -> Frame {
     out.unwrap_or_else(|| cycle(0))
 }
 
-/// Where the recording's steps go: applied at once (the maps composed in order on the
-/// recording thread), or kept, with the maps composed in parallel and filled in afterwards.
-enum Sink {
-    Live(Box<Replay>),
-    Tape { ops: Vec<Op>, maps: usize, tx: std::sync::mpsc::Sender<(usize, MapOp)> },
+/// Coast intervals held together: consecutive intervals that are each one run of held coast
+/// frames of the same length in the same frame-map context. They all take the middle one's map
+/// (midpoint rule over the block, as over a run of frames), so one map is composed per block.
+#[derive(Default)]
+struct Block {
+    slots: Vec<usize>,
+    ivs: Vec<Interval>,
 }
 
-impl Sink {
-    fn emit(&mut self, op: Op) -> Result<()> {
-        match self {
-            Sink::Live(r) => r.apply(&op),
-            Sink::Tape { ops, .. } => {
-                ops.push(op);
-                Ok(())
+/// Intervals of held coast frames per [`Block`] (odd: a block has a middle interval).
+const COAST_BLOCK: usize = 5;
+
+/// The streamed replay has stopped (on an error of its own, which it reports).
+#[derive(Debug)]
+struct ReplayStopped;
+
+impl std::fmt::Display for ReplayStopped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the replay stopped")
+    }
+}
+
+impl std::error::Error for ReplayStopped {}
+
+/// A message to a replay: a step in order, or a composed map for its slot.
+enum Msg {
+    Op(Op),
+    Map(usize, std::sync::Arc<MapOp>),
+}
+
+/// Steps waiting for their maps, applied in order as the maps arrive.
+#[derive(Default)]
+struct Queue {
+    ops: std::collections::VecDeque<Op>,
+    maps: std::collections::HashMap<usize, std::sync::Arc<MapOp>>,
+}
+
+impl Queue {
+    fn take(&mut self, m: Msg) {
+        match m {
+            Msg::Op(op) => self.ops.push_back(op),
+            Msg::Map(i, map) => {
+                self.maps.insert(i, map);
             }
         }
     }
 
-    /// Ends the interval: its map (if any frame or guidance step entered it) is emitted.
+    /// Applies the steps up to the first whose map has not arrived.
+    fn drain(&mut self, r: &mut Replay) -> Result<()> {
+        loop {
+            let ready = match self.ops.front() {
+                None => return Ok(()),
+                Some(Op::MapSlot(i)) => self.maps.contains_key(i),
+                Some(_) => true,
+            };
+            if !ready {
+                return Ok(());
+            }
+            let op = match self.ops.pop_front() {
+                Some(Op::MapSlot(i)) => match self.maps.remove(&i) {
+                    Some(m) => Op::Map(m),
+                    None => bail!("map {i} went missing"),
+                },
+                Some(op) => op,
+                None => return Ok(()),
+            };
+            r.apply(&op)?;
+        }
+    }
+
+    /// Fails if a step is left waiting for a map that never came.
+    fn finish(&self) -> Result<()> {
+        match self.ops.front() {
+            Some(Op::MapSlot(i)) => bail!("map {i} of the recording was never composed"),
+            Some(_) => bail!("the recording's steps were left unapplied"),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Where the recording's steps go.
+enum Out {
+    /// Applied on the recording thread, each map composed there, in order.
+    Live { replay: Box<Replay>, queue: Queue },
+    /// Kept; the maps are composed in parallel and arrive on the channel.
+    Tape { ops: Vec<Op> },
+    /// Sent to a replay that applies them as they arrive, the maps composed in parallel.
+    Stream,
+}
+
+/// The recording's output, the numbering of its maps and the open block of held coast intervals.
+struct Sink {
+    out: Out,
+    /// Where the parallel tasks send the maps (and a stream its steps); `None` for `Live`.
+    tx: Option<std::sync::mpsc::Sender<Msg>>,
+    maps: usize,
+    block: Option<Block>,
+    /// Intervals per block (1: no blocks).
+    block_len: usize,
+}
+
+impl Sink {
+    fn new(out: Out, tx: Option<std::sync::mpsc::Sender<Msg>>, opts: &Options) -> Sink {
+        let block_len = if opts.hold_coast && !opts.dense { opts.coast_block.max(1) } else { 1 };
+        Sink { out, tx, maps: 0, block: None, block_len }
+    }
+
+    fn emit(&mut self, op: Op) -> Result<()> {
+        match &mut self.out {
+            Out::Live { replay, queue } => {
+                queue.take(Msg::Op(op));
+                queue.drain(replay)
+            }
+            Out::Tape { ops } => {
+                ops.push(op);
+                Ok(())
+            }
+            Out::Stream => match &self.tx {
+                Some(tx) if tx.send(Msg::Op(op)).is_ok() => Ok(()),
+                _ => Err(ReplayStopped.into()),
+            },
+        }
+    }
+
+    /// Numbers the next map and emits its place among the steps.
+    fn slot(&mut self) -> Result<usize> {
+        let slot = self.maps;
+        self.maps += 1;
+        self.emit(Op::MapSlot(slot))?;
+        Ok(slot)
+    }
+
+    /// Composes `iv`'s map for `slots`: here (`Live`) or in a parallel task.
+    fn compose<'s>(&mut self, slots: Vec<usize>, iv: Interval, scope: &rayon::Scope<'s>) -> Result<()> {
+        match (&mut self.out, &self.tx) {
+            (Out::Live { replay, queue }, _) => {
+                if let Some(m) = iv.compose() {
+                    let m = std::sync::Arc::new(m);
+                    for s in slots {
+                        queue.take(Msg::Map(s, m.clone()));
+                    }
+                }
+                queue.drain(replay)
+            }
+            (_, Some(tx)) => {
+                let tx = tx.clone();
+                scope.spawn(move |_| {
+                    if let Some(m) = iv.compose() {
+                        let m = std::sync::Arc::new(m);
+                        for s in slots {
+                            // A replay that stopped has its error; the recording sees it too.
+                            let _ = tx.send(Msg::Map(s, m.clone()));
+                        }
+                    }
+                });
+                Ok(())
+            }
+            _ => bail!("the recording has nowhere to send its maps"),
+        }
+    }
+
+    /// Ends the interval: its map (if any frame or guidance step entered it) is emitted; a run of
+    /// held coast frames joins the open block.
     fn flush<'s>(&mut self, iv: &mut Interval, scope: &rayon::Scope<'s>) -> Result<()> {
         let iv = std::mem::take(iv);
         if iv.jobs.is_empty() {
             return Ok(());
         }
-        match self {
-            Sink::Live(r) => match iv.compose() {
-                Some(m) => r.apply(&Op::Map(Box::new(m))),
-                None => Ok(()),
-            },
-            Sink::Tape { ops, maps, tx } => {
-                let slot = *maps;
-                *maps += 1;
-                ops.push(Op::MapSlot(slot));
-                let tx = tx.clone();
-                scope.spawn(move |_| {
-                    if let Some(m) = iv.compose() {
-                        // The receiver outlives the scope; a send cannot fail.
-                        let _ = tx.send((slot, m));
-                    }
-                });
-                Ok(())
-            }
+        let held = if self.block_len > 1 { iv.held_key() } else { None };
+        let Some(key) = held else {
+            self.close_block(scope)?;
+            let slot = self.slot()?;
+            return self.compose(vec![slot], iv, scope);
+        };
+        let fits = self.block.as_ref().is_some_and(|b| b.ivs.first().and_then(Interval::held_key) == Some(key));
+        if !fits {
+            self.close_block(scope)?;
+        }
+        let slot = self.slot()?;
+        let b = self.block.get_or_insert_with(Block::default);
+        b.slots.push(slot);
+        b.ivs.push(iv);
+        if b.slots.len() >= self.block_len {
+            self.close_block(scope)?;
+        }
+        Ok(())
+    }
+
+    /// Composes the open block: its middle interval's map for all of its intervals (an even block
+    /// is its first intervals, odd in number, and its last on its own).
+    fn close_block<'s>(&mut self, scope: &rayon::Scope<'s>) -> Result<()> {
+        let Some(Block { mut slots, mut ivs }) = self.block.take() else { return Ok(()) };
+        if ivs.len().is_multiple_of(2)
+            && let (Some(s), Some(iv)) = (slots.pop(), ivs.pop())
+        {
+            self.compose(vec![s], iv, scope)?;
+        }
+        let mid = ivs.len() / 2;
+        match ivs.into_iter().nth(mid) {
+            Some(iv) => self.compose(slots, iv, scope),
+            None => Ok(()),
         }
     }
 }
@@ -1814,18 +2007,21 @@ impl Tape {
     /// Records the reference of `s` with `opts`.
     pub fn record(s: &Scenario, opts: &Options) -> Result<Tape> {
         let (tx, rx) = std::sync::mpsc::channel();
-        let mut sink = Sink::Tape { ops: Vec::new(), maps: 0, tx };
-        let rec = rayon::scope(|sc| record_run(s, opts, &mut sink, sc))?;
-        let Sink::Tape { mut ops, maps, tx } = sink else { bail!("the tape's sink changed") };
+        let mut sink = Sink::new(Out::Tape { ops: Vec::new() }, Some(tx), opts);
+        let rec = rayon::scope(|sc| record_all(s, opts, &mut sink, sc))?;
+        let Sink { out: Out::Tape { mut ops }, maps, tx, .. } = sink else { bail!("the tape's sink changed") };
+        // The map tasks are done (the scope ended): the channel closes with this last sender.
         drop(tx);
-        let mut done: Vec<Option<MapOp>> = (0..maps).map(|_| None).collect();
-        for (i, m) in rx {
-            done[i] = Some(m);
+        let mut done: Vec<Option<std::sync::Arc<MapOp>>> = (0..maps).map(|_| None).collect();
+        for m in rx {
+            if let Msg::Map(i, m) = m {
+                done[i] = Some(m);
+            }
         }
         for op in &mut ops {
             if let Op::MapSlot(i) = *op {
                 let Some(m) = done[i].take() else { bail!("map {i} of the recording was never composed") };
-                *op = Op::Map(Box::new(m));
+                *op = Op::Map(m);
             }
         }
         Ok(Tape { scenario: s.clone(), opts: *opts, ops, rec })
@@ -1929,16 +2125,52 @@ fn finish(r: Replay, rec: &Recorded, same_filter: bool) -> LinCov {
     }
 }
 
-/// Runs LinCov on scenario `s` (the reference and its covariance steps at once).
+/// Runs LinCov on scenario `s`: the reference flown and its covariance steps applied as they
+/// come, by a replay on its own thread while the maps are composed in parallel (or all on the
+/// calling thread, in order, with `sequential` or `dense`; the results are the same bit for bit).
 pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
-    if !(opts.sequential || opts.dense) {
-        return Tape::record(s, opts)?.replay(s);
-    }
     let dt = PartitionConfig::from_scenario(s).gnc.frame_ns as f64 * 1e-9;
-    let mut sink = Sink::Live(Box::new(Replay::new(s, opts, dt)));
-    let rec = rayon::scope(|sc| record_run(s, opts, &mut sink, sc))?;
-    let Sink::Live(r) = sink else { bail!("the live sink changed") };
-    Ok(finish(*r, &rec, true))
+    if opts.sequential || opts.dense {
+        let live = Out::Live { replay: Box::new(Replay::new(s, opts, dt)), queue: Queue::default() };
+        let mut sink = Sink::new(live, None, opts);
+        let rec = rayon::scope(|sc| record_all(s, opts, &mut sink, sc))?;
+        let Sink { out: Out::Live { replay, queue }, .. } = sink else { bail!("the live sink changed") };
+        queue.finish()?;
+        return Ok(finish(*replay, &rec, true));
+    }
+    let (tx, rx) = std::sync::mpsc::channel::<Msg>();
+    let replay = Replay::new(s, opts, dt);
+    std::thread::scope(|ts| {
+        let consumer = ts.spawn(move || -> Result<Replay> {
+            let mut r = replay;
+            let mut q = Queue::default();
+            for m in rx {
+                q.take(m);
+                q.drain(&mut r)?;
+            }
+            q.finish()?;
+            Ok(r)
+        });
+        let mut sink = Sink::new(Out::Stream, Some(tx), opts);
+        let rec = rayon::scope(|sc| record_all(s, opts, &mut sink, sc));
+        // The channel closes with the last sender: the sink's here, the map tasks' at the end of
+        // the scope.
+        drop(sink);
+        let replayed = consumer.join().map_err(|_| anyhow::anyhow!("the replay thread panicked"))?;
+        match (rec, replayed) {
+            (Ok(rec), Ok(r)) => Ok(finish(r, &rec, true)),
+            // A replay that failed stopped the recording: its error is the cause.
+            (Err(e), Err(why)) if e.is::<ReplayStopped>() => Err(why),
+            (Err(e), _) | (Ok(_), Err(e)) => Err(e),
+        }
+    })
+}
+
+/// [`record_run`], then the last block of held coast intervals composed.
+fn record_all<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Scope<'s>) -> Result<Recorded> {
+    let rec = record_run(s, opts, sink, sc)?;
+    sink.close_block(sc)?;
+    Ok(rec)
 }
 
 /// Flies the reference of `s` (the partition on the noise-free plant) and emits the covariance
@@ -1989,7 +2221,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     // The Moon's rotation over a frame: the flight software's (the site's frame map).
     let cycle = if opts.held_cycles > 0 { cfg.gnc.guidance_divider as usize } else { 0 };
     let block = opts.held_cycles;
-    let mut ctx = FrameCtx { vehicle, model, dt, w: w_var, rz: model.moon_rotation(dt), cycle, block };
+    let mut ctx = FrameCtx { vehicle, model, dt, w: w_var, rz: model.moon_rotation(dt), cycle, block, version: 0 };
 
     let mut prev_truth = *plant.truth();
     let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
@@ -2090,6 +2322,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             // The filter's terrain model is a constant from now on: the navigation side's frame
             // maps take the filter's model as it now stands.
             ctx.model = *phat.model();
+            ctx.version += 1;
         }
         if !near_map && est_range < spec.map_switch_range_m {
             near_map = true;
@@ -2618,6 +2851,7 @@ mod tests {
             rz: Mat3::identity(),
             cycle: 0,
             block: 0,
+            version: 0,
         }
     }
 

@@ -91,7 +91,8 @@ fn max_rel_records(a: &covariance::LinCov, b: &covariance::LinCov) -> f64 {
 }
 
 /// A case replayed on the base's recorded reference equals its own run: the base exactly (the
-/// same steps in the same order, whether the maps are composed in parallel or in order), and cases with other error levels, TRN cycles three and six
+/// same steps in the same order, whether the maps are composed in parallel or in order, replayed
+/// after the flight or streamed during it), and cases with other error levels, TRN cycles three and six
 /// times the base's and the time trigger to 1e-4. Their own references are the same nominal
 /// trajectory but not bit for bit the base's: on the noise-free plant the flight filter's estimate
 /// drifts ~0.1 mm from the truth (its midpoint propagation against the plant's RK4), and each
@@ -109,6 +110,8 @@ fn replayed_cases_equal_their_own_runs() {
     // (maps composed in parallel, steps replayed after the flight): the same bit for bit.
     let own = run(&base, &Options { sequential: true, ..opts }).expect("base run");
     assert_eq!(tape.replay(&base).expect("base replay"), own, "the base replayed differs from its run");
+    // And the default run: the steps streamed to a replay thread as the maps arrive.
+    assert_eq!(run(&base, &opts).expect("streamed run"), own, "the streamed run differs from the in-order one");
     let all = cases(Study::MultiParameter, &base, tape.t_pdi_s()).unwrap();
     let pick = |trig: &str, cycle: &str, g: &str, q: &str| {
         all.iter()
@@ -160,11 +163,12 @@ fn replayed_cases_equal_their_own_runs() {
     assert!(tape.compatible(&s).is_err() && tape.replay(&s).is_err());
 }
 
-/// The held maps (coast frames over an interval, powered frames over a guidance cycle, each the
-/// power of its midpoint map) stay within 1e-3 of frame-by-frame linearization in every σ of
-/// every record. Measured: 1.7e-4. The midpoint rule is second order in the maps' drift over the
-/// held span, so the bound resolves the span: holding powered cycles five at a time differs by
-/// 1.6e-3, ten at a time by 4.6e-3 (`lander bench --lincov 20` measures all three).
+/// The held maps (coast frames over an interval and coast intervals five at a time, powered
+/// frames between guidance steps, each the power of its midpoint map) stay within 1e-3 of
+/// frame-by-frame linearization in every σ of every record. Measured: 2.4e-4. The midpoint rule
+/// is second order in the maps' drift over the held span, so the bound resolves the span:
+/// holding powered cycles five at a time differs by 1.6e-3, ten at a time by 4.6e-3 (`lander
+/// bench --lincov 20` measures these).
 #[test]
 fn held_maps_equal_frame_by_frame_linearization() {
     let s = sim::scenario::baseline();
