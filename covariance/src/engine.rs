@@ -314,6 +314,8 @@ struct PreInputs {
     x_now: TruthState,
     nav_prev: Estimate,
     imu: ImuData,
+    /// In powered flight (the frame may be held with its neighbours between guidance steps).
+    powered: bool,
 }
 
 /// The flight software's state after one frame, at which the command Jacobian of that frame is
@@ -1617,8 +1619,11 @@ impl Interval {
                 i += len;
                 continue;
             }
-            let run =
-                if ctx.cycle > 0 { jobs[i..].iter().take_while(|j| matches!(j, Job::Frame(_))).count() } else { 0 };
+            let run = if ctx.cycle > 0 {
+                jobs[i..].iter().take_while(|j| matches!(j, Job::Frame(f) if f.powered)).count()
+            } else {
+                0
+            };
             if run > 1 {
                 acc.materialize(&ctx);
                 acc.apply_frame(&held_frames(&jobs[i..i + run], &ctx));
@@ -1664,7 +1669,9 @@ fn held_cycles(jobs: &[Job], cycle: usize) -> usize {
         return 0;
     }
     jobs.chunks_exact(cycle + 1)
-        .take_while(|c| c[..cycle].iter().all(|j| matches!(j, Job::Frame(_))) && matches!(c[cycle], Job::Guidance(_)))
+        .take_while(|c| {
+            c[..cycle].iter().all(|j| matches!(j, Job::Frame(f) if f.powered)) && matches!(c[cycle], Job::Guidance(_))
+        })
         .count()
 }
 
@@ -2264,6 +2271,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
                 x_now: truth,
                 nav_prev,
                 imu,
+                powered: prev_phase != Phase::Coast,
             };
             if opts.hold_coast && prev_phase == Phase::Coast && !engine_on {
                 iv.hold(inputs, &ctx);
