@@ -101,7 +101,8 @@ pub struct Options {
     pub dense: bool,
     /// Compose every interval's map on the recording thread, in order, and apply it at once
     /// (always so for `dense`). Otherwise the maps are composed in parallel while the reference
-    /// is flown and the steps applied after it; the results are the same bit for bit.
+    /// is flown, and a replay thread applies the steps as their maps arrive ([`run`]) or a
+    /// [`Tape`] keeps them; the results are the same bit for bit.
     pub sequential: bool,
 }
 
