@@ -564,6 +564,49 @@ impl Acc {
         self.q = crate::mm::sandwich(&m_ff, &self.q) + q_add;
     }
 
+    /// Composes a guidance step: the held guidance's six rows become `g` (over the local vector
+    /// now); every other row is the identity's, and no noise is added. The same map as
+    /// [`Acc::compose`] with the identity's other rows, computed on the six rows only.
+    fn guidance(&mut self, g: &LocalRows<6>) {
+        const NF: usize = loc::NF;
+        const G: usize = loc::M_GA;
+        let g_ff = g.fixed_columns::<NF>(0).into_owned();
+        // Rows: g over the interval-start local vector (the slow columns through their factors
+        // and the estimated site's rotation, as in `compose`).
+        let mut rows = g_ff * self.phi;
+        for c in 0..loc::NCP {
+            let lc = NF + c;
+            if (loc::H_SITE..loc::H_SITE + 3).contains(&lc) {
+                continue;
+            }
+            let f = self.slow[LOCAL_TO_AUG[lc]];
+            for r in 0..6 {
+                rows[(r, lc)] += g[(r, lc)] * f;
+            }
+        }
+        let gs = g.fixed_columns::<3>(loc::H_SITE) * self.rot_h;
+        for r in 0..6 {
+            for k in 0..3 {
+                rows[(r, loc::H_SITE + k)] += gs[(r, k)];
+            }
+        }
+        self.phi.fixed_rows_mut::<6>(G).copy_from(&rows);
+        // Noise: M Q Mᵀ with M the identity but for the six rows g_ff.
+        let gq = g_ff * self.q; // 6 × NF, the new rows of Q outside the 6 × 6 block
+        let gqg = gq * g_ff.transpose();
+        for r in 0..6 {
+            for j in 0..NF {
+                self.q[(G + r, j)] = gq[(r, j)];
+                self.q[(j, G + r)] = gq[(r, j)];
+            }
+        }
+        for r in 0..6 {
+            for k in 0..6 {
+                self.q[(G + r, G + k)] = 0.5 * (gqg[(r, k)] + gqg[(k, r)]);
+            }
+        }
+    }
+
     /// Composes the slow part of one frame: parameter factors (augmented index, factor) and the
     /// site rotation.
     fn slow_frame(&mut self, nav_decay: &SVector<f64, { fsw::nav::NP }>, rz: &Mat3) {
@@ -1644,17 +1687,8 @@ impl Interval {
                     acc.apply_frame(&ctx.frame(f));
                 }
                 Job::Guidance(g) => {
-                    let mut m = LocalRows::<{ loc::NF }>::zeros();
-                    for i in 0..loc::NF {
-                        m[(i, i)] = 1.0;
-                    }
-                    for r in 0..6 {
-                        for col in 0..loc::NL {
-                            m[(loc::M_GA + r, col)] = g[(r, col)];
-                        }
-                    }
                     acc.materialize(&ctx);
-                    acc.compose(&m, &SMatrix::zeros());
+                    acc.guidance(g);
                 }
             }
             i += 1;
