@@ -1358,6 +1358,9 @@ enum Op {
     PhatSync(Box<IntervalState>),
     /// The onboard covariance propagated over the interval.
     PhatPropagate,
+    /// The flight software's onboard covariance diagonal as it reported it at this point (the
+    /// replay of the recorded filter configuration compares its own with it).
+    PhatCheck(Box<[f64; N]>),
     /// A measurement update.
     Update(Box<UpdateOp>),
     /// PDI: the shaping vectors of the recorded range trigger (empty for the time trigger).
@@ -1388,6 +1391,9 @@ struct Replay {
     pdi_sigma: f64,
     shaped: bool,
     min_eig: f64,
+    /// Largest relative difference of the onboard covariance's diagonal from the flight
+    /// software's at the recorded check points ([`Op::PhatCheck`]).
+    phat_vs_fsw: f64,
 }
 
 impl Replay {
@@ -1427,6 +1433,7 @@ impl Replay {
             pdi_sigma: 0.0,
             shaped: false,
             min_eig: f64::INFINITY,
+            phat_vs_fsw: 0.0,
         }
     }
 
@@ -1494,6 +1501,13 @@ impl Replay {
             }
             Op::PhatSync(st) => self.phat.restore_interval_state(st),
             Op::PhatPropagate => self.phat.propagate_covariance(),
+            Op::PhatCheck(fsw_diag) => {
+                let p = self.phat.diagonal();
+                for (a, b) in p.iter().zip(fsw_diag.iter()) {
+                    let rel = (a - b).abs() / b.abs().max(1e-300);
+                    self.phat_vs_fsw = self.phat_vs_fsw.max(rel);
+                }
+            }
             Op::Update(u) => {
                 // The case's own schedule: a sensor with a longer period samples a subset of the
                 // recorded frames.
@@ -1986,7 +2000,6 @@ struct Recorded {
     /// Times of the PDI frame and of the frame before it \[ns\].
     pdi_ns: (u64, u64),
     frames: u64,
-    p_hat_vs_fsw_max_rel: f64,
 }
 
 /// Whether `a` and `b` differ at most in the TRN cycle and the PDI trigger (cases that
@@ -2161,7 +2174,7 @@ fn finish(r: Replay, rec: &Recorded, same_filter: bool) -> LinCov {
         t_pdi_s: rec.t_pdi_s,
         pdi_time_sigma_s: r.pdi_sigma,
         shaped: r.shaped,
-        p_hat_vs_fsw_max_rel: same_filter.then_some(rec.p_hat_vs_fsw_max_rel),
+        p_hat_vs_fsw_max_rel: same_filter.then_some(r.phat_vs_fsw),
         frames: rec.frames,
         min_rel_eigenvalue: r.min_eig,
     }
@@ -2235,7 +2248,11 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     let frame_ns = cfg.gnc.frame_ns;
     let dt = frame_ns as f64 * 1e-9;
     let p0 = initial_covariance(&spec, &x0);
+    // The recording's copy of the onboard filter carries the estimate as the flight software
+    // propagates it and the interval accumulators (the replay's inputs); the onboard covariance
+    // itself is the replay's, which is compared with the flight software's there.
     let mut phat = Filter::new(x0, p0, &spec, dt);
+    let fresh_interval = phat.interval_state();
     let model = *phat.model();
     let mut iv = Interval::default();
     let epoch_ns = frame_ns * u64::from(cfg.covariance_divider);
@@ -2278,7 +2295,6 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     let mut below_3km = false;
     let mut t_pdi_s = f64::NAN;
     let mut pdi_ns = (0, 0);
-    let mut max_rel = 0.0f64;
     let mut prev_nav_omega = x0.omega;
     let mut frames = 0;
     let mut prev_time_ns = 0;
@@ -2328,7 +2344,10 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             if propagated_ns / epoch_ns > before {
                 sink.emit(Op::PhatSync(Box::new(phat.interval_state())))?;
                 sink.emit(Op::PhatPropagate)?;
-                phat.propagate_covariance();
+                // The accumulators restart, as the propagation leaves them.
+                let x = phat.x;
+                phat.restore_interval_state(&fresh_interval);
+                phat.x = x;
                 epoch = true;
             }
         }
@@ -2354,6 +2373,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             sink.flush(&mut iv, sc)?;
             sink.emit(Op::TruthMapReset(enu_axes(&plant.site().r_mci(0.0).normalize())))?;
         }
+        let mut touched = epoch;
         let est_range = fsw::trigger::great_circle(&phat.x.r, &phat.x.r_site, R_MOON_M).rho_m;
         if !near_site && est_range < spec.altimeter_near_site_range_m {
             near_site = true;
@@ -2362,6 +2382,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             sink.emit(Op::NavTerrainReset)?;
             let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
             phat.reset_terrain(s_t * s_t);
+            touched = true;
             // The filter's terrain model is a constant from now on: the navigation side's frame
             // maps take the filter's model as it now stands.
             ctx.model = *phat.model();
@@ -2376,6 +2397,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             let [hh, vv] = spec.map_near_m;
             let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
             phat.reset_map(&cov);
+            touched = true;
         }
         // --- Measurement updates, where and as the flight software made them ----------------------
         let tp = TruthParams {
@@ -2398,8 +2420,8 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
                 let q = sim::sensors::star_tracker(x, &p.star, &Vec3::zeros());
                 SMatrix::<f64, 3, 1>::from(attitude_error_body(&q, &pred))
             });
-            let sig = spec.star_tracker_noise_rad;
-            emit_update(sink, &mut phat, Sensor::StarTracker, frame, &h, &ht, 0.0, sig)?;
+            emit_update(sink, &phat, Sensor::StarTracker, frame, &h, &ht, 0.0)?;
+            touched = true;
         }
         if sf.altimeter_m.present && used(Sensor::Altimeter) {
             sink.flush(&mut iv, sc)?;
@@ -2409,8 +2431,8 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             let ht = truth_sensitivity(&truth, &tp, |x, p| {
                 SMatrix::<f64, 1, 1>::new(sim::sensors::altimeter(x, &p.site, near, p.alt[0], p.alt[1], p.alt[2], 0.0))
             });
-            let sig = spec.altimeter_noise_m(alt);
-            emit_update(sink, &mut phat, Sensor::Altimeter, frame, &pred.h, &ht, alt, sig)?;
+            emit_update(sink, &phat, Sensor::Altimeter, frame, &pred.h, &ht, alt)?;
+            touched = true;
         }
         if sf.trn_body_m.present && used(Sensor::Trn) {
             sink.flush(&mut iv, sc)?;
@@ -2418,7 +2440,8 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             let ht = truth_sensitivity(&truth, &tp, |x, p| {
                 SMatrix::<f64, 3, 1>::from(sim::sensors::trn(x, &p.site, &p.map, &p.trn, &Vec3::zeros()))
             });
-            emit_update(sink, &mut phat, Sensor::Trn, frame, &pred.h, &ht, 0.0, spec.trn.noise)?;
+            emit_update(sink, &phat, Sensor::Trn, frame, &pred.h, &ht, 0.0)?;
+            touched = true;
         }
         if sf.velocimeter_body_m_s.present && used(Sensor::Velocimeter) {
             sink.flush(&mut iv, sc)?;
@@ -2426,17 +2449,14 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             let ht = truth_sensitivity(&truth, &tp, |x, p| {
                 SMatrix::<f64, 3, 1>::from(sim::sensors::velocimeter(x, &p.velm, &Vec3::zeros()))
             });
-            emit_update(sink, &mut phat, Sensor::Velocimeter, frame, &pred.h, &ht, 0.0, spec.velocimeter.noise)?;
+            emit_update(sink, &phat, Sensor::Velocimeter, frame, &pred.h, &ht, 0.0)?;
+            touched = true;
         }
-        // The onboard covariance against the flight software's.
-        {
-            // As the flight software reports it (the diagonal with the pending rate rows).
-            let p = phat.diagonal();
-            for i in 0..N {
-                let (a, b) = (p[i], tel.cov_diag[i]);
-                let rel = (a - b).abs() / b.abs().max(1e-300);
-                max_rel = max_rel.max(rel);
-            }
+        // The onboard covariance against the flight software's, wherever it changed: at the
+        // epoch's propagation, the updates and the model resets (between them only the rate rows
+        // follow the gyro correction, from the same covariance).
+        if touched {
+            sink.emit(Op::PhatCheck(Box::new(tel.cov_diag)))?;
         }
         let nav_now = fsw.filter().x;
         // --- PDI -----------------------------------------------------------------------------------
@@ -2576,7 +2596,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             break;
         }
     }
-    Ok(Recorded { t_pdi_s, pdi_ns, frames, p_hat_vs_fsw_max_rel: max_rel })
+    Ok(Recorded { t_pdi_s, pdi_ns, frames })
 }
 
 /// The plant's frame index at time `now`.
@@ -2584,17 +2604,15 @@ fn plant_frame(now: TimeNs, frame_ns: u64) -> u64 {
     now.0 / frame_ns
 }
 
-/// Emits a measurement update and applies it to the recording's onboard covariance.
-#[allow(clippy::too_many_arguments)]
+/// Emits a measurement update (the replay applies it, to `C_A` and the onboard covariance).
 fn emit_update<const R: usize>(
     sink: &mut Sink,
-    phat: &mut Filter,
+    phat: &Filter,
     sensor: Sensor,
     frame: u64,
     h: &SMatrix<f64, R, N>,
     ht: &[(usize, SMatrix<f64, R, 1>)],
     alt_m: f64,
-    sig: f64,
 ) -> Result<()> {
     sink.emit(Op::PhatSync(Box::new(phat.interval_state())))?;
     let ht = ht
@@ -2605,12 +2623,7 @@ fn emit_update<const R: usize>(
             (*a, c)
         })
         .collect();
-    sink.emit(Op::Update(Box::new(UpdateOp { sensor, frame, dim: R, h: h.as_slice().to_vec(), ht, alt_m })))?;
-    let r = SMatrix::<f64, R, R>::identity() * (sig * sig);
-    if phat.kalman_gain(h, &r).is_some() {
-        phat.update(&SVector::<f64, R>::zeros(), h, &r, f64::INFINITY);
-    }
-    Ok(())
+    sink.emit(Op::Update(Box::new(UpdateOp { sensor, frame, dim: R, h: h.as_slice().to_vec(), ht, alt_m })))
 }
 
 #[allow(clippy::too_many_arguments)]
