@@ -1816,8 +1816,13 @@ impl std::error::Error for ReplayStopped {}
 /// A message to a replay: a step in order, or a composed map for its slot.
 enum Msg {
     Op(Op),
+    /// Consecutive steps, sent together (one wake-up of the replay per batch).
+    Ops(Vec<Op>),
     Map(usize, std::sync::Arc<MapOp>),
 }
+
+/// Steps per [`Msg::Ops`] batch of a streamed recording.
+const STREAM_BATCH: usize = 64;
 
 /// Steps waiting for their maps, applied in order as the maps arrive.
 #[derive(Default)]
@@ -1830,6 +1835,7 @@ impl Queue {
     fn take(&mut self, m: Msg) {
         match m {
             Msg::Op(op) => self.ops.push_back(op),
+            Msg::Ops(ops) => self.ops.extend(ops),
             Msg::Map(i, map) => {
                 self.maps.insert(i, map);
             }
@@ -1875,8 +1881,9 @@ enum Out {
     Live { replay: Box<Replay>, queue: Queue },
     /// Kept; the maps are composed in parallel and arrive on the channel.
     Tape { ops: Vec<Op> },
-    /// Sent to a replay that applies them as they arrive, the maps composed in parallel.
-    Stream,
+    /// Sent, in batches, to a replay that applies them as they arrive, the maps composed in
+    /// parallel.
+    Stream { batch: Vec<Op> },
 }
 
 /// The recording's output, the numbering of its maps and the open block of held coast intervals.
@@ -1906,10 +1913,23 @@ impl Sink {
                 ops.push(op);
                 Ok(())
             }
-            Out::Stream => match &self.tx {
-                Some(tx) if tx.send(Msg::Op(op)).is_ok() => Ok(()),
-                _ => Err(ReplayStopped.into()),
-            },
+            Out::Stream { batch } => {
+                batch.push(op);
+                if batch.len() >= STREAM_BATCH { self.send_batch() } else { Ok(()) }
+            }
+        }
+    }
+
+    /// Sends a streamed recording's pending steps.
+    fn send_batch(&mut self) -> Result<()> {
+        let Out::Stream { batch } = &mut self.out else { return Ok(()) };
+        if batch.is_empty() {
+            return Ok(());
+        }
+        let ops = std::mem::replace(batch, Vec::with_capacity(STREAM_BATCH));
+        match &self.tx {
+            Some(tx) if tx.send(Msg::Ops(ops)).is_ok() => Ok(()),
+            _ => Err(ReplayStopped.into()),
         }
     }
 
@@ -2206,7 +2226,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
             q.finish()?;
             Ok(r)
         });
-        let mut sink = Sink::new(Out::Stream, Some(tx), opts);
+        let mut sink = Sink::new(Out::Stream { batch: Vec::with_capacity(STREAM_BATCH) }, Some(tx), opts);
         let rec = rayon::scope(|sc| record_all(s, opts, &mut sink, sc));
         // The channel closes with the last sender: the sink's here, the map tasks' at the end of
         // the scope.
@@ -2225,6 +2245,7 @@ pub fn run(s: &Scenario, opts: &Options) -> Result<LinCov> {
 fn record_all<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Scope<'s>) -> Result<Recorded> {
     let rec = record_run(s, opts, sink, sc)?;
     sink.close_block(sc)?;
+    sink.send_batch()?;
     Ok(rec)
 }
 
