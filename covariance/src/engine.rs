@@ -223,8 +223,9 @@ pub struct LinCov {
     pub pdi_time_sigma_s: f64,
     /// Whether the PDI was shaped.
     pub shaped: bool,
-    /// Largest relative difference, over every frame and every diagonal element, between the
-    /// LinCov onboard covariance P̂ and the covariance the flight software carried on the reference;
+    /// Largest relative difference, over every diagonal element, between the LinCov onboard
+    /// covariance P̂ and the covariance the flight software carried on the reference, wherever it
+    /// changed (every covariance epoch, measurement update and model reset of the reference);
     /// `None` for a run replayed on a reference recorded with another filter configuration (the
     /// flight software flew that one).
     pub p_hat_vs_fsw_max_rel: Option<f64>,

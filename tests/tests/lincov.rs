@@ -17,9 +17,10 @@ fn baseline_lincov_matches_the_flight_software_and_the_shaping_property() {
     let l = run(&s, &opts).expect("LinCov runs to touchdown with C_A positive semi-definite");
     let d = l.p_hat_vs_fsw_max_rel.expect("the run's own reference");
     eprintln!("P̂ vs fsw: {d:.3e}; min scaled eigenvalue at events {:.3e}", l.min_rel_eigenvalue);
-    // 1. P̂ equals the flight software's covariance along the whole trajectory (every frame, every
-    //    diagonal element). The two run the same code on the same schedule at the same estimates;
-    //    1e-6 is the bound, round-off differences are ~1e-10.
+    // 1. P̂ equals the flight software's covariance along the whole trajectory (every diagonal
+    //    element wherever the covariance changes: each epoch, update and model reset, ~6,000
+    //    points). The replay's P̂ and the flight software run the same code on the same schedule
+    //    at the same estimates; 1e-6 is the bound, round-off differences are ~1e-10.
     assert!(d < 1e-6, "P̂ differs from the flight software's by {d:.3e}");
     // 2. Right after the great-circle-triggered PDI the estimated range is exactly the trigger
     //    value, so the true downrange position dispersion relative to the site is the downrange
