@@ -63,7 +63,8 @@ pub fn event_table(l: &LinCov) -> String {
     if let Some(d) = l.p_hat_vs_fsw_max_rel {
         let _ = writeln!(
             out,
-            "\nonboard covariance vs flight software: max relative difference of the diagonal {d:.2e} over {} frames",
+            "\nonboard covariance vs flight software: max relative difference of the diagonal {d:.2e} (every epoch, \
+             update and reset of {} frames)",
             l.frames
         );
     }
