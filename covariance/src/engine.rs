@@ -2271,8 +2271,9 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     let dt = frame_ns as f64 * 1e-9;
     let p0 = initial_covariance(&spec, &x0);
     // The recording's copy of the onboard filter carries the estimate as the flight software
-    // propagates it and the interval accumulators (the replay's inputs); the onboard covariance
-    // itself is the replay's, which is compared with the flight software's there.
+    // propagates it and the interval accumulators (the replay's inputs), restored from the flight
+    // software's on the frames that use them (below); the onboard covariance itself is the
+    // replay's, which is compared with the flight software's there.
     let mut phat = Filter::new(x0, p0, &spec, dt);
     let fresh_interval = phat.interval_state();
     let model = *phat.model();
@@ -2336,6 +2337,22 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
         let c_prev = fsw.gnc().last_thrust_body();
         // --- The frame's propagation (truth, IMU, filter) ----------------------------------------
         let mut epoch = false;
+        // The recording needs the filter's propagated (pre-update) state only at a covariance
+        // epoch, a frame with an aiding sample (an update may follow) and near the range where
+        // the filter switches its terrain and map models: within two frames' travel and 10 m (the
+        // site's rotation moves the range by 0.1 m per frame) of it, from the estimate before
+        // the frame.
+        let epoch_due = gap > 0 && (propagated_ns + frame_ns) / epoch_ns > propagated_ns / epoch_ns;
+        let aiding = sf.star_tracker.present
+            || sf.altimeter_m.present
+            || sf.trn_body_m.present
+            || sf.velocimeter_body_m_s.present;
+        let near_switch = (!near_site || !near_map) && {
+            let r = fsw::trigger::great_circle(&nav_prev.r, &nav_prev.r_site, R_MOON_M).rho_m;
+            let margin = 2.0 * nav_prev.v.norm() * dt + 10.0;
+            r < spec.altimeter_near_site_range_m.max(spec.map_switch_range_m) + margin
+        };
+        let filter_used = epoch_due || aiding || near_switch;
         if gap > 0 {
             let inputs = PreInputs {
                 x_prev: prev_truth,
@@ -2357,13 +2374,15 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             // The plant's parameter processes: time and surface distance since their last step.
             param_dt += dt;
             param_ds += horizontal_surface_speed(&prev_truth.r_mci, &prev_truth.v_mci) * dt;
-            // The onboard covariance, on the flight software's schedule.
-            phat.x = nav_prev;
-            phat.gyro_correction(&imu.omega_raw);
-            phat.propagate_frame(&imu, dt);
-            let before = propagated_ns / epoch_ns;
+            // The onboard filter's state after this frame's propagation, where the recording uses
+            // it: the flight software's as it stands, then the frame propagated by the same code.
+            if filter_used {
+                phat.restore_interval_state(&fsw.filter().interval_state());
+                phat.gyro_correction(&imu.omega_raw);
+                phat.propagate_frame(&imu, dt);
+            }
             propagated_ns += frame_ns;
-            if propagated_ns / epoch_ns > before {
+            if epoch_due {
                 sink.emit(Op::PhatSync(Box::new(phat.interval_state())))?;
                 sink.emit(Op::PhatPropagate)?;
                 // The accumulators restart, as the propagation leaves them.
@@ -2396,7 +2415,8 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             sink.emit(Op::TruthMapReset(enu_axes(&plant.site().r_mci(0.0).normalize())))?;
         }
         let mut touched = epoch;
-        let est_range = fsw::trigger::great_circle(&phat.x.r, &phat.x.r_site, R_MOON_M).rho_m;
+        let est_range =
+            if filter_used { fsw::trigger::great_circle(&phat.x.r, &phat.x.r_site, R_MOON_M).rho_m } else { f64::INFINITY };
         if !near_site && est_range < spec.altimeter_near_site_range_m {
             near_site = true;
             sink.flush(&mut iv, sc)?;
