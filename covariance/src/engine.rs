@@ -408,8 +408,8 @@ impl Frame {
             gw.column_mut(c).scale_mut(*wc);
         }
         Frame {
-            a: pm.m.fixed_columns::<{ loc::NF }>(0).into_owned(),
-            b: pm.m.fixed_columns::<{ loc::NCP }>(loc::NF).into_owned(),
+            a: crate::mm::columns(&pm.m, 0),
+            b: crate::mm::columns(&pm.m, loc::NF),
             dc,
             decay: pm.nav_decay,
             rot: *rz,
@@ -542,7 +542,7 @@ impl Acc {
     /// Composes a map `m` (fast rows over the local vector now) and the white noise `q_add` it
     /// adds to the fast states.
     fn compose(&mut self, m: &LocalRows<{ loc::NF }>, q_add: &SMatrix<f64, { loc::NF }, { loc::NF }>) {
-        let m_ff = m.fixed_columns::<{ loc::NF }>(0).into_owned();
+        let m_ff: SMatrix<f64, { loc::NF }, { loc::NF }> = crate::mm::columns(m, 0);
         let mut new_phi = crate::mm::mul(&m_ff, &self.phi);
         for c in 0..loc::NCP {
             let lc = loc::NF + c;
@@ -571,7 +571,7 @@ impl Acc {
     fn guidance(&mut self, g: &LocalRows<6>) {
         const NF: usize = loc::NF;
         const G: usize = loc::M_GA;
-        let g_ff = g.fixed_columns::<NF>(0).into_owned();
+        let g_ff: SMatrix<f64, 6, NF> = crate::mm::columns(g, 0);
         // Rows: g over the interval-start local vector (the slow columns through their factors
         // and the estimated site's rotation, as in `compose`).
         let mut rows = g_ff * self.phi;
@@ -1066,8 +1066,8 @@ fn pre_map(
     }
     full.fixed_rows_mut::<3>(loc::M_CMD).copy_from(&a_cmd);
     PreMap {
-        m: full.fixed_columns::<{ loc::NL }>(0).into_owned(),
-        gamma: full.fixed_columns::<NW>(loc::NL).into_owned(),
+        m: crate::mm::columns(&full, 0),
+        gamma: crate::mm::columns(&full, loc::NL),
         nav_decay: d,
     }
 }

@@ -28,6 +28,12 @@ pub fn mul<const M: usize, const K: usize, const N: usize>(
     c
 }
 
+/// Columns `first..first + K` of `m`, copied as one contiguous run of the column-major storage
+/// (nalgebra's `fixed_columns(..).into_owned()` copies element by element through an iterator).
+pub fn columns<const R: usize, const C: usize, const K: usize>(m: &SMatrix<f64, R, C>, first: usize) -> SMatrix<f64, R, K> {
+    SMatrix::<f64, R, K>::from_column_slice(&m.as_slice()[first * R..(first + K) * R])
+}
+
 /// `a · q · aᵀ` for a symmetric `q`.
 pub fn sandwich<const M: usize>(a: &SMatrix<f64, M, M>, q: &SMatrix<f64, M, M>) -> SMatrix<f64, M, M> {
     // q aᵀ = (a q)ᵀ for symmetric q.
@@ -48,5 +54,6 @@ mod tests {
         let q = g * g.transpose();
         let s = SMatrix::<f64, 5, 5>::from_fn(|i, j| (i as f64 - j as f64) * 0.2);
         assert!((sandwich(&s, &q) - s * q * s.transpose()).abs().max() < 1e-12);
+        assert_eq!(columns::<5, 3, 2>(&a, 1), a.fixed_columns::<2>(1).into_owned());
     }
 }
