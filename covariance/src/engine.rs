@@ -1065,11 +1065,7 @@ fn pre_map(
         full[(loc::M_GA + k, loc::M_GA + k)] = 1.0;
     }
     full.fixed_rows_mut::<3>(loc::M_CMD).copy_from(&a_cmd);
-    PreMap {
-        m: crate::mm::columns(&full, 0),
-        gamma: crate::mm::columns(&full, loc::NL),
-        nav_decay: d,
-    }
+    PreMap { m: crate::mm::columns(&full, 0), gamma: crate::mm::columns(&full, loc::NL), nav_decay: d }
 }
 
 /// A measurement's residual as a function of the truth (for its truth sensitivity).
@@ -2415,8 +2411,11 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             sink.emit(Op::TruthMapReset(enu_axes(&plant.site().r_mci(0.0).normalize())))?;
         }
         let mut touched = epoch;
-        let est_range =
-            if filter_used { fsw::trigger::great_circle(&phat.x.r, &phat.x.r_site, R_MOON_M).rho_m } else { f64::INFINITY };
+        let est_range = if filter_used {
+            fsw::trigger::great_circle(&phat.x.r, &phat.x.r_site, R_MOON_M).rho_m
+        } else {
+            f64::INFINITY
+        };
         if !near_site && est_range < spec.altimeter_near_site_range_m {
             near_site = true;
             sink.flush(&mut iv, sc)?;

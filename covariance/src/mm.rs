@@ -30,7 +30,10 @@ pub fn mul<const M: usize, const K: usize, const N: usize>(
 
 /// Columns `first..first + K` of `m`, copied as one contiguous run of the column-major storage
 /// (nalgebra's `fixed_columns(..).into_owned()` copies element by element through an iterator).
-pub fn columns<const R: usize, const C: usize, const K: usize>(m: &SMatrix<f64, R, C>, first: usize) -> SMatrix<f64, R, K> {
+pub fn columns<const R: usize, const C: usize, const K: usize>(
+    m: &SMatrix<f64, R, C>,
+    first: usize,
+) -> SMatrix<f64, R, K> {
     SMatrix::<f64, R, K>::from_column_slice(&m.as_slice()[first * R..(first + K) * R])
 }
 
