@@ -302,7 +302,7 @@ struct Acc {
     rot_h: Mat3,
     /// A frame map held over consecutive coast frames, their count, and the inputs of the latest
     /// of them (its map is evaluated when the run of frames is composed).
-    held: Option<(Frame, u32, Option<PreInputs>)>,
+    held: Option<(Box<Frame>, u32, Option<PreInputs>)>,
 }
 
 /// What [`pre_map`] needs for one frame.
@@ -365,7 +365,7 @@ struct FrameCtx {
 }
 
 impl FrameCtx {
-    fn frame(&self, i: &PreInputs) -> Frame {
+    fn frame(&self, i: &PreInputs) -> Box<Frame> {
         let pm = pre_map(
             &self.vehicle,
             &i.x_prev,
@@ -377,7 +377,7 @@ impl FrameCtx {
             &self.model,
             self.dt,
         );
-        Frame::new(&pm, &self.w, &self.rz)
+        Box::new(Frame::new(&pm, &self.w, &self.rz))
     }
 }
 
@@ -418,65 +418,80 @@ impl Frame {
     }
 
     /// `self` then `y`.
-    fn then(&self, y: &Frame) -> Frame {
-        let mut by = y.b;
+    fn then(&self, y: &Frame) -> Box<Frame> {
+        let mut z = Box::new(self.clone());
+        self.then_into(y, &mut z);
+        z
+    }
+
+    /// `z ← self then y`: every field of `z` is written, none is read (the products go straight
+    /// into `z`, without temporaries of the whole map).
+    fn then_into(&self, y: &Frame, z: &mut Frame) {
+        crate::mm::gemm(1.0, &y.a, &self.a, 0.0, &mut z.a);
+        // The coupled columns: `y`'s through `self`'s factors (the estimated site's through its
+        // rotation), plus `y`'s fast rows through `self`'s coupling.
+        z.b.copy_from(&y.b);
         for c in 0..loc::NCP {
             let lc = loc::NF + c;
             if (loc::H_SITE..loc::H_SITE + 3).contains(&lc) {
                 continue;
             }
-            by.column_mut(c).scale_mut(self.dc[c]);
+            z.b.column_mut(c).scale_mut(self.dc[c]);
         }
         let site = loc::H_SITE - loc::NF;
         let bs = y.b.fixed_columns::<3>(site) * self.rot;
-        by.fixed_columns_mut::<3>(site).copy_from(&bs);
-        let mut dc = [1.0; loc::NCP];
-        for (c, f) in dc.iter_mut().enumerate() {
+        z.b.fixed_columns_mut::<3>(site).copy_from(&bs);
+        crate::mm::gemm(1.0, &y.a, &self.b, 1.0, &mut z.b);
+        for (c, f) in z.dc.iter_mut().enumerate() {
             *f = self.dc[c] * y.dc[c];
         }
-        Frame {
-            a: crate::mm::mul(&y.a, &self.a),
-            b: crate::mm::mul(&y.a, &self.b) + by,
-            dc,
-            decay: self.decay.component_mul(&y.decay),
-            rot: y.rot * self.rot,
-            q: crate::mm::sandwich(&y.a, &self.q) + y.q,
-        }
+        z.decay = self.decay.component_mul(&y.decay);
+        z.rot = y.rot * self.rot;
+        // y.a self.q y.aᵀ + y.q, with self.q y.aᵀ = (y.a self.q)ᵀ (symmetric self.q).
+        let w = crate::mm::mul(&y.a, &self.q).transpose();
+        z.q.copy_from(&y.q);
+        crate::mm::gemm(1.0, &y.a, &w, 1.0, &mut z.q);
     }
 
     /// The mean of two frame maps.
-    fn mean(&self, o: &Frame) -> Frame {
+    fn mean(&self, o: &Frame) -> Box<Frame> {
         let mut dc = [1.0; loc::NCP];
         for (c, f) in dc.iter_mut().enumerate() {
             *f = 0.5 * (self.dc[c] + o.dc[c]);
         }
-        Frame {
+        Box::new(Frame {
             a: (self.a + o.a) * 0.5,
             b: (self.b + o.b) * 0.5,
             dc,
             decay: (self.decay + o.decay) * 0.5,
             rot: self.rot,
             q: (self.q + o.q) * 0.5,
-        }
+        })
     }
 
     /// `n` identical frames (binary powering: the powers of one map commute).
-    fn power(&self, mut n: u32) -> Frame {
-        let mut base = self.clone();
-        let mut out: Option<Frame> = None;
+    fn power(self: Box<Frame>, mut n: u32) -> Box<Frame> {
+        let mut base = self;
+        // Scratch: every field is overwritten before it is read.
+        let mut tmp = base.clone();
+        let mut out: Option<Box<Frame>> = None;
         while n > 0 {
             if n & 1 == 1 {
-                out = Some(match out {
-                    None => base.clone(),
-                    Some(o) => o.then(&base),
-                });
+                match &mut out {
+                    None => out = Some(base.clone()),
+                    Some(o) => {
+                        o.then_into(&base, &mut tmp);
+                        std::mem::swap(o, &mut tmp);
+                    }
+                }
             }
             n >>= 1;
             if n > 0 {
-                base = base.then(&base);
+                base.then_into(&base, &mut tmp);
+                std::mem::swap(&mut base, &mut tmp);
             }
         }
-        out.unwrap_or_else(|| self.clone())
+        out.unwrap_or(base)
     }
 }
 
@@ -516,12 +531,7 @@ impl Acc {
             Some(i) => f.mean(&ctx.frame(&i)),
             None => f,
         };
-        let p = f.power(n);
-        let mut m = LocalRows::<{ loc::NF }>::zeros();
-        m.fixed_columns_mut::<{ loc::NF }>(0).copy_from(&p.a);
-        m.fixed_columns_mut::<{ loc::NCP }>(loc::NF).copy_from(&p.b);
-        self.compose(&m, &p.q);
-        self.slow_frame(&p.decay, &p.rot);
+        self.apply_frame(&f.power(n));
     }
 
     /// The interval's map as it stands (held frames composed).
@@ -532,37 +542,36 @@ impl Acc {
 
     /// Composes one frame given directly.
     fn apply_frame(&mut self, f: &Frame) {
-        let mut m = LocalRows::<{ loc::NF }>::zeros();
-        m.fixed_columns_mut::<{ loc::NF }>(0).copy_from(&f.a);
-        m.fixed_columns_mut::<{ loc::NCP }>(loc::NF).copy_from(&f.b);
-        self.compose(&m, &f.q);
+        self.compose(f);
         self.slow_frame(&f.decay, &f.rot);
     }
 
-    /// Composes a map `m` (fast rows over the local vector now) and the white noise `q_add` it
-    /// adds to the fast states.
-    fn compose(&mut self, m: &LocalRows<{ loc::NF }>, q_add: &SMatrix<f64, { loc::NF }, { loc::NF }>) {
-        let m_ff: SMatrix<f64, { loc::NF }, { loc::NF }> = crate::mm::columns(m, 0);
-        let mut new_phi = crate::mm::mul(&m_ff, &self.phi);
+    /// Composes the fast rows of a frame map `f` (over the local vector now) and the white
+    /// noise it adds to the fast states.
+    fn compose(&mut self, f: &Frame) {
+        let mut new_phi = LocalRows::<{ loc::NF }>::zeros();
+        crate::mm::gemm(1.0, &f.a, &self.phi, 0.0, &mut new_phi);
         for c in 0..loc::NCP {
             let lc = loc::NF + c;
-            let a = LOCAL_TO_AUG[lc];
             if (loc::H_SITE..loc::H_SITE + 3).contains(&lc) {
                 continue;
             }
-            let f = self.slow[a];
+            let s = self.slow[LOCAL_TO_AUG[lc]];
             for r in 0..loc::NF {
-                new_phi[(r, lc)] += m[(r, lc)] * f;
+                new_phi[(r, lc)] += f.b[(r, c)] * s;
             }
         }
-        let ms = m.fixed_columns::<3>(loc::H_SITE) * self.rot_h;
+        let ms = f.b.fixed_columns::<3>(loc::H_SITE - loc::NF) * self.rot_h;
         for r in 0..loc::NF {
             for k in 0..3 {
                 new_phi[(r, loc::H_SITE + k)] += ms[(r, k)];
             }
         }
         self.phi = new_phi;
-        self.q = crate::mm::sandwich(&m_ff, &self.q) + q_add;
+        let w = crate::mm::mul(&f.a, &self.q).transpose();
+        let mut q = f.q;
+        crate::mm::gemm(1.0, &f.a, &w, 1.0, &mut q);
+        self.q = q;
     }
 
     /// Composes a guidance step: the held guidance's six rows become `g` (over the local vector
@@ -1739,7 +1748,7 @@ fn guidance_frame(g: &LocalRows<6>) -> Frame {
 
 /// The map of a run of powered frames (between guidance steps): the central frame's map (the
 /// mean of the two central ones for an even count) powered over the run.
-fn held_frames(jobs: &[Job], ctx: &FrameCtx) -> Frame {
+fn held_frames(jobs: &[Job], ctx: &FrameCtx) -> Box<Frame> {
     let n = jobs.len();
     let frame = |k: usize| match &jobs[k] {
         Job::Frame(i) => Some(ctx.frame(i)),
@@ -1755,7 +1764,7 @@ fn held_frames(jobs: &[Job], ctx: &FrameCtx) -> Frame {
 
 /// The map of one complete guidance cycle (`jobs`: its frames, then its guidance step): its
 /// frames held ([`held_frames`]), then the guidance step.
-fn cycle_map(jobs: &[Job], ctx: &FrameCtx) -> Frame {
+fn cycle_map(jobs: &[Job], ctx: &FrameCtx) -> Box<Frame> {
     let d = ctx.cycle;
     let Job::Guidance(g) = &jobs[d] else {
         unreachable!("held_cycles admits only complete cycles: frames, then the guidance step")
@@ -1766,11 +1775,11 @@ fn cycle_map(jobs: &[Job], ctx: &FrameCtx) -> Frame {
 /// The map of `n` consecutive complete guidance cycles: split into blocks of at most
 /// `ctx.block` cycles, as even as can be, each block the power of its central cycle's map (the
 /// mean of the two central ones for an even count), composed in order.
-fn cycles_map(jobs: &[Job], n: usize, ctx: &FrameCtx) -> Frame {
+fn cycles_map(jobs: &[Job], n: usize, ctx: &FrameCtx) -> Box<Frame> {
     let w = ctx.cycle + 1;
     let cycle = |k: usize| cycle_map(&jobs[k * w..(k + 1) * w], ctx);
     let blocks = n.div_ceil(ctx.block.max(1));
-    let mut out: Option<Frame> = None;
+    let mut out: Option<Box<Frame>> = None;
     let mut start = 0;
     for b in 0..blocks {
         let len = n / blocks + usize::from(b < n % blocks);
@@ -2980,7 +2989,7 @@ mod tests {
         assert!(diff < 1e-12, "structured vs dense: {diff:.3e}");
         // Binary powering equals repeated composition.
         let f = &frames[0];
-        let p = f.power(5);
+        let p = Box::new(f.clone()).power(5);
         let r = f.then(f).then(f).then(f).then(f);
         let d = (p.a - r.a).abs().max() + (p.b - r.b).abs().max() + (p.q - r.q).abs().max();
         assert!(d < 1e-12, "power vs composition: {d:.3e}");
