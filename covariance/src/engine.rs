@@ -1305,14 +1305,15 @@ impl MapOp {
         rot_t: Mat3,
         rot_h: Mat3,
     ) -> MapOp {
-        let cols: Vec<(usize, Vec<usize>)> = (0..loc::NL)
-            .map(|l| (l, (0..loc::NF).filter(|&i| phi[(i, l)] != 0.0).collect::<Vec<_>>()))
-            .filter(|(_, r)| !r.is_empty())
-            .collect();
-        let nnz: usize = cols.iter().map(|(_, r)| r.len()).sum();
+        let nnz = phi.iter().filter(|v| **v != 0.0).count();
         // An axpy per nonzero against the blocked product of the dense rows: the sparse form
         // wins below about a quarter of the entries.
-        let sparse = (4 * nnz <= loc::NF * loc::NL).then_some(cols);
+        let sparse = (4 * nnz <= loc::NF * loc::NL).then(|| {
+            (0..loc::NL)
+                .map(|l| (l, (0..loc::NF).filter(|&i| phi[(i, l)] != 0.0).collect::<Vec<_>>()))
+                .filter(|(_, r)| !r.is_empty())
+                .collect()
+        });
         MapOp { phi, q, slow, rot_t, rot_h, sparse }
     }
 }
