@@ -2962,6 +2962,36 @@ mod tests {
         }
     }
 
+    /// A guidance step composed on the held guidance's six rows (`Acc::guidance`) equals the
+    /// general composition of its map (the identity but for those rows; `guidance_frame`), after
+    /// frames that gave the accumulator slow factors, a site rotation and noise. 1e-13 relative:
+    /// the same sums in another order.
+    #[test]
+    fn guidance_step_equals_its_full_composition() {
+        let mut k = 11u64;
+        let (f1, f2) = (random_frame(&mut k), random_frame(&mut k));
+        let g = LocalRows::<6>::from_fn(|_, _| rnd(&mut k));
+        let mut rows = Acc::new();
+        rows.apply_frame(&f1);
+        rows.apply_frame(&f2);
+        let mut full = Acc::new();
+        full.apply_frame(&f1);
+        full.apply_frame(&f2);
+        rows.guidance(&g);
+        full.apply_frame(&guidance_frame(&g));
+        let rel = |x: f64, y: f64, top: f64| (x - y).abs() / top;
+        let top_phi = full.phi.abs().max();
+        let top_q = full.q.abs().max();
+        let d_phi = rows.phi.iter().zip(full.phi.iter()).fold(0.0f64, |m, (x, y)| m.max(rel(*x, *y, top_phi)));
+        let d_q = rows.q.iter().zip(full.q.iter()).fold(0.0f64, |m, (x, y)| m.max(rel(*x, *y, top_q)));
+        assert!(d_phi < 1e-13 && d_q < 1e-13, "rows {d_phi:.3e}, noise {d_q:.3e}");
+        // The step changed the held guidance's rows: the check compares something.
+        let mut before = Acc::new();
+        before.apply_frame(&f1);
+        before.apply_frame(&f2);
+        assert!((before.phi - rows.phi).abs().max() > 0.1 * top_phi);
+    }
+
     #[test]
     fn structured_propagation_equals_the_dense_one() {
         let mut k = 7u64;
