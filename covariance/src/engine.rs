@@ -546,28 +546,39 @@ impl Acc {
         self.slow_frame(&f.decay, &f.rot);
     }
 
-    /// Composes the fast rows of a frame map `f` (over the local vector now) and the white
-    /// noise it adds to the fast states.
-    fn compose(&mut self, f: &Frame) {
-        let mut new_phi = LocalRows::<{ loc::NF }>::zeros();
-        crate::mm::gemm(1.0, &f.a, &self.phi, 0.0, &mut new_phi);
+    /// Rows `[a | b]` over the local vector now (`a` on the fast states, `b` on the coupled
+    /// ones), carried back to the local vector at the interval start: `a` through the
+    /// accumulated fast rows, `b` through the slow factors and the estimated site's rotation.
+    fn to_start<const R: usize>(
+        &self,
+        a: &SMatrix<f64, R, { loc::NF }>,
+        b: &SMatrix<f64, R, { loc::NCP }>,
+    ) -> LocalRows<R> {
+        let mut out = LocalRows::<R>::zeros();
+        crate::mm::gemm(1.0, a, &self.phi, 0.0, &mut out);
         for c in 0..loc::NCP {
             let lc = loc::NF + c;
             if (loc::H_SITE..loc::H_SITE + 3).contains(&lc) {
                 continue;
             }
             let s = self.slow[LOCAL_TO_AUG[lc]];
-            for r in 0..loc::NF {
-                new_phi[(r, lc)] += f.b[(r, c)] * s;
+            for r in 0..R {
+                out[(r, lc)] += b[(r, c)] * s;
             }
         }
-        let ms = f.b.fixed_columns::<3>(loc::H_SITE - loc::NF) * self.rot_h;
-        for r in 0..loc::NF {
+        let bs = b.fixed_columns::<3>(loc::H_SITE - loc::NF) * self.rot_h;
+        for r in 0..R {
             for k in 0..3 {
-                new_phi[(r, loc::H_SITE + k)] += ms[(r, k)];
+                out[(r, loc::H_SITE + k)] += bs[(r, k)];
             }
         }
-        self.phi = new_phi;
+        out
+    }
+
+    /// Composes the fast rows of a frame map `f` (over the local vector now) and the white
+    /// noise it adds to the fast states.
+    fn compose(&mut self, f: &Frame) {
+        self.phi = self.to_start(&f.a, &f.b);
         let w = crate::mm::mul(&f.a, &self.q).transpose();
         let mut q = f.q;
         crate::mm::gemm(1.0, &f.a, &w, 1.0, &mut q);
@@ -581,25 +592,7 @@ impl Acc {
         const NF: usize = loc::NF;
         const G: usize = loc::M_GA;
         let g_ff: SMatrix<f64, 6, NF> = crate::mm::columns(g, 0);
-        // Rows: g over the interval-start local vector (the slow columns through their factors
-        // and the estimated site's rotation, as in `compose`).
-        let mut rows = g_ff * self.phi;
-        for c in 0..loc::NCP {
-            let lc = NF + c;
-            if (loc::H_SITE..loc::H_SITE + 3).contains(&lc) {
-                continue;
-            }
-            let f = self.slow[LOCAL_TO_AUG[lc]];
-            for r in 0..6 {
-                rows[(r, lc)] += g[(r, lc)] * f;
-            }
-        }
-        let gs = g.fixed_columns::<3>(loc::H_SITE) * self.rot_h;
-        for r in 0..6 {
-            for k in 0..3 {
-                rows[(r, loc::H_SITE + k)] += gs[(r, k)];
-            }
-        }
+        let rows = self.to_start(&g_ff, &crate::mm::columns(g, NF));
         self.phi.fixed_rows_mut::<6>(G).copy_from(&rows);
         // Noise: M Q Mᵀ with M the identity but for the six rows g_ff.
         let gq = g_ff * self.q; // 6 × NF, the new rows of Q outside the 6 × 6 block
