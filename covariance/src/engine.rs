@@ -2250,8 +2250,8 @@ fn record_all<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
 }
 
 /// Flies the reference of `s` (the partition on the noise-free plant) and emits the covariance
-/// steps along it; the onboard covariance is carried alongside by the flight software's filter
-/// code and compared with the flight software's at every frame.
+/// steps along it, with the flight software's reported covariance diagonal wherever it changes
+/// (the replay carries the onboard covariance by the flight software's filter code and compares).
 #[allow(clippy::too_many_lines)]
 fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Scope<'s>) -> Result<Recorded> {
     let cfg = PartitionConfig::from_scenario(s);
@@ -2958,7 +2958,7 @@ mod tests {
     /// A guidance step composed on the held guidance's six rows (`Acc::guidance`) equals the
     /// general composition of its map (the identity but for those rows; `guidance_frame`), after
     /// frames that gave the accumulator slow factors, a site rotation and noise. 1e-13 relative:
-    /// the same sums in another order.
+    /// the same products (the noise's six rows are summed in another order).
     #[test]
     fn guidance_step_equals_its_full_composition() {
         let mut k = 11u64;
