@@ -3,7 +3,7 @@
 //! independent, so the groups' variances add up to the full run's exactly: the root-sum-square
 //! column checks that.
 
-use crate::engine::{Event, LinCov, Options, run};
+use crate::engine::{Event, LinCov, Options, Tape};
 use crate::sources::{Group, Sources};
 use anyhow::Result;
 use rayon::prelude::*;
@@ -71,15 +71,19 @@ pub struct Budget {
     pub rss_mismatch: f64,
 }
 
-/// Runs the budget: the full analysis and one per group, in parallel.
+/// Runs the budget: the full analysis and one per group, replayed in parallel on one recording
+/// of the reference (its maps carry each group's process noise apart: [`Options::split_noise`]).
+/// Each group's run equals its own [`crate::run`] with only that group on.
 pub fn budget(s: &interfaces::scenario::Scenario, opts: &Options) -> Result<Budget> {
+    let tape = Tape::record(s, &Options { split_noise: true, sources: Sources::all(), ..*opts })?;
     let mut cases: Vec<Option<Group>> = vec![None];
     cases.extend(Group::ALL.iter().map(|&g| Some(g)));
     let runs: Vec<Result<(Option<Group>, Quantities)>> = cases
         .par_iter()
         .map(|g| {
             let sources = g.map_or_else(Sources::all, Sources::only);
-            let l = run(s, &Options { sources, ..*opts })
+            let l = tape
+                .replay_sources(s, sources)
                 .map_err(|e| e.context(format!("group {}", g.map_or("all", |g| g.name()))))?;
             Ok((*g, quantities(&l)))
         })

@@ -39,6 +39,15 @@ use sim::processes::Markov3;
 /// acceleration (MCI), random angular acceleration (body), gyro and accelerometer random walk.
 const NW: usize = 18;
 
+/// The error-source groups of the white noise inputs, six inputs each in the order of [`NW`]:
+/// the actuators' (thrust and torque noise), the gravity's (random accelerations), the IMU's
+/// (random walks). With [`Options::split_noise`] the maps carry each group's noise apart.
+const NOISE_GROUPS: [Group; 3] = [Group::Actuators, Group::Gravity, Group::Imu];
+
+/// The fast states' white-noise covariance of a map (per noise group with
+/// [`Options::split_noise`], else one, the sum).
+type FastQ = SMatrix<f64, { loc::NF }, { loc::NF }>;
+
 /// The ground's initial state vector for the filter: the nominal initial state, nominal site,
 /// zero error parameters (what every run's filter starts from).
 pub fn initial_estimate(s: &Scenario) -> Estimate {
@@ -104,6 +113,11 @@ pub struct Options {
     /// is flown, and a replay thread applies the steps as their maps arrive ([`run`]) or a
     /// [`Tape`] keeps them; the results are the same bit for bit.
     pub sequential: bool,
+    /// Keep the white process noise of the maps apart by error-source group (actuators,
+    /// gravity, IMU) and weight it by `sources` in the replay, instead of in the maps: one
+    /// recording ([`Tape`]) then serves runs with any `sources` ([`Tape::replay_sources`]; the
+    /// error budget records once). The maps' noise products are made three times over.
+    pub split_noise: bool,
 }
 
 impl Default for Options {
@@ -118,6 +132,7 @@ impl Default for Options {
             held_cycles: 1,
             dense: false,
             sequential: false,
+            split_noise: false,
         }
     }
 }
@@ -293,8 +308,8 @@ impl LinCov {
 struct Acc {
     /// Fast rows over the local vector at the interval start.
     phi: LocalRows<{ loc::NF }>,
-    /// Fast white-noise covariance accumulated over the interval.
-    q: SMatrix<f64, { loc::NF }, { loc::NF }>,
+    /// Fast white-noise covariance accumulated over the interval (per noise group, or one).
+    q: Vec<FastQ>,
     /// Diagonal factors of the slow states (sites excepted).
     slow: Vec<f64>,
     /// Accumulated rotations of the truth and estimated sites.
@@ -362,9 +377,16 @@ struct FrameCtx {
     block: usize,
     /// Counts the context's changes (held coast intervals share a map only within one).
     version: u32,
+    /// The noise of each group apart ([`Options::split_noise`]).
+    split: bool,
 }
 
 impl FrameCtx {
+    /// The number of noise groups the maps carry apart (1: their sum).
+    fn groups(&self) -> usize {
+        if self.split { NOISE_GROUPS.len() } else { 1 }
+    }
+
     fn frame(&self, i: &PreInputs) -> Box<Frame> {
         let pm = pre_map(
             &self.vehicle,
@@ -377,7 +399,7 @@ impl FrameCtx {
             &self.model,
             self.dt,
         );
-        Box::new(Frame::new(&pm, &self.w, &self.rz))
+        Box::new(Frame::new(&pm, &self.w, &self.rz, self.split))
     }
 }
 
@@ -391,11 +413,12 @@ struct Frame {
     dc: [f64; loc::NCP],
     decay: SVector<f64, { fsw::nav::NP }>,
     rot: Mat3,
-    q: SMatrix<f64, { loc::NF }, { loc::NF }>,
+    /// Per noise group, or one (the sum).
+    q: Vec<FastQ>,
 }
 
 impl Frame {
-    fn new(pm: &PreMap, w: &[f64; NW], rz: &Mat3) -> Frame {
+    fn new(pm: &PreMap, w: &[f64; NW], rz: &Mat3, split: bool) -> Frame {
         let mut dc = [1.0; loc::NCP];
         for (c, f) in dc.iter_mut().enumerate() {
             let a = LOCAL_TO_AUG[loc::NF + c];
@@ -403,17 +426,24 @@ impl Frame {
                 *f = pm.nav_decay[a - H - fsw::nav::NC];
             }
         }
-        let mut gw = pm.gamma;
-        for (c, wc) in w.iter().enumerate() {
-            gw.column_mut(c).scale_mut(*wc);
-        }
+        // `Γ W Γᵀ`, with `W` masked to each group's inputs when split (the masked inputs' columns
+        // scaled by zero, as a run with that group off scales them: the same products).
+        let noise = |group: Option<usize>| {
+            let mut gw = pm.gamma;
+            for (c, wc) in w.iter().enumerate() {
+                let on = group.is_none_or(|g| c / (NW / NOISE_GROUPS.len()) == g);
+                gw.column_mut(c).scale_mut(if on { *wc } else { 0.0 });
+            }
+            crate::mm::mul(&gw, &pm.gamma.transpose())
+        };
+        let q = if split { (0..NOISE_GROUPS.len()).map(|g| noise(Some(g))).collect() } else { vec![noise(None)] };
         Frame {
             a: crate::mm::columns(&pm.m, 0),
             b: crate::mm::columns(&pm.m, loc::NF),
             dc,
             decay: pm.nav_decay,
             rot: *rz,
-            q: crate::mm::mul(&gw, &pm.gamma.transpose()),
+            q,
         }
     }
 
@@ -427,6 +457,7 @@ impl Frame {
     /// `z ← self then y`: every field of `z` is written, none is read (the products go straight
     /// into `z`, without temporaries of the whole map).
     fn then_into(&self, y: &Frame, z: &mut Frame) {
+        debug_assert!(self.q.len() == y.q.len() && z.q.len() == y.q.len(), "frames of different noise groups");
         crate::mm::gemm(1.0, &y.a, &self.a, 0.0, &mut z.a);
         // The coupled columns: `y`'s through `self`'s factors (the estimated site's through its
         // rotation), plus `y`'s fast rows through `self`'s coupling.
@@ -448,9 +479,11 @@ impl Frame {
         z.decay = self.decay.component_mul(&y.decay);
         z.rot = y.rot * self.rot;
         // y.a self.q y.aᵀ + y.q, with self.q y.aᵀ = (y.a self.q)ᵀ (symmetric self.q).
-        let w = crate::mm::mul(&y.a, &self.q).transpose();
-        z.q.copy_from(&y.q);
-        crate::mm::gemm(1.0, &y.a, &w, 1.0, &mut z.q);
+        for ((zq, sq), yq) in z.q.iter_mut().zip(&self.q).zip(&y.q) {
+            let w = crate::mm::mul(&y.a, sq).transpose();
+            zq.copy_from(yq);
+            crate::mm::gemm(1.0, &y.a, &w, 1.0, zq);
+        }
     }
 
     /// The mean of two frame maps.
@@ -465,7 +498,7 @@ impl Frame {
             dc,
             decay: (self.decay + o.decay) * 0.5,
             rot: self.rot,
-            q: (self.q + o.q) * 0.5,
+            q: self.q.iter().zip(&o.q).map(|(x, y)| (x + y) * 0.5).collect(),
         })
     }
 
@@ -496,14 +529,15 @@ impl Frame {
 }
 
 impl Acc {
-    fn new() -> Acc {
+    /// With `groups` noise groups kept apart (1: their sum).
+    fn new(groups: usize) -> Acc {
         let mut phi = LocalRows::<{ loc::NF }>::zeros();
         for i in 0..loc::NF {
             phi[(i, i)] = 1.0;
         }
         Acc {
             phi,
-            q: SMatrix::zeros(),
+            q: vec![FastQ::zeros(); groups],
             slow: vec![1.0; NA],
             rot_t: Mat3::identity(),
             rot_h: Mat3::identity(),
@@ -537,7 +571,7 @@ impl Acc {
     /// The interval's map as it stands (held frames composed).
     fn map(&mut self, ctx: &FrameCtx) -> MapOp {
         self.materialize(ctx);
-        MapOp::new(self.phi, self.q, self.slow.clone(), self.rot_t, self.rot_h)
+        MapOp::new(self.phi, self.q.clone(), self.slow.clone(), self.rot_t, self.rot_h)
     }
 
     /// Composes one frame given directly.
@@ -579,10 +613,12 @@ impl Acc {
     /// noise it adds to the fast states.
     fn compose(&mut self, f: &Frame) {
         self.phi = self.to_start(&f.a, &f.b);
-        let w = crate::mm::mul(&f.a, &self.q).transpose();
-        let mut q = f.q;
-        crate::mm::gemm(1.0, &f.a, &w, 1.0, &mut q);
-        self.q = q;
+        for (sq, fq) in self.q.iter_mut().zip(&f.q) {
+            let w = crate::mm::mul(&f.a, sq).transpose();
+            let mut q = *fq;
+            crate::mm::gemm(1.0, &f.a, &w, 1.0, &mut q);
+            *sq = q;
+        }
     }
 
     /// Composes a guidance step: the held guidance's six rows become `g` (over the local vector
@@ -595,17 +631,19 @@ impl Acc {
         let rows = self.to_start(&g_ff, &crate::mm::columns(g, NF));
         self.phi.fixed_rows_mut::<6>(G).copy_from(&rows);
         // Noise: M Q Mᵀ with M the identity but for the six rows g_ff.
-        let gq = g_ff * self.q; // 6 × NF, the new rows of Q outside the 6 × 6 block
-        let gqg = gq * g_ff.transpose();
-        for r in 0..6 {
-            for j in 0..NF {
-                self.q[(G + r, j)] = gq[(r, j)];
-                self.q[(j, G + r)] = gq[(r, j)];
+        for q in &mut self.q {
+            let gq = g_ff * *q; // 6 × NF, the new rows of Q outside the 6 × 6 block
+            let gqg = gq * g_ff.transpose();
+            for r in 0..6 {
+                for j in 0..NF {
+                    q[(G + r, j)] = gq[(r, j)];
+                    q[(j, G + r)] = gq[(r, j)];
+                }
             }
-        }
-        for r in 0..6 {
-            for k in 0..6 {
-                self.q[(G + r, G + k)] = 0.5 * (gqg[(r, k)] + gqg[(k, r)]);
+            for r in 0..6 {
+                for k in 0..6 {
+                    q[(G + r, G + k)] = 0.5 * (gqg[(r, k)] + gqg[(k, r)]);
+                }
             }
         }
     }
@@ -677,13 +715,13 @@ fn zt_dense(c: &DMatrix<f64>, phi: &LocalRows<{ loc::NF }>) -> DMatrix<f64> {
 
 /// `C ← Φ C Φᵀ + Q` for a map whose fast rows are `phi` (over the local vector), whose slow rows
 /// are the diagonal factors `slow` (sites excepted) and the site rotations, and whose white noise
-/// `q` reaches the fast states.
+/// `q` reaches the fast states (its groups' weighted by `weights`: see [`Replay::q_weights`]).
 ///
 /// `C` is symmetric, so its columns at the local indices are its local rows: `Zᵀ = C_{:,l} Φᵀ`
 /// (`NA × 35`) gives the new fast columns, `Φ Zᵀ_l + Q` the new fast block; the slow-slow block
 /// is only scaled and rotated. Only the fast block is symmetrized: every other entry is written
 /// from the same operands on both sides.
-fn propagate(c: &mut DMatrix<f64>, m: &MapOp) {
+fn propagate(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
     const NF: usize = loc::NF;
     let (phi, q, slow, rot_t, rot_h) = (&m.phi, &m.q, &m.slow, &m.rot_t, &m.rot_h);
     let fast = &LOCAL_TO_AUG[..NF];
@@ -720,7 +758,7 @@ fn propagate(c: &mut DMatrix<f64>, m: &MapOp) {
     // New fast block: Φ Zᵀ_l + Q, symmetrized.
     let zt_l = SMatrix::<f64, { loc::NL }, NF>::from_fn(|l, i| zt[(LOCAL_TO_AUG[l], i)]);
     let mut cff = crate::mm::mul(phi, &zt_l);
-    cff += q;
+    add_noise(&mut cff, q, weights);
     // Slow-slow block: D C D with the sites rotated (rows, then columns).
     let f: Vec<f64> = (0..NA).map(|a| if is_fast[a] || is_site[a] { 1.0 } else { slow[a] }).collect();
     // (The fast rows and columns, whose factor is one, are rewritten below.)
@@ -787,9 +825,22 @@ fn propagate(c: &mut DMatrix<f64>, m: &MapOp) {
     }
 }
 
+/// `out += Σ_g w_g q_g`: a group of weight one added as it is and one of weight zero not at all
+/// (a run with only some groups on adds exactly the noise its own maps carry).
+fn add_noise(out: &mut FastQ, q: &[FastQ], weights: &[f64]) {
+    assert_eq!(q.len(), weights.len(), "a map's noise groups and the replay's weights differ");
+    for (qg, &w) in q.iter().zip(weights) {
+        if w == 1.0 {
+            *out += qg;
+        } else if w != 0.0 {
+            *out += qg * w;
+        }
+    }
+}
+
 /// `C ← Φ C Φᵀ + Q` with the interval's map formed as a full transition matrix (the dense
 /// reference implementation).
-fn propagate_dense(c: &mut DMatrix<f64>, m: &MapOp) {
+fn propagate_dense(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
     let mut phi = DMatrix::<f64>::zeros(NA, NA);
     for a in 0..NA {
         phi[(a, a)] = m.slow[a];
@@ -801,6 +852,8 @@ fn propagate_dense(c: &mut DMatrix<f64>, m: &MapOp) {
             }
         }
     }
+    let mut qf = FastQ::zeros();
+    add_noise(&mut qf, &m.q, weights);
     let mut q = DMatrix::<f64>::zeros(NA, NA);
     for i in 0..loc::NF {
         let a = LOCAL_TO_AUG[i];
@@ -811,7 +864,7 @@ fn propagate_dense(c: &mut DMatrix<f64>, m: &MapOp) {
             phi[(a, b)] = m.phi[(i, l)];
         }
         for j in 0..loc::NF {
-            q[(a, LOCAL_TO_AUG[j])] = m.q[(i, j)];
+            q[(a, LOCAL_TO_AUG[j])] = qf[(i, j)];
         }
     }
     let out = &phi * &*c * phi.transpose() + q;
@@ -1281,7 +1334,8 @@ pub fn reference_pdi_time(s: &Scenario) -> Result<f64> {
 /// One covariance interval's map as the replay applies it (see [`propagate`]).
 struct MapOp {
     phi: LocalRows<{ loc::NF }>,
-    q: SMatrix<f64, { loc::NF }, { loc::NF }>,
+    /// Per noise group, or one (the sum).
+    q: Vec<FastQ>,
     slow: Vec<f64>,
     rot_t: Mat3,
     rot_h: Mat3,
@@ -1291,13 +1345,7 @@ struct MapOp {
 }
 
 impl MapOp {
-    fn new(
-        phi: LocalRows<{ loc::NF }>,
-        q: SMatrix<f64, { loc::NF }, { loc::NF }>,
-        slow: Vec<f64>,
-        rot_t: Mat3,
-        rot_h: Mat3,
-    ) -> MapOp {
+    fn new(phi: LocalRows<{ loc::NF }>, q: Vec<FastQ>, slow: Vec<f64>, rot_t: Mat3, rot_h: Mat3) -> MapOp {
         let nnz = phi.iter().filter(|v| **v != 0.0).count();
         // An axpy per nonzero against the blocked product of the dense rows: the sparse form
         // wins below about a quarter of the entries.
@@ -1394,6 +1442,9 @@ struct Replay {
     /// Largest relative difference of the onboard covariance's diagonal from the flight
     /// software's at the recorded check points ([`Op::PhatCheck`]).
     phat_vs_fsw: f64,
+    /// The weights of the maps' noise groups: the sources' factors of [`NOISE_GROUPS`] with
+    /// [`Options::split_noise`], else one (the maps' noise is weighted already).
+    q_weights: Vec<f64>,
 }
 
 impl Replay {
@@ -1434,6 +1485,7 @@ impl Replay {
             shaped: false,
             min_eig: f64::INFINITY,
             phat_vs_fsw: 0.0,
+            q_weights: if opts.split_noise { NOISE_GROUPS.iter().map(|&g| src.factor(g)).collect() } else { vec![1.0] },
         }
     }
 
@@ -1445,9 +1497,9 @@ impl Replay {
         match op {
             Op::Map(m) => {
                 if self.opts.dense {
-                    propagate_dense(c, m);
+                    propagate_dense(c, m, &self.q_weights);
                 } else {
-                    propagate(c, m);
+                    propagate(c, m, &self.q_weights);
                 }
             }
             Op::ParamStep { dt, ds, truth_near_site } => {
@@ -1665,7 +1717,7 @@ impl Interval {
     /// powered cycles as their powers); `None` if nothing entered the interval.
     fn compose(self) -> Option<MapOp> {
         let ctx = self.ctx?;
-        let mut acc = Acc::new();
+        let mut acc = Acc::new(ctx.groups());
         let jobs = self.jobs;
         let mut i = 0;
         while i < jobs.len() {
@@ -1726,7 +1778,7 @@ fn held_cycles(jobs: &[Job], cycle: usize) -> usize {
 
 /// The guidance step as a frame map: the held command's rows replaced by the guidance
 /// Jacobian, no time passing.
-fn guidance_frame(g: &LocalRows<6>) -> Frame {
+fn guidance_frame(g: &LocalRows<6>, groups: usize) -> Frame {
     let mut a = SMatrix::<f64, { loc::NF }, { loc::NF }>::identity();
     let mut b = SMatrix::<f64, { loc::NF }, { loc::NCP }>::zeros();
     for r in 0..6 {
@@ -1737,7 +1789,14 @@ fn guidance_frame(g: &LocalRows<6>) -> Frame {
             b[(loc::M_GA + r, c)] = g[(r, loc::NF + c)];
         }
     }
-    Frame { a, b, dc: [1.0; loc::NCP], decay: SVector::repeat(1.0), rot: Mat3::identity(), q: SMatrix::zeros() }
+    Frame {
+        a,
+        b,
+        dc: [1.0; loc::NCP],
+        decay: SVector::repeat(1.0),
+        rot: Mat3::identity(),
+        q: vec![FastQ::zeros(); groups],
+    }
 }
 
 /// The map of a run of powered frames (between guidance steps): the central frame's map (the
@@ -1763,7 +1822,7 @@ fn cycle_map(jobs: &[Job], ctx: &FrameCtx) -> Box<Frame> {
     let Job::Guidance(g) = &jobs[d] else {
         unreachable!("held_cycles admits only complete cycles: frames, then the guidance step")
     };
-    held_frames(&jobs[..d], ctx).then(&guidance_frame(g))
+    held_frames(&jobs[..d], ctx).then(&guidance_frame(g, ctx.groups()))
 }
 
 /// The map of `n` consecutive complete guidance cycles: split into blocks of at most
@@ -2123,11 +2182,21 @@ impl Tape {
 
     /// The LinCov run of `s` on this reference.
     pub fn replay(&self, s: &Scenario) -> Result<LinCov> {
+        self.replay_sources(s, self.opts.sources)
+    }
+
+    /// The LinCov run of `s` on this reference with only `sources` on in the truth model. A
+    /// recording made with [`Options::split_noise`] serves any sources (the maps are the same
+    /// and everything else that depends on them is the replay's); another only its own.
+    pub fn replay_sources(&self, s: &Scenario, sources: Sources) -> Result<LinCov> {
         if let Err(why) = self.compatible(s) {
             bail!("the scenario cannot be replayed on this reference: {why}");
         }
+        if !self.opts.split_noise && sources != self.opts.sources {
+            bail!("this reference's maps carry its own sources' noise: record it with split_noise for others");
+        }
         let dt = PartitionConfig::from_scenario(s).gnc.frame_ns as f64 * 1e-9;
-        let mut r = Replay::new(s, &self.opts, dt);
+        let mut r = Replay::new(s, &Options { sources, ..self.opts }, dt);
         for op in &self.ops {
             r.apply(op)?;
         }
@@ -2259,7 +2328,8 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
         bail!("PD guidance needs the onboard reference table; LinCov supports the polynomial laws");
     }
     let spec = ErrorSpec::from_scenario(s);
-    let src = opts.sources;
+    // The maps' noise weighted by the sources here, or by the replay with `split_noise`.
+    let src = if opts.split_noise { Sources::all() } else { opts.sources };
     let mut plant = Plant::new(s, 0, 0, false);
     let vehicle = *plant.vehicle();
     let x0 = initial_estimate(s);
@@ -2302,7 +2372,17 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     // The Moon's rotation over a frame: the flight software's (the site's frame map).
     let cycle = if opts.held_cycles > 0 { cfg.gnc.guidance_divider as usize } else { 0 };
     let block = opts.held_cycles;
-    let mut ctx = FrameCtx { vehicle, model, dt, w: w_var, rz: model.moon_rotation(dt), cycle, block, version: 0 };
+    let mut ctx = FrameCtx {
+        vehicle,
+        model,
+        dt,
+        w: w_var,
+        rz: model.moon_rotation(dt),
+        cycle,
+        block,
+        version: 0,
+        split: opts.split_noise,
+    };
 
     let mut prev_truth = *plant.truth();
     let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
@@ -2934,7 +3014,7 @@ mod tests {
             dc,
             decay,
             rot: Mat3::new(ang.cos(), -ang.sin(), 0.0, ang.sin(), ang.cos(), 0.0, 0.0, 0.0, 1.0),
-            q: g * g.transpose(),
+            q: vec![g * g.transpose()],
         }
     }
 
@@ -2952,6 +3032,7 @@ mod tests {
             cycle: 0,
             block: 0,
             version: 0,
+            split: false,
         }
     }
 
@@ -2964,22 +3045,22 @@ mod tests {
         let mut k = 11u64;
         let (f1, f2) = (random_frame(&mut k), random_frame(&mut k));
         let g = LocalRows::<6>::from_fn(|_, _| rnd(&mut k));
-        let mut rows = Acc::new();
+        let mut rows = Acc::new(1);
         rows.apply_frame(&f1);
         rows.apply_frame(&f2);
-        let mut full = Acc::new();
+        let mut full = Acc::new(1);
         full.apply_frame(&f1);
         full.apply_frame(&f2);
         rows.guidance(&g);
-        full.apply_frame(&guidance_frame(&g));
+        full.apply_frame(&guidance_frame(&g, 1));
         let rel = |x: f64, y: f64, top: f64| (x - y).abs() / top;
         let top_phi = full.phi.abs().max();
-        let top_q = full.q.abs().max();
+        let top_q = full.q[0].abs().max();
         let d_phi = rows.phi.iter().zip(full.phi.iter()).fold(0.0f64, |m, (x, y)| m.max(rel(*x, *y, top_phi)));
-        let d_q = rows.q.iter().zip(full.q.iter()).fold(0.0f64, |m, (x, y)| m.max(rel(*x, *y, top_q)));
+        let d_q = rows.q[0].iter().zip(full.q[0].iter()).fold(0.0f64, |m, (x, y)| m.max(rel(*x, *y, top_q)));
         assert!(d_phi < 1e-13 && d_q < 1e-13, "rows {d_phi:.3e}, noise {d_q:.3e}");
         // The step changed the held guidance's rows: the check compares something.
-        let mut before = Acc::new();
+        let mut before = Acc::new(1);
         before.apply_frame(&f1);
         before.apply_frame(&f2);
         assert!((before.phi - rows.phi).abs().max() > 0.1 * top_phi);
@@ -2994,18 +3075,18 @@ mod tests {
         let ctx = test_ctx();
         // Structured: the frames composed, then one propagation.
         let mut c_s = c0.clone();
-        let mut acc = Acc::new();
+        let mut acc = Acc::new(1);
         for f in &frames {
             acc.apply_frame(f);
         }
         let m = acc.map(&ctx);
-        propagate(&mut c_s, &m);
+        propagate(&mut c_s, &m, &[1.0]);
         // Dense: every frame a full n × n transition.
         let mut c_d = c0.clone();
         for f in &frames {
-            let mut acc = Acc::new();
+            let mut acc = Acc::new(1);
             acc.apply_frame(f);
-            propagate_dense(&mut c_d, &acc.map(&ctx));
+            propagate_dense(&mut c_d, &acc.map(&ctx), &[1.0]);
         }
         let scale = c_d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let diff = (&c_s - &c_d).iter().fold(0.0f64, |m, v| m.max(v.abs())) / scale;
@@ -3015,7 +3096,7 @@ mod tests {
         let f = &frames[0];
         let p = Box::new(f.clone()).power(5);
         let r = f.then(f).then(f).then(f).then(f);
-        let d = (p.a - r.a).abs().max() + (p.b - r.b).abs().max() + (p.q - r.q).abs().max();
+        let d = (p.a - r.a).abs().max() + (p.b - r.b).abs().max() + (p.q[0] - r.q[0]).abs().max();
         assert!(d < 1e-12, "power vs composition: {d:.3e}");
     }
 
@@ -3044,14 +3125,14 @@ mod tests {
                     thin(&mut f.b[(i, j)]);
                 }
             }
-            let mut acc = Acc::new();
+            let mut acc = Acc::new(1);
             acc.apply_frame(&f);
             let m = acc.map(&ctx);
             assert_eq!(m.sparse.is_some(), keep < 0.5, "density {keep}");
             let mut c_s = c0.clone();
-            propagate(&mut c_s, &m);
+            propagate(&mut c_s, &m, &[1.0]);
             let mut c_d = c0.clone();
-            propagate_dense(&mut c_d, &m);
+            propagate_dense(&mut c_d, &m, &[1.0]);
             let scale = c_d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             let diff = (&c_s - &c_d).iter().fold(0.0f64, |a, v| a.max(v.abs())) / scale;
             // Round-off of ~100-term sums on entries of order one.

@@ -71,6 +71,39 @@ fn budget_groups_add_up_to_the_full_run() {
     assert!(trn / b.all.sigma3[i] > 0.9, "TRN share of the touchdown footprint {:.2}", trn / b.all.sigma3[i]);
 }
 
+/// One recording whose maps keep the process noise of each error-source group apart serves every
+/// selection of sources (the budget records once). A group alone replayed on it equals that
+/// group's own run bit for bit: the other groups' noise is added nowhere and everything else is
+/// the same arithmetic. With every group on it equals the default run to 1e-7: the groups' noise
+/// is summed per map instead of per frame, which is round-off, but the largest difference
+/// (measured 3.0e-9) is in the attitude navigation error at 3,780 s, whose variance (σ 6.9e-5
+/// rad) is the difference of dispersions 4e6 times larger (σ 0.14 rad): a round-off of 1e-15 in
+/// `C_A` shows there as ~4e-9. (The budget's quantities differ by at most 3e-11.) A group's noise
+/// dropped or counted twice would be off by its whole share. A recording that weights its noise
+/// by its own sources refuses others.
+#[test]
+fn split_noise_recording_serves_every_source_selection() {
+    use covariance::sources::{Group, Sources};
+    let s = sim::scenario::baseline();
+    let opts = Options::default();
+    let tape = covariance::Tape::record(&s, &Options { split_noise: true, ..opts }).expect("the reference records");
+    // The actuators' and the IMU's noise enter the maps (with their Markov processes); the TRN's
+    // does not (no map noise at all on that run).
+    for g in [Group::Actuators, Group::Imu, Group::Trn] {
+        let sources = Sources::only(g);
+        let replayed = tape.replay_sources(&s, sources).expect("replay");
+        let own = run(&s, &Options { sources, ..opts }).expect("own run");
+        assert_eq!(replayed, own, "group {} replayed differs from its own run", g.name());
+    }
+    let all = tape.replay_sources(&s, Sources::all()).expect("replay");
+    let d = max_rel_records(&all, &run(&s, &opts).expect("default run"));
+    eprintln!("every group on, split-noise recording vs the default run: {d:.3e}");
+    assert!(d < 1e-7, "split-noise recording differs from the default run by {d:.3e}");
+    let plain = covariance::Tape::record(&s, &opts).expect("the reference records");
+    assert!(plain.replay_sources(&s, Sources::only(Group::Imu)).is_err());
+    assert!(plain.replay_sources(&s, Sources::all()).is_ok());
+}
+
 /// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
 #[test]
 fn trade_studies_have_their_cases() {
