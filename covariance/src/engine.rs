@@ -1365,10 +1365,35 @@ impl MapOp {
 struct UpdateOp {
     sensor: Sensor,
     frame: u64,
+    /// The plant's altitude when it sampled the sensor (its operating window is on the truth).
+    plant_alt_m: f64,
     dim: usize,
     h: Vec<f64>,
     ht: Vec<(usize, [f64; 3])>,
     alt_m: f64,
+}
+
+impl UpdateOp {
+    /// Whether the plant of a case with error model `spec` and sample periods `periods` makes
+    /// this sample: a sensor of a longer period, or of a narrower altitude window, samples a
+    /// subset of the recorded frames.
+    fn sampled_by(&self, spec: &ErrorSpec, periods: &[u64; 4]) -> bool {
+        let window = match self.sensor {
+            Sensor::Altimeter => Some(spec.altimeter_window),
+            Sensor::Trn => Some(spec.trn_window),
+            Sensor::Velocimeter => Some(spec.velocimeter_window),
+            Sensor::StarTracker | Sensor::Imu => None,
+        };
+        self.frame.is_multiple_of(periods[self.sensor as usize - 1])
+            && window.is_none_or(|w| w.contains(self.plant_alt_m))
+    }
+}
+
+/// Where a measurement was sampled: the plant's frame and altitude.
+#[derive(Clone, Copy)]
+struct SampleAt {
+    frame: u64,
+    plant_alt_m: f64,
 }
 
 /// A sparse augmented vector: (index, value).
@@ -1561,10 +1586,8 @@ impl Replay {
                 }
             }
             Op::Update(u) => {
-                // The case's own schedule: a sensor with a longer period samples a subset of the
-                // recorded frames.
-                let i = u.sensor as usize - 1;
-                if !u.frame.is_multiple_of(self.periods[i]) {
+                // The case's own schedule and windows.
+                if !u.sampled_by(&self.spec, &self.periods) {
                     return Ok(());
                 }
                 let (sig, group) = match u.sensor {
@@ -2081,36 +2104,86 @@ struct Recorded {
     frames: u64,
 }
 
-/// Whether `a` and `b` differ at most in the TRN cycle and the PDI trigger (cases that
-/// [`Tape::replay_group`] replays together).
+/// Whether `a` and `b` differ at most in the TRN cycle, the sensors' altitude windows and the
+/// PDI trigger (cases that [`Tape::replay_group`] replays together).
 pub fn same_error_levels(a: &Scenario, b: &Scenario) -> bool {
     let mut n = a.clone();
     n.sensors.trn.period_s = b.sensors.trn.period_s;
+    set_windows(&mut n, b);
     n.pdi = b.pdi;
     n == *b
 }
 
+/// `s` with `from`'s altitude windows of the altimeter, the TRN and the velocimeter.
+fn set_windows(s: &mut Scenario, from: &Scenario) {
+    let (a, f) = (&mut s.sensors, &from.sensors);
+    (a.altimeter.min_altitude_m, a.altimeter.max_altitude_m) = (f.altimeter.min_altitude_m, f.altimeter.max_altitude_m);
+    (a.trn.min_altitude_km, a.trn.max_altitude_km) = (f.trn.min_altitude_km, f.trn.max_altitude_km);
+    (a.velocimeter.min_altitude_m, a.velocimeter.max_altitude_m) =
+        (f.velocimeter.min_altitude_m, f.velocimeter.max_altitude_m);
+}
+
+/// `s` with each of the altimeter's, the TRN's and the velocimeter's altitude windows widened to
+/// cover `other`'s where the two overlap (disjoint windows are left: their union would sample
+/// the gap between them too).
+pub fn widen_windows(s: &mut Scenario, other: &Scenario) {
+    let (a, o) = (&mut s.sensors, &other.sensors);
+    let widen = |lo: &mut f64, hi: &mut f64, olo: f64, ohi: f64| {
+        if olo <= *hi && ohi >= *lo {
+            *lo = lo.min(olo);
+            *hi = hi.max(ohi);
+        }
+    };
+    widen(
+        &mut a.altimeter.min_altitude_m,
+        &mut a.altimeter.max_altitude_m,
+        o.altimeter.min_altitude_m,
+        o.altimeter.max_altitude_m,
+    );
+    widen(&mut a.trn.min_altitude_km, &mut a.trn.max_altitude_km, o.trn.min_altitude_km, o.trn.max_altitude_km);
+    widen(
+        &mut a.velocimeter.min_altitude_m,
+        &mut a.velocimeter.max_altitude_m,
+        o.velocimeter.min_altitude_m,
+        o.velocimeter.max_altitude_m,
+    );
+}
+
 /// Why a recording of `base` cannot serve `s` (PDI timing aside: a time trigger must fire at the
 /// recorded PDI frame, which only the recording knows), if it cannot: `s` may differ only in the
-/// DSN quality, the gravity disturbance level, a TRN cycle that is a multiple of the base's, and
-/// the PDI trigger.
+/// DSN quality, the gravity disturbance level, a TRN cycle that is a multiple of the base's,
+/// sensor altitude windows within the base's, and the PDI trigger.
 pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<(), String> {
     let b = base;
     let mut n = s.clone();
     n.initial_conditions.dsn = b.initial_conditions.dsn.clone();
     n.environment.gravity_disturbance.sigma_mgal = b.environment.gravity_disturbance.sigma_mgal;
     n.sensors.trn.period_s = b.sensors.trn.period_s;
+    set_windows(&mut n, b);
     n.pdi = b.pdi;
     if n != *b {
         return Err("it differs from the recorded scenario beyond the DSN quality, the gravity disturbance \
-                    level, the TRN cycle and the PDI trigger"
+                    level, the TRN cycle, the sensors' altitude windows and the PDI trigger"
             .into());
     }
     let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
-    let pb = sim::plant::sample_periods(&ErrorSpec::from_scenario(b), dt)[Sensor::Trn as usize - 1];
-    let pc = sim::plant::sample_periods(&ErrorSpec::from_scenario(s), dt)[Sensor::Trn as usize - 1];
+    let (sb, sc) = (ErrorSpec::from_scenario(b), ErrorSpec::from_scenario(s));
+    let pb = sim::plant::sample_periods(&sb, dt)[Sensor::Trn as usize - 1];
+    let pc = sim::plant::sample_periods(&sc, dt)[Sensor::Trn as usize - 1];
     if !pc.is_multiple_of(pb) {
         return Err(format!("its TRN cycle ({pc} frames) is not a multiple of the recorded one ({pb} frames)"));
+    }
+    for (name, wb, wc) in [
+        ("altimeter", sb.altimeter_window, sc.altimeter_window),
+        ("TRN", sb.trn_window, sc.trn_window),
+        ("velocimeter", sb.velocimeter_window, sc.velocimeter_window),
+    ] {
+        if wc.min_altitude_m < wb.min_altitude_m || wc.max_altitude_m > wb.max_altitude_m {
+            return Err(format!(
+                "its {name} window ({:.0}-{:.0} m) is not within the recorded one ({:.0}-{:.0} m)",
+                wc.min_altitude_m, wc.max_altitude_m, wb.min_altitude_m, wb.max_altitude_m
+            ));
+        }
     }
     Ok(())
 }
@@ -2118,8 +2191,10 @@ pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<()
 /// The reference of a scenario and the covariance steps along it, recorded once and replayed
 /// for any scenario that differs only in the error levels the replay takes from it (the initial
 /// navigation quality, the gravity disturbance level), in a sensor cycle that is a multiple of
-/// the recorded one (a subset of the recorded measurements), or in a time trigger that fires at
-/// the recorded PDI frame. The multi-parameter study's 36 cases share one reference.
+/// the recorded one or a sensor altitude window within the recorded one (each a subset of the
+/// recorded measurements), or in a time trigger that fires at the recorded PDI frame; recorded
+/// with [`Options::split_noise`], for any error sources. The multi-parameter study's 36 cases
+/// share one reference, the TRN-altitude study's 18 another, the error budget's 10 a third.
 pub struct Tape {
     scenario: Scenario,
     opts: Options,
@@ -2229,8 +2304,7 @@ impl Tape {
             .position(|op| match op {
                 Op::Pdi { .. } => own.iter().any(|r| r.shape != lead.shape),
                 Op::Update(u) => {
-                    let i = u.sensor as usize - 1;
-                    let due = |r: &Replay| u.frame.is_multiple_of(r.periods[i]);
+                    let due = |r: &Replay| u.sampled_by(&r.spec, &r.periods);
                     own.iter().any(|r| due(r) != due(lead))
                 }
                 _ => false,
@@ -2407,6 +2481,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
         let sf = plant.sensor_frame();
         let now = sf.time;
         let truth = *plant.truth();
+        let plant_alt_m = plant.altitude_m();
         let nav_prev = fsw.filter().x;
         let gap = last_time.map_or(0, |l| (now.0 - l).div_ceil(frame_ns));
         last_time = Some(now.0);
@@ -2536,7 +2611,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             let r = tel.residuals[i as usize];
             r.dim > 0 && r.time == now && r.accepted
         };
-        let frame = plant_frame(now, frame_ns);
+        let frame = SampleAt { frame: plant_frame(now, frame_ns), plant_alt_m };
         if sf.star_tracker.present && used(Sensor::StarTracker) {
             sink.flush(&mut iv, sc)?;
             let (pred, h) = fsw::nav::star_tracker_model(&phat.x);
@@ -2733,7 +2808,7 @@ fn emit_update<const R: usize>(
     sink: &mut Sink,
     phat: &Filter,
     sensor: Sensor,
-    frame: u64,
+    at: SampleAt,
     h: &SMatrix<f64, R, N>,
     ht: &[(usize, SMatrix<f64, R, 1>)],
     alt_m: f64,
@@ -2747,7 +2822,15 @@ fn emit_update<const R: usize>(
             (*a, c)
         })
         .collect();
-    sink.emit(Op::Update(Box::new(UpdateOp { sensor, frame, dim: R, h: h.as_slice().to_vec(), ht, alt_m })))
+    sink.emit(Op::Update(Box::new(UpdateOp {
+        sensor,
+        frame: at.frame,
+        plant_alt_m: at.plant_alt_m,
+        dim: R,
+        h: h.as_slice().to_vec(),
+        ht,
+        alt_m,
+    })))
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -1,7 +1,7 @@
 //! Trade studies (thesis chapters 7-8, `thesis-map.md` "Studies"): sets of LinCov runs over
 //! scenario variations, in parallel, each reduced to the numbers the thesis tabulates.
 
-use crate::engine::{Event, LinCov, Options, Tape, run, same_error_levels, shares_reference};
+use crate::engine::{Event, LinCov, Options, Tape, run, same_error_levels, shares_reference, widen_windows};
 use anyhow::{Context, Result, bail};
 use interfaces::scenario::{PdiTrigger, Scenario};
 use rayon::prelude::*;
@@ -292,19 +292,38 @@ fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
     out
 }
 
+/// The scenario whose reference a study's cases share: `base`, with the sensors' altitude windows
+/// widened to cover those of every case that differs from it otherwise only as a recording
+/// serves (a narrower window samples a subset of the recorded frames: the TRN-altitude study's
+/// cases share one recording with the TRN on from 15 km down to 0.5 km).
+pub fn shared_reference(base: &Scenario, cases: &[Case]) -> Scenario {
+    let mut r = base.clone();
+    for c in cases {
+        let mut wide = base.clone();
+        widen_windows(&mut wide, &c.scenario);
+        if shares_reference(&wide, &c.scenario).is_ok() {
+            widen_windows(&mut r, &c.scenario);
+        }
+    }
+    r
+}
+
 /// Runs `study` on `base` in parallel; `done` is called after each case.
 ///
-/// The cases that share the base's reference (they differ from it only in error levels, in a
-/// multiple of its TRN cycle, or in a time trigger at its PDI frame: the whole multi-parameter
-/// study) are replayed on one recording of it ([`Tape`]), those with the same error levels
-/// together up to where their steps part ([`Tape::replay_group`]: the PDI); every other case is
-/// a run of its own.
+/// The cases that share a reference ([`shared_reference`]: they differ from the base only in
+/// error levels, in a multiple of its TRN cycle, in sensor windows, or in a time trigger at its
+/// PDI frame: the whole multi-parameter and TRN-altitude studies) are replayed on one recording
+/// of it ([`Tape`]), those with the same error levels together up to where their steps part
+/// ([`Tape::replay_group`]: the PDI, or the first TRN fix one of them makes and another does
+/// not); every other case is a run of its own.
 pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn() + Sync)) -> Result<StudyResult> {
     let t_pdi = crate::engine::reference_pdi_time(base)?;
     let cs = cases(study, base, t_pdi)?;
-    // Record the base's reference if cases can share it.
-    let maybe = cs.iter().filter(|c| shares_reference(base, &c.scenario).is_ok()).count();
-    let tape = if maybe > 1 { Some(Tape::record(base, opts).context("recording the base reference")?) } else { None };
+    // Record the shared reference if cases can share it.
+    let reference = shared_reference(base, &cs);
+    let maybe = cs.iter().filter(|c| shares_reference(&reference, &c.scenario).is_ok()).count();
+    let tape =
+        if maybe > 1 { Some(Tape::record(&reference, opts).context("recording the shared reference")?) } else { None };
     let shared: Vec<bool> =
         cs.iter().map(|c| tape.as_ref().is_some_and(|t| t.compatible(&c.scenario).is_ok())).collect();
     // Groups of shared cases with the same error levels (they differ in the TRN cycle and the

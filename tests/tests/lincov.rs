@@ -197,6 +197,47 @@ fn replayed_cases_equal_their_own_runs() {
     assert!(tape.compatible(&s).is_err() && tape.replay(&s).is_err());
 }
 
+/// The TRN-altitude study's cases differ from the baseline only in the TRN window, so they share
+/// one recording whose TRN is on from 15 km down to 0.5 km (the union of their windows): each
+/// case replays the TRN fixes its own plant would make (a subset of the recorded ones) and equals
+/// its own run to 1e-4, as a case on another TRN cycle does (`replayed_cases_equal_their_own_runs`:
+/// the references are the same nominal trajectory but the filters' estimates differ by
+/// millimetres; measured 1.0e-5 and 2.5e-5 over every σ of every record, 8.5e-6 over the study's
+/// table). The same case with the recorded window differs by more than 1e-2 (measured 0.88 and
+/// 0.98): the bound resolves the window.
+#[test]
+fn trn_window_cases_share_one_recording() {
+    use covariance::trade::{Study, cases, shared_reference};
+    let base = sim::scenario::baseline();
+    let opts = Options::default();
+    let t_pdi = covariance::reference_pdi_time(&base).expect("reference PDI");
+    let all = cases(Study::TrnAltitude, &base, t_pdi).unwrap();
+    let reference = shared_reference(&base, &all);
+    let trn = &reference.sensors.trn;
+    assert_eq!((trn.min_altitude_km, trn.max_altitude_km), (0.5, 15.0), "the union of the cases' windows");
+    let tape = covariance::Tape::record(&reference, &opts).expect("the shared reference records");
+    for c in &all {
+        assert!(tape.compatible(&c.scenario).is_ok(), "case {:?} does not share the reference", c.params);
+    }
+    let pick = |v: [&str; 3]| {
+        all.iter().find(|c| c.params.iter().map(|(_, x)| x.as_str()).eq(v)).expect("case").scenario.clone()
+    };
+    for s in [pick(["great circle", "15", "4"]), pick(["none", "6", "0.5"])] {
+        let alone = run(&s, &opts).expect("own run");
+        let d = max_rel_records(&tape.replay(&s).expect("replay"), &alone);
+        let mut wide = s.clone();
+        wide.sensors.trn = reference.sensors.trn;
+        let wrong = max_rel_records(&tape.replay(&wide).expect("replay"), &alone);
+        eprintln!("TRN window case replayed vs own run: {d:.3e}; with the recorded window {wrong:.3e}");
+        assert!(d < 1e-4, "replay differs from the case's own run by {d:.3e}");
+        assert!(wrong > 1e-2, "the TRN window is not resolved: {wrong:.3e}");
+    }
+    // A window reaching beyond the recorded one is not on this reference.
+    let mut s = base.clone();
+    s.sensors.trn.max_altitude_km = 20.0;
+    assert!(tape.compatible(&s).is_err());
+}
+
 /// The held maps (coast frames over an interval and coast intervals five at a time, powered
 /// frames between guidance steps, each the power of its midpoint map) stay within 1e-3 of
 /// frame-by-frame linearization in every σ of every record. Measured: 2.4e-4. The midpoint rule
