@@ -39,12 +39,59 @@ use sim::processes::Markov3;
 /// acceleration (MCI), random angular acceleration (body), gyro and accelerometer random walk.
 const NW: usize = 18;
 
-/// The error-source groups of the white noise inputs, six inputs each in the order of [`NW`]:
-/// the actuators' (thrust and torque noise), the gravity's (random accelerations), the IMU's
-/// (random walks). With [`Options::split_noise`] the maps carry each group's noise apart.
-const NOISE_GROUPS: [Group; 3] = [Group::Actuators, Group::Gravity, Group::Imu];
+/// The kinds of white noise input, three axes each in the order of [`NW`], and their error-source
+/// groups: thrust and torque noise (actuators), random translational and angular accelerations
+/// (gravity), angle and velocity random walk (IMU). With [`Options::split_noise`] the maps carry
+/// each kind's noise apart.
+const NOISE_KINDS: [Group; 6] =
+    [Group::Actuators, Group::Actuators, Group::Gravity, Group::Gravity, Group::Imu, Group::Imu];
 
-/// The fast states' white-noise covariance of a map (per noise group with
+/// The white noise intensities of one frame, per input ([`NW`]), at the levels of `spec` with
+/// `src` on.
+fn noise_intensities(spec: &ErrorSpec, src: Sources, dt: f64) -> [f64; NW] {
+    let [wg, wa] = spec.random_accel_m_s_rtsec;
+    let thr = spec.thrust.noise.powi(2) * src.factor(Group::Actuators);
+    let trq = spec.torquer.noise.powi(2) * src.factor(Group::Actuators);
+    let wv = (wg * wg + wa * wa) / dt * src.factor(Group::Gravity);
+    let ww = spec.random_angular_rad_s_rtsec.powi(2) / dt * src.factor(Group::Gravity);
+    let arw = spec.gyro.noise.powi(2) * dt * src.factor(Group::Imu);
+    let vrw = spec.accel.noise.powi(2) * dt * src.factor(Group::Imu);
+    let mut w = [0.0; NW];
+    for k in 0..3 {
+        w[k] = thr;
+        w[3 + k] = trq;
+        w[6 + k] = wv;
+        w[9 + k] = ww;
+        w[12 + k] = arw;
+        w[15 + k] = vrw;
+    }
+    w
+}
+
+/// The weights of a split-noise map's kinds ([`NOISE_KINDS`]) for a run at the levels of `spec`
+/// with `src` on, on maps made at the levels of `recorded`: each kind's intensity relative to the
+/// recorded one (exactly one at the same level, zero for a group off); `None` if a kind the run
+/// has is not in the maps (recorded at zero).
+fn kind_weights(spec: &ErrorSpec, src: Sources, recorded: &ErrorSpec, dt: f64) -> Option<Vec<f64>> {
+    let (w, r) = (noise_intensities(spec, src, dt), noise_intensities(recorded, Sources::all(), dt));
+    let per = NW / NOISE_KINDS.len();
+    (0..NOISE_KINDS.len())
+        .map(|k| {
+            let (wk, rk) = (w[k * per], r[k * per]);
+            if wk == 0.0 {
+                Some(0.0)
+            } else if wk == rk {
+                Some(1.0)
+            } else if rk > 0.0 {
+                Some(wk / rk)
+            } else {
+                None
+            }
+        })
+        .collect()
+}
+
+/// The fast states' white-noise covariance of a map (per noise kind with
 /// [`Options::split_noise`], else one, the sum).
 type FastQ = SMatrix<f64, { loc::NF }, { loc::NF }>;
 
@@ -113,10 +160,12 @@ pub struct Options {
     /// is flown, and a replay thread applies the steps as their maps arrive ([`run`]) or a
     /// [`Tape`] keeps them; the results are the same bit for bit.
     pub sequential: bool,
-    /// Keep the white process noise of the maps apart by error-source group (actuators,
-    /// gravity, IMU) and weight it by `sources` in the replay, instead of in the maps: one
-    /// recording ([`Tape`]) then serves runs with any `sources` ([`Tape::replay_sources`]; the
-    /// error budget records once). The maps' noise products are made three times over.
+    /// Keep the white process noise of the maps apart by kind (thrust, torque, random
+    /// translational and angular acceleration, angle and velocity random walk) and weight it in
+    /// the replay by the run's `sources` and noise levels, instead of in the maps: one recording
+    /// ([`Tape`]) then serves runs with any `sources` ([`Tape::replay_sources`]; the error
+    /// budget records once) and other white-noise levels (the thrust-accel study). The maps'
+    /// noise products are made six times over.
     pub split_noise: bool,
 }
 
@@ -382,9 +431,9 @@ struct FrameCtx {
 }
 
 impl FrameCtx {
-    /// The number of noise groups the maps carry apart (1: their sum).
+    /// The number of noise kinds the maps carry apart (1: their sum).
     fn groups(&self) -> usize {
-        if self.split { NOISE_GROUPS.len() } else { 1 }
+        if self.split { NOISE_KINDS.len() } else { 1 }
     }
 
     fn frame(&self, i: &PreInputs) -> Box<Frame> {
@@ -426,17 +475,17 @@ impl Frame {
                 *f = pm.nav_decay[a - H - fsw::nav::NC];
             }
         }
-        // `Γ W Γᵀ`, with `W` masked to each group's inputs when split (the masked inputs' columns
-        // scaled by zero, as a run with that group off scales them: the same products).
-        let noise = |group: Option<usize>| {
+        // `Γ W Γᵀ`, with `W` masked to each kind's inputs when split (the masked inputs' columns
+        // scaled by zero, as a run with that kind off scales them: the same products).
+        let noise = |kind: Option<usize>| {
             let mut gw = pm.gamma;
             for (c, wc) in w.iter().enumerate() {
-                let on = group.is_none_or(|g| c / (NW / NOISE_GROUPS.len()) == g);
+                let on = kind.is_none_or(|k| c / (NW / NOISE_KINDS.len()) == k);
                 gw.column_mut(c).scale_mut(if on { *wc } else { 0.0 });
             }
             crate::mm::mul(&gw, &pm.gamma.transpose())
         };
-        let q = if split { (0..NOISE_GROUPS.len()).map(|g| noise(Some(g))).collect() } else { vec![noise(None)] };
+        let q = if split { (0..NOISE_KINDS.len()).map(|k| noise(Some(k))).collect() } else { vec![noise(None)] };
         Frame {
             a: crate::mm::columns(&pm.m, 0),
             b: crate::mm::columns(&pm.m, loc::NF),
@@ -1467,8 +1516,8 @@ struct Replay {
     /// Largest relative difference of the onboard covariance's diagonal from the flight
     /// software's at the recorded check points ([`Op::PhatCheck`]).
     phat_vs_fsw: f64,
-    /// The weights of the maps' noise groups: the sources' factors of [`NOISE_GROUPS`] with
-    /// [`Options::split_noise`], else one (the maps' noise is weighted already).
+    /// The weights of the maps' noise kinds with [`Options::split_noise`] ([`kind_weights`]),
+    /// else one (the maps' noise is weighted already).
     q_weights: Vec<f64>,
 }
 
@@ -1510,7 +1559,12 @@ impl Replay {
             shaped: false,
             min_eig: f64::INFINITY,
             phat_vs_fsw: 0.0,
-            q_weights: if opts.split_noise { NOISE_GROUPS.iter().map(|&g| src.factor(g)).collect() } else { vec![1.0] },
+            // A run's own maps are at its own levels (a tape sets the recorded ones').
+            q_weights: if opts.split_noise {
+                kind_weights(&spec, src, &spec, dt).unwrap_or_else(|| vec![0.0; NOISE_KINDS.len()])
+            } else {
+                vec![1.0]
+            },
         }
     }
 
@@ -2245,6 +2299,17 @@ impl Tape {
     pub fn compatible(&self, s: &Scenario) -> std::result::Result<(), String> {
         shares_reference(&self.scenario, s)?;
         let b = &self.scenario;
+        let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
+        let (sb, sc) = (ErrorSpec::from_scenario(b), ErrorSpec::from_scenario(s));
+        if self.opts.split_noise {
+            if kind_weights(&sc, Sources::all(), &sb, dt).is_none() {
+                return Err("it has white noise of a kind the recording has none of".into());
+            }
+        } else if noise_intensities(&sc, Sources::all(), dt) != noise_intensities(&sb, Sources::all(), dt) {
+            return Err(
+                "its white-noise levels differ from those in the recorded maps (record with split_noise)".into()
+            );
+        }
         if s.pdi != b.pdi {
             let t = PartitionConfig::from_scenario(s).gnc.pdi_time_ns;
             let (at, before) = self.rec.pdi_ns;
@@ -2270,14 +2335,26 @@ impl Tape {
         if !self.opts.split_noise && sources != self.opts.sources {
             bail!("this reference's maps carry its own sources' noise: record it with split_noise for others");
         }
-        let dt = PartitionConfig::from_scenario(s).gnc.frame_ns as f64 * 1e-9;
-        let mut r = Replay::new(s, &Options { sources, ..self.opts }, dt);
+        let mut r = self.replayer(s, sources);
         for op in &self.ops {
             r.apply(op)?;
         }
         // The comparison with the flight software holds for the recorded filter configuration.
         let same_filter = s == &self.scenario;
         Ok(finish(r, &self.rec, same_filter))
+    }
+
+    /// A replay of `s` (compatible) with `sources` on, its noise weighted against the recorded maps'.
+    fn replayer(&self, s: &Scenario, sources: Sources) -> Replay {
+        let dt = PartitionConfig::from_scenario(s).gnc.frame_ns as f64 * 1e-9;
+        let mut r = Replay::new(s, &Options { sources, ..self.opts }, dt);
+        if self.opts.split_noise {
+            let recorded = ErrorSpec::from_scenario(&self.scenario);
+            if let Some(w) = kind_weights(&r.spec, sources, &recorded, dt) {
+                r.q_weights = w;
+            }
+        }
+        r
     }
 
     /// The runs of scenarios, each compatible with this tape, that differ from each other only in
@@ -2295,8 +2372,7 @@ impl Tape {
                 bail!("a group replays scenarios that differ only in the TRN cycle and the PDI trigger");
             }
         }
-        let dt = PartitionConfig::from_scenario(first).gnc.frame_ns as f64 * 1e-9;
-        let own: Vec<Replay> = group.iter().map(|s| Replay::new(s, &self.opts, dt)).collect();
+        let own: Vec<Replay> = group.iter().map(|s| self.replayer(s, self.opts.sources)).collect();
         let lead = &own[0];
         let split = self
             .ops
@@ -2322,6 +2398,7 @@ impl Tape {
                 r.spec = o.spec;
                 r.periods = o.periods;
                 r.shape = o.shape;
+                r.q_weights = o.q_weights;
                 for op in &self.ops[split..] {
                     r.apply(op)?;
                 }
@@ -2424,25 +2501,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     let epoch_ns = frame_ns * u64::from(cfg.covariance_divider);
     let max_frames = (s.time.max_flight_time_s / dt).ceil() as u64;
     let every = (opts.sample_every_s / dt).round().max(1.0) as u64;
-    let w_var: [f64; NW] = {
-        let [wg, wa] = spec.random_accel_m_s_rtsec;
-        let thr = spec.thrust.noise.powi(2) * src.factor(Group::Actuators);
-        let trq = spec.torquer.noise.powi(2) * src.factor(Group::Actuators);
-        let wv = (wg * wg + wa * wa) / dt * src.factor(Group::Gravity);
-        let ww = spec.random_angular_rad_s_rtsec.powi(2) / dt * src.factor(Group::Gravity);
-        let arw = spec.gyro.noise.powi(2) * dt * src.factor(Group::Imu);
-        let vrw = spec.accel.noise.powi(2) * dt * src.factor(Group::Imu);
-        let mut w = [0.0; NW];
-        for k in 0..3 {
-            w[k] = thr;
-            w[3 + k] = trq;
-            w[6 + k] = wv;
-            w[9 + k] = ww;
-            w[12 + k] = arw;
-            w[15 + k] = vrw;
-        }
-        w
-    };
+    let w_var = noise_intensities(&spec, src, dt);
     // The Moon's rotation over a frame: the flight software's (the site's frame map).
     let cycle = if opts.held_cycles > 0 { cfg.gnc.guidance_divider as usize } else { 0 };
     let block = opts.held_cycles;

@@ -71,34 +71,86 @@ fn budget_groups_add_up_to_the_full_run() {
     assert!(trn / b.all.sigma3[i] > 0.9, "TRN share of the touchdown footprint {:.2}", trn / b.all.sigma3[i]);
 }
 
-/// One recording whose maps keep the process noise of each error-source group apart serves every
-/// selection of sources (the budget records once). A group alone replayed on it equals that
-/// group's own run bit for bit: the other groups' noise is added nowhere and everything else is
-/// the same arithmetic. With every group on it equals the default run to 1e-7: the groups' noise
-/// is summed per map instead of per frame, which is round-off, but the largest difference
-/// (measured 3.0e-9) is in the attitude navigation error at 3,780 s, whose variance (σ 6.9e-5
-/// rad) is the difference of dispersions 4e6 times larger (σ 0.14 rad): a round-off of 1e-15 in
-/// `C_A` shows there as ~4e-9. (The budget's quantities differ by at most 3e-11.) A group's noise
-/// dropped or counted twice would be off by its whole share. A recording that weights its noise
-/// by its own sources refuses others.
+/// Largest difference of the variances (diagonals of every block, and ΔV) of two runs' records,
+/// relative to the same variance in a third run `full` (every error source on): the scale a
+/// budget's contributions are read against. As in `LinCov::max_rel_difference`, a σ of `full`
+/// below 1e-6 of its block's largest is round-off and not compared (the height at contact,
+/// shaped out).
+fn max_var_diff_of_full(a: &covariance::LinCov, b: &covariance::LinCov, full: &covariance::LinCov) -> f64 {
+    let vars = |r: &covariance::Record| {
+        let mut v: Vec<[f64; 3]> = Vec::new();
+        for c in [
+            r.d_true_pos,
+            r.d_true_vel,
+            r.d_true_att,
+            r.d_true_rel,
+            r.d_nav_pos,
+            r.d_nav_vel,
+            r.p_true_pos,
+            r.p_true_vel,
+            r.p_true_att,
+            r.p_true_rel,
+            r.p_hat_pos,
+            r.p_hat_vel,
+            r.p_hat_att,
+            r.p_hat_rel,
+        ] {
+            v.push([c[0][0], c[1][1], c[2][2]]);
+        }
+        v.push([r.dv_true_var, r.dv_nav_err_var, r.dv_hat_var]);
+        v
+    };
+    assert_eq!(a.records.len(), full.records.len());
+    assert_eq!(b.records.len(), full.records.len());
+    let mut m = 0.0f64;
+    for ((ra, rb), rf) in a.records.iter().zip(&b.records).zip(&full.records) {
+        for ((ba, bb), bf) in vars(ra).into_iter().zip(vars(rb)).zip(vars(rf)) {
+            let top = bf.iter().copied().fold(0.0, f64::max);
+            for i in 0..3 {
+                if bf[i] > 1e-12 * top {
+                    m = m.max((ba[i] - bb[i]).abs() / bf[i]);
+                }
+            }
+        }
+    }
+    m
+}
+
+/// One recording whose maps keep each kind of process noise apart serves every selection of
+/// sources (the budget records once). A group alone replayed on it equals that group's own run to
+/// 1e-7 of the full run's variance, the scale the budget is read against (measured 1e-8: the
+/// group's kinds of noise are summed per map instead of per frame, which is round-off, amplified
+/// where a variance is the difference of much larger ones: the attitude navigation error, σ
+/// 6.9e-5 rad against attitude dispersions of 0.14 rad). A group whose noise were dropped or
+/// counted twice would be off by its whole share. A group with no process noise (the TRN's) adds
+/// none and equals its own run bit for bit. A recording that weights its noise by its own sources
+/// refuses others.
 #[test]
 fn split_noise_recording_serves_every_source_selection() {
     use covariance::sources::{Group, Sources};
     let s = sim::scenario::baseline();
     let opts = Options::default();
     let tape = covariance::Tape::record(&s, &Options { split_noise: true, ..opts }).expect("the reference records");
-    // The actuators' and the IMU's noise enter the maps (with their Markov processes); the TRN's
-    // does not (no map noise at all on that run).
-    for g in [Group::Actuators, Group::Imu, Group::Trn] {
+    let full = run(&s, &opts).expect("default run");
+    let all = tape.replay_sources(&s, Sources::all()).expect("replay");
+    let d = max_var_diff_of_full(&all, &full, &full);
+    eprintln!("every group on, split-noise recording vs the default run: {d:.3e}");
+    assert!(d < 1e-7, "split-noise recording differs from the default run by {d:.3e}");
+    // The actuators' and the IMU's two kinds of noise and the gravity's enter the maps (with
+    // their Markov processes).
+    for g in [Group::Actuators, Group::Imu, Group::Gravity] {
         let sources = Sources::only(g);
         let replayed = tape.replay_sources(&s, sources).expect("replay");
         let own = run(&s, &Options { sources, ..opts }).expect("own run");
-        assert_eq!(replayed, own, "group {} replayed differs from its own run", g.name());
+        let d = max_var_diff_of_full(&replayed, &own, &full);
+        eprintln!("group {} alone, split-noise recording vs its own run: {d:.3e} of the full run", g.name());
+        assert!(d < 1e-7, "group {} replayed differs from its own run by {d:.3e}", g.name());
     }
-    let all = tape.replay_sources(&s, Sources::all()).expect("replay");
-    let d = max_rel_records(&all, &run(&s, &opts).expect("default run"));
-    eprintln!("every group on, split-noise recording vs the default run: {d:.3e}");
-    assert!(d < 1e-7, "split-noise recording differs from the default run by {d:.3e}");
+    let trn = Sources::only(Group::Trn);
+    assert_eq!(
+        tape.replay_sources(&s, trn).expect("replay"),
+        run(&s, &Options { sources: trn, ..opts }).expect("own run")
+    );
     let plain = covariance::Tape::record(&s, &opts).expect("the reference records");
     assert!(plain.replay_sources(&s, Sources::only(Group::Imu)).is_err());
     assert!(plain.replay_sources(&s, Sources::all()).is_ok());
