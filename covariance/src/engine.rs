@@ -306,8 +306,9 @@ impl LinCov {
         self.records.iter().find(|r| r.event == Some(e))
     }
 
-    /// Largest relative difference of the 1σ values (diagonals of every block, and ΔV) of two
-    /// runs' records, which must be on the same times with the same events. A σ below 1e-6 of
+    /// Largest relative difference of the 1σ values (diagonals of every block, the landing frame's
+    /// at touchdown included, and ΔV) of two runs' records, which must be on the same times with
+    /// the same events. A σ below 1e-6 of
     /// its block's largest is round-off and not compared (the height at contact, shaped out to
     /// ~1e-6 m against tens of metres across).
     pub fn max_rel_difference(&self, other: &LinCov) -> Result<f64> {
@@ -332,12 +333,22 @@ impl LinCov {
                 r.p_hat_rel,
                 [[r.dv_true_var, 0.0, 0.0], [0.0, r.dv_nav_err_var, 0.0], [0.0, 0.0, r.dv_hat_var]],
             ]
+            .into_iter()
+            .chain(
+                r.landing_frame
+                    .iter()
+                    .flat_map(|l| [l.position, l.velocity, l.relative_nav_error, l.velocity_nav_error]),
+            )
+            .collect::<Vec<Cov3>>()
         };
         let sd = |c: &Cov3, i: usize| c[i][i].max(0.0).sqrt();
         let mut m = 0.0f64;
         for (ra, rb) in self.records.iter().zip(&other.records) {
             if (ra.t_s, ra.event) != (rb.t_s, rb.event) {
                 bail!("records at {} s ({:?}) and {} s ({:?}) do not correspond", ra.t_s, ra.event, rb.t_s, rb.event);
+            }
+            if ra.landing_frame.is_some() != rb.landing_frame.is_some() {
+                bail!("the records at {} s do not both have the landing frame's blocks", ra.t_s);
             }
             for (x, y) in blocks(ra).iter().zip(blocks(rb).iter()) {
                 let top = (0..3).map(|i| sd(x, i).max(sd(y, i))).fold(0.0, f64::max);
@@ -1644,6 +1655,17 @@ impl Replay {
                 if !u.sampled_by(&self.spec, &self.periods) {
                     return Ok(());
                 }
+                // The flight software's own rule, on the case's own onboard covariance: an
+                // altimeter sample whose model is ambiguous (near the terrain switch range) is not
+                // used. The recording keeps the samples its own filter skipped by this rule.
+                if u.sensor == Sensor::Altimeter {
+                    let x = &self.phat.x;
+                    let range = fsw::trigger::great_circle(&x.r, &x.r_site, R_MOON_M).rho_m;
+                    let switch = spec.altimeter_near_site_range_m;
+                    if fsw::partition::altimeter_model_ambiguous(x, &self.phat.p, range, switch) {
+                        return Ok(());
+                    }
+                }
                 let (sig, group) = match u.sensor {
                     Sensor::StarTracker => (spec.star_tracker_noise_rad, Group::StarTracker),
                     Sensor::Altimeter => (spec.altimeter_noise_m(u.alt_m), Group::Altimeter),
@@ -2168,6 +2190,14 @@ pub fn same_error_levels(a: &Scenario, b: &Scenario) -> bool {
     n == *b
 }
 
+/// Whether `a` and `b` have the same white-noise levels in the frame maps (a recording without
+/// [`Options::split_noise`] serves only its own).
+pub fn same_map_noise(a: &Scenario, b: &Scenario) -> bool {
+    let dt = PartitionConfig::from_scenario(a).gnc.frame_ns as f64 * 1e-9;
+    noise_intensities(&ErrorSpec::from_scenario(a), Sources::all(), dt)
+        == noise_intensities(&ErrorSpec::from_scenario(b), Sources::all(), dt)
+}
+
 /// `s` with `from`'s altitude windows of the altimeter, the TRN and the velocimeter.
 fn set_windows(s: &mut Scenario, from: &Scenario) {
     let (a, f) = (&mut s.sensors, &from.sensors);
@@ -2203,10 +2233,15 @@ pub fn widen_windows(s: &mut Scenario, other: &Scenario) {
     );
 }
 
-/// Why a recording of `base` cannot serve `s` (PDI timing aside: a time trigger must fire at the
-/// recorded PDI frame, which only the recording knows), if it cannot: `s` may differ only in the
-/// DSN quality, the gravity disturbance level, a TRN cycle that is a multiple of the base's,
-/// sensor altitude windows within the base's, and the PDI trigger.
+/// Why a recording of `base` cannot serve `s` (PDI timing and white-noise levels aside: a time
+/// trigger must fire at the recorded PDI frame, which only the recording knows, and other noise
+/// levels need maps that keep them apart: [`Tape::compatible`]), if it cannot: `s` may differ only
+/// in the DSN quality, the gravity disturbance level, the main engine's and the altimeter's error
+/// levels (σ's and white noise, not correlation times), a TRN cycle that is a multiple of the
+/// base's, sensor altitude windows within the base's, and the PDI trigger. Error levels enter the
+/// covariance arithmetic only in the replay (initial covariances, Markov variances, measurement
+/// noise, gains); on the reference they change only how the flight filter's gains act on its
+/// millimetre-level residuals.
 pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<(), String> {
     let b = base;
     let mut n = s.clone();
@@ -2214,10 +2249,25 @@ pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<()
     n.environment.gravity_disturbance.sigma_mgal = b.environment.gravity_disturbance.sigma_mgal;
     n.sensors.trn.period_s = b.sensors.trn.period_s;
     set_windows(&mut n, b);
+    {
+        let (e, f) = (&mut n.actuators.main_engine, &b.actuators.main_engine);
+        e.scale_ppm.sigma = f.scale_ppm.sigma;
+        e.alignment_mrad.sigma = f.alignment_mrad.sigma;
+        e.bias_mm_s2.sigma = f.bias_mm_s2.sigma;
+        e.noise_mm_s2 = f.noise_mm_s2;
+        let (a, f) = (&mut n.sensors.altimeter, &b.sensors.altimeter);
+        a.scale_pct.sigma = f.scale_pct.sigma;
+        a.bias_m.sigma = f.bias_m.sigma;
+        a.terrain_bias.sigma_m = f.terrain_bias.sigma_m;
+        a.noise_above_20km_m = f.noise_above_20km_m;
+        a.noise_2_to_20km_m = f.noise_2_to_20km_m;
+        a.noise_below_2km_m = f.noise_below_2km_m;
+    }
     n.pdi = b.pdi;
     if n != *b {
         return Err("it differs from the recorded scenario beyond the DSN quality, the gravity disturbance \
-                    level, the TRN cycle, the sensors' altitude windows and the PDI trigger"
+                    level, the main engine's and the altimeter's error levels, the TRN cycle, the sensors' \
+                    altitude windows and the PDI trigger"
             .into());
     }
     let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
@@ -2305,7 +2355,7 @@ impl Tape {
             if kind_weights(&sc, Sources::all(), &sb, dt).is_none() {
                 return Err("it has white noise of a kind the recording has none of".into());
             }
-        } else if noise_intensities(&sc, Sources::all(), dt) != noise_intensities(&sb, Sources::all(), dt) {
+        } else if !same_map_noise(b, s) {
             return Err(
                 "its white-noise levels differ from those in the recorded maps (record with split_noise)".into()
             );
@@ -2531,6 +2581,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     let mut t_pdi_s = f64::NAN;
     let mut pdi_ns = (0, 0);
     let mut prev_nav_omega = x0.omega;
+    let mut prev_ambiguous = 0;
     let mut frames = 0;
     let mut prev_time_ns = 0;
     let lf_axes = LandingFrame::new(&plant.site().r_mcmf, s.site.approach_azimuth_deg.to_radians()).lf_to_mcmf;
@@ -2681,7 +2732,13 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             emit_update(sink, &phat, Sensor::StarTracker, frame, &h, &ht, 0.0)?;
             touched = true;
         }
-        if sf.altimeter_m.present && used(Sensor::Altimeter) {
+        // The altimeter samples the flight software used, and those it skipped because their model
+        // was ambiguous (a case with its own onboard covariance may decide otherwise: the replay
+        // applies the same rule).
+        let ambiguous = tel.counters[Sensor::Altimeter as usize].unused_ambiguous;
+        let skipped_ambiguous = ambiguous > prev_ambiguous;
+        prev_ambiguous = ambiguous;
+        if sf.altimeter_m.present && (used(Sensor::Altimeter) || skipped_ambiguous) {
             sink.flush(&mut iv, sc)?;
             let pred = fsw::nav::altimeter_model(&phat.x, near_site);
             let alt = phat.x.r.norm() - R_MOON_M;

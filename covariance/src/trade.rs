@@ -1,7 +1,9 @@
 //! Trade studies (thesis chapters 7-8, `thesis-map.md` "Studies"): sets of LinCov runs over
 //! scenario variations, in parallel, each reduced to the numbers the thesis tabulates.
 
-use crate::engine::{Event, LinCov, Options, Tape, run, same_error_levels, shares_reference, widen_windows};
+use crate::engine::{
+    Event, LinCov, Options, Tape, run, same_error_levels, same_map_noise, shares_reference, widen_windows,
+};
 use anyhow::{Context, Result, bail};
 use interfaces::scenario::{PdiTrigger, Scenario};
 use rayon::prelude::*;
@@ -292,20 +294,30 @@ fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
     out
 }
 
-/// The scenario whose reference a study's cases share: `base`, with the sensors' altitude windows
-/// widened to cover those of every case that differs from it otherwise only as a recording
-/// serves (a narrower window samples a subset of the recorded frames: the TRN-altitude study's
-/// cases share one recording with the TRN on from 15 km down to 0.5 km).
+/// The scenario whose reference a study's cases share: `base` or the first case, whichever more
+/// cases share, with the sensors' altitude windows widened to cover those of every case that
+/// differs from it otherwise only as a recording serves (a narrower window samples a subset of
+/// the recorded frames: the TRN-altitude study's cases share one recording with the TRN on from
+/// 15 km down to 0.5 km; the inertial-navigation study's, its nominal case with the altimeter on
+/// from 30 km).
 pub fn shared_reference(base: &Scenario, cases: &[Case]) -> Scenario {
-    let mut r = base.clone();
-    for c in cases {
-        let mut wide = base.clone();
-        widen_windows(&mut wide, &c.scenario);
-        if shares_reference(&wide, &c.scenario).is_ok() {
-            widen_windows(&mut r, &c.scenario);
+    let from = |start: &Scenario| {
+        let mut r = start.clone();
+        for c in cases {
+            let mut wide = start.clone();
+            widen_windows(&mut wide, &c.scenario);
+            if shares_reference(&wide, &c.scenario).is_ok() {
+                widen_windows(&mut r, &c.scenario);
+            }
         }
+        let n = cases.iter().filter(|c| shares_reference(&r, &c.scenario).is_ok()).count();
+        (r, n)
+    };
+    let (r, n) = from(base);
+    match cases.first().map(|c| from(&c.scenario)) {
+        Some((rc, nc)) if nc > n => rc,
+        _ => r,
     }
-    r
 }
 
 /// Runs `study` on `base` in parallel; `done` is called after each case.
@@ -321,9 +333,14 @@ pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn()
     let cs = cases(study, base, t_pdi)?;
     // Record the shared reference if cases can share it.
     let reference = shared_reference(base, &cs);
-    let maybe = cs.iter().filter(|c| shares_reference(&reference, &c.scenario).is_ok()).count();
-    let tape =
-        if maybe > 1 { Some(Tape::record(&reference, opts).context("recording the shared reference")?) } else { None };
+    let sharing: Vec<&Case> = cs.iter().filter(|c| shares_reference(&reference, &c.scenario).is_ok()).collect();
+    // Maps with each kind of noise apart if a sharing case has other white-noise levels.
+    let split_noise = opts.split_noise || sharing.iter().any(|c| !same_map_noise(&reference, &c.scenario));
+    let tape = if sharing.len() > 1 {
+        Some(Tape::record(&reference, &Options { split_noise, ..*opts }).context("recording the shared reference")?)
+    } else {
+        None
+    };
     let shared: Vec<bool> =
         cs.iter().map(|c| tape.as_ref().is_some_and(|t| t.compatible(&c.scenario).is_ok())).collect();
     // Groups of shared cases with the same error levels (they differ in the TRN cycle and the

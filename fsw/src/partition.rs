@@ -280,27 +280,9 @@ impl<'r> Partition<'r> {
         crate::trigger::great_circle(&self.filter.x.r, &self.filter.x.r_site, R_MOON_M).rho_m
     }
 
-    /// Whether the estimated range to the site is within 3σ (of its own uncertainty, horizontal,
-    /// relative to the site) of the range at which the altimeter's terrain switches from the
-    /// far terrain to the site's: the vehicle may be on either side, so the measurement model is
-    /// ambiguous.
+    /// Whether the altimeter's measurement model is ambiguous now ([`altimeter_model_ambiguous`]).
     fn altimeter_model_ambiguous(&self, range: f64) -> bool {
-        let x = &self.filter.x;
-        let p = &self.filter.p;
-        let up = x.r_site.normalize();
-        let d = x.r - x.r_site;
-        let horiz = d - up * d.dot(&up);
-        let n = horiz.norm();
-        if n < 1e-6 {
-            return false;
-        }
-        let hdir = horiz / n;
-        let pp = p.fixed_view::<3, 3>(idx::POS, idx::POS);
-        let ss = p.fixed_view::<3, 3>(idx::SITE, idx::SITE);
-        let ps = p.fixed_view::<3, 3>(idx::POS, idx::SITE);
-        let rel = pp + ss - ps - ps.transpose();
-        let var = (hdir.transpose() * rel * hdir)[(0, 0)].max(0.0);
-        (range - self.cfg.spec.altimeter_near_site_range_m).abs() < 3.0 * libm::sqrt(var)
+        altimeter_model_ambiguous(&self.filter.x, &self.filter.p, range, self.cfg.spec.altimeter_near_site_range_m)
     }
 
     fn aiding(&mut self, f: &SensorFrame) {
@@ -497,4 +479,27 @@ impl<'r> Partition<'r> {
             },
         }
     }
+}
+
+/// Whether the estimated range to the site, `range_m` (from the estimate `x`), is within 3σ (of
+/// its own uncertainty in `p`, horizontal, relative to the site) of the range `switch_m` at
+/// which the altimeter's terrain switches from the far terrain to the site's: the vehicle may be
+/// on either side, so the measurement model is ambiguous and the partition does not use the
+/// sample. A pure function of the filter's state, so that an analysis replaying the filter
+/// (LinCov) makes the same decision with its own covariance.
+pub fn altimeter_model_ambiguous(x: &Estimate, p: &Cov, range_m: f64, switch_m: f64) -> bool {
+    let up = x.r_site.normalize();
+    let d = x.r - x.r_site;
+    let horiz = d - up * d.dot(&up);
+    let n = horiz.norm();
+    if n < 1e-6 {
+        return false;
+    }
+    let hdir = horiz / n;
+    let pp = p.fixed_view::<3, 3>(idx::POS, idx::POS);
+    let ss = p.fixed_view::<3, 3>(idx::SITE, idx::SITE);
+    let ps = p.fixed_view::<3, 3>(idx::POS, idx::SITE);
+    let rel = pp + ss - ps - ps.transpose();
+    let var = (hdir.transpose() * rel * hdir)[(0, 0)].max(0.0);
+    (range_m - switch_m).abs() < 3.0 * libm::sqrt(var)
 }

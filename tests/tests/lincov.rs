@@ -290,6 +290,71 @@ fn trn_window_cases_share_one_recording() {
     assert!(tape.compatible(&s).is_err());
 }
 
+/// The thrust-accel and inertial-navigation studies' cases share one recording each
+/// (`trade::shared_reference`): the first differ from the baseline in the main engine's error
+/// levels, its white noise included (the maps keep each kind of noise apart), the second from
+/// their nominal case in the altimeter's error levels and window, the gravity level and the DSN.
+/// A case replayed there differs from its own run only because its own flight filter, with its
+/// own gains, estimates the noise-free reference slightly differently.
+///
+/// - Engine levels barely move the filter on the reference: every σ of every record within 1e-4
+///   of the case's own run (measured 1.1e-7), as for `replayed_cases_equal_their_own_runs`.
+/// - Without TRN the estimates of the inertial-navigation cases drift apart by up to 7.7 mm and
+///   0.5 mm/s by the final approach, and the approach's dispersions are sensitive to where the
+///   closed loop is linearized: within 3e-3 (measured 2.0e-3, on a vertical velocity σ of 8 mm/s
+///   at 3,950 s; 2-3e-4 on the larger σ's of the approach). The study's tabulated navigation
+///   errors agree to 5.5e-7 (`lander trade --study inertial-nav` against the cases run alone).
+///
+/// The flight software skips altimeter samples within 3σ (of its own horizontal uncertainty) of
+/// the terrain switch range, so which samples a case uses depends on its own covariance; without
+/// TRN that uncertainty is hundreds of metres. The recording keeps the samples its filter skipped
+/// by that rule and the replay applies the rule with the case's own covariance (a recording of
+/// only the used samples put the altimeter cases' tables up to 4e-3 off). Each case's own run
+/// checks its onboard covariance against the flight software's (1e-6; measured 1e-11 to 2e-10);
+/// a replay ignoring the rule fails that by 0.34. The same case replayed with the recorded
+/// levels or window differs by more than 0.5: the bounds resolve them.
+#[test]
+fn error_level_cases_share_one_recording() {
+    use covariance::trade::{Study, cases, shared_reference};
+    let base = sim::scenario::baseline();
+    let opts = Options::default();
+    let t_pdi = covariance::reference_pdi_time(&base).expect("reference PDI");
+    let picks: [(Study, f64, [&[&str]; 2]); 2] = [
+        (Study::ThrustAccel, 1e-4, [&["largest", "great circle"], &["perfect", "none"]]),
+        (Study::InertialNav, 3e-3, [&["altimeter on at 15 km"], &["terrain 66.7 m"]]),
+    ];
+    for (study, bound, picks) in picks {
+        let all = cases(study, &base, t_pdi).unwrap();
+        let reference = shared_reference(&base, &all);
+        let tape = covariance::Tape::record(&reference, &Options { split_noise: true, ..opts }).expect("records");
+        for c in &all {
+            assert!(tape.compatible(&c.scenario).is_ok(), "case {:?} does not share the reference", c.params);
+        }
+        for v in picks {
+            let c = all.iter().find(|c| c.params.iter().map(|(_, x)| x.as_str()).eq(v.iter().copied())).expect("case");
+            let alone = run(&c.scenario, &opts).expect("own run");
+            // On its own reference the case's onboard covariance is the flight software's (the
+            // inertial cases exercise the altimeter's ambiguity rule: the replay's copy of it).
+            let phat = alone.p_hat_vs_fsw_max_rel.expect("compared on the case's own reference");
+            assert!(phat < 1e-6, "{:?}: P̂ differs from the flight software's by {phat:.3e}", c.params);
+            let d = max_rel_records(&tape.replay(&c.scenario).expect("replay"), &alone);
+            // The recorded scenario with the case's trigger: the recorded levels and windows.
+            let mut recorded = reference.clone();
+            recorded.pdi = c.scenario.pdi;
+            let wrong = max_rel_records(&tape.replay(&recorded).expect("replay"), &alone);
+            eprintln!(
+                "{} {:?} replayed vs own run: {d:.3e}; at the recorded levels {wrong:.3e}; own P̂ vs fsw {phat:.3e}",
+                study.name(),
+                c.params
+            );
+            assert!(d < bound, "{:?} replayed differs from its own run by {d:.3e}", c.params);
+            assert!(wrong > 0.5, "{:?}: the levels are not resolved ({wrong:.3e})", c.params);
+        }
+    }
+    let inertial = shared_reference(&base, &cases(Study::InertialNav, &base, t_pdi).unwrap());
+    assert_eq!(inertial.sensors.altimeter.max_altitude_m, 30e3, "the union of the altimeter windows");
+}
+
 /// The held maps (coast frames over an interval and coast intervals five at a time, powered
 /// frames between guidance steps, each the power of its midpoint map) stay within 1e-3 of
 /// frame-by-frame linearization in every σ of every record. Measured: 2.4e-4. The midpoint rule
