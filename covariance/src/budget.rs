@@ -75,16 +75,27 @@ pub struct Budget {
 /// of the reference (its maps carry each group's process noise apart: [`Options::split_noise`]).
 /// Each group's run equals its own [`crate::run`] with only that group on.
 pub fn budget(s: &interfaces::scenario::Scenario, opts: &Options) -> Result<Budget> {
-    let tape = Tape::record(s, &Options { split_noise: true, sources: Sources::all(), ..*opts })?;
+    budget_with(s, opts, true)
+}
+
+/// [`budget`], or with `share` false every group a run of its own (the benchmark's baseline).
+pub fn budget_with(s: &interfaces::scenario::Scenario, opts: &Options, share: bool) -> Result<Budget> {
+    let tape = if share {
+        Some(Tape::record(s, &Options { split_noise: true, sources: Sources::all(), ..*opts })?)
+    } else {
+        None
+    };
     let mut cases: Vec<Option<Group>> = vec![None];
     cases.extend(Group::ALL.iter().map(|&g| Some(g)));
     let runs: Vec<Result<(Option<Group>, Quantities)>> = cases
         .par_iter()
         .map(|g| {
             let sources = g.map_or_else(Sources::all, Sources::only);
-            let l = tape
-                .replay_sources(s, sources)
-                .map_err(|e| e.context(format!("group {}", g.map_or("all", |g| g.name()))))?;
+            let l = match &tape {
+                Some(t) => t.replay_sources(s, sources),
+                None => crate::engine::run(s, &Options { sources, ..*opts }),
+            }
+            .map_err(|e| e.context(format!("group {}", g.map_or("all", |g| g.name()))))?;
             Ok((*g, quantities(&l)))
         })
         .collect();

@@ -329,11 +329,23 @@ pub fn shared_reference(base: &Scenario, cases: &[Case]) -> Scenario {
 /// ([`Tape::replay_group`]: the PDI, or the first TRN fix one of them makes and another does
 /// not); every other case is a run of its own.
 pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn() + Sync)) -> Result<StudyResult> {
+    run_study_with(study, base, opts, true, done)
+}
+
+/// [`run_study`], or with `share` false every case a run of its own (the benchmark's baseline).
+pub fn run_study_with(
+    study: Study,
+    base: &Scenario,
+    opts: &Options,
+    share: bool,
+    done: &(dyn Fn() + Sync),
+) -> Result<StudyResult> {
     let t_pdi = crate::engine::reference_pdi_time(base)?;
     let cs = cases(study, base, t_pdi)?;
     // Record the shared reference if cases can share it.
     let reference = shared_reference(base, &cs);
-    let sharing: Vec<&Case> = cs.iter().filter(|c| shares_reference(&reference, &c.scenario).is_ok()).collect();
+    let sharing: Vec<&Case> =
+        cs.iter().filter(|c| share && shares_reference(&reference, &c.scenario).is_ok()).collect();
     // Maps with each kind of noise apart if a sharing case has other white-noise levels.
     let split_noise = opts.split_noise || sharing.iter().any(|c| !same_map_noise(&reference, &c.scenario));
     let tape = if sharing.len() > 1 {

@@ -260,3 +260,94 @@ pub fn lincov_bench_text(b: &LincovBench) -> String {
     }
     out
 }
+
+/// One study (or the budget) run both ways in the same invocation.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StudyBench {
+    /// `lander trade --study` name, or "budget".
+    pub name: String,
+    /// Cases (LinCov runs).
+    pub cases: usize,
+    /// Wall time with the cases replayed on one shared recording (the default) \[s\].
+    pub shared_wall_s: f64,
+    /// Wall time with every case a run of its own \[s\].
+    pub alone_wall_s: f64,
+    /// Alone / shared.
+    pub speedup: f64,
+    /// Largest relative difference of the tabulated 3σ values between the two (for the
+    /// budget, relative to the full run's 3σ of the same quantity).
+    pub max_rel: f64,
+}
+
+fn max_rel_values(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).fold(0.0f64, |m, (x, y)| {
+        let top = x.abs().max(y.abs());
+        if top > 0.0 { m.max((x - y).abs() / top) } else { m }
+    })
+}
+
+/// Times every trade study and the error budget with their cases sharing one recording and with
+/// every case a run of its own, on every core, in this invocation.
+pub fn studies_bench(s: &Scenario) -> Result<Vec<StudyBench>> {
+    use covariance::trade::{Study, run_study_with};
+    let opts = covariance::Options::default();
+    let mut out = Vec::new();
+    let values = |r: &covariance::trade::StudyResult| -> Vec<f64> {
+        r.cases.iter().flat_map(|c| c.values.iter().map(|(_, v)| *v)).collect()
+    };
+    for study in Study::ALL {
+        let t0 = Instant::now();
+        let shared = run_study_with(study, s, &opts, true, &|| {})?;
+        let t_shared = t0.elapsed().as_secs_f64();
+        let t0 = Instant::now();
+        let alone = run_study_with(study, s, &opts, false, &|| {})?;
+        let t_alone = t0.elapsed().as_secs_f64();
+        out.push(StudyBench {
+            name: study.name().to_owned(),
+            cases: shared.cases.len(),
+            shared_wall_s: t_shared,
+            alone_wall_s: t_alone,
+            speedup: t_alone / t_shared,
+            max_rel: max_rel_values(&values(&shared), &values(&alone)),
+        });
+    }
+    let t0 = Instant::now();
+    let shared = covariance::budget::budget_with(s, &opts, true)?;
+    let t_shared = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let alone = covariance::budget::budget_with(s, &opts, false)?;
+    let t_alone = t0.elapsed().as_secs_f64();
+    // A group's share relative to the full run's 3σ of the same quantity (the scale a budget is
+    // read against: a group that contributes nothing carries only round-off).
+    let mut max_rel = 0.0f64;
+    for (ra, rb) in shared.groups.iter().chain([&shared.all]).zip(alone.groups.iter().chain([&alone.all])) {
+        for ((a, b), all) in ra.sigma3.iter().zip(&rb.sigma3).zip(&alone.all.sigma3) {
+            if *all > 0.0 {
+                max_rel = max_rel.max((a - b).abs() / all);
+            }
+        }
+    }
+    out.push(StudyBench {
+        name: "budget".to_owned(),
+        cases: shared.groups.len() + 1,
+        shared_wall_s: t_shared,
+        alone_wall_s: t_alone,
+        speedup: t_alone / t_shared,
+        max_rel,
+    });
+    Ok(out)
+}
+
+/// The studies benchmark as text.
+pub fn studies_bench_text(rows: &[StudyBench]) -> String {
+    let mut out = String::from(
+        "trade studies and budget, every core, measured in this invocation:\n  study              cases   shared s    alone s  speed-up  tables' largest rel. difference\n",
+    );
+    for r in rows {
+        out.push_str(&format!(
+            "  {:<18} {:>5} {:>10.2} {:>10.2} {:>8.1}×  {:.2e}\n",
+            r.name, r.cases, r.shared_wall_s, r.alone_wall_s, r.speedup, r.max_rel
+        ));
+    }
+    out
+}

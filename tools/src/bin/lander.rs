@@ -174,6 +174,10 @@ enum Cmd {
         /// and whole runs.
         #[arg(long)]
         lincov: Option<f64>,
+        /// Benchmark the trade studies and the error budget instead: their cases on one shared
+        /// recording against every case a run of its own (about 4 minutes).
+        #[arg(long, conflicts_with = "lincov")]
+        studies: bool,
     },
     /// Scenario presets and design.
     Scenario {
@@ -434,7 +438,16 @@ fn run() -> Result<()> {
                 anyhow::bail!("replay did not reproduce the recorded commands");
             }
         }
-        Cmd::Bench { scenario, runs, json, lincov: Some(window) } => {
+        Cmd::Bench { scenario, json, studies: true, .. } => {
+            let s = load(&scenario)?;
+            let b = tools::bench::studies_bench(&s)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&b)?);
+            } else {
+                print!("{}", tools::bench::studies_bench_text(&b));
+            }
+        }
+        Cmd::Bench { scenario, runs, json, lincov: Some(window), .. } => {
             let s = load(&scenario)?;
             let b = tools::bench::lincov_bench(&s, window)?;
             if json {
@@ -444,7 +457,7 @@ fn run() -> Result<()> {
             }
             let _ = runs;
         }
-        Cmd::Bench { scenario, runs, json, lincov: None } => {
+        Cmd::Bench { scenario, runs, json, lincov: None, .. } => {
             let s = load(&scenario)?;
             let b = tools::bench::bench(&s, runs)?;
             if json {
