@@ -263,6 +263,37 @@ pub struct Record {
     pub landing_frame: Option<LandingBlocks>,
 }
 
+impl Record {
+    /// Every 3 × 3 covariance block of the record: D_true, D_nav, P_true and P̂ (position,
+    /// velocity, attitude, relative position; D_nav position and velocity), the ΔV variances as a
+    /// diagonal one (D_true, navigation error, P̂), and the landing frame's at touchdown.
+    pub fn blocks(&self) -> Vec<Cov3> {
+        let r = self;
+        [
+            r.d_true_pos,
+            r.d_true_vel,
+            r.d_true_att,
+            r.d_true_rel,
+            r.d_nav_pos,
+            r.d_nav_vel,
+            r.p_true_pos,
+            r.p_true_vel,
+            r.p_true_att,
+            r.p_true_rel,
+            r.p_hat_pos,
+            r.p_hat_vel,
+            r.p_hat_att,
+            r.p_hat_rel,
+            [[r.dv_true_var, 0.0, 0.0], [0.0, r.dv_nav_err_var, 0.0], [0.0, 0.0, r.dv_hat_var]],
+        ]
+        .into_iter()
+        .chain(
+            r.landing_frame.iter().flat_map(|l| [l.position, l.velocity, l.relative_nav_error, l.velocity_nav_error]),
+        )
+        .collect()
+    }
+}
+
 /// Touchdown covariances in the landing frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LandingBlocks {
@@ -315,32 +346,7 @@ impl LinCov {
         if self.records.len() != other.records.len() {
             bail!("the runs have {} and {} records", self.records.len(), other.records.len());
         }
-        let blocks = |r: &Record| {
-            [
-                r.d_true_pos,
-                r.d_true_vel,
-                r.d_true_att,
-                r.d_true_rel,
-                r.d_nav_pos,
-                r.d_nav_vel,
-                r.p_true_pos,
-                r.p_true_vel,
-                r.p_true_att,
-                r.p_true_rel,
-                r.p_hat_pos,
-                r.p_hat_vel,
-                r.p_hat_att,
-                r.p_hat_rel,
-                [[r.dv_true_var, 0.0, 0.0], [0.0, r.dv_nav_err_var, 0.0], [0.0, 0.0, r.dv_hat_var]],
-            ]
-            .into_iter()
-            .chain(
-                r.landing_frame
-                    .iter()
-                    .flat_map(|l| [l.position, l.velocity, l.relative_nav_error, l.velocity_nav_error]),
-            )
-            .collect::<Vec<Cov3>>()
-        };
+        let blocks = Record::blocks;
         let sd = |c: &Cov3, i: usize| c[i][i].max(0.0).sqrt();
         let mut m = 0.0f64;
         for (ra, rb) in self.records.iter().zip(&other.records) {

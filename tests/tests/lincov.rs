@@ -71,35 +71,14 @@ fn budget_groups_add_up_to_the_full_run() {
     assert!(trn / b.all.sigma3[i] > 0.9, "TRN share of the touchdown footprint {:.2}", trn / b.all.sigma3[i]);
 }
 
-/// Largest difference of the variances (diagonals of every block, and ΔV) of two runs' records,
+/// Largest difference of the variances (diagonals of every block: `Record::blocks`) of two runs' records,
 /// relative to the same variance in a third run `full` (every error source on): the scale a
 /// budget's contributions are read against. As in `LinCov::max_rel_difference`, a σ of `full`
 /// below 1e-6 of its block's largest is round-off and not compared (the height at contact,
 /// shaped out).
 fn max_var_diff_of_full(a: &covariance::LinCov, b: &covariance::LinCov, full: &covariance::LinCov) -> f64 {
-    let vars = |r: &covariance::Record| {
-        let mut v: Vec<[f64; 3]> = Vec::new();
-        for c in [
-            r.d_true_pos,
-            r.d_true_vel,
-            r.d_true_att,
-            r.d_true_rel,
-            r.d_nav_pos,
-            r.d_nav_vel,
-            r.p_true_pos,
-            r.p_true_vel,
-            r.p_true_att,
-            r.p_true_rel,
-            r.p_hat_pos,
-            r.p_hat_vel,
-            r.p_hat_att,
-            r.p_hat_rel,
-        ] {
-            v.push([c[0][0], c[1][1], c[2][2]]);
-        }
-        v.push([r.dv_true_var, r.dv_nav_err_var, r.dv_hat_var]);
-        v
-    };
+    let vars =
+        |r: &covariance::Record| -> Vec<[f64; 3]> { r.blocks().iter().map(|c| [c[0][0], c[1][1], c[2][2]]).collect() };
     assert_eq!(a.records.len(), full.records.len());
     assert_eq!(b.records.len(), full.records.len());
     let mut m = 0.0f64;
