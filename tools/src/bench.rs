@@ -164,6 +164,12 @@ pub struct LincovBench {
     pub full_run_wall_s: f64,
     /// Whole baseline LinCov run on one thread (maps composed in order) \[s\].
     pub full_run_sequential_wall_s: f64,
+    /// Recording the baseline reference and its steps, maps composed on every core
+    /// ([`covariance::Tape::record`]) \[s\].
+    pub tape_record_wall_s: f64,
+    /// Replaying the baseline on that recording, one thread ([`covariance::Tape::replay`]: what
+    /// each case of a study sharing the reference costs) \[s\].
+    pub tape_replay_wall_s: f64,
     /// Whole baseline LinCov run, frame by frame (no held coast maps, no held powered cycles)
     /// \[s\].
     pub full_run_exact_wall_s: f64,
@@ -214,6 +220,16 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
     let (Some(a), Some(b)) = (last(&l_dense), last(&l_exact)) else { bail!("no records in the window") };
     let (t_full, l_full) = timed(s, &base)?;
     let (t_full_seq, _) = timed(s, &one)?;
+    let t0 = Instant::now();
+    let tape = covariance::Tape::record(s, &base)?;
+    let t_record = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let replayed = tape.replay(s)?;
+    let t_replay = t0.elapsed().as_secs_f64();
+    if replayed != l_full {
+        bail!("the baseline replayed on its recording differs from its run");
+    }
+    drop(tape);
     let (t_full_exact, l_full_exact) = timed(s, &Options { hold_coast: false, held_cycles: 0, ..base })?;
     let held_vs_exact = l_full.max_rel_difference(&l_full_exact)?;
     let mut held_cycles_trade = Vec::new();
@@ -231,6 +247,8 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
         dense_vs_structured_max_rel: max_rel_3sigma(&a, &b),
         full_run_wall_s: t_full,
         full_run_sequential_wall_s: t_full_seq,
+        tape_record_wall_s: t_record,
+        tape_replay_wall_s: t_replay,
         full_run_exact_wall_s: t_full_exact,
         held_vs_exact_max_rel: held_vs_exact,
         held_cycles_trade,
@@ -253,6 +271,10 @@ pub fn lincov_bench_text(b: &LincovBench) -> String {
         b.full_run_exact_wall_s,
         b.held_vs_exact_max_rel
     );
+    out.push_str(&format!(
+        "  recorded once ({:.2} s), the baseline replays on its recording in {:.2} s on one thread (each shared case's cost)\n",
+        b.tape_record_wall_s, b.tape_replay_wall_s
+    ));
     for (k, t, d) in &b.held_cycles_trade {
         out.push_str(&format!(
             "  powered cycles held {k:>2} at a time: {t:.2} s, every record's 3σ within {d:.2e} of frame by frame\n"
