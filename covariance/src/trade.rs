@@ -322,12 +322,12 @@ pub fn shared_reference(base: &Scenario, cases: &[Case]) -> Scenario {
 
 /// Runs `study` on `base` in parallel; `done` is called after each case.
 ///
-/// The cases that share a reference ([`shared_reference`]: they differ from the base only in
-/// error levels, in a multiple of its TRN cycle, in sensor windows, or in a time trigger at its
-/// PDI frame: the whole multi-parameter and TRN-altitude studies) are replayed on one recording
-/// of it ([`Tape`]), those with the same error levels together up to where their steps part
-/// ([`Tape::replay_group`]: the PDI, or the first TRN fix one of them makes and another does
-/// not); every other case is a run of its own.
+/// The cases that share a reference ([`shared_reference`]: they differ from it only in error
+/// levels, in a multiple of its TRN cycle, in sensor windows inside its own, or in a time trigger
+/// at its PDI frame: every case of the four studies) are replayed on one recording of it
+/// ([`Tape`], with the noise kinds apart if their noise levels differ), those with the same error
+/// levels together up to where their steps part ([`Tape::replay_group`]: the PDI, or the first
+/// fix one of them makes and another does not); every other case is a run of its own.
 pub fn run_study(study: Study, base: &Scenario, opts: &Options, done: &(dyn Fn() + Sync)) -> Result<StudyResult> {
     run_study_with(study, base, opts, true, done)
 }
