@@ -374,7 +374,7 @@ impl LinCov {
 struct Acc {
     /// Fast rows over the local vector at the interval start.
     phi: LocalRows<{ loc::NF }>,
-    /// Fast white-noise covariance accumulated over the interval (per noise group, or one).
+    /// Fast white-noise covariance accumulated over the interval (per noise kind, or one).
     q: Vec<FastQ>,
     /// Diagonal factors of the slow states (sites excepted).
     slow: Vec<f64>,
@@ -449,7 +449,7 @@ struct FrameCtx {
 
 impl FrameCtx {
     /// The number of noise kinds the maps carry apart (1: their sum).
-    fn groups(&self) -> usize {
+    fn noise_kinds(&self) -> usize {
         if self.split { NOISE_KINDS.len() } else { 1 }
     }
 
@@ -479,7 +479,7 @@ struct Frame {
     dc: [f64; loc::NCP],
     decay: SVector<f64, { fsw::nav::NP }>,
     rot: Mat3,
-    /// Per noise group, or one (the sum).
+    /// Per noise kind, or one (the sum).
     q: Vec<FastQ>,
 }
 
@@ -523,7 +523,7 @@ impl Frame {
     /// `z ← self then y`: every field of `z` is written, none is read (the products go straight
     /// into `z`, without temporaries of the whole map).
     fn then_into(&self, y: &Frame, z: &mut Frame) {
-        debug_assert!(self.q.len() == y.q.len() && z.q.len() == y.q.len(), "frames of different noise groups");
+        debug_assert!(self.q.len() == y.q.len() && z.q.len() == y.q.len(), "frames of different noise kinds");
         crate::mm::gemm(1.0, &y.a, &self.a, 0.0, &mut z.a);
         // The coupled columns: `y`'s through `self`'s factors (the estimated site's through its
         // rotation), plus `y`'s fast rows through `self`'s coupling.
@@ -595,15 +595,15 @@ impl Frame {
 }
 
 impl Acc {
-    /// With `groups` noise groups kept apart (1: their sum).
-    fn new(groups: usize) -> Acc {
+    /// With `kinds` kinds of noise kept apart (1: their sum).
+    fn new(kinds: usize) -> Acc {
         let mut phi = LocalRows::<{ loc::NF }>::zeros();
         for i in 0..loc::NF {
             phi[(i, i)] = 1.0;
         }
         Acc {
             phi,
-            q: vec![FastQ::zeros(); groups],
+            q: vec![FastQ::zeros(); kinds],
             slow: vec![1.0; NA],
             rot_t: Mat3::identity(),
             rot_h: Mat3::identity(),
@@ -781,7 +781,7 @@ fn zt_dense(c: &DMatrix<f64>, phi: &LocalRows<{ loc::NF }>) -> DMatrix<f64> {
 
 /// `C ← Φ C Φᵀ + Q` for a map whose fast rows are `phi` (over the local vector), whose slow rows
 /// are the diagonal factors `slow` (sites excepted) and the site rotations, and whose white noise
-/// `q` reaches the fast states (its groups' weighted by `weights`: see [`Replay::q_weights`]).
+/// `q` reaches the fast states (its kinds weighted by `weights`: see [`Replay::q_weights`]).
 ///
 /// `C` is symmetric, so its columns at the local indices are its local rows: `Zᵀ = C_{:,l} Φᵀ`
 /// (`NA × 35`) gives the new fast columns, `Φ Zᵀ_l + Q` the new fast block; the slow-slow block
@@ -891,10 +891,10 @@ fn propagate(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
     }
 }
 
-/// `out += Σ_g w_g q_g`: a group of weight one added as it is and one of weight zero not at all
-/// (a run with only some groups on adds exactly the noise its own maps carry).
+/// `out += Σ_k w_k q_k`: a kind of weight one added as it is and one of weight zero not at all
+/// (a run with some kinds off adds none of theirs).
 fn add_noise(out: &mut FastQ, q: &[FastQ], weights: &[f64]) {
-    assert_eq!(q.len(), weights.len(), "a map's noise groups and the replay's weights differ");
+    assert_eq!(q.len(), weights.len(), "a map's noise kinds and the replay's weights differ");
     for (qg, &w) in q.iter().zip(weights) {
         if w == 1.0 {
             *out += qg;
@@ -1400,7 +1400,7 @@ pub fn reference_pdi_time(s: &Scenario) -> Result<f64> {
 /// One covariance interval's map as the replay applies it (see [`propagate`]).
 struct MapOp {
     phi: LocalRows<{ loc::NF }>,
-    /// Per noise group, or one (the sum).
+    /// Per noise kind, or one (the sum).
     q: Vec<FastQ>,
     slow: Vec<f64>,
     rot_t: Mat3,
@@ -1822,7 +1822,7 @@ impl Interval {
     /// powered cycles as their powers); `None` if nothing entered the interval.
     fn compose(self) -> Option<MapOp> {
         let ctx = self.ctx?;
-        let mut acc = Acc::new(ctx.groups());
+        let mut acc = Acc::new(ctx.noise_kinds());
         let jobs = self.jobs;
         let mut i = 0;
         while i < jobs.len() {
@@ -1883,7 +1883,7 @@ fn held_cycles(jobs: &[Job], cycle: usize) -> usize {
 
 /// The guidance step as a frame map: the held command's rows replaced by the guidance
 /// Jacobian, no time passing.
-fn guidance_frame(g: &LocalRows<6>, groups: usize) -> Frame {
+fn guidance_frame(g: &LocalRows<6>, kinds: usize) -> Frame {
     let mut a = SMatrix::<f64, { loc::NF }, { loc::NF }>::identity();
     let mut b = SMatrix::<f64, { loc::NF }, { loc::NCP }>::zeros();
     for r in 0..6 {
@@ -1900,7 +1900,7 @@ fn guidance_frame(g: &LocalRows<6>, groups: usize) -> Frame {
         dc: [1.0; loc::NCP],
         decay: SVector::repeat(1.0),
         rot: Mat3::identity(),
-        q: vec![FastQ::zeros(); groups],
+        q: vec![FastQ::zeros(); kinds],
     }
 }
 
@@ -1927,7 +1927,7 @@ fn cycle_map(jobs: &[Job], ctx: &FrameCtx) -> Box<Frame> {
     let Job::Guidance(g) = &jobs[d] else {
         unreachable!("held_cycles admits only complete cycles: frames, then the guidance step")
     };
-    held_frames(&jobs[..d], ctx).then(&guidance_frame(g, ctx.groups()))
+    held_frames(&jobs[..d], ctx).then(&guidance_frame(g, ctx.noise_kinds()))
 }
 
 /// The map of `n` consecutive complete guidance cycles: split into blocks of at most
