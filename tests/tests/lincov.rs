@@ -135,6 +135,53 @@ fn split_noise_recording_serves_every_source_selection() {
     assert!(plain.replay_sources(&s, Sources::all()).is_ok());
 }
 
+/// Two of the thesis' stated findings, on this model.
+///
+/// - Section 8.4: the main engine's errors have "a fairly small influence on the overall
+///   performance". From perfect to the large case (1 % scale, 10 mrad, 10 mm/s²) the 3σ ΔV
+///   dispersion and touchdown footprint change by less than 2 % (measured 1.0 % and 0.05 %),
+///   with and without the trigger. The largest case (0.2 rad alignment) must still show: the ΔV
+///   dispersion grows by more than 10 % (measured 90 %). If the engine errors did not reach the
+///   dispersions at all, that check would fail.
+/// - Section 8.3: TRN "eliminates a large majority of the relative navigation error" once it
+///   fixes. From PDI to the start of terminal descent, the downrange and crossrange relative
+///   navigation errors fall by more than 90 % (measured 99.2 % and 98.3 %: 3σ 4,381 m to 35.8 m
+///   downrange, 2,151 m to 36.3 m crossrange).
+#[test]
+fn thesis_findings_engine_errors_matter_little_and_trn_removes_most_navigation_error() {
+    use covariance::trade::{Study, run_study};
+    let base = sim::scenario::baseline();
+    let r = run_study(Study::ThrustAccel, &base, &Options::default(), &|| {}).expect("study runs");
+    let value = |case: &str, trig: &str, name: &str| {
+        let c = r.cases.iter().find(|c| c.params.iter().map(|(_, v)| v.as_str()).eq([case, trig])).expect("case");
+        c.values.iter().find(|(n, _)| n == name).expect("value").1
+    };
+    for trig in ["none", "great circle"] {
+        for name in ["ΔV dispersion [m/s]", "touchdown position DR [m]", "touchdown position CR [m]"] {
+            let perfect = value("perfect", trig, name);
+            for case in ["nominal", "large"] {
+                let v = value(case, trig, name);
+                eprintln!("{trig}, {name}: {case} {v:.3} vs perfect {perfect:.3}");
+                assert!((v / perfect - 1.0).abs() < 0.02, "{trig}, {name}: {case} {v:.3} vs perfect {perfect:.3}");
+            }
+        }
+        let (largest, perfect) =
+            (value("largest", trig, "ΔV dispersion [m/s]"), value("perfect", trig, "ΔV dispersion [m/s]"));
+        assert!(largest > 1.1 * perfect, "{trig}: the largest engine errors do not show: {largest:.3} vs {perfect:.3}");
+    }
+    let l = run(&base, &Options::default()).expect("baseline");
+    let (pdi, td) = (l.event(Event::Pdi).expect("PDI"), l.event(Event::TerminalDescent).expect("terminal descent"));
+    for i in 0..2 {
+        let (a, b) = (sigma(&pdi.p_true_rel, i), sigma(&td.p_true_rel, i));
+        eprintln!("relative nav error axis {i}: PDI {:.1} m, terminal descent {:.1} m (3σ)", 3.0 * a, 3.0 * b);
+        assert!(
+            b < 0.1 * a,
+            "axis {i}: TRN removes only {:.0} % of the relative navigation error",
+            100.0 * (1.0 - b / a)
+        );
+    }
+}
+
 /// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
 #[test]
 fn trade_studies_have_their_cases() {
