@@ -2597,7 +2597,6 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
         let sf = plant.sensor_frame();
         let now = sf.time;
         let truth = *plant.truth();
-        let plant_alt_m = plant.altitude_m();
         let nav_prev = fsw.filter().x;
         let gap = last_time.map_or(0, |l| (now.0 - l).div_ceil(frame_ns));
         last_time = Some(now.0);
@@ -2727,7 +2726,8 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
             let r = tel.residuals[i as usize];
             r.dim > 0 && r.time == now && r.accepted
         };
-        let frame = SampleAt { frame: plant_frame(now, frame_ns), plant_alt_m };
+        // The plant's altitude when it sampled this frame's sensors (it steps at the frame's end).
+        let frame = SampleAt { frame: plant_frame(now, frame_ns), plant_alt_m: plant.altitude_m() };
         if sf.star_tracker.present && used(Sensor::StarTracker) {
             sink.flush(&mut iv, sc)?;
             let (pred, h) = fsw::nav::star_tracker_model(&phat.x);
