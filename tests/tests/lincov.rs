@@ -182,6 +182,78 @@ fn thesis_findings_engine_errors_matter_little_and_trn_removes_most_navigation_e
     }
 }
 
+/// Two more of the thesis' findings in words (section 8.2; its figures are withheld), on the
+/// baseline:
+/// 1. "The drop in navigation error at approximately 45 min is the result of the altimeter
+///    providing data beginning at an altitude of 30 km." The reference descends through 30 km at
+///    about 45 min; until then the relative navigation error grows, and the altimeter's first
+///    samples cut its altitude component by over 90 % within a minute.
+/// 2. At PDI "the downrange position dispersion decreases due to the trigger such that [it]
+///    takes the same value as the downrange position navigation error [tested above]. The drop in
+///    the range position dispersion is accompanied by a decrease in the altitude rate error, and
+///    otherwise the LVLH dispersions are nearly unchanged." Compared with the same PDI without
+///    the trigger (no shaping): the altitude-rate dispersion falls by over 20 %, and every other
+///    LVLH position and velocity component changes by under 5 %.
+#[test]
+fn thesis_findings_altimeter_cuts_the_navigation_error_at_45_min_and_the_trigger_shapes_downrange() {
+    let s = sim::scenario::baseline();
+    // When the reference first flies below the altimeter's 30 km ceiling (the plant's window is
+    // on the altitude above the mean sphere).
+    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
+    let ceiling = s.sensors.altimeter.max_altitude_m;
+    let t30 = traj
+        .samples
+        .iter()
+        .find(|p| p.x.r_mci.norm() - interfaces::constants::R_MOON_M < ceiling)
+        .expect("the reference descends below the altimeter ceiling")
+        .time
+        .as_secs_f64();
+    eprintln!("reference below {ceiling} m at {t30:.0} s ({:.1} min)", t30 / 60.0);
+    // "Approximately 45 min": within a minute and a half of it (the crossing time is set by the
+    // section 8.1 orbit, 100 × 22.5 km from apolune; measured 45.8 min).
+    assert!((t30 / 60.0 - 45.0).abs() < 1.5, "the reference reaches 30 km at {:.1} min", t30 / 60.0);
+    let l = run(&s, &Options::default()).expect("baseline");
+    let alt = |r: &covariance::Record| 3.0 * sigma(&r.p_true_rel, 2);
+    let before: Vec<&covariance::Record> = l.records.iter().filter(|r| r.t_s > t30 - 600.0 && r.t_s <= t30).collect();
+    assert!(before.len() > 10, "records before the altimeter's first data");
+    for w in before.windows(2) {
+        assert!(
+            alt(w[1]) > alt(w[0]),
+            "the altitude navigation error falls at {:.0} s, before the altimeter",
+            w[1].t_s
+        );
+    }
+    let a0 = alt(before[before.len() - 1]);
+    let a1 = l.records.iter().find(|r| r.t_s >= t30 + 60.0).map(alt).expect("a record after");
+    eprintln!("3σ altitude navigation error (relative): {a0:.0} m at {t30:.0} s, {a1:.0} m a minute later");
+    // Measured 97 %: kilometres of altitude error against 5-10 m altimeter noise.
+    assert!(a1 < 0.1 * a0, "the altimeter cuts the altitude navigation error by {:.0} % only", 100.0 * (1.0 - a1 / a0));
+    // The trigger against the same PDI unshaped. Triggering on the estimated range removes the
+    // true downrange (orbital phase) dispersion down to the navigation error; near perilune the
+    // radial velocity varies with the phase, so the altitude-rate dispersion correlated with it
+    // falls too (measured -56 % and -40 %). The other components are nearly uncorrelated with
+    // the phase (measured 0 % to -2.0 %; bound 5 %).
+    let u = run(&s, &Options { shaping: false, ..Options::default() }).expect("baseline without the trigger shaping");
+    let (p, q) = (l.event(Event::Pdi).expect("PDI"), u.event(Event::Pdi).expect("PDI"));
+    let change = |a: f64, b: f64| a / b - 1.0;
+    let dr = change(sigma(&p.d_true_pos, 0), sigma(&q.d_true_pos, 0));
+    let alt_rate = change(sigma(&p.d_true_vel, 2), sigma(&q.d_true_vel, 2));
+    eprintln!("trigger vs none at PDI: downrange {:+.1} %, altitude rate {:+.1} %", 100.0 * dr, 100.0 * alt_rate);
+    assert!(dr < -0.5, "the trigger does not shape the downrange dispersion: {:+.1} %", 100.0 * dr);
+    assert!(alt_rate < -0.2, "the altitude-rate dispersion does not fall with it: {:+.1} %", 100.0 * alt_rate);
+    let others = [
+        (&p.d_true_pos, &q.d_true_pos, 1),
+        (&p.d_true_pos, &q.d_true_pos, 2),
+        (&p.d_true_vel, &q.d_true_vel, 0),
+        (&p.d_true_vel, &q.d_true_vel, 1),
+    ];
+    for (k, (a, b, i)) in others.iter().enumerate() {
+        let c = change(sigma(a, *i), sigma(b, *i));
+        eprintln!("  other LVLH component {k}: {:+.2} %", 100.0 * c);
+        assert!(c.abs() < 0.05, "LVLH component {k} changes by {:+.1} % with the trigger", 100.0 * c);
+    }
+}
+
 /// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
 #[test]
 fn trade_studies_have_their_cases() {
