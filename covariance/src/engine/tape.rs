@@ -1,0 +1,281 @@
+//! A recorded reference kept for replay ([`Tape`]), and which scenarios can share one.
+
+use super::*;
+
+/// Whether `a` and `b` differ at most in the TRN cycle, the sensors' altitude windows and the
+/// PDI trigger (cases that [`Tape::replay_group`] replays together).
+pub fn same_error_levels(a: &Scenario, b: &Scenario) -> bool {
+    let mut n = a.clone();
+    n.sensors.trn.period_s = b.sensors.trn.period_s;
+    set_windows(&mut n, b);
+    n.pdi = b.pdi;
+    n == *b
+}
+
+/// Whether `a` and `b` have the same white-noise levels in the frame maps (a recording without
+/// [`Options::split_noise`] serves only its own).
+pub fn same_map_noise(a: &Scenario, b: &Scenario) -> bool {
+    let dt = PartitionConfig::from_scenario(a).gnc.frame_ns as f64 * 1e-9;
+    noise_intensities(&ErrorSpec::from_scenario(a), Sources::all(), dt)
+        == noise_intensities(&ErrorSpec::from_scenario(b), Sources::all(), dt)
+}
+
+/// `s` with `from`'s altitude windows of the altimeter, the TRN and the velocimeter.
+fn set_windows(s: &mut Scenario, from: &Scenario) {
+    let (a, f) = (&mut s.sensors, &from.sensors);
+    (a.altimeter.min_altitude_m, a.altimeter.max_altitude_m) = (f.altimeter.min_altitude_m, f.altimeter.max_altitude_m);
+    (a.trn.min_altitude_km, a.trn.max_altitude_km) = (f.trn.min_altitude_km, f.trn.max_altitude_km);
+    (a.velocimeter.min_altitude_m, a.velocimeter.max_altitude_m) =
+        (f.velocimeter.min_altitude_m, f.velocimeter.max_altitude_m);
+}
+
+/// `s` with each of the altimeter's, the TRN's and the velocimeter's altitude windows widened to
+/// cover `other`'s where the two overlap (disjoint windows are left: their union would sample
+/// the gap between them too).
+pub fn widen_windows(s: &mut Scenario, other: &Scenario) {
+    let (a, o) = (&mut s.sensors, &other.sensors);
+    let widen = |lo: &mut f64, hi: &mut f64, olo: f64, ohi: f64| {
+        if olo <= *hi && ohi >= *lo {
+            *lo = lo.min(olo);
+            *hi = hi.max(ohi);
+        }
+    };
+    widen(
+        &mut a.altimeter.min_altitude_m,
+        &mut a.altimeter.max_altitude_m,
+        o.altimeter.min_altitude_m,
+        o.altimeter.max_altitude_m,
+    );
+    widen(&mut a.trn.min_altitude_km, &mut a.trn.max_altitude_km, o.trn.min_altitude_km, o.trn.max_altitude_km);
+    widen(
+        &mut a.velocimeter.min_altitude_m,
+        &mut a.velocimeter.max_altitude_m,
+        o.velocimeter.min_altitude_m,
+        o.velocimeter.max_altitude_m,
+    );
+}
+
+/// Why a recording of `base` cannot serve `s` (PDI timing and white-noise levels aside: a time
+/// trigger must fire at the recorded PDI frame, which only the recording knows, and other noise
+/// levels need maps that keep them apart: [`Tape::compatible`]), if it cannot: `s` may differ only
+/// in the DSN quality, the gravity disturbance level, the main engine's and the altimeter's error
+/// levels (σ's and white noise, not correlation times), a TRN cycle that is a multiple of the
+/// base's, sensor altitude windows within the base's, and the PDI trigger. Error levels enter the
+/// covariance arithmetic only in the replay (initial covariances, Markov variances, measurement
+/// noise, gains); on the reference they change only how the flight filter's gains act on its
+/// millimetre-level residuals.
+pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<(), String> {
+    let b = base;
+    let mut n = s.clone();
+    n.initial_conditions.dsn = b.initial_conditions.dsn.clone();
+    n.environment.gravity_disturbance.sigma_mgal = b.environment.gravity_disturbance.sigma_mgal;
+    n.sensors.trn.period_s = b.sensors.trn.period_s;
+    set_windows(&mut n, b);
+    {
+        let (e, f) = (&mut n.actuators.main_engine, &b.actuators.main_engine);
+        e.scale_ppm.sigma = f.scale_ppm.sigma;
+        e.alignment_mrad.sigma = f.alignment_mrad.sigma;
+        e.bias_mm_s2.sigma = f.bias_mm_s2.sigma;
+        e.noise_mm_s2 = f.noise_mm_s2;
+        let (a, f) = (&mut n.sensors.altimeter, &b.sensors.altimeter);
+        a.scale_pct.sigma = f.scale_pct.sigma;
+        a.bias_m.sigma = f.bias_m.sigma;
+        a.terrain_bias.sigma_m = f.terrain_bias.sigma_m;
+        a.noise_above_20km_m = f.noise_above_20km_m;
+        a.noise_2_to_20km_m = f.noise_2_to_20km_m;
+        a.noise_below_2km_m = f.noise_below_2km_m;
+    }
+    n.pdi = b.pdi;
+    if n != *b {
+        return Err("it differs from the recorded scenario beyond the DSN quality, the gravity disturbance \
+                    level, the main engine's and the altimeter's error levels, the TRN cycle, the sensors' \
+                    altitude windows and the PDI trigger"
+            .into());
+    }
+    let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
+    let (sb, sc) = (ErrorSpec::from_scenario(b), ErrorSpec::from_scenario(s));
+    let pb = sim::plant::sample_periods(&sb, dt)[Sensor::Trn as usize - 1];
+    let pc = sim::plant::sample_periods(&sc, dt)[Sensor::Trn as usize - 1];
+    if !pc.is_multiple_of(pb) {
+        return Err(format!("its TRN cycle ({pc} frames) is not a multiple of the recorded one ({pb} frames)"));
+    }
+    for (name, wb, wc) in [
+        ("altimeter", sb.altimeter_window, sc.altimeter_window),
+        ("TRN", sb.trn_window, sc.trn_window),
+        ("velocimeter", sb.velocimeter_window, sc.velocimeter_window),
+    ] {
+        if wc.min_altitude_m < wb.min_altitude_m || wc.max_altitude_m > wb.max_altitude_m {
+            return Err(format!(
+                "its {name} window ({:.0}-{:.0} m) is not within the recorded one ({:.0}-{:.0} m)",
+                wc.min_altitude_m, wc.max_altitude_m, wb.min_altitude_m, wb.max_altitude_m
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The reference of a scenario and the covariance steps along it, recorded once and replayed
+/// for any scenario that differs only in the error levels the replay takes from it (the initial
+/// navigation quality, the gravity disturbance level), in a sensor cycle that is a multiple of
+/// the recorded one or a sensor altitude window within the recorded one (each a subset of the
+/// recorded measurements), or in a time trigger that fires at the recorded PDI frame; recorded
+/// with [`Options::split_noise`], for any error sources. The multi-parameter study's 36 cases
+/// share one reference, the TRN-altitude study's 18 another, the error budget's 10 a third.
+pub struct Tape {
+    pub(super) scenario: Scenario,
+    pub(super) opts: Options,
+    pub(super) ops: Vec<Op>,
+    pub(super) rec: Recorded,
+}
+
+impl std::fmt::Debug for Tape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tape")
+            .field("steps", &self.ops.len())
+            .field("frames", &self.rec.frames)
+            .field("t_pdi_s", &self.rec.t_pdi_s)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Tape {
+    /// Records the reference of `s` with `opts`.
+    pub fn record(s: &Scenario, opts: &Options) -> Result<Tape> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let mut sink = Sink::new(Out::Tape { ops: Vec::new() }, Some(tx), opts);
+        let rec = rayon::scope(|sc| record_all(s, opts, &mut sink, sc))?;
+        let Sink { out: Out::Tape { mut ops }, maps, tx, .. } = sink else { bail!("the tape's sink changed") };
+        // The map tasks are done (the scope ended): the channel closes with this last sender.
+        drop(tx);
+        let mut done: Vec<Option<std::sync::Arc<MapOp>>> = (0..maps).map(|_| None).collect();
+        for m in rx {
+            if let Msg::Map(i, m) = m {
+                done[i] = Some(m);
+            }
+        }
+        for op in &mut ops {
+            if let Op::MapSlot(i) = *op {
+                let Some(m) = done[i].take() else { bail!("map {i} of the recording was never composed") };
+                *op = Op::Map(m);
+            }
+        }
+        Ok(Tape { scenario: s.clone(), opts: *opts, ops, rec })
+    }
+
+    /// Reference PDI time \[s\].
+    pub fn t_pdi_s(&self) -> f64 {
+        self.rec.t_pdi_s
+    }
+
+    /// Why `s` cannot be replayed on this tape, if it cannot.
+    pub fn compatible(&self, s: &Scenario) -> std::result::Result<(), String> {
+        shares_reference(&self.scenario, s)?;
+        let b = &self.scenario;
+        let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
+        let (sb, sc) = (ErrorSpec::from_scenario(b), ErrorSpec::from_scenario(s));
+        if self.opts.split_noise {
+            if kind_weights(&sc, Sources::all(), &sb, dt).is_none() {
+                return Err("it has white noise of a kind the recording has none of".into());
+            }
+        } else if !same_map_noise(b, s) {
+            return Err(
+                "its white-noise levels differ from those in the recorded maps (record with split_noise)".into()
+            );
+        }
+        if s.pdi != b.pdi {
+            let t = PartitionConfig::from_scenario(s).gnc.pdi_time_ns;
+            let (at, before) = self.rec.pdi_ns;
+            if s.pdi.trigger != PdiTrigger::Time || !(before < t && t <= at) {
+                return Err("its PDI trigger does not fire at the recorded PDI frame".into());
+            }
+        }
+        Ok(())
+    }
+
+    /// The LinCov run of `s` on this reference.
+    pub fn replay(&self, s: &Scenario) -> Result<LinCov> {
+        self.replay_sources(s, self.opts.sources)
+    }
+
+    /// The LinCov run of `s` on this reference with only `sources` on in the truth model. A
+    /// recording made with [`Options::split_noise`] serves any sources (the maps are the same
+    /// and everything else that depends on them is the replay's); another only its own.
+    pub fn replay_sources(&self, s: &Scenario, sources: Sources) -> Result<LinCov> {
+        if let Err(why) = self.compatible(s) {
+            bail!("the scenario cannot be replayed on this reference: {why}");
+        }
+        if !self.opts.split_noise && sources != self.opts.sources {
+            bail!("this reference's maps carry its own sources' noise: record it with split_noise for others");
+        }
+        let mut r = self.replayer(s, sources);
+        for op in &self.ops {
+            r.apply(op)?;
+        }
+        // The comparison with the flight software holds for the recorded filter configuration.
+        let same_filter = s == &self.scenario;
+        Ok(finish(r, &self.rec, same_filter))
+    }
+
+    /// A replay of `s` (compatible) with `sources` on, its noise weighted against the recorded maps'.
+    fn replayer(&self, s: &Scenario, sources: Sources) -> Replay {
+        let dt = PartitionConfig::from_scenario(s).gnc.frame_ns as f64 * 1e-9;
+        let mut r = Replay::new(s, &Options { sources, ..self.opts }, dt);
+        if self.opts.split_noise {
+            let recorded = ErrorSpec::from_scenario(&self.scenario);
+            if let Some(w) = kind_weights(&r.spec, sources, &recorded, dt) {
+                r.q_weights = w;
+            }
+        }
+        r
+    }
+
+    /// The runs of scenarios, each compatible with this tape, that differ from each other only in
+    /// the TRN cycle and the PDI trigger. Their steps coincide up to the first measurement one of
+    /// them uses and another does not, or the PDI if their shaping differs (on the baseline: the
+    /// PDI, after five sixths of the steps), so they are replayed together to there and each on its
+    /// own from there. Each result equals [`Tape::replay`] of its scenario bit for bit.
+    pub fn replay_group(&self, group: &[&Scenario]) -> Result<Vec<LinCov>> {
+        let Some(first) = group.first() else { return Ok(Vec::new()) };
+        for s in group {
+            if let Err(why) = self.compatible(s) {
+                bail!("the scenario cannot be replayed on this reference: {why}");
+            }
+            if !same_error_levels(s, first) {
+                bail!("a group replays scenarios that differ only in the TRN cycle and the PDI trigger");
+            }
+        }
+        let own: Vec<Replay> = group.iter().map(|s| self.replayer(s, self.opts.sources)).collect();
+        let lead = &own[0];
+        let split = self
+            .ops
+            .iter()
+            .position(|op| match op {
+                Op::Pdi { .. } => own.iter().any(|r| r.shape != lead.shape),
+                Op::Update(u) => {
+                    let due = |r: &Replay| u.sampled_by(&r.spec, &r.periods);
+                    own.iter().any(|r| due(r) != due(lead))
+                }
+                _ => false,
+            })
+            .unwrap_or(self.ops.len());
+        let mut shared = lead.clone();
+        for op in &self.ops[..split] {
+            shared.apply(op)?;
+        }
+        group
+            .iter()
+            .zip(own)
+            .map(|(s, o)| {
+                let mut r = shared.clone();
+                r.spec = o.spec;
+                r.periods = o.periods;
+                r.shape = o.shape;
+                r.q_weights = o.q_weights;
+                for op in &self.ops[split..] {
+                    r.apply(op)?;
+                }
+                Ok(finish(r, &self.rec, *s == &self.scenario))
+            })
+            .collect()
+    }
+}
