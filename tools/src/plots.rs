@@ -6,7 +6,9 @@ use crate::closed_loop::{Trajectory, relative};
 use anyhow::{Context, Result};
 use interfaces::msgs::Phase;
 use interfaces::scenario::Scenario;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 
 /// One curve.
@@ -57,10 +59,11 @@ pub(crate) fn line_plot(
             drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
         }
     }
-    for &(x, label) in marks {
+    for (k, &(x, label)) in marks.iter().enumerate() {
         if x >= x0 && x <= x1 {
             chart.draw_series(LineSeries::new(vec![(x, y0 - pad), (x, y1 + pad)], BLACK.mix(0.3)))?;
-            chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y1), ("sans-serif", 13))))?;
+            let y = y1 - 1.2 * pad * mark_level(k) as f64;
+            chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), ("sans-serif", 13))))?;
         }
     }
     chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
@@ -144,53 +147,117 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
     Ok(out)
 }
 
-/// A figure with a logarithmic y axis (dispersions and errors span kilometres to centimetres).
-fn log_plot(
-    path: &Path,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    series: &[Series],
-    marks: &[(f64, &str)],
-) -> Result<()> {
-    let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
+/// The level (0, 1 or 2 rows below the top) of phase mark `k`'s label: the marks' labels take
+/// the three levels in turn, so that the labels of the short phases (the 20 s pitch-up and the
+/// 50 s approach) do not print over one another.
+fn mark_level(k: usize) -> usize {
+    k % 3
+}
+
+/// One curve of a LinCov figure. Dashed: the second of two curves that may lie on each other (the
+/// filter's own covariance over the true navigation error; the run without the trigger over the
+/// one with it).
+struct Curve {
+    series: Series,
+    dashed: bool,
+}
+
+impl Curve {
+    fn solid(name: &'static str, points: Vec<(f64, f64)>, color: RGBColor) -> Curve {
+        Curve { series: Series { name, points, color }, dashed: false }
+    }
+
+    fn dashed(name: &'static str, points: Vec<(f64, f64)>, color: RGBColor) -> Curve {
+        Curve { series: Series { name, points, color }, dashed: true }
+    }
+}
+
+/// One panel of a figure: its caption, y label and curves.
+struct Panel {
+    caption: &'static str,
+    y_label: &'static str,
+    curves: Vec<Curve>,
+}
+
+/// A figure of side-by-side panels with logarithmic y axes (dispersions and errors span
+/// kilometres to centimetres) and the phase changes marked, as SVG.
+fn log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &[(f64, &str)]) -> Result<()> {
+    let n = panels.len().max(1);
+    let width = 160 + 740 * u32::try_from(n).unwrap_or(1);
+    let root = SVGBackend::new(path, (width, 560)).into_drawing_area();
     root.fill(&WHITE)?;
-    let (mut x0, mut x1, mut y0, mut y1) = bounds(series, |y| y > 0.0 && y.is_finite());
-    if !(x0 < x1 && y0 < y1) {
-        (x0, x1, y0, y1) = (0.0, 1.0, 1e-3, 1.0);
-    }
-    let (y0, y1) = (y0 / 1.5, y1 * 1.5);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
-    chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
-    for s in series {
-        let c = s.color;
-        let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|(_, y)| *y > 0.0 && y.is_finite()).collect();
-        chart
-            .draw_series(LineSeries::new(pts, c.stroke_width(2)))?
-            .label(s.name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
-    }
-    for &(x, label) in marks {
-        if x >= x0 && x <= x1 {
-            chart.draw_series(LineSeries::new(vec![(x, y0), (x, y1)], BLACK.mix(0.3)))?;
-            chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y1 / 1.3), ("sans-serif", 13))))?;
+    let root = root.titled(title, ("sans-serif", 20))?;
+    for (area, panel) in root.split_evenly((1, n)).iter().zip(panels) {
+        let series: Vec<&Series> = panel.curves.iter().map(|c| &c.series).collect();
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for &(x, y) in series.iter().flat_map(|s| s.points.iter()).filter(|p| p.1 > 0.0 && p.1.is_finite()) {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
         }
+        if !(x0 < x1 && y0 < y1) {
+            (x0, x1, y0, y1) = (0.0, 1.0, 1e-3, 1.0);
+        }
+        // Five decades at most: the height above the site vanishes at contact by definition (the
+        // contact shaping), which would otherwise stretch the axis by many decades more.
+        let (y0, y1) = ((y0 / 1.5).max(y1 * 1e-5), y1 * 4.0);
+        let mut chart = ChartBuilder::on(area)
+            .caption(panel.caption, ("sans-serif", 15))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
+        chart.configure_mesh().x_desc(x_label).y_desc(panel.y_label).draw()?;
+        for c in &panel.curves {
+            let color = c.series.color;
+            let pts: Vec<(f64, f64)> =
+                c.series.points.iter().copied().filter(|(_, y)| *y > 0.0 && y.is_finite()).collect();
+            if c.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(pts, 8, 5, color.stroke_width(2)))?
+                    .label(c.series.name)
+                    .legend(move |(x, y)| {
+                        DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 3, color.stroke_width(2))
+                    });
+            } else {
+                chart
+                    .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
+                    .label(c.series.name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            }
+        }
+        for (k, &(x, label)) in marks.iter().enumerate() {
+            if x >= x0 && x <= x1 {
+                chart.draw_series(LineSeries::new(vec![(x, y0), (x, y1)], BLACK.mix(0.3)))?;
+                let y = y1 / 1.4 / 1.6f64.powi(i32::try_from(mark_level(k)).unwrap_or(0));
+                // Labels near the right edge end at their line instead of starting there.
+                let h = if x > x0 + 0.85 * (x1 - x0) { HPos::Right } else { HPos::Left };
+                let style = TextStyle::from(("sans-serif", 12).into_font()).pos(Pos::new(h, VPos::Top));
+                chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), style)))?;
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
     root.present()?;
     Ok(())
 }
 
-/// Figures of a LinCov run in the manner of thesis Figs. 8.3-8.5, from shortly before PDI to
-/// touchdown against time from PDI, phase changes marked: 3σ magnitudes of the true dispersion,
-/// the true navigation error and the filter's covariance (position relative to the site,
-/// velocity, attitude); their LVLH components; the ΔV dispersion; and, when `untriggered` is
-/// given, the run without the PDI trigger beside it.
+/// Figures of a LinCov run in the manner of thesis Figs. 8.3-8.5, against time from PDI with the
+/// phase changes marked:
+/// * 3σ magnitudes of the true dispersion, the true navigation error and the filter's covariance
+///   (position relative to the site, velocity, attitude), over the whole flight (the coast, with
+///   the altimeter's first data, included) and from shortly before PDI to touchdown (Fig. 8.3);
+/// * their LVLH components, position relative to the site and velocity, from shortly before PDI
+///   (Fig. 8.4), the dispersion with and, when `untriggered` is given, without the PDI trigger;
+/// * the ΔV dispersion and the ΔV estimate's error (Fig. 8.5), with and without the trigger;
+/// * the position dispersion with and without the trigger.
+#[allow(clippy::too_many_lines)]
 pub fn lincov_plots(
     l: &covariance::LinCov,
     untriggered: Option<&covariance::LinCov>,
@@ -203,10 +270,12 @@ pub fn lincov_plots(
         l.records.iter().filter(|r| r.t_s >= l.t_pdi_s - 300.0).cloned().collect()
     };
     let recs = window(l);
+    let ur = untriggered.map(window);
     let mag = |c: &Cov3| 3.0 * (c[0][0] + c[1][1] + c[2][2]).max(0.0).sqrt();
     let comp = |c: &Cov3, i: usize| 3.0 * c[i][i].max(0.0).sqrt();
-    let series_of = |recs: &[covariance::Record], f: &dyn Fn(&covariance::Record) -> f64| -> Vec<(f64, f64)> {
-        recs.iter().map(|r| (r.t_s - t_pdi, f(r))).collect()
+    // Each run against its own PDI time.
+    let series_of = |l: &covariance::LinCov, recs: &[covariance::Record], f: &dyn Fn(&covariance::Record) -> f64| {
+        recs.iter().map(|r| (r.t_s - l.t_pdi_s, f(r))).collect::<Vec<(f64, f64)>>()
     };
     let mut marks: Vec<(f64, &str)> = vec![(0.0, "PDI")];
     let mut last = Phase::Braking;
@@ -224,9 +293,10 @@ pub fn lincov_plots(
             last = r.phase;
         }
     }
+    let x_label = "time from PDI [s]";
     let mut out = Vec::new();
     type Pick = fn(&covariance::Record) -> [&Cov3; 3];
-    let figs: [(&str, &str, &str, Pick, f64); 3] = [
+    let figs: [(&str, &str, &'static str, Pick, f64); 3] = [
         (
             "lincov_position.svg",
             "Position relative to the site: 3σ magnitude",
@@ -250,91 +320,89 @@ pub fn lincov_plots(
         ),
     ];
     for (file, title, unit, pick, k) in figs {
+        let curves = |recs: &[covariance::Record]| {
+            vec![
+                Curve::solid("true dispersion", series_of(l, recs, &|r| mag(pick(r)[0]) * k), RED),
+                Curve::solid("navigation error (true)", series_of(l, recs, &|r| mag(pick(r)[1]) * k), BLUE),
+                Curve::dashed("navigation error (filter)", series_of(l, recs, &|r| mag(pick(r)[2]) * k), GREEN),
+            ]
+        };
         let p = dir.join(file);
-        log_plot(
+        log_panels(
             &p,
             title,
-            "time from PDI [s]",
-            unit,
+            x_label,
             &[
-                Series { name: "true dispersion", points: series_of(&recs, &|r| mag(pick(r)[0]) * k), color: RED },
-                Series {
-                    name: "navigation error (true)",
-                    points: series_of(&recs, &|r| mag(pick(r)[1]) * k),
-                    color: BLUE,
-                },
-                Series {
-                    name: "navigation error (filter)",
-                    points: series_of(&recs, &|r| mag(pick(r)[2]) * k),
-                    color: GREEN,
-                },
+                Panel { caption: "whole flight", y_label: unit, curves: curves(&l.records) },
+                Panel { caption: "from PDI to touchdown", y_label: unit, curves: curves(&recs) },
             ],
             &marks,
         )?;
         out.push(p);
     }
-    let names = ["downrange", "crossrange", "altitude"];
     let colors = [RED, BLUE, GREEN];
-    for (file, title, pick) in [
+    type PickLvlh = fn(&covariance::Record) -> [Cov3; 2];
+    let lvlh: [(&str, &str, PickLvlh, [[&'static str; 3]; 2]); 2] = [
         (
             "lincov_dispersion_lvlh.svg",
-            "True dispersion of the position relative to the site, LVLH 3σ",
-            (|r: &covariance::Record| r.d_true_rel) as fn(&covariance::Record) -> Cov3,
+            "True dispersion, LVLH components, 3σ",
+            |r| [r.d_true_rel, r.d_true_vel],
+            [
+                ["downrange", "crossrange", "altitude"],
+                ["downrange, no trigger", "crossrange, no trigger", "altitude, no trigger"],
+            ],
         ),
-        ("lincov_nav_error_lvlh.svg", "Navigation error of the position relative to the site, LVLH 3σ", |r| {
-            r.p_true_rel
-        }),
-    ] {
+        (
+            "lincov_nav_error_lvlh.svg",
+            "Navigation error, LVLH components, 3σ",
+            |r| [r.p_true_rel, r.p_true_vel],
+            [["downrange", "crossrange", "altitude"], ["downrange, filter", "crossrange, filter", "altitude, filter"]],
+        ),
+    ];
+    for (file, title, pick, names) in lvlh {
+        let nav = file.contains("nav_error");
+        let mut panels = Vec::new();
+        for (b, (caption, unit)) in
+            [("position relative to the site", "3σ [m]"), ("velocity", "3σ [m/s]")].into_iter().enumerate()
+        {
+            let mut curves = Vec::new();
+            for i in 0..3 {
+                curves.push(Curve::solid(names[0][i], series_of(l, &recs, &|r| comp(&pick(r)[b], i)), colors[i]));
+                if nav {
+                    let p_hat = |r: &covariance::Record| [r.p_hat_rel, r.p_hat_vel][b];
+                    curves.push(Curve::dashed(names[1][i], series_of(l, &recs, &|r| comp(&p_hat(r), i)), colors[i]));
+                } else if let (Some(u), Some(ur)) = (untriggered, &ur) {
+                    curves.push(Curve::dashed(names[1][i], series_of(u, ur, &|r| comp(&pick(r)[b], i)), colors[i]));
+                }
+            }
+            panels.push(Panel { caption, y_label: unit, curves });
+        }
         let p = dir.join(file);
-        let series: Vec<Series> = (0..3)
-            .map(|i| Series { name: names[i], points: series_of(&recs, &|r| comp(&pick(r), i)), color: colors[i] })
-            .collect();
-        log_plot(&p, title, "time from PDI [s]", "3σ [m]", &series, &marks)?;
+        log_panels(&p, title, x_label, &panels, &marks)?;
         out.push(p);
     }
     let p = dir.join("lincov_delta_v.svg");
-    let mut series = vec![
-        Series {
-            name: "ΔV dispersion (trigger)",
-            points: series_of(&recs, &|r| 3.0 * r.dv_true_var.max(0.0).sqrt()),
-            color: RED,
-        },
-        Series {
-            name: "ΔV estimate error",
-            points: series_of(&recs, &|r| 3.0 * r.dv_nav_err_var.max(0.0).sqrt()),
-            color: BLUE,
-        },
+    let dv = |r: &covariance::Record| 3.0 * r.dv_true_var.max(0.0).sqrt();
+    let mut curves = vec![
+        Curve::solid("ΔV dispersion (trigger)", series_of(l, &recs, &dv), RED),
+        Curve::solid("ΔV estimate error", series_of(l, &recs, &|r| 3.0 * r.dv_nav_err_var.max(0.0).sqrt()), BLUE),
     ];
-    if let Some(u) = untriggered {
-        let ur = window(u);
-        series.push(Series {
-            name: "ΔV dispersion (no trigger)",
-            points: ur.iter().map(|r| (r.t_s - u.t_pdi_s, 3.0 * r.dv_true_var.max(0.0).sqrt())).collect(),
-            color: MAGENTA,
-        });
+    if let (Some(u), Some(ur)) = (untriggered, &ur) {
+        curves.push(Curve::dashed("ΔV dispersion (no trigger)", series_of(u, ur, &dv), MAGENTA));
     }
-    log_plot(&p, "ΔV: 3σ", "time from PDI [s]", "3σ [m/s]", &series, &marks)?;
+    log_panels(&p, "ΔV: 3σ", x_label, &[Panel { caption: "", y_label: "3σ [m/s]", curves }], &marks)?;
     out.push(p);
-    if let Some(u) = untriggered {
-        let ur = window(u);
+    if let (Some(u), Some(ur)) = (untriggered, &ur) {
         let p = dir.join("lincov_trigger.svg");
-        log_plot(
+        let curves = vec![
+            Curve::solid("range trigger (shaped)", series_of(l, &recs, &|r| mag(&r.d_true_rel)), RED),
+            Curve::dashed("time trigger", series_of(u, ur, &|r| mag(&r.d_true_rel)), BLUE),
+        ];
+        log_panels(
             &p,
             "Position dispersion relative to the site with and without the PDI trigger, 3σ magnitude",
-            "time from PDI [s]",
-            "3σ [m]",
-            &[
-                Series {
-                    name: "range trigger (shaped)",
-                    points: series_of(&recs, &|r| mag(&r.d_true_rel)),
-                    color: RED,
-                },
-                Series {
-                    name: "time trigger",
-                    points: ur.iter().map(|r| (r.t_s - u.t_pdi_s, mag(&r.d_true_rel))).collect(),
-                    color: BLUE,
-                },
-            ],
+            x_label,
+            &[Panel { caption: "", y_label: "3σ [m]", curves }],
             &marks,
         )?;
         out.push(p);
