@@ -254,6 +254,43 @@ fn thesis_findings_altimeter_cuts_the_navigation_error_at_45_min_and_the_trigger
     }
 }
 
+/// The IMU's share of the crossrange navigation error at PDI (`lander budget`: 2.05 of 2.15 km
+/// 3σ) against a hand calculation. In the coast the filter integrates the accelerometers (thesis
+/// Eq. 3.63), so the accelerometer bias `b` (30 µg, τ = 1e6 s: constant over the 3,330 s coast)
+/// drives the out-of-plane navigation error. The out-of-plane response at `t` to a normal
+/// acceleration `a(τ)` is `∫ a(τ) (r(τ) × r(t))·n̂ / h dτ` along the Kepler orbit (the plane
+/// turns about `r(τ)`; `h = |r × v|`), and the normal component of the body-fixed bias is
+/// `n̂ᵀ R(τ) b`; so its 1σ is `σ_b |∫ Rᵀ(τ) n̂ (r(τ) × r(t))·n̂ / h dτ|`, taken here along the
+/// reference itself. With only the IMU's errors on, LinCov must give that to 1 %: the other IMU
+/// terms are negligible in the coast (velocity random walk: ~2 m; scale factor and
+/// misalignment: no sensed acceleration; gyro errors: arcseconds of attitude), the bias decays
+/// by 0.3 % over the coast, and the orbit is the linearization's own.
+#[test]
+fn imu_crossrange_error_at_pdi_is_the_orbit_response_to_the_accelerometer_bias() {
+    use covariance::sources::{Group, Sources};
+    let s = sim::scenario::baseline();
+    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
+    let t_pdi = traj.t_pdi_s.expect("PDI");
+    let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() <= t_pdi).collect();
+    let end = coast.last().expect("coast samples").x;
+    let h_vec = end.r_mci.cross(&end.v_mci);
+    let (h, n) = (h_vec.norm(), h_vec.normalize());
+    let mut w = interfaces::Vec3::zeros();
+    for p in &coast {
+        let g = p.x.r_mci.cross(&end.r_mci).dot(&n) / h;
+        w += (p.x.q_body_to_mci.inverse() * n) * (g * traj.frame_s);
+    }
+    let sigma_b = interfaces::errspec::ErrorSpec::from_scenario(&s).accel.bias.sigma;
+    let predicted = 3.0 * sigma_b * w.norm();
+    let l = run(&s, &Options { sources: Sources::only(Group::Imu), ..Options::default() }).expect("IMU only");
+    let pdi = l.event(Event::Pdi).expect("PDI");
+    let lincov = 3.0 * sigma(&pdi.p_true_rel, 1);
+    eprintln!(
+        "3σ crossrange navigation error at PDI, IMU only: LinCov {lincov:.1} m, accelerometer bias by hand {predicted:.1} m"
+    );
+    assert!((lincov / predicted - 1.0).abs() < 0.01, "LinCov {lincov:.1} m against {predicted:.1} m");
+}
+
 /// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
 #[test]
 fn trade_studies_have_their_cases() {
