@@ -291,6 +291,115 @@ fn imu_crossrange_error_at_pdi_is_the_orbit_response_to_the_accelerometer_bias()
     assert!((lincov / predicted - 1.0).abs() < 0.01, "LinCov {lincov:.1} m against {predicted:.1} m");
 }
 
+/// Two-body state after `t` seconds from `(r0, v0)`: universal-variable Kepler (Stumpff
+/// functions, Newton on the universal anomaly). An independent propagator for the check below.
+fn kepler(r0: &interfaces::Vec3, v0: &interfaces::Vec3, t: f64) -> (interfaces::Vec3, interfaces::Vec3) {
+    let mu = interfaces::constants::MU_MOON_M3_S2;
+    let sq = mu.sqrt();
+    let stumpff = |z: f64| -> (f64, f64) {
+        if z > 1e-8 {
+            let q = z.sqrt();
+            ((1.0 - q.cos()) / z, (q - q.sin()) / (q * z))
+        } else if z < -1e-8 {
+            let q = (-z).sqrt();
+            ((q.cosh() - 1.0) / -z, (q.sinh() - q) / (q * -z))
+        } else {
+            (0.5, 1.0 / 6.0)
+        }
+    };
+    let r0n = r0.norm();
+    let vr0 = r0.dot(v0) / r0n;
+    let alpha = 2.0 / r0n - v0.dot(v0) / mu;
+    let mut chi = sq * alpha.abs() * t;
+    for _ in 0..60 {
+        let z = alpha * chi * chi;
+        let (c, s) = stumpff(z);
+        let f = r0n * vr0 / sq * chi * chi * c + (1.0 - alpha * r0n) * chi.powi(3) * s + r0n * chi - sq * t;
+        let df = r0n * vr0 / sq * chi * (1.0 - z * s) + (1.0 - alpha * r0n) * chi * chi * c + r0n;
+        let step = f / df;
+        chi -= step;
+        if step.abs() < 1e-12 * chi.abs().max(1.0) {
+            break;
+        }
+    }
+    let z = alpha * chi * chi;
+    let (c, s) = stumpff(z);
+    let f = 1.0 - chi * chi / r0n * c;
+    let g = t - chi.powi(3) * s / sq;
+    let r = r0 * f + v0 * g;
+    let rn = r.norm();
+    let fdot = sq / (rn * r0n) * (alpha * chi.powi(3) * s - chi);
+    let gdot = 1.0 - chi * chi / rn * c;
+    (r, r0 * fdot + v0 * gdot)
+}
+
+/// The coast's covariance propagation end to end against an independent orbit model. With only
+/// the initial conditions on, the filter (star tracker only, before the altimeter's first data at
+/// 2,747 s) never corrects position, so the true dispersion and the navigation error at `t` are
+/// both `Φ(t, 0) P₀ Φ(t, 0)ᵀ`, `Φ` the two-body transition from the start: here by central
+/// differences of a universal-variable Kepler propagator, not of the plant. LinCov composes
+/// 135,000 frames of the plant's RK4 tangent maps, held in 5 s blocks (midpoint rule); 2.5e-4 on
+/// each LVLH σ is the holding's difference from frame by frame over the whole run (2.4e-4,
+/// `lander bench --lincov`); RK4 at 20 ms is ~1e-10 of Kepler. Measured: 3.3e-5 (altitude).
+#[test]
+fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
+    use covariance::sources::{Group, Sources};
+    use nalgebra::{SMatrix, Vector6};
+    let s = sim::scenario::baseline();
+    let l = run(&s, &Options { sources: Sources::only(Group::Initial), ..Options::default() }).expect("initial only");
+    let rec = l.records.iter().rev().find(|r| r.t_s <= 2700.0).expect("a record before the altimeter");
+    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
+    let (x0, frame) = (traj.samples[0].x, traj.frame_s);
+    let xt = traj.samples[(rec.t_s / frame).round() as usize].x;
+    assert!((traj.samples[(rec.t_s / frame).round() as usize].time.as_secs_f64() - rec.t_s).abs() < 1e-6);
+    let state = |d: &Vector6<f64>| {
+        let (r, v) = kepler(&(x0.r_mci + d.fixed_rows::<3>(0)), &(x0.v_mci + d.fixed_rows::<3>(3)), rec.t_s);
+        Vector6::new(r.x, r.y, r.z, v.x, v.y, v.z)
+    };
+    let mut phi = SMatrix::<f64, 6, 6>::zeros();
+    for j in 0..6 {
+        let h = if j < 3 { 1.0 } else { 1e-3 };
+        let mut d = Vector6::zeros();
+        d[j] = h;
+        let (p, m) = (state(&d), state(&-d));
+        phi.set_column(j, &((p - m) / (2.0 * h)));
+    }
+    // Kepler reproduces the plant's reference to a metre over the coast.
+    let (rk, _) = kepler(&x0.r_mci, &x0.v_mci, rec.t_s);
+    assert!((rk - xt.r_mci).norm() < 1.0, "Kepler and the reference differ by {:.3} m", (rk - xt.r_mci).norm());
+    let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
+    let p0 = fsw::partition::initial_covariance(&spec, &covariance::initial_estimate(&s));
+    let (ip, iv) = (fsw::nav::idx::POS, fsw::nav::idx::VEL);
+    let p0rv = SMatrix::<f64, 6, 6>::from_fn(|i, j| {
+        let a = if i < 3 { ip + i } else { iv + i - 3 };
+        let b = if j < 3 { ip + j } else { iv + j - 3 };
+        p0[(a, b)]
+    });
+    let pt = phi * p0rv * phi.transpose();
+    let lv = interfaces::conventions::lvlh_to_mci(&xt.r_mci, &xt.v_mci);
+    let pos = lv.transpose() * pt.fixed_view::<3, 3>(0, 0) * lv;
+    let vel = lv.transpose() * pt.fixed_view::<3, 3>(3, 3) * lv;
+    let mut worst: f64 = 0.0;
+    for i in 0..3 {
+        for (name, lincov, kep) in [
+            ("D_true position", sigma(&rec.d_true_pos, i), pos[(i, i)].sqrt()),
+            ("P_true position", sigma(&rec.p_true_pos, i), pos[(i, i)].sqrt()),
+            ("D_true velocity", sigma(&rec.d_true_vel, i), vel[(i, i)].sqrt()),
+            ("P_true velocity", sigma(&rec.p_true_vel, i), vel[(i, i)].sqrt()),
+        ] {
+            let rel = (lincov / kep - 1.0).abs();
+            worst = worst.max(rel);
+            eprintln!(
+                "t {:.0} s, {name} axis {i}: LinCov 3σ {:.4}, Kepler 3σ {:.4} ({rel:.1e})",
+                rec.t_s,
+                3.0 * lincov,
+                3.0 * kep
+            );
+        }
+    }
+    assert!(worst < 2.5e-4, "LinCov differs from the two-body transition by {worst:.2e}");
+}
+
 /// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
 #[test]
 fn trade_studies_have_their_cases() {
