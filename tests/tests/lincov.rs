@@ -400,6 +400,55 @@ fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
     assert!(worst < 2.5e-4, "LinCov differs from the two-body transition by {worst:.2e}");
 }
 
+/// The site's bookkeeping: with only the site's initial error on (33.3 m horizontal, 3.33 m
+/// vertical, in the site's east-north-up axes), nothing before PDI measures the vehicle against
+/// the site (the altimeter's terrain is site-relative only within a few kilometres of it, the TRN
+/// starts at 6 km), so at PDI the relative navigation error and the relative dispersion are the
+/// site's error itself: its covariance, turned with the Moon for the 3,330 s coast, in the
+/// vehicle's LVLH axes 500 km from the site (16.5° of arc: the site's vertical error shows in
+/// the vehicle's downrange). 1e-9 of the largest entry: round-off of the frames' rotations
+/// (measured 6.1e-12).
+#[test]
+fn site_error_alone_is_the_relative_error_at_pdi() {
+    use covariance::sources::{Group, Sources};
+    let s = sim::scenario::baseline();
+    let l = run(&s, &Options { sources: Sources::only(Group::Site), ..Options::default() }).expect("site only");
+    let pdi = l.event(Event::Pdi).expect("PDI");
+    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
+    let at = traj.samples.iter().find(|p| (p.time.as_secs_f64() - pdi.t_s).abs() < 1e-6).expect("the PDI frame");
+    let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
+    let [h, v] = spec.ic_site_m;
+    let e = interfaces::conventions::enu_axes(&at.r_site_mci);
+    let lv = interfaces::conventions::lvlh_to_mci(&at.x.r_mci, &at.x.v_mci);
+    let want = lv.transpose()
+        * e
+        * interfaces::Mat3::from_diagonal(&interfaces::Vec3::new(h * h, h * h, v * v))
+        * e.transpose()
+        * lv;
+    let scale = want.abs().max();
+    let mut worst: f64 = 0.0;
+    for (name, got) in [("P_true", &pdi.p_true_rel), ("D_true", &pdi.d_true_rel)] {
+        for i in 0..3 {
+            for j in 0..3 {
+                // The crossrange axis' sign is a convention; the entries' magnitudes are not.
+                let d = (got[i][j].abs() - want[(i, j)].abs()).abs() / scale;
+                worst = worst.max(d);
+            }
+        }
+        eprintln!(
+            "{name} relative at PDI, 3σ DR/CR/UP: {:.3} {:.3} {:.3} m (site error by hand: {:.3} {:.3} {:.3} m)",
+            3.0 * sigma(got, 0),
+            3.0 * sigma(got, 1),
+            3.0 * sigma(got, 2),
+            3.0 * want[(0, 0)].sqrt(),
+            3.0 * want[(1, 1)].sqrt(),
+            3.0 * want[(2, 2)].sqrt()
+        );
+    }
+    eprintln!("largest difference {worst:.2e} of the largest entry");
+    assert!(worst < 1e-9, "the relative blocks differ from the site's error by {worst:.2e} of the largest entry");
+}
+
 /// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
 #[test]
 fn trade_studies_have_their_cases() {
