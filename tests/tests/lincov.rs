@@ -449,6 +449,70 @@ fn site_error_alone_is_the_relative_error_at_pdi() {
     assert!(worst < 1e-9, "the relative blocks differ from the site's error by {worst:.2e} of the largest entry");
 }
 
+/// The gravity group's crossrange error at PDI against a hand calculation: the distance-correlated
+/// gravity disturbance (2 mGal, 400 km; the plant holds it over each 1 s step and advances it
+/// exactly over the surface distance covered, Eq. 3.40) and the white random acceleration
+/// (0.4 and 0.01 mm/s/√s), through the orbit's out-of-plane response `g(τ) = (r(τ) × r(t))·n̂ / h`
+/// (as in the accelerometer check above). Nothing observes position in the coast, so the
+/// navigation error is the truth's response: per axis, `σ_g² Σᵢ Σⱼ Gᵢ Gⱼ e^(−|sᵢ − sⱼ| / d) + q² Σₖ
+/// gₖ² Δt`, with `Gᵢ` the response to step `i`'s held disturbance and `sᵢ` the surface distance
+/// at its start. This checks the exact Markov transitions in distance and the white noise
+/// accumulated through the held maps end to end. The hand sum holds the disturbance and the noise
+/// as the plant does, so only the held coast maps' midpoint rule separates the two (measured
+/// 1.2e-9). Bound 1e-6: well under the 1.1e-4 that the actuators' 0.01 mm/s/√s share of the
+/// white acceleration makes, or a correlation distance off by 1 %.
+#[test]
+fn gravity_crossrange_error_at_pdi_is_the_orbit_response_to_the_disturbance_model() {
+    use covariance::sources::{Group, Sources};
+    let s = sim::scenario::baseline();
+    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
+    let t_pdi = traj.t_pdi_s.expect("PDI");
+    let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() < t_pdi - 1e-9).collect();
+    let end = traj.samples[coast.len()].x;
+    let h_vec = end.r_mci.cross(&end.v_mci);
+    let (h, n) = (h_vec.norm(), h_vec.normalize());
+    let dt = traj.frame_s;
+    let per_step = (sim::plant::PARAM_STEP_S / dt).round() as usize;
+    let (mut big_g, mut dist, mut white) = (Vec::new(), Vec::new(), 0.0);
+    let mut s_m = 0.0;
+    for chunk in coast.chunks(per_step) {
+        dist.push(s_m);
+        let mut acc = 0.0;
+        for p in chunk {
+            let g = p.x.r_mci.cross(&end.r_mci).dot(&n) / h;
+            acc += g * dt;
+            white += g * g * dt;
+            s_m += sim::plant::horizontal_surface_speed(&p.x.r_mci, &p.x.v_mci) * dt;
+        }
+        big_g.push(acc);
+    }
+    let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
+    let d = match spec.g_d.corr {
+        interfaces::errspec::Corr::Distance(d) => d,
+        other => panic!("the gravity disturbance is distance-correlated, not {other:?}"),
+    };
+    let mut markov = 0.0;
+    for i in 0..big_g.len() {
+        for j in 0..big_g.len() {
+            markov += big_g[i] * big_g[j] * (-(dist[i] - dist[j]).abs() / d).exp();
+        }
+    }
+    let [wg, wa] = spec.random_accel_m_s_rtsec;
+    let var = spec.g_d.sigma.powi(2) * markov + (wg * wg + wa * wa) * white;
+    let predicted = 3.0 * var.sqrt();
+    let l = run(&s, &Options { sources: Sources::only(Group::Gravity), ..Options::default() }).expect("gravity only");
+    let pdi = l.event(Event::Pdi).expect("PDI");
+    let lincov = 3.0 * sigma(&pdi.p_true_rel, 1);
+    eprintln!(
+        "3σ crossrange navigation error at PDI, gravity only: LinCov {lincov:.3} m, by hand {predicted:.3} m \
+         (disturbance {:.3} m, white {:.3} m)",
+        3.0 * spec.g_d.sigma * markov.sqrt(),
+        3.0 * ((wg * wg + wa * wa) * white).sqrt()
+    );
+    eprintln!("relative difference {:.1e}", (lincov / predicted - 1.0).abs());
+    assert!((lincov / predicted - 1.0).abs() < 1e-6, "LinCov {lincov:.3} m against {predicted:.3} m");
+}
+
 /// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
 #[test]
 fn trade_studies_have_their_cases() {
