@@ -256,39 +256,66 @@ fn thesis_findings_altimeter_cuts_the_navigation_error_at_45_min_and_the_trigger
 
 /// The IMU's share of the crossrange navigation error at PDI (`lander budget`: 2.05 of 2.15 km
 /// 3σ) against a hand calculation. In the coast the filter integrates the accelerometers (thesis
-/// Eq. 3.63), so the accelerometer bias `b` (30 µg, τ = 1e6 s: constant over the 3,330 s coast)
-/// drives the out-of-plane navigation error. The out-of-plane response at `t` to a normal
-/// acceleration `a(τ)` is `∫ a(τ) (r(τ) × r(t))·n̂ / h dτ` along the Kepler orbit (the plane
-/// turns about `r(τ)`; `h = |r × v|`), and the normal component of the body-fixed bias is
-/// `n̂ᵀ R(τ) b`; so its 1σ is `σ_b |∫ Rᵀ(τ) n̂ (r(τ) × r(t))·n̂ / h dτ|`, taken here along the
-/// reference itself. With only the IMU's errors on, LinCov must give that to 1 %: the other IMU
-/// terms are negligible in the coast (velocity random walk: ~2 m; scale factor and
-/// misalignment: no sensed acceleration; gyro errors: arcseconds of attitude), the bias decays
-/// by 0.3 % over the coast, and the orbit is the linearization's own.
+/// Eq. 3.63), so the accelerometer bias `b` (30 µg per body axis, Markov with τ = 1e6 s, held
+/// over each 1 s step as the plant does) and the velocity random walk drive the out-of-plane
+/// navigation error. The out-of-plane response at `t` to a normal velocity impulse at `τ` is
+/// `g(τ) = (r(τ) × r(t))·n̂ / h` along the Kepler orbit (the plane turns about `r(τ)`;
+/// `h = |r × v|`), and the normal component of the body-fixed bias is `n̂ᵀ R(τ) b`. So the
+/// variance is `σ_b² Σᵢ Σⱼ Wᵢ·Wⱼ e^(−|tᵢ − tⱼ| / τ) + q² Σₖ gₖ² Δt`, `Wᵢ = Σ_{k ∈ i} gₖ Rₖᵀ n̂ Δt`,
+/// taken here along the reference itself. The IMU's other errors do not reach the coast's position
+/// to first order: there is no sensed acceleration for the scale factor and misalignment to act
+/// on, and a gyro's attitude error turns only the (first-order) bias. Measured 4.1e-7, the same
+/// with every coast frame linearized (so not the held maps; the filter's midpoint propagation of
+/// the increments against the hand sum's frame-start rule is the likely rest). Bound 2e-6: under
+/// the 5.2e-6 that the velocity random walk's share makes.
 #[test]
 fn imu_crossrange_error_at_pdi_is_the_orbit_response_to_the_accelerometer_bias() {
     use covariance::sources::{Group, Sources};
     let s = sim::scenario::baseline();
     let traj = tools::closed_loop::fly_reference(&s).expect("reference");
     let t_pdi = traj.t_pdi_s.expect("PDI");
-    let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() <= t_pdi).collect();
-    let end = coast.last().expect("coast samples").x;
+    let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() < t_pdi - 1e-9).collect();
+    let end = traj.samples[coast.len()].x;
     let h_vec = end.r_mci.cross(&end.v_mci);
     let (h, n) = (h_vec.norm(), h_vec.normalize());
-    let mut w = interfaces::Vec3::zeros();
-    for p in &coast {
-        let g = p.x.r_mci.cross(&end.r_mci).dot(&n) / h;
-        w += (p.x.q_body_to_mci.inverse() * n) * (g * traj.frame_s);
+    let dt = traj.frame_s;
+    let per_step = (sim::plant::PARAM_STEP_S / dt).round() as usize;
+    let (mut w, mut t_step, mut white) = (Vec::new(), Vec::new(), 0.0);
+    for chunk in coast.chunks(per_step) {
+        t_step.push(chunk[0].time.as_secs_f64());
+        let mut acc = interfaces::Vec3::zeros();
+        for p in chunk {
+            let g = p.x.r_mci.cross(&end.r_mci).dot(&n) / h;
+            acc += (p.x.q_body_to_mci.inverse() * n) * (g * dt);
+            white += g * g * dt;
+        }
+        w.push(acc);
     }
-    let sigma_b = interfaces::errspec::ErrorSpec::from_scenario(&s).accel.bias.sigma;
-    let predicted = 3.0 * sigma_b * w.norm();
+    let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
+    let tau = match spec.accel.bias.corr {
+        interfaces::errspec::Corr::Time(t) => t,
+        other => panic!("the accelerometer bias is time-correlated, not {other:?}"),
+    };
+    let mut markov = 0.0;
+    for i in 0..w.len() {
+        for j in 0..w.len() {
+            markov += w[i].dot(&w[j]) * (-(t_step[i] - t_step[j]).abs() / tau).exp();
+        }
+    }
+    let q = spec.accel.noise;
+    let var = spec.accel.bias.sigma.powi(2) * markov + q * q * white;
+    let predicted = 3.0 * var.sqrt();
     let l = run(&s, &Options { sources: Sources::only(Group::Imu), ..Options::default() }).expect("IMU only");
     let pdi = l.event(Event::Pdi).expect("PDI");
     let lincov = 3.0 * sigma(&pdi.p_true_rel, 1);
+    let rel = (lincov / predicted - 1.0).abs();
     eprintln!(
-        "3σ crossrange navigation error at PDI, IMU only: LinCov {lincov:.1} m, accelerometer bias by hand {predicted:.1} m"
+        "3σ crossrange navigation error at PDI, IMU only: LinCov {lincov:.3} m, by hand {predicted:.3} m \
+         (bias {:.3} m, velocity random walk {:.3} m); relative difference {rel:.1e}",
+        3.0 * spec.accel.bias.sigma * markov.sqrt(),
+        3.0 * q * white.sqrt()
     );
-    assert!((lincov / predicted - 1.0).abs() < 0.01, "LinCov {lincov:.1} m against {predicted:.1} m");
+    assert!(rel < 2e-6, "LinCov {lincov:.3} m against {predicted:.3} m");
 }
 
 /// Two-body state after `t` seconds from `(r0, v0)`: universal-variable Kepler (Stumpff
