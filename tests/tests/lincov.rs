@@ -429,8 +429,8 @@ fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
 
 /// The site's bookkeeping: with only the site's initial error on (33.3 m horizontal, 3.33 m
 /// vertical, in the site's east-north-up axes), nothing before PDI measures the vehicle against
-/// the site (the altimeter's terrain is site-relative only within a few kilometres of it, the TRN
-/// starts at 6 km), so at PDI the relative navigation error and the relative dispersion are the
+/// the site (the altimeter's terrain is site-relative only within 0.5 km of it, the TRN starts
+/// at 6 km altitude), so at PDI the relative navigation error and the relative dispersion are the
 /// site's error itself: its covariance, turned with the Moon for the 3,330 s coast, in the
 /// vehicle's LVLH axes 500 km from the site (16.5° of arc: the site's vertical error shows in
 /// the vehicle's downrange). 1e-9 of the largest entry: round-off of the frames' rotations

@@ -19,9 +19,9 @@ pub(crate) struct Series {
 }
 
 /// Extent of the points of `series` whose y satisfies `keep`: (x min, x max, y min, y max).
-fn bounds(series: &[Series], keep: impl Fn(f64) -> bool) -> (f64, f64, f64, f64) {
+fn bounds<'a>(series: impl IntoIterator<Item = &'a Series>, keep: impl Fn(f64) -> bool) -> (f64, f64, f64, f64) {
     let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for &(x, y) in series.iter().flat_map(|s| s.points.iter()).filter(|p| keep(p.1)) {
+    for &(x, y) in series.into_iter().flat_map(|s| s.points.iter()).filter(|p| keep(p.1)) {
         x0 = x0.min(x);
         x1 = x1.max(x);
         y0 = y0.min(y);
@@ -188,14 +188,8 @@ fn log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
     root.fill(&WHITE)?;
     let root = root.titled(title, ("sans-serif", 20))?;
     for (area, panel) in root.split_evenly((1, n)).iter().zip(panels) {
-        let series: Vec<&Series> = panel.curves.iter().map(|c| &c.series).collect();
-        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-        for &(x, y) in series.iter().flat_map(|s| s.points.iter()).filter(|p| p.1 > 0.0 && p.1.is_finite()) {
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
+        let (mut x0, mut x1, mut y0, mut y1) =
+            bounds(panel.curves.iter().map(|c| &c.series), |y| y > 0.0 && y.is_finite());
         if !(x0 < x1 && y0 < y1) {
             (x0, x1, y0, y1) = (0.0, 1.0, 1e-3, 1.0);
         }
