@@ -179,6 +179,34 @@ struct Panel {
     curves: Vec<Curve>,
 }
 
+/// The corner of a log-y panel whose legend box would cover the fewest curve points (ties: lower
+/// left): the box is about a third of the panel wide and a line per curve high.
+fn legend_corner(curves: &[Curve], (x0, x1): (f64, f64), (l0, l1): (f64, f64)) -> SeriesLabelPosition {
+    let (bw, bh) = (0.36, 0.05 + 0.045 * curves.len() as f64);
+    let corners = [
+        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
+        (SeriesLabelPosition::LowerRight, 1.0 - bw, 0.0),
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0 - bh),
+        (SeriesLabelPosition::UpperRight, 1.0 - bw, 1.0 - bh),
+    ];
+    let mut best = (usize::MAX, SeriesLabelPosition::LowerLeft);
+    for (pos, u0, v0) in corners {
+        let covered = curves
+            .iter()
+            .flat_map(|c| c.series.points.iter())
+            .filter(|(_, y)| *y > 0.0 && y.is_finite())
+            .filter(|(x, y)| {
+                let (u, v) = ((x - x0) / (x1 - x0), (y.ln() - l0) / (l1 - l0));
+                u >= u0 && u <= u0 + bw && v >= v0 && v <= v0 + bh
+            })
+            .count();
+        if covered < best.0 {
+            best = (covered, pos);
+        }
+    }
+    best.1
+}
+
 /// A figure of side-by-side panels with logarithmic y axes (dispersions and errors span
 /// kilometres to centimetres) and the phase changes marked, as SVG.
 fn log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &[(f64, &str)]) -> Result<()> {
@@ -231,12 +259,8 @@ fn log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
                 chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), style)))?;
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+        let legend = legend_corner(&panel.curves, (x0, x1), (y0.ln(), y1.ln()));
+        chart.configure_series_labels().position(legend).background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
     }
     root.present()?;
     Ok(())
