@@ -254,6 +254,56 @@ fn thesis_findings_altimeter_cuts_the_navigation_error_at_45_min_and_the_trigger
     }
 }
 
+/// The reference coast's out-of-plane response at PDI, per 1 s step of the plant's error
+/// processes (they are held over a step): the response of the crossrange position at PDI to a
+/// velocity impulse at `τ` is `g(τ) = (r(τ) × r(t_PDI))·n̂ / h` along the Kepler orbit (the plane
+/// turns about `r(τ)`; `h = |r × v|`, `n̂` the orbit normal).
+struct CoastResponse {
+    /// Per step: its start time \[s\], the surface distance covered before it \[m\], and the response
+    /// to a unit acceleration held over it, along the orbit normal (`Σ gₖ Δt`) and along each body
+    /// axis (`Σ gₖ Rₖᵀ n̂ Δt`).
+    steps: Vec<(f64, f64, f64, interfaces::Vec3)>,
+    /// `Σ gₖ² Δt` over the coast's frames: the response variance to unit white acceleration.
+    white: f64,
+}
+
+fn coast_response(s: &interfaces::scenario::Scenario) -> CoastResponse {
+    let traj = tools::closed_loop::fly_reference(s).expect("reference");
+    let t_pdi = traj.t_pdi_s.expect("PDI");
+    let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() < t_pdi - 1e-9).collect();
+    let end = traj.samples[coast.len()].x;
+    let h_vec = end.r_mci.cross(&end.v_mci);
+    let (h, n) = (h_vec.norm(), h_vec.normalize());
+    let dt = traj.frame_s;
+    let per_step = (sim::plant::PARAM_STEP_S / dt).round() as usize;
+    let (mut steps, mut white, mut dist) = (Vec::new(), 0.0, 0.0);
+    for chunk in coast.chunks(per_step) {
+        let (t0, s0) = (chunk[0].time.as_secs_f64(), dist);
+        let (mut normal, mut body) = (0.0, interfaces::Vec3::zeros());
+        for p in chunk {
+            let g = p.x.r_mci.cross(&end.r_mci).dot(&n) / h;
+            normal += g * dt;
+            body += (p.x.q_body_to_mci.inverse() * n) * (g * dt);
+            white += g * g * dt;
+            dist += sim::plant::horizontal_surface_speed(&p.x.r_mci, &p.x.v_mci) * dt;
+        }
+        steps.push((t0, s0, normal, body));
+    }
+    CoastResponse { steps, white }
+}
+
+/// `Σᵢ Σⱼ aᵢ·aⱼ ρ(i, j)` over the coast's steps: the response variance to a unit Markov process with
+/// correlation `ρ` between steps.
+fn markov_sum(n: usize, dot: impl Fn(usize, usize) -> f64, rho: impl Fn(usize, usize) -> f64) -> f64 {
+    let mut sum = 0.0;
+    for i in 0..n {
+        for j in 0..n {
+            sum += dot(i, j) * rho(i, j);
+        }
+    }
+    sum
+}
+
 /// The IMU's share of the crossrange navigation error at PDI (`lander budget`: 2.05 of 2.15 km
 /// 3σ) against a hand calculation. In the coast the filter integrates the accelerometers (thesis
 /// Eq. 3.63), so the accelerometer bias `b` (30 µg per body axis, Markov with τ = 1e6 s, held
@@ -272,36 +322,17 @@ fn thesis_findings_altimeter_cuts_the_navigation_error_at_45_min_and_the_trigger
 fn imu_crossrange_error_at_pdi_is_the_orbit_response_to_the_accelerometer_bias() {
     use covariance::sources::{Group, Sources};
     let s = sim::scenario::baseline();
-    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
-    let t_pdi = traj.t_pdi_s.expect("PDI");
-    let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() < t_pdi - 1e-9).collect();
-    let end = traj.samples[coast.len()].x;
-    let h_vec = end.r_mci.cross(&end.v_mci);
-    let (h, n) = (h_vec.norm(), h_vec.normalize());
-    let dt = traj.frame_s;
-    let per_step = (sim::plant::PARAM_STEP_S / dt).round() as usize;
-    let (mut w, mut t_step, mut white) = (Vec::new(), Vec::new(), 0.0);
-    for chunk in coast.chunks(per_step) {
-        t_step.push(chunk[0].time.as_secs_f64());
-        let mut acc = interfaces::Vec3::zeros();
-        for p in chunk {
-            let g = p.x.r_mci.cross(&end.r_mci).dot(&n) / h;
-            acc += (p.x.q_body_to_mci.inverse() * n) * (g * dt);
-            white += g * g * dt;
-        }
-        w.push(acc);
-    }
+    let CoastResponse { steps, white } = coast_response(&s);
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
     let tau = match spec.accel.bias.corr {
         interfaces::errspec::Corr::Time(t) => t,
         other => panic!("the accelerometer bias is time-correlated, not {other:?}"),
     };
-    let mut markov = 0.0;
-    for i in 0..w.len() {
-        for j in 0..w.len() {
-            markov += w[i].dot(&w[j]) * (-(t_step[i] - t_step[j]).abs() / tau).exp();
-        }
-    }
+    let markov = markov_sum(
+        steps.len(),
+        |i, j| steps[i].3.dot(&steps[j].3),
+        |i, j| (-(steps[i].0 - steps[j].0).abs() / tau).exp(),
+    );
     let q = spec.accel.noise;
     let var = spec.accel.bias.sigma.powi(2) * markov + q * q * white;
     let predicted = 3.0 * var.sqrt();
@@ -492,38 +523,14 @@ fn site_error_alone_is_the_relative_error_at_pdi() {
 fn gravity_crossrange_error_at_pdi_is_the_orbit_response_to_the_disturbance_model() {
     use covariance::sources::{Group, Sources};
     let s = sim::scenario::baseline();
-    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
-    let t_pdi = traj.t_pdi_s.expect("PDI");
-    let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() < t_pdi - 1e-9).collect();
-    let end = traj.samples[coast.len()].x;
-    let h_vec = end.r_mci.cross(&end.v_mci);
-    let (h, n) = (h_vec.norm(), h_vec.normalize());
-    let dt = traj.frame_s;
-    let per_step = (sim::plant::PARAM_STEP_S / dt).round() as usize;
-    let (mut big_g, mut dist, mut white) = (Vec::new(), Vec::new(), 0.0);
-    let mut s_m = 0.0;
-    for chunk in coast.chunks(per_step) {
-        dist.push(s_m);
-        let mut acc = 0.0;
-        for p in chunk {
-            let g = p.x.r_mci.cross(&end.r_mci).dot(&n) / h;
-            acc += g * dt;
-            white += g * g * dt;
-            s_m += sim::plant::horizontal_surface_speed(&p.x.r_mci, &p.x.v_mci) * dt;
-        }
-        big_g.push(acc);
-    }
+    let CoastResponse { steps, white } = coast_response(&s);
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
     let d = match spec.g_d.corr {
         interfaces::errspec::Corr::Distance(d) => d,
         other => panic!("the gravity disturbance is distance-correlated, not {other:?}"),
     };
-    let mut markov = 0.0;
-    for i in 0..big_g.len() {
-        for j in 0..big_g.len() {
-            markov += big_g[i] * big_g[j] * (-(dist[i] - dist[j]).abs() / d).exp();
-        }
-    }
+    let markov =
+        markov_sum(steps.len(), |i, j| steps[i].2 * steps[j].2, |i, j| (-(steps[i].1 - steps[j].1).abs() / d).exp());
     let [wg, wa] = spec.random_accel_m_s_rtsec;
     let var = spec.g_d.sigma.powi(2) * markov + (wg * wg + wa * wa) * white;
     let predicted = 3.0 * var.sqrt();
