@@ -511,13 +511,14 @@ fn site_error_alone_is_the_relative_error_at_pdi() {
 /// gravity disturbance (2 mGal, 400 km; the plant holds it over each 1 s step and advances it
 /// exactly over the surface distance covered, Eq. 3.40) and the white random acceleration
 /// (0.4 and 0.01 mm/s/√s), through the orbit's out-of-plane response `g(τ) = (r(τ) × r(t))·n̂ / h`
-/// (as in the accelerometer check above). Nothing observes position in the coast, so the
-/// navigation error is the truth's response: per axis, `σ_g² Σᵢ Σⱼ Gᵢ Gⱼ e^(−|sᵢ − sⱼ| / d) + q² Σₖ
+/// (as in the accelerometer check above). Nothing observes the crossrange position in the coast
+/// (the altimeter, from 45.8 min, sees the altitude, and the motion along the orbit normal is
+/// decoupled from it), so the crossrange navigation error is the truth's response: per axis, `σ_g² Σᵢ Σⱼ Gᵢ Gⱼ e^(−|sᵢ − sⱼ| / d) + q² Σₖ
 /// gₖ² Δt`, with `Gᵢ` the response to step `i`'s held disturbance and `sᵢ` the surface distance
 /// at its start. This checks the exact Markov transitions in distance and the white noise
 /// accumulated through the held maps end to end. The hand sum holds the disturbance and the noise
 /// as the plant does, so only the held coast maps' midpoint rule separates the two (measured
-/// 1.2e-9). Bound 1e-6: well under the 1.1e-4 that the actuators' 0.01 mm/s/√s share of the
+/// 1.2e-9). Bound 1e-6: well under the 1.4e-4 that the actuators' 0.01 mm/s/√s share of the
 /// white acceleration makes, or a correlation distance off by 1 %.
 #[test]
 fn gravity_crossrange_error_at_pdi_is_the_orbit_response_to_the_disturbance_model() {
