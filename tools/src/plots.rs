@@ -360,11 +360,14 @@ pub fn lincov_plots(
     }
     let colors = [RED, BLUE, GREEN];
     type PickLvlh = fn(&covariance::Record) -> [Cov3; 2];
-    let lvlh: [(&str, &str, PickLvlh, [[&'static str; 3]; 2]); 2] = [
+    // File, title, the solid curves' blocks, the dashed curves' blocks from the same run (`None`:
+    // the solid ones' from the run without the trigger), and the curves' names.
+    let lvlh: [(&str, &str, PickLvlh, Option<PickLvlh>, [[&'static str; 3]; 2]); 2] = [
         (
             "lincov_dispersion_lvlh.svg",
             "True dispersion, LVLH components, 3σ",
             |r| [r.d_true_rel, r.d_true_vel],
+            None,
             [
                 ["downrange", "crossrange", "altitude"],
                 ["downrange, no trigger", "crossrange, no trigger", "altitude, no trigger"],
@@ -374,11 +377,11 @@ pub fn lincov_plots(
             "lincov_nav_error_lvlh.svg",
             "Navigation error, LVLH components, 3σ",
             |r| [r.p_true_rel, r.p_true_vel],
+            Some(|r| [r.p_hat_rel, r.p_hat_vel]),
             [["downrange", "crossrange", "altitude"], ["downrange, filter", "crossrange, filter", "altitude, filter"]],
         ),
     ];
-    for (file, title, pick, names) in lvlh {
-        let nav = file.contains("nav_error");
+    for (file, title, pick, dashed, names) in lvlh {
         let mut panels = Vec::new();
         for (b, (caption, unit)) in
             [("position relative to the site", "3σ [m]"), ("velocity", "3σ [m/s]")].into_iter().enumerate()
@@ -386,9 +389,12 @@ pub fn lincov_plots(
             let mut curves = Vec::new();
             for i in 0..3 {
                 curves.push(Curve::solid(names[0][i], series_of(l, &recs, &|r| comp(&pick(r)[b], i)), colors[i]));
-                if nav {
-                    let p_hat = |r: &covariance::Record| [r.p_hat_rel, r.p_hat_vel][b];
-                    curves.push(Curve::dashed(names[1][i], series_of(l, &recs, &|r| comp(&p_hat(r), i)), colors[i]));
+                if let Some(second) = dashed {
+                    curves.push(Curve::dashed(
+                        names[1][i],
+                        series_of(l, &recs, &|r| comp(&second(r)[b], i)),
+                        colors[i],
+                    ));
                 } else if let (Some(u), Some(ur)) = (untriggered, &ur) {
                     curves.push(Curve::dashed(names[1][i], series_of(u, ur, &|r| comp(&pick(r)[b], i)), colors[i]));
                 }
