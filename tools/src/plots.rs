@@ -362,7 +362,8 @@ pub fn lincov_plots(
     type PickLvlh = fn(&covariance::Record) -> [Cov3; 2];
     // File, title, the solid curves' blocks, the dashed curves' blocks from the same run (`None`:
     // the solid ones' from the run without the trigger), and the curves' names.
-    let lvlh: [(&str, &str, PickLvlh, Option<PickLvlh>, [[&'static str; 3]; 2]); 2] = [
+    type LvlhFig = (&'static str, &'static str, PickLvlh, Option<PickLvlh>, [[&'static str; 3]; 2]);
+    let lvlh: [LvlhFig; 2] = [
         (
             "lincov_dispersion_lvlh.svg",
             "True dispersion, LVLH components, 3σ",
