@@ -18,4 +18,6 @@ pub mod mm;
 pub mod sources;
 pub mod trade;
 
-pub use engine::{Event, LinCov, Options, Record, Tape, initial_estimate, reference_pdi_time, run};
+pub use engine::{
+    Event, LinCov, Options, Record, ReferenceFlight, Tape, initial_estimate, reference_flight, reference_pdi_time, run,
+};

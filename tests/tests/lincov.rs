@@ -49,6 +49,11 @@ fn baseline_lincov_matches_the_flight_software_and_the_shaping_property() {
     assert!(sigma(&lf.position, 2) < 1e-3, "height dispersion at contact {:.3e}", sigma(&lf.position, 2));
     assert!(sigma(&lf.position, 0) > 1.0 && sigma(&lf.position, 1) > 1.0);
     assert!(l.min_rel_eigenvalue > -PSD_TOL);
+    // 5. The reference flight alone, which `lander bench --lincov` times as the floor of a run, is
+    //    the loop the recording flies: the same PDI, contact and frame count, exactly.
+    let f = covariance::reference_flight(&s).expect("the reference reaches the surface");
+    assert_eq!((f.t_pdi_s, f.frames), (l.t_pdi_s, l.frames), "the reference flight differs from the recording's");
+    assert_eq!(f.t_contact_s, Some(td.t_s), "contact time");
 }
 
 /// The error budget is exact: the closed loop is linear in the dispersions and the groups are

@@ -160,8 +160,16 @@ pub struct LincovBench {
     /// Largest relative difference of the window's final 3σ (position, velocity, attitude
     /// dispersions and navigation errors) between dense and structured-exact.
     pub dense_vs_structured_max_rel: f64,
-    /// Whole baseline LinCov run, default options (the maps composed on every core) \[s\].
+    /// Whole baseline LinCov run, default options (the maps composed on every core): the least
+    /// of [`LINCOV_REPEATS`] runs interleaved with the reference flights \[s\].
     pub full_run_wall_s: f64,
+    /// The reference flight alone: the partition on the noise-free plant, the loop the
+    /// recording runs, with no covariance work ([`covariance::reference_flight`]; one thread, the
+    /// least of [`LINCOV_REPEATS`]) \[s\]. The closed loop is sequential, so no LinCov run that
+    /// flies the reference can take less wall time than this.
+    pub reference_flight_wall_s: f64,
+    /// Whole run / reference flight.
+    pub full_run_over_flight: f64,
     /// Whole baseline LinCov run on one thread (maps composed in order) \[s\].
     pub full_run_sequential_wall_s: f64,
     /// Recording the baseline reference and its steps, maps composed on every core
@@ -198,6 +206,9 @@ fn max_rel_3sigma(a: &covariance::Record, b: &covariance::Record) -> f64 {
     m
 }
 
+/// Whole LinCov runs and reference flights timed in [`lincov_bench`] (the least is reported).
+pub const LINCOV_REPEATS: usize = 3;
+
 /// Runs the LinCov benchmark with a dense window of `window_s` seconds.
 pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
     use covariance::Options;
@@ -218,7 +229,19 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
     let (t_held, _) = timed(&w, &one)?;
     let last = |l: &covariance::LinCov| l.records.last().cloned();
     let (Some(a), Some(b)) = (last(&l_dense), last(&l_exact)) else { bail!("no records in the window") };
-    let (t_full, l_full) = timed(s, &base)?;
+    // The whole run and the flight it linearizes about, interleaved (the machine's load drifts),
+    // the least of each.
+    let (mut t_full, mut t_flight) = (f64::INFINITY, f64::INFINITY);
+    let mut l_full = None;
+    for _ in 0..LINCOV_REPEATS {
+        let t0 = Instant::now();
+        covariance::reference_flight(s)?;
+        t_flight = t_flight.min(t0.elapsed().as_secs_f64());
+        let (t, l) = timed(s, &base)?;
+        t_full = t_full.min(t);
+        l_full = Some(l);
+    }
+    let Some(l_full) = l_full else { bail!("no LinCov run was timed") };
     let (t_full_seq, _) = timed(s, &one)?;
     let t0 = Instant::now();
     let tape = covariance::Tape::record(s, &base)?;
@@ -246,6 +269,8 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
         speedup: t_dense / t_held,
         dense_vs_structured_max_rel: max_rel_3sigma(&a, &b),
         full_run_wall_s: t_full,
+        reference_flight_wall_s: t_flight,
+        full_run_over_flight: t_full / t_flight,
         full_run_sequential_wall_s: t_full_seq,
         tape_record_wall_s: t_record,
         tape_replay_wall_s: t_replay,
@@ -271,6 +296,10 @@ pub fn lincov_bench_text(b: &LincovBench) -> String {
         b.full_run_exact_wall_s,
         b.held_vs_exact_max_rel
     );
+    out.push_str(&format!(
+        "  the reference flight alone (the partition on the noise-free plant, no covariance work, one thread): {:.2} s; the whole run takes {:.1}× that (least of {LINCOV_REPEATS} each)\n",
+        b.reference_flight_wall_s, b.full_run_over_flight
+    ));
     out.push_str(&format!(
         "  recorded once ({:.2} s), the baseline replays on its recording in {:.2} s on one thread (each shared case's cost)\n",
         b.tape_record_wall_s, b.tape_replay_wall_s

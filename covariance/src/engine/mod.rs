@@ -57,7 +57,7 @@ use recording::*;
 use replay::*;
 
 pub use propagate::{PSD_TOL, psd_within};
-pub use recording::reference_pdi_time;
+pub use recording::{ReferenceFlight, reference_flight, reference_pdi_time};
 pub use tape::{Tape, same_error_levels, same_map_noise, shares_reference, widen_windows};
 
 /// White noise inputs of one frame: thrust noise, torque noise (body), random translational

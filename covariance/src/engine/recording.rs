@@ -6,6 +6,29 @@ use super::*;
 
 /// Time of the PDI on the noise-free reference \[s\] (the partition on the noise-free plant).
 pub fn reference_pdi_time(s: &Scenario) -> Result<f64> {
+    Ok(fly_reference(s, true)?.t_pdi_s)
+}
+
+/// The noise-free reference flown by the partition alone, without any covariance work.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReferenceFlight {
+    /// Frames flown.
+    pub frames: u64,
+    /// PDI time \[s\].
+    pub t_pdi_s: f64,
+    /// Contact time \[s\] (the frame at whose end the vehicle is at or below the site's height,
+    /// as the recording ends the run); `None` when the flight stopped at PDI.
+    pub t_contact_s: Option<f64>,
+}
+
+/// Flies the partition on the noise-free plant, the loop the LinCov recording runs (same
+/// configuration, initial estimate and contact rule) with nothing else in it: what the
+/// recording's reference flight costs on its own (`lander bench --lincov`).
+pub fn reference_flight(s: &Scenario) -> Result<ReferenceFlight> {
+    fly_reference(s, false)
+}
+
+fn fly_reference(s: &Scenario, stop_at_pdi: bool) -> Result<ReferenceFlight> {
     let cfg = PartitionConfig::from_scenario(s);
     let mut plant = Plant::new(s, 0, 0, false);
     let Some(mut fsw) = Partition::new(cfg, initial_estimate(s), None) else {
@@ -13,15 +36,29 @@ pub fn reference_pdi_time(s: &Scenario) -> Result<f64> {
     };
     let dt = cfg.gnc.frame_ns as f64 * 1e-9;
     let max_frames = (s.time.max_flight_time_s / dt).ceil() as u64;
-    for _ in 0..max_frames {
+    let mut t_pdi_s = None;
+    for k in 0..max_frames {
         let sf = plant.sensor_frame();
         let out = fsw.step(&sf);
-        if out.telemetry.phase != Phase::Coast {
-            return Ok(sf.time.as_secs_f64());
+        if out.telemetry.phase == Phase::Coast {
+            plant.step(&out.cmd);
+            continue;
         }
+        let t_pdi = *t_pdi_s.get_or_insert(sf.time.as_secs_f64());
+        if stop_at_pdi {
+            return Ok(ReferenceFlight { frames: k + 1, t_pdi_s: t_pdi, t_contact_s: None });
+        }
+        let h0 = height_above_site(&plant.truth().r_mci, &plant.site_mci());
         plant.step(&out.cmd);
+        let h1 = height_above_site(&plant.truth().r_mci, &plant.site_mci());
+        if h0 > 0.0 && h1 <= 0.0 {
+            return Ok(ReferenceFlight { frames: k + 1, t_pdi_s: t_pdi, t_contact_s: Some(sf.time.as_secs_f64()) });
+        }
     }
-    bail!("the reference never reached PDI")
+    match t_pdi_s {
+        None => bail!("the reference never reached PDI"),
+        Some(_) => bail!("the reference never reached the surface"),
+    }
 }
 
 /// The streamed replay has stopped (on an error of its own, which it reports).
