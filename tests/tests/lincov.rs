@@ -262,7 +262,11 @@ fn thesis_findings_altimeter_cuts_the_navigation_error_at_45_min_and_the_trigger
 /// The reference coast's out-of-plane response at PDI, per 1 s step of the plant's error
 /// processes (they are held over a step): the response of the crossrange position at PDI to a
 /// velocity impulse at `τ` is `g(τ) = (r(τ) × r(t_PDI))·n̂ / h` along the Kepler orbit (the plane
-/// turns about `r(τ)`; `h = |r × v|`, `n̂` the orbit normal).
+/// turns about `r(τ)`; `h = |r × v|`, `n̂` the orbit normal). A frame's velocity increment acts at
+/// the frame's middle: the filter integrates the sensed increment with the midpoint rule, and a
+/// constant acceleration over the plant's RK4 step moves the position at its end as an impulse at
+/// its middle does. So each frame takes the mean of the response (and of the body axes) at its
+/// two ends.
 struct CoastResponse {
     /// Per step: its start time \[s\], the surface distance covered before it \[m\], and the response
     /// to a unit acceleration held over it, along the orbit normal (`Σ gₖ Δt`) and along each body
@@ -282,13 +286,18 @@ fn coast_response(s: &interfaces::scenario::Scenario) -> CoastResponse {
     let dt = traj.frame_s;
     let per_step = (sim::plant::PARAM_STEP_S / dt).round() as usize;
     let (mut steps, mut white, mut dist) = (Vec::new(), 0.0, 0.0);
-    for chunk in coast.chunks(per_step) {
-        let (t0, s0) = (chunk[0].time.as_secs_f64(), dist);
+    let response = |x: &sim::dynamics::TruthState| x.r_mci.cross(&end.r_mci).dot(&n) / h;
+    let along_body = |x: &sim::dynamics::TruthState| x.q_body_to_mci.inverse() * n;
+    // Each coast frame with the state at its end (the next sample: the first powered one for the
+    // last coast frame).
+    let frames: Vec<_> = coast.iter().zip(&traj.samples[1..]).collect();
+    for chunk in frames.chunks(per_step) {
+        let (t0, s0) = (chunk[0].0.time.as_secs_f64(), dist);
         let (mut normal, mut body) = (0.0, interfaces::Vec3::zeros());
-        for p in chunk {
-            let g = p.x.r_mci.cross(&end.r_mci).dot(&n) / h;
+        for (p, q) in chunk {
+            let g = 0.5 * (response(&p.x) + response(&q.x));
             normal += g * dt;
-            body += (p.x.q_body_to_mci.inverse() * n) * (g * dt);
+            body += 0.5 * (along_body(&p.x) + along_body(&q.x)) * (g * dt);
             white += g * g * dt;
             dist += sim::plant::horizontal_surface_speed(&p.x.r_mci, &p.x.v_mci) * dt;
         }
@@ -319,10 +328,11 @@ fn markov_sum(n: usize, dot: impl Fn(usize, usize) -> f64, rho: impl Fn(usize, u
 /// variance is `σ_b² Σᵢ Σⱼ Wᵢ·Wⱼ e^(−|tᵢ − tⱼ| / τ) + q² Σₖ gₖ² Δt`, `Wᵢ = Σ_{k ∈ i} gₖ Rₖᵀ n̂ Δt`,
 /// taken here along the reference itself. The IMU's other errors do not reach the coast's position
 /// to first order: there is no sensed acceleration for the scale factor and misalignment to act
-/// on, and a gyro's attitude error turns only the (first-order) bias. Measured 4.1e-7, the same
-/// with every coast frame linearized (so not the held maps; the filter's midpoint propagation of
-/// the increments against the hand sum's frame-start rule is the likely rest). Bound 2e-6: under
-/// the 5.2e-6 that the velocity random walk's share makes.
+/// on, and a gyro's attitude error turns only the (first-order) bias. Measured 1.4e-8, the held
+/// coast maps' midpoint rule: with every coast frame linearized the two agree to 9e-11. Bound
+/// 1e-7: it fails if the increments act half a frame off their middle (at the frame's start, the
+/// hand sum differs by 4.1e-7: the bias is constant over the coast, so its response moves with
+/// the timing), and far under the 5.2e-6 that the velocity random walk's share makes.
 #[test]
 fn imu_crossrange_error_at_pdi_is_the_orbit_response_to_the_accelerometer_bias() {
     use covariance::sources::{Group, Sources};
@@ -351,7 +361,7 @@ fn imu_crossrange_error_at_pdi_is_the_orbit_response_to_the_accelerometer_bias()
         3.0 * spec.accel.bias.sigma * markov.sqrt(),
         3.0 * q * white.sqrt()
     );
-    assert!(rel < 2e-6, "LinCov {lincov:.3} m against {predicted:.3} m");
+    assert!(rel < 1e-7, "LinCov {lincov:.3} m against {predicted:.3} m");
 }
 
 /// Two-body state after `t` seconds from `(r0, v0)`: universal-variable Kepler (Stumpff
@@ -523,8 +533,11 @@ fn site_error_alone_is_the_relative_error_at_pdi() {
 /// at its start. This checks the exact Markov transitions in distance and the white noise
 /// accumulated through the held maps end to end. The hand sum holds the disturbance and the noise
 /// as the plant does, so only the held coast maps' midpoint rule separates the two (measured
-/// 1.2e-9). Bound 1e-6: well under the 1.4e-4 that the actuators' 0.01 mm/s/√s share of the
-/// white acceleration makes, or a correlation distance off by 1 %.
+/// 1.6e-8; 2.8e-11 with every coast frame linearized). Bound 1e-7: far under the 1.4e-4 that the
+/// actuators' 0.01 mm/s/√s share of the white acceleration makes, or a correlation distance off
+/// by 1 %. (Unlike the accelerometer's, this check cannot tell the frame's middle from its start,
+/// 1.2e-9 apart: the disturbance decorrelates over the coast, and the response is a fifth of its
+/// largest at the coast's start and zero at its end, where a shift of the timing would show.)
 #[test]
 fn gravity_crossrange_error_at_pdi_is_the_orbit_response_to_the_disturbance_model() {
     use covariance::sources::{Group, Sources};
@@ -550,7 +563,7 @@ fn gravity_crossrange_error_at_pdi_is_the_orbit_response_to_the_disturbance_mode
         3.0 * ((wg * wg + wa * wa) * white).sqrt()
     );
     eprintln!("relative difference {:.1e}", (lincov / predicted - 1.0).abs());
-    assert!((lincov / predicted - 1.0).abs() < 1e-6, "LinCov {lincov:.3} m against {predicted:.3} m");
+    assert!((lincov / predicted - 1.0).abs() < 1e-7, "LinCov {lincov:.3} m against {predicted:.3} m");
 }
 
 /// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
