@@ -413,14 +413,23 @@ fn kepler(r0: &interfaces::Vec3, v0: &interfaces::Vec3, t: f64) -> (interfaces::
 /// differences of a universal-variable Kepler propagator, not of the plant. LinCov composes
 /// 135,000 frames of the plant's RK4 tangent maps, held in 5 s blocks (midpoint rule); 2.5e-4 on
 /// each LVLH σ is the holding's difference from frame by frame over the whole run (2.4e-4,
-/// `lander bench --lincov`); RK4 at 20 ms is ~1e-10 of Kepler. Measured: 3.3e-5 (altitude).
+/// `lander bench --lincov`). Measured: 3.3e-5 (altitude). With every coast frame linearized
+/// the two agree to 1.3e-10 (RK4 at 20 ms and the central differences against Kepler); bound
+/// 1e-8, 75 times that and far under any error of the tangent maps themselves, which compounds
+/// over the 135,000 frames. Both runs stop at 2,701 s.
 #[test]
 fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
     use covariance::sources::{Group, Sources};
     use nalgebra::{SMatrix, Vector6};
-    let s = sim::scenario::baseline();
-    let l = run(&s, &Options { sources: Sources::only(Group::Initial), ..Options::default() }).expect("initial only");
-    let rec = l.records.iter().rev().find(|r| r.t_s <= 2700.0).expect("a record before the altimeter");
+    let mut s = sim::scenario::baseline();
+    s.time.max_flight_time_s = 2701.0;
+    let initial = Options { sources: Sources::only(Group::Initial), ..Options::default() };
+    let held = run(&s, &initial).expect("initial only");
+    let exact = run(&s, &Options { hold_coast: false, ..initial }).expect("initial only, frame by frame");
+    let at_2700 = |l: &covariance::LinCov| {
+        l.records.iter().rev().find(|r| r.t_s <= 2700.0).cloned().expect("a record before the altimeter")
+    };
+    let rec = at_2700(&held);
     let traj = tools::closed_loop::fly_reference(&s).expect("reference");
     let (x0, frame) = (traj.samples[0].x, traj.frame_s);
     let xt = traj.samples[(rec.t_s / frame).round() as usize].x;
@@ -452,25 +461,31 @@ fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
     let lv = interfaces::conventions::lvlh_to_mci(&xt.r_mci, &xt.v_mci);
     let pos = lv.transpose() * pt.fixed_view::<3, 3>(0, 0) * lv;
     let vel = lv.transpose() * pt.fixed_view::<3, 3>(3, 3) * lv;
-    let mut worst: f64 = 0.0;
-    for i in 0..3 {
-        for (name, lincov, kep) in [
-            ("D_true position", sigma(&rec.d_true_pos, i), pos[(i, i)].sqrt()),
-            ("P_true position", sigma(&rec.p_true_pos, i), pos[(i, i)].sqrt()),
-            ("D_true velocity", sigma(&rec.d_true_vel, i), vel[(i, i)].sqrt()),
-            ("P_true velocity", sigma(&rec.p_true_vel, i), vel[(i, i)].sqrt()),
-        ] {
-            let rel = (lincov / kep - 1.0).abs();
-            worst = worst.max(rel);
-            eprintln!(
-                "t {:.0} s, {name} axis {i}: LinCov 3σ {:.4}, Kepler 3σ {:.4} ({rel:.1e})",
-                rec.t_s,
-                3.0 * lincov,
-                3.0 * kep
-            );
+    let worst = |l: &covariance::LinCov, label: &str| {
+        let rec = at_2700(l);
+        let mut worst: f64 = 0.0;
+        for i in 0..3 {
+            for (name, lincov, kep) in [
+                ("D_true position", sigma(&rec.d_true_pos, i), pos[(i, i)].sqrt()),
+                ("P_true position", sigma(&rec.p_true_pos, i), pos[(i, i)].sqrt()),
+                ("D_true velocity", sigma(&rec.d_true_vel, i), vel[(i, i)].sqrt()),
+                ("P_true velocity", sigma(&rec.p_true_vel, i), vel[(i, i)].sqrt()),
+            ] {
+                let rel = (lincov / kep - 1.0).abs();
+                worst = worst.max(rel);
+                eprintln!(
+                    "{label}: t {:.0} s, {name} axis {i}: LinCov 3σ {:.4}, Kepler 3σ {:.4} ({rel:.1e})",
+                    rec.t_s,
+                    3.0 * lincov,
+                    3.0 * kep
+                );
+            }
         }
-    }
-    assert!(worst < 2.5e-4, "LinCov differs from the two-body transition by {worst:.2e}");
+        worst
+    };
+    let (w_held, w_exact) = (worst(&held, "held"), worst(&exact, "frame by frame"));
+    assert!(w_held < 2.5e-4, "LinCov (held coast maps) differs from the two-body transition by {w_held:.2e}");
+    assert!(w_exact < 1e-8, "LinCov (frame by frame) differs from the two-body transition by {w_exact:.2e}");
 }
 
 /// The site's bookkeeping: with only the site's initial error on (33.3 m horizontal, 3.33 m
