@@ -781,11 +781,13 @@ fn error_level_cases_share_one_recording() {
 }
 
 /// The held maps (coast frames over an interval and coast intervals five at a time, powered
-/// frames between guidance steps, each the power of its midpoint map) stay within 1e-3 of
-/// frame-by-frame linearization in every σ of every record. Measured: 2.4e-4. The midpoint rule
-/// is second order in the maps' drift over the held span, so the bound resolves the span:
-/// holding powered cycles five at a time differs by 1.6e-3, ten at a time by 4.6e-3 (`lander
-/// bench --lincov 20` measures these).
+/// frames between guidance steps, braking's guidance cycles in blocks by the time to go, each
+/// the power of its midpoint map) stay within 1e-3 of frame-by-frame linearization in every σ of
+/// every record. Measured: 2.8e-4 (2.4e-4 without the braking blocks). The midpoint rule is
+/// second order in the maps' drift over the held span, so the bound resolves the span: holding
+/// every powered phase's cycles ten at a time, with no regard to the time to go, differs by
+/// 4.6e-3, and the test checks that this fails the bound (`lander bench --lincov 20` measures
+/// these and their speed).
 #[test]
 fn held_maps_equal_frame_by_frame_linearization() {
     let s = sim::scenario::baseline();
@@ -793,6 +795,9 @@ fn held_maps_equal_frame_by_frame_linearization() {
     let held = run(&s, &base).expect("default run");
     let exact = run(&s, &Options { hold_coast: false, held_cycles: 0, ..base }).expect("frame by frame");
     let d = held.max_rel_difference(&exact).expect("same records");
-    eprintln!("held vs frame by frame: {d:.3e}");
+    let coarse = run(&s, &Options { held_cycles: 10, braking_cycles: 0, ..base }).expect("ten cycles held");
+    let dc = coarse.max_rel_difference(&exact).expect("same records");
+    eprintln!("held vs frame by frame: {d:.3e}; every powered phase held ten cycles at a time: {dc:.3e}");
     assert!(d < 1e-3, "held maps differ from frame by frame by {d:.3e}");
+    assert!(dc > 1e-3, "the bound does not resolve ten held cycles ({dc:.3e})");
 }

@@ -184,9 +184,14 @@ pub struct LincovBench {
     /// Largest relative difference of any record's 3σ between the default run and the frame by
     /// frame one.
     pub held_vs_exact_max_rel: f64,
-    /// Whole runs with powered guidance cycles held in blocks of more cycles
-    /// ([`covariance::Options::held_cycles`]): (cycles per block, wall time \[s\], largest
-    /// relative 3σ difference from frame by frame).
+    /// Whole run without the braking phase's held blocks
+    /// ([`covariance::Options::braking_cycles`] 0: every guidance cycle its own map): wall time
+    /// (the least of [`LINCOV_REPEATS`], interleaved with the default's) \[s\] and largest
+    /// relative 3σ difference from frame by frame.
+    pub no_braking_blocks: (f64, f64),
+    /// Whole runs with every powered phase's guidance cycles held in blocks of more cycles
+    /// ([`covariance::Options::held_cycles`], no time-to-go rule): (cycles per block, wall time
+    /// \[s\], largest relative 3σ difference from frame by frame).
     pub held_cycles_trade: Vec<(usize, f64, f64)>,
 }
 
@@ -231,8 +236,9 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
     let (Some(a), Some(b)) = (last(&l_dense), last(&l_exact)) else { bail!("no records in the window") };
     // The whole run and the flight it linearizes about, interleaved (the machine's load drifts),
     // the least of each.
-    let (mut t_full, mut t_flight) = (f64::INFINITY, f64::INFINITY);
-    let mut l_full = None;
+    // The run without the braking phase's blocks, likewise.
+    let (mut t_full, mut t_flight, mut t_nb) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let (mut l_full, mut l_nb) = (None, None);
     for _ in 0..LINCOV_REPEATS {
         let t0 = Instant::now();
         covariance::reference_flight(s)?;
@@ -240,8 +246,11 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
         let (t, l) = timed(s, &base)?;
         t_full = t_full.min(t);
         l_full = Some(l);
+        let (t, l) = timed(s, &Options { braking_cycles: 0, ..base })?;
+        t_nb = t_nb.min(t);
+        l_nb = Some(l);
     }
-    let Some(l_full) = l_full else { bail!("no LinCov run was timed") };
+    let (Some(l_full), Some(l_nb)) = (l_full, l_nb) else { bail!("no LinCov run was timed") };
     let (t_full_seq, _) = timed(s, &one)?;
     let t0 = Instant::now();
     let tape = covariance::Tape::record(s, &base)?;
@@ -255,9 +264,10 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
     drop(tape);
     let (t_full_exact, l_full_exact) = timed(s, &Options { hold_coast: false, held_cycles: 0, ..base })?;
     let held_vs_exact = l_full.max_rel_difference(&l_full_exact)?;
+    let no_braking_blocks = (t_nb, l_nb.max_rel_difference(&l_full_exact)?);
     let mut held_cycles_trade = Vec::new();
     for k in [5, 10] {
-        let (t, l) = timed(s, &Options { held_cycles: k, ..base })?;
+        let (t, l) = timed(s, &Options { held_cycles: k, braking_cycles: 0, ..base })?;
         held_cycles_trade.push((k, t, l.max_rel_difference(&l_full_exact)?));
     }
     Ok(LincovBench {
@@ -276,6 +286,7 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
         tape_replay_wall_s: t_replay,
         full_run_exact_wall_s: t_full_exact,
         held_vs_exact_max_rel: held_vs_exact,
+        no_braking_blocks,
         held_cycles_trade,
     })
 }
@@ -304,9 +315,15 @@ pub fn lincov_bench_text(b: &LincovBench) -> String {
         "  recorded once ({:.2} s), the baseline replays on its recording in {:.2} s on one thread (each shared case's cost)\n",
         b.tape_record_wall_s, b.tape_replay_wall_s
     ));
+    out.push_str(&format!(
+        "  without the braking phase's blocks (every guidance cycle its own map): {:.2} s ({:.2}× the default's time), every record's 3σ within {:.2e} of frame by frame\n",
+        b.no_braking_blocks.0,
+        b.no_braking_blocks.0 / b.full_run_wall_s,
+        b.no_braking_blocks.1
+    ));
     for (k, t, d) in &b.held_cycles_trade {
         out.push_str(&format!(
-            "  powered cycles held {k:>2} at a time: {t:.2} s, every record's 3σ within {d:.2e} of frame by frame\n"
+            "  every powered phase's cycles held {k:>2} at a time: {t:.2} s, every record's 3σ within {d:.2e} of frame by frame\n"
         ));
     }
     out

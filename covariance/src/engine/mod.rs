@@ -177,6 +177,14 @@ pub struct Options {
     /// or a block. `lander bench --lincov` reports each choice's speed and its difference from
     /// frame by frame, and a test bounds the default's.
     pub held_cycles: usize,
+    /// In the braking phase, hold complete guidance cycles in blocks of up to this many (with
+    /// `held_cycles` > 0; the larger of the two), each block spanning at most
+    /// 1/[`BRAKING_TGO_PER_BLOCK`] of the guidance's time to go: the braking law's gains grow as
+    /// 1/t_go², so its maps drift slowly early in the phase and fast at its end, where blocks
+    /// shrink to `held_cycles`. An interval that reaches past braking takes `held_cycles`
+    /// throughout. `lander bench --lincov` reports the speed with and without these blocks and
+    /// their difference from frame by frame, and a test bounds the default's.
+    pub braking_cycles: usize,
     /// The plain dense implementation, for benchmarks and for checking the structured one: every
     /// frame's map is formed as a full `n × n` transition and applied as `Φ C Φᵀ + Q`.
     pub dense: bool,
@@ -204,12 +212,26 @@ impl Default for Options {
             hold_coast: true,
             coast_block: COAST_BLOCK,
             held_cycles: 1,
+            braking_cycles: BRAKING_CYCLES,
             dense: false,
             sequential: false,
             split_noise: false,
         }
     }
 }
+
+/// Guidance cycles per held block in the braking phase by default ([`Options::braking_cycles`]):
+/// a covariance interval's ten.
+pub const BRAKING_CYCLES: usize = 10;
+
+/// A held block in braking spans at most this fraction's inverse of the time to go
+/// ([`Options::braking_cycles`]): with the laws' gains as 1/t_go², the maps drift by ~2/t_go per
+/// second, so the midpoint rule's error over a block stays of order (2/200)² ≈ 1e-4. At the
+/// baseline's 0.1 s cycle, ten-cycle blocks while more than 200 s are to go, down to single
+/// cycles below 40 s (the default's difference from frame by frame stays 2.8e-4, against 2.4e-4
+/// without the braking blocks; holding every braking interval at ten cycles regardless would
+/// differ by 4.3e-3).
+pub const BRAKING_TGO_PER_BLOCK: f64 = 200.0;
 
 /// Key events.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

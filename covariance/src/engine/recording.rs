@@ -326,6 +326,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     // The Moon's rotation over a frame: the flight software's (the site's frame map).
     let cycle = if opts.held_cycles > 0 { cfg.gnc.guidance_divider as usize } else { 0 };
     let block = opts.held_cycles;
+    let braking_block = if opts.held_cycles > 0 { opts.held_cycles.max(opts.braking_cycles) } else { 0 };
     let mut ctx = FrameCtx {
         vehicle,
         model,
@@ -602,6 +603,21 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
         }
         // --- Guidance memory (rate group and phase changes) -----------------------------------------
         let phase_changed = tel.phase != prev_phase;
+        // Held cycles per block. In braking the guidance Jacobian drifts on the scale of the
+        // time to go (the laws' gains grow as 1/t_go²), so a block spans at most
+        // 1/BRAKING_TGO_PER_BLOCK of the time to go, up to `braking_block` cycles. The interval
+        // takes the block of its last job, so one that reaches past braking holds less.
+        let want = if tel.phase == Phase::Braking && braking_block > block {
+            let t_go = cfg.gnc.braking.target_time_s - (now.as_secs_f64() - t_pdi_s);
+            let k = t_go / (BRAKING_TGO_PER_BLOCK * cycle as f64 * dt);
+            if k.is_finite() && k >= 1.0 { (k as usize).clamp(block, braking_block) } else { block }
+        } else {
+            block
+        };
+        if want != ctx.block {
+            ctx.block = want;
+            ctx.version += 1;
+        }
         if (guidance_due || phase_changed) && tel.phase != Phase::Coast {
             let g = lin::guidance_jacobian(fsw.gnc(), &nav_now, now, &c_prev);
             iv.push(Job::Guidance(Box::new(g)), &ctx);
