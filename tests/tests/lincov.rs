@@ -412,8 +412,8 @@ fn kepler(r0: &interfaces::Vec3, v0: &interfaces::Vec3, t: f64) -> (interfaces::
 /// both `Φ(t, 0) P₀ Φ(t, 0)ᵀ`, `Φ` the two-body transition from the start: here by central
 /// differences of a universal-variable Kepler propagator, not of the plant. LinCov composes
 /// 135,000 frames of the plant's RK4 tangent maps, held in 5 s blocks (midpoint rule); 2.5e-4 on
-/// each LVLH σ is the holding's difference from frame by frame over the whole run (2.4e-4,
-/// `lander bench --lincov`). Measured: 3.3e-5 (altitude). With every coast frame linearized
+/// each LVLH σ is the coast holding's difference from frame by frame over the whole run (2.4e-4,
+/// the largest of the coast's records; `lander bench --lincov`). Measured: 3.3e-5 (altitude). With every coast frame linearized
 /// the two agree to 1.3e-10 (RK4 at 20 ms and the central differences against Kepler); bound
 /// 1e-8, 75 times that and far under any error of the tangent maps themselves, which compounds
 /// over the 135,000 frames. Both runs stop at 2,701 s.
