@@ -51,7 +51,7 @@ fn fly_reference(s: &Scenario, stop_at_pdi: bool) -> Result<ReferenceFlight> {
         let h0 = height_above_site(&plant.truth().r_mci, &plant.site_mci());
         plant.step(&out.cmd);
         let h1 = height_above_site(&plant.truth().r_mci, &plant.site_mci());
-        if h0 > 0.0 && h1 <= 0.0 {
+        if contact(h0, h1) {
             return Ok(ReferenceFlight { frames: k + 1, t_pdi_s: t_pdi, t_contact_s: Some(sf.time.as_secs_f64()) });
         }
     }
@@ -59,6 +59,12 @@ fn fly_reference(s: &Scenario, stop_at_pdi: bool) -> Result<ReferenceFlight> {
         None => bail!("the reference never reached PDI"),
         Some(_) => bail!("the reference never reached the surface"),
     }
+}
+
+/// Contact in a powered frame: the height above the true site, `h0` at the frame's start and
+/// `h1` at its end, reaches zero (the frame at whose end a run, and the recording, ends).
+fn contact(h0: f64, h1: f64) -> bool {
+    h0 > 0.0 && h1 <= 0.0
 }
 
 /// The streamed replay has stopped (on an error of its own, which it reports).
@@ -656,7 +662,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
         let powered = tel.phase != Phase::Coast;
         plant.step(&out.cmd);
         let h1 = height_above_site(&plant.truth().r_mci, &plant.site_mci());
-        if powered && h0 > 0.0 && h1 <= 0.0 {
+        if powered && contact(h0, h1) {
             // Contact: the height above the true site is zero by definition, so the touchdown
             // dispersions are those at the (dispersed) contact time (Eq. 6.9 with the truth's
             // height as the condition and the reference's descent rate).
