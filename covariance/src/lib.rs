@@ -18,6 +18,4 @@ pub mod mm;
 pub mod sources;
 pub mod trade;
 
-pub use engine::{
-    Event, LinCov, Options, Record, ReferenceFlight, Tape, initial_estimate, reference_flight, reference_pdi_time, run,
-};
+pub use engine::{Event, LinCov, Options, Record, ReferenceFlight, Tape, reference_flight, reference_pdi_time, run};

@@ -38,8 +38,11 @@ pub struct GncTelemetry {
     pub phase: Phase,
     /// Time PDI fired, if it has.
     pub t_pdi: Option<TimeNs>,
-    /// Range used by the trigger at this frame \[m\] (NaN for the time trigger).
-    pub trigger_range_m: f64,
+    /// The range the trigger used at this frame, with its partials (`None` for the time
+    /// trigger).
+    pub trigger: Option<trigger::Range>,
+    /// Whether the guidance law ran this frame (its rate group or a phase change).
+    pub guidance_ran: bool,
     /// Held guidance command (total acceleration, MCI).
     pub guidance: GuidanceCmd,
     /// Ideal thrust acceleration, body \[m/s²\].
@@ -219,7 +222,8 @@ impl<'r> Gnc<'r> {
 
         // --- Guidance (rate group, and at every phase change) ---------------------------------
         let guidance_frame = self.frames.is_multiple_of(u64::from(self.cfg.guidance_divider));
-        if guidance_frame || phase_changed {
+        let guidance_ran = guidance_frame || phase_changed;
+        if guidance_ran {
             self.guidance = self.guidance_at(nav, &self.last_thrust_body)?;
         }
         self.frames = self.frames.wrapping_add(1);
@@ -240,7 +244,8 @@ impl<'r> Gnc<'r> {
             telemetry: GncTelemetry {
                 phase: self.phase,
                 t_pdi: self.t_pdi,
-                trigger_range_m: range.map_or(f64::NAN, |x| x.rho_m),
+                trigger: range,
+                guidance_ran,
                 guidance: self.guidance,
                 a_ideal_body,
                 pointing_error_rad: pointing,

@@ -1,12 +1,17 @@
 //! `fsw`: the flight-software partition. `no_std`, no `alloc`, fixed-size state, bounded loops,
 //! integer time. It never sees the truth: every function takes the navigation estimate.
 //!
-//! * [`config`]: the partition's configuration, derived once from a scenario.
+//! * [`partition`]: one step per minor frame, from a sensor frame to an actuator command and
+//!   telemetry: input checks, navigation, guidance, command.
+//! * [`observe`]: what the partition reports as it steps, to an observer (LinCov's recording;
+//!   the flight build passes none).
+//! * [`nav`]: the 82-state error-state extended Kalman filter and its measurement models.
+//! * [`gnc`]: the phase sequencer tying guidance, the PDI trigger and the command together.
 //! * [`guidance`]: targets relative to the estimated site and the guidance laws.
 //! * [`control`]: thrust command along the fixed engine axis and the attitude steering law.
 //! * [`trigger`]: the three PDI range definitions, their partials, and the trigger.
 //! * [`reference`]: the onboard reference trajectory that PD guidance corrects about.
-//! * [`gnc`]: the phase sequencer tying them together, one call per minor frame.
+//! * [`config`]: the partition's configuration, derived once from a scenario.
 #![no_std]
 #![warn(
     clippy::std_instead_of_core,
@@ -24,6 +29,7 @@ pub mod control;
 pub mod gnc;
 pub mod guidance;
 pub mod nav;
+pub mod observe;
 pub mod partition;
 pub mod reference;
 pub mod trigger;

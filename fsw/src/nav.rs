@@ -1346,17 +1346,28 @@ impl Filter {
         r: &SMatrix<f64, M, M>,
         gate: f64,
     ) -> UpdateOutcome {
+        self.update_with_gain(y, h, r, gate).0
+    }
+
+    /// [`Filter::update`], also returning the Kalman gain it applied (`None` when gated).
+    pub fn update_with_gain<const M: usize>(
+        &mut self,
+        y: &SVector<f64, M>,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+    ) -> (UpdateOutcome, Option<SMatrix<f64, N, M>>) {
         self.flush_rate_rows();
         let mut res = [0.0; 3];
         for (k, slot) in res.iter_mut().enumerate().take(M) {
             *slot = y[k];
         }
         let Some((pht, s, s_inv, k)) = self.gain_parts(h, r) else {
-            return UpdateOutcome { residual: res, nis: f64::INFINITY, accepted: false };
+            return (UpdateOutcome { residual: res, nis: f64::INFINITY, accepted: false }, None);
         };
         let nis = (y.transpose() * s_inv * y)[(0, 0)];
         if !(nis.is_finite() && nis <= gate) {
-            return UpdateOutcome { residual: res, nis, accepted: false };
+            return (UpdateOutcome { residual: res, nis, accepted: false }, None);
         }
         let dx = k * y;
         let f = pht - k * s;
@@ -1379,7 +1390,7 @@ impl Filter {
         }
         self.x.inject(&dx);
         self.changed = true;
-        UpdateOutcome { residual: res, nis, accepted: true }
+        (UpdateOutcome { residual: res, nis, accepted: true }, Some(k))
     }
 
     fn clear_rows(&mut self, first: usize, k: usize) {
@@ -1390,6 +1401,21 @@ impl Filter {
                 self.p[(j, i)] = 0.0;
             }
         }
+    }
+
+    /// The altimeter becomes site-relative ([`ErrorSpec::altimeter_site_relative`]): the
+    /// terrain-bias estimate restarts with the near-site terrain's variance
+    /// ([`ErrorSpec::near_terrain_variance`]).
+    pub fn enter_near_site_terrain(&mut self) {
+        self.reset_terrain(self.spec.near_terrain_variance());
+    }
+
+    /// The near map takes over ([`ErrorSpec::near_map`]): the map-error estimate restarts with
+    /// the near map's covariance in the estimated site's local axes
+    /// ([`ErrorSpec::near_map_covariance`]).
+    pub fn enter_near_map(&mut self) {
+        let cov = self.spec.near_map_covariance(&interfaces::conventions::enu_axes(&self.x.r_site));
+        self.reset_map(&cov);
     }
 
     /// The near map takes over: the map-error estimate restarts at zero with covariance `cov`

@@ -20,18 +20,20 @@
 //! window is counted. Nothing here panics on data.
 
 #![allow(clippy::indexing_slicing)] // Per-sensor arrays indexed by `Sensor as usize` (< 5) and fixed-size matrices by `idx` constants.
+use crate::Vec3;
 use crate::config::GncConfig;
-use crate::gnc::Gnc;
+use crate::gnc::{Gnc, StepError};
 use crate::nav::{
-    Cov, Estimate, Filter, ImuData, N, altimeter_model, idx, star_tracker_model, trn_model, velocimeter_model,
+    Cov, CovarianceFault, Estimate, Filter, ImuData, IntervalState, N, altimeter_model, check_covariance, idx,
+    star_tracker_model, trn_model, velocimeter_model,
 };
+use crate::observe::{Decision, GuidanceCycle, Measurement, ModelSwitch, NoObserver, Observer, Pdi};
 use crate::reference::ReferenceTable;
-use crate::{Mat3, Vec3};
 use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{TimeNs, attitude_error_body, enu_axes, from_thesis, lvlh_to_mci, to_thesis};
-use interfaces::errspec::{ErrorSpec, WindowSpec};
+use interfaces::errspec::{ErrorSpec, WindowSpec, local_covariance};
 use interfaces::msgs::{
-    ActuatorCmd, NAV_STATES, NavState, Residual, Sample, Sensor, SensorCounters, SensorFrame, Telemetry,
+    ActuatorCmd, NAV_STATES, NavState, Phase, Residual, Sample, Sensor, SensorCounters, SensorFrame, Telemetry,
 };
 use interfaces::scenario::Scenario;
 use nalgebra::{SMatrix, SVector};
@@ -89,10 +91,7 @@ pub fn initial_covariance(spec: &ErrorSpec, x0: &Estimate) -> Cov {
     p.fixed_view_mut::<3, 3>(idx::POS, idx::VEL).copy_from(&pm.fixed_view::<3, 3>(0, 3));
     p.fixed_view_mut::<3, 3>(idx::VEL, idx::POS).copy_from(&pm.fixed_view::<3, 3>(3, 0));
     p.fixed_view_mut::<3, 3>(idx::VEL, idx::VEL).copy_from(&pm.fixed_view::<3, 3>(3, 3));
-    let local = |h: f64, v: f64| {
-        let e = enu_axes(&x0.r_site);
-        e * Mat3::from_diagonal(&Vec3::new(h * h, h * h, v * v)) * e.transpose()
-    };
+    let local = |h: f64, v: f64| local_covariance(&enu_axes(&x0.r_site), h, v);
     p.fixed_view_mut::<3, 3>(idx::SITE, idx::SITE).copy_from(&local(spec.ic_site_m[0], spec.ic_site_m[1]));
     p.fixed_view_mut::<3, 3>(idx::MAP, idx::MAP).copy_from(&local(spec.map_far_m[0], spec.map_far_m[1]));
     for k in 0..3 {
@@ -125,6 +124,41 @@ pub fn nav_state(x: &Estimate, now: TimeNs) -> NavState {
         thrust_misalignment_rad: x.thr.misalignment.into(),
         thrust_bias_m_s2: x.thr.bias.into(),
     }
+}
+
+/// Why a partition refused its configuration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PartitionError {
+    /// Guidance and control refused it (PD guidance without a reference table).
+    Guidance(StepError),
+    /// The initial covariance the error model gives is not finite, symmetric and positive
+    /// definite.
+    InitialCovariance(CovarianceFault),
+    /// The initial estimate is not finite or its attitude is not a unit quaternion.
+    InitialEstimate,
+}
+
+impl core::fmt::Display for PartitionError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            PartitionError::Guidance(e) => write!(f, "guidance refused its configuration: {e:?}"),
+            PartitionError::InitialCovariance(e) => {
+                write!(f, "the error model's initial covariance fails its check: {e:?}")
+            }
+            PartitionError::InitialEstimate => f.write_str("the initial estimate is not finite or not normalized"),
+        }
+    }
+}
+
+/// A measurement about to be processed: what its report carries besides the Jacobian and the
+/// outcome.
+struct Pending {
+    sensor: Sensor,
+    time: TimeNs,
+    r_var: f64,
+    predicted: [f64; 4],
+    /// The estimate's altitude before the update (the altimeter's noise level is taken there).
+    altitude_m: f64,
 }
 
 /// One frame's output.
@@ -166,13 +200,20 @@ fn finite(v: &[f64]) -> bool {
 impl<'r> Partition<'r> {
     /// A partition starting from the initial estimate `x0` (the ground's state vector) with the
     /// scenario's initial covariance. `reference` is needed when a phase flies PD guidance.
-    pub fn new(cfg: PartitionConfig, x0: Estimate, reference: Option<&'r ReferenceTable>) -> Option<Partition<'r>> {
-        let gnc = Gnc::new(cfg.gnc, reference).ok()?;
+    pub fn new(
+        cfg: PartitionConfig,
+        x0: Estimate,
+        reference: Option<&'r ReferenceTable>,
+    ) -> Result<Partition<'r>, PartitionError> {
+        let gnc = Gnc::new(cfg.gnc, reference).map_err(PartitionError::Guidance)?;
         let frame_s = cfg.gnc.frame_ns as f64 * 1e-9;
         let p0 = initial_covariance(&cfg.spec, &x0);
-        let mut filter = Filter::new(x0, p0, &cfg.spec, frame_s);
-        let _ = filter.assert_invariants();
-        Some(Partition {
+        let filter = Filter::new(x0, p0, &cfg.spec, frame_s);
+        check_covariance(&filter.p).map_err(PartitionError::InitialCovariance)?;
+        if !x0.is_valid() {
+            return Err(PartitionError::InitialEstimate);
+        }
+        Ok(Partition {
             cfg,
             filter,
             gnc,
@@ -213,7 +254,12 @@ impl<'r> Partition<'r> {
         self.cfg.gnc.frame_ns as f64 * 1e-9
     }
 
-    fn imu_sample(&mut self, s: &Sample<interfaces::msgs::ImuSample>, now: TimeNs) -> ImuData {
+    fn imu_sample<O: Observer + ?Sized>(
+        &mut self,
+        s: &Sample<interfaces::msgs::ImuSample>,
+        now: TimeNs,
+        obs: &mut O,
+    ) -> ImuData {
         let c = &mut self.counters[Sensor::Imu as usize];
         if !s.present {
             c.silences = c.silences.saturating_add(1);
@@ -221,6 +267,7 @@ impl<'r> Partition<'r> {
         }
         if s.time != now {
             c.rejected_time = c.rejected_time.saturating_add(1);
+            obs.sample_refused(Sensor::Imu, s.time);
             return self.last_imu;
         }
         let dt = self.cfg.gnc.frame_ns as f64 * 1e-9;
@@ -232,6 +279,7 @@ impl<'r> Partition<'r> {
             && a.norm() <= self.cfg.imu_limits[1];
         if !ok {
             c.rejected_invalid = c.rejected_invalid.saturating_add(1);
+            obs.sample_refused(Sensor::Imu, s.time);
             return self.last_imu;
         }
         c.accepted = c.accepted.saturating_add(1);
@@ -242,12 +290,13 @@ impl<'r> Partition<'r> {
 
     /// Checks an aiding sample's time: after the last one of its sensor, and no older than one
     /// frame. Counts and returns false when refused.
-    fn fresh(&mut self, sensor: Sensor, t: TimeNs, now: TimeNs) -> bool {
+    fn fresh<O: Observer + ?Sized>(&mut self, sensor: Sensor, t: TimeNs, now: TimeNs, obs: &mut O) -> bool {
         let i = sensor as usize;
         let stale = t.0.saturating_add(self.cfg.gnc.frame_ns) < now.0 || t > now;
         let repeated = self.last_sample[i].is_some_and(|last| t <= last);
         if stale || repeated {
             self.counters[i].rejected_time = self.counters[i].rejected_time.saturating_add(1);
+            obs.sample_refused(sensor, t);
             return false;
         }
         self.last_sample[i] = Some(t);
@@ -256,9 +305,10 @@ impl<'r> Partition<'r> {
         true
     }
 
-    fn invalid(&mut self, sensor: Sensor) {
+    fn invalid<O: Observer + ?Sized>(&mut self, sensor: Sensor, t: TimeNs, obs: &mut O) {
         let c = &mut self.counters[sensor as usize];
         c.rejected_invalid = c.rejected_invalid.saturating_add(1);
+        obs.sample_refused(sensor, t);
     }
 
     fn record(&mut self, sensor: Sensor, t: TimeNs, out: crate::nav::UpdateOutcome, dim: u8) {
@@ -277,73 +327,85 @@ impl<'r> Partition<'r> {
     }
 
     fn estimated_range(&self) -> f64 {
-        crate::trigger::great_circle(&self.filter.x.r, &self.filter.x.r_site, R_MOON_M).rho_m
+        estimated_range(&self.filter.x)
     }
 
-    /// Whether the altimeter's measurement model is ambiguous now ([`altimeter_model_ambiguous`]).
-    fn altimeter_model_ambiguous(&self, range: f64) -> bool {
-        altimeter_model_ambiguous(&self.filter.x, &self.filter.p, range, self.cfg.spec.altimeter_near_site_range_m)
+    /// The measurement-model switches, latched once on the estimated range to the site (the
+    /// rules are the error model's: [`ErrorSpec::altimeter_site_relative`],
+    /// [`ErrorSpec::near_map`]).
+    fn model_switches<O: Observer + ?Sized>(&mut self, obs: &mut O) {
+        let spec = self.cfg.spec;
+        let range = self.estimated_range();
+        if !self.near_site && spec.altimeter_site_relative(range) {
+            self.near_site = true;
+            obs.model_switch(ModelSwitch::NearSiteTerrain, &self.filter);
+            self.filter.enter_near_site_terrain();
+        }
+        if !self.near_map && spec.near_map(range) {
+            self.near_map = true;
+            obs.model_switch(ModelSwitch::NearMap, &self.filter);
+            self.filter.enter_near_map();
+        }
     }
 
-    fn aiding(&mut self, f: &SensorFrame) {
+    fn aiding<O: Observer + ?Sized>(&mut self, f: &SensorFrame, obs: &mut O) {
         let now = f.time;
         let spec = self.cfg.spec;
         let [g_st, g_alt, g_trn, g_vel] = self.cfg.gates;
-        // Switches of the measurement models, latched once on the estimate.
-        let range = self.estimated_range();
-        if !self.near_site && range < spec.altimeter_near_site_range_m {
-            self.near_site = true;
-            let s = spec.terrain.sigma * spec.terrain_near_fraction;
-            self.filter.reset_terrain(s * s);
-        }
-        if !self.near_map && range < spec.map_switch_range_m {
-            self.near_map = true;
-            let e = enu_axes(&self.filter.x.r_site);
-            let [h, v] = spec.map_near_m;
-            let cov = e * Mat3::from_diagonal(&Vec3::new(h * h, h * h, v * v)) * e.transpose();
-            self.filter.reset_map(&cov);
-        }
+        self.model_switches(obs);
         let st = f.star_tracker;
-        if st.present && self.fresh(Sensor::StarTracker, st.time, now) {
+        if st.present && self.fresh(Sensor::StarTracker, st.time, now, obs) {
             let qn = libm::sqrt(st.value.iter().map(|c| c * c).sum::<f64>());
             if !finite(&st.value) || (qn - 1.0).abs() > 1e-3 {
-                self.invalid(Sensor::StarTracker);
+                self.invalid(Sensor::StarTracker, st.time, obs);
             } else {
                 let (pred, h) = star_tracker_model(&self.filter.x);
-                let y = attitude_error_body(&from_thesis(st.value), &pred);
-                let r = SMatrix::<f64, 3, 3>::identity() * (spec.star_tracker_noise_rad * spec.star_tracker_noise_rad);
-                let out = self.filter.update(&SVector::<f64, 3>::from(y), &h, &r, g_st);
-                self.record(Sensor::StarTracker, st.time, out, 3);
+                let y = SVector::<f64, 3>::from(attitude_error_body(&from_thesis(st.value), &pred));
+                let var = spec.star_tracker_noise_rad * spec.star_tracker_noise_rad;
+                let m = self.pending(Sensor::StarTracker, st.time, var, to_thesis(&pred));
+                self.measure(m, &y, &h, g_st, obs);
             }
         }
         let alt = f.altimeter_m;
-        if alt.present && self.fresh(Sensor::Altimeter, alt.time, now) {
+        if alt.present && self.fresh(Sensor::Altimeter, alt.time, now, obs) {
             if !alt.value.is_finite() || !(-1e3..=1e6).contains(&alt.value) {
-                self.invalid(Sensor::Altimeter);
-            } else if self.altimeter_model_ambiguous(range) {
-                // Near the switch range the altimeter may already see the site's terrain while
-                // the filter still models the far terrain, or the reverse: a sample there is
-                // valid but its model is unknown, so it is not used (and counted).
-                let c = &mut self.counters[Sensor::Altimeter as usize];
-                c.unused_ambiguous = c.unused_ambiguous.saturating_add(1);
+                self.invalid(Sensor::Altimeter, alt.time, obs);
             } else {
                 let pred = altimeter_model(&self.filter.x, self.near_site);
                 let sigma = spec.altimeter_noise_m(self.estimated_altitude());
                 let y = SVector::<f64, 1>::new(alt.value - pred.z[0]);
-                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
-                let out = self.filter.update(&y, &pred.h, &r, g_alt);
-                self.record(Sensor::Altimeter, alt.time, out, 1);
+                let predicted = [pred.z[0], 0.0, 0.0, 0.0];
+                let m = self.pending(Sensor::Altimeter, alt.time, sigma * sigma, predicted);
+                if altimeter_model_ambiguous(&self.filter.x, &self.filter.p, &spec) {
+                    // Near the switch range the altimeter may already see the site's terrain
+                    // while the filter still models the far terrain, or the reverse: a sample
+                    // there is valid but its model is unknown, so it is not used (and counted).
+                    let c = &mut self.counters[Sensor::Altimeter as usize];
+                    c.unused_ambiguous = c.unused_ambiguous.saturating_add(1);
+                    self.report(&m, &pred.h, [0.0; 3], f64::NAN, Decision::Ambiguous, &[], None, obs);
+                } else {
+                    self.measure(m, &y, &pred.h, g_alt, obs);
+                }
             }
         }
         let trn_noise = spec.trn.noise;
-        self.vector_update(Sensor::Trn, &f.trn_body_m, now, 1e7, trn_model, trn_noise, g_trn);
+        self.vector_update(Sensor::Trn, &f.trn_body_m, now, 1e7, trn_model, trn_noise, g_trn, obs);
         let vel_noise = spec.velocimeter.noise;
-        self.vector_update(Sensor::Velocimeter, &f.velocimeter_body_m_s, now, 1e4, velocimeter_model, vel_noise, g_vel);
+        self.vector_update(
+            Sensor::Velocimeter,
+            &f.velocimeter_body_m_s,
+            now,
+            1e4,
+            velocimeter_model,
+            vel_noise,
+            g_vel,
+            obs,
+        );
     }
 
     /// A three-axis aiding measurement: freshness, plausibility (norm below `max_norm`), then the
     /// gated Joseph update with `model` and white noise `sigma` per axis.
-    fn vector_update(
+    fn vector_update<O: Observer + ?Sized>(
         &mut self,
         sensor: Sensor,
         sample: &Sample<[f64; 3]>,
@@ -352,19 +414,75 @@ impl<'r> Partition<'r> {
         model: fn(&Estimate) -> crate::nav::Prediction<3>,
         sigma: f64,
         gate: f64,
+        obs: &mut O,
     ) {
-        if !sample.present || !self.fresh(sensor, sample.time, now) {
+        if !sample.present || !self.fresh(sensor, sample.time, now, obs) {
             return;
         }
         if !finite(&sample.value) || Vec3::from(sample.value).norm() > max_norm {
-            self.invalid(sensor);
+            self.invalid(sensor, sample.time, obs);
             return;
         }
         let pred = model(&self.filter.x);
         let y = Vec3::from(sample.value) - Vec3::new(pred.z[0], pred.z[1], pred.z[2]);
-        let r = SMatrix::<f64, 3, 3>::identity() * (sigma * sigma);
-        let out = self.filter.update(&SVector::<f64, 3>::from(y), &pred.h, &r, gate);
-        self.record(sensor, sample.time, out, 3);
+        let predicted = [pred.z[0], pred.z[1], pred.z[2], 0.0];
+        let m = self.pending(sensor, sample.time, sigma * sigma, predicted);
+        self.measure(m, &SVector::<f64, 3>::from(y), &pred.h, gate, obs);
+    }
+
+    fn pending(&self, sensor: Sensor, time: TimeNs, r_var: f64, predicted: [f64; 4]) -> Pending {
+        Pending { sensor, time, r_var, predicted, altitude_m: self.estimated_altitude() }
+    }
+
+    /// The gated Joseph update of one measurement, counted and reported to `obs` with the
+    /// filter's interval state from before it.
+    fn measure<const M: usize, O: Observer + ?Sized>(
+        &mut self,
+        m: Pending,
+        y: &SVector<f64, M>,
+        h: &SMatrix<f64, M, N>,
+        gate: f64,
+        obs: &mut O,
+    ) {
+        let before = self.filter.interval_state();
+        let r = SMatrix::<f64, M, M>::identity() * m.r_var;
+        let (out, gain) = self.filter.update_with_gain(y, h, &r, gate);
+        self.record(m.sensor, m.time, out, M as u8);
+        let decision = if out.accepted { Decision::Used } else { Decision::Gated };
+        let gain = gain.as_ref().map_or(&[][..], |k| k.as_slice());
+        self.report(&m, h, out.residual, out.nis, decision, gain, Some(&before), obs);
+    }
+
+    /// Reports a measurement to `obs` (with the filter's interval state from before its update,
+    /// or as it stands when nothing was updated).
+    #[allow(clippy::too_many_arguments)]
+    fn report<const M: usize, O: Observer + ?Sized>(
+        &self,
+        m: &Pending,
+        h: &SMatrix<f64, M, N>,
+        residual: [f64; 3],
+        nis: f64,
+        decision: Decision,
+        gain: &[f64],
+        before: Option<&IntervalState>,
+        obs: &mut O,
+    ) {
+        let event = Measurement {
+            sensor: m.sensor,
+            time: m.time,
+            dim: M,
+            h: h.as_slice(),
+            r_var: m.r_var,
+            altitude_m: m.altitude_m,
+            predicted: m.predicted,
+            residual,
+            nis,
+            decision,
+        };
+        match before {
+            Some(b) => obs.measurement(&event, gain, b),
+            None => obs.measurement(&event, gain, &self.filter.interval_state()),
+        }
     }
 
     fn silence_check(&mut self) {
@@ -400,13 +518,34 @@ impl<'r> Partition<'r> {
 
     /// One minor frame.
     pub fn step(&mut self, f: &SensorFrame) -> FrameOutput {
+        self.step_observed(f, &mut NoObserver)
+    }
+
+    /// One minor frame, reporting what the partition does to `obs` ([`Observer`]).
+    pub fn step_observed<O: Observer + ?Sized>(&mut self, f: &SensorFrame, obs: &mut O) -> FrameOutput {
         let now = f.time;
         if let Some(last) = self.last_frame_time
             && now <= last
         {
             self.frames_rejected_time = self.frames_rejected_time.saturating_add(1);
+            obs.frame_refused(now);
             return self.output(now);
         }
+        obs.frame_start(now, &self.filter, &self.gnc);
+        self.propagate(f, obs);
+        obs.propagated(&self.filter);
+        self.aiding(f, obs);
+        let _ = self.filter.end_of_frame_check();
+        self.silence_check();
+        self.guide(now, obs);
+        self.output(now)
+    }
+
+    /// The frame's propagation: over the whole time elapsed since the last frame, one step per
+    /// frame, or, for a gap longer than [`MAX_GAP_FRAMES`], that many equal steps (bounded work;
+    /// the estimate stays on time); the covariance at each epoch crossed.
+    fn propagate<O: Observer + ?Sized>(&mut self, f: &SensorFrame, obs: &mut O) {
+        let now = f.time;
         let frame_ns = self.cfg.gnc.frame_ns;
         let prev = self.last_frame_time;
         let gap_frames = prev.map_or(0, |last| (now.0 - last.0).div_ceil(frame_ns));
@@ -414,13 +553,14 @@ impl<'r> Partition<'r> {
             self.frames_missed = self.frames_missed.saturating_add((gap_frames - 1).min(u64::from(u32::MAX)) as u32);
         }
         self.last_frame_time = Some(now);
-        let mut imu = if gap_frames == 0 { self.last_imu } else { self.imu_sample(&f.imu, now) };
+        let mut imu = if gap_frames == 0 { self.last_imu } else { self.imu_sample(&f.imu, now, obs) };
         // The engine state over the frame just ended is the one last commanded.
         imu.engine_on = Vec3::from(self.last_cmd.thrust_accel_body_m_s2).norm() > 0.0;
-        // Propagate over the whole elapsed time: one step per frame, or, for a gap longer than
-        // MAX_GAP_FRAMES, that many equal steps (bounded work; the estimate stays on time).
         let elapsed_ns = prev.map_or(0, |l| now.0 - l.0);
         let steps = gap_frames.min(MAX_GAP_FRAMES);
+        if steps > 0 {
+            obs.propagation(&imu, steps, elapsed_ns);
+        }
         let epoch_ns = frame_ns.saturating_mul(u64::from(self.cfg.covariance_divider));
         for i in 0..steps {
             let step_ns = elapsed_ns * (i + 1) / steps - elapsed_ns * i / steps;
@@ -429,18 +569,35 @@ impl<'r> Partition<'r> {
             let before = self.propagated_ns / epoch_ns;
             self.propagated_ns = self.propagated_ns.saturating_add(step_ns);
             if self.propagated_ns / epoch_ns > before {
+                obs.covariance_epoch(&self.filter);
                 self.filter.propagate_covariance();
             }
         }
-        self.aiding(f);
-        let _ = self.filter.end_of_frame_check();
-        self.silence_check();
+    }
+
+    /// Guidance and control on the estimate: the command for the coming frame (the previous one
+    /// held if guidance refuses the estimate), and the PDI, phase changes and guidance cycles
+    /// reported.
+    fn guide<O: Observer + ?Sized>(&mut self, now: TimeNs, obs: &mut O) {
         let nav = nav_state(&self.filter.x, now);
+        let phase_before = self.gnc.phase();
+        let last_thrust_body = self.gnc.last_thrust_body();
         match self.gnc.step(&nav) {
             Ok(out) => {
                 self.last_cmd = out.cmd;
-                if let Some(t) = out.telemetry.t_pdi {
+                let tel = out.telemetry;
+                if let Some(t) = tel.t_pdi {
                     self.t_pdi = t;
+                }
+                if tel.phase != phase_before {
+                    if phase_before == Phase::Coast {
+                        obs.pdi(&Pdi { time: now, range: tel.trigger });
+                    }
+                    obs.phase_change(now, phase_before, tel.phase);
+                }
+                if tel.guidance_ran {
+                    let cycle = GuidanceCycle { time: now, phase: tel.phase, last_thrust_body, command: tel.guidance };
+                    obs.guidance(&cycle, &self.gnc);
                 }
             }
             Err(_) => {
@@ -448,7 +605,6 @@ impl<'r> Partition<'r> {
                 self.last_cmd.time = now;
             }
         }
-        self.output(now)
     }
 
     fn output(&self, now: TimeNs) -> FrameOutput {
@@ -481,13 +637,21 @@ impl<'r> Partition<'r> {
     }
 }
 
-/// Whether the estimated range to the site, `range_m` (from the estimate `x`), is within 3σ (of
-/// its own uncertainty in `p`, horizontal, relative to the site) of the range `switch_m` at
-/// which the altimeter's terrain switches from the far terrain to the site's: the vehicle may be
-/// on either side, so the measurement model is ambiguous and the partition does not use the
-/// sample. A pure function of the filter's state, so that an analysis replaying the filter
-/// (LinCov) makes the same decision with its own covariance.
-pub fn altimeter_model_ambiguous(x: &Estimate, p: &Cov, range_m: f64, switch_m: f64) -> bool {
+/// The estimated great-circle range to the site on the mean sphere \[m\]: what the partition's
+/// model switches and the altimeter's ambiguity rule compare with their ranges.
+pub fn estimated_range(x: &Estimate) -> f64 {
+    crate::trigger::great_circle(&x.r, &x.r_site, R_MOON_M).rho_m
+}
+
+/// Whether the estimated range to the site (from the estimate `x`) is within 3σ (of its own
+/// uncertainty in `p`, horizontal, relative to the site) of the range at which the altimeter's
+/// terrain switches from the far terrain to the site's (`spec.altimeter_near_site_range_m`):
+/// the vehicle may be on either side, so the measurement model is ambiguous and the partition
+/// does not use the sample. A pure function of the filter's state, so that an analysis
+/// replaying the filter (LinCov) makes the same decision with its own covariance.
+pub fn altimeter_model_ambiguous(x: &Estimate, p: &Cov, spec: &ErrorSpec) -> bool {
+    let range_m = estimated_range(x);
+    let switch_m = spec.altimeter_near_site_range_m;
     let up = x.r_site.normalize();
     let d = x.r - x.r_site;
     let horiz = d - up * d.dot(&up);

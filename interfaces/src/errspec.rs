@@ -5,6 +5,14 @@
 
 use crate::constants::{ARCSEC_RAD, DEG_RAD, MGAL_M_S2, MICRO_G_M_S2, PPM};
 use crate::scenario::{Markov, Scenario};
+use crate::{Mat3, Vec3};
+
+/// Covariance of an error that is horizontally isotropic at local axes `e` (columns east, north,
+/// up): `h` 1σ on each horizontal axis, `v` 1σ vertical, `e diag(h², h², v²) eᵀ`. The site's and
+/// the map's errors (Table 8.1) have this form.
+pub fn local_covariance(e: &Mat3, h: f64, v: f64) -> Mat3 {
+    e * Mat3::from_diagonal(&Vec3::new(h * h, h * h, v * v)) * e.transpose()
+}
 
 /// How a Markov parameter decorrelates.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -254,6 +262,32 @@ impl ErrorSpec {
             p[(j, i)] = c;
         }
         p
+    }
+
+    /// Whether, at range `range_m` from the site, the altimeter's terrain is the site's (the
+    /// near-site terrain bias, a random constant of [`ErrorSpec::near_terrain_variance`]) rather
+    /// than the far terrain. The one rule: the plant applies it to the true range, the filter to
+    /// its estimated range.
+    pub fn altimeter_site_relative(&self, range_m: f64) -> bool {
+        range_m < self.altimeter_near_site_range_m
+    }
+
+    /// Whether, at range `range_m` from the site, the near map (covariance
+    /// [`ErrorSpec::near_map_covariance`]) has taken over from the far one. The one rule: the
+    /// plant applies it to the true range, the filter to its estimated range.
+    pub fn near_map(&self, range_m: f64) -> bool {
+        range_m < self.map_switch_range_m
+    }
+
+    /// Variance of the near-site terrain bias \[m²\]: the terrain's σ times the near-site fraction.
+    pub fn near_terrain_variance(&self) -> f64 {
+        let s = self.terrain.sigma * self.terrain_near_fraction;
+        s * s
+    }
+
+    /// Covariance of the near map's error in the site's local axes `e` (columns east, north, up).
+    pub fn near_map_covariance(&self, e: &Mat3) -> Mat3 {
+        local_covariance(e, self.map_near_m[0], self.map_near_m[1])
     }
 
     /// Altimeter noise 1σ at `altitude_m` (altitude bands of Table 8.2).

@@ -1,6 +1,6 @@
 //! Monte Carlo campaign machinery and the filter's consistency on a CI-sized campaign.
 
-use tools::mc::{merge, run_shard, statistics, write_shard};
+use analysis::mc::{merge, run_shard, statistics, write_shard};
 
 #[test]
 fn shards_merge_to_the_unsharded_campaign_and_runs_reproduce_alone() {
@@ -20,7 +20,7 @@ fn shards_merge_to_the_unsharded_campaign_and_runs_reproduce_alone() {
     // epochs past the reference's touchdown) compare equal to themselves.
     assert_eq!(postcard::to_stdvec(&merged).unwrap(), postcard::to_stdvec(&direct).unwrap());
     // Campaign run 5 is `lander run --seed 2026 --run 5`.
-    let alone = tools::run::run_dispersed(&s, seed, 5, &mut |_| {}).unwrap();
+    let alone = harness::run::run_dispersed(&s, seed, 5, &mut |_| {}).unwrap();
     assert_eq!(whole.members[5].summary, alone.summary);
     // A missing shard is refused, not silently averaged.
     std::fs::remove_file(dir.join("shard-1-of-2.bin")).unwrap();
@@ -34,7 +34,7 @@ fn shards_merge_to_the_unsharded_campaign_and_runs_reproduce_alone() {
     // correlated, so one campaign's fraction scatters far more than that). The pooled mean NIS
     // per degree of freedom is checked against its two-sided 99.9 % band: four checks at 95 %
     // would fail one in five seeds by chance alone.
-    println!("{}", tools::mc::stats_text(&direct));
+    println!("{}", analysis::mc::stats_text(&direct));
     for k in 0..3 {
         assert!(direct.nees_fraction_inside[k] >= 0.8, "NEES block {k}: {:?}", direct.nees_fraction_inside);
     }
@@ -44,7 +44,7 @@ fn shards_merge_to_the_unsharded_campaign_and_runs_reproduce_alone() {
                 "altimeter" => n.samples as f64,
                 _ => 3.0 * n.samples as f64,
             };
-            let b = [tools::mc::chi2_quantile(dof, -3.29) / dof, tools::mc::chi2_quantile(dof, 3.29) / dof];
+            let b = [analysis::mc::chi2_quantile(dof, -3.29) / dof, analysis::mc::chi2_quantile(dof, 3.29) / dof];
             assert!(
                 n.mean_per_dof >= b[0] && n.mean_per_dof <= b[1],
                 "NIS {}: {} outside {b:?}",
@@ -61,7 +61,7 @@ fn shards_merge_to_the_unsharded_campaign_and_runs_reproduce_alone() {
 fn chi_square_quantiles_are_accurate() {
     // Tabulated χ² quantiles (2.5 %, 97.5 %): k = 30: 16.791, 46.979; k = 100: 74.222, 129.561.
     // Campaign bands use k = 3N ≥ 24, where Wilson-Hilferty is within 0.1 %.
-    let q = tools::mc::chi2_quantile;
+    let q = analysis::mc::chi2_quantile;
     assert!((q(30.0, -1.96) / 16.791 - 1.0).abs() < 2e-3 && (q(30.0, 1.96) / 46.979 - 1.0).abs() < 2e-3);
     assert!((q(100.0, -1.96) / 74.222 - 1.0).abs() < 1e-3 && (q(100.0, 1.96) / 129.561 - 1.0).abs() < 1e-3);
 }
@@ -79,12 +79,12 @@ fn ci_campaign_agrees_with_lincov() {
     let shard = run_shard(&s, seed, runs, 0, 1, false).unwrap();
     let st = statistics(shard.members, seed, runs).unwrap();
     let l = covariance::run(&s, &covariance::Options::default()).unwrap();
-    let c = tools::compare::compare(&l, &st, 3.09, 0.05);
-    eprintln!("{}", tools::compare::text(&c));
+    let c = analysis::compare::compare(&l, &st, 3.09, 0.05);
+    eprintln!("{}", analysis::compare::text(&c));
     // The NEES gate: each block's fraction of epochs inside its band, against the distribution
     // of that fraction for a consistent filter with this campaign's correlation between epochs.
     // A campaign with as few epochs inside in fewer than 0.1 % of consistent campaigns fails.
-    eprintln!("{}", tools::mc::stats_text(&st));
+    eprintln!("{}", analysis::mc::stats_text(&st));
     for (b, g) in st.nees_gate.iter().enumerate() {
         assert!(g.p_as_few_inside >= 1e-3, "NEES block {b}: {g:?}");
     }

@@ -5,9 +5,9 @@
 //! definite; run after every propagation and update, and with `strict-invariants` panicking on a
 //! violation) never fail.
 
+use harness::run::{RunResult, run_dispersed};
 use interfaces::Vec3;
 use interfaces::msgs::{Sensor, SensorFrame};
-use tools::run::{RunResult, run_dispersed};
 
 fn check_landing(r: &RunResult, miss_limit_m: f64) {
     let s = &r.summary;
@@ -217,7 +217,7 @@ fn a_forty_second_gap_is_bridged_in_bounded_steps_and_the_estimate_stays_on_time
     let s = tests::baseline();
     let cfg = fsw::partition::PartitionConfig::from_scenario(&s);
     let mut plant = sim::plant::Plant::new(&s, 0, 0, false);
-    let mut part = Box::new(fsw::partition::Partition::new(cfg, tools::run::initial_estimate(&s), None).unwrap());
+    let mut part = Box::new(fsw::partition::Partition::new(cfg, harness::initial_estimate(&s), None).unwrap());
     let mut cmd = interfaces::msgs::ActuatorCmd::default();
     for k in 0..(100 * 50 + 2000) {
         let sf = plant.sensor_frame();

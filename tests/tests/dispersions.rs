@@ -35,7 +35,7 @@ fn dsn_initial_condition_sampling_matches_the_filter_covariance() {
         assert!((rho + 0.9).abs() < 0.02, "correlation ({i},{j}) = {rho}");
     }
     // The filter's initial covariance is the same matrix rotated to MCI.
-    let x_est = tools::run::initial_estimate(&s);
+    let x_est = harness::initial_estimate(&s);
     let p0 = fsw::partition::initial_covariance(&spec, &x_est);
     let mut t = Matrix6::<f64>::zeros();
     t.fixed_view_mut::<3, 3>(0, 0).copy_from(&l);

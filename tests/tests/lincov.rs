@@ -204,7 +204,7 @@ fn thesis_findings_altimeter_cuts_the_navigation_error_at_45_min_and_the_trigger
     let s = sim::scenario::baseline();
     // When the reference first flies below the altimeter's 30 km ceiling (the plant's window is
     // on the altitude above the mean sphere).
-    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
+    let traj = harness::closed_loop::fly_reference(&s).expect("reference");
     let ceiling = s.sensors.altimeter.max_altitude_m;
     let t30 = traj
         .samples
@@ -277,7 +277,7 @@ struct CoastResponse {
 }
 
 fn coast_response(s: &interfaces::scenario::Scenario) -> CoastResponse {
-    let traj = tools::closed_loop::fly_reference(s).expect("reference");
+    let traj = harness::closed_loop::fly_reference(s).expect("reference");
     let t_pdi = traj.t_pdi_s.expect("PDI");
     let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() < t_pdi - 1e-9).collect();
     let end = traj.samples[coast.len()].x;
@@ -430,7 +430,7 @@ fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
         l.records.iter().rev().find(|r| r.t_s <= 2700.0).cloned().expect("a record before the altimeter")
     };
     let rec = at_2700(&held);
-    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
+    let traj = harness::closed_loop::fly_reference(&s).expect("reference");
     let (x0, frame) = (traj.samples[0].x, traj.frame_s);
     let xt = traj.samples[(rec.t_s / frame).round() as usize].x;
     assert!((traj.samples[(rec.t_s / frame).round() as usize].time.as_secs_f64() - rec.t_s).abs() < 1e-6);
@@ -450,7 +450,7 @@ fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
     let (rk, _) = kepler(&x0.r_mci, &x0.v_mci, rec.t_s);
     assert!((rk - xt.r_mci).norm() < 1.0, "Kepler and the reference differ by {:.3} m", (rk - xt.r_mci).norm());
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
-    let p0 = fsw::partition::initial_covariance(&spec, &covariance::initial_estimate(&s));
+    let p0 = fsw::partition::initial_covariance(&spec, &harness::initial_estimate(&s));
     let (ip, iv) = (fsw::nav::idx::POS, fsw::nav::idx::VEL);
     let p0rv = SMatrix::<f64, 6, 6>::from_fn(|i, j| {
         let a = if i < 3 { ip + i } else { iv + i - 3 };
@@ -502,7 +502,7 @@ fn site_error_alone_is_the_relative_error_at_pdi() {
     let s = sim::scenario::baseline();
     let l = run(&s, &Options { sources: Sources::only(Group::Site), ..Options::default() }).expect("site only");
     let pdi = l.event(Event::Pdi).expect("PDI");
-    let traj = tools::closed_loop::fly_reference(&s).expect("reference");
+    let traj = harness::closed_loop::fly_reference(&s).expect("reference");
     let at = traj.samples.iter().find(|p| (p.time.as_secs_f64() - pdi.t_s).abs() < 1e-6).expect("the PDI frame");
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
     let [h, v] = spec.ic_site_m;
@@ -608,7 +608,7 @@ fn max_rel_records(a: &covariance::LinCov, b: &covariance::LinCov) -> f64 {
 /// trajectory but not bit for bit the base's: on the noise-free plant the flight filter's estimate
 /// drifts ~0.1 mm from the truth (its midpoint propagation against the plant's RK4), and each
 /// case's gains pull it back differently (the base's and the low-DSN case's estimates are up to
-/// 2.1 mm apart: `cargo run --release -p tools --example reference_spread`), which moves their
+/// 2.1 mm apart: `cargo run --release -p analysis --example reference_spread`), which moves their
 /// σ's by ~1e-5. The same case replayed on the base's TRN cycle
 /// differs from its own run by more than 1e-2: the bound resolves the schedule.
 #[test]

@@ -15,7 +15,7 @@ fn sensor_frames_commands_and_telemetry_round_trip_through_postcard() {
     let s = tests::baseline();
     let cfg = fsw::partition::PartitionConfig::from_scenario(&s);
     let mut plant = sim::plant::Plant::new(&s, 3, 0, true);
-    let mut part = Box::new(fsw::partition::Partition::new(cfg, tools::run::initial_estimate(&s), None).unwrap());
+    let mut part = Box::new(fsw::partition::Partition::new(cfg, harness::initial_estimate(&s), None).unwrap());
     let mut sizes = [0usize; 3];
     for _ in 0..600 {
         let sf: SensorFrame = plant.sensor_frame();

@@ -52,7 +52,7 @@ fn partition_step_never_allocates_over_a_whole_descent() {
     let (mut counted, mut frames) = (0u64, 0u64);
     for k in 0..(s.time.max_flight_time_s / dt) as u64 {
         let time = TimeNs(k * cfg.frame_ns);
-        let nav = tools::closed_loop::perfect_nav(time, &x, &site.r_mci(time.as_secs_f64()));
+        let nav = harness::closed_loop::perfect_nav(time, &x, &site.r_mci(time.as_secs_f64()));
         let before = allocs();
         let out = gnc.step(&nav).unwrap();
         counted += allocs() - before;
@@ -77,7 +77,7 @@ fn navigating_partition_step_never_allocates_over_a_whole_dispersed_run() {
     let s = sim::scenario::baseline();
     let cfg = fsw::partition::PartitionConfig::from_scenario(&s);
     let mut plant = sim::plant::Plant::new(&s, 11, 0, true);
-    let mut part = Box::new(fsw::partition::Partition::new(cfg, tools::run::initial_estimate(&s), None).unwrap());
+    let mut part = Box::new(fsw::partition::Partition::new(cfg, harness::initial_estimate(&s), None).unwrap());
     let (mut counted, mut frames, mut landed) = (0u64, 0u64, false);
     let max = (s.time.max_flight_time_s / plant.frame_s()) as u64;
     for _ in 0..max {
@@ -86,9 +86,9 @@ fn navigating_partition_step_never_allocates_over_a_whole_dispersed_run() {
         let out = part.step(&sf);
         counted += allocs() - before;
         frames += 1;
-        let h0 = tools::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
+        let h0 = harness::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
         plant.step(&out.cmd);
-        let h1 = tools::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
+        let h1 = harness::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
         if out.telemetry.phase != interfaces::msgs::Phase::Coast && h0 > 0.0 && h1 <= 0.0 {
             landed = true;
             break;

@@ -13,7 +13,7 @@ fn lincov_figures_are_written_and_cover_the_coast() {
     st.pdi.time_s = l.t_pdi_s - 1e-3;
     let u = run(&st, &Options::default()).expect("time trigger");
     let dir = std::env::temp_dir().join(format!("lander-plots-test-{}", std::process::id()));
-    let files = tools::plots::lincov_plots(&l, Some(&u), &dir).expect("figures");
+    let files = report::plots::lincov_plots(&l, Some(&u), &dir).expect("figures");
     let names: Vec<String> =
         files.iter().map(|p| p.file_name().expect("file name").to_string_lossy().into_owned()).collect();
     for want in [

@@ -2,13 +2,13 @@
 //! truth dynamics with perfect navigation, checked against the thesis' section 8.1 profile
 //! (tolerances from the issue "Workspace foundation and the nominal powered descent").
 
+use harness::closed_loop::{Trajectory, fly_reference, relative};
 use interfaces::msgs::Phase;
 use interfaces::scenario::{GuidanceLaw, PdiTrigger};
+use report::text::summarize;
 use sim::orbit::Elements;
-use tools::closed_loop::{Trajectory, fly_reference, relative};
-use tools::report::summarize;
 
-fn event<'a>(sum: &'a tools::report::Summary, name: &str) -> &'a tools::report::Event {
+fn event<'a>(sum: &'a report::text::Summary, name: &str) -> &'a report::text::Event {
     sum.events.iter().find(|e| e.name == name).unwrap_or_else(|| panic!("no event {name}"))
 }
 
@@ -17,8 +17,8 @@ fn reference_reproduces_the_section_8_1_profile() {
     let s = tests::baseline();
     let traj = fly_reference(&s).unwrap();
     let sum = summarize(&s, &traj);
-    println!("{}", tools::report::event_table(&sum));
-    println!("{}", tools::report::summary_text(&sum));
+    println!("{}", report::text::event_table(&sum));
+    println!("{}", report::text::summary_text(&sum));
     assert!(sum.landed);
     let pdi = event(&sum, "PDI");
     assert!((pdi.range_to_site_m - 500_000.0).abs() < 500.0, "PDI range {}", pdi.range_to_site_m);
@@ -36,7 +36,7 @@ fn reference_reproduces_the_section_8_1_profile() {
     assert!((ep.range_to_site_m - 389.0).abs() <= 30.0, "pitch-up end range {}", ep.range_to_site_m);
     // Glide slope: line-of-sight elevation from the approach-end point over the first 70 % of
     // the approach (the last 30 % is the flare to the vertical that the 0.9 m/s final descent
-    // forces; see tools::design).
+    // forces; see analysis::design).
     assert!((sum.approach_glide_slope_deg - 15.0).abs() <= 1.0, "glide slope {}", sum.approach_glide_slope_deg);
     assert!((ea.height_above_site_m - 30.0).abs() <= 3.0, "approach end height {}", ea.height_above_site_m);
     assert!(ea.horizontal_speed_m_s < 0.5, "approach end horizontal speed {}", ea.horizontal_speed_m_s);
@@ -142,7 +142,7 @@ fn linear_braking_law_is_selectable_and_lands() {
     s.guidance.braking.law = GuidanceLaw::Linear;
     let traj = fly_reference(&s).unwrap();
     let sum = summarize(&s, &traj);
-    println!("{}", tools::report::event_table(&sum));
+    println!("{}", report::text::event_table(&sum));
     assert!(sum.landed && sum.touchdown_miss_m < 1.0, "miss {}", sum.touchdown_miss_m);
     assert!(sum.thrust_accel_min_powered_m_s2 > 0.0);
 }
@@ -167,7 +167,7 @@ fn every_trigger_fires_at_its_own_range_or_time() {
         s.pdi.range_km = rho / 1e3;
         let mut short = s.clone();
         short.time.max_flight_time_s = nominal.t_pdi_s.unwrap() + 5.0;
-        let t = tools::closed_loop::fly(&short, false, None).unwrap();
+        let t = harness::closed_loop::fly(&short, false, None).unwrap();
         let dt = t.t_pdi_s.unwrap() - nominal.t_pdi_s.unwrap();
         assert!(dt.abs() <= 0.02 + 1e-9, "{kind:?} fired {dt} s from the nominal PDI");
     }
@@ -175,7 +175,7 @@ fn every_trigger_fires_at_its_own_range_or_time() {
     s.pdi.trigger = PdiTrigger::Time;
     s.pdi.time_s = 3000.0;
     s.time.max_flight_time_s = 3001.0;
-    let t = tools::closed_loop::fly(&s, false, None).unwrap();
+    let t = harness::closed_loop::fly(&s, false, None).unwrap();
     assert_eq!(t.t_pdi_s, Some(3000.0));
 }
 
@@ -184,7 +184,7 @@ fn baseline_targets_are_what_the_design_computes() {
     // The preset's site and targets are design outputs; re-running the design on the preset must
     // give them back, so the numbers in the file are reproducible by `lander scenario design`.
     let s = tests::baseline();
-    let d = tools::design::design(&s, &tools::design::SECTION_8_1).unwrap();
+    let d = analysis::design::design(&s, &analysis::design::SECTION_8_1).unwrap();
     let mut again = s.clone();
     d.apply(&mut again);
     assert_eq!(again, s, "baseline.toml is stale: run `lander scenario design` and update it");

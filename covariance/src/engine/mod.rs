@@ -28,6 +28,7 @@ use crate::sources::{Group, Sources};
 use anyhow::{Result, bail};
 use fsw::nav::{Estimate, Filter, ImuData, IntervalState, MarkovModel, frame_transition_blocks, idx};
 use fsw::partition::{Partition, PartitionConfig, initial_covariance};
+use harness::initial_estimate;
 use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{
     LandingFrame, TimeNs, attitude_error_body, enu_axes, height_above_site, lvlh_to_mci, mcmf_to_mci, omega_moon_mci,
@@ -40,7 +41,7 @@ use interfaces::{Mat3, Vec3};
 use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 use sim::dynamics::{StepInputs, TruthState};
-use sim::plant::{Plant, horizontal_surface_speed, nominal_initial_state};
+use sim::plant::{Plant, horizontal_surface_speed};
 use sim::processes::Markov3;
 
 mod maps;
@@ -119,32 +120,6 @@ fn kind_weights(spec: &ErrorSpec, src: Sources, recorded: &ErrorSpec, dt: f64) -
 /// The fast states' white-noise covariance of a map (per noise kind with
 /// [`Options::split_noise`], else one, the sum).
 type FastQ = SMatrix<f64, { loc::NF }, { loc::NF }>;
-
-/// The ground's initial state vector for the filter: the nominal initial state, nominal site,
-/// zero error parameters (what every run's filter starts from).
-pub fn initial_estimate(s: &Scenario) -> Estimate {
-    let x = nominal_initial_state(s);
-    let site = sim::site::Site::from_scenario(s);
-    let z = ErrorParams::ZERO;
-    Estimate {
-        r_site: site.r_mci(0.0),
-        map: Vec3::zeros(),
-        r: x.r_mci,
-        v: x.v_mci,
-        q: x.q_body_to_mci,
-        omega: x.omega_body,
-        gyro: z,
-        star: Vec3::zeros(),
-        torq: z,
-        thr: z,
-        velm: z,
-        trn: z,
-        acc: z,
-        alt: Vec3::zeros(),
-        g_d: Vec3::zeros(),
-        dv: 0.0,
-    }
-}
 
 /// LinCov options.
 #[derive(Clone, Copy, Debug, PartialEq)]

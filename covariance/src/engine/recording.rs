@@ -31,9 +31,7 @@ pub fn reference_flight(s: &Scenario) -> Result<ReferenceFlight> {
 fn fly_reference(s: &Scenario, stop_at_pdi: bool) -> Result<ReferenceFlight> {
     let cfg = PartitionConfig::from_scenario(s);
     let mut plant = Plant::new(s, 0, 0, false);
-    let Some(mut fsw) = Partition::new(cfg, initial_estimate(s), None) else {
-        bail!("flight software refused its configuration")
-    };
+    let mut fsw = harness::flight_software(s)?;
     let dt = cfg.gnc.frame_ns as f64 * 1e-9;
     let max_frames = (s.time.max_flight_time_s / dt).ceil() as u64;
     let mut t_pdi_s = None;
@@ -311,9 +309,7 @@ fn record_run<'s>(s: &Scenario, opts: &Options, sink: &mut Sink, sc: &rayon::Sco
     let mut plant = Plant::new(s, 0, 0, false);
     let vehicle = *plant.vehicle();
     let x0 = initial_estimate(s);
-    let Some(mut fsw): Option<Partition<'static>> = Partition::new(cfg, x0, None) else {
-        bail!("flight software refused its configuration")
-    };
+    let mut fsw: Partition<'static> = harness::flight_software(s)?;
     let frame_ns = cfg.gnc.frame_ns;
     let dt = frame_ns as f64 * 1e-9;
     let p0 = initial_covariance(&spec, &x0);

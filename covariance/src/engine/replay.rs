@@ -270,13 +270,10 @@ impl Replay {
                 // The flight software's own rule, on the case's own onboard covariance: an
                 // altimeter sample whose model is ambiguous (near the terrain switch range) is not
                 // used. The recording keeps the samples its own filter skipped by this rule.
-                if u.sensor == Sensor::Altimeter {
-                    let x = &self.phat.x;
-                    let range = fsw::trigger::great_circle(&x.r, &x.r_site, R_MOON_M).rho_m;
-                    let switch = spec.altimeter_near_site_range_m;
-                    if fsw::partition::altimeter_model_ambiguous(x, &self.phat.p, range, switch) {
-                        return Ok(());
-                    }
+                if u.sensor == Sensor::Altimeter
+                    && fsw::partition::altimeter_model_ambiguous(&self.phat.x, &self.phat.p, spec)
+                {
+                    return Ok(());
                 }
                 let (sig, group) = match u.sensor {
                     Sensor::StarTracker => (spec.star_tracker_noise_rad, Group::StarTracker),

@@ -20,7 +20,7 @@ fn fly_to(s: &Scenario, k_stop: u64) -> At {
     let cfg = PartitionConfig::from_scenario(s);
     let mut plant = Plant::new(s, 0, 0, false);
     let vehicle = *plant.vehicle();
-    let mut fsw = Partition::new(cfg, initial_estimate(s), None).unwrap();
+    let mut fsw = Partition::new(cfg, harness::initial_estimate(s), None).unwrap();
     let mut prev_truth = *plant.truth();
     let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
     for _ in 0..k_stop {

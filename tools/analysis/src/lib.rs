@@ -1,0 +1,16 @@
+//! `analysis`: what is computed from many runs of the closed loop or from LinCov, beyond one
+//! run's summary.
+//!
+//! * [`mc`]: Monte Carlo campaigns in parallel, their shards and merge, ensemble statistics on the
+//!   grid and at events, the filter's NEES/NIS consistency and its gate.
+//! * [`compare`]: LinCov against a campaign, row by row, with the interval the campaign's size
+//!   allows.
+//! * [`design`]: the reference design (site placement, coast attitude, guidance targets) that
+//!   reproduces the thesis' section 8.1 profile.
+//! * [`bench`]: the partition's step time by frame class, LinCov's structured arithmetic against
+//!   the dense one, whole runs and studies (`lander bench`).
+
+pub mod bench;
+pub mod compare;
+pub mod design;
+pub mod mc;

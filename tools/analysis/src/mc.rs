@@ -1,0 +1,697 @@
+//! Monte Carlo campaigns: N dispersed runs of the same partition and plant as `lander run`, in
+//! parallel, with ensemble statistics on a fixed time grid and at events, and the filter's
+//! consistency statistics (NEES of position, velocity and attitude error; NIS per sensor).
+//!
+//! Run i of a campaign seeded S draws every random number from streams derived from (S, i) alone,
+//! so it equals `lander run --seed S --run i`, and any split into shards merges to exactly the
+//! unsharded statistics: shards keep per-run values, and the statistics are always computed from
+//! all runs in index order.
+
+use anyhow::{Context, Result, bail};
+use harness::closed_loop::{Trajectory, fly_reference};
+use harness::run::{NavSample, RunSummary, SAMPLE_EVERY_S, run_dispersed};
+use interfaces::conventions::{attitude_error_body, lvlh_to_mci};
+use interfaces::msgs::Phase;
+use interfaces::scenario::Scenario;
+use nalgebra::{SMatrix, SVector};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Values of one run at one grid time or event.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// Time \[s\].
+    pub t_s: f64,
+    /// True dispersion from the reference at the same time: position (LVLH of the reference:
+    /// downrange, crossrange, up) and velocity \[m, m/s\].
+    pub dispersion: [f64; 6],
+    /// Navigation error, estimate minus truth: position and velocity (LVLH of the truth), attitude
+    /// (body) \[m, m/s, rad\].
+    pub nav_error: [f64; 9],
+    /// Site-relative position navigation error (LVLH of the truth) \[m\].
+    pub relative_nav_error: [f64; 3],
+    /// NEES of position, velocity and attitude error (3 degrees of freedom each).
+    pub nees: [f64; 3],
+    /// The filter's own 1σ of the navigation error, in the axes of `nav_error`.
+    pub filter_sigma: [f64; 9],
+    /// ΔV dispersion \[m/s\].
+    pub dv_dispersion: f64,
+}
+
+/// One run of a campaign, as a shard stores it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CampaignRun {
+    /// Run index.
+    pub run: u64,
+    /// The run's summary.
+    pub summary: RunSummary,
+    /// Values on the grid (index = time / grid spacing); `None` after the run ended.
+    pub grid: Vec<Option<Point>>,
+    /// PDI, start of terminal descent, touchdown.
+    pub events: [Option<Point>; 3],
+    /// NIS per sensor (star tracker, altimeter, TRN, velocimeter): (measurement time \[ms\],
+    /// NIS, dimension).
+    pub nis: [Vec<(u64, f64, u8)>; 4],
+}
+
+/// A shard file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Shard {
+    /// Campaign seed.
+    pub seed: u64,
+    /// Total runs of the campaign.
+    pub runs: u64,
+    /// Scenario name.
+    pub scenario: String,
+    /// This shard's runs.
+    pub members: Vec<CampaignRun>,
+}
+
+fn nees(e: &[f64], cov: &[[f64; 9]; 9], first: usize) -> f64 {
+    let mut p = SMatrix::<f64, 3, 3>::zeros();
+    for i in 0..3 {
+        for j in 0..3 {
+            p[(i, j)] = cov[first + i][first + j];
+        }
+    }
+    let v = SVector::<f64, 3>::new(e[0], e[1], e[2]);
+    p.try_inverse().map_or(f64::NAN, |pi| (v.transpose() * pi * v)[(0, 0)])
+}
+
+fn point(smp: &NavSample, reference: Option<&harness::closed_loop::Sample>) -> Point {
+    let l_true = lvlh_to_mci(&smp.r_true, &smp.v_true).transpose();
+    let er = smp.r_est - smp.r_true;
+    let ev = smp.v_est - smp.v_true;
+    let ea = attitude_error_body(&smp.q_est, &smp.q_true);
+    let (pe, ve) = (l_true * er, l_true * ev);
+    let rel = l_true * ((smp.r_est - smp.site_est) - (smp.r_true - smp.site_true));
+    let (disp, dv) = match reference {
+        Some(r) => {
+            let l = lvlh_to_mci(&r.x.r_mci, &r.x.v_mci).transpose();
+            let (dp, dvv) = (l * (smp.r_true - r.x.r_mci), l * (smp.v_true - r.x.v_mci));
+            ([dp.x, dp.y, dp.z, dvv.x, dvv.y, dvv.z], smp.dv_true - r.x.dv_m_s)
+        }
+        None => ([f64::NAN; 6], f64::NAN),
+    };
+    Point {
+        t_s: smp.t_s,
+        dispersion: disp,
+        nav_error: [pe.x, pe.y, pe.z, ve.x, ve.y, ve.z, ea.x, ea.y, ea.z],
+        relative_nav_error: [rel.x, rel.y, rel.z],
+        nees: [
+            nees(&[er.x, er.y, er.z], &smp.cov, 0),
+            nees(&[ev.x, ev.y, ev.z], &smp.cov, 3),
+            nees(&[ea.x, ea.y, ea.z], &smp.cov, 6),
+        ],
+        dv_dispersion: dv,
+        filter_sigma: filter_sigma(&smp.cov, &l_true),
+    }
+}
+
+/// 1σ per axis of the filter's position and velocity covariance rotated into `l` (MCI → LVLH),
+/// and of its attitude covariance (body).
+fn filter_sigma(cov: &[[f64; 9]; 9], l: &interfaces::Mat3) -> [f64; 9] {
+    let block = |first: usize| interfaces::Mat3::from_fn(|i, j| cov[first + i][first + j]);
+    let (p, v, a) = (block(0), block(3), block(6));
+    let (pl, vl) = (l * p * l.transpose(), l * v * l.transpose());
+    let s = |x: f64| x.max(0.0).sqrt();
+    [
+        s(pl[(0, 0)]),
+        s(pl[(1, 1)]),
+        s(pl[(2, 2)]),
+        s(vl[(0, 0)]),
+        s(vl[(1, 1)]),
+        s(vl[(2, 2)]),
+        s(a[(0, 0)]),
+        s(a[(1, 1)]),
+        s(a[(2, 2)]),
+    ]
+}
+
+/// Reference sample nearest in time (the reference is sampled every frame).
+pub fn ref_at(traj: &Trajectory, t_s: f64) -> Option<&harness::closed_loop::Sample> {
+    let k = (t_s / traj.frame_s).round() as usize;
+    traj.samples.get(k)
+}
+
+/// Reference event sample: PDI, start of terminal descent, touchdown frame.
+fn ref_event(traj: &Trajectory, e: usize) -> Option<&harness::closed_loop::Sample> {
+    match e {
+        0 => traj.phase_start[Phase::Braking as usize].and_then(|i| traj.samples.get(i)),
+        1 => traj.phase_start[Phase::TerminalDescent as usize].and_then(|i| traj.samples.get(i)),
+        _ => traj.samples.last(),
+    }
+}
+
+/// Flies run `run` and reduces it to campaign values.
+pub fn campaign_run(s: &Scenario, reference: &Trajectory, seed: u64, run: u64) -> Result<CampaignRun> {
+    let r = run_dispersed(s, seed, run, &mut |_| {})?;
+    let n_grid = (s.time.max_flight_time_s / SAMPLE_EVERY_S) as usize + 1;
+    let mut grid = vec![None; n_grid];
+    for (i, smp) in r.samples.iter().enumerate() {
+        if r.events.contains(&Some(i)) && ((smp.t_s / SAMPLE_EVERY_S).fract() > 1e-9) {
+            continue;
+        }
+        let g = (smp.t_s / SAMPLE_EVERY_S).round() as usize;
+        if let Some(slot) = grid.get_mut(g) {
+            *slot = Some(point(smp, ref_at(reference, smp.t_s)));
+        }
+    }
+    let mut events = [None; 3];
+    for (e, slot) in events.iter_mut().enumerate() {
+        *slot = r.events[e].and_then(|i| r.samples.get(i)).map(|smp| point(smp, ref_event(reference, e)));
+    }
+    let mut nis: [Vec<(u64, f64, u8)>; 4] = Default::default();
+    for n in &r.nis {
+        if let Some(v) = nis.get_mut(n.sensor as usize - 1) {
+            v.push(((n.t_s * 1e3).round() as u64, n.nis, n.dim));
+        }
+    }
+    Ok(CampaignRun { run, summary: r.summary, grid, events, nis })
+}
+
+/// Runs the members `i ≡ shard (mod shards)` of a campaign of `runs` runs, in parallel.
+pub fn run_shard(s: &Scenario, seed: u64, runs: u64, shard: u64, shards: u64, progress: bool) -> Result<Shard> {
+    let reference = fly_reference(s)?;
+    let members: Vec<u64> = (0..runs).filter(|i| i % shards == shard).collect();
+    let bar =
+        if progress { indicatif::ProgressBar::new(members.len() as u64) } else { indicatif::ProgressBar::hidden() };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {per_sec}, eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let out: Result<Vec<CampaignRun>> = members
+        .par_iter()
+        .map(|&i| {
+            let r = campaign_run(s, &reference, seed, i);
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    Ok(Shard { seed, runs, scenario: s.name.to_string(), members: out? })
+}
+
+/// Ensemble statistics of one quantity set at one time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PointStats {
+    /// Time \[s\] (grid) or mean time (events).
+    pub t_s: f64,
+    /// Runs contributing.
+    pub n: usize,
+    /// Sample standard deviation of the true dispersion (pos LVLH, vel LVLH).
+    pub dispersion_sigma: [f64; 6],
+    /// Sample standard deviation of the navigation error (pos, vel LVLH; attitude body).
+    pub nav_error_sigma: [f64; 9],
+    /// Sample mean of the navigation error.
+    pub nav_error_mean: [f64; 9],
+    /// Sample standard deviation of the site-relative position navigation error.
+    pub relative_nav_error_sigma: [f64; 3],
+    /// Average NEES of position, velocity, attitude error (3 expected for each).
+    pub nees_mean: [f64; 3],
+    /// Sample standard deviation of the ΔV dispersion \[m/s\].
+    pub dv_sigma: f64,
+    /// Standard deviation of the time itself (PDI time dispersion at the PDI event) \[s\].
+    pub t_sigma: f64,
+}
+
+/// Campaign statistics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CampaignStats {
+    /// Seed.
+    pub seed: u64,
+    /// Runs.
+    pub runs: u64,
+    /// Runs that landed.
+    pub landed: u64,
+    /// Grid statistics (every `SAMPLE_EVERY_S` from the epoch).
+    pub grid: Vec<PointStats>,
+    /// PDI, start of terminal descent, touchdown.
+    pub events: Vec<PointStats>,
+    /// Two-sided 95 % bounds of the average NEES (3 degrees of freedom) for this many runs.
+    pub nees_bounds: [f64; 2],
+    /// Fraction of grid epochs whose average NEES lies inside the bounds: position, velocity,
+    /// attitude.
+    pub nees_fraction_inside: [f64; 3],
+    /// The fraction-inside criterion against its distribution for a consistent filter with this
+    /// campaign's correlation between epochs: position, velocity, attitude.
+    pub nees_gate: [NeesGate; 3],
+    /// Per sensor (star tracker, altimeter, TRN, velocimeter).
+    pub nis: Vec<NisStats>,
+    /// Touchdown at contact (the runs' summaries, interpolated to zero height), landing frame.
+    pub touchdown: TouchdownStats,
+}
+
+/// The "average NEES inside its band at most epochs" criterion for one block, with what it means
+/// for epochs that are not independent.
+///
+/// The runs are independent, so the campaign's average NEES `m(t)` has the per-run NEES's
+/// correlation `ρ` between epochs. For a consistent filter, `m(t)` at each epoch is inside its
+/// two-sided 95 % band with probability 0.95; the fraction of epochs inside then has the
+/// distribution of the fraction of `|g(t)| ≤ 1.96` for a Gaussian process `g` with correlation
+/// `ρ` (the Gaussian copula of `m`, which for many runs is nearly Gaussian itself). `ρ` is
+/// estimated over the runs: it describes how the errors persist, not whether the filter is
+/// consistent.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NeesGate {
+    /// Epochs (every run present).
+    pub epochs: usize,
+    /// Effective number of independent epochs, `E² / Σ ρ²`.
+    pub effective_epochs: f64,
+    /// Fraction of the epochs inside the band.
+    pub fraction_inside: f64,
+    /// Of consistent campaigns with this correlation: the average fraction inside (0.95 up to
+    /// the draws' sampling), the share with fewer than 90 % inside, and the share with as few
+    /// inside as this campaign (the criterion's p-value).
+    pub null_mean_fraction: f64,
+    /// See `null_mean_fraction`.
+    pub null_below_90: f64,
+    /// See `null_mean_fraction`.
+    pub p_as_few_inside: f64,
+}
+
+/// Draws of the null distribution in [`nees_gate`].
+pub const NEES_GATE_DRAWS: usize = 2000;
+
+/// The criterion for the per-run NEES `x` (runs × epochs) against `bounds`, with `draws` draws
+/// of the consistent filter's distribution from the stream `(seed, run)`.
+pub fn nees_gate(x: &nalgebra::DMatrix<f64>, bounds: [f64; 2], draws: usize, seed: u64, run: u64) -> NeesGate {
+    let (n, ne) = x.shape();
+    let mut z = x.clone();
+    let mut inside = 0usize;
+    for j in 0..ne {
+        let mut col = z.column_mut(j);
+        let mean = col.mean();
+        inside += usize::from(mean >= bounds[0] && mean <= bounds[1]);
+        col.add_scalar_mut(-mean);
+        let sd = (col.norm_squared() / (n as f64 - 1.0).max(1.0)).sqrt();
+        if sd > 0.0 {
+            col /= sd;
+        }
+    }
+    let fraction_inside = inside as f64 / ne.max(1) as f64;
+    let rho = (z.transpose() * &z) / (n as f64 - 1.0).max(1.0);
+    let sum_sq: f64 = rho.iter().map(|v| v * v).sum();
+    let effective_epochs = if sum_sq > 0.0 { (ne * ne) as f64 / sum_sq } else { f64::NAN };
+    // g ~ N(0, ρ) by the eigen-decomposition (ρ is positive semi-definite; rounding's negative
+    // eigenvalues are clipped).
+    let eig = rho.symmetric_eigen();
+    let scale = eig.eigenvalues.map(|l| l.max(0.0).sqrt());
+    let mut rng = sim::random::Stream::new(seed, run, sim::random::StreamId::InitialConditions);
+    let (mut mean, mut below, mut as_few) = (0.0, 0usize, 0usize);
+    for _ in 0..draws {
+        let u = nalgebra::DVector::<f64>::from_fn(ne, |_, _| rng.normal()).component_mul(&scale);
+        let g = &eig.eigenvectors * u;
+        let f = g.iter().filter(|v| v.abs() <= 1.959_964).count() as f64 / ne.max(1) as f64;
+        mean += f;
+        below += usize::from(f < 0.9);
+        as_few += usize::from(f <= fraction_inside);
+    }
+    let d = draws.max(1) as f64;
+    NeesGate {
+        epochs: ne,
+        effective_epochs,
+        fraction_inside,
+        null_mean_fraction: mean / d,
+        null_below_90: below as f64 / d,
+        p_as_few_inside: as_few as f64 / d,
+    }
+}
+
+/// One sensor's normalized innovations over a campaign.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NisStats {
+    /// Sensor name.
+    pub sensor: String,
+    /// Samples, all runs.
+    pub samples: usize,
+    /// Mean NIS per degree of freedom over every sample of every run, pooled.
+    pub mean_per_dof: f64,
+    /// Two-sided 95 % χ² bounds of the pooled mean (for independent samples).
+    pub bounds: [f64; 2],
+    /// Measurement epochs: times at which at least half the runs measured.
+    pub epochs: usize,
+    /// Fraction of those epochs whose average NIS per degree of freedom over the runs that
+    /// measured then lies inside its two-sided 95 % χ² band for that many runs.
+    pub epoch_fraction_inside: f64,
+}
+
+/// Sample standard deviations at contact, landing frame at the true site (downrange,
+/// crossrange, up).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TouchdownStats {
+    /// Runs that landed.
+    pub n: usize,
+    /// Position relative to the site \[m\].
+    pub position_sigma: [f64; 3],
+    /// Surface-relative velocity \[m/s\].
+    pub velocity_sigma: [f64; 3],
+    /// Relative navigation error \[m\].
+    pub relative_nav_error_sigma: [f64; 3],
+    /// ΔV from PDI to contact \[m/s\].
+    pub dv_sigma: f64,
+}
+
+fn touchdown_stats(runs: &[CampaignRun]) -> TouchdownStats {
+    let landed: Vec<&RunSummary> = runs.iter().map(|r| &r.summary).filter(|s| s.landed).collect();
+    let n = landed.len();
+    let sigma = |f: &dyn Fn(&RunSummary) -> f64| {
+        if n < 2 {
+            return f64::NAN;
+        }
+        let m = landed.iter().map(|s| f(s)).sum::<f64>() / n as f64;
+        (landed.iter().map(|s| (f(s) - m).powi(2)).sum::<f64>() / (n as f64 - 1.0)).sqrt()
+    };
+    let v3 = |f: &dyn Fn(&RunSummary) -> [f64; 3]| [sigma(&|s| f(s)[0]), sigma(&|s| f(s)[1]), sigma(&|s| f(s)[2])];
+    TouchdownStats {
+        n,
+        position_sigma: v3(&|s| s.touchdown_position_lf_m),
+        velocity_sigma: v3(&|s| s.touchdown_velocity_lf_m_s),
+        relative_nav_error_sigma: v3(&|s| s.nav_error_relative_position_lf_m),
+        dv_sigma: sigma(&|s| s.dv_true_m_s),
+    }
+}
+
+/// Wilson-Hilferty quantile of the χ² distribution with `k` degrees of freedom at standard normal
+/// quantile `z` (within 0.2 % for k ≥ 30; the campaign bands use k = 3N).
+pub fn chi2_quantile(k: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+fn stats_of(points: &[Point]) -> PointStats {
+    let n = points.len();
+    let nf = n as f64;
+    let mean = |f: &dyn Fn(&Point) -> f64| points.iter().map(f).sum::<f64>() / nf;
+    let sigma = |f: &dyn Fn(&Point) -> f64| {
+        if n < 2 {
+            return f64::NAN;
+        }
+        let m = mean(f);
+        (points.iter().map(|p| (f(p) - m).powi(2)).sum::<f64>() / (nf - 1.0)).sqrt()
+    };
+    let mut ps = PointStats {
+        t_s: mean(&|p| p.t_s),
+        n,
+        dispersion_sigma: [0.0; 6],
+        nav_error_sigma: [0.0; 9],
+        nav_error_mean: [0.0; 9],
+        relative_nav_error_sigma: [0.0; 3],
+        nees_mean: [0.0; 3],
+        dv_sigma: sigma(&|p| p.dv_dispersion),
+        t_sigma: sigma(&|p| p.t_s),
+    };
+    for i in 0..6 {
+        ps.dispersion_sigma[i] = sigma(&|p| p.dispersion[i]);
+    }
+    for i in 0..9 {
+        ps.nav_error_sigma[i] = sigma(&|p| p.nav_error[i]);
+        ps.nav_error_mean[i] = mean(&|p| p.nav_error[i]);
+    }
+    for i in 0..3 {
+        ps.relative_nav_error_sigma[i] = sigma(&|p| p.relative_nav_error[i]);
+        ps.nees_mean[i] = mean(&|p| p.nees[i]);
+    }
+    ps
+}
+
+/// One measurement epoch of one sensor over a campaign.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NisEpoch {
+    /// Measurement time \[ms\].
+    pub t_ms: u64,
+    /// Average NIS per degree of freedom over the runs that measured then.
+    pub mean_per_dof: f64,
+    /// Runs that measured then.
+    pub runs: usize,
+    /// Whether the average lies inside its two-sided 95 % χ² band for that many runs.
+    pub inside: bool,
+}
+
+/// Sensor `k`'s (star tracker, altimeter, TRN, velocimeter) measurement epochs at which at least
+/// half the runs measured, in time order. Sums run in run order, so that merged shards give the
+/// same values as one campaign.
+pub fn nis_epochs(runs: &[CampaignRun], k: usize) -> Vec<NisEpoch> {
+    let mut epochs: std::collections::BTreeMap<u64, (f64, f64, usize)> = std::collections::BTreeMap::new();
+    for r in runs {
+        for &(t, v, d) in r.nis.get(k).map_or(&[][..], |v| &v[..]) {
+            let e = epochs.entry(t).or_insert((0.0, 0.0, 0));
+            e.0 += v;
+            e.1 += f64::from(d);
+            e.2 += 1;
+        }
+    }
+    epochs
+        .iter()
+        .filter(|(_, e)| 2 * e.2 >= runs.len() && e.1 > 0.0)
+        .map(|(&t_ms, &(sum, dof, n))| {
+            let m = sum / dof;
+            let b = [chi2_quantile(dof, -1.96) / dof, chi2_quantile(dof, 1.96) / dof];
+            NisEpoch { t_ms, mean_per_dof: m, runs: n, inside: m >= b[0] && m <= b[1] }
+        })
+        .collect()
+}
+
+/// Statistics of a complete campaign (runs `0..runs`, each exactly once), in run order.
+pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<CampaignStats> {
+    runs.sort_by_key(|r| r.run);
+    for (i, r) in runs.iter().enumerate() {
+        if r.run != i as u64 {
+            bail!("campaign incomplete or duplicated: expected run {i}, found run {}", r.run);
+        }
+    }
+    if runs.len() as u64 != total {
+        bail!("campaign has {} runs, expected {total}", runs.len());
+    }
+    let n_grid = runs.iter().map(|r| r.grid.len()).max().unwrap_or(0);
+    let mut grid = Vec::new();
+    for g in 0..n_grid {
+        let pts: Vec<Point> = runs.iter().filter_map(|r| r.grid.get(g).copied().flatten()).collect();
+        if pts.len() >= 2 {
+            grid.push(stats_of(&pts));
+        }
+    }
+    let events = (0..3).map(|e| stats_of(&runs.iter().filter_map(|r| r.events[e]).collect::<Vec<_>>())).collect();
+    let n = runs.len() as f64;
+    let nees_bounds = [chi2_quantile(3.0 * n, -1.96) / n, chi2_quantile(3.0 * n, 1.96) / n];
+    // The epochs every run reached: the criterion's fraction inside and its gate, per block.
+    let common: Vec<usize> =
+        (0..n_grid).filter(|&g| runs.iter().all(|r| r.grid.get(g).is_some_and(Option::is_some))).collect();
+    let nees_gate = [0, 1, 2].map(|b| {
+        let x = nalgebra::DMatrix::<f64>::from_fn(runs.len(), common.len(), |i, j| {
+            runs[i].grid[common[j]].map_or(f64::NAN, |p| p.nees[b])
+        });
+        // The stream is the campaign's own (seed, a run index past any campaign's), so the gate
+        // is the same for the merged shards as for the whole campaign.
+        nees_gate(&x, nees_bounds, NEES_GATE_DRAWS, seed, u64::MAX - b as u64)
+    });
+    let nees_fraction_inside = nees_gate.map(|g| g.fraction_inside);
+    let names = ["star_tracker", "altimeter", "trn", "velocimeter"];
+    let nis = (0..4)
+        .map(|k| {
+            let all: Vec<(u64, f64, u8)> = runs.iter().flat_map(|r| r.nis[k].iter().copied()).collect();
+            let dof: f64 = all.iter().map(|x| f64::from(x.2)).sum();
+            let mean = if dof > 0.0 { all.iter().map(|x| x.1).sum::<f64>() / dof } else { f64::NAN };
+            let band = |dof: f64| [chi2_quantile(dof, -1.96) / dof, chi2_quantile(dof, 1.96) / dof];
+            let bounds = if dof > 0.0 { band(dof) } else { [f64::NAN; 2] };
+            let sampled = nis_epochs(&runs, k);
+            let inside = sampled.iter().filter(|e| e.inside).count();
+            NisStats {
+                sensor: names[k].to_owned(),
+                samples: all.len(),
+                mean_per_dof: mean,
+                bounds,
+                epochs: sampled.len(),
+                epoch_fraction_inside: if sampled.is_empty() { f64::NAN } else { inside as f64 / sampled.len() as f64 },
+            }
+        })
+        .collect();
+    Ok(CampaignStats {
+        seed,
+        runs: total,
+        landed: runs.iter().filter(|r| r.summary.landed).count() as u64,
+        grid,
+        events,
+        nees_bounds,
+        nees_fraction_inside,
+        nees_gate,
+        nis,
+        touchdown: touchdown_stats(&runs),
+    })
+}
+
+/// Reads shard files and merges them.
+pub fn merge(paths: &[std::path::PathBuf]) -> Result<CampaignStats> {
+    let (members, seed, runs) = read_shards(paths)?;
+    statistics(members, seed, runs)
+}
+
+/// Reads shard files (and the `shard-*.bin` files of directories) of one campaign: its runs, in
+/// file order, with the campaign's seed and size; shards of different campaigns are refused.
+pub fn read_shards(paths: &[std::path::PathBuf]) -> Result<(Vec<CampaignRun>, u64, u64)> {
+    let mut members = Vec::new();
+    let mut meta: Option<(u64, u64)> = None;
+    for p in paths {
+        let files: Vec<std::path::PathBuf> = if p.is_dir() {
+            let mut v: Vec<_> = std::fs::read_dir(p)
+                .with_context(|| format!("reading {}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| {
+                    f.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.starts_with("shard-") && n.ends_with(".bin"))
+                })
+                .collect();
+            v.sort();
+            v
+        } else {
+            vec![p.clone()]
+        };
+        for f in files {
+            let bytes = std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?;
+            let shard: Shard = postcard::from_bytes(&bytes).with_context(|| format!("decoding {}", f.display()))?;
+            match meta {
+                None => meta = Some((shard.seed, shard.runs)),
+                Some(m) if m != (shard.seed, shard.runs) => bail!(
+                    "{}: shard of a different campaign (seed/runs {:?} vs {m:?})",
+                    f.display(),
+                    (shard.seed, shard.runs)
+                ),
+                _ => {}
+            }
+            members.extend(shard.members);
+        }
+    }
+    let Some((seed, runs)) = meta else { bail!("no shard files found") };
+    Ok((members, seed, runs))
+}
+
+/// Writes a shard file `shard-I-of-K.bin` (postcard: exact floating-point values, NaN included)
+/// into `dir`, atomically (written to a temporary name, then renamed).
+pub fn write_shard(dir: &Path, shard: &Shard, index: u64, count: u64) -> Result<std::path::PathBuf> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let path = dir.join(format!("shard-{index}-of-{count}.bin"));
+    let tmp = path.with_extension("bin.tmp");
+    let bytes = postcard::to_stdvec(shard).context("encoding shard")?;
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &path)?;
+    Ok(path)
+}
+
+/// Summary text of campaign statistics.
+pub fn stats_text(c: &CampaignStats) -> String {
+    let mut out = format!("campaign seed {} runs {}: {} landed\n", c.seed, c.runs, c.landed);
+    out.push_str(&format!(
+        "{:<22} {:>5} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} | {:>7} {:>7} {:>7} | {:>7}\n",
+        "event", "n", "3s DR", "3s CR", "3s ALT", "nav DR", "nav CR", "nav ALT", "NEES r", "NEES v", "NEES a", "3s dV"
+    ));
+    for (name, e) in ["PDI", "terminal descent", "touchdown"].iter().zip(&c.events) {
+        out.push_str(&format!(
+            "{:<22} {:>5} {:>9.2} {:>9.2} {:>9.2} | {:>8.2} {:>8.2} {:>8.2} | {:>7.2} {:>7.2} {:>7.2} | {:>7.2}\n",
+            name,
+            e.n,
+            3.0 * e.dispersion_sigma[0],
+            3.0 * e.dispersion_sigma[1],
+            3.0 * e.dispersion_sigma[2],
+            3.0 * e.relative_nav_error_sigma[0],
+            3.0 * e.relative_nav_error_sigma[1],
+            3.0 * e.relative_nav_error_sigma[2],
+            e.nees_mean[0],
+            e.nees_mean[1],
+            e.nees_mean[2],
+            3.0 * e.dv_sigma
+        ));
+    }
+    out.push_str(&format!(
+        "PDI time dispersion (1 sigma): {:.3} s\n",
+        c.events.first().map_or(f64::NAN, |e| e.t_sigma)
+    ));
+    out.push_str(&format!(
+        "average NEES 95 % bounds [{:.2}, {:.2}]; grid epochs inside: position {:.0} %, velocity {:.0} %, attitude {:.0} %\n",
+        c.nees_bounds[0], c.nees_bounds[1], 100.0 * c.nees_fraction_inside[0], 100.0 * c.nees_fraction_inside[1], 100.0 * c.nees_fraction_inside[2]
+    ));
+    for (g, name) in c.nees_gate.iter().zip(["position", "velocity", "attitude"]) {
+        out.push_str(&format!(
+            "NEES {name:<9}: {:>3.0} % of {} epochs inside, {:.1} effective independent epochs; a consistent filter: {:.1} % inside on average, fewer than 90 % in {:.1} % of campaigns, as few as this in {:.1} %\n",
+            100.0 * g.fraction_inside,
+            g.epochs,
+            g.effective_epochs,
+            100.0 * g.null_mean_fraction,
+            100.0 * g.null_below_90,
+            100.0 * g.p_as_few_inside
+        ));
+    }
+    for n in &c.nis {
+        out.push_str(&format!(
+            "NIS {:<13}: {:>7} samples, epochs inside their 95 % band {:>3.0} % of {:>5}; pooled mean per dof {:.3} (95 % bounds for independent samples [{:.3}, {:.3}])\n",
+            n.sensor,
+            n.samples,
+            100.0 * n.epoch_fraction_inside,
+            n.epochs,
+            n.mean_per_dof,
+            n.bounds[0],
+            n.bounds[1]
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    /// Per-run NEES of 3 dof: `runs × epochs`, each epoch's value `χ²₃` built from the
+    /// normals `f(run, epoch, k)`.
+    fn nees(runs: usize, epochs: usize, mut f: impl FnMut(usize, usize, usize) -> f64) -> DMatrix<f64> {
+        DMatrix::from_fn(runs, epochs, |i, j| (0..3).map(|k| f(i, j, k).powi(2)).sum())
+    }
+
+    fn bounds(n: usize) -> [f64; 2] {
+        let k = 3.0 * n as f64;
+        [chi2_quantile(k, -1.96) / n as f64, chi2_quantile(k, 1.96) / n as f64]
+    }
+
+    #[test]
+    fn the_nees_gate_counts_independent_epochs_as_independent() {
+        let mut rng = sim::random::Stream::new(1, 2, sim::random::StreamId::Imu);
+        let (n, e) = (400, 100);
+        let x = nees(n, e, |_, _, _| rng.normal());
+        let g = nees_gate(&x, bounds(n), 2000, 7, 0);
+        // Σρ² = E + E(E − 1)/n from the sample correlations' noise: about 80 effective epochs.
+        assert!(g.effective_epochs > 60.0 && g.effective_epochs <= 100.0, "{g:?}");
+        // 2000 draws: the average fraction is 0.95 to ±0.005 (3σ of its sampling).
+        assert!((g.null_mean_fraction - 0.95).abs() < 0.005, "{g:?}");
+        // Fewer than 90 % of ~80 independent epochs at 95 %: a binomial tail of about 1 %.
+        assert!(g.null_below_90 < 0.04, "{g:?}");
+        // A consistent campaign's own fraction: inside at about 95 % of its epochs.
+        assert!(g.fraction_inside > 0.85, "{g:?}");
+    }
+
+    #[test]
+    fn the_nees_gate_counts_perfectly_correlated_epochs_as_one() {
+        let mut rng = sim::random::Stream::new(3, 4, sim::random::StreamId::Imu);
+        let (n, e) = (300, 60);
+        let draws: Vec<f64> = (0..3 * n).map(|_| rng.normal()).collect();
+        let x = nees(n, e, |i, _, k| draws[3 * i + k]);
+        let g = nees_gate(&x, bounds(n), 4000, 7, 0);
+        assert!((g.effective_epochs - 1.0).abs() < 1e-9, "{g:?}");
+        // One draw decides every epoch: the fraction inside is 0 or 1, below 90 % with
+        // probability 0.05 (4000 draws: ±0.01 at 3σ).
+        assert!((g.null_below_90 - 0.05).abs() < 0.012, "{g:?}");
+        assert!(g.fraction_inside == 0.0 || g.fraction_inside == 1.0, "{g:?}");
+    }
+
+    #[test]
+    fn an_inconsistent_campaign_fails_the_nees_gate_when_its_epochs_are_independent() {
+        // Errors 20 % larger than the covariance says: the average NEES is 4.3, outside the band
+        // at every epoch; with independent epochs a consistent filter essentially never does that.
+        let mut rng = sim::random::Stream::new(5, 6, sim::random::StreamId::Imu);
+        let (n, e) = (400, 100);
+        let x = nees(n, e, |_, _, _| 1.2 * rng.normal());
+        let g = nees_gate(&x, bounds(n), 2000, 7, 0);
+        assert_eq!(g.fraction_inside, 0.0, "{g:?}");
+        assert!(g.p_as_few_inside < 0.001, "{g:?}");
+    }
+}

@@ -1,0 +1,534 @@
+//! Software in the loop, end to end, through the built binaries (`lander sil` starts
+//! `lander-plant`, `lander-fsw` and `lander-recorder` from beside itself; cargo builds all four
+//! for this test). These tests live in `tools/tests/` rather than the workspace `tests/` crate
+//! because only a package's own integration tests get its binaries built and their paths
+//! (`CARGO_BIN_EXE_*`).
+//!
+//! What is checked: a SIL run lands and reproduces the in-process run of the same seed bit for
+//! bit (summary, every command, final truth); two runs at once do not interfere; the recording
+//! decodes with the `mcap` crate's own reader (every channel, schema and message); `lander
+//! replay` reproduces every command; each fault (plant, host or recorder killed; malformed or
+//! non-finite messages) is noticed, reported and handled. Every child run has a watchdog.
+
+use harness::run::{DIGEST_START, RunSummary, digest_command, run_dispersed, run_dispersed_observed};
+use interfaces::msgs::ActuatorCmd;
+use serde_json::Value;
+use sil::recording as rec;
+use sil::supervisor::truth_bits;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const LANDER: &str = env!("CARGO_BIN_EXE_lander");
+
+/// Longest any one `lander` invocation may take before the test kills it and fails: a hang
+/// guard, not a speed requirement (a full recorded run takes about 10 s on 2 cores).
+const WATCHDOG: Duration = Duration::from_secs(300);
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lander-sil-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// Runs `lander ARGS`; returns the exit code and stdout.
+fn lander(args: &[&str]) -> (i32, String) {
+    let mut child = Command::new(LANDER)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("starting lander");
+    let mut out = child.stdout.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut out, &mut s).unwrap();
+        s
+    });
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t0.elapsed() > WATCHDOG {
+            let _ = child.kill();
+            panic!("lander {args:?} did not finish within {WATCHDOG:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    (status.code().unwrap_or(-1), reader.join().unwrap())
+}
+
+/// Every `lander sil` removes stale domains of dead runs at start-up; the test that plants one
+/// must not have it removed by a parallel test's run before it looks. It takes this lock for
+/// writing, every other run for reading.
+static STALE: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// Runs `lander sil --json ARGS`; returns the exit code and the summary.
+fn sil(args: &[&str]) -> (i32, Value) {
+    let _shared = STALE.read().unwrap_or_else(|e| e.into_inner());
+    sil_unlocked(args)
+}
+
+/// Runs without the pre-flight LinCov (7 s each) unless `args` holds the marker `+lincov` (or
+/// supplies an envelope file).
+fn sil_unlocked(args: &[&str]) -> (i32, Value) {
+    let mut all = vec!["sil", "--json"];
+    let with_lincov = args.contains(&"+lincov");
+    if !with_lincov && !args.contains(&"--envelope") {
+        all.push("--no-lincov");
+    }
+    all.extend(args.iter().filter(|a| **a != "+lincov"));
+    let (code, out) = lander(&all);
+    let v: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("summary of sil {args:?}: {e}\n{out}"));
+    assert_eq!(v["exit_code"].as_i64(), Some(i64::from(code)), "exit code and summary disagree");
+    (code, v)
+}
+
+fn process<'a>(v: &'a Value, role: &str) -> &'a Value {
+    v["processes"].as_array().unwrap().iter().find(|p| p["role"] == role).unwrap_or_else(|| panic!("no {role} in {v}"))
+}
+
+fn cmd_bits(c: &ActuatorCmd) -> (u64, Vec<u64>, u8) {
+    let v = c.thrust_accel_body_m_s2.iter().chain(&c.torque_body_n_m).map(|x| x.to_bits()).collect();
+    (c.time.0, v, c.phase as u8)
+}
+
+/// The independent read of a finished recording: the `mcap` crate's summary and message stream.
+struct Decoded {
+    counts: BTreeMap<String, u64>,
+    schemas: BTreeMap<String, (String, String, String)>,
+    commands: Vec<(u32, ActuatorCmd)>,
+    frames: u64,
+    json: BTreeMap<String, Vec<Value>>,
+}
+
+fn decode_recording(path: &Path) -> Decoded {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished recording has a summary section");
+    let stats = summary.stats.clone().expect("statistics record");
+    let mut d = Decoded {
+        counts: BTreeMap::new(),
+        schemas: BTreeMap::new(),
+        commands: Vec::new(),
+        frames: 0,
+        json: BTreeMap::new(),
+    };
+    for c in summary.channels.values() {
+        let (name, enc) =
+            c.schema.as_ref().map_or((String::new(), String::new()), |s| (s.name.clone(), s.encoding.clone()));
+        d.schemas.insert(c.topic.clone(), (name, enc, c.message_encoding.clone()));
+        d.counts.insert(c.topic.clone(), 0);
+    }
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        *d.counts.get_mut(&m.channel.topic).unwrap() += 1;
+        match m.channel.message_encoding.as_str() {
+            "json" => {
+                let v: Value = serde_json::from_slice(&m.data).unwrap();
+                d.json.entry(m.channel.topic.clone()).or_default().push(v);
+            }
+            "postcard" if m.channel.topic == rec::ACTUATOR_CMD.topic => {
+                d.commands.push((m.sequence, postcard::from_bytes(&m.data).unwrap()));
+            }
+            "postcard" => {
+                let _: interfaces::msgs::SensorFrame = postcard::from_bytes(&m.data).unwrap();
+                d.frames += 1;
+            }
+            other => panic!("unexpected message encoding {other}"),
+        }
+    }
+    let total: u64 = d.counts.values().sum();
+    assert_eq!(stats.message_count, total, "statistics record and messages disagree");
+    for (id, n) in &stats.channel_message_counts {
+        let topic = &summary.channels[id].topic;
+        assert_eq!(d.counts[topic], *n, "message count of {topic}");
+    }
+    d
+}
+
+fn check_recording(d: &Decoded, frames: u64, in_process_cmds: &[ActuatorCmd]) {
+    // Every channel, with the schema names Foxglove recognizes and JSON Schema encoding.
+    for c in rec::channels() {
+        let (schema, schema_enc, enc) = d.schemas.get(c.topic).unwrap_or_else(|| panic!("channel {} missing", c.topic));
+        assert_eq!((schema.as_str(), enc.as_str()), (c.schema, c.encoding), "{}", c.topic);
+        if !c.schema.is_empty() {
+            assert_eq!(schema_enc, "jsonschema", "{}", c.topic);
+        }
+    }
+    assert_eq!(d.schemas["/tf"].0, "foxglove.FrameTransform");
+    assert_eq!(d.schemas["/scene"].0, "foxglove.SceneUpdate");
+    assert_eq!(d.schemas["/log"].0, "foxglove.Log");
+    // Raw channels: every frame; plots at 5 Hz (frames 0, 10, 20, ...): ceil(frames / 10).
+    let plots = frames.div_ceil(10);
+    assert_eq!(d.counts[rec::SENSOR_FRAME.topic], frames);
+    assert_eq!(d.frames, frames);
+    assert_eq!(d.counts[rec::ACTUATOR_CMD.topic], frames);
+    assert_eq!(d.counts["/tf"], 2 * plots);
+    for t in ["/nav/error", "/gnc/dispersion", "/gnc/dv", "/gnc/thrust"] {
+        assert_eq!(d.counts[t], plots, "{t}");
+    }
+    assert_eq!(d.counts["/sil/summary"], 1);
+    assert_eq!(d.counts["/sil/held"], 0);
+    // One scene every 10 s of flight plus the final one.
+    assert_eq!(d.counts["/scene"], frames.div_ceil(500) + 1);
+    for s in rec::RESIDUALS {
+        assert!(d.counts[s.topic] > 0 || s.topic.ends_with("trn"), "{} empty", s.topic);
+    }
+    // Foxglove's fields are where Foxglove looks for them.
+    for tf in &d.json["/tf"] {
+        assert_eq!(tf["parent_frame_id"], "site");
+        assert!(tf["child_frame_id"] == "lander" || tf["child_frame_id"] == "lander_estimate");
+        for k in ["x", "y", "z"] {
+            assert!(tf["translation"][k].is_f64() && tf["rotation"][k].is_f64());
+        }
+        let q = &tf["rotation"];
+        let n: f64 = ["x", "y", "z", "w"].iter().map(|k| q[k].as_f64().unwrap().powi(2)).sum();
+        assert!((n - 1.0).abs() < 1e-9, "rotation not a unit quaternion: {q}");
+        assert!(tf["timestamp"]["sec"].is_u64() && tf["timestamp"]["nsec"].is_u64());
+    }
+    for u in &d.json["/scene"] {
+        let ids: Vec<&str> = u["entities"].as_array().unwrap().iter().map(|e| e["id"].as_str().unwrap()).collect();
+        assert_eq!(ids, ["site", "moon", "trajectory", "vehicle"]);
+    }
+    let last_scene = d.json["/scene"].last().unwrap();
+    let line = &last_scene["entities"][2]["lines"][0];
+    assert_eq!(line["points"].as_array().unwrap().len() as u64, frames.div_ceil(50));
+    // The true trajectory ends at the site: the dispersed-landing limit is 50 m from the true site
+    // (dispersed.rs), and the last point is at most 1 s of terminal descent (< 1.3 m/s) above it.
+    let p = line["points"].as_array().unwrap().last().unwrap();
+    let dist = ["x", "y", "z"].iter().map(|k| p[k].as_f64().unwrap().powi(2)).sum::<f64>().sqrt();
+    assert!(dist < 50.0 + 1.3, "last trajectory point {dist} m from the site");
+    let logs = &d.json["/log"];
+    for l in logs {
+        assert!(l["level"].as_u64().is_some_and(|x| (1..=5).contains(&x)) && l["message"].is_string());
+    }
+    let texts: Vec<&str> = logs.iter().map(|l| l["message"].as_str().unwrap()).collect();
+    assert!(texts.iter().any(|t| t.starts_with("PDI")), "{texts:?}");
+    assert!(texts.iter().any(|t| t.starts_with("touchdown")), "{texts:?}");
+    for t in ["approach", "terminal"] {
+        assert!(texts.iter().any(|x| x.contains(&format!("-> {t}"))), "no phase change to {t}: {texts:?}");
+    }
+    let nav = &d.json["/nav/error"][0];
+    for k in ["error", "filter_plus_3sigma", "filter_minus_3sigma"] {
+        assert!(nav[k]["pos_m"]["up"].is_f64(), "{k}: {nav}");
+    }
+    // Every recorded command equals the in-process command of that frame, bit for bit.
+    assert_eq!(d.commands.len(), in_process_cmds.len());
+    for ((k, c), want) in d.commands.iter().zip(in_process_cmds) {
+        assert_eq!(cmd_bits(c), cmd_bits(want), "command of frame {k}");
+    }
+    assert!(d.commands.iter().enumerate().all(|(i, (k, _))| *k as usize == i), "commands out of order");
+}
+
+#[test]
+fn two_sil_runs_at_once_land_bit_identical_to_in_process_and_the_recording_replays() {
+    let s = sim::scenario::baseline();
+    let record = tmp("seed1.mcap");
+    let record_s = record.to_str().unwrap().to_owned();
+    let a = std::thread::spawn(move || sil(&["--seed", "1", "--record", &record_s, "+lincov"]));
+    let b = std::thread::spawn(|| sil(&["--seed", "2"]));
+    let mut cmds1 = Vec::new();
+    let r1 = run_dispersed_observed(&s, 1, 0, &mut |_| {}, &mut |_, c| cmds1.push(*c)).unwrap();
+    let r2 = run_dispersed(&s, 2, 0, &mut |_| {}).unwrap();
+    let (code_a, va) = a.join().unwrap();
+    let (code_b, vb) = b.join().unwrap();
+    assert_ne!(va["domain"], vb["domain"], "two runs shared a domain");
+    // The truth topic is read by the checker and the recorder, never by the host.
+    assert_eq!(va["truth_readers"], serde_json::json!(["checker", "recorder"]));
+    assert_eq!(vb["truth_readers"], serde_json::json!(["checker"]));
+    for (code, v, r) in [(code_a, &va, &r1), (code_b, &vb, &r2)] {
+        println!(
+            "seed {}: {:.2} s wall for {:.1} s flight ({:.0}x), IPC round trip median {} us p99 {} us",
+            v["seed"],
+            v["wall_s"].as_f64().unwrap(),
+            v["flight_s"].as_f64().unwrap(),
+            v["speedup"].as_f64().unwrap(),
+            v["ipc_round_trip"]["median_us"],
+            v["ipc_round_trip"]["p99_us"]
+        );
+        assert_eq!(code, 0, "{v}");
+        assert_eq!(v["end"], "touchdown");
+        let summary: RunSummary = serde_json::from_value(v["summary"].clone()).unwrap();
+        assert!(summary.landed);
+        assert_eq!(summary, r.summary, "SIL and in-process summaries differ");
+        assert_eq!(v["commands_digest"].as_str().unwrap(), format!("{:016x}", r.commands_digest));
+        let bits: Vec<u64> = serde_json::from_value(v["final_truth_bits"].clone()).unwrap();
+        assert_eq!(bits, truth_bits(&r.final_truth), "final truth differs");
+        assert_eq!(v["frames_checked"].as_u64().unwrap(), r.frames);
+        // The baseline filter is consistent: the live check passes, against the filter's own 3σ
+        // and (seed 1) against the envelope LinCov computed before the flight.
+        assert_eq!(v["check"]["pass"], true, "{}", v["check"]);
+        if v["seed"] == 1 {
+            assert_eq!(v["check"]["lincov"]["pass"], true, "{}", v["check"]);
+        } else {
+            assert!(v["check"]["lincov"].is_null());
+        }
+        assert_eq!(v["plant"]["out_of_sequence"], 0);
+        assert_eq!(v["fsw"]["frames_refused"], 0);
+        assert!(v["ipc_round_trip"]["samples"].as_u64().unwrap() == r.frames);
+    }
+    assert_eq!(va["recorder"]["frames"].as_u64().unwrap(), r1.frames);
+    assert_eq!(va["recorder"]["incomplete"], 0);
+    let d = decode_recording(&record);
+    check_recording(&d, r1.frames, &cmds1);
+    let digest = cmds1.iter().fold(DIGEST_START, digest_command);
+    assert_eq!(digest, r1.commands_digest);
+
+    let (code, out) = lander(&["replay", record.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{out}");
+    let rp: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(rp["commands"].as_u64().unwrap() as usize, cmds1.len());
+    assert_eq!(rp["identical"], rp["commands"]);
+    assert!(rp["first_mismatch"].is_null());
+    assert_eq!(rp["commands_digest"].as_str().unwrap(), format!("{:016x}", r1.commands_digest));
+
+    let plots = tmp("plots");
+    let (code, out) = lander(&["report", record.to_str().unwrap(), "--plots", plots.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0);
+    let rr: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(rr["complete"], true);
+    assert_eq!(rr["summary"]["landed"], true);
+    assert_eq!(rr["messages"]["/sil/sensor_frame"].as_u64().unwrap() as usize, cmds1.len());
+    for f in ["nav_error_position_up.svg", "nav_error_attitude_z.svg", "delta_v.svg", "thrust.svg"] {
+        let text = std::fs::read_to_string(plots.join(f)).unwrap();
+        assert!(text.contains("<svg") && text.contains("polyline"), "{f} has no curve");
+    }
+}
+
+#[test]
+fn an_envelope_that_is_too_tight_fails_the_check_and_the_exit_code() {
+    // A LinCov-shaped envelope of 1 mm, 1 mm/s, 1 µrad: every frame of a real run is outside it.
+    let env = tmp("tight.json");
+    let grid: Vec<f64> = (0..=40).map(|i| f64::from(i) * 10.0).collect();
+    let n = grid.len();
+    let e = sil::check::Envelope {
+        source: "too tight".into(),
+        t_s: grid,
+        pos_3sigma_lvlh_m: vec![[1e-3; 3]; n],
+        vel_3sigma_lvlh_m_s: vec![[1e-3; 3]; n],
+        att_3sigma_body_rad: vec![[1e-6; 3]; n],
+    };
+    std::fs::write(&env, serde_json::to_string(&e).unwrap()).unwrap();
+    // 25 000 frames = 500 s: the envelope's grid ends at 400 s, so 5 000 frames are off the grid.
+    let (code, v) = sil(&["--seed", "3", "--frames", "25000", "--envelope", env.to_str().unwrap()]);
+    assert_eq!(code, 1, "{v}");
+    assert_eq!(v["check"]["filter"]["pass"], true);
+    let l = &v["check"]["lincov"];
+    assert_eq!(l["pass"], false);
+    assert_eq!(l["envelope"], "too tight");
+    assert_eq!(l["frames_checked"], 20001);
+    assert_eq!(v["check"]["lincov_frames_off_grid"], 4999);
+    assert!(l["min_fraction_inside"].as_f64().unwrap() < 0.01, "{l}");
+}
+
+#[test]
+fn killing_the_plant_is_noticed_by_the_host_within_a_second() {
+    let record = tmp("kill-plant.mcap");
+    let (code, v) =
+        sil(&["--seed", "4", "--frames", "40000", "--fault", "kill-plant@3000", "--record", record.to_str().unwrap()]);
+    assert_eq!(code, 2, "{v}");
+    assert!(v["end"].is_null() && v["summary"].is_null());
+    let plant = process(&v, "plant");
+    assert_eq!(plant["signal"], 9);
+    assert_eq!(plant["killed_by_fault"], true);
+    // The host exits by itself (code 3: plant lost), having noticed within 1 s of the last frame.
+    let fsw = process(&v, "fsw");
+    assert_eq!(fsw["exit_code"], 3, "{fsw}");
+    let after = v["fsw"]["plant_lost_after_ms"].as_f64().unwrap();
+    assert!(after < 1000.0, "host noticed after {after} ms");
+    assert!(v["fsw"]["end"].as_str().unwrap().contains("plant process died"));
+    // The recorder closes the file; it is complete and ends where the run stopped.
+    assert_eq!(process(&v, "recorder")["exit_code"], 3);
+    let d = decode_recording(&record);
+    // The kill came when the checker had seen frame 3000; the plant is never more than a window
+    // ahead of any consumer, so the recorder had taken at least 3000 - WINDOW frames, and at most
+    // what the plant had flown, 3000 + WINDOW.
+    let n = d.counts[rec::SENSOR_FRAME.topic];
+    let w = sil::WINDOW;
+    assert!((3000 - w..=3000 + w).contains(&n), "{n} frames recorded");
+    assert_eq!(d.counts[rec::ACTUATOR_CMD.topic], n);
+    assert_eq!(d.json["/sil/summary"][0]["end"], "plant lost");
+}
+
+#[test]
+fn killing_the_host_is_noticed_by_the_plant_which_ends_the_run() {
+    let (code, v) = sil(&["--seed", "5", "--frames", "40000", "--fault", "kill-fsw@3000"]);
+    assert_eq!(code, 2, "{v}");
+    assert_eq!(v["end"], "flight-software host lost");
+    assert_eq!(process(&v, "fsw")["signal"], 9);
+    assert_eq!(process(&v, "plant")["exit_code"], 3);
+    let after = v["plant"]["fsw_lost_after_ms"].as_f64().unwrap();
+    assert!(after < 1000.0, "plant noticed after {after} ms");
+    assert!(v["plant"]["frames"].as_u64().unwrap() < 3000 + sil::WINDOW + 1);
+}
+
+#[test]
+fn killing_the_recorder_leaves_the_run_going_and_the_recording_readable() {
+    let record = tmp("kill-recorder.mcap");
+    let frames = 30000;
+    let (code, v) = sil(&[
+        "--seed",
+        "6",
+        "--frames",
+        &frames.to_string(),
+        "--fault",
+        "kill-recorder@5000",
+        "--record",
+        record.to_str().unwrap(),
+    ]);
+    // The run itself completed; only the recorder failed.
+    assert_eq!(code, 3, "{v}");
+    assert_eq!(v["end"], "frame limit");
+    assert_eq!(v["plant"]["frames"], frames);
+    assert_eq!(v["frames_checked"], frames);
+    assert_eq!(v["plant"]["consumers_lost"], serde_json::json!(["recorder"]));
+    assert_eq!(process(&v, "recorder")["signal"], 9);
+    assert_eq!(process(&v, "plant")["exit_code"], 0);
+    assert_eq!(process(&v, "fsw")["exit_code"], 0);
+    // No footer; the mcap crate reads it with IgnoreEndMagic up to the first damaged record.
+    let bytes = std::fs::read(&record).unwrap();
+    assert!(mcap::Summary::read(&bytes).is_err() || mcap::Summary::read(&bytes).unwrap().is_none());
+    let mut seqs = Vec::new();
+    let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
+    for m in mcap::MessageStream::new_with_options(&bytes, opts).unwrap() {
+        let Ok(m) = m else { break };
+        if m.channel.topic == rec::SENSOR_FRAME.topic {
+            let _: interfaces::msgs::SensorFrame = postcard::from_bytes(&m.data).unwrap();
+            seqs.push(m.sequence);
+        }
+    }
+    // Frames 0..n, none missing, and at least what was flushed before the kill: the recorder
+    // flushes every 250 ms and took frames 0..5000 before it was killed; the first flush comes
+    // after at most 250 ms, i.e. within the first frames of a run that covers thousands per
+    // second, so some hundreds of frames are the least a readable file can hold.
+    assert!(seqs.len() > 100, "{} frames readable", seqs.len());
+    assert!(seqs.iter().enumerate().all(|(i, k)| *k as usize == i), "recorded frames not contiguous");
+    assert!(seqs.len() <= 5000 + sil::WINDOW as usize);
+    // The tolerant reader behind `lander report` agrees.
+    let rb = rec::read_tolerant(&bytes).unwrap();
+    assert!(!rb.complete && rb.truncated.is_some());
+    assert!(rb.scenario_toml.is_some());
+    assert_eq!(rb.messages.iter().filter(|m| m.topic == rec::SENSOR_FRAME.topic).count(), seqs.len());
+}
+
+#[test]
+fn a_non_finite_sensor_value_is_counted_by_the_partition_exactly_as_in_process() {
+    let frames = 8000u64;
+    let (code, v) = sil(&["--seed", "7", "--frames", &frames.to_string(), "--fault", "nonfinite-frame@2000"]);
+    assert_eq!(code, 0, "{v}");
+    let imu = &v["summary"]["counters"][0];
+    assert_eq!(imu[0], "imu");
+    assert_eq!(imu[1]["rejected_invalid"], 1);
+    // The in-process loop with the same NaN injected issues the same first 8000 commands.
+    let s = sim::scenario::baseline();
+    let mut digest = DIGEST_START;
+    let mut n = 0u64;
+    let mut k = 0u64;
+    let _ = run_dispersed_observed(
+        &s,
+        7,
+        0,
+        &mut |f| {
+            if k == 2000 {
+                f.imu.value.delta_v_body_m_s[0] = f64::NAN;
+            }
+            k += 1;
+        },
+        &mut |_, c| {
+            if n < frames {
+                digest = digest_command(digest, c);
+            }
+            n += 1;
+        },
+    )
+    .unwrap();
+    assert_eq!(v["commands_digest"].as_str().unwrap(), format!("{digest:016x}"));
+}
+
+#[test]
+fn malformed_frames_and_non_finite_commands_are_refused_counted_and_replayed() {
+    let record = tmp("data-faults.mcap");
+    let (code, v) = sil(&[
+        "--seed",
+        "8",
+        "--frames",
+        "8000",
+        "--fault",
+        "malformed-frame@1000",
+        "--fault",
+        "nonfinite-cmd@3000",
+        "--record",
+        record.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{v}");
+    // The host refused the malformed frame and held its command; the partition saw one frame
+    // missing; the plant refused the NaN command and held the previous one.
+    assert_eq!(v["fsw"]["frames_refused"], 1);
+    assert_eq!(v["fsw"]["frames_stepped"], 7999);
+    assert_eq!(v["summary"]["frame_health"][1], 1, "frames missed");
+    assert_eq!(v["plant"]["commands_refused"], 1);
+    assert_eq!(v["recorder"]["frames_malformed"], 1);
+    let d = decode_recording(&record);
+    assert_eq!(d.counts[rec::SENSOR_FRAME.topic], 7999);
+    assert_eq!(d.counts[rec::HELD.topic], 1);
+    assert_eq!(d.json[rec::HELD.topic][0]["frame"], 1000);
+    let logs: Vec<&str> = d.json["/log"].iter().map(|l| l["message"].as_str().unwrap()).collect();
+    assert!(logs.iter().any(|l| l.contains("malformed sensor frame refused")), "{logs:?}");
+    assert!(logs.iter().any(|l| l.contains("command not finite")), "{logs:?}");
+    // Replay holds at the refused frame, and finds the command the host corrupted after the
+    // partition computed it: exactly frame 3000 differs.
+    let (code, out) = lander(&["replay", record.to_str().unwrap(), "--json"]);
+    assert_ne!(code, 0);
+    let rp: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(rp["held"], 1);
+    assert_eq!(rp["first_mismatch"], 3000);
+    assert_eq!(rp["identical"], 7999);
+}
+
+#[test]
+fn realtime_paces_the_plant_to_the_wall_clock() {
+    // 100 frames of 20 ms: at least 2 s of wall time when paced (1.98 s after the first frame).
+    let (code, v) = sil(&["--seed", "9", "--frames", "100", "--realtime"]);
+    assert_eq!(code, 0, "{v}");
+    let wall = v["plant"]["wall_s"].as_f64().unwrap();
+    assert!(wall >= 1.98, "paced run took {wall} s");
+    assert!(v["plant"]["deadline_misses"].as_u64().unwrap() <= 100);
+    // Unpaced, the same frames take a small fraction of that.
+    let (_, fast) = sil(&["--seed", "9", "--frames", "100"]);
+    assert!(fast["plant"]["wall_s"].as_f64().unwrap() < wall / 2.0);
+}
+
+#[test]
+fn stale_resources_of_a_dead_run_are_removed_by_the_next_run() {
+    // A host started by hand in a domain whose owner pid (4000000000) cannot exist, then killed:
+    // its node and shared memory are left behind.
+    let _exclusive = STALE.write().unwrap_or_else(|e| e.into_inner());
+    let domain = sil::Domain::named("ldr4000000000s0n1_").unwrap();
+    let _ = std::fs::remove_dir_all(domain.root());
+    let mut host = Command::new(env!("CARGO_BIN_EXE_lander-fsw"))
+        .args(["--domain", domain.name()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(host.stdout.take().unwrap()), &mut line).unwrap();
+    assert_eq!(line.trim(), "ready");
+    host.kill().unwrap();
+    host.wait().unwrap();
+    let cfg = domain.config().unwrap();
+    assert_eq!(sil::liveness(&cfg, "fsw"), sil::Liveness::Dead);
+    let shm_of = |prefix: &str| {
+        std::fs::read_dir("/dev/shm")
+            .map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).count())
+            .unwrap_or(0)
+    };
+    assert!(shm_of(domain.name()) > 0, "the killed host left no shared memory to clean up");
+    let (code, _) = sil_unlocked(&["--seed", "10", "--frames", "10"]);
+    assert_eq!(code, 0);
+    assert!(!domain.root().exists(), "stale domain directory still there");
+    assert_eq!(shm_of(domain.name()), 0, "stale shared memory still there");
+}

@@ -1,0 +1,565 @@
+//! SVG figures of a reference run, in the manner of the thesis' Figs. 8.1-8.2: altitude against
+//! range to the site (whole descent and the final 2 km), and thrust acceleration and pitch against
+//! time from PDI, with the phase changes marked.
+
+use anyhow::{Context, Result};
+use harness::closed_loop::{Trajectory, relative};
+use interfaces::msgs::Phase;
+use interfaces::scenario::Scenario;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use std::path::{Path, PathBuf};
+
+pub use plotters::style::RGBColor;
+
+/// One curve.
+#[derive(Debug)]
+pub struct Series {
+    /// Legend entry.
+    pub name: &'static str,
+    /// (x, y) points.
+    pub points: Vec<(f64, f64)>,
+    /// Line colour.
+    pub color: RGBColor,
+}
+
+/// Extent of the points of `series` whose y satisfies `keep`: (x min, x max, y min, y max).
+fn bounds<'a>(series: impl IntoIterator<Item = &'a Series>, keep: impl Fn(f64) -> bool) -> (f64, f64, f64, f64) {
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for &(x, y) in series.into_iter().flat_map(|s| s.points.iter()).filter(|p| keep(p.1)) {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    (x0, x1, y0, y1)
+}
+
+/// A line chart of `series` with vertical `marks`, as SVG.
+pub fn line_plot(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    marks: &[(f64, &str)],
+) -> Result<()> {
+    let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (x0, x1, y0, y1) = bounds(series, |_| true);
+    let pad = (y1 - y0).abs().max(1e-9) * 0.05;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
+    chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
+    for s in series {
+        // Unnamed series (e.g. the individual runs of a campaign) are thin and not in the legend.
+        let c = s.color;
+        let width = if s.name.is_empty() { 1 } else { 2 };
+        let drawn = chart.draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(width)))?;
+        if !s.name.is_empty() {
+            drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+        }
+    }
+    for (k, &(x, label)) in marks.iter().enumerate() {
+        if x >= x0 && x <= x1 {
+            chart.draw_series(LineSeries::new(vec![(x, y0 - pad), (x, y1 + pad)], BLACK.mix(0.3)))?;
+            let y = y1 - 1.2 * pad * mark_level(k) as f64;
+            chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), ("sans-serif", 13))))?;
+        }
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// Writes the reference figures into `dir`; returns the files written.
+pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let t_pdi = traj.t_pdi_s.unwrap_or(0.0);
+    let powered: Vec<_> = traj.samples.iter().filter(|x| x.phase != Phase::Coast).step_by(10).collect();
+    let rel: Vec<_> = powered
+        .iter()
+        .map(|x| (x.time.as_secs_f64(), relative(s, x.time.as_secs_f64(), &x.x, &x.r_site_mci), x))
+        .collect();
+    let marks: Vec<(f64, &str)> =
+        [(Phase::PitchUp, "pitch-up"), (Phase::Approach, "approach"), (Phase::TerminalDescent, "terminal")]
+            .iter()
+            .filter_map(|(p, n)| {
+                traj.phase_start[*p as usize].map(|i| (traj.samples[i].time.as_secs_f64() - t_pdi, *n))
+            })
+            .collect();
+    let mut out = Vec::new();
+    let p = dir.join("altitude_vs_range.svg");
+    line_plot(
+        &p,
+        "Reference descent: altitude against range to the site",
+        "range to site [km]",
+        "altitude [km]",
+        &[Series {
+            name: "reference",
+            points: rel.iter().map(|(_, r, _)| (r.range_m / 1e3, r.altitude_m / 1e3)).collect(),
+            color: BLUE,
+        }],
+        &[],
+    )?;
+    out.push(p);
+    let p = dir.join("final_approach.svg");
+    line_plot(
+        &p,
+        "Pitch-up, approach and terminal descent: height against downrange",
+        "downrange relative to the site [m]",
+        "height above the site [m]",
+        &[Series {
+            name: "reference",
+            points: rel
+                .iter()
+                .filter(|(_, r, _)| r.pos_lf_m.x > -2000.0 && r.height_m < 600.0)
+                .map(|(_, r, _)| (r.pos_lf_m.x, r.height_m))
+                .collect(),
+            color: BLUE,
+        }],
+        &[],
+    )?;
+    out.push(p);
+    let p = dir.join("thrust_and_pitch.svg");
+    let thrust: Vec<(f64, f64)> = rel.iter().map(|(t, _, x)| (t - t_pdi, x.thrust_cmd_body.norm())).collect();
+    // Pitch: angle of the engine axis above the local horizontal.
+    let pitch: Vec<(f64, f64)> = rel
+        .iter()
+        .map(|(t, _, x)| {
+            let e = s.vehicle.engine_axis_body;
+            let axis = x.x.q_body_to_mci * interfaces::Vec3::new(e[0], e[1], e[2]);
+            let up = x.x.r_mci.normalize();
+            (t - t_pdi, axis.dot(&up).clamp(-1.0, 1.0).asin().to_degrees() / 10.0)
+        })
+        .collect();
+    line_plot(
+        &p,
+        "Thrust acceleration and pitch from PDI",
+        "time from PDI [s]",
+        "thrust acceleration [m/s²]; engine-axis elevation [10 deg]",
+        &[
+            Series { name: "thrust acceleration [m/s²]", points: thrust, color: RED },
+            Series { name: "engine axis above horizontal [10 deg]", points: pitch, color: BLUE },
+        ],
+        &marks,
+    )?;
+    out.push(p);
+    Ok(out)
+}
+
+/// The level (0, 1 or 2 rows below the top) of phase mark `k`'s label: the marks' labels take
+/// the three levels in turn, so that the labels of the short phases (the 20 s pitch-up and the
+/// 50 s approach) do not print over one another.
+fn mark_level(k: usize) -> usize {
+    k % 3
+}
+
+/// One curve of a LinCov figure. Dashed: the second of two curves that may lie on each other (the
+/// filter's own covariance over the true navigation error; the run without the trigger over the
+/// one with it).
+struct Curve {
+    series: Series,
+    dashed: bool,
+}
+
+impl Curve {
+    fn solid(name: &'static str, points: Vec<(f64, f64)>, color: RGBColor) -> Curve {
+        Curve { series: Series { name, points, color }, dashed: false }
+    }
+
+    fn dashed(name: &'static str, points: Vec<(f64, f64)>, color: RGBColor) -> Curve {
+        Curve { series: Series { name, points, color }, dashed: true }
+    }
+}
+
+/// One panel of a figure: its caption, y label and curves.
+struct Panel {
+    caption: &'static str,
+    y_label: &'static str,
+    curves: Vec<Curve>,
+}
+
+/// The corner of a log-y panel whose legend box would cover the fewest curve points (ties: lower
+/// left): the box is about a third of the panel wide and a line per curve high.
+fn legend_corner(curves: &[Curve], (x0, x1): (f64, f64), (l0, l1): (f64, f64)) -> SeriesLabelPosition {
+    let (bw, bh) = (0.36, 0.05 + 0.045 * curves.len() as f64);
+    let corners = [
+        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
+        (SeriesLabelPosition::LowerRight, 1.0 - bw, 0.0),
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0 - bh),
+        (SeriesLabelPosition::UpperRight, 1.0 - bw, 1.0 - bh),
+    ];
+    let mut best = (usize::MAX, SeriesLabelPosition::LowerLeft);
+    for (pos, u0, v0) in corners {
+        let covered = curves
+            .iter()
+            .flat_map(|c| c.series.points.iter())
+            .filter(|(_, y)| *y > 0.0 && y.is_finite())
+            .filter(|(x, y)| {
+                let (u, v) = ((x - x0) / (x1 - x0), (y.ln() - l0) / (l1 - l0));
+                u >= u0 && u <= u0 + bw && v >= v0 && v <= v0 + bh
+            })
+            .count();
+        if covered < best.0 {
+            best = (covered, pos);
+        }
+    }
+    best.1
+}
+
+/// A figure of side-by-side panels with logarithmic y axes (dispersions and errors span
+/// kilometres to centimetres) and the phase changes marked, as SVG.
+fn log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &[(f64, &str)]) -> Result<()> {
+    let n = panels.len().max(1);
+    let width = 160 + 740 * u32::try_from(n).unwrap_or(1);
+    let root = SVGBackend::new(path, (width, 560)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 20))?;
+    for (area, panel) in root.split_evenly((1, n)).iter().zip(panels) {
+        let (mut x0, mut x1, mut y0, mut y1) =
+            bounds(panel.curves.iter().map(|c| &c.series), |y| y > 0.0 && y.is_finite());
+        if !(x0 < x1 && y0 < y1) {
+            (x0, x1, y0, y1) = (0.0, 1.0, 1e-3, 1.0);
+        }
+        // Five decades at most: the height above the site vanishes at contact by definition (the
+        // contact shaping), which would otherwise stretch the axis by many decades more.
+        let (y0, y1) = ((y0 / 1.5).max(y1 * 1e-5), y1 * 4.0);
+        let mut chart = ChartBuilder::on(area)
+            .caption(panel.caption, ("sans-serif", 15))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
+        chart.configure_mesh().x_desc(x_label).y_desc(panel.y_label).draw()?;
+        for c in &panel.curves {
+            let color = c.series.color;
+            let pts: Vec<(f64, f64)> =
+                c.series.points.iter().copied().filter(|(_, y)| *y > 0.0 && y.is_finite()).collect();
+            if c.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(pts, 8, 5, color.stroke_width(2)))?
+                    .label(c.series.name)
+                    .legend(move |(x, y)| {
+                        DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 3, color.stroke_width(2))
+                    });
+            } else {
+                chart
+                    .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
+                    .label(c.series.name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            }
+        }
+        for (k, &(x, label)) in marks.iter().enumerate() {
+            if x >= x0 && x <= x1 {
+                chart.draw_series(LineSeries::new(vec![(x, y0), (x, y1)], BLACK.mix(0.3)))?;
+                let y = y1 / 1.4 / 1.6f64.powi(i32::try_from(mark_level(k)).unwrap_or(0));
+                // Labels near the right edge end at their line instead of starting there.
+                let h = if x > x0 + 0.85 * (x1 - x0) { HPos::Right } else { HPos::Left };
+                let style = TextStyle::from(("sans-serif", 12).into_font()).pos(Pos::new(h, VPos::Top));
+                chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), style)))?;
+            }
+        }
+        let legend = legend_corner(&panel.curves, (x0, x1), (y0.ln(), y1.ln()));
+        chart.configure_series_labels().position(legend).background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// Figures of a LinCov run in the manner of thesis Figs. 8.3-8.5, against time from PDI with the
+/// phase changes marked:
+/// * 3σ magnitudes of the true dispersion, the true navigation error and the filter's covariance
+///   (position relative to the site, velocity, attitude), over the whole flight (the coast, with
+///   the altimeter's first data, included) and from shortly before PDI to touchdown (Fig. 8.3);
+/// * their LVLH components, position relative to the site and velocity, from shortly before PDI
+///   (Fig. 8.4), the dispersion with and, when `untriggered` is given, without the PDI trigger;
+/// * the ΔV dispersion and the ΔV estimate's error (Fig. 8.5), with and without the trigger;
+/// * the position dispersion with and without the trigger.
+#[allow(clippy::too_many_lines)]
+pub fn lincov_plots(
+    l: &covariance::LinCov,
+    untriggered: Option<&covariance::LinCov>,
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
+    use covariance::engine::Cov3;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let t_pdi = l.t_pdi_s;
+    let window = |l: &covariance::LinCov| -> Vec<covariance::Record> {
+        l.records.iter().filter(|r| r.t_s >= l.t_pdi_s - 300.0).cloned().collect()
+    };
+    let recs = window(l);
+    let ur = untriggered.map(window);
+    let mag = |c: &Cov3| 3.0 * (c[0][0] + c[1][1] + c[2][2]).max(0.0).sqrt();
+    let comp = |c: &Cov3, i: usize| 3.0 * c[i][i].max(0.0).sqrt();
+    // Each run against its own PDI time.
+    let series_of = |l: &covariance::LinCov, recs: &[covariance::Record], f: &dyn Fn(&covariance::Record) -> f64| {
+        recs.iter().map(|r| (r.t_s - l.t_pdi_s, f(r))).collect::<Vec<(f64, f64)>>()
+    };
+    let mut marks: Vec<(f64, &str)> = vec![(0.0, "PDI")];
+    let mut last = Phase::Braking;
+    for r in &recs {
+        if r.phase != last {
+            let name = match r.phase {
+                Phase::PitchUp => "pitch-up",
+                Phase::Approach => "approach",
+                Phase::TerminalDescent => "terminal",
+                _ => "",
+            };
+            if !name.is_empty() {
+                marks.push((r.t_s - t_pdi, name));
+            }
+            last = r.phase;
+        }
+    }
+    let x_label = "time from PDI [s]";
+    let mut out = Vec::new();
+    type Pick = fn(&covariance::Record) -> [&Cov3; 3];
+    let figs: [(&str, &str, &'static str, Pick, f64); 3] = [
+        (
+            "lincov_position.svg",
+            "Position relative to the site: 3σ magnitude",
+            "3σ [m]",
+            |r| [&r.d_true_rel, &r.p_true_rel, &r.p_hat_rel],
+            1.0,
+        ),
+        (
+            "lincov_velocity.svg",
+            "Velocity: 3σ magnitude",
+            "3σ [m/s]",
+            |r| [&r.d_true_vel, &r.p_true_vel, &r.p_hat_vel],
+            1.0,
+        ),
+        (
+            "lincov_attitude.svg",
+            "Attitude: 3σ magnitude",
+            "3σ [arcsec]",
+            |r| [&r.d_true_att, &r.p_true_att, &r.p_hat_att],
+            1.0 / interfaces::constants::ARCSEC_RAD,
+        ),
+    ];
+    for (file, title, unit, pick, k) in figs {
+        let curves = |recs: &[covariance::Record]| {
+            vec![
+                Curve::solid("true dispersion", series_of(l, recs, &|r| mag(pick(r)[0]) * k), RED),
+                Curve::solid("navigation error (true)", series_of(l, recs, &|r| mag(pick(r)[1]) * k), BLUE),
+                Curve::dashed("navigation error (filter)", series_of(l, recs, &|r| mag(pick(r)[2]) * k), GREEN),
+            ]
+        };
+        let p = dir.join(file);
+        log_panels(
+            &p,
+            title,
+            x_label,
+            &[
+                Panel { caption: "whole flight", y_label: unit, curves: curves(&l.records) },
+                Panel { caption: "from PDI to touchdown", y_label: unit, curves: curves(&recs) },
+            ],
+            &marks,
+        )?;
+        out.push(p);
+    }
+    let colors = [RED, BLUE, GREEN];
+    type PickLvlh = fn(&covariance::Record) -> [Cov3; 2];
+    // File, title, the solid curves' blocks, the dashed curves' blocks from the same run (`None`:
+    // the solid ones' from the run without the trigger), and the curves' names.
+    type LvlhFig = (&'static str, &'static str, PickLvlh, Option<PickLvlh>, [[&'static str; 3]; 2]);
+    let lvlh: [LvlhFig; 2] = [
+        (
+            "lincov_dispersion_lvlh.svg",
+            "True dispersion, LVLH components, 3σ",
+            |r| [r.d_true_rel, r.d_true_vel],
+            None,
+            [
+                ["downrange", "crossrange", "altitude"],
+                ["downrange, no trigger", "crossrange, no trigger", "altitude, no trigger"],
+            ],
+        ),
+        (
+            "lincov_nav_error_lvlh.svg",
+            "Navigation error, LVLH components, 3σ",
+            |r| [r.p_true_rel, r.p_true_vel],
+            Some(|r| [r.p_hat_rel, r.p_hat_vel]),
+            [["downrange", "crossrange", "altitude"], ["downrange, filter", "crossrange, filter", "altitude, filter"]],
+        ),
+    ];
+    for (file, title, pick, dashed, names) in lvlh {
+        let mut panels = Vec::new();
+        for (b, (caption, unit)) in
+            [("position relative to the site", "3σ [m]"), ("velocity", "3σ [m/s]")].into_iter().enumerate()
+        {
+            let mut curves = Vec::new();
+            for i in 0..3 {
+                curves.push(Curve::solid(names[0][i], series_of(l, &recs, &|r| comp(&pick(r)[b], i)), colors[i]));
+                if let Some(second) = dashed {
+                    curves.push(Curve::dashed(
+                        names[1][i],
+                        series_of(l, &recs, &|r| comp(&second(r)[b], i)),
+                        colors[i],
+                    ));
+                } else if let (Some(u), Some(ur)) = (untriggered, &ur) {
+                    curves.push(Curve::dashed(names[1][i], series_of(u, ur, &|r| comp(&pick(r)[b], i)), colors[i]));
+                }
+            }
+            panels.push(Panel { caption, y_label: unit, curves });
+        }
+        let p = dir.join(file);
+        log_panels(&p, title, x_label, &panels, &marks)?;
+        out.push(p);
+    }
+    let p = dir.join("lincov_delta_v.svg");
+    let dv = |r: &covariance::Record| 3.0 * r.dv_true_var.max(0.0).sqrt();
+    let mut curves = vec![
+        Curve::solid("ΔV dispersion (trigger)", series_of(l, &recs, &dv), RED),
+        Curve::solid("ΔV estimate error", series_of(l, &recs, &|r| 3.0 * r.dv_nav_err_var.max(0.0).sqrt()), BLUE),
+    ];
+    if let (Some(u), Some(ur)) = (untriggered, &ur) {
+        curves.push(Curve::dashed("ΔV dispersion (no trigger)", series_of(u, ur, &dv), MAGENTA));
+    }
+    log_panels(&p, "ΔV: 3σ", x_label, &[Panel { caption: "", y_label: "3σ [m/s]", curves }], &marks)?;
+    out.push(p);
+    if let (Some(u), Some(ur)) = (untriggered, &ur) {
+        let p = dir.join("lincov_trigger.svg");
+        let curves = vec![
+            Curve::solid("range trigger (shaped)", series_of(l, &recs, &|r| mag(&r.d_true_rel)), RED),
+            Curve::dashed("time trigger", series_of(u, ur, &|r| mag(&r.d_true_rel)), BLUE),
+        ];
+        log_panels(
+            &p,
+            "Position dispersion relative to the site with and without the PDI trigger, 3σ magnitude",
+            x_label,
+            &[Panel { caption: "", y_label: "3σ [m]", curves }],
+            &marks,
+        )?;
+        out.push(p);
+    }
+    Ok(out)
+}
+
+/// Figures of a campaign against LinCov: each run's navigation error per axis (thin lines, at
+/// most `max_runs` of them) with the LinCov ±3σ of the true navigation error and the filter's own
+/// ±3σ (the campaign's mean), and each run's position dispersion with the LinCov ±3σ of the true
+/// dispersion; over the whole flight and over the last 200 s.
+pub fn campaign_plots(
+    l: &covariance::LinCov,
+    runs: &[analysis::mc::CampaignRun],
+    max_runs: usize,
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
+    use covariance::engine::Cov3;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let t_end = l.records.last().map_or(0.0, |r| r.t_s);
+    let s3 = |c: &Cov3, i: usize| 3.0 * c[i][i].max(0.0).sqrt();
+    let axes = ["downrange", "crossrange", "altitude"];
+    let body = ["x", "y", "z"];
+    type Pick = fn(&covariance::Record) -> Cov3;
+    /// File stem, title, unit, scale, index into the Point arrays, LinCov block, axis, whether a
+    /// dispersion.
+    type Fig<'a> = (String, String, &'a str, f64, usize, Pick, usize, bool);
+    let mut figs: Vec<Fig> = Vec::new();
+    for i in 0..3 {
+        figs.push((
+            format!("mc_nav_position_{}", axes[i]),
+            format!("Position navigation error, {}", axes[i]),
+            "m",
+            1.0,
+            i,
+            |r| r.p_true_pos,
+            i,
+            false,
+        ));
+        figs.push((
+            format!("mc_nav_velocity_{}", axes[i]),
+            format!("Velocity navigation error, {}", axes[i]),
+            "m/s",
+            1.0,
+            3 + i,
+            |r| r.p_true_vel,
+            i,
+            false,
+        ));
+        figs.push((
+            format!("mc_nav_attitude_{}", body[i]),
+            format!("Attitude navigation error, body {}", body[i]),
+            "arcsec",
+            1.0 / interfaces::constants::ARCSEC_RAD,
+            6 + i,
+            |r| r.p_true_att,
+            i,
+            false,
+        ));
+        figs.push((
+            format!("mc_dispersion_position_{}", axes[i]),
+            format!("True position dispersion, {}", axes[i]),
+            "m",
+            1.0,
+            i,
+            |r| r.d_true_pos,
+            i,
+            true,
+        ));
+    }
+    let mut out = Vec::new();
+    for (stem, title, unit, k, idx, pick, ax, disp) in figs {
+        for (suffix, t0, label) in [("", f64::NEG_INFINITY, "whole flight"), ("_final", t_end - 200.0, "last 200 s")] {
+            let mut series = Vec::new();
+            for r in runs.iter().take(max_runs) {
+                let pts: Vec<(f64, f64)> = r
+                    .grid
+                    .iter()
+                    .flatten()
+                    .filter(|p| p.t_s >= t0)
+                    .map(|p| (p.t_s, k * if disp { p.dispersion[idx] } else { p.nav_error[idx] }))
+                    .filter(|(_, y)| y.is_finite())
+                    .collect();
+                series.push(Series { name: "", points: pts, color: RGBColor(150, 150, 150) });
+            }
+            let lin: Vec<(f64, f64)> =
+                l.records.iter().filter(|r| r.t_s >= t0).map(|r| (r.t_s, k * s3(&pick(r), ax))).collect();
+            series.push(Series { name: "LinCov +3σ", points: lin.clone(), color: RED });
+            series.push(Series {
+                name: "LinCov −3σ", points: lin.iter().map(|&(t, y)| (t, -y)).collect(), color: RED
+            });
+            if !disp {
+                // The filter's own 3σ, averaged over the runs at each grid time.
+                let n_grid = runs.iter().map(|r| r.grid.len()).max().unwrap_or(0);
+                let mut fs = Vec::new();
+                for g in 0..n_grid {
+                    let vals: Vec<(f64, f64)> = runs
+                        .iter()
+                        .filter_map(|r| r.grid.get(g).copied().flatten())
+                        .map(|p| (p.t_s, p.filter_sigma[idx]))
+                        .collect();
+                    if let Some(&(t, _)) = vals.first()
+                        && t >= t0
+                    {
+                        let m = vals.iter().map(|v| v.1).sum::<f64>() / vals.len() as f64;
+                        fs.push((t, 3.0 * k * m));
+                    }
+                }
+                series.push(Series { name: "filter +3σ", points: fs.clone(), color: BLUE });
+                series.push(Series {
+                    name: "filter −3σ",
+                    points: fs.iter().map(|&(t, y)| (t, -y)).collect(),
+                    color: BLUE,
+                });
+            }
+            let p = dir.join(format!("{stem}{suffix}.svg"));
+            line_plot(
+                &p,
+                &format!("{title} ({label}, {} runs)", runs.len().min(max_runs)),
+                "time [s]",
+                unit,
+                &series,
+                &[],
+            )?;
+            out.push(p);
+        }
+    }
+    Ok(out)
+}
