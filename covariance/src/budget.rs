@@ -81,7 +81,7 @@ pub fn budget(s: &interfaces::scenario::Scenario, opts: &Options) -> Result<Budg
 /// [`budget`], or with `share` false every group a run of its own (the benchmark's baseline).
 pub fn budget_with(s: &interfaces::scenario::Scenario, opts: &Options, share: bool) -> Result<Budget> {
     let tape = if share {
-        Some(Tape::record(s, &Options { split_noise: true, sources: Sources::all(), ..*opts })?)
+        Some(Tape::record(s, &Options { numerics: opts.numerics.split(), sources: Sources::all(), ..*opts })?)
     } else {
         None
     };

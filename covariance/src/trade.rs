@@ -2,7 +2,7 @@
 //! scenario variations, in parallel, each reduced to the numbers the thesis tabulates.
 
 use crate::engine::{
-    Event, LinCov, Options, Tape, run, same_error_levels, same_map_noise, shares_reference, widen_windows,
+    Event, LinCov, Numerics, Options, Tape, run, same_error_levels, same_map_noise, shares_reference, widen_windows,
 };
 use anyhow::{Context, Result, bail};
 use interfaces::scenario::{PdiTrigger, Scenario};
@@ -347,9 +347,12 @@ pub fn run_study_with(
     let sharing: Vec<&Case> =
         cs.iter().filter(|c| share && shares_reference(&reference, &c.scenario).is_ok()).collect();
     // Maps with each kind of noise apart if a sharing case has other white-noise levels.
-    let split_noise = opts.split_noise || sharing.iter().any(|c| !same_map_noise(&reference, &c.scenario));
+    let split_noise = opts.numerics.split_noise || sharing.iter().any(|c| !same_map_noise(&reference, &c.scenario));
     let tape = if sharing.len() > 1 {
-        Some(Tape::record(&reference, &Options { split_noise, ..*opts }).context("recording the shared reference")?)
+        Some(
+            Tape::record(&reference, &Options { numerics: Numerics { split_noise, ..opts.numerics }, ..*opts })
+                .context("recording the shared reference")?,
+        )
     } else {
         None
     };

@@ -16,7 +16,7 @@
 use crate::Vec3;
 use crate::gnc::Gnc;
 use crate::guidance::GuidanceCmd;
-use crate::nav::{Filter, ImuData, IntervalState};
+use crate::nav::{Estimate, Filter, ImuData, IntervalState};
 use crate::trigger::Range;
 use interfaces::conventions::TimeNs;
 use interfaces::msgs::{Phase, Sensor};
@@ -102,10 +102,12 @@ pub trait Observer {
     /// propagation and `gnc` before its step.
     fn frame_start(&mut self, _time: TimeNs, _filter: &Filter, _gnc: &Gnc<'_>) {}
 
-    /// The frame's propagation: the IMU data the filter propagates on (after the input checks:
-    /// the last good sample when this one was refused), in `steps` equal steps over `elapsed_ns`
-    /// (one step per frame; more only to bridge a gap). Not called for the first frame.
-    fn propagation(&mut self, _imu: &ImuData, _steps: u64, _elapsed_ns: u64) {}
+    /// One step of the frame's propagation (one per frame; more only to bridge a gap; none for
+    /// the first frame), after the gyro correction and before the state is propagated: the IMU
+    /// data the filter propagates on (after the input checks: the last good sample when this
+    /// one was refused), the estimate it propagates from (its body rate the corrected gyro) and
+    /// the step \[ns\].
+    fn propagation_step(&mut self, _imu: &ImuData, _from: &Estimate, _step_ns: u64) {}
 
     /// A covariance epoch: `filter` carries the interval's accumulated transition and noise,
     /// just before `P ← Φ P Φᵀ + Q`.

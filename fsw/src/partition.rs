@@ -558,13 +558,11 @@ impl<'r> Partition<'r> {
         imu.engine_on = Vec3::from(self.last_cmd.thrust_accel_body_m_s2).norm() > 0.0;
         let elapsed_ns = prev.map_or(0, |l| now.0 - l.0);
         let steps = gap_frames.min(MAX_GAP_FRAMES);
-        if steps > 0 {
-            obs.propagation(&imu, steps, elapsed_ns);
-        }
         let epoch_ns = frame_ns.saturating_mul(u64::from(self.cfg.covariance_divider));
         for i in 0..steps {
             let step_ns = elapsed_ns * (i + 1) / steps - elapsed_ns * i / steps;
             self.filter.gyro_correction(&imu.omega_raw);
+            obs.propagation_step(&imu, &self.filter.x, step_ns);
             self.filter.propagate_frame(&imu, step_ns as f64 * 1e-9);
             let before = self.propagated_ns / epoch_ns;
             self.propagated_ns = self.propagated_ns.saturating_add(step_ns);

@@ -304,6 +304,24 @@ impl Plant {
         R_MOON_M * self.x.r_mci.cross(&s).norm().atan2(self.x.r_mci.dot(&s))
     }
 
+    /// Whether the altimeter measures against the site's terrain now (the error model's rule on
+    /// the true range: [`ErrorSpec::altimeter_site_relative`]).
+    pub fn altimeter_site_relative(&self) -> bool {
+        self.spec.altimeter_site_relative(self.range_to_site_m())
+    }
+
+    /// Whether the TRN sees the near map's error now (the error model's rule on the true range:
+    /// [`ErrorSpec::near_map`]).
+    pub fn near_map(&self) -> bool {
+        self.spec.near_map(self.range_to_site_m())
+    }
+
+    /// The local axes (east, north, up; MCI) the map errors are drawn in: at the true site's
+    /// position at t = 0.
+    pub fn map_axes(&self) -> Mat3 {
+        enu_axes(&self.site.r_mci(0.0).normalize())
+    }
+
     fn due(&self, i: usize) -> bool {
         self.k.is_multiple_of(self.periods[i])
     }
@@ -329,17 +347,13 @@ impl Plant {
             let sigma = self.spec.altimeter_noise_m(alt);
             let eta = if noisy { self.rng_alt.normal() * sigma } else { 0.0 };
             let e = &self.errors;
-            let near = self.range_to_site_m() < self.spec.altimeter_near_site_range_m;
+            let near = self.altimeter_site_relative();
             let terr = if near { e.terrain_near_m } else { e.terrain.value.x };
             let value = sensors::altimeter(&x, &site, near, e.alt_scale.value.x, e.alt_bias.value.x, terr, eta);
             f.altimeter_m = Sample { present: true, time, value };
         }
         if self.due(2) && self.spec.trn_window.contains(alt) {
-            let map = if self.range_to_site_m() > self.spec.map_switch_range_m {
-                self.errors.map_far_mci
-            } else {
-                self.errors.map_near_mci
-            };
+            let map = if self.near_map() { self.errors.map_near_mci } else { self.errors.map_far_mci };
             let eta = if noisy { self.rng_trn.normal3() * self.spec.trn.noise } else { Vec3::zeros() };
             let z = sensors::trn(&x, &self.site.r_mci(t_s), &map, &self.errors.trn.params(), &eta);
             f.trn_body_m = Sample { present: true, time, value: z.into() };

@@ -3,6 +3,7 @@
 //! thesis uses to validate it; C_A stays positive semi-definite (asserted inside the run at every
 //! covariance epoch, `Options::check_psd`).
 
+use covariance::engine::Numerics;
 use covariance::engine::{Event, PSD_TOL};
 use covariance::{Options, run};
 
@@ -19,9 +20,12 @@ fn baseline_lincov_matches_the_flight_software_and_the_shaping_property() {
     eprintln!("P̂ vs fsw: {d:.3e}; min scaled eigenvalue at events {:.3e}", l.min_rel_eigenvalue);
     // 1. P̂ equals the flight software's covariance along the whole trajectory (every diagonal
     //    element wherever the covariance changes: each epoch, update and model reset, ~6,000
-    //    points). The replay's P̂ and the flight software run the same code on the same schedule
-    //    at the same estimates; 1e-6 is the bound, round-off differences are ~1e-10.
-    assert!(d < 1e-6, "P̂ differs from the flight software's by {d:.3e}");
+    //    points). The recording listens to the flight software (`fsw::observe`): the replay
+    //    restores the flight filter's own interval state before each epoch, switch and update
+    //    and applies the flight's own Jacobians and noise, so it makes the same floating-point
+    //    operations on the same operands and the two are equal exactly. Any difference means
+    //    the replay no longer runs the flight's arithmetic.
+    assert_eq!(d, 0.0, "P̂ differs from the flight software's by {d:.3e}");
     // 2. Right after the great-circle-triggered PDI the estimated range is exactly the trigger
     //    value, so the true downrange position dispersion relative to the site is the downrange
     //    relative navigation error (thesis section 8.2). 1 %: the trigger's gradient is along the
@@ -114,7 +118,8 @@ fn split_noise_recording_serves_every_source_selection() {
     use covariance::sources::{Group, Sources};
     let s = sim::scenario::baseline();
     let opts = Options::default();
-    let tape = covariance::Tape::record(&s, &Options { split_noise: true, ..opts }).expect("the reference records");
+    let tape = covariance::Tape::record(&s, &Options { numerics: opts.numerics.split(), ..opts })
+        .expect("the reference records");
     let full = run(&s, &opts).expect("default run");
     let all = tape.replay_sources(&s, Sources::all()).expect("replay");
     let d = max_var_diff_of_full(&all, &full, &full);
@@ -425,7 +430,8 @@ fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
     s.time.max_flight_time_s = 2701.0;
     let initial = Options { sources: Sources::only(Group::Initial), ..Options::default() };
     let held = run(&s, &initial).expect("initial only");
-    let exact = run(&s, &Options { hold_coast: false, ..initial }).expect("initial only, frame by frame");
+    let exact = run(&s, &Options { numerics: Numerics { hold_coast: false, ..initial.numerics }, ..initial })
+        .expect("initial only, frame by frame");
     let at_2700 = |l: &covariance::LinCov| {
         l.records.iter().rev().find(|r| r.t_s <= 2700.0).cloned().expect("a record before the altimeter")
     };
@@ -619,7 +625,8 @@ fn replayed_cases_equal_their_own_runs() {
     let tape = covariance::Tape::record(&base, &opts).expect("the base reference records");
     // The maps composed in order on the recording thread and applied at once, against the tape
     // (maps composed in parallel, steps replayed after the flight): the same bit for bit.
-    let own = run(&base, &Options { sequential: true, ..opts }).expect("base run");
+    let own =
+        run(&base, &Options { numerics: Numerics { sequential: true, ..opts.numerics }, ..opts }).expect("base run");
     assert_eq!(tape.replay(&base).expect("base replay"), own, "the base replayed differs from its run");
     // And the default run: the steps streamed to a replay thread as the maps arrive.
     assert_eq!(run(&base, &opts).expect("streamed run"), own, "the streamed run differs from the in-order one");
@@ -751,7 +758,8 @@ fn error_level_cases_share_one_recording() {
     for (study, bound, picks) in picks {
         let all = cases(study, &base, t_pdi).unwrap();
         let reference = shared_reference(&base, &all);
-        let tape = covariance::Tape::record(&reference, &Options { split_noise: true, ..opts }).expect("records");
+        let tape = covariance::Tape::record(&reference, &Options { numerics: opts.numerics.split(), ..opts })
+            .expect("records");
         for c in &all {
             assert!(tape.compatible(&c.scenario).is_ok(), "case {:?} does not share the reference", c.params);
         }
@@ -793,9 +801,11 @@ fn held_maps_equal_frame_by_frame_linearization() {
     let s = sim::scenario::baseline();
     let base = Options { check_psd_every_s: None, ..Options::default() };
     let held = run(&s, &base).expect("default run");
-    let exact = run(&s, &Options { hold_coast: false, held_cycles: 0, ..base }).expect("frame by frame");
+    let exact = run(&s, &Options { numerics: Numerics::frame_by_frame(), ..base }).expect("frame by frame");
     let d = held.max_rel_difference(&exact).expect("same records");
-    let coarse = run(&s, &Options { held_cycles: 10, braking_cycles: 0, ..base }).expect("ten cycles held");
+    let coarse =
+        run(&s, &Options { numerics: Numerics { held_cycles: 10, braking_cycles: 0, ..base.numerics }, ..base })
+            .expect("ten cycles held");
     let dc = coarse.max_rel_difference(&exact).expect("same records");
     eprintln!("held vs frame by frame: {d:.3e}; every powered phase held ten cycles at a time: {dc:.3e}");
     assert!(d < 1e-3, "held maps differ from frame by frame by {d:.3e}");

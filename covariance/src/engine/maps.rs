@@ -2,55 +2,68 @@
 //! ([`pre_map`]), the composable frame map ([`Frame`]), the interval's accumulator ([`Acc`]), the jobs
 //! an interval collects ([`Job`], [`Interval`]) and the held coast blocks ([`Block`]).
 
-use super::*;
+use crate::engine::noise::{FastQ, NOISE_KINDS, NW};
+use crate::engine::replay::MapOp;
+use crate::layout::{H, LOCAL_TO_AUG, N, NA, aug_to_local, loc};
+use crate::lin::{self, LocalRows};
+use fsw::nav::{Estimate, ImuData, MarkovModel, frame_transition_blocks, idx};
+use interfaces::conventions::TimeNs;
+use interfaces::errmodel::ErrorParams;
+use interfaces::{Mat3, Vec3};
+use nalgebra::{SMatrix, SVector};
+use sim::dynamics::{StepInputs, TruthState};
 
 /// The accumulated map of the current covariance interval.
-pub(super) struct Acc {
+pub(crate) struct Acc {
     /// Fast rows over the local vector at the interval start.
-    pub(super) phi: LocalRows<{ loc::NF }>,
+    pub(crate) phi: LocalRows<{ loc::NF }>,
     /// Fast white-noise covariance accumulated over the interval (per noise kind, or one).
-    pub(super) q: Vec<FastQ>,
+    pub(crate) q: Vec<FastQ>,
     /// Diagonal factors of the slow states (sites excepted).
-    pub(super) slow: Vec<f64>,
+    pub(crate) slow: Vec<f64>,
     /// Accumulated rotations of the truth and estimated sites.
-    pub(super) rot_t: Mat3,
-    pub(super) rot_h: Mat3,
+    pub(crate) rot_t: Mat3,
+    pub(crate) rot_h: Mat3,
     /// A frame map held over consecutive coast frames, their count, and the inputs of the latest
     /// of them (its map is evaluated when the run of frames is composed).
-    pub(super) held: Option<(Box<Frame>, u32, Option<PreInputs>)>,
+    pub(crate) held: Option<(Box<Frame>, u32, Option<PreInputs>)>,
 }
 
 /// What [`pre_map`] needs for one frame.
 #[derive(Clone)]
-pub(super) struct PreInputs {
-    pub(super) x_prev: TruthState,
-    pub(super) cmd_prev: interfaces::msgs::ActuatorCmd,
+pub(crate) struct PreInputs {
+    pub(crate) x_prev: TruthState,
+    pub(crate) cmd_prev: interfaces::msgs::ActuatorCmd,
     /// Where the previous frame's command is linearized (shared: a run of held coast frames
     /// keeps the same command Jacobian).
-    pub(super) cmd_at: std::sync::Arc<CmdPoint>,
-    pub(super) x_now: TruthState,
-    pub(super) nav_prev: Estimate,
-    pub(super) imu: ImuData,
+    pub(crate) cmd_at: std::sync::Arc<CmdPoint>,
+    pub(crate) x_now: TruthState,
+    /// The estimate before the frame.
+    pub(crate) nav_prev: Estimate,
+    /// The estimate the filter propagated the frame from: `nav_prev` with its rate the
+    /// corrected gyro (the flight's, as its observer was told).
+    pub(crate) nav_from: Estimate,
+    pub(crate) imu: ImuData,
     /// In powered flight (the frame may be held with its neighbours between guidance steps).
-    pub(super) powered: bool,
+    pub(crate) powered: bool,
 }
 
 /// The flight software's state after one frame, at which the command Jacobian of that frame is
 /// evaluated when a frame map needs it: by the task that composes the map, not on the recording
 /// thread, and at most once (a run of held frames shares one point).
-pub(super) struct CmdPoint {
-    pub(super) at: Option<(fsw::gnc::Gnc<'static>, Estimate, TimeNs)>,
+pub(crate) struct CmdPoint {
+    pub(crate) at: Option<(fsw::gnc::Gnc<'static>, Estimate, TimeNs)>,
     /// Boxed: most points (powered frames not linearized) never evaluate it.
     jac: std::sync::OnceLock<Box<LocalRows<6>>>,
 }
 
 impl CmdPoint {
     /// Before the first frame: no command yet.
-    pub(super) fn none() -> CmdPoint {
+    pub(crate) fn none() -> CmdPoint {
         CmdPoint { at: None, jac: std::sync::OnceLock::new() }
     }
 
-    pub(super) fn new(gnc: &fsw::gnc::Gnc<'static>, nav: &Estimate, now: TimeNs) -> CmdPoint {
+    pub(crate) fn new(gnc: &fsw::gnc::Gnc<'static>, nav: &Estimate, now: TimeNs) -> CmdPoint {
         CmdPoint { at: Some((gnc.clone(), *nav, now)), jac: std::sync::OnceLock::new() }
     }
 
@@ -65,20 +78,20 @@ impl CmdPoint {
 
 /// The fixed context of the frame maps.
 #[derive(Clone, Copy)]
-pub(super) struct FrameCtx {
-    pub(super) vehicle: sim::dynamics::Vehicle,
-    pub(super) model: MarkovModel,
-    pub(super) dt: f64,
-    pub(super) w: [f64; NW],
-    pub(super) rz: Mat3,
+pub(crate) struct FrameCtx {
+    pub(crate) vehicle: sim::dynamics::Vehicle,
+    pub(crate) model: MarkovModel,
+    pub(crate) dt: f64,
+    pub(crate) w: [f64; NW],
+    pub(crate) rz: Mat3,
     /// Frames per guidance cycle when powered cycles are held, else 0.
-    pub(super) cycle: usize,
-    /// The most guidance cycles one held map spans ([`Options::held_cycles`]).
-    pub(super) block: usize,
+    pub(crate) cycle: usize,
+    /// The most guidance cycles one held map spans ([`Numerics::held_cycles`](crate::engine::Numerics::held_cycles)).
+    pub(crate) block: usize,
     /// Counts the context's changes (held coast intervals share a map only within one).
-    pub(super) version: u32,
-    /// The noise of each group apart ([`Options::split_noise`]).
-    pub(super) split: bool,
+    pub(crate) version: u32,
+    /// The noise of each group apart ([`Numerics::split_noise`](crate::engine::Numerics::split_noise)).
+    pub(crate) split: bool,
 }
 
 impl FrameCtx {
@@ -87,14 +100,14 @@ impl FrameCtx {
         if self.split { NOISE_KINDS.len() } else { 1 }
     }
 
-    pub(super) fn frame(&self, i: &PreInputs) -> Box<Frame> {
+    pub(crate) fn frame(&self, i: &PreInputs) -> Box<Frame> {
         let pm = pre_map(
             &self.vehicle,
             &i.x_prev,
             &i.cmd_prev,
             i.cmd_at.jacobian(),
             &i.x_now,
-            &i.nav_prev,
+            (&i.nav_prev, &i.nav_from),
             &i.imu,
             &self.model,
             self.dt,
@@ -107,18 +120,18 @@ impl FrameCtx {
 /// the local vector, the coupled states' per-frame factors (the estimated site rotates by `rot`),
 /// the other navigation parameters' factors, and the white noise added.
 #[derive(Clone)]
-pub(super) struct Frame {
-    pub(super) a: SMatrix<f64, { loc::NF }, { loc::NF }>,
-    pub(super) b: SMatrix<f64, { loc::NF }, { loc::NCP }>,
-    pub(super) dc: [f64; loc::NCP],
-    pub(super) decay: SVector<f64, { fsw::nav::NP }>,
-    pub(super) rot: Mat3,
+pub(crate) struct Frame {
+    pub(crate) a: SMatrix<f64, { loc::NF }, { loc::NF }>,
+    pub(crate) b: SMatrix<f64, { loc::NF }, { loc::NCP }>,
+    pub(crate) dc: [f64; loc::NCP],
+    pub(crate) decay: SVector<f64, { fsw::nav::NP }>,
+    pub(crate) rot: Mat3,
     /// Per noise kind, or one (the sum).
-    pub(super) q: Vec<FastQ>,
+    pub(crate) q: Vec<FastQ>,
 }
 
 impl Frame {
-    pub(super) fn new(pm: &PreMap, w: &[f64; NW], rz: &Mat3, split: bool) -> Frame {
+    pub(crate) fn new(pm: &PreMap, w: &[f64; NW], rz: &Mat3, split: bool) -> Frame {
         let mut dc = [1.0; loc::NCP];
         for (c, f) in dc.iter_mut().enumerate() {
             let a = LOCAL_TO_AUG[loc::NF + c];
@@ -148,7 +161,7 @@ impl Frame {
     }
 
     /// `self` then `y`.
-    pub(super) fn then(&self, y: &Frame) -> Box<Frame> {
+    pub(crate) fn then(&self, y: &Frame) -> Box<Frame> {
         let mut z = Box::new(self.clone());
         self.then_into(y, &mut z);
         z
@@ -187,7 +200,7 @@ impl Frame {
     }
 
     /// The mean of two frame maps.
-    pub(super) fn mean(&self, o: &Frame) -> Box<Frame> {
+    pub(crate) fn mean(&self, o: &Frame) -> Box<Frame> {
         let mut dc = [1.0; loc::NCP];
         for (c, f) in dc.iter_mut().enumerate() {
             *f = 0.5 * (self.dc[c] + o.dc[c]);
@@ -203,7 +216,7 @@ impl Frame {
     }
 
     /// `n` identical frames (binary powering: the powers of one map commute).
-    pub(super) fn power(self: Box<Frame>, mut n: u32) -> Box<Frame> {
+    pub(crate) fn power(self: Box<Frame>, mut n: u32) -> Box<Frame> {
         let mut base = self;
         // Scratch: every field is overwritten before it is read.
         let mut tmp = base.clone();
@@ -230,7 +243,7 @@ impl Frame {
 
 impl Acc {
     /// With `kinds` kinds of noise kept apart (1: their sum).
-    pub(super) fn new(kinds: usize) -> Acc {
+    pub(crate) fn new(kinds: usize) -> Acc {
         let mut phi = LocalRows::<{ loc::NF }>::zeros();
         for i in 0..loc::NF {
             phi[(i, i)] = 1.0;
@@ -248,7 +261,7 @@ impl Acc {
     /// Holds the map of a coast frame: the first of a run of frames is linearized now, the last
     /// when the run is composed; the run is the power of their mean (second-order accurate in the
     /// map's drift over the run).
-    pub(super) fn hold(&mut self, ctx: &FrameCtx, inputs: PreInputs) {
+    pub(crate) fn hold(&mut self, ctx: &FrameCtx, inputs: PreInputs) {
         match &mut self.held {
             Some((_, n, last)) => {
                 *n += 1;
@@ -269,13 +282,13 @@ impl Acc {
     }
 
     /// The interval's map as it stands (held frames composed).
-    pub(super) fn map(&mut self, ctx: &FrameCtx) -> MapOp {
+    pub(crate) fn map(&mut self, ctx: &FrameCtx) -> MapOp {
         self.materialize(ctx);
         MapOp::new(self.phi, self.q.clone(), self.slow.clone(), self.rot_t, self.rot_h)
     }
 
     /// Composes one frame given directly.
-    pub(super) fn apply_frame(&mut self, f: &Frame) {
+    pub(crate) fn apply_frame(&mut self, f: &Frame) {
         self.compose(f);
         self.slow_frame(&f.decay, &f.rot);
     }
@@ -311,7 +324,7 @@ impl Acc {
 
     /// Composes the fast rows of a frame map `f` (over the local vector now) and the white
     /// noise it adds to the fast states.
-    pub(super) fn compose(&mut self, f: &Frame) {
+    pub(crate) fn compose(&mut self, f: &Frame) {
         self.phi = self.to_start(&f.a, &f.b);
         for (sq, fq) in self.q.iter_mut().zip(&f.q) {
             let w = crate::mm::mul(&f.a, sq).transpose();
@@ -324,7 +337,7 @@ impl Acc {
     /// Composes a guidance step: the held guidance's six rows become `g` (over the local vector
     /// now); every other row is the identity's, and no noise is added. The same map as
     /// [`Acc::compose`] with the identity's other rows, computed on the six rows only.
-    pub(super) fn guidance(&mut self, g: &LocalRows<6>) {
+    pub(crate) fn guidance(&mut self, g: &LocalRows<6>) {
         const NF: usize = loc::NF;
         const G: usize = loc::M_GA;
         let g_ff: SMatrix<f64, 6, NF> = crate::mm::columns(g, 0);
@@ -359,56 +372,76 @@ impl Acc {
     }
 }
 
-/// The IMU data the partition derives from a sensor frame (increments over the frame divided by
-/// it; the engine state is the last command's).
-pub(super) fn imu_of(f: &SensorFrame, dt: f64, engine_on: bool) -> ImuData {
-    ImuData {
-        omega_raw: Vec3::from(f.imu.value.delta_theta_body_rad) / dt,
-        accel_raw: Vec3::from(f.imu.value.delta_v_body_m_s) / dt,
-        engine_on,
-    }
-}
-
 /// The per-frame map of frame `k−1 → k` before the flight software's measurement updates.
-pub(super) struct PreMap {
-    pub(super) m: LocalRows<{ loc::NF }>,
+pub(crate) struct PreMap {
+    pub(crate) m: LocalRows<{ loc::NF }>,
     gamma: SMatrix<f64, { loc::NF }, NW>,
     nav_decay: SVector<f64, { fsw::nav::NP }>,
 }
 
-/// Builds the pre-update map of one frame.
-#[allow(clippy::too_many_lines)]
-pub(super) fn pre_map(
+/// The local vector extended by the frame's white noise inputs (the columns of a frame's rows).
+const NU: usize = loc::NL + NW;
+/// Rows over the local vector and the noise inputs.
+type U<const R: usize> = SMatrix<f64, R, NU>;
+// Noise columns in U.
+const W_THR: usize = loc::NL;
+const W_TRQ: usize = loc::NL + 3;
+const W_V: usize = loc::NL + 6;
+const W_W: usize = loc::NL + 9;
+const W_ARW: usize = loc::NL + 12;
+const W_VRW: usize = loc::NL + 15;
+
+/// Builds the pre-update map of one frame: the truth's RK4 step under the previous command, the
+/// IMU increments it produces, the filter's gyro correction and propagation on them
+/// (`nav_prev`: the estimate before the frame; `nav_from`: the one the filter propagated from,
+/// its rate corrected).
+pub(crate) fn pre_map(
     vehicle: &sim::dynamics::Vehicle,
     x_prev: &TruthState,
     cmd_prev: &interfaces::msgs::ActuatorCmd,
     s_prev: &LocalRows<6>,
     x_now: &TruthState,
-    nav_prev: &Estimate,
+    (nav_prev, nav_from): (&Estimate, &Estimate),
     imu: &ImuData,
     model: &MarkovModel,
     dt: f64,
 ) -> PreMap {
-    use sim::linear::{col, row};
-    const NU: usize = loc::NL + NW;
-    type U<const R: usize> = SMatrix<f64, R, NU>;
-    let thrust_cmd = Vec3::from(cmd_prev.thrust_accel_body_m_s2);
-    let firing = thrust_cmd.norm() > 0.0;
-    let inputs = StepInputs::ideal(thrust_cmd, Vec3::from(cmd_prev.torque_body_n_m));
-    let (_, j) = sim::linear::rk4_step_with_jacobian(vehicle, x_prev, &inputs, dt);
-    // Noise columns in U.
-    const W_THR: usize = loc::NL;
-    const W_TRQ: usize = loc::NL + 3;
-    const W_V: usize = loc::NL + 6;
-    const W_W: usize = loc::NL + 9;
-    const W_ARW: usize = loc::NL + 12;
-    const W_VRW: usize = loc::NL + 15;
     // The command of the previous frame.
     let mut cmd = U::<6>::zeros();
     cmd.fixed_columns_mut::<{ loc::NL }>(0).copy_from(s_prev);
     let a_cmd = cmd.fixed_rows::<3>(0).into_owned();
     let torque = cmd.fixed_rows::<3>(3).into_owned();
-    // Truth.
+    let tr = truth_rows(vehicle, x_prev, cmd_prev, &a_cmd, &torque, dt);
+    let dth = delta_theta_rows(x_prev, x_now, &tr, dt);
+    let dvel = delta_v_rows(cmd_prev, &a_cmd, dt);
+    let (n1, d) = nav_rows(nav_prev, nav_from, imu, &dth, &dvel, model, dt);
+    // Assemble the fast rows.
+    let mut full = U::<{ loc::NF }>::zeros();
+    full.fixed_rows_mut::<13>(loc::T_POS).copy_from(&tr);
+    full.fixed_rows_mut::<13>(loc::H_POS).copy_from(&n1.fixed_rows::<13>(idx::POS));
+    for k in 0..6 {
+        full[(loc::M_GA + k, loc::M_GA + k)] = 1.0;
+    }
+    full.fixed_rows_mut::<3>(loc::M_CMD).copy_from(&a_cmd);
+    PreMap { m: crate::mm::columns(&full, 0), gamma: crate::mm::columns(&full, loc::NL), nav_decay: d }
+}
+
+/// The truth's rows: the plant's RK4 step (its exact tangent map) under the previous command
+/// (rows `a_cmd`, `torque` over the local vector), with the thrust and torque errors, the
+/// gravity disturbance and the white accelerations.
+fn truth_rows(
+    vehicle: &sim::dynamics::Vehicle,
+    x_prev: &TruthState,
+    cmd_prev: &interfaces::msgs::ActuatorCmd,
+    a_cmd: &U<3>,
+    torque: &U<3>,
+    dt: f64,
+) -> U<13> {
+    use sim::linear::col;
+    let thrust_cmd = Vec3::from(cmd_prev.thrust_accel_body_m_s2);
+    let firing = thrust_cmd.norm() > 0.0;
+    let inputs = StepInputs::ideal(thrust_cmd, Vec3::from(cmd_prev.torque_body_n_m));
+    let (_, j) = sim::linear::rk4_step_with_jacobian(vehicle, x_prev, &inputs, dt);
     let mut tr = U::<13>::zeros();
     for k in 0..13 {
         tr.set_column(loc::T_POS + k, &j.fixed_view::<13, 1>(0, col::STATE + k));
@@ -440,7 +473,13 @@ pub(super) fn pre_map(
             tr[(r, W_W + k)] += j[(r, col::W_W + k)];
         }
     }
-    // IMU: Δθ from the attitudes before and after, through the gyro errors.
+    tr
+}
+
+/// The gyro's Δθ from the attitudes before and after the frame (the truth's rows `tr`), through
+/// the gyro errors, with the angle random walk.
+fn delta_theta_rows(x_prev: &TruthState, x_now: &TruthState, tr: &U<13>, dt: f64) -> U<3> {
+    use sim::linear::row;
     let z = ErrorParams::ZERO;
     let f_dth = |q0: &interfaces::Quat, q1: &interfaces::Quat, xi: &ErrorParams| {
         SMatrix::<f64, 3, 1>::from(sim::sensors::imu_delta_theta(q0, q1, xi, dt, &Vec3::zeros()))
@@ -461,7 +500,17 @@ pub(super) fn pre_map(
             dth[(r, loc::T_GYRO + k)] += dxi[(r, k)];
         }
     }
-    // Δv from the true thrust acceleration through the accelerometer errors.
+    dth
+}
+
+/// The accelerometer's Δv from the true thrust acceleration (the commanded one's rows `a_cmd`
+/// through the thrust errors and noise), through the accelerometer errors, with the velocity
+/// random walk.
+fn delta_v_rows(cmd_prev: &interfaces::msgs::ActuatorCmd, a_cmd: &U<3>, dt: f64) -> U<3> {
+    let z = ErrorParams::ZERO;
+    let thrust_cmd = Vec3::from(cmd_prev.thrust_accel_body_m_s2);
+    let firing = thrust_cmd.norm() > 0.0;
+    let inputs = StepInputs::ideal(thrust_cmd, Vec3::from(cmd_prev.torque_body_n_m));
     let mk_inputs =
         |c: &Vec3, xi: &ErrorParams| StepInputs { thrust_errors: *xi, ..StepInputs::ideal(*c, Vec3::zeros()) };
     let a_thr =
@@ -493,7 +542,22 @@ pub(super) fn pre_map(
     for k in 0..3 {
         dvel[(k, W_VRW + k)] += 1.0;
     }
-    // Gyro correction: ω̂ = e⁻¹(Δθ/Δt, ξ̂_gyro).
+    dvel
+}
+
+/// The navigation core's rows after the frame: the gyro correction `ω̂ = e⁻¹(Δθ/Δt, ξ̂_gyro)`
+/// linearized (the flight's function differentiated), then the filter's frame transition from
+/// the estimate it propagated from, with the accelerometer's Δv through the propagation; and the
+/// parameters' decay factors.
+fn nav_rows(
+    nav_prev: &Estimate,
+    nav_from: &Estimate,
+    imu: &ImuData,
+    dth: &U<3>,
+    dvel: &U<3>,
+    model: &MarkovModel,
+    dt: f64,
+) -> (U<16>, SVector<f64, { fsw::nav::NP }>) {
     let rem = |w: &Vec3, xi: &ErrorParams| SMatrix::<f64, 3, 1>::from(interfaces::errmodel::remove_errors(w, xi));
     let rz = lin::d3(|w| rem(w, &nav_prev.gyro), &imu.omega_raw, 1e-7);
     let rxi = interfaces::errmodel::remove_errors_xi(&imu.omega_raw, &nav_prev.gyro);
@@ -503,12 +567,9 @@ pub(super) fn pre_map(
             om[(r, loc::H_GYRO + k)] += rxi[(r, k)];
         }
     }
-    // Filter propagation from the corrected estimate.
-    let mut xc = *nav_prev;
-    xc.omega = interfaces::errmodel::remove_errors(&imu.omega_raw, &nav_prev.gyro);
-    let (a, b, d) = frame_transition_blocks(&xc, imu, model, dt);
+    let (a, b, d) = frame_transition_blocks(nav_from, imu, model, dt);
     let a = a.dense();
-    let pa = lin::propagation_accel_jacobian(&xc, imu, model, dt);
+    let pa = lin::propagation_accel_jacobian(nav_from, imu, model, dt);
     // Navigation core before the frame, with the rate replaced by the correction.
     // n1 = A n0 with n0 the unit rows of the core states and the corrected rate's rows: A's
     // columns placed at the local columns, plus A's rate columns times the rate's rows.
@@ -535,21 +596,13 @@ pub(super) fn pre_map(
     }
     let pa16 = pa.fixed_rows::<16>(0).into_owned();
     n1 += pa16 * dvel * (1.0 / dt);
-    // Assemble the fast rows.
-    let mut full = U::<{ loc::NF }>::zeros();
-    full.fixed_rows_mut::<13>(loc::T_POS).copy_from(&tr);
-    full.fixed_rows_mut::<13>(loc::H_POS).copy_from(&n1.fixed_rows::<13>(idx::POS));
-    for k in 0..6 {
-        full[(loc::M_GA + k, loc::M_GA + k)] = 1.0;
-    }
-    full.fixed_rows_mut::<3>(loc::M_CMD).copy_from(&a_cmd);
-    PreMap { m: crate::mm::columns(&full, 0), gamma: crate::mm::columns(&full, loc::NL), nav_decay: d }
+    (n1, d)
 }
 
 /// What enters a covariance interval's map, in order: a frame linearized on its own, a coast
 /// frame whose map is held (see [`Acc::hold`]), a guidance step (rows of the held guidance over
 /// the local vector). The maps are composed from these when the interval ends.
-pub(super) enum Job {
+pub(crate) enum Job {
     Frame(Box<PreInputs>),
     /// A run of `n` held coast frames: the inputs of its first and (if `n > 1`) its last.
     Hold {
@@ -563,20 +616,20 @@ pub(super) enum Job {
 /// The current covariance interval's jobs and the frame-map context they are composed in (it
 /// changes only between intervals: at the filter's terrain switch, right after a flush).
 #[derive(Default)]
-pub(super) struct Interval {
-    pub(super) jobs: Vec<Job>,
-    pub(super) ctx: Option<FrameCtx>,
+pub(crate) struct Interval {
+    pub(crate) jobs: Vec<Job>,
+    pub(crate) ctx: Option<FrameCtx>,
 }
 
 impl Interval {
-    pub(super) fn push(&mut self, job: Job, ctx: &FrameCtx) {
+    pub(crate) fn push(&mut self, job: Job, ctx: &FrameCtx) {
         self.jobs.push(job);
         self.ctx = Some(*ctx);
     }
 
     /// Adds a held coast frame: it extends the latest run of held frames, if that is the latest
     /// job, or starts one (only a run's first and last frames are linearized).
-    pub(super) fn hold(&mut self, inputs: PreInputs, ctx: &FrameCtx) {
+    pub(crate) fn hold(&mut self, inputs: PreInputs, ctx: &FrameCtx) {
         if let Some(Job::Hold { last, n, .. }) = self.jobs.last_mut() {
             *n += 1;
             match last {
@@ -591,7 +644,7 @@ impl Interval {
 
     /// The length of the interval's one run of held coast frames and its context, if that is all
     /// the interval is (a candidate for a [`Block`]).
-    pub(super) fn held_key(&self) -> Option<(u32, u32)> {
+    pub(crate) fn held_key(&self) -> Option<(u32, u32)> {
         match (self.jobs.as_slice(), &self.ctx) {
             ([Job::Hold { n, .. }], Some(ctx)) => Some((*n, ctx.version)),
             _ => None,
@@ -600,13 +653,13 @@ impl Interval {
 
     /// Whether the latest job holds a coast map (the next coast frame reuses its command
     /// Jacobian).
-    pub(super) fn holding(&self) -> bool {
+    pub(crate) fn holding(&self) -> bool {
         matches!(self.jobs.last(), Some(Job::Hold { .. }))
     }
 
     /// The interval's map, composed frame by frame (runs of held coast frames and of held
     /// powered cycles as their powers); `None` if nothing entered the interval.
-    pub(super) fn compose(self) -> Option<MapOp> {
+    pub(crate) fn compose(self) -> Option<MapOp> {
         let ctx = self.ctx?;
         let mut acc = Acc::new(ctx.noise_kinds());
         let jobs = self.jobs;
@@ -656,7 +709,7 @@ impl Interval {
 
 /// How many complete guidance cycles (`cycle` frames, then the guidance step) the jobs start
 /// with (none if `cycle` is 0: powered cycles are not held).
-pub(super) fn held_cycles(jobs: &[Job], cycle: usize) -> usize {
+pub(crate) fn held_cycles(jobs: &[Job], cycle: usize) -> usize {
     if cycle == 0 {
         return 0;
     }
@@ -669,7 +722,7 @@ pub(super) fn held_cycles(jobs: &[Job], cycle: usize) -> usize {
 
 /// The guidance step as a frame map: the held command's rows replaced by the guidance
 /// Jacobian, no time passing.
-pub(super) fn guidance_frame(g: &LocalRows<6>, kinds: usize) -> Frame {
+pub(crate) fn guidance_frame(g: &LocalRows<6>, kinds: usize) -> Frame {
     let mut a = SMatrix::<f64, { loc::NF }, { loc::NF }>::identity();
     let mut b = SMatrix::<f64, { loc::NF }, { loc::NCP }>::zeros();
     for r in 0..6 {
@@ -743,10 +796,7 @@ fn cycles_map(jobs: &[Job], n: usize, ctx: &FrameCtx) -> Box<Frame> {
 /// frames of the same length in the same frame-map context. They all take the middle one's map
 /// (midpoint rule over the block, as over a run of frames), so one map is composed per block.
 #[derive(Default)]
-pub(super) struct Block {
-    pub(super) slots: Vec<usize>,
-    pub(super) ivs: Vec<Interval>,
+pub(crate) struct Block {
+    pub(crate) slots: Vec<usize>,
+    pub(crate) ivs: Vec<Interval>,
 }
-
-/// Intervals of held coast frames per [`Block`] (odd: a block has a middle interval).
-pub(super) const COAST_BLOCK: usize = 5;

@@ -2,10 +2,16 @@
 //! dense reference, the measurement update, covariance shaping at an event, and the
 //! positive semi-definiteness check.
 
-use super::*;
+use crate::engine::noise::FastQ;
+use crate::engine::replay::MapOp;
+use crate::layout::{H, LOCAL_TO_AUG, N, NA, T, loc};
+use crate::lin::LocalRows;
+use fsw::nav::idx;
+use interfaces::{Mat3, Vec3};
+use nalgebra::{DMatrix, SMatrix};
 
 /// `C[i, j] ← f_i f_j C[i, j]` (exactly symmetric: the factor is one product either way).
-pub(super) fn scale_sym(c: &mut DMatrix<f64>, f: &[f64]) {
+pub(crate) fn scale_sym(c: &mut DMatrix<f64>, f: &[f64]) {
     if f.iter().all(|&v| v == 1.0) {
         return;
     }
@@ -66,7 +72,7 @@ fn zt_dense(c: &DMatrix<f64>, phi: &LocalRows<{ loc::NF }>) -> DMatrix<f64> {
 /// (`NA × 35`) gives the new fast columns, `Φ Zᵀ_l + Q` the new fast block; the slow-slow block
 /// is only scaled and rotated. Only the fast block is symmetrized: every other entry is written
 /// from the same operands on both sides.
-pub(super) fn propagate(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
+pub(crate) fn propagate(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
     const NF: usize = loc::NF;
     let (phi, q, slow, rot_t, rot_h) = (&m.phi, &m.q, &m.slow, &m.rot_t, &m.rot_h);
     let fast = &LOCAL_TO_AUG[..NF];
@@ -185,7 +191,7 @@ fn add_noise(out: &mut FastQ, q: &[FastQ], weights: &[f64]) {
 
 /// `C ← Φ C Φᵀ + Q` with the interval's map formed as a full transition matrix (the dense
 /// reference implementation).
-pub(super) fn propagate_dense(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
+pub(crate) fn propagate_dense(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
     let mut phi = DMatrix::<f64>::zeros(NA, NA);
     for a in 0..NA {
         phi[(a, a)] = m.slow[a];
@@ -229,7 +235,7 @@ fn symmetrize(c: &mut DMatrix<f64>) {
 }
 
 /// Zeroes rows and columns `first..first+k` and sets their block to `block`.
-pub(super) fn reset_block(c: &mut DMatrix<f64>, first: usize, k: usize, block: &DMatrix<f64>) {
+pub(crate) fn reset_block(c: &mut DMatrix<f64>, first: usize, k: usize, block: &DMatrix<f64>) {
     for i in first..first + k {
         c.row_mut(i).fill(0.0);
         c.column_mut(i).fill(0.0);
@@ -242,7 +248,7 @@ pub(super) fn reset_block(c: &mut DMatrix<f64>, first: usize, k: usize, block: &
 }
 
 /// Covariance of `W X` for a sparse `W` given as rows of (augmented index, coefficient).
-pub(super) fn quad(c: &DMatrix<f64>, w: &[Vec<(usize, f64)>]) -> DMatrix<f64> {
+pub(crate) fn quad(c: &DMatrix<f64>, w: &[Vec<(usize, f64)>]) -> DMatrix<f64> {
     let n = w.len();
     let mut out = DMatrix::<f64>::zeros(n, n);
     for (i, wi) in w.iter().enumerate() {
@@ -260,7 +266,7 @@ pub(super) fn quad(c: &DMatrix<f64>, w: &[Vec<(usize, f64)>]) -> DMatrix<f64> {
 }
 
 /// Rows `rot · (Σ_k coeff_k · x_{base_k..base_k+3})`.
-pub(super) fn rows3(rot: &Mat3, terms: &[(usize, f64)]) -> Vec<Vec<(usize, f64)>> {
+pub(crate) fn rows3(rot: &Mat3, terms: &[(usize, f64)]) -> Vec<Vec<(usize, f64)>> {
     (0..3)
         .map(|i| {
             let mut row = Vec::new();
@@ -277,7 +283,7 @@ pub(super) fn rows3(rot: &Mat3, terms: &[(usize, f64)]) -> Vec<Vec<(usize, f64)>
         .collect()
 }
 
-pub(super) fn mat3_of(d: &DMatrix<f64>) -> Mat3 {
+pub(crate) fn mat3_of(d: &DMatrix<f64>) -> Mat3 {
     Mat3::from_fn(|i, j| d[(i, j)])
 }
 
@@ -288,7 +294,7 @@ pub(super) fn mat3_of(d: &DMatrix<f64>) -> Mat3 {
 /// `C ← (I + U W) C (I + U W)ᵀ + U R Uᵀ = C + U Yᵀ + Y Uᵀ` with `V = C Wᵀ`, `S = W V + R` and
 /// `Y = V + ½ U S`: a symmetric rank-2m correction of the navigation rows and columns, written
 /// from the same terms on both sides (exactly symmetric).
-pub(super) fn update_ca<const R: usize>(
+pub(crate) fn update_ca<const R: usize>(
     c: &mut DMatrix<f64>,
     k: &SMatrix<f64, N, R>,
     ht: &[(usize, SMatrix<f64, R, 1>)],
@@ -405,7 +411,7 @@ pub fn psd_within(c: &DMatrix<f64>, scale: &[f64], tol: f64) -> bool {
 
 /// Smallest eigenvalue of `c` scaled by the states' natural variances, relative to the largest
 /// scaled diagonal element.
-pub(super) fn min_rel_eig(c: &DMatrix<f64>, scale: &[f64]) -> f64 {
+pub(crate) fn min_rel_eig(c: &DMatrix<f64>, scale: &[f64]) -> f64 {
     let n = c.nrows();
     let s: Vec<f64> = (0..n).map(|i| 1.0 / scale.get(i).copied().unwrap_or(1.0).max(1e-30).sqrt()).collect();
     let cs = DMatrix::<f64>::from_fn(n, n, |i, j| c[(i, j)] * s[i] * s[j]);
@@ -416,7 +422,7 @@ pub(super) fn min_rel_eig(c: &DMatrix<f64>, scale: &[f64]) -> f64 {
 /// Covariance shaping at an event whose condition `kᵀ x = 0` has the rate `kᵀ ẋ` (Eqs. 6.1-6.11,
 /// β = 0): the dispersions at the dispersed event time, `C − u kᵀC − Ck uᵀ + u uᵀ (kᵀCk)` with
 /// `u = ẋ / kᵀẋ`, and the 1σ time slip `√(kᵀCk) / |kᵀẋ|`; `None` if the condition does not move.
-pub(super) fn shape(c: &DMatrix<f64>, kv: &[(usize, f64)], xd: &[(usize, f64)]) -> Option<(DMatrix<f64>, f64)> {
+pub(crate) fn shape(c: &DMatrix<f64>, kv: &[(usize, f64)], xd: &[(usize, f64)]) -> Option<(DMatrix<f64>, f64)> {
     let kvm = sparse_col(kv);
     let xdm = sparse_col(xd);
     let kxf = (kvm.transpose() * &xdm)[(0, 0)];
@@ -438,6 +444,6 @@ fn sparse_col(v: &[(usize, f64)]) -> DMatrix<f64> {
     m
 }
 
-pub(super) fn dense_entries(m: &DMatrix<f64>) -> Vec<(usize, f64)> {
+pub(crate) fn dense_entries(m: &DMatrix<f64>) -> Vec<(usize, f64)> {
     m.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(i, v)| (i, *v)).collect()
 }

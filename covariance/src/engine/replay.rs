@@ -1,23 +1,44 @@
 //! The covariance steps along a reference ([`Op`]) and the replay that applies them with one
 //! case's error levels ([`Replay`]), and the records it makes.
 
-use super::*;
+use crate::engine::noise::{FastQ, NOISE_KINDS, kind_weights};
+use crate::engine::options::Options;
+use crate::engine::propagate::{
+    PSD_TOL, mat3_of, min_rel_eig, propagate, propagate_dense, psd_within, quad, reset_block, rows3, scale_sym, shape,
+    update_ca,
+};
+use crate::engine::records::{Event, LandingBlocks, Record, to_cov3};
+use crate::layout::{H, M, N, NA, T, loc};
+use crate::lin::LocalRows;
+use crate::sources::Group;
+use anyhow::{Result, bail};
+use fsw::nav::{Filter, IntervalState, MarkovModel, idx};
+use fsw::partition::{PartitionConfig, initial_covariance};
+use harness::initial_estimate;
+use interfaces::Mat3;
+use interfaces::conventions::{TimeNs, lvlh_to_mci, omega_moon_mci};
+use interfaces::errspec::ErrorSpec;
+use interfaces::msgs::{Phase, Sensor};
+use interfaces::scenario::{PdiTrigger, Scenario};
+use nalgebra::{DMatrix, SMatrix, SVector};
+use sim::dynamics::TruthState;
+use sim::processes::Markov3;
 
 /// One covariance interval's map as the replay applies it (see [`propagate`]).
-pub(super) struct MapOp {
-    pub(super) phi: LocalRows<{ loc::NF }>,
+pub(crate) struct MapOp {
+    pub(crate) phi: LocalRows<{ loc::NF }>,
     /// Per noise kind, or one (the sum).
-    pub(super) q: Vec<FastQ>,
-    pub(super) slow: Vec<f64>,
-    pub(super) rot_t: Mat3,
-    pub(super) rot_h: Mat3,
+    pub(crate) q: Vec<FastQ>,
+    pub(crate) slow: Vec<f64>,
+    pub(crate) rot_t: Mat3,
+    pub(crate) rot_h: Mat3,
     /// The nonzero entries of `phi` by local column, (column, rows), if they are few enough for
     /// the sparse product to be the cheaper (the coast's maps: about a tenth of the entries).
-    pub(super) sparse: Option<Vec<(usize, Vec<usize>)>>,
+    pub(crate) sparse: Option<Vec<(usize, Vec<usize>)>>,
 }
 
 impl MapOp {
-    pub(super) fn new(phi: LocalRows<{ loc::NF }>, q: Vec<FastQ>, slow: Vec<f64>, rot_t: Mat3, rot_h: Mat3) -> MapOp {
+    pub(crate) fn new(phi: LocalRows<{ loc::NF }>, q: Vec<FastQ>, slow: Vec<f64>, rot_t: Mat3, rot_h: Mat3) -> MapOp {
         let nnz = phi.iter().filter(|v| **v != 0.0).count();
         // An axpy per nonzero against the blocked product of the dense rows: the sparse form
         // wins below about a quarter of the entries.
@@ -34,22 +55,22 @@ impl MapOp {
 /// A measurement the flight software used on the reference: its sensor, frame, filter
 /// sensitivity (`dim × N`, column-major), truth sensitivity and the altitude its noise level
 /// depends on.
-pub(super) struct UpdateOp {
-    pub(super) sensor: Sensor,
-    pub(super) frame: u64,
+pub(crate) struct UpdateOp {
+    pub(crate) sensor: Sensor,
+    pub(crate) frame: u64,
     /// The plant's altitude when it sampled the sensor (its operating window is on the truth).
-    pub(super) plant_alt_m: f64,
-    pub(super) dim: usize,
-    pub(super) h: Vec<f64>,
-    pub(super) ht: Vec<(usize, [f64; 3])>,
-    pub(super) alt_m: f64,
+    pub(crate) plant_alt_m: f64,
+    pub(crate) dim: usize,
+    pub(crate) h: Vec<f64>,
+    pub(crate) ht: Vec<(usize, [f64; 3])>,
+    pub(crate) alt_m: f64,
 }
 
 impl UpdateOp {
     /// Whether the plant of a case with error model `spec` and sample periods `periods` makes
     /// this sample: a sensor of a longer period, or of a narrower altitude window, samples a
     /// subset of the recorded frames.
-    pub(super) fn sampled_by(&self, spec: &ErrorSpec, periods: &[u64; 4]) -> bool {
+    pub(crate) fn sampled_by(&self, spec: &ErrorSpec, periods: &[u64; 4]) -> bool {
         let window = match self.sensor {
             Sensor::Altimeter => Some(spec.altimeter_window),
             Sensor::Trn => Some(spec.trn_window),
@@ -61,32 +82,25 @@ impl UpdateOp {
     }
 }
 
-/// Where a measurement was sampled: the plant's frame and altitude.
-#[derive(Clone, Copy)]
-pub(super) struct SampleAt {
-    pub(super) frame: u64,
-    pub(super) plant_alt_m: f64,
-}
-
 /// A sparse augmented vector: (index, value).
 type Sparse = Vec<(usize, f64)>;
 
 /// A record: its time, phase, event, the reference truth (for the local frame), and at contact
 /// the landing frame and the contact shaping vectors (Eq. 6.9).
-pub(super) struct RecordOp {
-    pub(super) now: TimeNs,
-    pub(super) phase: Phase,
-    pub(super) event: Option<Event>,
-    pub(super) truth: TruthState,
-    pub(super) lf: Option<Mat3>,
-    pub(super) contact: Option<(Sparse, Sparse)>,
+pub(crate) struct RecordOp {
+    pub(crate) now: TimeNs,
+    pub(crate) phase: Phase,
+    pub(crate) event: Option<Event>,
+    pub(crate) truth: TruthState,
+    pub(crate) lf: Option<Mat3>,
+    pub(crate) contact: Option<(Sparse, Sparse)>,
 }
 
 /// One step of the covariance arithmetic along the reference, in the order the run makes it.
 /// Everything that depends on the reference trajectory (maps, sensitivities, schedule, event
 /// geometry) is in the step; everything that depends on the error levels (initial covariances,
 /// noise, Markov variances, gains) is the replay's.
-pub(super) enum Op {
+pub(crate) enum Op {
     /// `C ← Φ C Φᵀ + Q` with the interval's map (shared by a block of held coast intervals).
     Map(std::sync::Arc<MapOp>),
     /// The plant's parameter processes advanced over `dt` seconds and `ds` metres of surface.
@@ -97,10 +111,13 @@ pub(super) enum Op {
     TruthMapReset(Mat3),
     /// The filter switched to the near-site terrain model.
     NavTerrainReset,
-    /// The filter switched to the near map (local axes at its site).
-    NavMapReset(Mat3),
-    /// The onboard filter's interval accumulators and estimate as they stood.
+    /// The filter switched to the near map (local axes at its estimated site).
+    NavMapReset,
+    /// The onboard filter's interval accumulators and estimate as the flight filter's stood.
     PhatSync(Box<IntervalState>),
+    /// The onboard covariance's pending rate rows written (the flight's gate refused a
+    /// measurement after computing its innovation covariance).
+    PhatFlush,
     /// The onboard covariance propagated over the interval.
     PhatPropagate,
     /// The flight software's onboard covariance diagonal as it reported it at this point (the
@@ -123,29 +140,29 @@ pub(super) enum Op {
 /// The covariance arithmetic of one LinCov run on a reference: its own error levels, `C_A`, the
 /// onboard covariance `P̂` and what it reports.
 #[derive(Clone)]
-pub(super) struct Replay {
-    pub(super) spec: ErrorSpec,
-    pub(super) opts: Options,
-    pub(super) c: DMatrix<f64>,
-    pub(super) phat: Filter,
+pub(crate) struct Replay {
+    pub(crate) spec: ErrorSpec,
+    pub(crate) opts: Options,
+    pub(crate) c: DMatrix<f64>,
+    pub(crate) phat: Filter,
     psd_scale: Vec<f64>,
     markov: MarkovModel,
-    pub(super) periods: [u64; 4],
-    pub(super) shape: bool,
-    pub(super) records: Vec<Record>,
-    pub(super) pdi_sigma: f64,
-    pub(super) shaped: bool,
-    pub(super) min_eig: f64,
+    pub(crate) periods: [u64; 4],
+    pub(crate) shape: bool,
+    pub(crate) records: Vec<Record>,
+    pub(crate) pdi_sigma: f64,
+    pub(crate) shaped: bool,
+    pub(crate) min_eig: f64,
     /// Largest relative difference of the onboard covariance's diagonal from the flight
     /// software's at the recorded check points ([`Op::PhatCheck`]).
-    pub(super) phat_vs_fsw: f64,
+    pub(crate) phat_vs_fsw: f64,
     /// The weights of the maps' noise kinds with [`Options::split_noise`] ([`kind_weights`]),
     /// else one (the maps' noise is weighted already).
-    pub(super) q_weights: Vec<f64>,
+    pub(crate) q_weights: Vec<f64>,
 }
 
 impl Replay {
-    pub(super) fn new(s: &Scenario, opts: &Options, dt: f64) -> Replay {
+    pub(crate) fn new(s: &Scenario, opts: &Options, dt: f64) -> Replay {
         let cfg = PartitionConfig::from_scenario(s);
         let spec = ErrorSpec::from_scenario(s);
         let src = opts.sources;
@@ -183,7 +200,7 @@ impl Replay {
             min_eig: f64::INFINITY,
             phat_vs_fsw: 0.0,
             // A run's own maps are at its own levels (a tape sets the recorded ones').
-            q_weights: if opts.split_noise {
+            q_weights: if opts.numerics.split_noise {
                 kind_weights(&spec, src, &spec, dt).unwrap_or_else(|| vec![0.0; NOISE_KINDS.len()])
             } else {
                 vec![1.0]
@@ -191,69 +208,22 @@ impl Replay {
         }
     }
 
-    #[allow(clippy::too_many_lines)]
-    pub(super) fn apply(&mut self, op: &Op) -> Result<()> {
-        let src = self.opts.sources;
-        let spec = &self.spec;
-        let c = &mut self.c;
+    /// Applies one step.
+    pub(crate) fn apply(&mut self, op: &Op) -> Result<()> {
         match op {
             Op::Map(m) => {
-                if self.opts.dense {
-                    propagate_dense(c, m, &self.q_weights);
+                if self.opts.numerics.dense {
+                    propagate_dense(&mut self.c, m, &self.q_weights);
                 } else {
-                    propagate(c, m, &self.q_weights);
+                    propagate(&mut self.c, m, &self.q_weights);
                 }
             }
-            Op::ParamStep { dt, ds, truth_near_site } => {
-                // Truth parameter j: the plant's process for the same specification the filter's
-                // model holds. The maps are constants; so is the near-site terrain bias once the
-                // plant uses it.
-                let mut f = [1.0; NA];
-                let mut add = [0.0; NA];
-                for j in 0..fsw::nav::NP {
-                    let a = T + fsw::nav::NC + j;
-                    let Some(m) = self.markov.spec(j) else { continue };
-                    let corr = sim::plant::corr(m.corr);
-                    let near_terrain = *truth_near_site && a - T == idx::TERRAIN;
-                    if matches!(corr, sim::processes::Correlation::Constant)
-                        || (idx::MAP..idx::MAP + 3).contains(&(a - T))
-                        || near_terrain
-                    {
-                        continue;
-                    }
-                    let phi = Markov3::phi(corr, *dt, *ds);
-                    f[a] = phi;
-                    add[a] = m.sigma * m.sigma * (1.0 - phi * phi) * src.factor(Group::of_state(a - T));
-                }
-                // Scaled by f_i f_j (exactly symmetric), then the new variance.
-                scale_sym(c, &f);
-                for a in 0..NA {
-                    c[(a, a)] += add[a];
-                }
-            }
-            Op::TruthTerrainReset => {
-                let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
-                let v = s_t * s_t * src.factor(Group::Altimeter);
-                reset_block(c, T + idx::TERRAIN, 1, &DMatrix::from_element(1, 1, v));
-            }
-            Op::TruthMapReset(e) => {
-                let [hh, vv] = spec.map_near_m;
-                let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
-                let f = src.factor(Group::Trn);
-                reset_block(c, T + idx::MAP, 3, &DMatrix::from_fn(3, 3, |i, j| cov[(i, j)] * f));
-            }
-            Op::NavTerrainReset => {
-                let s_t = spec.terrain.sigma * spec.terrain_near_fraction;
-                self.phat.reset_terrain(s_t * s_t);
-                reset_block(c, H + idx::TERRAIN, 1, &DMatrix::zeros(1, 1));
-            }
-            Op::NavMapReset(e) => {
-                let [hh, vv] = spec.map_near_m;
-                let cov = e * Mat3::from_diagonal(&Vec3::new(hh * hh, hh * hh, vv * vv)) * e.transpose();
-                self.phat.reset_map(&cov);
-                reset_block(c, H + idx::MAP, 3, &DMatrix::zeros(3, 3));
-            }
+            Op::ParamStep { dt, ds, truth_near_site } => self.param_step(*dt, *ds, *truth_near_site),
+            Op::TruthTerrainReset | Op::TruthMapReset(_) | Op::NavTerrainReset | Op::NavMapReset => self.reset(op),
             Op::PhatSync(st) => self.phat.restore_interval_state(st),
+            Op::PhatFlush => {
+                let _ = self.phat.covariance();
+            }
             Op::PhatPropagate => self.phat.propagate_covariance(),
             Op::PhatCheck(fsw_diag) => {
                 let p = self.phat.diagonal();
@@ -262,37 +232,13 @@ impl Replay {
                     self.phat_vs_fsw = self.phat_vs_fsw.max(rel);
                 }
             }
-            Op::Update(u) => {
-                // The case's own schedule and windows.
-                if !u.sampled_by(&self.spec, &self.periods) {
-                    return Ok(());
-                }
-                // The flight software's own rule, on the case's own onboard covariance: an
-                // altimeter sample whose model is ambiguous (near the terrain switch range) is not
-                // used. The recording keeps the samples its own filter skipped by this rule.
-                if u.sensor == Sensor::Altimeter
-                    && fsw::partition::altimeter_model_ambiguous(&self.phat.x, &self.phat.p, spec)
-                {
-                    return Ok(());
-                }
-                let (sig, group) = match u.sensor {
-                    Sensor::StarTracker => (spec.star_tracker_noise_rad, Group::StarTracker),
-                    Sensor::Altimeter => (spec.altimeter_noise_m(u.alt_m), Group::Altimeter),
-                    Sensor::Trn => (spec.trn.noise, Group::Trn),
-                    Sensor::Velocimeter => (spec.velocimeter.noise, Group::Velocimeter),
-                    Sensor::Imu => return Ok(()),
-                };
-                match u.dim {
-                    1 => self.update::<1>(u, sig, group),
-                    _ => self.update::<3>(u, sig, group),
-                }
-            }
+            Op::Update(u) => self.measurement(u),
             Op::Pdi { kv, xd } => {
                 if self.shape
                     && !kv.is_empty()
-                    && let Some((shaped, sigma)) = shape(c, kv, xd)
+                    && let Some((shaped, sigma)) = shape(&self.c, kv, xd)
                 {
-                    *c = shaped;
+                    self.c = shaped;
                     self.pdi_sigma = sigma;
                     self.shaped = true;
                 }
@@ -300,29 +246,115 @@ impl Replay {
             Op::Record(r) => {
                 let rec = match &r.contact {
                     Some((kv, xd)) => {
-                        let ct = shape(c, kv, xd).map_or_else(|| c.clone(), |(ct, _)| ct);
-                        record(&ct, &mut self.phat, r.now, r.phase, r.event, &r.truth, r.lf.as_ref())
+                        let ct = shape(&self.c, kv, xd).map_or_else(|| self.c.clone(), |(ct, _)| ct);
+                        record(&ct, &mut self.phat, r)
                     }
-                    None => record(c, &mut self.phat, r.now, r.phase, r.event, &r.truth, r.lf.as_ref()),
+                    None => record(&self.c, &mut self.phat, r),
                 };
                 self.records.push(rec);
             }
             Op::Psd(now) => {
-                if !psd_within(c, &self.psd_scale, PSD_TOL) {
+                if !psd_within(&self.c, &self.psd_scale, PSD_TOL) {
                     bail!(
                         "C_A lost positive semi-definiteness at t = {:.1} s (min scaled eigenvalue {:.3e})",
                         now.as_secs_f64(),
-                        min_rel_eig(c, &self.psd_scale)
+                        min_rel_eig(&self.c, &self.psd_scale)
                     );
                 }
             }
-            Op::MinEig => self.min_eig = self.min_eig.min(min_rel_eig(c, &self.psd_scale)),
+            Op::MinEig => self.min_eig = self.min_eig.min(min_rel_eig(&self.c, &self.psd_scale)),
             Op::MapSlot(i) => bail!("map {i} of the recording was never composed"),
         }
         Ok(())
     }
 
-    pub(super) fn update<const R: usize>(&mut self, u: &UpdateOp, sig: f64, group: Group) {
+    /// The plant's parameter processes over `dt` seconds and `ds` metres of surface. Truth
+    /// parameter j: the plant's process for the same specification the filter's model holds. The
+    /// maps are constants; so is the near-site terrain bias once the plant uses it.
+    fn param_step(&mut self, dt: f64, ds: f64, truth_near_site: bool) {
+        let src = self.opts.sources;
+        let mut f = [1.0; NA];
+        let mut add = [0.0; NA];
+        for j in 0..fsw::nav::NP {
+            let a = T + fsw::nav::NC + j;
+            let Some(m) = self.markov.spec(j) else { continue };
+            let corr = sim::plant::corr(m.corr);
+            let near_terrain = truth_near_site && a - T == idx::TERRAIN;
+            if matches!(corr, sim::processes::Correlation::Constant)
+                || (idx::MAP..idx::MAP + 3).contains(&(a - T))
+                || near_terrain
+            {
+                continue;
+            }
+            let phi = Markov3::phi(corr, dt, ds);
+            f[a] = phi;
+            add[a] = m.sigma * m.sigma * (1.0 - phi * phi) * src.factor(Group::of_state(a - T));
+        }
+        // Scaled by f_i f_j (exactly symmetric), then the new variance.
+        scale_sym(&mut self.c, &f);
+        for a in 0..NA {
+            self.c[(a, a)] += add[a];
+        }
+    }
+
+    /// A model switch: the plant's (the truth's terrain or map state restarts at the case's
+    /// near-site level) or the filter's (the onboard filter switches by its own code; the
+    /// navigation state's dispersion restarts at zero).
+    fn reset(&mut self, op: &Op) {
+        let src = self.opts.sources;
+        let spec = &self.spec;
+        let c = &mut self.c;
+        match op {
+            Op::TruthTerrainReset => {
+                let v = spec.near_terrain_variance() * src.factor(Group::Altimeter);
+                reset_block(c, T + idx::TERRAIN, 1, &DMatrix::from_element(1, 1, v));
+            }
+            Op::TruthMapReset(e) => {
+                let cov = spec.near_map_covariance(e);
+                let f = src.factor(Group::Trn);
+                reset_block(c, T + idx::MAP, 3, &DMatrix::from_fn(3, 3, |i, j| cov[(i, j)] * f));
+            }
+            Op::NavTerrainReset => {
+                self.phat.enter_near_site_terrain();
+                reset_block(c, H + idx::TERRAIN, 1, &DMatrix::zeros(1, 1));
+            }
+            Op::NavMapReset => {
+                self.phat.enter_near_map();
+                reset_block(c, H + idx::MAP, 3, &DMatrix::zeros(3, 3));
+            }
+            _ => {}
+        }
+    }
+
+    /// A measurement the flight software used (or skipped as ambiguous), on the case's own
+    /// schedule, windows and ambiguity rule.
+    fn measurement(&mut self, u: &UpdateOp) {
+        let spec = &self.spec;
+        // The case's own schedule and windows.
+        if !u.sampled_by(spec, &self.periods) {
+            return;
+        }
+        // The flight software's own rule, on the case's own onboard covariance: an altimeter
+        // sample whose model is ambiguous (near the terrain switch range) is not used. The
+        // recording keeps the samples its own filter skipped by this rule.
+        if u.sensor == Sensor::Altimeter && fsw::partition::altimeter_model_ambiguous(&self.phat.x, &self.phat.p, spec)
+        {
+            return;
+        }
+        let (sig, group) = match u.sensor {
+            Sensor::StarTracker => (spec.star_tracker_noise_rad, Group::StarTracker),
+            Sensor::Altimeter => (spec.altimeter_noise_m(u.alt_m), Group::Altimeter),
+            Sensor::Trn => (spec.trn.noise, Group::Trn),
+            Sensor::Velocimeter => (spec.velocimeter.noise, Group::Velocimeter),
+            Sensor::Imu => return,
+        };
+        match u.dim {
+            1 => self.update::<1>(u, sig, group),
+            _ => self.update::<3>(u, sig, group),
+        }
+    }
+
+    pub(crate) fn update<const R: usize>(&mut self, u: &UpdateOp, sig: f64, group: Group) {
         let h = SMatrix::<f64, R, N>::from_column_slice(&u.h);
         let r = SMatrix::<f64, R, R>::identity() * (sig * sig);
         if let Some(kg) = self.phat.kalman_gain(&h, &r) {
@@ -334,16 +366,10 @@ impl Replay {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-pub(super) fn record(
-    c: &DMatrix<f64>,
-    phat: &mut Filter,
-    now: TimeNs,
-    phase: Phase,
-    event: Option<Event>,
-    truth: &TruthState,
-    lf: Option<&Mat3>,
-) -> Record {
+/// The record of `c` and the onboard covariance at the step `r` (in the landing frame too at
+/// touchdown).
+pub(crate) fn record(c: &DMatrix<f64>, phat: &mut Filter, r: &RecordOp) -> Record {
+    let (now, phase, event, truth, lf) = (r.now, r.phase, r.event, &r.truth, r.lf.as_ref());
     let l = lvlh_to_mci(&truth.r_mci, &truth.v_mci).transpose();
     let i3 = Mat3::identity();
     let blk = |terms: &[(usize, f64)], rot: &Mat3| to_cov3(&mat3_of(&quad(c, &rows3(rot, terms))));

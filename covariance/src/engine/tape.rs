@@ -1,6 +1,17 @@
 //! A recorded reference kept for replay ([`Tape`]), and which scenarios can share one.
 
-use super::*;
+use crate::engine::finish;
+use crate::engine::noise::{kind_weights, noise_intensities};
+use crate::engine::options::Options;
+use crate::engine::recording::{Msg, Out, Recorded, Sink, record};
+use crate::engine::records::LinCov;
+use crate::engine::replay::{MapOp, Op, Replay};
+use crate::sources::Sources;
+use anyhow::{Result, bail};
+use fsw::partition::PartitionConfig;
+use interfaces::errspec::ErrorSpec;
+use interfaces::msgs::Sensor;
+use interfaces::scenario::{PdiTrigger, Scenario};
 
 /// Whether `a` and `b` differ at most in the TRN cycle, the sensors' altitude windows and the
 /// PDI trigger (cases that [`Tape::replay_group`] replays together).
@@ -13,7 +24,7 @@ pub fn same_error_levels(a: &Scenario, b: &Scenario) -> bool {
 }
 
 /// Whether `a` and `b` have the same white-noise levels in the frame maps (a recording without
-/// [`Options::split_noise`] serves only its own).
+/// [`Numerics::split_noise`](crate::engine::Numerics::split_noise) serves only its own).
 pub fn same_map_noise(a: &Scenario, b: &Scenario) -> bool {
     let dt = PartitionConfig::from_scenario(a).gnc.frame_ns as f64 * 1e-9;
     noise_intensities(&ErrorSpec::from_scenario(a), Sources::all(), dt)
@@ -119,13 +130,13 @@ pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<()
 /// navigation quality, the gravity disturbance level), in a sensor cycle that is a multiple of
 /// the recorded one or a sensor altitude window within the recorded one (each a subset of the
 /// recorded measurements), or in a time trigger that fires at the recorded PDI frame; recorded
-/// with [`Options::split_noise`], for any error sources. The multi-parameter study's 36 cases
+/// with [`Numerics::split_noise`](crate::engine::Numerics::split_noise), for any error sources. The multi-parameter study's 36 cases
 /// share one reference, the TRN-altitude study's 18 another, the error budget's 10 a third.
 pub struct Tape {
-    pub(super) scenario: Scenario,
-    pub(super) opts: Options,
-    pub(super) ops: Vec<Op>,
-    pub(super) rec: Recorded,
+    pub(crate) scenario: Scenario,
+    pub(crate) opts: Options,
+    pub(crate) ops: Vec<Op>,
+    pub(crate) rec: Recorded,
 }
 
 impl std::fmt::Debug for Tape {
@@ -142,8 +153,8 @@ impl Tape {
     /// Records the reference of `s` with `opts`.
     pub fn record(s: &Scenario, opts: &Options) -> Result<Tape> {
         let (tx, rx) = std::sync::mpsc::channel();
-        let mut sink = Sink::new(Out::Tape { ops: Vec::new() }, Some(tx), opts);
-        let rec = rayon::scope(|sc| record_all(s, opts, &mut sink, sc))?;
+        let mut sink = Sink::new(Out::Tape { ops: Vec::new() }, Some(tx), &opts.numerics);
+        let rec = rayon::scope(|sc| record(s, opts, &mut sink, sc))?;
         let Sink { out: Out::Tape { mut ops }, maps, tx, .. } = sink else { bail!("the tape's sink changed") };
         // The map tasks are done (the scope ended): the channel closes with this last sender.
         drop(tx);
@@ -173,7 +184,7 @@ impl Tape {
         let b = &self.scenario;
         let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
         let (sb, sc) = (ErrorSpec::from_scenario(b), ErrorSpec::from_scenario(s));
-        if self.opts.split_noise {
+        if self.opts.numerics.split_noise {
             if kind_weights(&sc, Sources::all(), &sb, dt).is_none() {
                 return Err("it has white noise of a kind the recording has none of".into());
             }
@@ -198,13 +209,13 @@ impl Tape {
     }
 
     /// The LinCov run of `s` on this reference with only `sources` on in the truth model. A
-    /// recording made with [`Options::split_noise`] serves any sources (the maps are the same
+    /// recording made with [`Numerics::split_noise`](crate::engine::Numerics::split_noise) serves any sources (the maps are the same
     /// and everything else that depends on them is the replay's); another only its own.
     pub fn replay_sources(&self, s: &Scenario, sources: Sources) -> Result<LinCov> {
         if let Err(why) = self.compatible(s) {
             bail!("the scenario cannot be replayed on this reference: {why}");
         }
-        if !self.opts.split_noise && sources != self.opts.sources {
+        if !self.opts.numerics.split_noise && sources != self.opts.sources {
             bail!("this reference's maps carry its own sources' noise: record it with split_noise for others");
         }
         let mut r = self.replayer(s, sources);
@@ -220,7 +231,7 @@ impl Tape {
     fn replayer(&self, s: &Scenario, sources: Sources) -> Replay {
         let dt = PartitionConfig::from_scenario(s).gnc.frame_ns as f64 * 1e-9;
         let mut r = Replay::new(s, &Options { sources, ..self.opts }, dt);
-        if self.opts.split_noise {
+        if self.opts.numerics.split_noise {
             let recorded = ErrorSpec::from_scenario(&self.scenario);
             if let Some(w) = kind_weights(&r.spec, sources, &recorded, dt) {
                 r.q_weights = w;

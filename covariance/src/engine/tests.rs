@@ -1,36 +1,54 @@
 //! The frame maps, the propagation forms and the sensitivities, each against the function or the
 //! dense form it stands for.
 
-use super::*;
-use fsw::nav::{propagate_state, surface_speed};
-use fsw::partition::nav_state;
-use sim::dynamics::rk4_step;
+use crate::engine::maps::{Acc, Frame, FrameCtx, guidance_frame, pre_map};
+use crate::engine::noise::NW;
+use crate::engine::propagate::{PSD_TOL, propagate, propagate_dense, psd_within, update_ca};
+use crate::engine::recording::{TruthParams, truth_sensitivity};
+use crate::layout::{H, LOCAL_TO_AUG, M, N, NA, T, loc};
+use crate::lin::{self, LocalRows};
+use fsw::nav::{Estimate, ImuData, MarkovModel, idx, propagate_state, surface_speed};
+use fsw::partition::{Partition, nav_state};
+use harness::run::PlantLoop;
+use interfaces::conventions::{TimeNs, attitude_error_body};
+use interfaces::errmodel::ErrorParams;
+use interfaces::errspec::ErrorSpec;
+use interfaces::scenario::Scenario;
+use interfaces::{Mat3, Vec3};
+use nalgebra::{DMatrix, SMatrix, SVector};
+use sim::dynamics::{StepInputs, TruthState, rk4_step};
+use sim::plant::Plant;
 
-/// The reference partition and plant flown to frame `k_stop`, with what the frame map of the
-/// next frame needs.
+/// The reference partition and plant flown to frame `k_stop` (the harness's loop), with what
+/// the frame map of the next frame needs.
 struct At {
-    plant: Plant,
+    lp: PlantLoop,
     fsw: Partition<'static>,
     vehicle: sim::dynamics::Vehicle,
     prev_truth: TruthState,
     prev_cmd: interfaces::msgs::ActuatorCmd,
 }
 
+impl At {
+    fn plant(&self) -> &Plant {
+        self.lp.plant()
+    }
+}
+
 fn fly_to(s: &Scenario, k_stop: u64) -> At {
-    let cfg = PartitionConfig::from_scenario(s);
-    let mut plant = Plant::new(s, 0, 0, false);
-    let vehicle = *plant.vehicle();
-    let mut fsw = Partition::new(cfg, harness::initial_estimate(s), None).unwrap();
-    let mut prev_truth = *plant.truth();
+    let mut lp = PlantLoop::noise_free(s);
+    let mut fsw = harness::flight_software(s).unwrap();
+    let vehicle = *lp.plant().vehicle();
+    let mut prev_truth = *lp.plant().truth();
     let mut prev_cmd = interfaces::msgs::ActuatorCmd::default();
     for _ in 0..k_stop {
-        let sf = plant.sensor_frame();
+        let (sf, truth) = lp.next_frame().expect("within the reference");
         let out = fsw.step(&sf);
-        prev_truth = *plant.truth();
+        prev_truth = truth.x;
         prev_cmd = out.cmd;
-        plant.step(&out.cmd);
+        assert!(lp.apply(&truth, &out.cmd, &out.telemetry).is_none(), "the reference ended before the frame");
     }
-    At { plant, fsw, vehicle, prev_truth, prev_cmd }
+    At { lp, fsw, vehicle, prev_truth, prev_cmd }
 }
 
 /// A random-looking but deterministic perturbation of the local vector, scaled per component
@@ -87,7 +105,7 @@ fn frame_from(
     let mut gg = *g;
     gg.a_mci += seg(d, loc::M_GA);
     gg.jerk_mci += seg(d, loc::M_GJ);
-    let c = gnc.command_at(&nav_state(&xh, TimeNs(at.plant.time().0 - (dt * 1e9) as u64)), &gg);
+    let c = gnc.command_at(&nav_state(&xh, TimeNs(at.plant().time().0 - (dt * 1e9) as u64)), &gg);
     let firing = Vec3::from(at.prev_cmd.thrust_accel_body_m_s2).norm() > 0.0;
     let mut tdx = [0.0; 13];
     tdx.copy_from_slice(&d.as_slice()[0..13]);
@@ -406,15 +424,17 @@ fn assert_second_order<const R: usize>(
     }
 }
 
+/// The guidance Jacobian predicts guidance's change to second order, in braking (quadratic
+/// guidance) and terminal descent.
 #[test]
-fn guidance_map_and_truth_measurement_sensitivities_match_their_functions() {
+fn guidance_map_matches_the_guidance_law() {
     let s = sim::scenario::baseline();
     // Braking (quadratic guidance) and terminal descent.
     for t_s in [3450.0, 3950.0] {
         let at = fly_to(&s, (t_s / 0.02) as u64);
         let gnc = at.fsw.gnc().clone();
         let nav = at.fsw.filter().x;
-        let now = TimeNs(at.plant.time().0 - 20_000_000);
+        let now = TimeNs(at.plant().time().0 - 20_000_000);
         let c_prev = gnc.last_thrust_body();
         let g = lin::guidance_jacobian(&gnc, &nav, now, &c_prev);
         let d = perturbation(1.0);
@@ -454,20 +474,11 @@ fn guidance_map_and_truth_measurement_sensitivities_match_their_functions() {
         }
         assert_second_order(&format!("guidance at {t_s} s"), out, |eps| g * dn * eps, 1e-3);
     }
-    // Truth sensitivities of the aiding measurements, at a TRN-window frame.
-    let at = fly_to(&s, (3770.0 / 0.02) as u64);
-    let x = *at.plant.truth();
-    let site = at.plant.site_mci();
-    let tp = TruthParams {
-        site,
-        map: Vec3::zeros(),
-        star: Vec3::zeros(),
-        alt: [0.0; 3],
-        trn: ErrorParams::ZERO,
-        velm: ErrorParams::ZERO,
-    };
-    let d13 = [3.0, -2.0, 1.0, 0.02, -0.01, 0.015, 2e-5, -1e-5, 3e-5, 1e-6, -2e-6, 1e-6, 0.0];
-    let dp = |eps: f64| TruthParams {
+}
+
+/// The truth parameters perturbed by `eps` times a dispersion-sized step.
+fn perturbed_params(site: Vec3, eps: f64) -> TruthParams {
+    TruthParams {
         site: site + Vec3::new(1.0, -2.0, 0.5) * eps,
         map: Vec3::new(0.5, 0.3, -0.2) * eps,
         star: Vec3::new(1e-5, -2e-5, 1e-5) * eps,
@@ -482,33 +493,57 @@ fn guidance_map_and_truth_measurement_sensitivities_match_their_functions() {
             misalignment: Vec3::new(-1e-4, 1e-4, 2e-4) * eps,
             bias: Vec3::new(1e-3, -1e-3, 2e-3) * eps,
         },
+    }
+}
+
+/// The truth-state step of [`perturbed_params`]' companion: position, velocity, attitude and
+/// rate by dispersion-sized amounts.
+const D13: [f64; 13] = [3.0, -2.0, 1.0, 0.02, -0.01, 0.015, 2e-5, -1e-5, 3e-5, 1e-6, -2e-6, 1e-6, 0.0];
+
+/// The perturbation `eps` in the sensitivity's columns (augmented indices).
+fn perturbation_columns(site: Vec3, eps: f64) -> Vec<(usize, f64)> {
+    let p = perturbed_params(site, eps);
+    let mut v: Vec<(usize, f64)> = (0..13).map(|k| (T + idx::POS + k, D13[k] * eps)).collect();
+    for k in 0..3 {
+        v.push((T + idx::SITE + k, (p.site - site)[k]));
+        v.push((T + idx::MAP + k, p.map[k]));
+        v.push((T + idx::STAR + k, p.star[k]));
+        v.push((T + idx::ALT_SCALE + k, p.alt[k]));
+    }
+    for k in 0..9 {
+        let at9 = |e: &ErrorParams| [e.scale, e.misalignment, e.bias][k / 3][k % 3];
+        v.push((T + idx::TRN + k, at9(&p.trn)));
+        v.push((T + idx::VELM + k, at9(&p.velm)));
+    }
+    v
+}
+
+/// Each aiding measurement's truth sensitivity predicts its sensor function's change to second
+/// order, at a TRN-window frame.
+#[test]
+fn truth_sensitivities_match_the_sensor_functions() {
+    let s = sim::scenario::baseline();
+    let at = fly_to(&s, (3770.0 / 0.02) as u64);
+    let x = *at.plant().truth();
+    let site = at.plant().site_mci();
+    let tp = TruthParams {
+        site,
+        map: Vec3::zeros(),
+        star: Vec3::zeros(),
+        alt: [0.0; 3],
+        trn: ErrorParams::ZERO,
+        velm: ErrorParams::ZERO,
     };
+    let dp = |eps: f64| perturbed_params(site, eps);
     let moved = |eps: f64| {
-        let mut dd = d13;
+        let mut dd = D13;
         for v in dd.iter_mut() {
             *v *= eps;
         }
         lin::truth_plus(&x, &dd)
     };
-    // The perturbation in the sensitivity's columns.
-    let dvec = |eps: f64| -> Vec<(usize, f64)> {
-        let p = dp(eps);
-        let mut v: Vec<(usize, f64)> = (0..13).map(|k| (T + idx::POS + k, d13[k] * eps)).collect();
-        for k in 0..3 {
-            v.push((T + idx::SITE + k, (p.site - site)[k]));
-            v.push((T + idx::MAP + k, p.map[k]));
-            v.push((T + idx::STAR + k, p.star[k]));
-            v.push((T + idx::ALT_SCALE + k, p.alt[k]));
-        }
-        for k in 0..9 {
-            let at9 = |e: &ErrorParams| [e.scale, e.misalignment, e.bias][k / 3][k % 3];
-            v.push((T + idx::TRN + k, at9(&p.trn)));
-            v.push((T + idx::VELM + k, at9(&p.velm)));
-        }
-        v
-    };
     let predict = |h: &[(usize, SMatrix<f64, 3, 1>)], eps: f64| -> SVector<f64, 3> {
-        let dv = dvec(eps);
+        let dv = perturbation_columns(site, eps);
         let mut out = SVector::<f64, 3>::zeros();
         for (a, col) in h {
             if let Some((_, v)) = dv.iter().find(|(b, _)| b == a) {
@@ -574,7 +609,7 @@ fn frame_map_matches_the_nonlinear_closed_loop_frame() {
         let gnc = at.fsw.gnc().clone();
         let nav_prev = at.fsw.filter().x;
         let g = gnc.guidance();
-        let now = TimeNs(at.plant.time().0 - 20_000_000);
+        let now = TimeNs(at.plant().time().0 - 20_000_000);
         let s_prev = lin::command_jacobian(&gnc, &nav_prev, now, &g);
         let model = MarkovModel::new(&ErrorSpec::from_scenario(&s)).with_frame(dt);
         let zero = SVector::<f64, { loc::NL }>::zeros();
@@ -595,7 +630,11 @@ fn frame_map_matches_the_nonlinear_closed_loop_frame() {
             accel_raw: Vec3::from(at.prev_cmd.thrust_accel_body_m_s2),
             engine_on: firing,
         };
-        let pm = pre_map(&at.vehicle, &at.prev_truth, &at.prev_cmd, &s_prev, &x_now, &nav_prev, &imu, &model, dt);
+        // The estimate the filter propagates from: its rate the corrected gyro.
+        let mut nav_from = nav_prev;
+        nav_from.omega = interfaces::errmodel::remove_errors(&imu.omega_raw, &nav_prev.gyro);
+        let nav = (&nav_prev, &nav_from);
+        let pm = pre_map(&at.vehicle, &at.prev_truth, &at.prev_cmd, &s_prev, &x_now, nav, &imu, &model, dt);
         let mut abs_res = Vec::new();
         let mut rel_res = Vec::new();
         for eps in [1.0, 0.5] {

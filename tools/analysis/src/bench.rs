@@ -184,12 +184,12 @@ pub struct LincovBench {
     /// frame one.
     pub held_vs_exact_max_rel: f64,
     /// Whole run without the braking phase's held blocks
-    /// ([`covariance::Options::braking_cycles`] 0: every guidance cycle its own map): wall time
+    /// ([`covariance::engine::Numerics::braking_cycles`] 0: every guidance cycle its own map): wall time
     /// (the least of [`LINCOV_REPEATS`], interleaved with the default's) \[s\] and largest
     /// relative 3σ difference from frame by frame.
     pub no_braking_blocks: (f64, f64),
     /// Whole runs with every powered phase's guidance cycles held in blocks of more cycles
-    /// ([`covariance::Options::held_cycles`], no time-to-go rule): (cycles per block, wall time
+    /// ([`covariance::engine::Numerics::held_cycles`], no time-to-go rule): (cycles per block, wall time
     /// \[s\], largest relative 3σ difference from frame by frame).
     pub held_cycles_trade: Vec<(usize, f64, f64)>,
 }
@@ -216,6 +216,7 @@ pub const LINCOV_REPEATS: usize = 3;
 /// Runs the LinCov benchmark with a dense window of `window_s` seconds.
 pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
     use covariance::Options;
+    use covariance::engine::Numerics;
     let mut w = s.clone();
     w.time.max_flight_time_s = window_s;
     let timed = |sc: &Scenario, o: &Options| -> Result<(f64, covariance::LinCov)> {
@@ -226,9 +227,9 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
     let base = Options { check_psd_every_s: None, ..Options::default() };
     // The window on one thread each: the dense implementation and the structured one compared
     // like for like.
-    let one = Options { sequential: true, ..base };
-    let exact = Options { hold_coast: false, held_cycles: 0, ..one };
-    let (t_dense, l_dense) = timed(&w, &Options { dense: true, ..exact })?;
+    let one = Options { numerics: Numerics { sequential: true, ..base.numerics }, ..base };
+    let exact = Options { numerics: Numerics { sequential: true, ..Numerics::frame_by_frame() }, ..one };
+    let (t_dense, l_dense) = timed(&w, &Options { numerics: Numerics { dense: true, ..exact.numerics }, ..exact })?;
     let (t_exact, l_exact) = timed(&w, &exact)?;
     let (t_held, _) = timed(&w, &one)?;
     let last = |l: &covariance::LinCov| l.records.last().cloned();
@@ -245,7 +246,7 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
         let (t, l) = timed(s, &base)?;
         t_full = t_full.min(t);
         l_full = Some(l);
-        let (t, l) = timed(s, &Options { braking_cycles: 0, ..base })?;
+        let (t, l) = timed(s, &Options { numerics: Numerics { braking_cycles: 0, ..base.numerics }, ..base })?;
         t_nb = t_nb.min(t);
         l_nb = Some(l);
     }
@@ -261,12 +262,13 @@ pub fn lincov_bench(s: &Scenario, window_s: f64) -> Result<LincovBench> {
         bail!("the baseline replayed on its recording differs from its run");
     }
     drop(tape);
-    let (t_full_exact, l_full_exact) = timed(s, &Options { hold_coast: false, held_cycles: 0, ..base })?;
+    let (t_full_exact, l_full_exact) = timed(s, &Options { numerics: Numerics::frame_by_frame(), ..base })?;
     let held_vs_exact = l_full.max_rel_difference(&l_full_exact)?;
     let no_braking_blocks = (t_nb, l_nb.max_rel_difference(&l_full_exact)?);
     let mut held_cycles_trade = Vec::new();
     for k in [5, 10] {
-        let (t, l) = timed(s, &Options { held_cycles: k, braking_cycles: 0, ..base })?;
+        let (t, l) =
+            timed(s, &Options { numerics: Numerics { held_cycles: k, braking_cycles: 0, ..base.numerics }, ..base })?;
         held_cycles_trade.push((k, t, l.max_rel_difference(&l_full_exact)?));
     }
     Ok(LincovBench {
