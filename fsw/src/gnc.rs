@@ -15,7 +15,7 @@ use crate::trigger;
 pub use interfaces::conventions::coast_direction;
 use interfaces::conventions::{TimeNs, from_thesis, mcmf_to_mci};
 use interfaces::errmodel::ErrorParams;
-use interfaces::msgs::{ActuatorCmd, NavState, Phase};
+use interfaces::msgs::{ActuatorCmd, NavState, Phase, PhaseCode};
 use interfaces::scenario::{GuidanceLaw, PdiTrigger};
 
 /// Why a frame's input was not used.
@@ -239,7 +239,8 @@ impl<'r> Gnc<'r> {
                 time: nav.time,
                 thrust_accel_body_m_s2: a_cmd_body.into(),
                 torque_body_n_m: torque.into(),
-                phase: self.phase,
+                phase: PhaseCode::of(self.phase),
+                ..ActuatorCmd::default()
             },
             telemetry: GncTelemetry {
                 phase: self.phase,

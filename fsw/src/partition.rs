@@ -33,7 +33,8 @@ use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{TimeNs, attitude_error_body, enu_axes, from_thesis, lvlh_to_mci, to_thesis};
 use interfaces::errspec::{ErrorSpec, WindowSpec, local_covariance};
 use interfaces::msgs::{
-    ActuatorCmd, NAV_STATES, NavState, Phase, Residual, Sample, Sensor, SensorCounters, SensorFrame, Telemetry,
+    ActuatorCmd, NAV_STATES, NavState, Phase, PhaseCode, Residual, Sample, Sensor, SensorCounters, SensorFrame,
+    Telemetry,
 };
 use interfaces::scenario::Scenario;
 use nalgebra::{SMatrix, SVector};
@@ -261,7 +262,12 @@ impl<'r> Partition<'r> {
         obs: &mut O,
     ) -> ImuData {
         let c = &mut self.counters[Sensor::Imu as usize];
-        if !s.present {
+        if !s.well_formed() {
+            c.rejected_invalid = c.rejected_invalid.saturating_add(1);
+            obs.sample_refused(Sensor::Imu, s.time);
+            return self.last_imu;
+        }
+        if !s.is_present() {
             c.silences = c.silences.saturating_add(1);
             return self.last_imu;
         }
@@ -305,6 +311,16 @@ impl<'r> Partition<'r> {
         true
     }
 
+    /// Whether an aiding sample was delivered and is fresh: a malformed presence flag is counted
+    /// as invalid, a stale or repeated time as refused for time.
+    fn delivered<T, O: Observer + ?Sized>(&mut self, sensor: Sensor, s: &Sample<T>, now: TimeNs, obs: &mut O) -> bool {
+        if !s.well_formed() {
+            self.invalid(sensor, s.time, obs);
+            return false;
+        }
+        s.is_present() && self.fresh(sensor, s.time, now, obs)
+    }
+
     fn invalid<O: Observer + ?Sized>(&mut self, sensor: Sensor, t: TimeNs, obs: &mut O) {
         let c = &mut self.counters[sensor as usize];
         c.rejected_invalid = c.rejected_invalid.saturating_add(1);
@@ -313,7 +329,8 @@ impl<'r> Partition<'r> {
 
     fn record(&mut self, sensor: Sensor, t: TimeNs, out: crate::nav::UpdateOutcome, dim: u8) {
         let i = sensor as usize;
-        self.residuals[i] = Residual { time: t, value: out.residual, nis: out.nis, dim, accepted: out.accepted };
+        let accepted = u32::from(out.accepted);
+        self.residuals[i] = Residual { time: t, value: out.residual, nis: out.nis, dim: u32::from(dim), accepted };
         let c = &mut self.counters[i];
         if out.accepted {
             c.accepted = c.accepted.saturating_add(1);
@@ -354,7 +371,7 @@ impl<'r> Partition<'r> {
         let [g_st, g_alt, g_trn, g_vel] = self.cfg.gates;
         self.model_switches(obs);
         let st = f.star_tracker;
-        if st.present && self.fresh(Sensor::StarTracker, st.time, now, obs) {
+        if self.delivered(Sensor::StarTracker, &st, now, obs) {
             let qn = libm::sqrt(st.value.iter().map(|c| c * c).sum::<f64>());
             if !finite(&st.value) || (qn - 1.0).abs() > 1e-3 {
                 self.invalid(Sensor::StarTracker, st.time, obs);
@@ -367,7 +384,7 @@ impl<'r> Partition<'r> {
             }
         }
         let alt = f.altimeter_m;
-        if alt.present && self.fresh(Sensor::Altimeter, alt.time, now, obs) {
+        if self.delivered(Sensor::Altimeter, &alt, now, obs) {
             if !alt.value.is_finite() || !(-1e3..=1e6).contains(&alt.value) {
                 self.invalid(Sensor::Altimeter, alt.time, obs);
             } else {
@@ -416,7 +433,7 @@ impl<'r> Partition<'r> {
         gate: f64,
         obs: &mut O,
     ) {
-        if !sample.present || !self.fresh(sensor, sample.time, now, obs) {
+        if !self.delivered(sensor, sample, now, obs) {
             return;
         }
         if !finite(&sample.value) || Vec3::from(sample.value).norm() > max_norm {
@@ -529,7 +546,7 @@ impl<'r> Partition<'r> {
         {
             self.frames_rejected_time = self.frames_rejected_time.saturating_add(1);
             obs.frame_refused(now);
-            return self.output(now);
+            return self.output(f);
         }
         obs.frame_start(now, &self.filter, &self.gnc);
         self.propagate(f, obs);
@@ -538,7 +555,7 @@ impl<'r> Partition<'r> {
         let _ = self.filter.end_of_frame_check();
         self.silence_check();
         self.guide(now, obs);
-        self.output(now)
+        self.output(f)
     }
 
     /// The frame's propagation: over the whole time elapsed since the last frame, one step per
@@ -605,7 +622,9 @@ impl<'r> Partition<'r> {
         }
     }
 
-    fn output(&self, now: TimeNs) -> FrameOutput {
+    /// The output answering frame `f`: the command for the coming frame and the telemetry.
+    fn output(&self, f: &SensorFrame) -> FrameOutput {
+        let now = f.time;
         let x = &self.filter.x;
         let cov_diag: [f64; NAV_STATES] = self.filter.diagonal();
         let mut block = [[0.0; 9]; 9];
@@ -615,10 +634,12 @@ impl<'r> Partition<'r> {
             }
         }
         FrameOutput {
-            cmd: self.last_cmd,
+            cmd: ActuatorCmd { frame: f.frame, ..self.last_cmd },
             telemetry: Telemetry {
                 time: now,
-                phase: self.gnc.phase(),
+                frame: f.frame,
+                phase: PhaseCode::of(self.gnc.phase()),
+                held: 0,
                 t_pdi: self.t_pdi,
                 nav: nav_state(x, now),
                 dv_estimate_m_s: x.dv,

@@ -1,8 +1,31 @@
-//! Message payloads that cross a boundary. Fixed size, `Copy`, `#[repr(C)]`, no pointers; vectors
-//! as plain arrays so that their serialized form does not depend on a linear-algebra crate.
-//! Every field names its frame and unit.
+//! The messages that cross a boundary: between the plant and the flight software, the flight
+//! software and its hosts, and the software-in-the-loop processes. One type per message: the
+//! in-process loop, the SIL shared memory and the recordings carry the same value.
+//!
+//! Every message is plain old data: `#[repr(C)]`, `Copy`, fixed size, no pointers, only integers
+//! and `f64` (flags and codes as `u32`, explicit `reserved` words instead of implicit padding), so
+//! that every bit pattern is a value of its type and a corrupted or hostile sample in shared
+//! memory can never be undefined behaviour in a reader. What the types cannot express (a flag
+//! that is 0 or 1, a phase in range, a finite command) is checked by each message's `check`
+//! ([`crate::wire`]), which names the refused field; the flight software applies its own input
+//! checks to every value besides. Vectors are plain arrays so that a message's form does not
+//! depend on a linear-algebra crate. Every field names its frame and unit.
+//!
+//! With the `ipc` feature the messages implement iceoryx2's `ZeroCopySend` under an explicit,
+//! versioned type name (`lander.<Type>.v<N>`): iceoryx2 refuses to connect two ports whose payload
+//! names, sizes or alignments differ, so a process built from an older layout fails at start-up
+//! instead of misreading memory. A layout change must bump the version in the name; the size
+//! assertions in [`crate::wire`] make an accidental change fail the build.
+
+// `derive(ZeroCopySend)` expands to an `unsafe impl`; its contract (repr(C), self-contained, no
+// pointers) is what this module's types are written to meet, and their layouts are pinned.
+#![cfg_attr(feature = "ipc", allow(unsafe_code))]
 
 use crate::conventions::TimeNs;
+#[cfg(feature = "ipc")]
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+#[cfg(feature = "ipc")]
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// Descent phase, as sequenced by the flight software.
@@ -42,9 +65,46 @@ impl Phase {
     }
 }
 
+/// A phase in a message: the [`Phase`] number. Every bit pattern is a value of the type;
+/// [`PhaseCode::get`] refuses one that is not a phase (a message's `check` does).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
+#[repr(C)]
+pub struct PhaseCode(pub u32);
+
+impl PhaseCode {
+    /// The code of `p`.
+    pub const fn of(p: Phase) -> PhaseCode {
+        PhaseCode(p as u32)
+    }
+
+    /// The phase, if the code is one.
+    pub fn get(self) -> Option<Phase> {
+        Phase::ALL.iter().copied().find(|p| *p as u32 == self.0)
+    }
+
+    /// The phase's name, or `"unknown"`.
+    pub fn name(self) -> &'static str {
+        self.get().map_or("unknown", Phase::name)
+    }
+}
+
+impl From<Phase> for PhaseCode {
+    fn from(p: Phase) -> PhaseCode {
+        PhaseCode::of(p)
+    }
+}
+
+impl PartialEq<Phase> for PhaseCode {
+    fn eq(&self, p: &Phase) -> bool {
+        self.0 == *p as u32
+    }
+}
+
 /// The navigation state that guidance, steering and the PDI trigger consume (the filter's estimate;
 /// in the reference run, the truth).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct NavState {
     /// Time of validity.
@@ -69,10 +129,18 @@ pub struct NavState {
     pub thrust_bias_m_s2: [f64; 3],
 }
 
-/// Actuator command for one minor frame, held constant over the frame (zero-order hold).
+/// Set in [`ActuatorCmd::flags`] when the SIL host refused the frame and repeated its last
+/// command without stepping the partition.
+pub const CMD_FLAG_HELD: u32 = 1;
+
+/// Actuator command for one minor frame, held constant over the frame (zero-order hold); flight
+/// software → plant. SIL type name `lander.ActuatorCmd.v1`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.ActuatorCmd.v1"))]
 #[repr(C)]
 pub struct ActuatorCmd {
+    /// Index of the sensor frame this command answers.
+    pub frame: u64,
     /// Time the command applies from.
     pub time: TimeNs,
     /// Commanded thrust acceleration, body \[m/s²\]; always along the engine axis (Eq. 4.5).
@@ -80,24 +148,77 @@ pub struct ActuatorCmd {
     /// Commanded control torque, body \[N·m\] (Eq. 4.10).
     pub torque_body_n_m: [f64; 3],
     /// Phase the command was computed in.
-    pub phase: Phase,
+    pub phase: PhaseCode,
+    /// [`CMD_FLAG_HELD`] or 0.
+    pub flags: u32,
+    /// Wall time the SIL host spent in the partition's step for this frame \[ns\] (0 in process;
+    /// instrumentation: lets the plant separate the transport's share of the round trip).
+    pub step_wall_ns: u64,
 }
+
+impl ActuatorCmd {
+    /// Whether the SIL host held its previous command for this frame.
+    pub fn held(&self) -> bool {
+        self.flags & CMD_FLAG_HELD != 0
+    }
+}
+
+/// Flag value of a [`Sample`] whose sensor delivered nothing.
+pub const ABSENT: u32 = 0;
+/// Flag value of a [`Sample`] whose sensor delivered a sample.
+pub const PRESENT: u32 = 1;
 
 /// One sensor sample: present or not, with the time it was taken.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Sample<T> {
-    /// Whether the sensor delivered a sample this frame.
-    pub present: bool,
+    /// [`PRESENT`] when the sensor delivered a sample this frame, [`ABSENT`] otherwise; any other
+    /// value is a malformed sample.
+    pub present: u32,
+    /// Zero.
+    pub reserved: u32,
     /// Time the sample was taken.
     pub time: TimeNs,
     /// The sample.
     pub value: T,
 }
 
+impl<T: Default> Sample<T> {
+    /// A sample taken at `time`.
+    pub fn new(time: TimeNs, value: T) -> Sample<T> {
+        Sample { present: PRESENT, reserved: 0, time, value }
+    }
+
+    /// No sample.
+    pub fn absent() -> Sample<T> {
+        Sample { present: ABSENT, reserved: 0, time: TimeNs(0), value: T::default() }
+    }
+}
+
+// Integers and `f64` in `#[repr(C)]` order (what the derive checks, for a generic payload).
+#[cfg(feature = "ipc")]
+unsafe impl<T: ZeroCopySend> ZeroCopySend for Sample<T> {}
+
+// Time is a `u64` (`#[repr(transparent)]`).
+#[cfg(feature = "ipc")]
+unsafe impl ZeroCopySend for TimeNs {}
+
+impl<T> Sample<T> {
+    /// Whether the sensor delivered a sample (the flag is [`PRESENT`]).
+    pub fn is_present(&self) -> bool {
+        self.present == PRESENT
+    }
+
+    /// Whether the flag and the reserved word are well formed.
+    pub fn well_formed(&self) -> bool {
+        self.present <= PRESENT && self.reserved == 0
+    }
+}
+
 /// Inertial measurement unit output over the last minor frame: integrated increments, as real
 /// IMUs deliver them.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct ImuSample {
     /// Gyro angle increment over the frame, body \[rad\] (average rate × frame).
@@ -106,10 +227,14 @@ pub struct ImuSample {
     pub delta_v_body_m_s: [f64; 3],
 }
 
-/// Everything the sensors deliver to the flight software in one minor frame.
+/// Everything the sensors deliver to the flight software in one minor frame; plant → flight
+/// software (and the SIL recorder). SIL type name `lander.SensorFrame.v1`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.SensorFrame.v1"))]
 #[repr(C)]
 pub struct SensorFrame {
+    /// Minor-frame index k (the SIL lockstep pairs messages by it).
+    pub frame: u64,
     /// Frame time (end of the IMU integration interval).
     pub time: TimeNs,
     /// IMU increments over the frame that ends at `time`.
@@ -159,11 +284,12 @@ impl Sensor {
 
 /// Per-sensor health counters.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct SensorCounters {
     /// Samples used by the filter.
     pub accepted: u32,
-    /// Samples refused: non-finite or outside the physical range.
+    /// Samples refused: non-finite, outside the physical range, or malformed.
     pub rejected_invalid: u32,
     /// Samples refused: time not after the last sample of this sensor.
     pub rejected_time: u32,
@@ -181,6 +307,7 @@ pub struct SensorCounters {
 
 /// The last residual of one sensor.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Residual {
     /// Time of the measurement.
@@ -189,23 +316,37 @@ pub struct Residual {
     pub value: [f64; 3],
     /// Normalized innovation squared (NIS).
     pub nis: f64,
-    /// Measurement dimension.
-    pub dim: u8,
+    /// Measurement dimension (0: none yet; at most 3).
+    pub dim: u32,
+    /// 1 if the gate accepted it, else 0.
+    pub accepted: u32,
+}
+
+impl Residual {
     /// Whether the gate accepted it.
-    pub accepted: bool,
+    pub fn is_accepted(&self) -> bool {
+        self.accepted == 1
+    }
 }
 
 /// Number of onboard navigation filter states (the layout is `fsw::nav::idx`).
 pub const NAV_STATES: usize = 82;
 
-/// What the flight-software partition reports each minor frame.
+/// What the flight-software partition reports each minor frame; flight software → its host, the
+/// SIL recorder and checker. SIL type name `lander.Telemetry.v2`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.Telemetry.v2"))]
 #[repr(C)]
 pub struct Telemetry {
+    /// Frame index k of the sensor frame this telemetry answers.
+    pub frame: u64,
     /// Frame time.
     pub time: TimeNs,
     /// Phase.
-    pub phase: Phase,
+    pub phase: PhaseCode,
+    /// 1 when the SIL host refused this frame and repeats the telemetry of the last frame it
+    /// flew, else 0.
+    pub held: u32,
     /// Time PDI fired (`TimeNs(u64::MAX)` before PDI).
     pub t_pdi: TimeNs,
     /// The navigation estimate guidance used this frame.

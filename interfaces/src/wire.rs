@@ -1,30 +1,23 @@
-//! Payloads of the software-in-the-loop connections (iceoryx2 shared memory between the plant,
-//! the flight-software host, the recorder and the checker).
+//! The checks that make a message meaningful (`check` on [`SensorFrame`], [`ActuatorCmd`],
+//! [`Telemetry`]), and the payloads only the software-in-the-loop connections carry (the truth,
+//! the end of a run, a consumer's acknowledgement).
 //!
-//! Each payload is `#[repr(C)]`, `Copy`, fixed size, self-contained (no pointers) and carries an
-//! explicit, versioned type name (`lander.<Type>.v<N>`): iceoryx2 refuses to connect two ports
-//! whose payload names, sizes or alignments differ, so a process built from an older layout fails
-//! at start-up instead of misreading memory. A layout change must bump the version in the name;
-//! the `const` size assertions below make an accidental change fail the build.
+//! A message's type admits every bit pattern ([`crate::msgs`]); its `check` refuses what is not
+//! meaningful (a flag that is not 0 or 1, a non-zero reserved word, an unknown phase, a
+//! non-finite command) with a [`WireError`] naming the field; the SIL hosts count such
+//! refusals. Non-finite *sensor* values are deliberately passed through: the partition's own
+//! input checks reject and count them per sample, as they would in flight.
 //!
-//! Only integers and `f64` appear in a payload, with explicit `reserved` words instead of
-//! implicit padding. Every bit pattern is therefore a valid value of the type, so a corrupted or
-//! hostile sample in shared memory can never be undefined behaviour in a reader. What the types
-//! cannot express (a presence flag that is 0 or 1, a phase in range, a finite command) is checked
-//! by the `decode` functions, which refuse the sample with a [`WireError`] naming the field; the
-//! hosts count such refusals. Non-finite *sensor* values are deliberately passed through: the
-//! partition's own input checks reject and count them per sample, as they would in flight.
-//!
-//! Every payload starts with the minor-frame index `frame` (k) and the frame time; the lockstep
-//! protocol pairs messages by `frame`.
+//! Every payload carries the minor-frame index `frame` (k); the lockstep protocol pairs messages
+//! by it.
 
 // `derive(ZeroCopySend)` expands to an `unsafe impl`; its contract (repr(C), self-contained, no
 // pointers) is what this module's types are written to meet, and the layouts are pinned below.
 #![cfg_attr(feature = "ipc", allow(unsafe_code))]
 
-use crate::conventions::TimeNs;
 use crate::msgs::{
-    ActuatorCmd, ImuSample, NAV_STATES, NavState, Phase, Residual, Sample, SensorCounters, SensorFrame, Telemetry,
+    ActuatorCmd, CMD_FLAG_HELD, ImuSample, NAV_STATES, NavState, PhaseCode, Residual, Sample, SensorCounters,
+    SensorFrame, Telemetry,
 };
 #[cfg(feature = "ipc")]
 use iceoryx2_bb_derive_macros::ZeroCopySend;
@@ -91,357 +84,56 @@ fn finite(field: &'static str, v: &[f64]) -> Result<(), WireError> {
     if v.iter().all(|x| x.is_finite()) { Ok(()) } else { Err(WireError::NonFinite { field }) }
 }
 
-/// [`Phase`] from its wire number.
-pub fn phase_from_u32(value: u32) -> Result<Phase, WireError> {
-    Phase::ALL.iter().copied().find(|p| *p as u32 == value).ok_or(WireError::Phase { value })
-}
-
-/// One sensor sample of `N` values.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
-#[repr(C)]
-pub struct SampleWire<const N: usize> {
-    /// 1 when the sensor delivered a sample this frame, else 0.
-    pub present: u32,
-    /// Zero.
-    pub reserved: u32,
-    /// Time the sample was taken \[ns since epoch\].
-    pub time_ns: u64,
-    /// The values (meaning and unit as in the field of [`SensorFrame`] it carries).
-    pub value: [f64; N],
-}
-
-impl<const N: usize> SampleWire<N> {
-    fn encode(present: bool, time: TimeNs, value: [f64; N]) -> Self {
-        SampleWire { present: u32::from(present), reserved: 0, time_ns: time.0, value }
-    }
-
-    fn decode(&self, field: &'static str) -> Result<(bool, TimeNs, [f64; N]), WireError> {
-        let present = flag(field, self.present)?;
-        reserved(field, self.reserved)?;
-        Ok((present, TimeNs(self.time_ns), self.value))
+fn phase(code: PhaseCode) -> Result<(), WireError> {
+    match code.get() {
+        Some(_) => Ok(()),
+        None => Err(WireError::Phase { value: code.0 }),
     }
 }
 
-/// [`SensorFrame`] for frame `frame`, plant → flight-software host (and recorder).
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.SensorFrame.v1"))]
-#[repr(C)]
-pub struct SensorFrameMsg {
-    /// Minor-frame index k.
-    pub frame: u64,
-    /// Frame time \[ns since epoch\] (end of the IMU interval).
-    pub time_ns: u64,
-    /// IMU: `[Δθ_body (rad); Δv_body (m/s)]` over the frame.
-    pub imu: SampleWire<6>,
-    /// Star tracker `q_tracker_to_mci`, thesis order `[x y z s]`.
-    pub star_tracker: SampleWire<4>,
-    /// Altimeter range \[m\].
-    pub altimeter: SampleWire<1>,
-    /// TRN position relative to the mapped site, body \[m\].
-    pub trn: SampleWire<3>,
-    /// Velocimeter, surface-relative velocity, body \[m/s\].
-    pub velocimeter: SampleWire<3>,
+fn sample<T>(field: &'static str, s: &Sample<T>) -> Result<(), WireError> {
+    flag(field, s.present)?;
+    reserved(field, s.reserved)
 }
 
-impl SensorFrameMsg {
-    /// Encodes frame `frame`.
-    pub fn encode(frame: u64, f: &SensorFrame) -> Self {
-        let d = &f.imu.value;
-        let imu = [
-            d.delta_theta_body_rad[0],
-            d.delta_theta_body_rad[1],
-            d.delta_theta_body_rad[2],
-            d.delta_v_body_m_s[0],
-            d.delta_v_body_m_s[1],
-            d.delta_v_body_m_s[2],
-        ];
-        SensorFrameMsg {
-            frame,
-            time_ns: f.time.0,
-            imu: SampleWire::encode(f.imu.present, f.imu.time, imu),
-            star_tracker: SampleWire::encode(f.star_tracker.present, f.star_tracker.time, f.star_tracker.value),
-            altimeter: SampleWire::encode(f.altimeter_m.present, f.altimeter_m.time, [f.altimeter_m.value]),
-            trn: SampleWire::encode(f.trn_body_m.present, f.trn_body_m.time, f.trn_body_m.value),
-            velocimeter: SampleWire::encode(
-                f.velocimeter_body_m_s.present,
-                f.velocimeter_body_m_s.time,
-                f.velocimeter_body_m_s.value,
-            ),
-        }
-    }
-
-    /// Decodes; refuses bad flags and non-zero reserved words. Values are passed through as they
+impl SensorFrame {
+    /// Refuses bad presence flags and non-zero reserved words. Values are passed through as they
     /// are (the partition checks them).
-    pub fn decode(&self) -> Result<SensorFrame, WireError> {
-        let (p, t, v) = self.imu.decode("imu")?;
-        let imu = Sample {
-            present: p,
-            time: t,
-            value: ImuSample { delta_theta_body_rad: [v[0], v[1], v[2]], delta_v_body_m_s: [v[3], v[4], v[5]] },
-        };
-        let (p, t, v) = self.star_tracker.decode("star_tracker")?;
-        let star_tracker = Sample { present: p, time: t, value: v };
-        let (p, t, v) = self.altimeter.decode("altimeter")?;
-        let altimeter_m = Sample { present: p, time: t, value: v[0] };
-        let (p, t, v) = self.trn.decode("trn")?;
-        let trn_body_m = Sample { present: p, time: t, value: v };
-        let (p, t, v) = self.velocimeter.decode("velocimeter")?;
-        let velocimeter_body_m_s = Sample { present: p, time: t, value: v };
-        Ok(SensorFrame { time: TimeNs(self.time_ns), imu, star_tracker, altimeter_m, trn_body_m, velocimeter_body_m_s })
+    pub fn check(&self) -> Result<(), WireError> {
+        sample("imu", &self.imu)?;
+        sample("star_tracker", &self.star_tracker)?;
+        sample("altimeter", &self.altimeter_m)?;
+        sample("trn", &self.trn_body_m)?;
+        sample("velocimeter", &self.velocimeter_body_m_s)
     }
 }
 
-/// Set in [`ActuatorCmdMsg::flags`] when the host refused the frame and repeated its last
-/// command without stepping the partition.
-pub const CMD_FLAG_HELD: u32 = 1;
-
-/// [`ActuatorCmd`] answering frame `frame`, flight-software host → plant (and recorder, checker).
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.ActuatorCmd.v1"))]
-#[repr(C)]
-pub struct ActuatorCmdMsg {
-    /// Index of the sensor frame this command answers.
-    pub frame: u64,
-    /// Time the command applies from \[ns since epoch\].
-    pub time_ns: u64,
-    /// Commanded thrust acceleration, body \[m/s²\].
-    pub thrust_accel_body_m_s2: [f64; 3],
-    /// Commanded control torque, body \[N·m\].
-    pub torque_body_n_m: [f64; 3],
-    /// Phase the command was computed in ([`Phase`] as u8).
-    pub phase: u32,
-    /// [`CMD_FLAG_HELD`] or 0.
-    pub flags: u32,
-    /// Wall time the host spent in `Partition::step` for this frame \[ns\] (instrumentation: lets
-    /// the plant separate the transport's share of the round trip).
-    pub step_wall_ns: u64,
-}
-
-impl ActuatorCmdMsg {
-    /// Encodes the command answering frame `frame`.
-    pub fn encode(frame: u64, c: &ActuatorCmd, held: bool, step_wall_ns: u64) -> Self {
-        ActuatorCmdMsg {
-            frame,
-            time_ns: c.time.0,
-            thrust_accel_body_m_s2: c.thrust_accel_body_m_s2,
-            torque_body_n_m: c.torque_body_n_m,
-            phase: c.phase as u32,
-            flags: if held { CMD_FLAG_HELD } else { 0 },
-            step_wall_ns,
-        }
-    }
-
-    /// Decodes; refuses unknown flags, an unknown phase and any non-finite value (an actuator
-    /// must never be driven with one).
-    pub fn decode(&self) -> Result<ActuatorCmd, WireError> {
+impl ActuatorCmd {
+    /// Refuses unknown flags, an unknown phase and any non-finite value (an actuator must never be
+    /// driven with one).
+    pub fn check(&self) -> Result<(), WireError> {
         if self.flags & !CMD_FLAG_HELD != 0 {
             return Err(WireError::Flag { field: "flags", value: self.flags });
         }
         finite("thrust_accel_body_m_s2", &self.thrust_accel_body_m_s2)?;
         finite("torque_body_n_m", &self.torque_body_n_m)?;
-        Ok(ActuatorCmd {
-            time: TimeNs(self.time_ns),
-            thrust_accel_body_m_s2: self.thrust_accel_body_m_s2,
-            torque_body_n_m: self.torque_body_n_m,
-            phase: phase_from_u32(self.phase)?,
-        })
-    }
-
-    /// Whether the host held its previous command for this frame.
-    pub fn held(&self) -> bool {
-        self.flags & CMD_FLAG_HELD != 0
+        phase(self.phase)
     }
 }
 
-/// [`NavState`] on the wire.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
-#[repr(C)]
-pub struct NavStateWire {
-    /// Time of validity \[ns\].
-    pub time_ns: u64,
-    /// Position, MCI \[m\].
-    pub r_mci_m: [f64; 3],
-    /// Velocity, MCI \[m/s\].
-    pub v_mci_m_s: [f64; 3],
-    /// Attitude `q_body_to_mci`, thesis order.
-    pub q_body_to_mci: [f64; 4],
-    /// Body rate, body \[rad/s\].
-    pub omega_body_rad_s: [f64; 3],
-    /// Site, MCI \[m\].
-    pub r_site_mci_m: [f64; 3],
-    /// Gravity disturbance, MCI \[m/s²\].
-    pub g_d_mci_m_s2: [f64; 3],
-    /// Thrust scale factors \[-\].
-    pub thrust_scale: [f64; 3],
-    /// Thrust misalignment \[rad\].
-    pub thrust_misalignment_rad: [f64; 3],
-    /// Thrust bias, body \[m/s²\].
-    pub thrust_bias_m_s2: [f64; 3],
-}
-
-impl NavStateWire {
-    fn encode(n: &NavState) -> Self {
-        NavStateWire {
-            time_ns: n.time.0,
-            r_mci_m: n.r_mci_m,
-            v_mci_m_s: n.v_mci_m_s,
-            q_body_to_mci: n.q_body_to_mci,
-            omega_body_rad_s: n.omega_body_rad_s,
-            r_site_mci_m: n.r_site_mci_m,
-            g_d_mci_m_s2: n.g_d_mci_m_s2,
-            thrust_scale: n.thrust_scale,
-            thrust_misalignment_rad: n.thrust_misalignment_rad,
-            thrust_bias_m_s2: n.thrust_bias_m_s2,
-        }
-    }
-
-    fn decode(&self) -> NavState {
-        NavState {
-            time: TimeNs(self.time_ns),
-            r_mci_m: self.r_mci_m,
-            v_mci_m_s: self.v_mci_m_s,
-            q_body_to_mci: self.q_body_to_mci,
-            omega_body_rad_s: self.omega_body_rad_s,
-            r_site_mci_m: self.r_site_mci_m,
-            g_d_mci_m_s2: self.g_d_mci_m_s2,
-            thrust_scale: self.thrust_scale,
-            thrust_misalignment_rad: self.thrust_misalignment_rad,
-            thrust_bias_m_s2: self.thrust_bias_m_s2,
-        }
-    }
-}
-
-/// [`Residual`] on the wire.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
-#[repr(C)]
-pub struct ResidualWire {
-    /// Time of the measurement \[ns\].
-    pub time_ns: u64,
-    /// Residual (unused components zero).
-    pub value: [f64; 3],
-    /// NIS.
-    pub nis: f64,
-    /// Measurement dimension.
-    pub dim: u32,
-    /// 1 if the gate accepted it.
-    pub accepted: u32,
-}
-
-/// [`SensorCounters`] on the wire: accepted, invalid, time, gate, silences, unused (ambiguous).
-pub type CountersWire = [u32; 6];
-
-/// [`Telemetry`] for frame `frame`, flight-software host → recorder, checker, plant.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.Telemetry.v2"))]
-#[repr(C)]
-pub struct TelemetryMsg {
-    /// Frame index k.
-    pub frame: u64,
-    /// Frame time \[ns\].
-    pub time_ns: u64,
-    /// Phase ([`Phase`] as u8).
-    pub phase: u32,
-    /// 1 when the host refused this frame and repeats the telemetry of the last frame it flew.
-    pub held: u32,
-    /// PDI time \[ns\] (`u64::MAX` before PDI).
-    pub t_pdi_ns: u64,
-    /// Navigation estimate.
-    pub nav: NavStateWire,
-    /// Estimated ΔV \[m/s\].
-    pub dv_estimate_m_s: f64,
-    /// Covariance diagonal, filter order.
-    pub cov_diag: [f64; NAV_STATES],
-    /// Covariance of MCI position, MCI velocity, body attitude error.
-    pub cov_pos_vel_att: [[f64; 9]; 9],
-    /// Per-sensor counters, indexed by [`crate::msgs::Sensor`].
-    pub counters: [CountersWire; 5],
-    /// Last residual per sensor.
-    pub residuals: [ResidualWire; 5],
-    /// Frames refused for time.
-    pub frames_rejected_time: u32,
-    /// Frames missed.
-    pub frames_missed: u32,
-    /// Covariance faults.
-    pub covariance_faults: u32,
-    /// Guidance rejects.
-    pub guidance_rejects: u32,
-}
-
-impl TelemetryMsg {
-    /// Encodes the telemetry of frame `frame`.
-    pub fn encode(frame: u64, t: &Telemetry, held: bool) -> Self {
-        let mut counters = [[0u32; 6]; 5];
-        for (w, c) in counters.iter_mut().zip(t.counters.iter()) {
-            *w = [c.accepted, c.rejected_invalid, c.rejected_time, c.rejected_gate, c.silences, c.unused_ambiguous];
-        }
-        let residuals = t.residuals.map(|r| ResidualWire {
-            time_ns: r.time.0,
-            value: r.value,
-            nis: r.nis,
-            dim: u32::from(r.dim),
-            accepted: u32::from(r.accepted),
-        });
-        TelemetryMsg {
-            frame,
-            time_ns: t.time.0,
-            phase: t.phase as u32,
-            held: u32::from(held),
-            t_pdi_ns: t.t_pdi.0,
-            nav: NavStateWire::encode(&t.nav),
-            dv_estimate_m_s: t.dv_estimate_m_s,
-            cov_diag: t.cov_diag,
-            cov_pos_vel_att: t.cov_pos_vel_att,
-            counters,
-            residuals,
-            frames_rejected_time: t.frames_rejected_time,
-            frames_missed: t.frames_missed,
-            covariance_faults: t.covariance_faults,
-            guidance_rejects: t.guidance_rejects,
-        }
-    }
-
-    /// Decodes; refuses bad flags, an unknown phase and a residual dimension above 3.
-    pub fn decode(&self) -> Result<Telemetry, WireError> {
+impl Telemetry {
+    /// Refuses a bad held flag, an unknown phase, and a residual whose dimension is above 3 or
+    /// whose acceptance flag is not 0 or 1.
+    pub fn check(&self) -> Result<(), WireError> {
         flag("held", self.held)?;
-        let mut residuals = [Residual::default(); 5];
-        for (r, w) in residuals.iter_mut().zip(self.residuals.iter()) {
-            if w.dim > 3 {
-                return Err(WireError::Flag { field: "residuals.dim", value: w.dim });
+        phase(self.phase)?;
+        for r in &self.residuals {
+            if r.dim > 3 {
+                return Err(WireError::Flag { field: "residuals.dim", value: r.dim });
             }
-            *r = Residual {
-                time: TimeNs(w.time_ns),
-                value: w.value,
-                nis: w.nis,
-                dim: w.dim as u8,
-                accepted: flag("residuals.accepted", w.accepted)?,
-            };
+            flag("residuals.accepted", r.accepted)?;
         }
-        let counters = self.counters.map(|c| SensorCounters {
-            accepted: c[0],
-            rejected_invalid: c[1],
-            rejected_time: c[2],
-            rejected_gate: c[3],
-            silences: c[4],
-            unused_ambiguous: c[5],
-        });
-        Ok(Telemetry {
-            time: TimeNs(self.time_ns),
-            phase: phase_from_u32(self.phase)?,
-            t_pdi: TimeNs(self.t_pdi_ns),
-            nav: self.nav.decode(),
-            dv_estimate_m_s: self.dv_estimate_m_s,
-            cov_diag: self.cov_diag,
-            cov_pos_vel_att: self.cov_pos_vel_att,
-            counters,
-            residuals,
-            frames_rejected_time: self.frames_rejected_time,
-            frames_missed: self.frames_missed,
-            covariance_faults: self.covariance_faults,
-            guidance_rejects: self.guidance_rejects,
-        })
+        Ok(())
     }
 }
 
@@ -560,12 +252,14 @@ pub struct AckMsg {
 }
 
 // Layouts are part of the type names: a change here needs a new `.vN`.
-const _: () = assert!(core::mem::size_of::<SensorFrameMsg>() == 16 + 16 * 5 + 8 * (6 + 4 + 1 + 3 + 3));
-const _: () = assert!(core::mem::size_of::<ActuatorCmdMsg>() == 16 + 48 + 8 + 8);
-const _: () = assert!(core::mem::size_of::<NavStateWire>() == 8 + 8 * 28);
-const _: () = assert!(core::mem::size_of::<ResidualWire>() == 48);
+const _: () = assert!(core::mem::size_of::<Sample<ImuSample>>() == 16 + 8 * 6);
+const _: () = assert!(core::mem::size_of::<SensorFrame>() == 16 + 16 * 5 + 8 * (6 + 4 + 1 + 3 + 3));
+const _: () = assert!(core::mem::size_of::<ActuatorCmd>() == 16 + 48 + 8 + 8);
+const _: () = assert!(core::mem::size_of::<NavState>() == 8 + 8 * 28);
+const _: () = assert!(core::mem::size_of::<Residual>() == 48);
+const _: () = assert!(core::mem::size_of::<SensorCounters>() == 24);
 const _: () =
-    assert!(core::mem::size_of::<TelemetryMsg>() == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 120 + 240 + 16);
+    assert!(core::mem::size_of::<Telemetry>() == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 120 + 240 + 16);
 const _: () = assert!(core::mem::size_of::<TruthMsg>() == 16 + 112 + 48);
 const _: () = assert!(core::mem::size_of::<PlantEndMsg>() == 8 + 8 + 8 + 72 + 8 + 112 + 24 + 8);
 const _: () = assert!(core::mem::size_of::<AckMsg>() == 16);
@@ -573,105 +267,83 @@ const _: () = assert!(core::mem::size_of::<AckMsg>() == 16);
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::msgs::Sensor;
+    use crate::conventions::TimeNs;
+    use crate::msgs::{ABSENT, Phase, Sensor};
 
     fn frame() -> SensorFrame {
         let t = TimeNs(1_234_000_000);
         SensorFrame {
+            frame: 7,
             time: t,
-            imu: Sample {
-                present: true,
-                time: t,
-                value: ImuSample { delta_theta_body_rad: [1e-5, -2e-5, 3e-7], delta_v_body_m_s: [0.01, 0.0, -0.03] },
-            },
-            star_tracker: Sample { present: true, time: t, value: [0.1, 0.2, 0.3, 0.927_361_8] },
-            altimeter_m: Sample { present: false, time: TimeNs(0), value: 0.0 },
-            trn_body_m: Sample { present: true, time: t, value: [f64::NAN, 1.0, 2.0] },
-            velocimeter_body_m_s: Sample { present: true, time: TimeNs(5), value: [-1.0, 0.5, 1e300] },
+            imu: Sample::new(
+                t,
+                ImuSample { delta_theta_body_rad: [1e-5, -2e-5, 3e-7], delta_v_body_m_s: [0.01, 0.0, -0.03] },
+            ),
+            star_tracker: Sample::new(t, [0.1, 0.2, 0.3, 0.927_361_8]),
+            altimeter_m: Sample::absent(),
+            trn_body_m: Sample::new(t, [f64::NAN, 1.0, 2.0]),
+            velocimeter_body_m_s: Sample::new(TimeNs(5), [-1.0, 0.5, 1e300]),
         }
     }
 
     #[test]
-    fn sensor_frame_round_trips_bit_for_bit_and_passes_non_finite_values_through() {
+    fn a_well_formed_frame_passes_with_non_finite_values_in_it() {
         let f = frame();
-        let w = SensorFrameMsg::encode(7, &f);
-        assert_eq!(w.frame, 7);
-        let back = w.decode().unwrap();
-        // NaN != NaN: compare the bits of every value.
-        let again = SensorFrameMsg::encode(7, &back);
-        let bits = |m: &SensorFrameMsg| {
-            let mut v: heapless::Vec<u64, 17> = heapless::Vec::new();
-            for x in m.imu.value.iter().chain(&m.star_tracker.value).chain(&m.altimeter.value).chain(&m.trn.value) {
-                let _ = v.push(x.to_bits());
-            }
-            for x in &m.velocimeter.value {
-                let _ = v.push(x.to_bits());
-            }
-            v
-        };
-        assert_eq!(bits(&again), bits(&w));
-        assert_eq!((again.imu.present, again.altimeter.present, again.velocimeter.time_ns), (1, 0, 5));
-        assert!(back.trn_body_m.value[0].is_nan());
-        assert_eq!(back.velocimeter_body_m_s, f.velocimeter_body_m_s);
+        assert_eq!(f.check(), Ok(()));
+        assert!(f.trn_body_m.value[0].is_nan());
+        assert_eq!(f.altimeter_m.present, ABSENT);
     }
 
     #[test]
     fn bad_flags_and_reserved_words_are_refused_with_the_field() {
-        let mut w = SensorFrameMsg::encode(1, &frame());
+        let mut w = frame();
         w.imu.present = 7;
-        assert_eq!(w.decode(), Err(WireError::Flag { field: "imu", value: 7 }));
-        let mut w = SensorFrameMsg::encode(1, &frame());
-        w.trn.reserved = 1;
-        assert_eq!(w.decode(), Err(WireError::Reserved { field: "trn" }));
+        assert_eq!(w.check(), Err(WireError::Flag { field: "imu", value: 7 }));
+        let mut w = frame();
+        w.trn_body_m.reserved = 1;
+        assert_eq!(w.check(), Err(WireError::Reserved { field: "trn" }));
     }
 
     #[test]
     fn commands_must_be_finite_with_a_known_phase() {
         let c = ActuatorCmd {
+            frame: 3,
             time: TimeNs(20_000_000),
             thrust_accel_body_m_s2: [0.0, 0.0, 2.5],
             torque_body_n_m: [1.0, -1.0, 0.0],
-            phase: Phase::Approach,
+            phase: PhaseCode::of(Phase::Approach),
+            flags: 0,
+            step_wall_ns: 1000,
         };
-        let w = ActuatorCmdMsg::encode(3, &c, false, 1000);
-        assert_eq!(w.decode(), Ok(c));
-        assert!(!w.held());
-        let mut bad = w;
+        assert_eq!(c.check(), Ok(()));
+        assert!(!c.held());
+        let mut bad = c;
         bad.torque_body_n_m[1] = f64::INFINITY;
-        assert_eq!(bad.decode(), Err(WireError::NonFinite { field: "torque_body_n_m" }));
-        let mut bad = w;
-        bad.phase = 6;
-        assert_eq!(bad.decode(), Err(WireError::Phase { value: 6 }));
-        let mut bad = w;
+        assert_eq!(bad.check(), Err(WireError::NonFinite { field: "torque_body_n_m" }));
+        let mut bad = c;
+        bad.phase = PhaseCode(6);
+        assert_eq!(bad.check(), Err(WireError::Phase { value: 6 }));
+        let mut bad = c;
         bad.flags = 2;
-        assert_eq!(bad.decode(), Err(WireError::Flag { field: "flags", value: 2 }));
+        assert_eq!(bad.check(), Err(WireError::Flag { field: "flags", value: 2 }));
     }
 
     #[test]
-    fn telemetry_round_trips() {
+    fn telemetry_flags_and_phase_are_checked() {
         let mut counters = [SensorCounters::default(); 5];
-        counters[Sensor::Trn as usize] = SensorCounters {
-            accepted: 3,
-            rejected_invalid: 1,
-            rejected_time: 2,
-            rejected_gate: 4,
-            silences: 5,
-            unused_ambiguous: 6,
-        };
+        counters[Sensor::Trn as usize].rejected_gate = 4;
         let mut residuals = [Residual::default(); 5];
         residuals[Sensor::Altimeter as usize] =
-            Residual { time: TimeNs(9), value: [0.5, 0.0, 0.0], nis: 0.25, dim: 1, accepted: true };
-        let mut cov_diag = [0.0; NAV_STATES];
-        for (i, c) in cov_diag.iter_mut().enumerate() {
-            *c = i as f64 * 0.5;
-        }
+            Residual { time: TimeNs(9), value: [0.5, 0.0, 0.0], nis: 0.25, dim: 1, accepted: 1 };
         let t = Telemetry {
+            frame: 2,
             time: TimeNs(40_000_000),
-            phase: Phase::Braking,
+            phase: PhaseCode::of(Phase::Braking),
+            held: 0,
             t_pdi: TimeNs(u64::MAX),
             nav: NavState { r_mci_m: [1.0, 2.0, 3.0], q_body_to_mci: [0.0, 0.0, 0.0, 1.0], ..NavState::default() },
             dv_estimate_m_s: 12.5,
-            cov_diag,
+            cov_diag: [0.5; NAV_STATES],
             cov_pos_vel_att: [[0.125; 9]; 9],
             counters,
             residuals,
@@ -680,10 +352,18 @@ mod tests {
             covariance_faults: 3,
             guidance_rejects: 4,
         };
-        let w = TelemetryMsg::encode(2, &t, false);
-        assert_eq!(w.decode(), Ok(t));
-        let mut bad = w;
+        assert_eq!(t.check(), Ok(()));
+        let mut bad = t;
         bad.residuals[1].accepted = 2;
-        assert_eq!(bad.decode(), Err(WireError::Flag { field: "residuals.accepted", value: 2 }));
+        assert_eq!(bad.check(), Err(WireError::Flag { field: "residuals.accepted", value: 2 }));
+        let mut bad = t;
+        bad.residuals[1].dim = 4;
+        assert_eq!(bad.check(), Err(WireError::Flag { field: "residuals.dim", value: 4 }));
+        let mut bad = t;
+        bad.held = 9;
+        assert_eq!(bad.check(), Err(WireError::Flag { field: "held", value: 9 }));
+        let mut bad = t;
+        bad.phase = PhaseCode(77);
+        assert_eq!(bad.check(), Err(WireError::Phase { value: 77 }));
     }
 }

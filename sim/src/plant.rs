@@ -330,9 +330,9 @@ impl Plant {
     pub fn sensor_frame(&mut self) -> SensorFrame {
         let time = self.time();
         let t_s = time.as_secs_f64();
-        let mut f = SensorFrame { time, ..SensorFrame::default() };
+        let mut f = SensorFrame { frame: self.k, time, ..SensorFrame::default() };
         if let Some(imu) = self.pending_imu {
-            f.imu = Sample { present: true, time, value: imu };
+            f.imu = Sample::new(time, imu);
         }
         let x = self.x;
         let noisy = self.dispersed;
@@ -340,7 +340,7 @@ impl Plant {
         if self.due(0) {
             let eta = if noisy { self.rng_st.normal3() * self.spec.star_tracker_noise_rad } else { Vec3::zeros() };
             let q = sensors::star_tracker(&x, &self.errors.star_tracker_alignment.value, &eta);
-            f.star_tracker = Sample { present: true, time, value: to_thesis(&q) };
+            f.star_tracker = Sample::new(time, to_thesis(&q));
         }
         if self.due(1) && self.spec.altimeter_window.contains(alt) {
             let site = self.site.r_mci(t_s);
@@ -350,18 +350,18 @@ impl Plant {
             let near = self.altimeter_site_relative();
             let terr = if near { e.terrain_near_m } else { e.terrain.value.x };
             let value = sensors::altimeter(&x, &site, near, e.alt_scale.value.x, e.alt_bias.value.x, terr, eta);
-            f.altimeter_m = Sample { present: true, time, value };
+            f.altimeter_m = Sample::new(time, value);
         }
         if self.due(2) && self.spec.trn_window.contains(alt) {
             let map = if self.near_map() { self.errors.map_near_mci } else { self.errors.map_far_mci };
             let eta = if noisy { self.rng_trn.normal3() * self.spec.trn.noise } else { Vec3::zeros() };
             let z = sensors::trn(&x, &self.site.r_mci(t_s), &map, &self.errors.trn.params(), &eta);
-            f.trn_body_m = Sample { present: true, time, value: z.into() };
+            f.trn_body_m = Sample::new(time, z.into());
         }
         if self.due(3) && self.spec.velocimeter_window.contains(alt) {
             let eta = if noisy { self.rng_vel.normal3() * self.spec.velocimeter.noise } else { Vec3::zeros() };
             let z = sensors::velocimeter(&x, &self.errors.velocimeter.params(), &eta);
-            f.velocimeter_body_m_s = Sample { present: true, time, value: z.into() };
+            f.velocimeter_body_m_s = Sample::new(time, z.into());
         }
         f
     }

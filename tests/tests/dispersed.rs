@@ -75,7 +75,7 @@ fn nan_gyro_sample_is_rejected_and_bridged() {
     let s = tests::baseline();
     let mut done = false;
     let r = run_dispersed(&s, 5, 0, &mut |f: &mut SensorFrame| {
-        if !done && f.time.as_secs_f64() >= 3430.0 && f.imu.present {
+        if !done && f.time.as_secs_f64() >= 3430.0 && f.imu.is_present() {
             f.imu.value.delta_theta_body_rad[1] = f64::NAN;
             done = true;
         }
@@ -94,7 +94,7 @@ fn every_altimeter_sample_is_used_refused_or_counted_as_ambiguous() {
     let s = tests::baseline();
     let mut delivered = 0u32;
     let r = run_dispersed(&s, 8, 0, &mut |f: &mut SensorFrame| {
-        if f.altimeter_m.present {
+        if f.altimeter_m.is_present() {
             delivered += 1;
         }
     })
@@ -112,7 +112,7 @@ fn fifty_sigma_altimeter_outlier_is_gated() {
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
     let mut done = false;
     let r = run_dispersed(&s, 6, 0, &mut |f: &mut SensorFrame| {
-        if !done && f.time.as_secs_f64() >= 3500.0 && f.altimeter_m.present {
+        if !done && f.time.as_secs_f64() >= 3500.0 && f.altimeter_m.is_present() {
             f.altimeter_m.value += 50.0 * spec.altimeter_noise_m(f.altimeter_m.value);
             done = true;
         }
@@ -154,8 +154,8 @@ fn sixty_second_trn_dropout_is_counted_and_the_run_lands() {
     let mut dropped = 0;
     let r = run_dispersed(&s, 8, 0, &mut |f: &mut SensorFrame| {
         let t = f.time.as_secs_f64();
-        if (3750.0..3810.0).contains(&t) && f.trn_body_m.present {
-            f.trn_body_m.present = false;
+        if (3750.0..3810.0).contains(&t) && f.trn_body_m.is_present() {
+            f.trn_body_m.present = interfaces::msgs::ABSENT;
             dropped += 1;
         }
     })
@@ -177,11 +177,11 @@ fn missing_imu_sample_and_stale_or_repeated_aiding_samples_are_counted() {
     let mut last_st = None;
     let r = run_dispersed(&s, 9, 0, &mut |f: &mut SensorFrame| {
         let t = f.time.as_secs_f64();
-        if !imu_dropped && t >= 3450.0 && f.imu.present {
-            f.imu.present = false;
+        if !imu_dropped && t >= 3450.0 && f.imu.is_present() {
+            f.imu.present = interfaces::msgs::ABSENT;
             imu_dropped = true;
         }
-        if f.star_tracker.present {
+        if f.star_tracker.is_present() {
             if !st_repeated && t >= 3500.0 {
                 if let Some(prev) = last_st {
                     f.star_tracker.time = prev;
@@ -191,11 +191,11 @@ fn missing_imu_sample_and_stale_or_repeated_aiding_samples_are_counted() {
                 last_st = Some(f.star_tracker.time);
             }
         }
-        if !alt_stale && t >= 3550.0 && f.altimeter_m.present {
+        if !alt_stale && t >= 3550.0 && f.altimeter_m.is_present() {
             f.altimeter_m.time = interfaces::conventions::TimeNs(f.time.0 - 3 * 20_000_000);
             alt_stale = true;
         }
-        if !trn_nan && f.trn_body_m.present {
+        if !trn_nan && f.trn_body_m.is_present() {
             f.trn_body_m.value[0] = f64::INFINITY;
             trn_nan = true;
         }

@@ -57,7 +57,10 @@ fn stats(class: &str, mut v: Vec<f64>, base_median: f64) -> StepStats {
 }
 
 fn has_update(f: &SensorFrame) -> bool {
-    f.star_tracker.present || f.altimeter_m.present || f.trn_body_m.present || f.velocimeter_body_m_s.present
+    f.star_tracker.is_present()
+        || f.altimeter_m.is_present()
+        || f.trn_body_m.is_present()
+        || f.velocimeter_body_m_s.is_present()
 }
 
 /// Runs the benchmark: one instrumented dispersed run for step times, `runs` timed runs.

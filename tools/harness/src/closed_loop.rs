@@ -99,7 +99,7 @@ pub fn fly(s: &Scenario, use_reference_laws: bool, reference: Option<&ReferenceT
             Ok(o) => o,
             Err(e) => bail!("flight software rejected a perfect navigation frame at t = {t_s} s: {e:?}"),
         };
-        let phase = out.cmd.phase;
+        let phase = out.telemetry.phase;
         let slot = &mut traj.phase_start[phase as usize];
         if slot.is_none() {
             *slot = Some(traj.samples.len());

@@ -6,7 +6,7 @@ use anyhow::{Result, bail};
 use interfaces::Vec3;
 use interfaces::conventions::TimeNs;
 use interfaces::conventions::height_above_site;
-use interfaces::msgs::{ActuatorCmd, Phase, SensorCounters, SensorFrame, Telemetry};
+use interfaces::msgs::{ActuatorCmd, Phase, PhaseCode, SensorCounters, SensorFrame, Telemetry};
 use interfaces::scenario::Scenario;
 use interfaces::wire::EndReason;
 use serde::{Deserialize, Serialize};
@@ -59,7 +59,7 @@ pub struct NavSample {
     /// Time \[s\].
     pub t_s: f64,
     /// Phase.
-    pub phase: Phase,
+    pub phase: PhaseCode,
     /// Truth position, velocity (MCI) and attitude.
     pub r_true: Vec3,
     /// Truth velocity, MCI \[m/s\].
@@ -257,7 +257,7 @@ impl PlantLoop {
         let site0 = truth.site_mci;
         let h0 = height_above_site(&x.r_mci, &site0);
         let t0 = truth.time.as_secs_f64();
-        let powered = !matches!(tel.phase, Phase::Coast);
+        let powered = tel.phase != Phase::Coast;
         let finite = frame_finite(&x, tel);
         self.plant.step(cmd);
         self.k += 1;
@@ -308,7 +308,7 @@ pub fn digest_command(h: u64, c: &ActuatorCmd) -> u64 {
     for v in c.thrust_accel_body_m_s2.iter().chain(c.torque_body_n_m.iter()) {
         h = eat_word(h, v.to_bits());
     }
-    eat_word(h, c.phase as u64)
+    eat_word(h, u64::from(c.phase.0))
 }
 
 /// The same digest over one frame's truth and estimate (position and velocity, MCI) and the
@@ -357,7 +357,7 @@ pub struct RunRecord {
     events: [Option<usize>; 3],
     nis: Vec<NisSample>,
     all_finite: bool,
-    last_phase: Phase,
+    last_phase: PhaseCode,
     digest: u64,
 }
 
@@ -372,7 +372,7 @@ impl RunRecord {
             events: [None; 3],
             nis: Vec::new(),
             all_finite: true,
-            last_phase: Phase::Coast,
+            last_phase: PhaseCode::of(Phase::Coast),
             digest: DIGEST_START,
         }
     }
@@ -398,15 +398,17 @@ impl RunRecord {
                     sensor: interfaces::msgs::Sensor::ALL[i],
                     t_s: res.time.as_secs_f64(),
                     nis: res.nis,
-                    dim: res.dim,
-                    accepted: res.accepted,
+                    dim: res.dim.min(3) as u8,
+                    accepted: res.is_accepted(),
                 });
             }
         }
-        let event = match (self.last_phase, tel.phase) {
-            (Phase::Coast, Phase::Braking) => Some(0),
-            (Phase::Approach, Phase::TerminalDescent) => Some(1),
-            _ => None,
+        let event = if self.last_phase == Phase::Coast && tel.phase == Phase::Braking {
+            Some(0)
+        } else if self.last_phase == Phase::Approach && tel.phase == Phase::TerminalDescent {
+            Some(1)
+        } else {
+            None
         };
         self.last_phase = tel.phase;
         if let Some(e) = event {

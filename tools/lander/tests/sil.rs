@@ -91,9 +91,9 @@ fn process<'a>(v: &'a Value, role: &str) -> &'a Value {
     v["processes"].as_array().unwrap().iter().find(|p| p["role"] == role).unwrap_or_else(|| panic!("no {role} in {v}"))
 }
 
-fn cmd_bits(c: &ActuatorCmd) -> (u64, Vec<u64>, u8) {
+fn cmd_bits(c: &ActuatorCmd) -> (u64, Vec<u64>, u32) {
     let v = c.thrust_accel_body_m_s2.iter().chain(&c.torque_body_n_m).map(|x| x.to_bits()).collect();
-    (c.time.0, v, c.phase as u8)
+    (c.time.0, v, c.phase.0)
 }
 
 /// The independent read of a finished recording: the `mcap` crate's summary and message stream.

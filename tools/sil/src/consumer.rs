@@ -9,7 +9,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use interfaces::wire::{AckMsg, ActuatorCmdMsg, PlantEndMsg, SensorFrameMsg, TelemetryMsg, TruthMsg};
+use interfaces::msgs::{ActuatorCmd, SensorFrame, Telemetry};
+use interfaces::wire::{AckMsg, PlantEndMsg, TruthMsg};
 use std::collections::VecDeque;
 
 /// Everything published about one frame.
@@ -18,11 +19,11 @@ pub struct FrameSet {
     /// Truth before the frame's command.
     pub truth: TruthMsg,
     /// The sensor frame as published (only when the consumer subscribed to frames).
-    pub frame: Option<SensorFrameMsg>,
+    pub frame: Option<SensorFrame>,
     /// The host's command.
-    pub cmd: ActuatorCmdMsg,
+    pub cmd: ActuatorCmd,
     /// The host's telemetry.
-    pub tel: TelemetryMsg,
+    pub tel: Telemetry,
 }
 
 /// A consumer of a run's topics.
@@ -33,16 +34,16 @@ pub struct Consumer {
     /// The domain's configuration.
     pub cfg: Config,
     truth: Subscriber<Ipc, TruthMsg, ()>,
-    frames: Option<Subscriber<Ipc, SensorFrameMsg, ()>>,
-    cmds: Subscriber<Ipc, ActuatorCmdMsg, ()>,
-    tels: Subscriber<Ipc, TelemetryMsg, ()>,
+    frames: Option<Subscriber<Ipc, SensorFrame, ()>>,
+    cmds: Subscriber<Ipc, ActuatorCmd, ()>,
+    tels: Subscriber<Ipc, Telemetry, ()>,
     end: Subscriber<Ipc, PlantEndMsg, ()>,
     ack: Publisher<Ipc, AckMsg, ()>,
     ack_ready: Notifier<Ipc>,
     q_truth: VecDeque<TruthMsg>,
-    q_frame: VecDeque<SensorFrameMsg>,
-    q_cmd: VecDeque<ActuatorCmdMsg>,
-    q_tel: VecDeque<TelemetryMsg>,
+    q_frame: VecDeque<SensorFrame>,
+    q_cmd: VecDeque<ActuatorCmd>,
+    q_tel: VecDeque<Telemetry>,
     done: u64,
     acked: u64,
     acked_final: bool,

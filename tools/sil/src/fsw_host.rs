@@ -6,7 +6,8 @@ use super::{Domain, Fault, FaultKind, LIVENESS_PERIOD, Peer, ids, role, topic};
 use anyhow::{Result, bail};
 use fsw::partition::FrameOutput;
 use harness::flight_software;
-use interfaces::wire::{ActuatorCmdMsg, PlantEndMsg, SensorFrameMsg, TelemetryMsg};
+use interfaces::msgs::{ActuatorCmd, CMD_FLAG_HELD, SensorFrame, Telemetry};
+use interfaces::wire::PlantEndMsg;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -45,10 +46,10 @@ pub fn main(args: FswArgs) -> Result<i32> {
     let domain = Domain::named(&args.child.domain)?;
     let cfg = domain.config()?;
     let node = super::node(&domain, role::FSW)?;
-    let frame_in = super::subscriber::<SensorFrameMsg>(&node, topic::SENSOR_FRAME, 0, 4)?;
+    let frame_in = super::subscriber::<SensorFrame>(&node, topic::SENSOR_FRAME, 0, 4)?;
     let end_in = super::subscriber::<PlantEndMsg>(&node, topic::END, 1, 1)?;
-    let cmd_out = super::publisher::<ActuatorCmdMsg>(&node, topic::ACTUATOR_CMD, 0)?;
-    let tel_out = super::publisher::<TelemetryMsg>(&node, topic::TELEMETRY, 0)?;
+    let cmd_out = super::publisher::<ActuatorCmd>(&node, topic::ACTUATOR_CMD, 0)?;
+    let tel_out = super::publisher::<Telemetry>(&node, topic::TELEMETRY, 0)?;
     let cmd_ready = super::notifier(&node, topic::CMD_READY)?;
     let frame_ready = super::listener(&node, topic::FRAME_READY)?;
     let ack_ready = super::listener(&node, topic::ACK_READY)?;
@@ -99,9 +100,9 @@ pub fn main(args: FswArgs) -> Result<i32> {
         last_frame_at = Instant::now();
         plant.mark_seen();
         let k = msg.frame;
-        let decoded = msg.decode();
-        let out = match decoded {
-            Ok(sf) if k == expected => {
+        let out = match msg.check() {
+            Ok(()) if k == expected => {
+                let sf = msg;
                 let t = Instant::now();
                 let out = fsw.step(&sf);
                 let step_ns = t.elapsed().as_nanos() as u64;
@@ -121,11 +122,12 @@ pub fn main(args: FswArgs) -> Result<i32> {
             }
         };
         let Some((out, step_ns, held)) = out else { bail!("frame {k}: refused before any frame was flown") };
-        let mut cmd = ActuatorCmdMsg::encode(k, &out.cmd, held, step_ns);
+        let flags = if held { CMD_FLAG_HELD } else { 0 };
+        let mut cmd = ActuatorCmd { frame: k, flags, step_wall_ns: step_ns, ..out.cmd };
         if args.faults.iter().any(|f| f.kind == FaultKind::NonFiniteCmd && f.frame == k) {
             cmd.thrust_accel_body_m_s2[0] = f64::NAN;
         }
-        super::send(&tel_out, TelemetryMsg::encode(k, &out.telemetry, held))?;
+        super::send(&tel_out, Telemetry { frame: k, held: u32::from(held), ..out.telemetry })?;
         super::send(&cmd_out, cmd)?;
         super::notify(&cmd_ready, ids::FRAME)?;
         last = Some(out);

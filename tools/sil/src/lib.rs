@@ -66,13 +66,13 @@ pub const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// Service names (inside the run's domain).
 pub mod topic {
-    /// Plant → host, recorder: [`interfaces::wire::SensorFrameMsg`].
+    /// Plant → host, recorder: [`interfaces::msgs::SensorFrame`].
     pub const SENSOR_FRAME: &str = "lander/sensor_frame";
     /// Plant → recorder, checker: [`interfaces::wire::TruthMsg`].
     pub const TRUTH: &str = "lander/truth";
-    /// Host → plant, recorder, checker: [`interfaces::wire::ActuatorCmdMsg`].
+    /// Host → plant, recorder, checker: [`interfaces::msgs::ActuatorCmd`].
     pub const ACTUATOR_CMD: &str = "lander/actuator_cmd";
-    /// Host → plant, recorder, checker: [`interfaces::wire::TelemetryMsg`].
+    /// Host → plant, recorder, checker: [`interfaces::msgs::Telemetry`].
     pub const TELEMETRY: &str = "lander/telemetry";
     /// Plant → everyone: [`interfaces::wire::PlantEndMsg`] (history 1).
     pub const END: &str = "lander/end";

@@ -6,8 +6,8 @@ use super::{Domain, Fault, FaultKind, Ipc, LIVENESS_PERIOD, Latency, NOTIFY_EVER
 use anyhow::{Result, bail};
 use harness::run::PlantLoop;
 use iceoryx2::port::subscriber::Subscriber;
-use interfaces::msgs::{ActuatorCmd, Telemetry};
-use interfaces::wire::{ActuatorCmdMsg, EndReason, PlantEndMsg, SensorFrameMsg, TelemetryMsg, TruthMsg};
+use interfaces::msgs::{ActuatorCmd, SensorFrame, Telemetry};
+use interfaces::wire::{EndReason, PlantEndMsg, TruthMsg};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -70,10 +70,10 @@ pub fn main(args: PlantArgs) -> Result<i32> {
     let cfg = domain.config()?;
     let node = super::node(&domain, role::PLANT)?;
     let truth_out = super::publisher::<TruthMsg>(&node, topic::TRUTH, 0)?;
-    let frame_out = super::publisher::<SensorFrameMsg>(&node, topic::SENSOR_FRAME, 0)?;
+    let frame_out = super::publisher::<SensorFrame>(&node, topic::SENSOR_FRAME, 0)?;
     let end_out = super::publisher::<PlantEndMsg>(&node, topic::END, 1)?;
-    let cmd_in = super::subscriber::<ActuatorCmdMsg>(&node, topic::ACTUATOR_CMD, 0, 4)?;
-    let tel_in = super::subscriber::<TelemetryMsg>(&node, topic::TELEMETRY, 0, 4)?;
+    let cmd_in = super::subscriber::<ActuatorCmd>(&node, topic::ACTUATOR_CMD, 0, 4)?;
+    let tel_in = super::subscriber::<Telemetry>(&node, topic::TELEMETRY, 0, 4)?;
     let frame_ready = super::notifier(&node, topic::FRAME_READY)?;
     let data_ready = super::notifier(&node, topic::DATA_READY)?;
     let cmd_ready = super::listener(&node, topic::CMD_READY)?;
@@ -123,7 +123,7 @@ pub fn main(args: PlantArgs) -> Result<i32> {
                 std::thread::sleep(d);
             }
         }
-        let mut msg = SensorFrameMsg::encode(k, &sf);
+        let mut msg = sf;
         if fault(FaultKind::MalformedFrame) {
             msg.imu.present = 7;
         }
@@ -148,15 +148,15 @@ pub fn main(args: PlantArgs) -> Result<i32> {
         if args.realtime && sent.elapsed() + (sent - t0) > Duration::from_nanos((k + 1) * frame_ns) {
             report.deadline_misses += 1;
         }
-        match cmd_msg.decode() {
-            Ok(c) => last_cmd = c,
+        match cmd_msg.check() {
+            Ok(()) => last_cmd = cmd_msg,
             Err(e) => {
                 report.commands_refused += 1;
                 eprintln!("[plant] frame {k}: command refused ({e}); holding the last good command");
             }
         }
-        match tel_msg.decode() {
-            Ok(t) => last_tel = Some(t),
+        match tel_msg.check() {
+            Ok(()) => last_tel = Some(tel_msg),
             Err(e) => {
                 report.telemetry_refused += 1;
                 eprintln!("[plant] frame {k}: telemetry refused ({e})");
@@ -227,12 +227,12 @@ fn wait_for_consumers(
 fn await_answer(
     cfg: &iceoryx2::config::Config,
     k: u64,
-    cmd_in: &Subscriber<Ipc, ActuatorCmdMsg, ()>,
-    tel_in: &Subscriber<Ipc, TelemetryMsg, ()>,
+    cmd_in: &Subscriber<Ipc, ActuatorCmd, ()>,
+    tel_in: &Subscriber<Ipc, Telemetry, ()>,
     cmd_ready: &iceoryx2::port::listener::Listener<Ipc>,
     fsw: &mut Peer,
     report: &mut PlantReport,
-) -> Result<Option<(ActuatorCmdMsg, TelemetryMsg)>> {
+) -> Result<Option<(ActuatorCmd, Telemetry)>> {
     let (mut cmd, mut tel) = (None, None);
     loop {
         while cmd.is_none()

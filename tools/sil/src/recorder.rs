@@ -14,7 +14,7 @@ use interfaces::constants::ARCSEC_RAD;
 use interfaces::conventions::{LandingFrame, from_thesis, lvlh_to_mci, mcmf_to_mci};
 use interfaces::msgs::{ActuatorCmd, Phase, Sensor, Telemetry};
 use interfaces::scenario::Scenario;
-use interfaces::wire::{ActuatorCmdMsg, EndReason, phase_from_u32};
+use interfaces::wire::EndReason;
 use interfaces::{Mat3, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -210,7 +210,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             self.log(k, t_ns, INFO, "run started")?;
         }
         // Raw channels, for replay.
-        match fs.frame.map(|f| f.decode()) {
+        match fs.frame.map(|f| f.check().map(|()| f)) {
             Some(Ok(sf)) => self.out.write_bytes(&rec::SENSOR_FRAME, k, t_ns, &postcard::to_stdvec(&sf)?)?,
             Some(Err(e)) => {
                 self.report.frames_malformed += 1;
@@ -218,15 +218,17 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             }
             None => {}
         }
-        match raw_command(&fs.cmd) {
-            Some(c) => self.out.write_bytes(&rec::ACTUATOR_CMD, k, t_ns, &postcard::to_stdvec(&c)?)?,
-            None => self.log(k, t_ns, ERROR, &format!("frame {k}: command with unknown phase {}", fs.cmd.phase))?,
+        // The command as the host sent it, finite or not: the recording keeps what crossed the
+        // boundary.
+        self.out.write_bytes(&rec::ACTUATOR_CMD, k, t_ns, &postcard::to_stdvec(&fs.cmd)?)?;
+        if fs.cmd.phase.get().is_none() {
+            self.log(k, t_ns, ERROR, &format!("frame {k}: command with unknown phase {}", fs.cmd.phase.0))?;
         }
         if fs.cmd.held() {
             self.out.write_json(&rec::HELD, k, t_ns, &json!({"frame": k, "t_s": t_s}))?;
             self.log(k, t_ns, WARNING, &format!("frame {k}: the host refused the frame and held its last command"))?;
         }
-        if fs.cmd.decode().is_err() {
+        if fs.cmd.check().is_err() {
             self.log(
                 k,
                 t_ns,
@@ -234,8 +236,8 @@ impl<W: Write + std::io::Seek> Recorder<W> {
                 &format!("frame {k}: command not finite; the plant refuses it and holds the last one"),
             )?;
         }
-        let tel = match fs.tel.decode() {
-            Ok(t) => t,
+        let tel = match fs.tel.check() {
+            Ok(()) => fs.tel,
             Err(e) => {
                 return self.log(k, t_ns, ERROR, &format!("frame {k}: telemetry refused ({e})"));
             }
@@ -276,7 +278,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         f
     }
 
-    fn plots(&mut self, truth: &FrameTruth, tel: &Telemetry, cmd: &ActuatorCmdMsg, err: &FrameError) -> Result<()> {
+    fn plots(&mut self, truth: &FrameTruth, tel: &Telemetry, cmd: &ActuatorCmd, err: &FrameError) -> Result<()> {
         let (k, t_ns, t_s) = (truth.k, truth.time.0, truth.time.as_secs_f64());
         let phase = tel.phase.name();
         let sf = self.site_frame(truth);
@@ -369,8 +371,9 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         for (i, spec) in rec::RESIDUALS.iter().enumerate() {
             let r = tel.residuals[i + 1];
             if r.dim > 0 && r.time == tel.time {
-                let v = json!({"t_s": r.time.as_secs_f64(), "residual": &r.value[..usize::from(r.dim)], "nis": r.nis,
-                    "dim": r.dim, "accepted": r.accepted, "gate": self.gates[i]});
+                let dim = (r.dim as usize).min(3);
+                let v = json!({"t_s": r.time.as_secs_f64(), "residual": &r.value[..dim], "nis": r.nis,
+                    "dim": r.dim, "accepted": r.is_accepted(), "gate": self.gates[i]});
                 self.out.write_json(spec, k, r.time.0, &v)?;
             }
         }
@@ -462,17 +465,6 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         self.out.finish()?;
         Ok(self.report)
     }
-}
-
-/// The command as the host sent it, finite or not (the recording keeps what crossed the
-/// boundary); `None` if its phase is not a phase.
-pub fn raw_command(m: &ActuatorCmdMsg) -> Option<ActuatorCmd> {
-    Some(ActuatorCmd {
-        time: interfaces::conventions::TimeNs(m.time_ns),
-        thrust_accel_body_m_s2: m.thrust_accel_body_m_s2,
-        torque_body_n_m: m.torque_body_n_m,
-        phase: phase_from_u32(m.phase).ok()?,
-    })
 }
 
 /// The scenario's TOML text (the file, or the embedded baseline).

@@ -31,14 +31,14 @@ pub const SENSOR_FRAME: ChannelSpec = ChannelSpec {
     topic: "/sil/sensor_frame",
     schema: "",
     encoding: "postcard",
-    doc: "every sensor frame the flight software flew, postcard `interfaces::msgs::SensorFrame` (a frame the host refused is absent)",
+    doc: "every sensor frame the flight software flew, postcard `interfaces::msgs::SensorFrame` (layout `lander.SensorFrame.v1`; a frame the host refused is absent)",
 };
 /// Raw commands.
 pub const ACTUATOR_CMD: ChannelSpec = ChannelSpec {
     topic: "/sil/actuator_cmd",
     schema: "",
     encoding: "postcard",
-    doc: "every command the host sent, postcard `interfaces::msgs::ActuatorCmd`",
+    doc: "every command the host sent, postcard `interfaces::msgs::ActuatorCmd` (layout `lander.ActuatorCmd.v1`)",
 };
 /// Frames the host refused.
 pub const HELD: ChannelSpec = ChannelSpec {

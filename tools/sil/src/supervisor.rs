@@ -154,10 +154,13 @@ impl Checker {
     /// Takes one frame; returns its index.
     fn frame(&mut self, fs: &super::consumer::FrameSet) -> u64 {
         let truth = super::frame_truth(&fs.truth);
-        if let Ok(c) = fs.cmd.decode() {
-            self.applied = c;
+        if fs.cmd.check().is_ok() {
+            self.applied = fs.cmd;
         }
-        let Ok(tel) = fs.tel.decode() else { return truth.k };
+        if fs.tel.check().is_err() {
+            return truth.k;
+        }
+        let tel = fs.tel;
         self.record.observe(&truth, &tel, &self.applied);
         self.last = Some((truth, tel));
         // A held frame repeats the telemetry of an earlier frame: no estimate for this one.

@@ -299,13 +299,15 @@ impl<'a, 's> Recorder<'a, 's> {
             self.emit(Op::PhatCheck(Box::new(tel.cov_diag)));
         }
         self.nav_now = fsw.filter().x;
+        // The phase the telemetry reports, as the sequencer holds it.
+        let phase = fsw.gnc().phase();
         let event = self.pdi();
-        let event = self.descent_events(tel.phase, event);
-        self.guidance_memory(tel.phase, fsw);
-        self.prev.phase = tel.phase;
+        let event = self.descent_events(phase, event);
+        self.guidance_memory(phase, fsw);
+        self.prev.phase = phase;
         self.prev.nav_omega = self.nav_now.omega;
         self.prev.time_ns = self.frame.now.0;
-        self.records(tel.phase, event);
+        self.records(phase, event);
         self.check()
     }
 
