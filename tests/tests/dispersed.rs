@@ -215,20 +215,22 @@ fn a_forty_second_gap_is_bridged_in_bounded_steps_and_the_estimate_stays_on_time
     // twice MAX_GAP_FRAMES: the filter propagates the whole gap in 1000 longer steps on the last
     // IMU sample (the coast: no thrust, a steady turn at the orbit rate).
     let s = tests::baseline();
-    let cfg = fsw::partition::PartitionConfig::from_scenario(&s);
-    let mut plant = sim::plant::Plant::new(&s, 0, 0, false);
-    let mut part = Box::new(fsw::partition::Partition::new(cfg, harness::initial_estimate(&s), None).unwrap());
-    let mut cmd = interfaces::msgs::ActuatorCmd::default();
+    let mut part = Box::new(harness::flight_software(&s).unwrap());
+    let mut plant = harness::run::PlantLoop::noise_free(&s);
+    let mut last = None;
     for k in 0..(100 * 50 + 2000) {
-        let sf = plant.sensor_frame();
+        let (sf, truth) = plant.next_frame().expect("within the flight");
+        // Frames 5,000 to 6,999 never reach the flight software; the plant holds its last command.
         if !(5_000..7_000).contains(&k) {
-            cmd = part.step(&sf).cmd;
+            last = Some(part.step(&sf));
         }
-        plant.step(&cmd);
+        let out = last.expect("frame 0 is delivered");
+        assert!(plant.apply(&truth, &out.cmd, &out.telemetry).is_none(), "the coast ended");
     }
-    let out = part.step(&plant.sensor_frame());
+    let (sf, truth) = plant.next_frame().expect("within the flight");
+    let out = part.step(&sf);
     assert_eq!(out.telemetry.frames_missed, 2000, "the 2000 frames not delivered");
-    let err = (Vec3::from(out.telemetry.nav.r_mci_m) - plant.truth().r_mci).norm();
+    let err = (Vec3::from(out.telemetry.nav.r_mci_m) - truth.x.r_mci).norm();
     // 40 s of coast at 1.6 km/s: an estimate left 20 s behind would be ~32 km off.
     assert!(err < 5.0, "position error after the gap: {err} m");
     assert_eq!(out.telemetry.covariance_faults, 0);

@@ -75,22 +75,16 @@ fn partition_step_never_allocates_over_a_whole_descent() {
 #[test]
 fn navigating_partition_step_never_allocates_over_a_whole_dispersed_run() {
     let s = sim::scenario::baseline();
-    let cfg = fsw::partition::PartitionConfig::from_scenario(&s);
-    let mut plant = sim::plant::Plant::new(&s, 11, 0, true);
-    let mut part = Box::new(fsw::partition::Partition::new(cfg, harness::initial_estimate(&s), None).unwrap());
+    let mut part = Box::new(harness::flight_software(&s).unwrap());
+    let mut plant = harness::run::PlantLoop::new(&s, 11, 0, None);
     let (mut counted, mut frames, mut landed) = (0u64, 0u64, false);
-    let max = (s.time.max_flight_time_s / plant.frame_s()) as u64;
-    for _ in 0..max {
-        let sf = plant.sensor_frame();
+    while let Some((sf, truth)) = plant.next_frame() {
         let before = allocs();
         let out = part.step(&sf);
         counted += allocs() - before;
         frames += 1;
-        let h0 = harness::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
-        plant.step(&out.cmd);
-        let h1 = harness::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
-        if out.telemetry.phase != interfaces::msgs::Phase::Coast && h0 > 0.0 && h1 <= 0.0 {
-            landed = true;
+        if let Some(end) = plant.apply(&truth, &out.cmd, &out.telemetry) {
+            landed = end == interfaces::wire::EndReason::Touchdown;
             break;
         }
     }

@@ -5,10 +5,9 @@
 
 use anyhow::{Result, bail};
 use fsw::partition::PartitionConfig;
-use interfaces::msgs::{Phase, SensorFrame};
+use interfaces::msgs::SensorFrame;
 use interfaces::scenario::Scenario;
 use serde::Serialize;
-use sim::plant::Plant;
 use std::time::Instant;
 
 /// Step-time statistics of one frame class.
@@ -67,12 +66,11 @@ fn has_update(f: &SensorFrame) -> bool {
 pub fn bench(s: &Scenario, runs: usize) -> Result<BenchReport> {
     let cfg = PartitionConfig::from_scenario(s);
     let div = u64::from(cfg.covariance_divider);
-    let mut plant = Plant::new(s, 1, 0, true);
+    let mut plant = harness::run::PlantLoop::new(s, 1, 0, None);
     let mut part = Box::new(harness::flight_software(s)?);
     let (mut imu_only, mut cov, mut upd, mut both) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let max = (s.time.max_flight_time_s / plant.frame_s()) as u64;
-    for k in 0..max {
-        let sf = plant.sensor_frame();
+    while let Some((sf, truth)) = plant.next_frame() {
+        let k = truth.k;
         let t0 = Instant::now();
         let out = part.step(&sf);
         let us = t0.elapsed().as_secs_f64() * 1e6;
@@ -83,10 +81,7 @@ pub fn bench(s: &Scenario, runs: usize) -> Result<BenchReport> {
             (false, true) => upd.push(us),
             (true, true) => both.push(us),
         }
-        let h0 = harness::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
-        plant.step(&out.cmd);
-        let h1 = harness::closed_loop::height_above_site(&plant.truth().r_mci, &plant.site_mci());
-        if out.telemetry.phase != Phase::Coast && h0 > 0.0 && h1 <= 0.0 {
+        if plant.apply(&truth, &out.cmd, &out.telemetry).is_some() {
             break;
         }
     }

@@ -1,0 +1,240 @@
+//! The command line's grammar: the subcommands and their arguments (clap).
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(name = "lander", version, about = "Lunar powered-descent GN&C: reference trajectory, analysis and runs")]
+pub struct Cli {
+    /// The subcommand.
+    #[command(subcommand)]
+    pub cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Cmd {
+    /// Fly the noise-free, perfectly navigated reference descent and print its event table.
+    Reference(ReferenceArgs),
+    /// One dispersed closed-loop run: every error source on, the flight software navigating
+    /// itself. Prints touchdown (truth), navigation error, ΔV, PDI time and sensor counts.
+    Run(RunArgs),
+    /// Linear covariance analysis along the reference: true dispersions, true navigation errors and
+    /// the onboard covariance (Eqs. 2.61-2.63), with the PDI trigger modelled by covariance shaping.
+    Lincov(LincovArgs),
+    /// Error budget: LinCov with one error-source group on at a time (IMU, star tracker,
+    /// altimeter, TRN, velocimeter, actuators, gravity, initial conditions, site), each group's 3σ
+    /// at PDI, start of terminal descent and touchdown, and the root-sum-square check.
+    Budget(BudgetArgs),
+    /// Trade study: a set of LinCov runs over scenario variations, in parallel, tabulated like
+    /// the thesis (multi-parameter: Table 8.5; thrust-accel: Table 8.4; trn-altitude: section 8.3;
+    /// inertial-nav: Tables 7.1-7.2).
+    Trade(TradeArgs),
+    /// Monte Carlo campaign: N dispersed runs in parallel, ensemble statistics and the filter's
+    /// NEES/NIS consistency. Run i equals `lander run --seed S --run i`.
+    Mc(McArgs),
+    /// Software in the loop: the plant, the flight-software host and the recorder as separate
+    /// processes over iceoryx2, lockstepped; the navigation error checked live against the
+    /// filter's 3-sigma and a LinCov envelope. Same seed and run as `lander run`, same result.
+    Sil(sil::supervisor::SilArgs),
+    /// Summary and plots of a SIL recording (also of one whose recorder died).
+    Report(ReportArgs),
+    /// Run the flight software again on a recording's sensor frames and check every command bit
+    /// for bit.
+    Replay(ReplayArgs),
+    /// Benchmark the flight-software partition's step time and whole-run wall time.
+    Bench(BenchArgs),
+    /// Scenario presets and design.
+    Scenario(ScenarioArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ReferenceArgs {
+    /// Scenario TOML file (default: the embedded baseline).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Print a machine-readable summary instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the full time history (every minor frame) to this CSV file.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Write SVG figures (altitude against range, the final approach, thrust and pitch) here.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// Scenario TOML file (default: the embedded baseline).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Campaign seed.
+    #[arg(long)]
+    pub seed: u64,
+    /// Run index within the campaign (streams derive from seed and run alone).
+    #[arg(long, default_value_t = 0)]
+    pub run: u64,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct LincovArgs {
+    /// Scenario TOML file (default: the embedded baseline).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Print the whole analysis as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the time history (3σ per axis) as lincov.csv in this directory.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Do not shape the covariance at a range-triggered PDI (the trigger's time slip ignored).
+    #[arg(long)]
+    pub no_shaping: bool,
+    /// Write SVG figures (3σ magnitudes and LVLH components of dispersions and navigation
+    /// errors, ΔV, with and without the PDI trigger) into this directory.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct BudgetArgs {
+    /// Scenario TOML file (default: the embedded baseline).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Print the budget as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct TradeArgs {
+    /// multi-parameter, thrust-accel, trn-altitude or inertial-nav.
+    #[arg(long)]
+    pub study: String,
+    /// Scenario TOML file the variations start from (default: the embedded baseline).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Print the results as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the table to this CSV file.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct McArgs {
+    /// Number of runs.
+    #[arg(long, required_unless_present = "merge")]
+    pub runs: Option<u64>,
+    /// Campaign seed.
+    #[arg(long, required_unless_present = "merge")]
+    pub seed: Option<u64>,
+    /// Scenario TOML file (default: the embedded baseline).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Run only shard I of K (runs with index ≡ I mod K), written to --out.
+    #[arg(long, value_name = "I/K")]
+    pub shard: Option<String>,
+    /// Print the statistics as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Directory for the shard file (and, unsharded, campaign.json).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Merge shard files (or directories of them) instead of running.
+    #[arg(long, num_args = 1..)]
+    pub merge: Vec<PathBuf>,
+    /// Also run LinCov on the scenario and compare: LinCov 3σ, campaign 3σ, ratio, the
+    /// interval N runs allow, verdict per row (the exit code is 1 if any row disagrees).
+    #[arg(long)]
+    pub compare: bool,
+    /// Relative linearization allowance added to each side of the comparison's intervals.
+    #[arg(long, default_value_t = 0.05)]
+    pub allowance: f64,
+    /// Write SVG figures overlaying the runs' navigation errors and dispersions on the LinCov
+    /// ±3σ and the filter's own ±3σ into this directory (runs LinCov; not with --merge).
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct ReportArgs {
+    /// The MCAP recording.
+    pub file: PathBuf,
+    /// Write SVG figures (navigation error with its envelopes, ΔV, thrust) here.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ReplayArgs {
+    /// The MCAP recording.
+    pub file: PathBuf,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Scenario TOML file (default: the embedded baseline).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Timed full runs.
+    #[arg(long, default_value_t = 3)]
+    pub runs: usize,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Benchmark LinCov instead: structured against dense over a window of this many seconds,
+    /// and whole runs.
+    #[arg(long)]
+    pub lincov: Option<f64>,
+    /// Benchmark the trade studies and the error budget instead: their cases on one shared
+    /// recording against every case a run of its own (about 4 minutes).
+    #[arg(long, conflicts_with = "lincov")]
+    pub studies: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ScenarioArgs {
+    /// What to do with scenarios.
+    #[command(subcommand)]
+    pub cmd: ScenarioCmd,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ScenarioCmd {
+    /// Print an embedded preset as an editable TOML file.
+    Show {
+        /// Preset name.
+        name: String,
+    },
+    /// List the embedded presets.
+    List,
+    /// Check a scenario file and report the first problem.
+    Check {
+        /// Scenario TOML file.
+        file: PathBuf,
+    },
+    /// Recompute the site, coast attitude and guidance targets that reproduce the section 8.1
+    /// profile, and print them as TOML to paste into the scenario.
+    Design {
+        /// Scenario TOML file (default: the embedded baseline).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+}

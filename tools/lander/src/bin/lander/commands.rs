@@ -1,0 +1,223 @@
+//! The subcommands, one function each (`lander mc` is in `mc`).
+
+use crate::cli::{
+    BenchArgs, BudgetArgs, LincovArgs, ReferenceArgs, ReplayArgs, ReportArgs, RunArgs, ScenarioArgs, ScenarioCmd,
+    TradeArgs,
+};
+use anyhow::{Context, Result, bail};
+use interfaces::scenario::Scenario;
+use std::io::Write;
+use std::path::PathBuf;
+
+/// The scenario of `path`, or the embedded baseline.
+pub fn load(path: &Option<PathBuf>) -> Result<Scenario> {
+    Ok(match path {
+        Some(p) => sim::scenario::load_file(p)?,
+        None => sim::scenario::load_preset("baseline")?,
+    })
+}
+
+/// `lander reference`.
+pub fn reference(a: ReferenceArgs) -> Result<()> {
+    let s = load(&a.scenario)?;
+    let traj = harness::closed_loop::fly_reference(&s)?;
+    let sum = report::text::summarize(&s, &traj);
+    if let Some(path) = a.csv {
+        report::text::write_csv(&s, &traj, &path).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(dir) = a.plots {
+        for p in report::plots::reference_plots(&s, &traj, &dir)? {
+            eprintln!("wrote {}", p.display());
+        }
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&sum)?);
+    } else {
+        print!("{}", report::text::event_table(&sum));
+        print!("{}", report::text::summary_text(&sum));
+    }
+    if !sum.landed {
+        bail!("the reference did not reach touchdown within time.max_flight_time_s");
+    }
+    Ok(())
+}
+
+/// `lander run`.
+pub fn run(a: RunArgs) -> Result<()> {
+    let s = load(&a.scenario)?;
+    let r = harness::run::run_dispersed(&s, a.seed, a.run, &mut |_| {})?;
+    let sum = &r.summary;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(sum)?);
+    } else {
+        print!("{}", report::text::run_text(sum));
+    }
+    if !sum.landed {
+        bail!("the run did not reach touchdown within time.max_flight_time_s");
+    }
+    Ok(())
+}
+
+/// `lander lincov`.
+pub fn lincov(a: LincovArgs) -> Result<()> {
+    let s = load(&a.scenario)?;
+    let every = if a.plots.is_some() { 2.0 } else { 10.0 };
+    let opts = covariance::Options { shaping: !a.no_shaping, sample_every_s: every, ..covariance::Options::default() };
+    let l = covariance::run(&s, &opts)?;
+    if let Some(dir) = &a.plots {
+        // The same reference with PDI on the clock at the reference PDI time.
+        let mut st = s.clone();
+        st.pdi.trigger = interfaces::scenario::PdiTrigger::Time;
+        st.pdi.time_s = l.t_pdi_s - 1e-3;
+        let u = covariance::run(&st, &opts)?;
+        for p in report::plots::lincov_plots(&l, Some(&u), dir)? {
+            eprintln!("wrote {}", p.display());
+        }
+    }
+    if let Some(dir) = a.csv {
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let path = dir.join("lincov.csv");
+        std::fs::write(&path, report::lincov::csv(&l)).with_context(|| format!("writing {}", path.display()))?;
+        eprintln!("wrote {}", path.display());
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&l)?);
+    } else {
+        print!("{}", report::lincov::event_table(&l));
+    }
+    Ok(())
+}
+
+/// `lander budget`.
+pub fn budget(a: BudgetArgs) -> Result<()> {
+    let s = load(&a.scenario)?;
+    let b = covariance::budget::budget(&s, &covariance::Options::default())?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&b)?);
+    } else {
+        print!("{}", covariance::budget::text(&b));
+    }
+    Ok(())
+}
+
+/// `lander trade`.
+pub fn trade(a: TradeArgs) -> Result<()> {
+    let s = load(&a.scenario)?;
+    let st = covariance::trade::Study::from_name(&a.study)?;
+    let n = covariance::trade::case_count(st, &s)?;
+    let bar = indicatif::ProgressBar::new(n as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} cases, {elapsed} elapsed, eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(st.name());
+    let t0 = std::time::Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(a.threads.unwrap_or(0)).build()?;
+    let r = pool.install(|| covariance::trade::run_study(st, &s, &covariance::Options::default(), &|| bar.inc(1)))?;
+    bar.finish_and_clear();
+    eprintln!("{} cases in {:.1} s", r.cases.len(), t0.elapsed().as_secs_f64());
+    if let Some(path) = a.csv {
+        std::fs::write(&path, covariance::trade::csv(&r)).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        print!("{}", covariance::trade::text(&r));
+    }
+    Ok(())
+}
+
+/// `lander sil`.
+pub fn sil(a: sil::supervisor::SilArgs) -> Result<()> {
+    let sum = sil::supervisor::run(&a)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&sum)?);
+    } else {
+        print!("{}", sil::supervisor::summary_text(&sum));
+    }
+    if sum.exit_code != 0 {
+        std::process::exit(sum.exit_code);
+    }
+    Ok(())
+}
+
+/// `lander report`.
+pub fn report(a: ReportArgs) -> Result<()> {
+    let r = sil::replay::report(&a.file, a.plots.as_deref())?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        print!("{}", sil::replay::report_text(&r));
+    }
+    Ok(())
+}
+
+/// `lander replay`.
+pub fn replay(a: ReplayArgs) -> Result<()> {
+    let r = sil::replay::replay(&a.file)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        println!(
+            "replay of {}: {} commands, {} identical bit for bit, {} held frames, first mismatch: {}, digest {}{}",
+            a.file.display(),
+            r.commands,
+            r.identical,
+            r.held,
+            r.first_mismatch.map_or("none".to_owned(), |k| format!("frame {k}")),
+            r.commands_digest,
+            if r.recording_complete { "" } else { " (incomplete recording)" }
+        );
+    }
+    if r.first_mismatch.is_some() || r.commands == 0 {
+        bail!("replay did not reproduce the recorded commands");
+    }
+    Ok(())
+}
+
+/// `lander bench`: the studies, LinCov, or the partition and whole runs.
+pub fn bench(a: BenchArgs) -> Result<()> {
+    let s = load(&a.scenario)?;
+    let text = if a.studies {
+        let b = analysis::bench::studies_bench(&s)?;
+        if a.json { serde_json::to_string_pretty(&b)? + "\n" } else { analysis::bench::studies_bench_text(&b) }
+    } else if let Some(window) = a.lincov {
+        let b = analysis::bench::lincov_bench(&s, window)?;
+        if a.json { serde_json::to_string_pretty(&b)? + "\n" } else { analysis::bench::lincov_bench_text(&b) }
+    } else {
+        let b = analysis::bench::bench(&s, a.runs)?;
+        if a.json { serde_json::to_string_pretty(&b)? + "\n" } else { analysis::bench::bench_text(&b) }
+    };
+    print!("{text}");
+    Ok(())
+}
+
+/// `lander scenario`.
+pub fn scenario(a: ScenarioArgs) -> Result<()> {
+    match a.cmd {
+        ScenarioCmd::Show { name } => {
+            let text = sim::scenario::preset_text(&name).with_context(|| {
+                format!(
+                    "no preset `{name}`; available: {}",
+                    sim::scenario::PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", ")
+                )
+            })?;
+            std::io::stdout().write_all(text.as_bytes())?;
+        }
+        ScenarioCmd::List => {
+            for (n, _) in sim::scenario::PRESETS {
+                println!("{n}");
+            }
+        }
+        ScenarioCmd::Check { file } => {
+            let s = sim::scenario::load_file(&file)?;
+            println!("{}: ok (scenario `{}`)", file.display(), s.name);
+        }
+        ScenarioCmd::Design { scenario } => {
+            let s = load(&scenario)?;
+            let d = analysis::design::design(&s, &analysis::design::SECTION_8_1)?;
+            print!("{}", report::text::design_toml(&d));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,32 @@
+//! `lander`: the command line. One function per subcommand (`commands`, `mc`); the grammar is in
+//! `cli`.
+
+mod cli;
+mod commands;
+mod mc;
+
+use clap::Parser;
+use cli::{Cli, Cmd};
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e:#}");
+        std::process::exit(2);
+    }
+}
+
+fn run() -> anyhow::Result<()> {
+    match Cli::parse().cmd {
+        Cmd::Reference(a) => commands::reference(a),
+        Cmd::Run(a) => commands::run(a),
+        Cmd::Lincov(a) => commands::lincov(a),
+        Cmd::Budget(a) => commands::budget(a),
+        Cmd::Trade(a) => commands::trade(a),
+        Cmd::Mc(a) => mc::mc(a),
+        Cmd::Sil(a) => commands::sil(a),
+        Cmd::Report(a) => commands::report(a),
+        Cmd::Replay(a) => commands::replay(a),
+        Cmd::Bench(a) => commands::bench(a),
+        Cmd::Scenario(a) => commands::scenario(a),
+    }
+}
