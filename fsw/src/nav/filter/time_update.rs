@@ -1,0 +1,133 @@
+//! The filter's time update: every minor frame, the state's propagation and the accumulation of
+//! the frame's transition and noise; at each covariance epoch, `P ← Φ P Φᵀ + Q`.
+
+#![allow(clippy::indexing_slicing)] // Fixed-size matrices indexed by `idx` constants (checked by the const assert in `state`) and loop bounds ≤ N.
+use super::Filter;
+use crate::nav::propagation::{FrameKinematics, ImuData, propagate_state_decaying};
+use crate::nav::state::{COUPLED, CoreMat, Coupling, NC, NK, NP, idx};
+use crate::nav::transition::{IntervalTransition, frame_transition_with};
+use nalgebra::{SMatrix, SVector};
+
+impl Filter {
+    /// Propagates the state one frame and accumulates the frame's transition and noise.
+    pub fn propagate_frame(&mut self, imu: &ImuData, dt: f64) {
+        // The transition's decay factors are the propagation's (same surface speed, same frame).
+        let kin = FrameKinematics::new(&self.x, imu, dt);
+        let (a, b, d) = frame_transition_with(&self.x, imu, &self.model, dt, &kin);
+        propagate_state_decaying(&mut self.x, imu, dt, &d, &self.model.moon_rotation(dt), &kin);
+        // Φ_total ← Φ_k Φ_total in block form.
+        let mut decayed = [0.0; NK];
+        for (f, &i) in decayed.iter_mut().zip(COUPLED.iter()) {
+            *f = self.acc_d[i - NC];
+        }
+        self.acc.push(&a, &b, &decayed);
+        self.acc_d.component_mul_assign(&d);
+        // Noise: the core's white-noise intensity is summed and mapped through the interval's
+        // transition at the epoch; the Markov parameters' follows from their decay (below).
+        let spec = &self.spec;
+        let [wg, wa] = spec.random_accel_m_s_rtsec;
+        let qv = (wg * wg + wa * wa + spec.accel.noise * spec.accel.noise) * dt;
+        let qa = spec.gyro.noise * spec.gyro.noise * dt;
+        for k in 0..3 {
+            self.acc_qc[idx::VEL + k] += qv;
+            self.acc_qc[idx::ATT + k] += qa;
+        }
+        if imu.engine_on {
+            self.acc_qc[idx::DV] += spec.accel.noise * spec.accel.noise * dt;
+        }
+    }
+
+    /// The transition accumulated over the covariance interval so far, `Φ = Φ_k ⋯ Φ_1`: its core
+    /// block, its coupling of the [`COUPLED`] parameters (as they stood at the interval start)
+    /// into the core, and the parameters' decay factors.
+    pub fn interval_transition(&self) -> (CoreMat, Coupling, SVector<f64, NP>) {
+        let (a, b) = self.acc.dense();
+        (a, b, self.acc_d)
+    }
+
+    /// `P ← Φ P Φᵀ + Q` with the accumulated blocks, then resets the accumulators.
+    ///
+    /// The core's white noise, injected uniformly over the interval, is mapped by the trapezoid
+    /// rule, `Q_cc = ½ (A Q_c Aᵀ + Q_c)`; the parameters' noise reaches the core through the
+    /// coupling, growing linearly over the interval: `Q_cp ≈ ½ B q`, `Q_cc += ⅓ B q Bᵀ`. Both are
+    /// exact to first order in |F| Δt (the neglected terms are ≤ 1e-3 of the noise added per
+    /// interval at the reference's peak body rate); the Markov variances themselves are exact.
+    pub fn propagate_covariance(&mut self) {
+        self.flush_rate_rows();
+        let (a, b) = self.acc.dense();
+        let d = self.acc_d;
+        // The Markov parameters' noise over the interval, exactly: the per-frame recursion
+        // `q ← d² q + σ² (1 − d²)` from `q = 0` telescopes to `q = σ² (1 − Π d²)`.
+        let qpp = SVector::<f64, NP>::from_fn(|j, _| {
+            let s = self.model.sigma(j);
+            s * s * (1.0 - d[j] * d[j])
+        });
+        let (qcc, qcp) = {
+            let qc = CoreMat::from_diagonal(&self.acc_qc);
+            let qpp_c = SVector::<f64, NK>::from_fn(|c, _| COUPLED.get(c).map_or(0.0, |&i| qpp[i - NC]));
+            let bq = b * SMatrix::<f64, NK, NK>::from_diagonal(&qpp_c);
+            ((a * qc * a.transpose() + qc) * 0.5 + bq * b.transpose() * (1.0 / 3.0), bq * 0.5)
+        };
+        // The white part of the body-rate error is not carried across the interval (its effect
+        // on attitude is the angle random walk in Q).
+        for k in 0..3 {
+            self.p[(idx::RATE + k, idx::RATE + k)] -= self.rate_noise_var;
+        }
+        let pcc = self.p.fixed_view::<NC, NC>(0, 0).into_owned();
+        let pcp = self.p.fixed_view::<NC, NP>(0, NC).into_owned();
+        let mut pcp_c = Coupling::zeros();
+        let mut ppp_c = SMatrix::<f64, NK, NP>::zeros();
+        for (c, &i) in COUPLED.iter().enumerate() {
+            pcp_c.set_column(c, &self.p.fixed_view::<NC, 1>(0, i));
+            ppp_c.set_row(c, &self.p.fixed_view::<1, NP>(i, NC));
+        }
+        // The products by A and B use their blocks (a third of the dense work).
+        let acc = &self.acc;
+        let m1 = acc.a_mul(&pcc) + acc.b_mul(&pcp_c.transpose());
+        let m2 = acc.a_mul(&pcp) + acc.b_mul(&ppp_c);
+        let mut m2_c = Coupling::zeros();
+        for (c, &i) in COUPLED.iter().enumerate() {
+            m2_c.set_column(c, &m2.column(i - NC));
+        }
+        let new_cc = (acc.a_mul(&m1.transpose()) + acc.b_mul(&m2_c.transpose())).transpose() + qcc;
+        let mut new_cp = m2;
+        for j in 0..NP {
+            let f = d[j];
+            for r in 0..NC {
+                new_cp[(r, j)] *= f;
+            }
+        }
+        for (c, &i) in COUPLED.iter().enumerate() {
+            for r in 0..NC {
+                new_cp[(r, i - NC)] += qcp[(r, c)];
+            }
+        }
+        self.p.fixed_view_mut::<NC, NC>(0, 0).copy_from(&new_cc);
+        self.p.fixed_view_mut::<NC, NP>(0, NC).copy_from(&new_cp);
+        self.p.fixed_view_mut::<NP, NC>(NC, 0).copy_from(&new_cp.transpose());
+        // Column by column (contiguous in the column-major storage).
+        for j in 0..NP {
+            for i in 0..NP {
+                self.p[(NC + i, NC + j)] *= d[i] * d[j];
+            }
+            self.p[(NC + j, NC + j)] += qpp[j];
+        }
+        for k in 0..3 {
+            self.p[(idx::RATE + k, idx::RATE + k)] += self.rate_noise_var;
+        }
+        // The parameter blocks were written symmetric exactly (the cross block and its transpose,
+        // the parameter block scaled by d_i d_j); only the core block's products can differ from
+        // their transposes by rounding.
+        for i in 0..NC {
+            for j in 0..i {
+                let m = 0.5 * (self.p[(i, j)] + self.p[(j, i)]);
+                self.p[(i, j)] = m;
+                self.p[(j, i)] = m;
+            }
+        }
+        self.changed = true;
+        self.acc = IntervalTransition::IDENTITY;
+        self.acc_d = SVector::<f64, NP>::repeat(1.0);
+        self.acc_qc = SVector::<f64, NC>::zeros();
+    }
+}
