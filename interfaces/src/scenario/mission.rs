@@ -1,0 +1,92 @@
+//! The run's setting: rates and run limits, the Moon's orientation at the epoch, the landing site,
+//! the descent orbit, the vehicle and the powered-descent-initiation trigger.
+
+use serde::{Deserialize, Serialize};
+
+/// Rates and run limits.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeConfig {
+    /// Minor-frame rate: IMU, state propagation, attitude control, plant integration \[Hz\].
+    /// Must divide 1e9 so that the frame is a whole number of nanoseconds.
+    pub minor_frame_hz: u32,
+    /// Guidance runs every this many minor frames.
+    pub guidance_divider: u32,
+    /// The run is stopped (and reported as not landed) after this much flight time \[s\].
+    pub max_flight_time_s: f64,
+}
+
+/// Moon orientation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MoonConfig {
+    /// Inertial longitude θ0 of the lunar prime meridian at the epoch (Eq. 3.1) \[deg\].
+    pub initial_meridian_deg: f64,
+}
+
+/// Landing site (on the mean sphere, Eq. 3.1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SiteConfig {
+    /// Selenocentric latitude \[deg\].
+    pub latitude_deg: f64,
+    /// Moon-fixed longitude \[deg\].
+    pub longitude_deg: f64,
+    /// Approach azimuth, from local north toward east; the landing frame's downrange axis \[deg\].
+    pub approach_azimuth_deg: f64,
+}
+
+/// Keplerian descent orbit at the start of the run (MCI).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrbitConfig {
+    /// Periapsis altitude above R_moon \[km\].
+    pub periapsis_altitude_km: f64,
+    /// Apoapsis altitude above R_moon \[km\].
+    pub apoapsis_altitude_km: f64,
+    /// Inclination to the MCI equator \[deg\].
+    pub inclination_deg: f64,
+    /// Right ascension of the ascending node \[deg\].
+    pub raan_deg: f64,
+    /// Argument of periapsis \[deg\].
+    pub arg_periapsis_deg: f64,
+    /// True anomaly at the start of the run (180 = apoapsis) \[deg\].
+    pub start_true_anomaly_deg: f64,
+}
+
+/// Vehicle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    /// Inertia tensor about the centre of mass, body axes, rows \[kg·m²\]. Not given by the
+    /// thesis: an Altair-class value (thesis-map.md, "Gaps").
+    pub inertia_kg_m2: [[f64; 3]; 3],
+    /// Unit vector of the fixed main-engine thrust direction, body axes (Eq. 4.4) \[-\].
+    pub engine_axis_body: [f64; 3],
+}
+
+/// Which quantity triggers powered descent initiation (Eqs. 6.21-6.31).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PdiTrigger {
+    /// Estimated slant range to the site ρ₁ (Eq. 6.21).
+    Slant,
+    /// Estimated great-circle range ρ₂ = R_moon α (Eq. 6.23).
+    GreatCircle,
+    /// Estimated site-horizontal range ρ₃ = r sin α (Eq. 6.27).
+    Horizontal,
+    /// A fixed time after the epoch.
+    Time,
+}
+
+/// PDI trigger.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PdiConfig {
+    /// Trigger quantity.
+    pub trigger: PdiTrigger,
+    /// Range at which PDI fires, for the range triggers \[km\].
+    pub range_km: f64,
+    /// Time after the epoch at which PDI fires, for the time trigger \[s\].
+    pub time_s: f64,
+}
