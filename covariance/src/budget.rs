@@ -72,7 +72,7 @@ pub struct Budget {
 }
 
 /// Runs the budget: the full analysis and one per group, replayed in parallel on one recording
-/// of the reference (its maps carry each kind of process noise apart: [`Options::split_noise`]).
+/// of the reference (its maps carry each kind of process noise apart: [`Numerics::split_noise`](crate::engine::Numerics::split_noise)).
 /// Each group's run equals its own [`crate::run`] with only that group on, to round-off.
 pub fn budget(s: &interfaces::scenario::Scenario, opts: &Options) -> Result<Budget> {
     budget_with(s, opts, true)

@@ -1,4 +1,4 @@
-//! Trade studies (thesis chapters 7-8, `thesis-map.md` "Studies"): sets of LinCov runs over
+//! Trade studies (thesis chapters 7-8): sets of LinCov runs over
 //! scenario variations, in parallel, each reduced to the numbers the thesis tabulates.
 
 use crate::engine::{

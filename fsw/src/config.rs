@@ -163,7 +163,7 @@ mod tests {
     #[test]
     fn table_8_3_gains_with_erratum_1() {
         // Rotational P = 10 s, ζ = 1 → Kθ = 0.3948 s⁻², Kω = 1.2566 s⁻¹;
-        // translational P = 30 s, ζ = 1 → K_r = 0.04386 s⁻², K_v = 0.4189 s⁻¹ (thesis-map.md).
+        // translational P = 30 s, ζ = 1 → K_r = 0.04386 s⁻², K_v = 0.4189 s⁻¹ (erratum 1, `docs/thesis-notes.md`).
         let rot = PdGains::from_period(10.0, 1.0);
         let tr = PdGains::from_period(30.0, 1.0);
         assert!((rot.kp - 0.3948).abs() < 5e-5 && (rot.kd - 1.2566).abs() < 5e-5);

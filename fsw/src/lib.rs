@@ -10,7 +10,7 @@
 //! * [`guidance`]: targets relative to the estimated site and the guidance laws.
 //! * [`control`]: thrust command along the fixed engine axis and the attitude steering law.
 //! * [`trigger`]: the three PDI range definitions, their partials, and the trigger.
-//! * [`reference`]: the onboard reference trajectory that PD guidance corrects about.
+//! * [`reference`](mod@reference): the onboard reference trajectory that PD guidance corrects about.
 //! * [`config`]: the partition's configuration, derived once from a scenario.
 #![no_std]
 #![warn(

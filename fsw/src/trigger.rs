@@ -1,6 +1,6 @@
 //! PDI range trigger: the three range definitions of thesis section 6.2 and their partial
 //! derivatives with respect to the estimated vehicle and site positions (Table 6.1, re-derived:
-//! the printed great-circle row is garbled, see thesis-map.md erratum 4), and the trigger itself.
+//! the printed great-circle row is garbled, see `docs/thesis-notes.md`, erratum 4), and the trigger itself.
 
 use crate::Vec3;
 use interfaces::scenario::PdiTrigger;

@@ -1,4 +1,4 @@
-//! Moon constants and unit conversions (thesis-map.md, "Constants"; thesis Eqs. 3.1-3.2, 3.8).
+//! Moon constants and unit conversions (`docs/thesis-notes.md`, "Constants"; thesis Eqs. 3.1-3.2, 3.8).
 //!
 //! All values are SI. Configuration files use the units named in their field names and convert
 //! once, at load time, with the factors below.
@@ -27,7 +27,7 @@ pub const DEG_RAD: f64 = core::f64::consts::PI / 180.0;
 
 // Note: the thesis quotes ω = 2.68063496e-6 rad/s "corresponding to" a sidereal period of
 // 27 d 07 h 43 m 12 s, but 2π / 2 360 592 s = 2.66170e-6 rad/s; the quoted rate corresponds to a
-// 27.13 d period. The project keeps the thesis rate (thesis-map.md, "Constants") so that its numbers
+// 27.13 d period. The project keeps the thesis rate (`docs/thesis-notes.md`, "Constants") so that its numbers
 // stay comparable with the thesis; the 0.7 % difference moves the site by ~3 cm/s at the equator.
 // `tests::sidereal_period_discrepancy` pins this down so it cannot change silently.
 

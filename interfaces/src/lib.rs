@@ -1,15 +1,20 @@
 //! `interfaces`: everything that crosses a boundary between the flight software (`fsw`), the plant
 //! (`sim`), the analysis (`covariance`) and the tools.
 //!
-//! * [`constants`]: Moon constants and unit conversions (thesis-map.md, "Constants").
+//! * [`constants`]: Moon constants and unit conversions (`docs/thesis-notes.md`, "Constants").
 //! * [`conventions`]: the frame, quaternion and time conventions, written down once.
 //! * [`errmodel`]: the error-introduction function e(z, ξ) and its inverse (thesis Eqs. 3.10-3.14,
 //!   3.54-3.57), shared by the plant (which applies errors) and the flight software (which removes
 //!   its estimate of them).
-//! * [`msgs`]: fixed-size `#[repr(C)]` message payloads.
+//! * [`errspec`]: the error model of a scenario in SI units, shared by plant and filter, with the
+//!   rules and values of the measurement-model switches near the site.
+//! * [`gravity`]: the point-mass gravity both sides use.
+//! * [`msgs`]: the messages, one type each: plain-old-data payloads that the in-process loop, the
+//!   SIL shared memory (iceoryx2 `ZeroCopySend` with the `ipc` feature) and the recordings carry.
+//! * [`wire`]: each message's check (what its type cannot express), and the payloads only the SIL
+//!   connections carry.
 //! * [`scenario`]: the scenario parameter types and their validation.
-//! * [`wire`]: the fixed-size payloads of the software-in-the-loop connections (iceoryx2
-//!   `ZeroCopySend` with the `ipc` feature).
+//! * [`serde_arrays`]: serde for fixed arrays longer than serde's own.
 //!
 //! The crate is `no_std` and allocation-free so that the flight software can depend on it.
 #![no_std]

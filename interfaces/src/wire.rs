@@ -39,7 +39,7 @@ pub enum WireError {
         /// The field.
         field: &'static str,
     },
-    /// The phase number is not a [`Phase`].
+    /// The phase number is not a [`Phase`](crate::msgs::Phase).
     Phase {
         /// What the field held.
         value: u32,

@@ -1,8 +1,18 @@
-//! `sim`: the plant. Truth 6-DOF dynamics about the rotating Moon ([`dynamics`]), Keplerian orbits
-//! and the analytic propagation used to check the integrator ([`orbit`]), the landing site
-//! ([`site`]), and scenario loading with the embedded presets ([`scenario`]).
+//! `sim`: the plant. Everything the flight software does not know: the truth and its error
+//! processes, the sensors and actuators that see the truth through them.
 //!
-//! The plant never calls flight code; the closed loop is assembled in `tools`.
+//! * [`plant`]: the plant of one run: truth, error processes, sensors and actuators, seeded; its
+//!   sensor frame and its step under a command.
+//! * [`dynamics`]: truth 6-DOF dynamics about the rotating Moon and the RK4 frame step.
+//! * [`linear`]: the exact Jacobian of the RK4 frame step (the tangent map LinCov composes).
+//! * [`sensors`]: the sensor models as pure functions of the truth and the error parameters.
+//! * [`processes`]: the Markov error processes (time- and distance-correlated, constants).
+//! * [`random`]: seeded random streams, one per (seed, run, stream).
+//! * [`orbit`]: Keplerian elements and the analytic propagation the integrator is checked with.
+//! * [`site`]: the landing site on the rotating Moon.
+//! * [`scenario`]: scenario files and the embedded presets.
+//!
+//! The plant never calls flight code: the closed loop is assembled in `tools/harness`.
 
 pub mod dynamics;
 pub mod linear;

@@ -5,7 +5,7 @@
 //! over [t_{k−1}, t_k] and the aiding sensors due at t_k); the flight software answers with a
 //! command, which [`Plant::step`] applies over [t_k, t_{k+1}].
 //!
-//! Modelling choices the thesis leaves open (thesis-map.md "Gaps"), documented here and in the
+//! Modelling choices the thesis leaves open (`docs/thesis-notes.md`, "Gaps"), documented here and in the
 //! scenario file:
 //! * the accelerometer senses the thrust acceleration only (Eq. 3.44); the random accelerations
 //!   w_v are unsensed;

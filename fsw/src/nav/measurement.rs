@@ -22,7 +22,7 @@ fn put_block<const M: usize, const C: usize>(h: &mut SMatrix<f64, M, N>, col: us
     h.fixed_view_mut::<M, C>(0, col).copy_from(b);
 }
 
-/// Star tracker (thesis-map.md "Gaps": attitude with alignment error and white noise): the
+/// Star tracker (`docs/thesis-notes.md`, "Gaps": attitude with alignment error and white noise): the
 /// predicted tracker attitude `q̂ · exp(ε̂)`, and the Jacobian of the body-side residual
 /// `log((q̂ exp(ε̂))⁻¹ q_meas)` with respect to δθ (`R(ε̂)ᵀ`) and δε (the first-order right
 /// Jacobian `I − ½[ε̂×]`).
@@ -65,7 +65,7 @@ fn de_dz(xi: &ErrorParams) -> Mat3 {
     interfaces::errmodel::misalignment_dcm(&xi.misalignment) * (Mat3::identity() + Mat3::from_diagonal(&xi.scale))
 }
 
-/// TRN lidar: `e(T̂_bi (r̂ − (r̂_site + ê_map)), ξ̂_trn)` (thesis-map.md "Gaps").
+/// TRN lidar: `e(T̂_bi (r̂ − (r̂_site + ê_map)), ξ̂_trn)` (`docs/thesis-notes.md`, "Gaps").
 pub fn trn_model(x: &Estimate) -> Prediction<3> {
     let t_bi = *x.q.to_rotation_matrix().matrix();
     let t_bi = t_bi.transpose();
@@ -80,7 +80,7 @@ pub fn trn_model(x: &Estimate) -> Prediction<3> {
     Prediction { z: apply_errors(&rho, &x.trn), h }
 }
 
-/// Velocimeter: `e(T̂_bi (v̂ − ω_moon × r̂), ξ̂_vel)` (thesis-map.md "Gaps").
+/// Velocimeter: `e(T̂_bi (v̂ − ω_moon × r̂), ξ̂_vel)` (`docs/thesis-notes.md`, "Gaps").
 pub fn velocimeter_model(x: &Estimate) -> Prediction<3> {
     let t_bi = x.q.to_rotation_matrix().matrix().transpose();
     let w = omega_moon_mci();

@@ -25,7 +25,7 @@ pub struct RandomAccelConfig {
     pub angular_actuator_urad_s_rtsec: f64,
 }
 
-/// Map error e_map (Table 8.1, partly unreadable; values from thesis-map.md "Gaps").
+/// Map error e_map (Table 8.1, partly unreadable; values from `docs/thesis-notes.md`, "Gaps").
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MapErrorConfig {

@@ -59,7 +59,7 @@ pub struct OrbitConfig {
 #[serde(deny_unknown_fields)]
 pub struct VehicleConfig {
     /// Inertia tensor about the centre of mass, body axes, rows \[kg·m²\]. Not given by the
-    /// thesis: an Altair-class value (thesis-map.md, "Gaps").
+    /// thesis: an Altair-class value (`docs/thesis-notes.md`, "Gaps").
     pub inertia_kg_m2: [[f64; 3]; 3],
     /// Unit vector of the fixed main-engine thrust direction, body axes (Eq. 4.4) \[-\].
     pub engine_axis_body: [f64; 3],

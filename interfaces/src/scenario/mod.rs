@@ -2,8 +2,8 @@
 //! part of each field name), with a validating check that names the bad field.
 //!
 //! The file format is TOML (parsed in `sim::scenario`); unknown fields are errors. The embedded
-//! `baseline` preset holds every parameter of the thesis baseline (Tables 8.1-8.3 as restated in
-//! `shared/design/thesis-map.md`), including the error processes later issues use.
+//! `baseline` preset holds every parameter of the thesis baseline (Tables 8.1-8.3 with the errata
+//! of `docs/thesis-notes.md` applied).
 
 mod actuators;
 mod environment;

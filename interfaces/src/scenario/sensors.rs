@@ -44,7 +44,7 @@ pub struct AccelerometerConfig {
     pub velocity_random_walk_mm_s_rtsec: f64,
 }
 
-/// Altimeter terrain bias: distance-correlated, cut near the site (thesis-map.md "Gaps").
+/// Altimeter terrain bias: distance-correlated, cut near the site (`docs/thesis-notes.md`, "Gaps").
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TerrainBiasConfig {

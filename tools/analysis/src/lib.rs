@@ -7,7 +7,7 @@
 //!   allows.
 //! * [`design`]: the reference design (site placement, coast attitude, guidance targets) that
 //!   reproduces the thesis' section 8.1 profile.
-//! * [`bench`]: the partition's step time by frame class, LinCov's structured arithmetic against
+//! * [`bench`](mod@bench): the partition's step time by frame class, LinCov's structured arithmetic against
 //!   the dense one, whole runs and studies (`lander bench`).
 
 pub mod bench;
