@@ -384,7 +384,7 @@ pub fn summary_text(c: &CheckSummary) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use super::{Envelope, Tally};
 
     fn envelope(bound: f64) -> Envelope {
         Envelope {

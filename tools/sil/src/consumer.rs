@@ -8,7 +8,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
+use iceoryx2::prelude::{Config, Node};
 use interfaces::msgs::{ActuatorCmd, SensorFrame, Telemetry};
 use interfaces::wire::{AckMsg, PlantEndMsg, TruthMsg};
 use std::collections::VecDeque;
