@@ -4,8 +4,12 @@
 
 use super::{Domain, Fault, FaultKind, Ipc, LIVENESS_PERIOD, Latency, NOTIFY_EVERY, Peer, ids, role, topic};
 use anyhow::{Result, bail};
-use harness::run::PlantLoop;
+use harness::run::{FrameTruth, PlantEnd, PlantLoop};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{Config, Node};
 use interfaces::msgs::{ActuatorCmd, SensorFrame, Telemetry};
 use interfaces::wire::{EndReason, PlantEndMsg, TruthMsg};
 use serde::{Deserialize, Serialize};
@@ -66,59 +70,184 @@ pub struct PlantReport {
 /// Runs the plant process; returns its exit code (0: run ended normally; 3: host lost).
 pub fn main(args: PlantArgs) -> Result<i32> {
     let s = super::load_scenario(args.child.scenario.as_deref())?;
-    let domain = Domain::named(&args.child.domain)?;
-    let cfg = domain.config()?;
-    let node = super::node(&domain, role::PLANT)?;
-    let truth_out = super::publisher::<TruthMsg>(&node, topic::TRUTH, 0)?;
-    let frame_out = super::publisher::<SensorFrame>(&node, topic::SENSOR_FRAME, 0)?;
-    let end_out = super::publisher::<PlantEndMsg>(&node, topic::END, 1)?;
-    let cmd_in = super::subscriber::<ActuatorCmd>(&node, topic::ACTUATOR_CMD, 0, 4)?;
-    let tel_in = super::subscriber::<Telemetry>(&node, topic::TELEMETRY, 0, 4)?;
-    let frame_ready = super::notifier(&node, topic::FRAME_READY)?;
-    let data_ready = super::notifier(&node, topic::DATA_READY)?;
-    let cmd_ready = super::listener(&node, topic::CMD_READY)?;
-    let ack_ready = super::listener(&node, topic::ACK_READY)?;
-    let mut consumers = super::Consumers::new(&node, &args.consumers)?;
-    // The supervisor starts the consumers before the plant: they are alive now, and from here on
-    // their absence means they left.
-    let _ = consumers.check(&cfg);
-    let mut fsw = Peer::new(role::FSW);
+    let mut ports = Ports::open(&args)?;
     let mut lp = PlantLoop::new(&s, args.id.seed, args.id.run, args.frames);
-    let frame_ns = (lp.frame_s() * 1e9).round() as u64;
     super::announce_ready()?;
 
-    let n = lp.max_frames().min(1 << 21) as usize;
-    let (mut rtt, mut transport) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    let mut report = PlantReport {
-        frames: 0,
-        end: String::new(),
-        wall_s: 0.0,
-        flight_s: 0.0,
-        round_trip: super::percentiles_us(&mut []),
-        transport: super::percentiles_us(&mut []),
-        commands_refused: 0,
-        telemetry_refused: 0,
-        out_of_sequence: 0,
-        consumers_lost: Vec::new(),
-        fsw_lost_after_ms: None,
-        deadline_misses: 0,
-        faults: args.faults.iter().map(|f| f.to_string()).collect(),
-    };
-    let mut last_cmd = ActuatorCmd::default();
-    let mut last_tel: Option<Telemetry> = None;
-    let t0 = Instant::now();
-    let mut last_answer = Instant::now();
-    let mut reason = EndReason::FrameLimit;
-    let mut exit = 0;
-    while let Some((mut sf, truth)) = lp.next_frame() {
+    let mut flight = Flight::new(&args, &lp);
+    let (reason, exit) = flight.fly(&mut ports, &mut lp)?;
+    let end = lp.end(reason);
+    ports.end(&end, flight.report.commands_refused)?;
+    let report = flight.finish(&end, reason, lp.frame_s(), &ports.consumers);
+    super::announce_report(&report)?;
+    Ok(exit)
+}
+
+/// The plant's ports, its consumers and the host it waits for.
+///
+/// The fields are in the reverse order of their creation: a struct drops its fields in
+/// declaration order, so they go as the locals they once were did (the ports before the node).
+struct Ports {
+    fsw: Peer,
+    consumers: super::Consumers,
+    ack_ready: Listener<Ipc>,
+    cmd_ready: Listener<Ipc>,
+    data_ready: Notifier<Ipc>,
+    frame_ready: Notifier<Ipc>,
+    tel_in: Subscriber<Ipc, Telemetry, ()>,
+    cmd_in: Subscriber<Ipc, ActuatorCmd, ()>,
+    end_out: Publisher<Ipc, PlantEndMsg, ()>,
+    frame_out: Publisher<Ipc, SensorFrame, ()>,
+    truth_out: Publisher<Ipc, TruthMsg, ()>,
+    /// Held, never read: the node lives as long as its ports.
+    _node: Node<Ipc>,
+    cfg: Config,
+}
+
+impl Ports {
+    /// Opens the node and every port, and notes the consumers (started before the plant) alive.
+    fn open(args: &PlantArgs) -> Result<Ports> {
+        let domain = Domain::named(&args.child.domain)?;
+        let cfg = domain.config()?;
+        let node = super::node(&domain, role::PLANT)?;
+        let truth_out = super::publisher::<TruthMsg>(&node, topic::TRUTH, 0)?;
+        let frame_out = super::publisher::<SensorFrame>(&node, topic::SENSOR_FRAME, 0)?;
+        let end_out = super::publisher::<PlantEndMsg>(&node, topic::END, 1)?;
+        let cmd_in = super::subscriber::<ActuatorCmd>(&node, topic::ACTUATOR_CMD, 0, 4)?;
+        let tel_in = super::subscriber::<Telemetry>(&node, topic::TELEMETRY, 0, 4)?;
+        let frame_ready = super::notifier(&node, topic::FRAME_READY)?;
+        let data_ready = super::notifier(&node, topic::DATA_READY)?;
+        let cmd_ready = super::listener(&node, topic::CMD_READY)?;
+        let ack_ready = super::listener(&node, topic::ACK_READY)?;
+        let mut consumers = super::Consumers::new(&node, &args.consumers)?;
+        // The supervisor starts the consumers before the plant: they are alive now, and from here on
+        // their absence means they left.
+        let _ = consumers.check(&cfg);
+        let fsw = Peer::new(role::FSW);
+        Ok(Ports {
+            fsw,
+            consumers,
+            ack_ready,
+            cmd_ready,
+            data_ready,
+            frame_ready,
+            tel_in,
+            cmd_in,
+            end_out,
+            frame_out,
+            truth_out,
+            _node: node,
+            cfg,
+        })
+    }
+
+    /// Publishes the end of the run, wakes everyone, and waits (bounded) until it has been read.
+    fn end(&mut self, end: &PlantEnd, commands_refused: u32) -> Result<()> {
+        super::send(&self.end_out, super::end_msg(end, commands_refused))?;
+        super::notify(&self.frame_ready, ids::END)?;
+        super::notify(&self.data_ready, ids::END)?;
+        // Keep the publishers until every reader has what they carry: the consumers say so with a
+        // final acknowledgement, the host by leaving (it leaves only once it has the end).
+        let (consumers, cfg) = (&mut self.consumers, &self.cfg);
+        let all_read = super::linger(&self.ack_ready, || {
+            consumers.drain()?;
+            for (name, why) in consumers.check(cfg) {
+                eprintln!("[plant] consumer {name} lost at the end ({why})");
+            }
+            Ok(consumers.all_finished() && super::liveness(cfg, role::FSW) != super::Liveness::Alive)
+        })?;
+        if !all_read {
+            eprintln!("[plant] the readers did not finish within {:?}; leaving anyway", super::LINGER_MAX);
+        }
+        Ok(())
+    }
+}
+
+/// The frame loop: its arguments, what it measures, and the last good command and telemetry.
+struct Flight<'a> {
+    args: &'a PlantArgs,
+    frame_ns: u64,
+    rtt: Vec<u64>,
+    transport: Vec<u64>,
+    report: PlantReport,
+    last_cmd: ActuatorCmd,
+    last_tel: Option<Telemetry>,
+    t0: Instant,
+    last_answer: Instant,
+}
+
+impl<'a> Flight<'a> {
+    /// Nothing flown yet; the clock starts now.
+    fn new(args: &'a PlantArgs, lp: &PlantLoop) -> Flight<'a> {
+        let frame_ns = (lp.frame_s() * 1e9).round() as u64;
+        let n = lp.max_frames().min(1 << 21) as usize;
+        let (rtt, transport) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let report = PlantReport {
+            frames: 0,
+            end: String::new(),
+            wall_s: 0.0,
+            flight_s: 0.0,
+            round_trip: super::percentiles_us(&mut []),
+            transport: super::percentiles_us(&mut []),
+            commands_refused: 0,
+            telemetry_refused: 0,
+            out_of_sequence: 0,
+            consumers_lost: Vec::new(),
+            fsw_lost_after_ms: None,
+            deadline_misses: 0,
+            faults: args.faults.iter().map(|f| f.to_string()).collect(),
+        };
+        Flight {
+            args,
+            frame_ns,
+            rtt,
+            transport,
+            report,
+            last_cmd: ActuatorCmd::default(),
+            last_tel: None,
+            t0: Instant::now(),
+            last_answer: Instant::now(),
+        }
+    }
+
+    /// Flies frame after frame until the plant loop ends the run or the host is lost; returns why
+    /// the run ended and the exit code.
+    fn fly(&mut self, ports: &mut Ports, lp: &mut PlantLoop) -> Result<(EndReason, i32)> {
+        while let Some((sf, truth)) = lp.next_frame() {
+            let k = truth.k;
+            let sent = self.publish(ports, sf, &truth)?;
+            let Some((cmd_msg, tel_msg)) = await_answer(
+                &ports.cfg,
+                k,
+                &ports.cmd_in,
+                &ports.tel_in,
+                &ports.cmd_ready,
+                &mut ports.fsw,
+                &mut self.report,
+            )?
+            else {
+                self.report.fsw_lost_after_ms = Some(self.last_answer.elapsed().as_secs_f64() * 1e3);
+                return Ok((EndReason::FswLost, 3));
+            };
+            let tel = self.take_answer(k, sent, cmd_msg, tel_msg)?;
+            if let Some(r) = lp.apply(&truth, &self.last_cmd, &tel) {
+                return Ok((r, 0));
+            }
+        }
+        Ok((EndReason::FrameLimit, 0))
+    }
+
+    /// Publishes the truth and sensor frame `sf` of a frame (with its injected faults) once the
+    /// consumers' window and, with `--realtime`, the wall clock allow; returns when it was sent.
+    fn publish(&self, ports: &mut Ports, mut sf: SensorFrame, truth: &FrameTruth) -> Result<Instant> {
         let k = truth.k;
-        let fault = |kind| args.faults.iter().any(|f| f.kind == kind && f.frame == k);
+        let fault = |kind| self.args.faults.iter().any(|f| f.kind == kind && f.frame == k);
         if fault(FaultKind::NonFiniteFrame) {
             sf.imu.value.delta_v_body_m_s[0] = f64::NAN;
         }
-        wait_for_consumers(&cfg, k, &mut consumers, &ack_ready, &data_ready)?;
-        if args.realtime {
-            let due = t0 + Duration::from_nanos(k * frame_ns);
+        wait_for_consumers(&ports.cfg, k, &mut ports.consumers, &ports.ack_ready, &ports.data_ready)?;
+        if self.args.realtime {
+            let due = self.t0 + Duration::from_nanos(k * self.frame_ns);
             if let Some(d) = due.checked_duration_since(Instant::now()) {
                 std::thread::sleep(d);
             }
@@ -127,72 +256,55 @@ pub fn main(args: PlantArgs) -> Result<i32> {
         if fault(FaultKind::MalformedFrame) {
             msg.imu.present = 7;
         }
-        super::send(&truth_out, super::truth_msg(&truth))?;
-        super::send(&frame_out, msg)?;
+        super::send(&ports.truth_out, super::truth_msg(truth))?;
+        super::send(&ports.frame_out, msg)?;
         let sent = Instant::now();
-        super::notify(&frame_ready, ids::FRAME)?;
+        super::notify(&ports.frame_ready, ids::FRAME)?;
         if k.is_multiple_of(NOTIFY_EVERY) {
-            super::notify(&data_ready, ids::DATA)?;
+            super::notify(&ports.data_ready, ids::DATA)?;
         }
-        let Some((cmd_msg, tel_msg)) = await_answer(&cfg, k, &cmd_in, &tel_in, &cmd_ready, &mut fsw, &mut report)?
-        else {
-            report.fsw_lost_after_ms = Some(last_answer.elapsed().as_secs_f64() * 1e3);
-            reason = EndReason::FswLost;
-            exit = 3;
-            break;
-        };
-        last_answer = Instant::now();
+        Ok(sent)
+    }
+
+    /// Takes the host's answer to frame `k` (sent at `sent`): times it, and keeps the command and
+    /// telemetry if they are good. Returns the telemetry to apply (the last good one).
+    fn take_answer(&mut self, k: u64, sent: Instant, cmd_msg: ActuatorCmd, tel_msg: Telemetry) -> Result<Telemetry> {
+        self.last_answer = Instant::now();
         let elapsed = sent.elapsed().as_nanos() as u64;
-        rtt.push(elapsed);
-        transport.push(elapsed.saturating_sub(cmd_msg.step_wall_ns));
-        if args.realtime && sent.elapsed() + (sent - t0) > Duration::from_nanos((k + 1) * frame_ns) {
-            report.deadline_misses += 1;
+        self.rtt.push(elapsed);
+        self.transport.push(elapsed.saturating_sub(cmd_msg.step_wall_ns));
+        if self.args.realtime && sent.elapsed() + (sent - self.t0) > Duration::from_nanos((k + 1) * self.frame_ns) {
+            self.report.deadline_misses += 1;
         }
         match cmd_msg.check() {
-            Ok(()) => last_cmd = cmd_msg,
+            Ok(()) => self.last_cmd = cmd_msg,
             Err(e) => {
-                report.commands_refused += 1;
+                self.report.commands_refused += 1;
                 eprintln!("[plant] frame {k}: command refused ({e}); holding the last good command");
             }
         }
         match tel_msg.check() {
-            Ok(()) => last_tel = Some(tel_msg),
+            Ok(()) => self.last_tel = Some(tel_msg),
             Err(e) => {
-                report.telemetry_refused += 1;
+                self.report.telemetry_refused += 1;
                 eprintln!("[plant] frame {k}: telemetry refused ({e})");
             }
         }
-        let Some(tel) = last_tel else { bail!("frame {k}: no valid telemetry yet") };
-        if let Some(r) = lp.apply(&truth, &last_cmd, &tel) {
-            reason = r;
-            break;
-        }
+        let Some(tel) = self.last_tel else { bail!("frame {k}: no valid telemetry yet") };
+        Ok(tel)
     }
-    let end = lp.end(reason);
-    super::send(&end_out, super::end_msg(&end, report.commands_refused))?;
-    super::notify(&frame_ready, ids::END)?;
-    super::notify(&data_ready, ids::END)?;
-    // Keep the publishers until every reader has what they carry: the consumers say so with a
-    // final acknowledgement, the host by leaving (it leaves only once it has the end).
-    let all_read = super::linger(&ack_ready, || {
-        consumers.drain()?;
-        for (name, why) in consumers.check(&cfg) {
-            eprintln!("[plant] consumer {name} lost at the end ({why})");
-        }
-        Ok(consumers.all_finished() && super::liveness(&cfg, role::FSW) != super::Liveness::Alive)
-    })?;
-    if !all_read {
-        eprintln!("[plant] the readers did not finish within {:?}; leaving anyway", super::LINGER_MAX);
+
+    /// The report of the run that ended with `end` for `reason`.
+    fn finish(mut self, end: &PlantEnd, reason: EndReason, frame_s: f64, consumers: &super::Consumers) -> PlantReport {
+        self.report.frames = end.frames;
+        self.report.end = reason.name().to_owned();
+        self.report.wall_s = self.t0.elapsed().as_secs_f64();
+        self.report.flight_s = end.frames as f64 * frame_s;
+        self.report.round_trip = super::percentiles_us(&mut self.rtt);
+        self.report.transport = super::percentiles_us(&mut self.transport);
+        self.report.consumers_lost = consumers.lost();
+        self.report
     }
-    report.frames = end.frames;
-    report.end = reason.name().to_owned();
-    report.wall_s = t0.elapsed().as_secs_f64();
-    report.flight_s = end.frames as f64 * lp.frame_s();
-    report.round_trip = super::percentiles_us(&mut rtt);
-    report.transport = super::percentiles_us(&mut transport);
-    report.consumers_lost = consumers.lost();
-    super::announce_report(&report)?;
-    Ok(exit)
 }
 
 /// Blocks until every live consumer is less than [`super::WINDOW`] frames behind frame `k`.

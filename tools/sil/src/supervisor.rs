@@ -19,10 +19,10 @@ use super::plant_host::PlantReport;
 use super::recorder::RecorderReport;
 use super::{Domain, Fault, FaultKind, Ipc, LIVENESS_PERIOD, Latency, role};
 use anyhow::{Context, Result, anyhow, bail};
-use harness::run::{FrameTruth, RunRecord, RunSummary};
-use iceoryx2::prelude::*;
+use harness::run::{FrameTruth, PlantEnd, RunRecord, RunSummary};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetAttachmentId, WaitSetBuilder};
 use interfaces::msgs::{ActuatorCmd, Telemetry};
-
 use interfaces::wire::EndReason;
 use serde::{Deserialize, Serialize};
 use std::io::BufRead;
@@ -151,6 +151,17 @@ struct Checker {
 }
 
 impl Checker {
+    /// Nothing checked yet, at a frame of `frame_s` seconds, against `envelope` if one is given.
+    fn new(frame_s: f64, envelope: Option<Envelope>) -> Checker {
+        Checker {
+            record: RunRecord::new(frame_s),
+            check: EnvelopeCheck::new(envelope),
+            applied: ActuatorCmd::default(),
+            violations: 0,
+            last: None,
+        }
+    }
+
     /// Takes one frame; returns its index.
     fn frame(&mut self, fs: &super::consumer::FrameSet) -> u64 {
         let truth = super::frame_truth(&fs.truth);
@@ -341,8 +352,7 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
         if readers.iter().any(|r| r == role::FSW || r == role::PLANT) {
             bail!("the truth topic is read by {readers:?}; only the recorder and the checker may read it");
         }
-        let mut sum =
-            supervise(a, &s, envelope, &cfg, &domain, &mut consumer, &data_ready, &mut children, &lines, t_start)?;
+        let mut sum = supervise(a, &s, envelope, &domain, &mut consumer, &data_ready, &mut children, &lines, t_start)?;
         sum.truth_readers = readers;
         Ok(sum)
     })();
@@ -363,32 +373,30 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
     result
 }
 
+/// The injected kills, each with when it fired.
+fn kills_of(a: &SilArgs) -> Vec<(Fault, Option<Instant>)> {
+    a.faults
+        .iter()
+        .filter(|f| matches!(f.kind, FaultKind::KillPlant | FaultKind::KillFsw | FaultKind::KillRecorder))
+        .map(|f| (*f, None))
+        .collect()
+}
+
+/// Checks the run and watches the children until every child has exited; returns the summary.
 fn supervise(
     a: &SilArgs,
     s: &interfaces::scenario::Scenario,
     envelope: Option<Envelope>,
-    cfg: &Config,
     domain: &Domain,
     consumer: &mut Consumer,
-    data_ready: &iceoryx2::port::listener::Listener<Ipc>,
+    data_ready: &Listener<Ipc>,
     children: &mut [Child],
     lines: &mpsc::Receiver<(&'static str, String)>,
     t_start: Instant,
 ) -> Result<SilSummary> {
     let frame_s = 1.0 / f64::from(s.time.minor_frame_hz.max(1));
-    let mut checker = Checker {
-        record: RunRecord::new(frame_s),
-        check: EnvelopeCheck::new(envelope),
-        applied: ActuatorCmd::default(),
-        violations: 0,
-        last: None,
-    };
-    let mut kills: Vec<(Fault, Option<Instant>)> = a
-        .faults
-        .iter()
-        .filter(|f| matches!(f.kind, FaultKind::KillPlant | FaultKind::KillFsw | FaultKind::KillRecorder))
-        .map(|f| (*f, None))
-        .collect();
+    let mut checker = Checker::new(frame_s, envelope);
+    let mut kills = kills_of(a);
     let waitset =
         super::ix(WaitSetBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>(), "waitset")?;
     let data_guard = super::ix(waitset.attach_notification(data_ready), "attaching the data listener")?;
@@ -400,57 +408,9 @@ fn supervise(
             if id.has_event_from(&data_guard) {
                 super::ix(data_ready.try_wait(|_| {}), "data notification")?;
             }
-            let mut frames = Vec::new();
-            consumer.poll(&mut |fs| frames.push(*fs))?;
-            for fs in &frames {
-                let k = checker.frame(fs);
-                for (f, fired) in kills.iter_mut() {
-                    if fired.is_none() && k >= f.frame {
-                        let r = match f.kind {
-                            FaultKind::KillPlant => role::PLANT,
-                            FaultKind::KillFsw => role::FSW,
-                            _ => role::RECORDER,
-                        };
-                        if let Some(c) = children.iter_mut().find(|c| c.role == r && c.status.is_none()) {
-                            eprintln!("[sil] fault {f}: SIGKILL to the {r} process");
-                            c.proc.kill()?;
-                            c.killed_by_fault = true;
-                        }
-                        *fired = Some(Instant::now());
-                    }
-                }
-            }
-            if id.has_event_from(&tick) || !frames.is_empty() {
-                while let Ok((r, line)) = lines.try_recv() {
-                    if let Some(c) = children.iter_mut().find(|c| c.role == r) {
-                        take_line(c, line);
-                    }
-                }
-                for c in children.iter_mut().filter(|c| c.status.is_none()) {
-                    if let Some(st) = c.proc.try_wait()? {
-                        c.status = Some(st);
-                        c.exited_at = Some(Instant::now());
-                    }
-                }
-                let main_ended =
-                    children.iter().any(|c| (c.role == role::PLANT || c.role == role::FSW) && c.status.is_some());
-                if main_ended && ended_at.is_none() {
-                    ended_at = Some(Instant::now());
-                }
-                if let Some(t) = ended_at
-                    && t.elapsed() > EXIT_GRACE
-                {
-                    for c in children.iter_mut().filter(|c| c.status.is_none()) {
-                        eprintln!("[sil] the {} process did not exit within {:?}; killing it", c.role, EXIT_GRACE);
-                        c.proc.kill()?;
-                        c.status = Some(c.proc.wait()?);
-                        c.exited_at = Some(Instant::now());
-                        c.hung = true;
-                    }
-                }
-                if children.iter().all(|c| c.status.is_some()) {
-                    return Ok(false);
-                }
+            let took = take_frames(consumer, &mut checker, &mut kills, children)?;
+            if id.has_event_from(&tick) || took {
+                return watch_children(children, lines, &mut ended_at);
             }
             Ok(true)
         };
@@ -473,12 +433,94 @@ fn supervise(
     for fs in &tail {
         checker.frame(fs);
     }
+    take_lines(lines, children);
+    let wall_s = t_start.elapsed().as_secs_f64();
+    summarize(a, s, domain, consumer, checker, children, &kills, frame_s, wall_s)
+}
+
+/// Hands the frames waiting to the checker and fires the kills due; returns whether any came.
+fn take_frames(
+    consumer: &mut Consumer,
+    checker: &mut Checker,
+    kills: &mut [(Fault, Option<Instant>)],
+    children: &mut [Child],
+) -> Result<bool> {
+    let mut frames = Vec::new();
+    consumer.poll(&mut |fs| frames.push(*fs))?;
+    for fs in &frames {
+        let k = checker.frame(fs);
+        for (f, fired) in kills.iter_mut() {
+            if fired.is_none() && k >= f.frame {
+                let r = match f.kind {
+                    FaultKind::KillPlant => role::PLANT,
+                    FaultKind::KillFsw => role::FSW,
+                    _ => role::RECORDER,
+                };
+                if let Some(c) = children.iter_mut().find(|c| c.role == r && c.status.is_none()) {
+                    eprintln!("[sil] fault {f}: SIGKILL to the {r} process");
+                    c.proc.kill()?;
+                    c.killed_by_fault = true;
+                }
+                *fired = Some(Instant::now());
+            }
+        }
+    }
+    Ok(!frames.is_empty())
+}
+
+/// Takes the children's lines waiting.
+fn take_lines(lines: &mpsc::Receiver<(&'static str, String)>, children: &mut [Child]) {
     while let Ok((r, line)) = lines.try_recv() {
         if let Some(c) = children.iter_mut().find(|c| c.role == r) {
             take_line(c, line);
         }
     }
-    let wall_s = t_start.elapsed().as_secs_f64();
+}
+
+/// Takes the children's lines and exits, and kills those still running [`EXIT_GRACE`] after the
+/// plant or the host ended (`ended_at`); returns whether any child still runs.
+fn watch_children(
+    children: &mut [Child],
+    lines: &mpsc::Receiver<(&'static str, String)>,
+    ended_at: &mut Option<Instant>,
+) -> Result<bool> {
+    take_lines(lines, children);
+    for c in children.iter_mut().filter(|c| c.status.is_none()) {
+        if let Some(st) = c.proc.try_wait()? {
+            c.status = Some(st);
+            c.exited_at = Some(Instant::now());
+        }
+    }
+    let main_ended = children.iter().any(|c| (c.role == role::PLANT || c.role == role::FSW) && c.status.is_some());
+    if main_ended && ended_at.is_none() {
+        *ended_at = Some(Instant::now());
+    }
+    if let Some(t) = *ended_at
+        && t.elapsed() > EXIT_GRACE
+    {
+        for c in children.iter_mut().filter(|c| c.status.is_none()) {
+            eprintln!("[sil] the {} process did not exit within {:?}; killing it", c.role, EXIT_GRACE);
+            c.proc.kill()?;
+            c.status = Some(c.proc.wait()?);
+            c.exited_at = Some(Instant::now());
+            c.hung = true;
+        }
+    }
+    Ok(!children.iter().all(|c| c.status.is_some()))
+}
+
+/// The summary of the run, once every child has exited.
+fn summarize(
+    a: &SilArgs,
+    s: &interfaces::scenario::Scenario,
+    domain: &Domain,
+    consumer: &Consumer,
+    checker: Checker,
+    children: &[Child],
+    kills: &[(Fault, Option<Instant>)],
+    frame_s: f64,
+    wall_s: f64,
+) -> Result<SilSummary> {
     let Checker { record, check, violations, last, .. } = checker;
     let frames_checked = record.len() as u64;
     let end = consumer.end().map(|m| super::plant_end(&m)).transpose()?;
@@ -493,46 +535,10 @@ fn supervise(
     let fsw: Option<FswReport> = report(role::FSW).and_then(|t| serde_json::from_str(&t).ok());
     let recorder: Option<RecorderReport> = report(role::RECORDER).and_then(|t| serde_json::from_str(&t).ok());
     let kill_time = kills.iter().find_map(|(_, t)| *t);
-    let processes: Vec<ProcessStatus> = children
-        .iter()
-        .map(|c| {
-            use std::os::unix::process::ExitStatusExt;
-            ProcessStatus {
-                role: c.role.to_owned(),
-                exit_code: c.status.and_then(|s| s.code()),
-                signal: c.status.and_then(|s| s.signal()),
-                killed_by_fault: c.killed_by_fault,
-                hung: c.hung,
-                exited_after_kill_ms: match (kill_time, c.exited_at) {
-                    (Some(k), Some(e)) if !c.killed_by_fault => {
-                        Some(e.saturating_duration_since(k).as_secs_f64() * 1e3)
-                    }
-                    _ => None,
-                },
-            }
-        })
-        .collect();
-    let ok = |r: &str| processes.iter().find(|p| p.role == r).is_none_or(|p| p.exit_code == Some(0) && !p.hung);
-    let ended_as_asked = match &end {
-        Some(e) => match e.reason {
-            EndReason::Touchdown => true,
-            EndReason::FrameLimit => a.frames.is_some_and(|n| e.frames == n),
-            EndReason::NonFinite | EndReason::FswLost => false,
-        },
-        None => false,
-    };
+    let processes = process_statuses(children, kill_time);
     let check_summary = check.summary();
-    let exit_code = if !(ended_as_asked && ok(role::PLANT) && ok(role::FSW) && result.is_some()) {
-        2
-    } else if !ok(role::RECORDER) {
-        3
-    } else if !check_summary.pass {
-        1
-    } else {
-        0
-    };
+    let exit_code = exit_code(a, end.as_ref(), &processes, result.is_some(), check_summary.pass);
     let flight_s = end.map_or(frames_checked, |e| e.frames) as f64 * frame_s;
-    let _ = cfg;
     Ok(SilSummary {
         scenario: s.name.to_string(),
         seed: a.id.seed,
@@ -559,6 +565,59 @@ fn supervise(
         recording: a.record.as_ref().map(|p| p.display().to_string()),
         exit_code,
     })
+}
+
+/// Every child's fate; `kill_time` is when the first injected kill fired.
+fn process_statuses(children: &[Child], kill_time: Option<Instant>) -> Vec<ProcessStatus> {
+    children
+        .iter()
+        .map(|c| {
+            use std::os::unix::process::ExitStatusExt;
+            ProcessStatus {
+                role: c.role.to_owned(),
+                exit_code: c.status.and_then(|s| s.code()),
+                signal: c.status.and_then(|s| s.signal()),
+                killed_by_fault: c.killed_by_fault,
+                hung: c.hung,
+                exited_after_kill_ms: match (kill_time, c.exited_at) {
+                    (Some(k), Some(e)) if !c.killed_by_fault => {
+                        Some(e.saturating_duration_since(k).as_secs_f64() * 1e3)
+                    }
+                    _ => None,
+                },
+            }
+        })
+        .collect()
+}
+
+/// The exit code of `lander sil` (see the module doc) for a run that ended with `end`, whose
+/// children ended as `processes`, with or without its summary (`summarized`), whose envelopes
+/// passed or not.
+fn exit_code(
+    a: &SilArgs,
+    end: Option<&PlantEnd>,
+    processes: &[ProcessStatus],
+    summarized: bool,
+    envelopes_pass: bool,
+) -> i32 {
+    let ok = |r: &str| processes.iter().find(|p| p.role == r).is_none_or(|p| p.exit_code == Some(0) && !p.hung);
+    let ended_as_asked = match end {
+        Some(e) => match e.reason {
+            EndReason::Touchdown => true,
+            EndReason::FrameLimit => a.frames.is_some_and(|n| e.frames == n),
+            EndReason::NonFinite | EndReason::FswLost => false,
+        },
+        None => false,
+    };
+    if !(ended_as_asked && ok(role::PLANT) && ok(role::FSW) && summarized) {
+        2
+    } else if !ok(role::RECORDER) {
+        3
+    } else if !envelopes_pass {
+        1
+    } else {
+        0
+    }
 }
 
 /// The bits of a truth state: r, v, q (x y z w), ω, ΔV.
