@@ -488,17 +488,19 @@ fn malformed_frames_and_non_finite_commands_are_refused_counted_and_replayed() {
     assert_eq!(rp["identical"], 7999);
 }
 
+/// Paced, the plant publishes no frame before its wall-clock time (the run's start plus k frames
+/// of 20 ms); unpaced, it runs ahead of the clock. Neither depends on how fast the machine is:
+/// the paced plant sleeps until each frame's time, and an unpaced one publishes frame 1 as soon
+/// as frame 0 is answered, long before 20 ms have passed.
 #[test]
 fn realtime_paces_the_plant_to_the_wall_clock() {
-    // 100 frames of 20 ms: at least 2 s of wall time when paced (1.98 s after the first frame).
     let (code, v) = sil(&["--seed", "9", "--frames", "100", "--realtime"]);
     assert_eq!(code, 0, "{v}");
-    let wall = v["plant"]["wall_s"].as_f64().unwrap();
-    assert!(wall >= 1.98, "paced run took {wall} s");
-    assert!(v["plant"]["deadline_misses"].as_u64().unwrap() <= 100);
-    // Unpaced, the same frames take a small fraction of that.
-    let (_, fast) = sil(&["--seed", "9", "--frames", "100"]);
-    assert!(fast["plant"]["wall_s"].as_f64().unwrap() < wall / 2.0);
+    assert_eq!(v["plant"]["frames"].as_u64(), Some(100));
+    assert_eq!(v["plant"]["frames_before_due"].as_u64(), Some(0), "a paced frame went out early");
+    let (code, fast) = sil(&["--seed", "9", "--frames", "100"]);
+    assert_eq!(code, 0, "{fast}");
+    assert!(fast["plant"]["frames_before_due"].as_u64().unwrap() > 0, "the unpaced plant waited for the clock");
 }
 
 #[test]

@@ -63,6 +63,9 @@ pub struct PlantReport {
     pub fsw_lost_after_ms: Option<f64>,
     /// Frames whose command arrived after the frame's wall-clock deadline (`--realtime`).
     pub deadline_misses: u64,
+    /// Frames published before their wall-clock time (the run's start plus k frames): every
+    /// frame but the first unpaced, none with `--realtime`.
+    pub frames_before_due: u64,
     /// Faults injected.
     pub faults: Vec<String>,
 }
@@ -195,6 +198,7 @@ impl<'a> Flight<'a> {
             consumers_lost: Vec::new(),
             fsw_lost_after_ms: None,
             deadline_misses: 0,
+            frames_before_due: 0,
             faults: args.faults.iter().map(|f| f.to_string()).collect(),
         };
         Flight {
@@ -216,6 +220,9 @@ impl<'a> Flight<'a> {
         while let Some((sf, truth)) = lp.next_frame() {
             let k = truth.k;
             let sent = self.publish(ports, sf, &truth)?;
+            if sent < self.t0 + Duration::from_nanos(k * self.frame_ns) {
+                self.report.frames_before_due += 1;
+            }
             let Some((cmd_msg, tel_msg)) = await_answer(
                 &ports.cfg,
                 k,
