@@ -85,139 +85,162 @@ fn trn_off(s: &mut Scenario) {
 
 /// The cases of `study` on `base`, whose range-triggered reference PDI is at `t_pdi_s`.
 pub fn cases(study: Study, base: &Scenario, t_pdi_s: f64) -> Result<Vec<Case>> {
-    let mut out = Vec::new();
-    let trig = |s: &mut Scenario, on: bool| {
-        if !on {
-            time_trigger(s, t_pdi_s);
-        }
+    let out = match study {
+        Study::MultiParameter => multi_parameter_cases(base, t_pdi_s)?,
+        Study::ThrustAccel => thrust_accel_cases(base, t_pdi_s),
+        Study::TrnAltitude => trn_altitude_cases(base, t_pdi_s),
+        Study::InertialNav => inertial_nav_cases(base),
     };
-    let tname = |on: bool| if on { "great circle" } else { "none" }.to_owned();
-    match study {
-        Study::MultiParameter => {
-            for on in [false, true] {
-                for cycle in [10.0, 30.0, 60.0] {
-                    for g in [20.0, 2.0] {
-                        for q in ["high", "medium", "low"] {
-                            let mut s = base.clone();
-                            trig(&mut s, on);
-                            s.sensors.trn.period_s = cycle;
-                            s.environment.gravity_disturbance.sigma_mgal = g;
-                            dsn(&mut s, q)?;
-                            out.push(Case {
-                                params: vec![
-                                    ("trigger".into(), tname(on)),
-                                    ("TRN cycle [s]".into(), format!("{cycle}")),
-                                    ("gravity [mGal]".into(), format!("{g}")),
-                                    ("DSN".into(), q.into()),
-                                ],
-                                scenario: s,
-                            });
-                        }
-                    }
-                }
-            }
-        }
-        Study::ThrustAccel => {
-            // 3σ scale [%], alignment [mrad], bias and noise [mm/s²] (Table 8.4).
-            for (name, sc, al, bi) in [
-                ("perfect", 0.0, 0.0, 0.0),
-                ("nominal", 0.1, 1.0, 1.0),
-                ("large", 1.0, 10.0, 10.0),
-                ("largest", 2.0, 200.0, 200.0),
-            ] {
-                for on in [false, true] {
-                    let mut s = base.clone();
-                    trig(&mut s, on);
-                    let e = &mut s.actuators.main_engine;
-                    e.scale_ppm.sigma = sc * 1e4 / 3.0;
-                    e.alignment_mrad.sigma = al / 3.0;
-                    e.bias_mm_s2.sigma = bi / 3.0;
-                    e.noise_mm_s2 = bi / 3.0;
-                    out.push(Case {
-                        params: vec![("case".into(), name.into()), ("trigger".into(), tname(on))],
-                        scenario: s,
-                    });
-                }
-            }
-        }
-        Study::TrnAltitude => {
-            for on in [false, true] {
-                for hi in [6.0, 8.0, 10.0, 12.0, 15.0] {
-                    let mut s = base.clone();
-                    trig(&mut s, on);
-                    s.sensors.trn.min_altitude_km = 4.0;
-                    s.sensors.trn.max_altitude_km = hi;
-                    out.push(Case {
-                        params: vec![
-                            ("trigger".into(), tname(on)),
-                            ("TRN on [km]".into(), format!("{hi}")),
-                            ("TRN off [km]".into(), "4".into()),
-                        ],
-                        scenario: s,
-                    });
-                }
-                for lo in [3.0, 2.0, 1.0, 0.5] {
-                    let mut s = base.clone();
-                    trig(&mut s, on);
-                    s.sensors.trn.min_altitude_km = lo;
-                    s.sensors.trn.max_altitude_km = 6.0;
-                    out.push(Case {
-                        params: vec![
-                            ("trigger".into(), tname(on)),
-                            ("TRN on [km]".into(), "6".into()),
-                            ("TRN off [km]".into(), format!("{lo}")),
-                        ],
-                        scenario: s,
-                    });
-                }
-            }
-        }
-        Study::InertialNav => {
-            // Table 7.1/7.2 nominal: TRN off, 20 mGal gravity, altimeter from 20 km with a 0.5 m
-            // bias and 1/5/10 m noise bands.
-            let mut nominal = base.clone();
-            trn_off(&mut nominal);
-            nominal.environment.gravity_disturbance.sigma_mgal = 20.0;
-            let a = &mut nominal.sensors.altimeter;
-            a.max_altitude_m = 20_000.0;
-            a.bias_m.sigma = 0.5;
-            a.noise_below_2km_m = 1.0;
-            a.noise_2_to_20km_m = 5.0;
-            a.noise_above_20km_m = 10.0;
-            let mut add = |label: &str, f: &dyn Fn(&mut Scenario)| {
-                let mut s = nominal.clone();
-                f(&mut s);
-                out.push(Case { params: vec![("variation".into(), label.into())], scenario: s });
-            };
-            add("nominal", &|_| {});
-            add("gravity 2 mGal", &|s| s.environment.gravity_disturbance.sigma_mgal = 2.0);
-            add("DSN improved", &|s| {
-                let d = &mut s.initial_conditions.dsn;
-                [d.downrange_m, d.crossrange_m, d.altitude_m] = [100.0, 100.0, 10.0];
-                [d.downrange_rate_m_s, d.crossrange_rate_m_s, d.altitude_rate_m_s] = [0.01, 0.1, 0.08];
-            });
-            for h in [30.0, 25.0, 15.0] {
-                add(&format!("altimeter on at {h} km"), &|s| s.sensors.altimeter.max_altitude_m = h * 1e3);
-            }
-            for t in [6.67, 66.7] {
-                add(&format!("terrain {t} m"), &|s| s.sensors.altimeter.terrain_bias.sigma_m = t);
-            }
-            // "Perfect": no scale or bias, 1 mm noise (a zero noise would make the filter's
-            // innovation covariance singular once the altitude is known exactly).
-            add("perfect altimeter", &|s| {
-                let a = &mut s.sensors.altimeter;
-                a.scale_pct.sigma = 0.0;
-                a.bias_m.sigma = 0.0;
-                a.noise_below_2km_m = 1e-3;
-                a.noise_2_to_20km_m = 1e-3;
-                a.noise_above_20km_m = 1e-3;
-            });
-        }
-    }
     for c in &out {
         c.scenario.validate().map_err(|e| anyhow::anyhow!("a {} case is not a valid scenario: {e}", study.name()))?;
     }
     Ok(out)
+}
+
+/// Sets the PDI trigger of `s`: the range trigger kept if `on`, else the time trigger at `t_pdi_s`.
+fn trig(s: &mut Scenario, on: bool, t_pdi_s: f64) {
+    if !on {
+        time_trigger(s, t_pdi_s);
+    }
+}
+
+/// The table's name of the PDI trigger, on or off.
+fn tname(on: bool) -> String {
+    if on { "great circle" } else { "none" }.to_owned()
+}
+
+/// Table 8.5's cases: PDI trigger × TRN cycle × gravity × DSN quality.
+fn multi_parameter_cases(base: &Scenario, t_pdi_s: f64) -> Result<Vec<Case>> {
+    let mut out = Vec::new();
+    for on in [false, true] {
+        for cycle in [10.0, 30.0, 60.0] {
+            for g in [20.0, 2.0] {
+                for q in ["high", "medium", "low"] {
+                    let mut s = base.clone();
+                    trig(&mut s, on, t_pdi_s);
+                    s.sensors.trn.period_s = cycle;
+                    s.environment.gravity_disturbance.sigma_mgal = g;
+                    dsn(&mut s, q)?;
+                    out.push(Case {
+                        params: vec![
+                            ("trigger".into(), tname(on)),
+                            ("TRN cycle [s]".into(), format!("{cycle}")),
+                            ("gravity [mGal]".into(), format!("{g}")),
+                            ("DSN".into(), q.into()),
+                        ],
+                        scenario: s,
+                    });
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Table 8.4's cases: main-engine error levels, with and without the trigger.
+fn thrust_accel_cases(base: &Scenario, t_pdi_s: f64) -> Vec<Case> {
+    let mut out = Vec::new();
+    // 3σ scale [%], alignment [mrad], bias and noise [mm/s²] (Table 8.4).
+    for (name, sc, al, bi) in [
+        ("perfect", 0.0, 0.0, 0.0),
+        ("nominal", 0.1, 1.0, 1.0),
+        ("large", 1.0, 10.0, 10.0),
+        ("largest", 2.0, 200.0, 200.0),
+    ] {
+        for on in [false, true] {
+            let mut s = base.clone();
+            trig(&mut s, on, t_pdi_s);
+            let e = &mut s.actuators.main_engine;
+            e.scale_ppm.sigma = sc * 1e4 / 3.0;
+            e.alignment_mrad.sigma = al / 3.0;
+            e.bias_mm_s2.sigma = bi / 3.0;
+            e.noise_mm_s2 = bi / 3.0;
+            out.push(Case { params: vec![("case".into(), name.into()), ("trigger".into(), tname(on))], scenario: s });
+        }
+    }
+    out
+}
+
+/// Section 8.3's cases: the TRN upper limit raised and the lower limit lowered, with and without
+/// the trigger.
+fn trn_altitude_cases(base: &Scenario, t_pdi_s: f64) -> Vec<Case> {
+    let mut out = Vec::new();
+    for on in [false, true] {
+        for hi in [6.0, 8.0, 10.0, 12.0, 15.0] {
+            let mut s = base.clone();
+            trig(&mut s, on, t_pdi_s);
+            s.sensors.trn.min_altitude_km = 4.0;
+            s.sensors.trn.max_altitude_km = hi;
+            out.push(Case {
+                params: vec![
+                    ("trigger".into(), tname(on)),
+                    ("TRN on [km]".into(), format!("{hi}")),
+                    ("TRN off [km]".into(), "4".into()),
+                ],
+                scenario: s,
+            });
+        }
+        for lo in [3.0, 2.0, 1.0, 0.5] {
+            let mut s = base.clone();
+            trig(&mut s, on, t_pdi_s);
+            s.sensors.trn.min_altitude_km = lo;
+            s.sensors.trn.max_altitude_km = 6.0;
+            out.push(Case {
+                params: vec![
+                    ("trigger".into(), tname(on)),
+                    ("TRN on [km]".into(), "6".into()),
+                    ("TRN off [km]".into(), format!("{lo}")),
+                ],
+                scenario: s,
+            });
+        }
+    }
+    out
+}
+
+/// Tables 7.1-7.2's cases: the inertial-navigation nominal and its one-at-a-time variations.
+fn inertial_nav_cases(base: &Scenario) -> Vec<Case> {
+    let mut out = Vec::new();
+    // Table 7.1/7.2 nominal: TRN off, 20 mGal gravity, altimeter from 20 km with a 0.5 m
+    // bias and 1/5/10 m noise bands.
+    let mut nominal = base.clone();
+    trn_off(&mut nominal);
+    nominal.environment.gravity_disturbance.sigma_mgal = 20.0;
+    let a = &mut nominal.sensors.altimeter;
+    a.max_altitude_m = 20_000.0;
+    a.bias_m.sigma = 0.5;
+    a.noise_below_2km_m = 1.0;
+    a.noise_2_to_20km_m = 5.0;
+    a.noise_above_20km_m = 10.0;
+    let mut add = |label: &str, f: &dyn Fn(&mut Scenario)| {
+        let mut s = nominal.clone();
+        f(&mut s);
+        out.push(Case { params: vec![("variation".into(), label.into())], scenario: s });
+    };
+    add("nominal", &|_| {});
+    add("gravity 2 mGal", &|s| s.environment.gravity_disturbance.sigma_mgal = 2.0);
+    add("DSN improved", &|s| {
+        let d = &mut s.initial_conditions.dsn;
+        [d.downrange_m, d.crossrange_m, d.altitude_m] = [100.0, 100.0, 10.0];
+        [d.downrange_rate_m_s, d.crossrange_rate_m_s, d.altitude_rate_m_s] = [0.01, 0.1, 0.08];
+    });
+    for h in [30.0, 25.0, 15.0] {
+        add(&format!("altimeter on at {h} km"), &|s| s.sensors.altimeter.max_altitude_m = h * 1e3);
+    }
+    for t in [6.67, 66.7] {
+        add(&format!("terrain {t} m"), &|s| s.sensors.altimeter.terrain_bias.sigma_m = t);
+    }
+    // "Perfect": no scale or bias, 1 mm noise (a zero noise would make the filter's
+    // innovation covariance singular once the altitude is known exactly).
+    add("perfect altimeter", &|s| {
+        let a = &mut s.sensors.altimeter;
+        a.scale_pct.sigma = 0.0;
+        a.bias_m.sigma = 0.0;
+        a.noise_below_2km_m = 1e-3;
+        a.noise_2_to_20km_m = 1e-3;
+        a.noise_above_20km_m = 1e-3;
+    });
+    out
 }
 
 /// One case's results: 3σ.
