@@ -85,27 +85,10 @@ pub(crate) fn propagate(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
     for (b, _) in sites {
         is_site[b..b + 3].fill(true);
     }
-    let zt = match &m.sparse {
-        // Zᵀ[:, i] = Σ_l Φ[i, l] C[:, l]: an axpy down a column of C per nonzero of Φ.
-        Some(cols) => {
-            let mut zt = DMatrix::<f64>::zeros(NA, NF);
-            let cs = c.as_slice();
-            let zs = zt.as_mut_slice();
-            for (l, rows) in cols {
-                let a = LOCAL_TO_AUG[*l];
-                let col = &cs[a * NA..(a + 1) * NA];
-                for &i in rows {
-                    let f = phi[(i, *l)];
-                    for (z, v) in zs[i * NA..(i + 1) * NA].iter_mut().zip(col) {
-                        *z += f * v;
-                    }
-                }
-            }
-            zt
-        }
+    let mut zt = match &m.sparse {
+        Some(cols) => zt_sparse(c, phi, cols),
         None => zt_dense(c, phi),
     };
-    let mut zt = zt;
     // New fast block: Φ Zᵀ_l + Q, symmetrized.
     let zt_l = SMatrix::<f64, { loc::NL }, NF>::from_fn(|l, i| zt[(LOCAL_TO_AUG[l], i)]);
     let mut cff = crate::mm::mul(phi, &zt_l);
@@ -114,7 +97,36 @@ pub(crate) fn propagate(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
     let f: Vec<f64> = (0..NA).map(|a| if is_fast[a] || is_site[a] { 1.0 } else { slow[a] }).collect();
     // (The fast rows and columns, whose factor is one, are rewritten below.)
     scale_sym(c, &f);
-    for (base, rot) in sites {
+    rotate_sites_slow(c, &sites, &is_fast);
+    symmetrize_sites(c, &sites);
+    // New fast columns and rows: the slow rows of Zᵀ scaled or rotated, the fast block.
+    fast_columns(&mut zt, fast, &f, &sites, &cff);
+    write_fast(c, &zt, fast);
+}
+
+/// `Zᵀ = C_{:,l} Φᵀ` from the nonzeros of `Φ` by local column (`cols`): `Zᵀ[:, i] = Σ_l Φ[i, l]
+/// C[:, l]`, an axpy down a column of `C` per nonzero of `Φ`.
+fn zt_sparse(c: &DMatrix<f64>, phi: &LocalRows<{ loc::NF }>, cols: &[(usize, Vec<usize>)]) -> DMatrix<f64> {
+    const NF: usize = loc::NF;
+    let mut zt = DMatrix::<f64>::zeros(NA, NF);
+    let cs = c.as_slice();
+    let zs = zt.as_mut_slice();
+    for (l, rows) in cols {
+        let a = LOCAL_TO_AUG[*l];
+        let col = &cs[a * NA..(a + 1) * NA];
+        for &i in rows {
+            let f = phi[(i, *l)];
+            for (z, v) in zs[i * NA..(i + 1) * NA].iter_mut().zip(col) {
+                *z += f * v;
+            }
+        }
+    }
+    zt
+}
+
+/// Rotates the slow rows, then the slow columns, of `C` at each site block by its rotation.
+fn rotate_sites_slow(c: &mut DMatrix<f64>, sites: &[(usize, &Mat3); 2], is_fast: &[bool; NA]) {
+    for &(base, rot) in sites {
         for j in 0..NA {
             if is_fast[j] {
                 continue;
@@ -134,8 +146,12 @@ pub(crate) fn propagate(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
             }
         }
     }
-    for (b1, _) in sites {
-        for (b2, _) in sites {
+}
+
+/// Symmetrizes the site-site blocks of `C` (both sites' rows and columns).
+fn symmetrize_sites(c: &mut DMatrix<f64>, sites: &[(usize, &Mat3); 2]) {
+    for &(b1, _) in sites {
+        for &(b2, _) in sites {
             for i in b1..b1 + 3 {
                 for j in b2..b2 + 3 {
                     if (i, j) < (j, i) {
@@ -147,13 +163,18 @@ pub(crate) fn propagate(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
             }
         }
     }
-    // New fast columns and rows: the slow rows of Zᵀ scaled or rotated, the fast block.
+}
+
+/// The new fast columns in `Zᵀ`: its slow rows scaled by `f` or rotated at the sites, its fast
+/// rows (`fast`) the symmetrized fast block `cff`.
+fn fast_columns(zt: &mut DMatrix<f64>, fast: &[usize], f: &[f64], sites: &[(usize, &Mat3); 2], cff: &FastQ) {
+    const NF: usize = loc::NF;
     for col in zt.as_mut_slice().chunks_exact_mut(NA) {
-        for (v, fa) in col.iter_mut().zip(&f) {
+        for (v, fa) in col.iter_mut().zip(f) {
             *v *= fa;
         }
     }
-    for (base, rot) in sites {
+    for &(base, rot) in sites {
         for i in 0..NF {
             let v = rot * Vec3::new(zt[(base, i)], zt[(base + 1, i)], zt[(base + 2, i)]);
             for k in 0..3 {
@@ -166,6 +187,10 @@ pub(crate) fn propagate(c: &mut DMatrix<f64>, m: &MapOp, weights: &[f64]) {
             zt[(b, i)] = 0.5 * (cff[(j, i)] + cff[(i, j)]);
         }
     }
+}
+
+/// Writes the new fast columns `Zᵀ` into `C` as its fast columns and rows.
+fn write_fast(c: &mut DMatrix<f64>, zt: &DMatrix<f64>, fast: &[usize]) {
     for (i, &a) in fast.iter().enumerate() {
         c.column_mut(a).copy_from(&zt.column(i));
     }
