@@ -31,12 +31,12 @@ use anyhow::{Result, bail};
 use fsw::config::GncConfig;
 use fsw::control::gravity;
 use fsw::guidance::{Target, quadratic_coefficients, target_mci};
-use harness::closed_loop::fly;
+use harness::closed_loop::{Sample, fly};
 use interfaces::Vec3;
 use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{LandingFrame, mcmf_to_mci, omega_moon_mci};
 use interfaces::msgs::Phase;
-use interfaces::scenario::Scenario;
+use interfaces::scenario::{GuidanceConfig, Scenario};
 use sim::orbit::Elements;
 
 /// The profile to reproduce (section 8.1 of the thesis).
@@ -247,10 +247,53 @@ fn braking_quartic(r0: &Vec3, v0: &Vec3, end: &Target, t: f64) -> Result<impl Fn
 
 /// Designs the site, coast attitude and targets of `s` to reproduce `spec`.
 pub fn design(s: &Scenario, spec: &ProfileSpec) -> Result<Design> {
-    let el = Elements::from_config(&s.orbit);
     let theta0 = s.moon.initial_meridian_deg.to_radians();
-    let nu0 = s.orbit.start_true_anomaly_deg.to_radians();
     // 1. Site.
+    let (mut d, t_pdi_design) = place_site(s, spec, theta0)?;
+    let mut trial = s.clone();
+    d.apply(&mut trial);
+
+    // 4a. Fly the coast with the plant to get the PDI frame and state the braking law starts from.
+    let pdi = fly_coast(s, &trial, t_pdi_design)?;
+    let t_pdi = pdi.time.as_secs_f64();
+
+    // 2-3. Approach and pitch-up cubics, backward from the approach end.
+    let cfg = GncConfig::from_scenario(&trial, true);
+    let lf = cfg.landing_frame;
+    let g = &trial.guidance;
+    let (t_b, t_u) = (t_pdi + g.braking.duration_s, t_pdi + g.braking.duration_s + g.pitch_up.duration_s);
+    let (approach, pitch_up) = approach_and_pitch_up(spec, &cfg, g, theta0, t_b, t_u);
+    let pu0 = pitch_up(g.pitch_up.duration_s);
+
+    // 4b. Braking quartic from the PDI state to the pitch-up start position and velocity, with
+    // its initial thrust retrograde: the one free parameter, the initial thrust magnitude, is the
+    // smallest-ΔV value whose path descends monotonically (a polynomial in inertial space flown
+    // from the orbit tangent otherwise climbs over the curving surface). The braking-end
+    // acceleration is then the quartic's own; the pitch-up starts with a throttle and attitude
+    // step, as Apollo's P63 → P64 transition did.
+    let brake = braking_quartic(&pdi.x.r_mci, &pdi.x.v_mci, &pu0, g.braking.duration_s)?;
+
+    // Targets: each polynomial continued to its target time.
+    let lead = |p: &interfaces::scenario::PhaseConfig| p.target_time_s - p.duration_s;
+    let tb = brake(g.braking.target_time_s);
+    let tu = pitch_up(-lead(&g.pitch_up));
+    let ta = approach(g.approach.target_time_s);
+    d.targets = [
+        to_landing_frame(t_pdi + g.braking.target_time_s, theta0, &lf, &cfg.site_mcmf, &tb),
+        to_landing_frame(t_b + g.pitch_up.target_time_s, theta0, &lf, &cfg.site_mcmf, &tu),
+        to_landing_frame(t_u + g.approach.target_time_s, theta0, &lf, &cfg.site_mcmf, &ta),
+    ];
+
+    d.coast_pitch_deg = coast_pitch(&pdi, &brake(0.0));
+    Ok(d)
+}
+
+/// Step 1 of [`design`]: the site `pdi_range` ahead on the ground track of where the orbit reaches
+/// the PDI altitude, and the approach azimuth there; returns them in a design (the coast pitch
+/// `s`'s own, no targets yet) and the time the orbit reaches the PDI altitude.
+fn place_site(s: &Scenario, spec: &ProfileSpec, theta0: f64) -> Result<(Design, f64)> {
+    let el = Elements::from_config(&s.orbit);
+    let nu0 = s.orbit.start_true_anomaly_deg.to_radians();
     let p = el.a_m * (1.0 - el.e * el.e);
     let cos_nu = (p / (R_MOON_M + spec.pdi_altitude_m) - 1.0) / el.e;
     if !(-1.0..=1.0).contains(&cos_nu) {
@@ -281,29 +324,38 @@ pub fn design(s: &Scenario, spec: &ProfileSpec) -> Result<Design> {
     let east = Vec3::z().cross(&up).normalize();
     let north = up.cross(&east);
     let az = along.dot(&east).atan2(along.dot(&north));
-    let mut d = Design {
+    let d = Design {
         site_longitude_deg: round_to(lon.to_degrees(), 9),
         site_latitude_deg: round_to(lat.to_degrees(), 9),
         approach_azimuth_deg: round_to(az.to_degrees(), 9),
         coast_pitch_deg: s.control.coast_pitch_deg,
         targets: [[[0.0; 3]; 3]; 3],
     };
-    let mut trial = s.clone();
-    d.apply(&mut trial);
+    Ok((d, t_pdi_design))
+}
 
-    // 4a. Fly the coast with the plant to get the PDI frame and state the braking law starts from.
+/// Step 4a of [`design`]: the sample at PDI of `trial`'s coast flown with the plant (to at most
+/// 600 s past the design PDI time `t_pdi_design`, and `s`'s flight-time limit).
+fn fly_coast(s: &Scenario, trial: &Scenario, t_pdi_design: f64) -> Result<Sample> {
     let mut coast_only = trial.clone();
     coast_only.time.max_flight_time_s = (t_pdi_design + 600.0).min(s.time.max_flight_time_s);
     let traj = fly(&coast_only, true, None)?;
     let Some(i_pdi) = traj.phase_start[Phase::Braking as usize] else { bail!("the coast never triggered PDI") };
-    let pdi = traj.samples[i_pdi];
-    let t_pdi = pdi.time.as_secs_f64();
+    Ok(traj.samples[i_pdi])
+}
 
-    // 2-3. Approach and pitch-up cubics, backward from the approach end.
-    let cfg = GncConfig::from_scenario(&trial, true);
+/// Steps 2-3 of [`design`]: the approach quartic (its state `s_` seconds after its start at
+/// `t_u`) and the pitch-up cubic back from its start to the braking-end position at `t_b` (its
+/// state `tau` seconds before the approach start).
+fn approach_and_pitch_up(
+    spec: &ProfileSpec,
+    cfg: &GncConfig,
+    g: &GuidanceConfig,
+    theta0: f64,
+    t_b: f64,
+    t_u: f64,
+) -> (impl Fn(f64) -> Target + use<>, impl Fn(f64) -> Target + use<>) {
     let lf = cfg.landing_frame;
-    let g = &trial.guidance;
-    let (t_b, t_u) = (t_pdi + g.braking.duration_s, t_pdi + g.braking.duration_s + g.pitch_up.duration_s);
     let t_a = t_u + g.approach.duration_s;
     let site_at = |t: f64| mcmf_to_mci(t, theta0) * cfg.site_mcmf;
     let point = |t: f64, dr: Vec3, dv: Vec3| target_mci(&site_at(t), t, t, theta0, &lf, &dr, &dv, &Vec3::zeros());
@@ -331,31 +383,14 @@ pub fn design(s: &Scenario, spec: &ProfileSpec) -> Result<Design> {
     let app0 = approach(0.0);
     let r_pu0 = point(t_b, Vec3::new(spec.braking_end_lf_m.0, 0.0, spec.braking_end_lf_m.1), Vec3::zeros()).r_mci;
     let pitch_up = cubic_back(&app0, &r_pu0, g.pitch_up.duration_s);
-    let pu0 = pitch_up(g.pitch_up.duration_s);
+    (approach, pitch_up)
+}
 
-    // 4b. Braking quartic from the PDI state to the pitch-up start position and velocity, with
-    // its initial thrust retrograde: the one free parameter, the initial thrust magnitude, is the
-    // smallest-ΔV value whose path descends monotonically (a polynomial in inertial space flown
-    // from the orbit tangent otherwise climbs over the curving surface). The braking-end
-    // acceleration is then the quartic's own; the pitch-up starts with a throttle and attitude
-    // step, as Apollo's P63 → P64 transition did.
-    let brake = braking_quartic(&pdi.x.r_mci, &pdi.x.v_mci, &pu0, g.braking.duration_s)?;
-
-    // Targets: each polynomial continued to its target time.
-    let lead = |p: &interfaces::scenario::PhaseConfig| p.target_time_s - p.duration_s;
-    let tb = brake(g.braking.target_time_s);
-    let tu = pitch_up(-lead(&g.pitch_up));
-    let ta = approach(g.approach.target_time_s);
-    d.targets = [
-        to_landing_frame(t_pdi + g.braking.target_time_s, theta0, &lf, &cfg.site_mcmf, &tb),
-        to_landing_frame(t_b + g.pitch_up.target_time_s, theta0, &lf, &cfg.site_mcmf, &tu),
-        to_landing_frame(t_u + g.approach.target_time_s, theta0, &lf, &cfg.site_mcmf, &ta),
-    ];
-
-    // Coast pitch: the braking law's first thrust direction, above anti-velocity toward up.
-    let thrust0 = brake(0.0).a_mci - gravity(&pdi.x.r_mci);
+/// The coast pitch \[deg\]: the braking law's first thrust direction (from its state `brake0` at
+/// the PDI state of `pdi`), above anti-velocity toward up.
+fn coast_pitch(pdi: &Sample, brake0: &Target) -> f64 {
+    let thrust0 = brake0.a_mci - gravity(&pdi.x.r_mci);
     let back = -pdi.x.v_mci.normalize();
     let up_perp = (pdi.x.r_mci - pdi.x.v_mci.normalize() * pdi.x.r_mci.dot(&pdi.x.v_mci.normalize())).normalize();
-    d.coast_pitch_deg = round_to(thrust0.dot(&up_perp).atan2(thrust0.dot(&back)).to_degrees(), 6);
-    Ok(d)
+    round_to(thrust0.dot(&up_perp).atan2(thrust0.dot(&back)).to_degrees(), 6)
 }
