@@ -97,6 +97,35 @@ fn event(s: &Scenario, traj: &Trajectory, name: &'static str, idx: usize) -> Eve
 
 /// Builds the summary and event table.
 pub fn summarize(s: &Scenario, traj: &Trajectory) -> Summary {
+    let mut events = phase_events(s, traj);
+    let (td_event, td_pos, td_vel, miss, dv_total) = touchdown(s, traj);
+    events.extend(td_event);
+    let phase_durations_s = phase_durations(traj);
+    let (thrust_max, thrust_min, rate_max, point_max) = powered_extremes(traj);
+    let terminal_rate = terminal_descent_rate(s, traj);
+    let (glide, glide_dev, chord) = approach_geometry(s, traj);
+    Summary {
+        scenario: s.name.to_string(),
+        events,
+        phase_durations_s,
+        terminal_mean_descent_rate_m_s: terminal_rate,
+        touchdown_position_lf_m: td_pos,
+        touchdown_miss_m: miss,
+        touchdown_velocity_lf_m_s: td_vel,
+        dv_total_m_s: dv_total,
+        thrust_accel_max_m_s2: thrust_max,
+        thrust_accel_min_powered_m_s2: thrust_min,
+        body_rate_max_deg_s: rate_max,
+        pointing_error_max_deg: point_max,
+        approach_glide_slope_deg: glide,
+        approach_glide_slope_max_dev_deg: glide_dev,
+        approach_chord_deg: chord,
+        landed: traj.touchdown.is_some(),
+    }
+}
+
+/// The start and the phase-change events reached: PDI and the ends of braking, pitch-up and approach.
+fn phase_events(s: &Scenario, traj: &Trajectory) -> Vec<Event> {
     let mut events = vec![event(s, traj, "start", 0)];
     let names = [
         (Phase::Braking, "PDI"),
@@ -109,17 +138,24 @@ pub fn summarize(s: &Scenario, traj: &Trajectory) -> Summary {
             events.push(event(s, traj, name, i));
         }
     }
+    events
+}
+
+/// The touchdown event, and the touchdown position and velocity (landing frame), miss distance
+/// and total ΔV (NaN without a touchdown).
+fn touchdown(s: &Scenario, traj: &Trajectory) -> (Option<Event>, [f64; 3], [f64; 3], f64, f64) {
     let mut td_pos = [f64::NAN; 3];
     let mut td_vel = [f64::NAN; 3];
     let mut dv_total = f64::NAN;
     let mut miss = f64::NAN;
+    let mut td_event = None;
     if let Some(td) = &traj.touchdown {
         let rel = relative(s, td.t_s, &td.x, &td.r_site_mci);
         td_pos = rel.pos_lf_m.into();
         td_vel = rel.vel_lf_m_s.into();
         miss = rel.pos_lf_m.xy().norm();
         dv_total = td.x.dv_m_s;
-        events.push(Event {
+        td_event = Some(Event {
             name: "touchdown",
             t_s: td.t_s,
             t_since_pdi_s: td.t_s - traj.t_pdi_s.unwrap_or(f64::NAN),
@@ -135,31 +171,51 @@ pub fn summarize(s: &Scenario, traj: &Trajectory) -> Summary {
             dv_m_s: td.x.dv_m_s,
         });
     }
+    (td_event, td_pos, td_vel, miss, dv_total)
+}
+
+/// Phase durations: braking, pitch-up, approach, terminal \[s\] (NaN for a phase not ended).
+fn phase_durations(traj: &Trajectory) -> [f64; 4] {
     let t_of = |p: Phase| traj.phase_start[p as usize].map(|i| traj.samples[i].time.as_secs_f64());
     let dur = |a: Option<f64>, b: Option<f64>| match (a, b) {
         (Some(a), Some(b)) => b - a,
         _ => f64::NAN,
     };
     let t_td = traj.touchdown.map(|t| t.t_s);
-    let phase_durations_s = [
+    [
         dur(t_of(Phase::Braking), t_of(Phase::PitchUp)),
         dur(t_of(Phase::PitchUp), t_of(Phase::Approach)),
         dur(t_of(Phase::Approach), t_of(Phase::TerminalDescent)),
         dur(t_of(Phase::TerminalDescent), t_td),
-    ];
+    ]
+}
+
+/// Over powered flight: the maximum and minimum commanded thrust acceleration \[m/s²\], the
+/// maximum body rate \[deg/s\] and the maximum pointing error \[deg\] (after the first 25 samples).
+fn powered_extremes(traj: &Trajectory) -> (f64, f64, f64, f64) {
     let powered: Vec<_> = traj.samples.iter().filter(|x| !matches!(x.phase, Phase::Coast | Phase::Touchdown)).collect();
     let thrust_max = powered.iter().map(|x| x.thrust_cmd_body.norm()).fold(0.0, f64::max);
     let thrust_min = powered.iter().map(|x| x.thrust_cmd_body.norm()).fold(f64::INFINITY, f64::min);
     let rate_max = powered.iter().map(|x| x.x.omega_body.norm()).fold(0.0, f64::max).to_degrees();
     let point_max = powered.iter().skip(25).map(|x| x.pointing_error_rad).fold(0.0, f64::max).to_degrees();
-    let terminal_rate = match (traj.phase_start[Phase::TerminalDescent as usize], &traj.touchdown) {
+    (thrust_max, thrust_min, rate_max, point_max)
+}
+
+/// Mean descent rate over the terminal phase \[m/s\] (NaN without one or a touchdown).
+fn terminal_descent_rate(s: &Scenario, traj: &Trajectory) -> f64 {
+    match (traj.phase_start[Phase::TerminalDescent as usize], &traj.touchdown) {
         (Some(i), Some(td)) => {
             let h0 = relative(s, traj.samples[i].time.as_secs_f64(), &traj.samples[i].x, &traj.samples[i].r_site_mci)
                 .height_m;
             h0 / (td.t_s - traj.samples[i].time.as_secs_f64())
         }
         _ => f64::NAN,
-    };
+    }
+}
+
+/// The approach's glide slope over its first 70 %, that slope's largest deviation and the chord
+/// angle \[deg\] (see [`Summary`]; NaN without an approach).
+fn approach_geometry(s: &Scenario, traj: &Trajectory) -> (f64, f64, f64) {
     let (mut glide, mut glide_dev, mut chord) = (f64::NAN, f64::NAN, f64::NAN);
     if let (Some(a), Some(b)) =
         (traj.phase_start[Phase::Approach as usize], traj.phase_start[Phase::TerminalDescent as usize])
@@ -179,24 +235,7 @@ pub fn summarize(s: &Scenario, traj: &Trajectory) -> Summary {
         let c = pos(a) - end;
         chord = c.z.atan2(-c.x).to_degrees();
     }
-    Summary {
-        scenario: s.name.to_string(),
-        events,
-        phase_durations_s,
-        terminal_mean_descent_rate_m_s: terminal_rate,
-        touchdown_position_lf_m: td_pos,
-        touchdown_miss_m: miss,
-        touchdown_velocity_lf_m_s: td_vel,
-        dv_total_m_s: dv_total,
-        thrust_accel_max_m_s2: thrust_max,
-        thrust_accel_min_powered_m_s2: thrust_min,
-        body_rate_max_deg_s: rate_max,
-        pointing_error_max_deg: point_max,
-        approach_glide_slope_deg: glide,
-        approach_glide_slope_max_dev_deg: glide_dev,
-        approach_chord_deg: chord,
-        landed: traj.touchdown.is_some(),
-    }
+    (glide, glide_dev, chord)
 }
 
 /// The event table as fixed-width text.
