@@ -3,6 +3,7 @@
 //! time from PDI, with the phase changes marked.
 
 use anyhow::{Context, Result};
+use covariance::engine::Cov3;
 use harness::closed_loop::{Trajectory, relative};
 use interfaces::msgs::Phase;
 use interfaces::scenario::Scenario;
@@ -272,38 +273,39 @@ fn log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
     Ok(())
 }
 
-/// Figures of a LinCov run in the manner of thesis Figs. 8.3-8.5, against time from PDI with the
-/// phase changes marked:
-/// * 3σ magnitudes of the true dispersion, the true navigation error and the filter's covariance
-///   (position relative to the site, velocity, attitude), over the whole flight (the coast, with
-///   the altimeter's first data, included) and from shortly before PDI to touchdown (Fig. 8.3);
-/// * their LVLH components, position relative to the site and velocity, from shortly before PDI
-///   (Fig. 8.4), the dispersion with and, when `untriggered` is given, without the PDI trigger;
-/// * the ΔV dispersion and the ΔV estimate's error (Fig. 8.5), with and without the trigger;
-/// * the position dispersion with and without the trigger.
-#[allow(clippy::too_many_lines)]
-pub fn lincov_plots(
+/// The x label of the LinCov figures.
+const PDI_TIME_LABEL: &str = "time from PDI [s]";
+
+/// The records of `l` from 300 s before its PDI on.
+fn window(l: &covariance::LinCov) -> Vec<covariance::Record> {
+    l.records.iter().filter(|r| r.t_s >= l.t_pdi_s - 300.0).cloned().collect()
+}
+
+/// The 3σ magnitude of a 3 × 3 covariance block.
+fn mag(c: &Cov3) -> f64 {
+    3.0 * (c[0][0] + c[1][1] + c[2][2]).max(0.0).sqrt()
+}
+
+/// The 3σ of component `i` of a 3 × 3 covariance block.
+fn comp(c: &Cov3, i: usize) -> f64 {
+    3.0 * c[i][i].max(0.0).sqrt()
+}
+
+/// `f` of each of `recs` against time from the PDI of their own run `l`.
+fn series_of(
     l: &covariance::LinCov,
-    untriggered: Option<&covariance::LinCov>,
-    dir: &Path,
-) -> Result<Vec<PathBuf>> {
-    use covariance::engine::Cov3;
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let t_pdi = l.t_pdi_s;
-    let window = |l: &covariance::LinCov| -> Vec<covariance::Record> {
-        l.records.iter().filter(|r| r.t_s >= l.t_pdi_s - 300.0).cloned().collect()
-    };
-    let recs = window(l);
-    let ur = untriggered.map(window);
-    let mag = |c: &Cov3| 3.0 * (c[0][0] + c[1][1] + c[2][2]).max(0.0).sqrt();
-    let comp = |c: &Cov3, i: usize| 3.0 * c[i][i].max(0.0).sqrt();
-    // Each run against its own PDI time.
-    let series_of = |l: &covariance::LinCov, recs: &[covariance::Record], f: &dyn Fn(&covariance::Record) -> f64| {
-        recs.iter().map(|r| (r.t_s - l.t_pdi_s, f(r))).collect::<Vec<(f64, f64)>>()
-    };
+    recs: &[covariance::Record],
+    f: &dyn Fn(&covariance::Record) -> f64,
+) -> Vec<(f64, f64)> {
+    recs.iter().map(|r| (r.t_s - l.t_pdi_s, f(r))).collect::<Vec<(f64, f64)>>()
+}
+
+/// The phase marks of the LinCov figures: PDI, then each change to pitch-up, approach and
+/// terminal descent in `recs`, against time from `t_pdi`.
+fn phase_marks(recs: &[covariance::Record], t_pdi: f64) -> Vec<(f64, &'static str)> {
     let mut marks: Vec<(f64, &str)> = vec![(0.0, "PDI")];
     let mut last = Phase::Braking;
-    for r in &recs {
+    for r in recs {
         if r.phase != last {
             let name = match r.phase {
                 Phase::PitchUp => "pitch-up",
@@ -317,7 +319,45 @@ pub fn lincov_plots(
             last = r.phase;
         }
     }
-    let x_label = "time from PDI [s]";
+    marks
+}
+
+/// Figures of a LinCov run in the manner of thesis Figs. 8.3-8.5, against time from PDI with the
+/// phase changes marked:
+/// * 3σ magnitudes of the true dispersion, the true navigation error and the filter's covariance
+///   (position relative to the site, velocity, attitude), over the whole flight (the coast, with
+///   the altimeter's first data, included) and from shortly before PDI to touchdown (Fig. 8.3);
+/// * their LVLH components, position relative to the site and velocity, from shortly before PDI
+///   (Fig. 8.4), the dispersion with and, when `untriggered` is given, without the PDI trigger;
+/// * the ΔV dispersion and the ΔV estimate's error (Fig. 8.5), with and without the trigger;
+/// * the position dispersion with and without the trigger.
+pub fn lincov_plots(
+    l: &covariance::LinCov,
+    untriggered: Option<&covariance::LinCov>,
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let recs = window(l);
+    let ur = untriggered.map(window);
+    let unt = untriggered.zip(ur.as_deref());
+    let marks = phase_marks(&recs, l.t_pdi_s);
+    let mut out = magnitude_plots(l, &recs, &marks, dir)?;
+    out.extend(lvlh_plots(l, &recs, unt, &marks, dir)?);
+    out.push(delta_v_plot(l, &recs, unt, &marks, dir)?);
+    if let Some((u, ur)) = unt {
+        out.push(trigger_plot(l, &recs, u, ur, &marks, dir)?);
+    }
+    Ok(out)
+}
+
+/// Fig. 8.3: the 3σ magnitudes of position, velocity and attitude over the whole flight of `l`
+/// and over `recs` (from shortly before PDI).
+fn magnitude_plots(
+    l: &covariance::LinCov,
+    recs: &[covariance::Record],
+    marks: &[(f64, &str)],
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     type Pick = fn(&covariance::Record) -> [&Cov3; 3];
     let figs: [(&str, &str, &'static str, Pick, f64); 3] = [
@@ -355,15 +395,29 @@ pub fn lincov_plots(
         log_panels(
             &p,
             title,
-            x_label,
+            PDI_TIME_LABEL,
             &[
                 Panel { caption: "whole flight", y_label: unit, curves: curves(&l.records) },
-                Panel { caption: "from PDI to touchdown", y_label: unit, curves: curves(&recs) },
+                Panel { caption: "from PDI to touchdown", y_label: unit, curves: curves(recs) },
             ],
-            &marks,
+            marks,
         )?;
         out.push(p);
     }
+    Ok(out)
+}
+
+/// Fig. 8.4: the LVLH components of the true dispersion (with and, given the run without the
+/// trigger `unt` and its records, without the trigger) and of the navigation error (true and the
+/// filter's) over `recs`, position relative to the site and velocity.
+fn lvlh_plots(
+    l: &covariance::LinCov,
+    recs: &[covariance::Record],
+    unt: Option<(&covariance::LinCov, &[covariance::Record])>,
+    marks: &[(f64, &str)],
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
     let colors = [RED, BLUE, GREEN];
     type PickLvlh = fn(&covariance::Record) -> [Cov3; 2];
     // File, title, the solid curves' blocks, the dashed curves' blocks from the same run (`None`:
@@ -395,73 +449,82 @@ pub fn lincov_plots(
         {
             let mut curves = Vec::new();
             for i in 0..3 {
-                curves.push(Curve::solid(names[0][i], series_of(l, &recs, &|r| comp(&pick(r)[b], i)), colors[i]));
+                curves.push(Curve::solid(names[0][i], series_of(l, recs, &|r| comp(&pick(r)[b], i)), colors[i]));
                 if let Some(second) = dashed {
-                    curves.push(Curve::dashed(
-                        names[1][i],
-                        series_of(l, &recs, &|r| comp(&second(r)[b], i)),
-                        colors[i],
-                    ));
-                } else if let (Some(u), Some(ur)) = (untriggered, &ur) {
+                    curves.push(Curve::dashed(names[1][i], series_of(l, recs, &|r| comp(&second(r)[b], i)), colors[i]));
+                } else if let Some((u, ur)) = unt {
                     curves.push(Curve::dashed(names[1][i], series_of(u, ur, &|r| comp(&pick(r)[b], i)), colors[i]));
                 }
             }
             panels.push(Panel { caption, y_label: unit, curves });
         }
         let p = dir.join(file);
-        log_panels(&p, title, x_label, &panels, &marks)?;
-        out.push(p);
-    }
-    let p = dir.join("lincov_delta_v.svg");
-    let dv = |r: &covariance::Record| 3.0 * r.dv_true_var.max(0.0).sqrt();
-    let mut curves = vec![
-        Curve::solid("ΔV dispersion (trigger)", series_of(l, &recs, &dv), RED),
-        Curve::solid("ΔV estimate error", series_of(l, &recs, &|r| 3.0 * r.dv_nav_err_var.max(0.0).sqrt()), BLUE),
-    ];
-    if let (Some(u), Some(ur)) = (untriggered, &ur) {
-        curves.push(Curve::dashed("ΔV dispersion (no trigger)", series_of(u, ur, &dv), MAGENTA));
-    }
-    log_panels(&p, "ΔV: 3σ", x_label, &[Panel { caption: "", y_label: "3σ [m/s]", curves }], &marks)?;
-    out.push(p);
-    if let (Some(u), Some(ur)) = (untriggered, &ur) {
-        let p = dir.join("lincov_trigger.svg");
-        let curves = vec![
-            Curve::solid("range trigger (shaped)", series_of(l, &recs, &|r| mag(&r.d_true_rel)), RED),
-            Curve::dashed("time trigger", series_of(u, ur, &|r| mag(&r.d_true_rel)), BLUE),
-        ];
-        log_panels(
-            &p,
-            "Position dispersion relative to the site with and without the PDI trigger, 3σ magnitude",
-            x_label,
-            &[Panel { caption: "", y_label: "3σ [m]", curves }],
-            &marks,
-        )?;
+        log_panels(&p, title, PDI_TIME_LABEL, &panels, marks)?;
         out.push(p);
     }
     Ok(out)
 }
 
-/// Figures of a campaign against LinCov: each run's navigation error per axis (thin lines, at
-/// most `max_runs` of them) with the LinCov ±3σ of the true navigation error and the filter's own
-/// ±3σ (the campaign's mean), and each run's position dispersion with the LinCov ±3σ of the true
-/// dispersion; over the whole flight and over the last 200 s.
-pub fn campaign_plots(
+/// Fig. 8.5: the ΔV dispersion (with and, given the run without the trigger `unt` and its
+/// records, without the trigger) and the ΔV estimate's error over `recs`.
+fn delta_v_plot(
     l: &covariance::LinCov,
-    runs: &[analysis::mc::CampaignRun],
-    max_runs: usize,
+    recs: &[covariance::Record],
+    unt: Option<(&covariance::LinCov, &[covariance::Record])>,
+    marks: &[(f64, &str)],
     dir: &Path,
-) -> Result<Vec<PathBuf>> {
-    use covariance::engine::Cov3;
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let t_end = l.records.last().map_or(0.0, |r| r.t_s);
-    let s3 = |c: &Cov3, i: usize| 3.0 * c[i][i].max(0.0).sqrt();
+) -> Result<PathBuf> {
+    let p = dir.join("lincov_delta_v.svg");
+    let dv = |r: &covariance::Record| 3.0 * r.dv_true_var.max(0.0).sqrt();
+    let mut curves = vec![
+        Curve::solid("ΔV dispersion (trigger)", series_of(l, recs, &dv), RED),
+        Curve::solid("ΔV estimate error", series_of(l, recs, &|r| 3.0 * r.dv_nav_err_var.max(0.0).sqrt()), BLUE),
+    ];
+    if let Some((u, ur)) = unt {
+        curves.push(Curve::dashed("ΔV dispersion (no trigger)", series_of(u, ur, &dv), MAGENTA));
+    }
+    log_panels(&p, "ΔV: 3σ", PDI_TIME_LABEL, &[Panel { caption: "", y_label: "3σ [m/s]", curves }], marks)?;
+    Ok(p)
+}
+
+/// The position dispersion's 3σ magnitude with the trigger (`l` over `recs`) and without it (`u`
+/// over `ur`).
+fn trigger_plot(
+    l: &covariance::LinCov,
+    recs: &[covariance::Record],
+    u: &covariance::LinCov,
+    ur: &[covariance::Record],
+    marks: &[(f64, &str)],
+    dir: &Path,
+) -> Result<PathBuf> {
+    let p = dir.join("lincov_trigger.svg");
+    let curves = vec![
+        Curve::solid("range trigger (shaped)", series_of(l, recs, &|r| mag(&r.d_true_rel)), RED),
+        Curve::dashed("time trigger", series_of(u, ur, &|r| mag(&r.d_true_rel)), BLUE),
+    ];
+    log_panels(
+        &p,
+        "Position dispersion relative to the site with and without the PDI trigger, 3σ magnitude",
+        PDI_TIME_LABEL,
+        &[Panel { caption: "", y_label: "3σ [m]", curves }],
+        marks,
+    )?;
+    Ok(p)
+}
+
+/// A campaign figure's LinCov block.
+type CampaignPick = fn(&covariance::Record) -> Cov3;
+
+/// A campaign figure: file stem, title, unit, scale, index into the Point arrays, LinCov block,
+/// axis, whether a dispersion.
+type CampaignFig = (String, String, &'static str, f64, usize, CampaignPick, usize, bool);
+
+/// The campaign figures: per axis, the navigation error of position, velocity and attitude and
+/// the position dispersion.
+fn campaign_figs() -> Vec<CampaignFig> {
     let axes = ["downrange", "crossrange", "altitude"];
     let body = ["x", "y", "z"];
-    type Pick = fn(&covariance::Record) -> Cov3;
-    /// File stem, title, unit, scale, index into the Point arrays, LinCov block, axis, whether a
-    /// dispersion.
-    type Fig<'a> = (String, String, &'a str, f64, usize, Pick, usize, bool);
-    let mut figs: Vec<Fig> = Vec::new();
+    let mut figs: Vec<CampaignFig> = Vec::new();
     for i in 0..3 {
         figs.push((
             format!("mc_nav_position_{}", axes[i]),
@@ -504,44 +567,33 @@ pub fn campaign_plots(
             true,
         ));
     }
+    figs
+}
+
+/// Figures of a campaign against LinCov: each run's navigation error per axis (thin lines, at
+/// most `max_runs` of them) with the LinCov ±3σ of the true navigation error and the filter's own
+/// ±3σ (the campaign's mean), and each run's position dispersion with the LinCov ±3σ of the true
+/// dispersion; over the whole flight and over the last 200 s.
+pub fn campaign_plots(
+    l: &covariance::LinCov,
+    runs: &[analysis::mc::CampaignRun],
+    max_runs: usize,
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let t_end = l.records.last().map_or(0.0, |r| r.t_s);
     let mut out = Vec::new();
-    for (stem, title, unit, k, idx, pick, ax, disp) in figs {
+    for (stem, title, unit, k, idx, pick, ax, disp) in campaign_figs() {
         for (suffix, t0, label) in [("", f64::NEG_INFINITY, "whole flight"), ("_final", t_end - 200.0, "last 200 s")] {
-            let mut series = Vec::new();
-            for r in runs.iter().take(max_runs) {
-                let pts: Vec<(f64, f64)> = r
-                    .grid
-                    .iter()
-                    .flatten()
-                    .filter(|p| p.t_s >= t0)
-                    .map(|p| (p.t_s, k * if disp { p.dispersion[idx] } else { p.nav_error[idx] }))
-                    .filter(|(_, y)| y.is_finite())
-                    .collect();
-                series.push(Series { name: "", points: pts, color: RGBColor(150, 150, 150) });
-            }
+            let mut series = run_series(runs, max_runs, t0, k, idx, disp);
             let lin: Vec<(f64, f64)> =
-                l.records.iter().filter(|r| r.t_s >= t0).map(|r| (r.t_s, k * s3(&pick(r), ax))).collect();
+                l.records.iter().filter(|r| r.t_s >= t0).map(|r| (r.t_s, k * comp(&pick(r), ax))).collect();
             series.push(Series { name: "LinCov +3σ", points: lin.clone(), color: RED });
             series.push(Series {
                 name: "LinCov −3σ", points: lin.iter().map(|&(t, y)| (t, -y)).collect(), color: RED
             });
             if !disp {
-                // The filter's own 3σ, averaged over the runs at each grid time.
-                let n_grid = runs.iter().map(|r| r.grid.len()).max().unwrap_or(0);
-                let mut fs = Vec::new();
-                for g in 0..n_grid {
-                    let vals: Vec<(f64, f64)> = runs
-                        .iter()
-                        .filter_map(|r| r.grid.get(g).copied().flatten())
-                        .map(|p| (p.t_s, p.filter_sigma[idx]))
-                        .collect();
-                    if let Some(&(t, _)) = vals.first()
-                        && t >= t0
-                    {
-                        let m = vals.iter().map(|v| v.1).sum::<f64>() / vals.len() as f64;
-                        fs.push((t, 3.0 * k * m));
-                    }
-                }
+                let fs = filter_sigma(runs, t0, k, idx);
                 series.push(Series { name: "filter +3σ", points: fs.clone(), color: BLUE });
                 series.push(Series {
                     name: "filter −3σ",
@@ -562,4 +614,50 @@ pub fn campaign_plots(
         }
     }
     Ok(out)
+}
+
+/// The first `max_runs` runs' navigation error (`disp`: dispersion) `idx` from `t0` on, scaled
+/// by `k`, as thin unnamed grey lines.
+fn run_series(
+    runs: &[analysis::mc::CampaignRun],
+    max_runs: usize,
+    t0: f64,
+    k: f64,
+    idx: usize,
+    disp: bool,
+) -> Vec<Series> {
+    let mut series = Vec::new();
+    for r in runs.iter().take(max_runs) {
+        let pts: Vec<(f64, f64)> = r
+            .grid
+            .iter()
+            .flatten()
+            .filter(|p| p.t_s >= t0)
+            .map(|p| (p.t_s, k * if disp { p.dispersion[idx] } else { p.nav_error[idx] }))
+            .filter(|(_, y)| y.is_finite())
+            .collect();
+        series.push(Series { name: "", points: pts, color: RGBColor(150, 150, 150) });
+    }
+    series
+}
+
+/// The filter's own 3σ of `idx` scaled by `k`, averaged over the runs at each grid time from `t0`
+/// on.
+fn filter_sigma(runs: &[analysis::mc::CampaignRun], t0: f64, k: f64, idx: usize) -> Vec<(f64, f64)> {
+    let n_grid = runs.iter().map(|r| r.grid.len()).max().unwrap_or(0);
+    let mut fs = Vec::new();
+    for g in 0..n_grid {
+        let vals: Vec<(f64, f64)> = runs
+            .iter()
+            .filter_map(|r| r.grid.get(g).copied().flatten())
+            .map(|p| (p.t_s, p.filter_sigma[idx]))
+            .collect();
+        if let Some(&(t, _)) = vals.first()
+            && t >= t0
+        {
+            let m = vals.iter().map(|v| v.1).sum::<f64>() / vals.len() as f64;
+            fs.push((t, 3.0 * k * m));
+        }
+    }
+    fs
 }
