@@ -1,5 +1,5 @@
-//! Trade studies (thesis chapters 7-8): sets of LinCov runs over
-//! scenario variations, in parallel, each reduced to the numbers the thesis tabulates.
+//! Trade studies (thesis chapters 7-8): sets of LinCov runs over scenario variations, in
+//! parallel, each reduced to the numbers the thesis tabulates.
 
 use crate::engine::{
     Event, LinCov, Numerics, Options, Tape, run, same_error_levels, same_map_noise, shares_reference, widen_windows,

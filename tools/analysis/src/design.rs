@@ -1,5 +1,5 @@
 //! Reference-trajectory design: places the site and computes the guidance targets so that the
-//! flight software's own laws fly the section 8.1 profile (`docs/thesis-notes.md`, "Gaps": the reference trajectory).
+//! flight software's own laws fly the section 8.1 profile (`docs/thesis-notes.md`, "Gaps").
 //!
 //! With perfect navigation and no errors the continuously recomputed linear/quadratic laws follow
 //! exactly the polynomial their first solution defines (see `fsw::guidance` tests). So the design
