@@ -4,8 +4,17 @@
 //! software and plant would show.
 //!
 //! It linearizes the real code: the plant's truth models ([`sim`]) and the flight software's
-//! onboard models ([`fsw`]) are called, never copied ([`lin`]); the reference is the noise-free
-//! closed loop of the real partition on the noise-free plant ([`engine`]).
+//! onboard models ([`fsw`]) are called, never copied; the reference is the noise-free closed loop
+//! of the real partition on the noise-free plant, which the analysis listens to as it flies.
+//!
+//! * [`engine`]: one LinCov run: the recording of the reference, the frame maps, the replay of
+//!   the covariance steps with a case's error levels, the records, a kept recording ([`Tape`]).
+//! * [`budget`]: the error budget, one error-source group at a time on one recording.
+//! * [`trade`]: the trade studies, their cases on shared recordings.
+//! * [`layout`]: the augmented state `[δx; δx̂; δm]` and its fast/coupled/slow split.
+//! * [`lin`]: central differences of the flight software's and the plant's functions.
+//! * [`sources`]: the error-source groups a run switches on.
+//! * [`mm`]: the dense matrix products the maps are composed with.
 
 // Index loops over matrix rows and columns read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
