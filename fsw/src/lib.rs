@@ -3,6 +3,8 @@
 //!
 //! * [`partition`]: one step per minor frame, from a sensor frame to an actuator command and
 //!   telemetry: input checks, navigation, guidance, command.
+//! * [`clock`]: the partition's time base: which frames it accepts by their index and time, and
+//!   how it re-synchronises when the source's clock moves.
 //! * [`observe`]: what the partition reports as it steps, to an observer (LinCov's recording;
 //!   the flight build passes none).
 //! * [`nav`]: the 82-state error-state extended Kalman filter and its measurement models.
@@ -24,6 +26,7 @@
 )]
 #![cfg_attr(test, allow(clippy::unwrap_used, clippy::indexing_slicing, clippy::panic))]
 
+pub mod clock;
 pub mod config;
 pub mod control;
 pub mod gnc;

@@ -21,6 +21,7 @@
 
 #![allow(clippy::indexing_slicing)] // Per-sensor arrays indexed by `Sensor as usize` (< 5) and fixed-size matrices by `idx` constants.
 use crate::Vec3;
+use crate::clock::{Admission, FrameClock};
 use crate::config::GncConfig;
 use crate::gnc::{Gnc, StepError};
 use crate::nav::{
@@ -41,9 +42,7 @@ use nalgebra::{SMatrix, SVector};
 
 const _: () = assert!(N == NAV_STATES);
 
-/// Most propagation steps spent bridging a gap (20 s at 50 Hz): a longer gap is bridged in this
-/// many equal, longer steps, so the work stays bounded and the estimate stays on time.
-pub const MAX_GAP_FRAMES: u64 = 1000;
+pub use crate::clock::{MAX_GAP_FRAMES, RESYNC_FRAMES};
 
 /// Partition configuration, SI.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -178,7 +177,7 @@ pub struct Partition<'r> {
     filter: Filter,
     gnc: Gnc<'r>,
     propagated_ns: u64,
-    last_frame_time: Option<TimeNs>,
+    clock: FrameClock,
     last_imu: ImuData,
     counters: [SensorCounters; 5],
     residuals: [Residual; 5],
@@ -219,7 +218,7 @@ impl<'r> Partition<'r> {
             filter,
             gnc,
             propagated_ns: 0,
-            last_frame_time: None,
+            clock: FrameClock::new(cfg.gnc.frame_ns),
             last_imu: ImuData { omega_raw: x0.omega, accel_raw: Vec3::zeros(), engine_on: false },
             counters: [SensorCounters::default(); 5],
             residuals: [Residual::default(); 5],
@@ -538,18 +537,28 @@ impl<'r> Partition<'r> {
         self.step_observed(f, &mut NoObserver)
     }
 
-    /// One minor frame, reporting what the partition does to `obs` ([`Observer`]).
-    pub fn step_observed<O: Observer + ?Sized>(&mut self, f: &SensorFrame, obs: &mut O) -> FrameOutput {
+    /// One minor frame, reporting what the partition does to `obs` ([`Observer`]). The frame's
+    /// index and time are checked against the partition's clock first ([`crate::clock`]): a frame
+    /// refused for them is counted and answered with the last command.
+    pub fn step_observed<O: Observer + ?Sized>(&mut self, frame: &SensorFrame, obs: &mut O) -> FrameOutput {
+        let admission = self.clock.admit(frame.frame, frame.time);
+        // Every time in the frame on the partition's base (the same as the frame's own until the
+        // source's clock moves).
+        let f = &self.clock.to_internal(frame);
         let now = f.time;
-        if let Some(last) = self.last_frame_time
-            && now <= last
-        {
-            self.frames_rejected_time = self.frames_rejected_time.saturating_add(1);
-            obs.frame_refused(now);
-            return self.output(f);
-        }
+        let gap = match admission {
+            Admission::Refused => {
+                self.frames_rejected_time = self.frames_rejected_time.saturating_add(1);
+                obs.frame_refused(now);
+                return self.output(f);
+            }
+            Admission::First => None,
+            Admission::Accepted { frames, elapsed_ns } | Admission::Resynchronised { frames, elapsed_ns } => {
+                Some((frames, elapsed_ns))
+            }
+        };
         obs.frame_start(now, &self.filter, &self.gnc);
-        self.propagate(f, obs);
+        self.propagate(f, gap, obs);
         obs.propagated(&self.filter);
         self.aiding(f, obs);
         let _ = self.filter.end_of_frame_check();
@@ -558,26 +567,26 @@ impl<'r> Partition<'r> {
         self.output(f)
     }
 
-    /// The frame's propagation: over the whole time elapsed since the last frame, one step per
-    /// frame, or, for a gap longer than [`MAX_GAP_FRAMES`], that many equal steps (bounded work;
-    /// the estimate stays on time); the covariance at each epoch crossed.
-    fn propagate<O: Observer + ?Sized>(&mut self, f: &SensorFrame, obs: &mut O) {
+    /// The frame's propagation over the `gap` since the last accepted frame (frames, time; none
+    /// for the first frame): one step per frame, or, for a gap longer than [`MAX_GAP_FRAMES`],
+    /// that many equal steps (bounded work; the estimate stays on time); the covariance at each
+    /// epoch crossed.
+    fn propagate<O: Observer + ?Sized>(&mut self, f: &SensorFrame, gap: Option<(u64, u64)>, obs: &mut O) {
         let now = f.time;
         let frame_ns = self.cfg.gnc.frame_ns;
-        let prev = self.last_frame_time;
-        let gap_frames = prev.map_or(0, |last| (now.0 - last.0).div_ceil(frame_ns));
+        let (gap_frames, elapsed_ns) = gap.unwrap_or((0, 0));
         if gap_frames > 1 {
             self.frames_missed = self.frames_missed.saturating_add((gap_frames - 1).min(u64::from(u32::MAX)) as u32);
         }
-        self.last_frame_time = Some(now);
         let mut imu = if gap_frames == 0 { self.last_imu } else { self.imu_sample(&f.imu, now, obs) };
         // The engine state over the frame just ended is the one last commanded.
         imu.engine_on = Vec3::from(self.last_cmd.thrust_accel_body_m_s2).norm() > 0.0;
-        let elapsed_ns = prev.map_or(0, |l| now.0 - l.0);
         let steps = gap_frames.min(MAX_GAP_FRAMES);
         let epoch_ns = frame_ns.saturating_mul(u64::from(self.cfg.covariance_divider));
         for i in 0..steps {
-            let step_ns = elapsed_ns * (i + 1) / steps - elapsed_ns * i / steps;
+            // Equal shares of the elapsed time (in u128: no product overflows).
+            let share = |j: u64| (u128::from(elapsed_ns) * u128::from(j) / u128::from(steps)) as u64;
+            let step_ns = share(i + 1) - share(i);
             self.filter.gyro_correction(&imu.omega_raw);
             obs.propagation_step(&imu, &self.filter.x, step_ns);
             self.filter.propagate_frame(&imu, step_ns as f64 * 1e-9);
@@ -651,6 +660,8 @@ impl<'r> Partition<'r> {
                 frames_missed: self.frames_missed,
                 covariance_faults: self.filter.covariance_faults,
                 guidance_rejects: self.guidance_rejects,
+                time_resyncs: self.clock.resyncs(),
+                reserved: 0,
             },
         }
     }

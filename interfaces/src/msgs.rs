@@ -333,9 +333,9 @@ impl Residual {
 pub const NAV_STATES: usize = 82;
 
 /// What the flight-software partition reports each minor frame; flight software → its host, the
-/// SIL recorder and checker. SIL type name `lander.Telemetry.v2`.
+/// SIL recorder and checker. SIL type name `lander.Telemetry.v3`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.Telemetry.v2"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.Telemetry.v3"))]
 #[repr(C)]
 pub struct Telemetry {
     /// Frame index k of the sensor frame this telemetry answers.
@@ -363,7 +363,8 @@ pub struct Telemetry {
     pub counters: [SensorCounters; 5],
     /// Last residual of each sensor, indexed by [`Sensor`] (the IMU slot is unused).
     pub residuals: [Residual; 5],
-    /// Frames refused because their time did not advance.
+    /// Frames refused for their index or time (not following the last accepted frame: a
+    /// repeated, earlier or future-dated time; `fsw::clock`).
     pub frames_rejected_time: u32,
     /// Frames that never arrived (gaps in the frame times).
     pub frames_missed: u32,
@@ -371,4 +372,8 @@ pub struct Telemetry {
     pub covariance_faults: u32,
     /// Frames whose navigation state guidance refused (the previous command was held).
     pub guidance_rejects: u32,
+    /// Times the partition re-synchronised to a source whose clock moved (`fsw::clock`).
+    pub time_resyncs: u32,
+    /// Zero.
+    pub reserved: u32,
 }

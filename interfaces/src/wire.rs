@@ -122,10 +122,12 @@ impl ActuatorCmd {
 }
 
 impl Telemetry {
-    /// Refuses a bad held flag, an unknown phase, and a residual whose dimension is above 3 or
+    /// Refuses a bad held flag, a non-zero reserved word, an unknown phase, and a residual whose
+    /// dimension is above 3 or
     /// whose acceptance flag is not 0 or 1.
     pub fn check(&self) -> Result<(), WireError> {
         flag("held", self.held)?;
+        reserved("reserved", self.reserved)?;
         phase(self.phase)?;
         for r in &self.residuals {
             if r.dim > 3 {
@@ -259,7 +261,7 @@ const _: () = assert!(core::mem::size_of::<NavState>() == 8 + 8 * 28);
 const _: () = assert!(core::mem::size_of::<Residual>() == 48);
 const _: () = assert!(core::mem::size_of::<SensorCounters>() == 24);
 const _: () =
-    assert!(core::mem::size_of::<Telemetry>() == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 120 + 240 + 16);
+    assert!(core::mem::size_of::<Telemetry>() == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 120 + 240 + 24);
 const _: () = assert!(core::mem::size_of::<TruthMsg>() == 16 + 112 + 48);
 const _: () = assert!(core::mem::size_of::<PlantEndMsg>() == 8 + 8 + 8 + 72 + 8 + 112 + 24 + 8);
 const _: () = assert!(core::mem::size_of::<AckMsg>() == 16);
@@ -351,6 +353,8 @@ mod tests {
             frames_missed: 2,
             covariance_faults: 3,
             guidance_rejects: 4,
+            time_resyncs: 5,
+            reserved: 0,
         };
         assert_eq!(t.check(), Ok(()));
         let mut bad = t;

@@ -49,6 +49,8 @@ pub struct RunSummary {
     pub counters: Vec<(String, SensorCounters)>,
     /// Frames refused for time, frames missed, covariance faults, guidance rejects.
     pub frame_health: [u32; 4],
+    /// Times the flight software re-synchronised to a frame source whose clock moved.
+    pub time_resyncs: u32,
     /// Whether every truth and estimate value stayed finite.
     pub all_finite: bool,
 }
@@ -462,6 +464,7 @@ impl RunRecord {
             dv_estimated_m_s: last_telemetry.dv_estimate_m_s,
             counters,
             frame_health,
+            time_resyncs: last_telemetry.time_resyncs,
             all_finite: self.all_finite,
         };
         if let Some(td) = end.touchdown {

@@ -390,7 +390,7 @@ pub fn run_text(r: &harness::run::RunSummary) -> String {
          touchdown (truth, landing frame): position [{:.2}, {:.2}, {:.2}] m (miss {:.2} m), velocity [{:.3}, {:.3}, {:.3}] m/s (horizontal {:.3} m/s)\n\
          navigation error at touchdown: site-relative position [{:.2}, {:.2}, {:.2}] m, velocity [{:.3}, {:.3}, {:.3}] m/s, attitude {:.1} arcsec\n\
          dV (PDI to touchdown): true {:.1} m/s, estimated {:.1} m/s\n\
-         frames: refused (time) {}, missed {}; covariance faults {}; guidance rejects {}; all values finite: {}\n\
+         frames: refused (time) {}, missed {}; time re-synchronisations {}; covariance faults {}; guidance rejects {}; all values finite: {}\n\
          {:<13} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
         r.seed,
         r.run,
@@ -416,6 +416,7 @@ pub fn run_text(r: &harness::run::RunSummary) -> String {
         r.dv_estimated_m_s,
         r.frame_health[0],
         r.frame_health[1],
+        r.time_resyncs,
         r.frame_health[2],
         r.frame_health[3],
         r.all_finite,

@@ -26,16 +26,19 @@ pub enum FaultKind {
     NonFiniteFrame,
     /// The host publishes the command with a NaN thrust.
     NonFiniteCmd,
+    /// The plant publishes the frame dated 1,000 s in the future (its index unchanged).
+    FutureFrame,
 }
 
 impl FaultKind {
-    const NAMES: [(&'static str, FaultKind); 6] = [
+    const NAMES: [(&'static str, FaultKind); 7] = [
         ("kill-plant", FaultKind::KillPlant),
         ("kill-fsw", FaultKind::KillFsw),
         ("kill-recorder", FaultKind::KillRecorder),
         ("malformed-frame", FaultKind::MalformedFrame),
         ("nonfinite-frame", FaultKind::NonFiniteFrame),
         ("nonfinite-cmd", FaultKind::NonFiniteCmd),
+        ("future-frame", FaultKind::FutureFrame),
     ];
 
     /// Command-line name.
@@ -55,8 +58,8 @@ impl std::str::FromStr for Fault {
             .map(|(_, k)| *k)
             .ok_or_else(|| format!("`{kind}`: unknown fault; expected one of {names}"))?;
         let frame = frame.parse::<u64>().map_err(|e| format!("`{frame}`: {e}"))?;
-        if frame == 0 && matches!(kind, FaultKind::MalformedFrame) {
-            return Err("a malformed frame 0 leaves the host nothing to hold; use a frame > 0".into());
+        if frame == 0 && matches!(kind, FaultKind::MalformedFrame | FaultKind::FutureFrame) {
+            return Err("a refused frame 0 leaves the host nothing to hold; use a frame > 0".into());
         }
         Ok(Fault { kind, frame })
     }

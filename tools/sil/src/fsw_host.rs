@@ -77,6 +77,8 @@ pub fn main(args: FswArgs) -> Result<i32> {
 struct Host {
     plant: Peer,
     fsw: Partition<'static>,
+    /// The minor frame \[ns\]: frame k is dated k frames.
+    frame_ns: u64,
     consumers: super::Consumers,
     ack_ready: Listener<Ipc>,
     frame_ready: Listener<Ipc>,
@@ -117,10 +119,12 @@ impl Host {
         let mut consumers = super::Consumers::new(&node, &args.consumers)?;
         let _ = consumers.check(&cfg);
         let fsw = flight_software(&s)?;
+        let frame_ns = fsw::partition::PartitionConfig::from_scenario(&s).gnc.frame_ns;
         let plant = Peer::new(role::PLANT);
         Ok(Host {
             plant,
             fsw,
+            frame_ns,
             consumers,
             ack_ready,
             frame_ready,
@@ -164,7 +168,7 @@ impl Host {
         run.last_frame_at = Instant::now();
         self.plant.mark_seen();
         let k = msg.frame;
-        let (out, step_ns, held) = run.step(&mut self.fsw, msg)?;
+        let (out, step_ns, held) = run.step(&mut self.fsw, msg, self.frame_ns)?;
         let flags = if held { CMD_FLAG_HELD } else { 0 };
         let mut cmd = ActuatorCmd { frame: k, flags, step_wall_ns: step_ns, ..out.cmd };
         if faults.iter().any(|f| f.kind == FaultKind::NonFiniteCmd && f.frame == k) {
@@ -174,7 +178,10 @@ impl Host {
         super::send(&self.cmd_out, cmd)?;
         super::notify(&self.cmd_ready, ids::FRAME)?;
         run.last = Some(out);
-        run.expected = k + 1;
+        // A frame with another index is not the one expected: the next is still this one.
+        if k == run.expected {
+            run.expected = k + 1;
+        }
         Ok(())
     }
 
@@ -206,13 +213,20 @@ impl Stepping {
         Stepping { report, steps: Vec::new(), last: None, expected: 0, last_frame_at: Instant::now() }
     }
 
-    /// Steps `fsw` on `msg` when it is valid and the frame expected; otherwise refuses it and
-    /// repeats the last output. Returns the output, the step time \[ns\] and whether it is held.
-    fn step(&mut self, fsw: &mut Partition<'static>, msg: SensorFrame) -> Result<(FrameOutput, u64, bool)> {
+    /// Steps `fsw` on `msg` when it is valid, the frame expected and dated as its index says
+    /// (frame k at k frames of `frame_ns`); otherwise refuses it and repeats the last output.
+    /// Returns the output, the step time \[ns\] and whether it is held.
+    fn step(
+        &mut self,
+        fsw: &mut Partition<'static>,
+        msg: SensorFrame,
+        frame_ns: u64,
+    ) -> Result<(FrameOutput, u64, bool)> {
         let k = msg.frame;
         let expected = self.expected;
+        let on_time = k.checked_mul(frame_ns) == Some(msg.time.0);
         let out = match msg.check() {
-            Ok(()) if k == expected => {
+            Ok(()) if k == expected && on_time => {
                 let sf = msg;
                 let t = Instant::now();
                 let out = fsw.step(&sf);
@@ -225,9 +239,14 @@ impl Stepping {
                 self.report.frames_refused += 1;
                 match other {
                     Err(e) => eprintln!("[fsw] frame {k}: refused ({e}); holding the last command"),
-                    Ok(_) => {
+                    Ok(_) if k != expected => {
                         eprintln!("[fsw] frame {k}: refused (expected frame {expected}); holding the last command")
                     }
+                    Ok(_) => eprintln!(
+                        "[fsw] frame {k}: refused (dated {:.3} s, its index says {:.3} s); holding the last command",
+                        msg.time.as_secs_f64(),
+                        (k as f64) * frame_ns as f64 * 1e-9
+                    ),
                 }
                 self.last.map(|o| (o, 0, true))
             }

@@ -263,6 +263,9 @@ impl<'a> Flight<'a> {
         if fault(FaultKind::MalformedFrame) {
             msg.imu.present = 7;
         }
+        if fault(FaultKind::FutureFrame) {
+            msg.time = msg.time.plus_ns(1_000_000_000_000);
+        }
         super::send(&ports.truth_out, super::truth_msg(truth))?;
         super::send(&ports.frame_out, msg)?;
         let sent = Instant::now();

@@ -357,6 +357,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         for (what, before, after) in [
             ("frames missed", prev.frames_missed, tel.frames_missed),
             ("frames refused for time", prev.frames_rejected_time, tel.frames_rejected_time),
+            ("time re-synchronisations", prev.time_resyncs, tel.time_resyncs),
             ("covariance invariant violations", prev.covariance_faults, tel.covariance_faults),
             ("navigation states refused by guidance", prev.guidance_rejects, tel.guidance_rejects),
         ] {
