@@ -186,14 +186,22 @@ pub enum EndReason {
     NonFinite = 3,
     /// The flight-software host died or left.
     FswLost = 4,
+    /// The supervisor (`lander sil`) died: the run is abandoned.
+    SupervisorLost = 5,
 }
 
 impl EndReason {
     /// From the wire number.
     pub fn from_u32(v: u32) -> Option<EndReason> {
-        [EndReason::Touchdown, EndReason::FrameLimit, EndReason::NonFinite, EndReason::FswLost]
-            .into_iter()
-            .find(|r| *r as u32 == v)
+        [
+            EndReason::Touchdown,
+            EndReason::FrameLimit,
+            EndReason::NonFinite,
+            EndReason::FswLost,
+            EndReason::SupervisorLost,
+        ]
+        .into_iter()
+        .find(|r| *r as u32 == v)
     }
 
     /// Short name.
@@ -203,6 +211,7 @@ impl EndReason {
             EndReason::FrameLimit => "frame limit",
             EndReason::NonFinite => "non-finite value",
             EndReason::FswLost => "flight-software host lost",
+            EndReason::SupervisorLost => "supervisor lost",
         }
     }
 }

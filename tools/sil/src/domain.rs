@@ -50,6 +50,12 @@ impl Domain {
         self.name.strip_prefix("ldr")?.split('s').next()?.parse().ok()
     }
 
+    /// Whether the supervisor that created the domain still runs (a domain whose name carries no
+    /// owner has none to lose).
+    pub fn owner_alive(&self) -> bool {
+        self.owner_pid().is_none_or(pid_alive)
+    }
+
     /// The iceoryx2 configuration of the domain.
     pub fn config(&self) -> Result<Config> {
         let root = self.root();
@@ -89,6 +95,29 @@ pub fn remove_domain(d: &Domain) {
                 let _ = std::fs::remove_file(e.path());
             }
         }
+    }
+}
+
+/// A child process leaving its domain. If the supervisor is gone (killed), nobody else will
+/// clean up: the last process out removes the domain (its directory and shared memory) once no
+/// live node is left in it, waiting up to half a second for the others to leave first.
+pub fn leave(d: &Domain) {
+    if d.owner_alive() {
+        return;
+    }
+    let Ok(cfg) = d.config() else { return };
+    for _ in 0..25 {
+        let mut alive = false;
+        let _ = Node::<Ipc>::list(&cfg, |n| {
+            alive |= matches!(n, NodeState::Alive(_));
+            CallbackProgression::Continue
+        });
+        if !alive {
+            cleanup_dead_nodes(&cfg);
+            remove_domain(d);
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
     }
 }
 

@@ -47,6 +47,14 @@ pub struct FswReport {
 
 /// Runs the host; returns its exit code (0: end of run; 3: plant lost).
 pub fn main(args: FswArgs) -> Result<i32> {
+    let domain = Domain::named(&args.child.domain)?;
+    let code = run(args);
+    // The ports are closed: if the supervisor died, the last process out removes the domain.
+    super::leave(&domain);
+    code
+}
+
+fn run(args: FswArgs) -> Result<i32> {
     let mut host = Host::open(&args)?;
     super::announce_ready()?;
 
@@ -79,6 +87,7 @@ struct Host {
     fsw: Partition<'static>,
     /// The minor frame \[ns\]: frame k is dated k frames.
     frame_ns: u64,
+    domain: Domain,
     consumers: super::Consumers,
     ack_ready: Listener<Ipc>,
     frame_ready: Listener<Ipc>,
@@ -125,6 +134,7 @@ impl Host {
             plant,
             fsw,
             frame_ns,
+            domain: domain.clone(),
             consumers,
             ack_ready,
             frame_ready,
@@ -149,6 +159,11 @@ impl Host {
                 return Ok(None);
             }
             let n = super::ix(self.frame_ready.timed_wait(|_| {}, LIVENESS_PERIOD), "waiting for a frame")?;
+            if n == 0 && !self.domain.owner_alive() {
+                eprintln!("[fsw] the supervisor is gone; exiting");
+                run.report.end = "supervisor lost".to_owned();
+                return Ok(None);
+            }
             if n == 0
                 && let Err(e) = self.plant.check(&self.cfg)
             {

@@ -63,7 +63,7 @@ pub mod replay;
 pub mod supervisor;
 pub mod truth;
 
-pub use domain::{Domain, cleanup_dead_nodes, cleanup_stale_domains, remove_domain};
+pub use domain::{Domain, cleanup_dead_nodes, cleanup_stale_domains, leave, remove_domain};
 pub use fault::{Fault, FaultKind};
 pub use latency::{Latency, percentiles_us};
 pub use peer::{Liveness, Peer, liveness, truth_readers};

@@ -70,8 +70,20 @@ pub struct PlantReport {
     pub faults: Vec<String>,
 }
 
+/// Frames between two checks that the supervisor is still alive (a few milliseconds of wall time
+/// unpaced, 0.32 s paced).
+const SUPERVISOR_CHECK_EVERY: u64 = 16;
+
 /// Runs the plant process; returns its exit code (0: run ended normally; 3: host lost).
 pub fn main(args: PlantArgs) -> Result<i32> {
+    let domain = Domain::named(&args.child.domain)?;
+    let code = run(args);
+    // The ports are closed: if the supervisor died, the last process out removes the domain.
+    super::leave(&domain);
+    code
+}
+
+fn run(args: PlantArgs) -> Result<i32> {
     let s = super::load_scenario(args.child.scenario.as_deref())?;
     let mut ports = Ports::open(&args)?;
     let mut lp = PlantLoop::new(&s, args.id.seed, args.id.run, args.frames);
@@ -105,6 +117,7 @@ struct Ports {
     /// Held, never read: the node lives as long as its ports.
     _node: Node<Ipc>,
     cfg: Config,
+    domain: Domain,
 }
 
 impl Ports {
@@ -141,6 +154,7 @@ impl Ports {
             truth_out,
             _node: node,
             cfg,
+            domain,
         })
     }
 
@@ -219,6 +233,12 @@ impl<'a> Flight<'a> {
     fn fly(&mut self, ports: &mut Ports, lp: &mut PlantLoop) -> Result<(EndReason, i32)> {
         while let Some((sf, truth)) = lp.next_frame() {
             let k = truth.k;
+            // The supervisor died (its children are orphans): the run is abandoned, its end
+            // published so that the host and the recorder finish.
+            if k.is_multiple_of(SUPERVISOR_CHECK_EVERY) && !ports.domain.owner_alive() {
+                eprintln!("[plant] frame {k}: the supervisor is gone; ending the run");
+                return Ok((EndReason::SupervisorLost, 3));
+            }
             let sent = self.publish(ports, sf, &truth)?;
             if sent < self.t0 + Duration::from_nanos(k * self.frame_ns) {
                 self.report.frames_before_due += 1;

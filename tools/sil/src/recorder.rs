@@ -479,6 +479,14 @@ pub fn scenario_text(path: Option<&std::path::Path>) -> Result<String> {
 /// Runs the recorder; returns its exit code (0: the run ended and the file is complete; 3: the
 /// plant was lost, the file is complete up to then).
 pub fn main(args: RecorderArgs) -> Result<i32> {
+    let domain = Domain::named(&args.child.domain)?;
+    let code = run(args);
+    // The ports are closed: if the supervisor died, the last process out removes the domain.
+    super::leave(&domain);
+    code
+}
+
+fn run(args: RecorderArgs) -> Result<i32> {
     let s = super::load_scenario(args.child.scenario.as_deref())?;
     let toml = scenario_text(args.child.scenario.as_deref())?;
     let envelope = args.envelope.as_deref().map(Envelope::load).transpose()?;
@@ -523,6 +531,11 @@ pub fn main(args: RecorderArgs) -> Result<i32> {
             last_flush = Instant::now();
         }
         let n = super::ix(data_ready.timed_wait(|_| {}, LIVENESS_PERIOD), "waiting for data")?;
+        if n == 0 && !domain.owner_alive() {
+            eprintln!("[recorder] the supervisor is gone; closing the recording");
+            lost = true;
+            break;
+        }
         if n == 0
             && let Err(e) = plant.check(&consumer.cfg)
         {

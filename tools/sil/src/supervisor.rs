@@ -285,28 +285,31 @@ fn faults_of(a: &SilArgs, kinds: &[FaultKind]) -> Vec<String> {
 pub fn run(a: &SilArgs) -> Result<SilSummary> {
     let t_start = Instant::now();
     let s = super::load_scenario(a.scenario.as_deref())?;
-    // The LinCov envelope: from a file, or computed now along the scenario's reference and written
-    // where the recorder can read it.
-    let mut envelope_file = a.envelope.clone();
-    let mut generated = None;
-    if envelope_file.is_none() && !a.no_lincov {
+    // The LinCov envelope: from a file, or computed now along the scenario's reference (before
+    // anything of the run exists on disk) and written into the run's domain, where the recorder
+    // reads it (it goes with the domain).
+    let computed = if a.envelope.is_none() && !a.no_lincov {
         let t0 = Instant::now();
         let opts = covariance::Options { sample_every_s: 2.0, ..covariance::Options::default() };
         let l = covariance::run(&s, &opts)?;
-        let e = Envelope::from_lincov(&l, &format!("lincov {}", s.name));
-        let path = std::env::temp_dir().join(format!("lander-envelope-{}-{}.json", std::process::id(), a.id.seed));
-        std::fs::write(&path, serde_json::to_string(&e)?).with_context(|| format!("writing {}", path.display()))?;
         eprintln!("[sil] LinCov envelope computed in {:.1} s", t0.elapsed().as_secs_f64());
-        envelope_file = Some(path.clone());
-        generated = Some(path);
-    }
-    let envelope = envelope_file.as_deref().map(Envelope::load).transpose()?;
+        Some(Envelope::from_lincov(&l, &format!("lincov {}", s.name)))
+    } else {
+        None
+    };
     let removed = super::cleanup_stale_domains();
     if removed > 0 {
         eprintln!("[sil] removed {removed} stale domain(s) of dead runs");
     }
     let domain = Domain::unique(a.id.seed);
     let cfg = domain.config()?;
+    let mut envelope_file = a.envelope.clone();
+    if let Some(e) = &computed {
+        let path = domain.root().join("envelope.json");
+        std::fs::write(&path, serde_json::to_string(e)?).with_context(|| format!("writing {}", path.display()))?;
+        envelope_file = Some(path);
+    }
+    let envelope = envelope_file.as_deref().map(Envelope::load).transpose()?;
     // The checker's ports first: the services exist before any child opens them.
     let (mut consumer, data_ready) = Consumer::new(&domain, role::CHECKER, false)?;
     let (tx, lines) = mpsc::channel();
@@ -367,9 +370,6 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
     drop(consumer);
     super::cleanup_dead_nodes(&cfg);
     super::remove_domain(&domain);
-    if let Some(p) = generated {
-        let _ = std::fs::remove_file(p);
-    }
     result
 }
 
@@ -605,7 +605,7 @@ fn exit_code(
         Some(e) => match e.reason {
             EndReason::Touchdown => true,
             EndReason::FrameLimit => a.frames.is_some_and(|n| e.frames == n),
-            EndReason::NonFinite | EndReason::FswLost => false,
+            EndReason::NonFinite | EndReason::FswLost | EndReason::SupervisorLost => false,
         },
         None => false,
     };
