@@ -2,62 +2,166 @@
 //! the flight software carries on the noise-free reference; the PDI shaping has the property the
 //! thesis uses to validate it; C_A stays positive semi-definite (asserted inside the run at every
 //! covariance epoch, `Options::check_psd`).
+//!
+//! The expensive computations several tests read (the baseline runs, the reference flight, the
+//! recordings, the budget) run once per test binary: each is a `OnceLock` helper below.
 
 use covariance::engine::Numerics;
 use covariance::engine::{Event, PSD_TOL};
-use covariance::{Options, run};
+use covariance::{LinCov, Options, Tape, run};
+use harness::closed_loop::Trajectory;
+use std::sync::OnceLock;
 
 fn sigma(c: &[[f64; 3]; 3], i: usize) -> f64 {
     c[i][i].max(0.0).sqrt()
 }
 
+/// The baseline run with C_A's semi-definiteness checked every second of flight (the run fails if
+/// it is lost).
+fn checked_run() -> &'static LinCov {
+    static RUN: OnceLock<LinCov> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let opts = Options { check_psd_every_s: Some(1.0), ..Options::default() };
+        run(&sim::scenario::baseline(), &opts).expect("LinCov runs to touchdown with C_A positive semi-definite")
+    })
+}
+
+/// The baseline run with the default options (the steps streamed to a replay thread as the maps
+/// arrive).
+fn default_run() -> &'static LinCov {
+    static RUN: OnceLock<LinCov> = OnceLock::new();
+    RUN.get_or_init(|| run(&sim::scenario::baseline(), &Options::default()).expect("baseline"))
+}
+
+/// The baseline run without the trigger's covariance shaping.
+fn unshaped_run() -> &'static LinCov {
+    static RUN: OnceLock<LinCov> = OnceLock::new();
+    RUN.get_or_init(|| {
+        run(&sim::scenario::baseline(), &Options { shaping: false, ..Options::default() })
+            .expect("baseline without the trigger shaping")
+    })
+}
+
+/// The baseline's maps composed in order on the recording thread and applied at once.
+fn in_order_run() -> &'static LinCov {
+    static RUN: OnceLock<LinCov> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let opts = Options::default();
+        run(&sim::scenario::baseline(), &Options { numerics: Numerics { sequential: true, ..opts.numerics }, ..opts })
+            .expect("base run")
+    })
+}
+
+/// The baseline's noise-free reference flight.
+fn reference() -> &'static Trajectory {
+    static TRAJ: OnceLock<Trajectory> = OnceLock::new();
+    TRAJ.get_or_init(|| harness::closed_loop::fly_reference(&sim::scenario::baseline()).expect("reference"))
+}
+
+/// The baseline's reference recorded with the default options (maps composed in parallel, steps
+/// replayed after the flight).
+fn plain_tape() -> &'static Tape {
+    static TAPE: OnceLock<Tape> = OnceLock::new();
+    TAPE.get_or_init(|| {
+        Tape::record(&sim::scenario::baseline(), &Options::default()).expect("the base reference records")
+    })
+}
+
+/// The baseline's reference recorded with maps that keep each kind of process noise apart.
+fn split_noise_tape() -> &'static Tape {
+    static TAPE: OnceLock<Tape> = OnceLock::new();
+    TAPE.get_or_init(|| {
+        let opts = Options::default();
+        Tape::record(&sim::scenario::baseline(), &Options { numerics: opts.numerics.split(), ..opts })
+            .expect("the reference records")
+    })
+}
+
+/// P̂ equals the flight software's covariance along the whole trajectory (every diagonal element
+/// wherever the covariance changes: each epoch, update and model reset, ~6,000 points). The
+/// recording listens to the flight software (`fsw::observe`): the replay restores the flight
+/// filter's own interval state before each epoch, switch and update and applies the flight's own
+/// Jacobians and noise, so it makes the same floating-point operations on the same operands and
+/// the two are equal exactly. Any difference means the replay no longer runs the flight's
+/// arithmetic.
 #[test]
-fn baseline_lincov_matches_the_flight_software_and_the_shaping_property() {
-    let s = sim::scenario::baseline();
-    let opts = Options { check_psd_every_s: Some(1.0), ..Options::default() };
-    let l = run(&s, &opts).expect("LinCov runs to touchdown with C_A positive semi-definite");
+fn onboard_covariance_equals_the_flight_softwares_exactly() {
+    let l = checked_run();
     let d = l.p_hat_vs_fsw_max_rel.expect("the run's own reference");
-    eprintln!("P̂ vs fsw: {d:.3e}; min scaled eigenvalue at events {:.3e}", l.min_rel_eigenvalue);
-    // 1. P̂ equals the flight software's covariance along the whole trajectory (every diagonal
-    //    element wherever the covariance changes: each epoch, update and model reset, ~6,000
-    //    points). The recording listens to the flight software (`fsw::observe`): the replay
-    //    restores the flight filter's own interval state before each epoch, switch and update
-    //    and applies the flight's own Jacobians and noise, so it makes the same floating-point
-    //    operations on the same operands and the two are equal exactly. Any difference means
-    //    the replay no longer runs the flight's arithmetic.
+    eprintln!("P̂ vs fsw: {d:.3e}");
     assert_eq!(d, 0.0, "P̂ differs from the flight software's by {d:.3e}");
-    // 2. Right after the great-circle-triggered PDI the estimated range is exactly the trigger
-    //    value, so the true downrange position dispersion relative to the site is the downrange
-    //    relative navigation error (thesis section 8.2). 1 %: the trigger's gradient is along the
-    //    great circle, the LVLH downrange axis along the velocity; they differ by the crossrange
-    //    component of the approach geometry.
+}
+
+/// Right after the great-circle-triggered PDI the estimated range is exactly the trigger value,
+/// so the true downrange position dispersion relative to the site is the downrange relative
+/// navigation error (thesis section 8.2). 1 %: the trigger's gradient is along the great circle,
+/// the LVLH downrange axis along the velocity; they differ by the crossrange component of the
+/// approach geometry.
+#[test]
+fn pdi_shaping_makes_the_downrange_dispersion_the_downrange_navigation_error() {
+    let l = checked_run();
     assert!(l.shaped);
     let pdi = l.event(Event::Pdi).expect("PDI record");
     let (d, e) = (sigma(&pdi.d_true_rel, 0), sigma(&pdi.p_true_rel, 0));
     eprintln!("PDI downrange: dispersion 3σ {:.1} m, relative nav error 3σ {:.1} m", 3.0 * d, 3.0 * e);
     assert!((d / e - 1.0).abs() < 0.01, "downrange dispersion {d:.2} vs nav error {e:.2}");
-    // 3. The filter is the truth model here (same error specification), so the true navigation
-    //    error and the onboard covariance agree at every event (5 % on each axis: the filter's
-    //    linearization point is its own estimate, and it ignores nothing the truth has).
+}
+
+/// The filter is the truth model here (same error specification), so the true navigation error
+/// and the onboard covariance agree at every event (5 % on each axis: the filter's linearization
+/// point is its own estimate, and it ignores nothing the truth has).
+#[test]
+fn true_navigation_error_agrees_with_the_onboard_covariance_at_every_event() {
+    let l = checked_run();
     for ev in [Event::Pdi, Event::TerminalDescent, Event::Touchdown] {
         let r = l.event(ev).expect("event");
         for i in 0..3 {
             let (pt, ph) = (sigma(&r.p_true_rel, i), sigma(&r.p_hat_rel, i));
+            eprintln!("{ev:?} axis {i}: true {pt:.3} vs filter {ph:.3} ({:+.2} %)", 100.0 * (pt / ph - 1.0));
             assert!((pt / ph - 1.0).abs() < 0.05, "{ev:?} axis {i}: true {pt:.3} vs filter {ph:.3}");
         }
     }
-    // 4. Contact: the height above the site at touchdown is zero in every run, so its dispersion
-    //    vanishes (to the 1e-3 m of the shaping's round-off); the horizontal footprint does not.
-    let td = l.event(Event::Touchdown).expect("touchdown");
+}
+
+/// Contact: the height above the site at touchdown is zero in every run, so its dispersion
+/// vanishes (to the 1e-3 m of the shaping's round-off); the horizontal footprint does not.
+#[test]
+fn height_dispersion_vanishes_at_contact_and_the_footprint_does_not() {
+    let td = checked_run().event(Event::Touchdown).expect("touchdown");
     let lf = td.landing_frame.as_ref().expect("landing-frame blocks");
-    assert!(sigma(&lf.position, 2) < 1e-3, "height dispersion at contact {:.3e}", sigma(&lf.position, 2));
-    assert!(sigma(&lf.position, 0) > 1.0 && sigma(&lf.position, 1) > 1.0);
+    let [x, y, z] = [0, 1, 2].map(|i| sigma(&lf.position, i));
+    eprintln!("landing-frame position σ at contact: {x:.3} m, {y:.3} m, height {z:.3e} m");
+    assert!(z < 1e-3, "height dispersion at contact {z:.3e}");
+    assert!(x > 1.0 && y > 1.0);
+}
+
+/// C_A stays positive semi-definite: the run checks it every second of flight and fails if it is
+/// lost, and the smallest scaled eigenvalue at the events is within the tolerance.
+#[test]
+fn c_a_stays_positive_semi_definite() {
+    let l = checked_run();
+    eprintln!("min scaled eigenvalue at events {:.3e}", l.min_rel_eigenvalue);
     assert!(l.min_rel_eigenvalue > -PSD_TOL);
-    // 5. The reference flight alone, which `lander bench --lincov` times as the floor of a run, is
-    //    the loop the recording flies: the same PDI, contact and frame count, exactly.
-    let f = covariance::reference_flight(&s).expect("the reference reaches the surface");
+}
+
+/// The reference flight alone, which `lander bench --lincov` times as the floor of a run, is the
+/// loop the recording flies: the same PDI, contact and frame count, exactly.
+#[test]
+fn reference_flight_alone_is_the_recordings_loop() {
+    let l = checked_run();
+    let td = l.event(Event::Touchdown).expect("touchdown");
+    let f = covariance::reference_flight(&sim::scenario::baseline()).expect("the reference reaches the surface");
     assert_eq!((f.t_pdi_s, f.frames), (l.t_pdi_s, l.frames), "the reference flight differs from the recording's");
     assert_eq!(f.t_contact_s, Some(td.t_s), "contact time");
+}
+
+fn baseline_budget() -> &'static covariance::budget::Budget {
+    static BUDGET: OnceLock<covariance::budget::Budget> = OnceLock::new();
+    BUDGET.get_or_init(|| {
+        let b = covariance::budget::budget(&sim::scenario::baseline(), &Options::default()).expect("budget runs");
+        eprintln!("{}", covariance::budget::text(&b));
+        b
+    })
 }
 
 /// The error budget is exact: the closed loop is linear in the dispersions and the groups are
@@ -65,18 +169,28 @@ fn baseline_lincov_matches_the_flight_software_and_the_shaping_property() {
 /// a source missed by every group, or counted twice, would be off by its whole share).
 #[test]
 fn budget_groups_add_up_to_the_full_run() {
-    let s = sim::scenario::baseline();
-    let b = covariance::budget::budget(&s, &Options::default()).expect("budget runs");
-    eprintln!("{}", covariance::budget::text(&b));
+    let b = baseline_budget();
+    eprintln!("RSS of the groups vs the full run: {:.3e}", b.rss_mismatch);
     assert_eq!(b.groups.len(), 9);
     assert!(b.rss_mismatch < 1e-6, "RSS of the groups differs from the full run by {:.3e}", b.rss_mismatch);
-    // Every group contributes somewhere, and the touchdown footprint is the TRN's (its map error
-    // and noise set the last position fix).
-    for g in &b.groups {
+}
+
+/// Every group of the budget contributes somewhere.
+#[test]
+fn every_budget_group_contributes() {
+    for g in &baseline_budget().groups {
+        eprintln!("group {}: largest 3σ {:.3e}", g.group, g.sigma3.iter().copied().fold(0.0, f64::max));
         assert!(g.sigma3.iter().any(|&v| v > 0.0), "group {} contributes nothing", g.group);
     }
+}
+
+/// The touchdown footprint is the TRN's: its map error and noise set the last position fix.
+#[test]
+fn trn_sets_the_touchdown_footprint() {
+    let b = baseline_budget();
     let i = b.quantities.iter().position(|q| q.starts_with("touchdown position downrange")).unwrap();
     let trn = b.groups.iter().find(|g| g.group == "trn").unwrap().sigma3[i];
+    eprintln!("TRN share of the touchdown footprint {:.3}", trn / b.all.sigma3[i]);
     assert!(trn / b.all.sigma3[i] > 0.9, "TRN share of the touchdown footprint {:.2}", trn / b.all.sigma3[i]);
 }
 
@@ -85,7 +199,7 @@ fn budget_groups_add_up_to_the_full_run() {
 /// budget's contributions are read against. As in `LinCov::max_rel_difference`, a σ of `full`
 /// below 1e-6 of its block's largest is round-off and not compared (the height at contact,
 /// shaped out).
-fn max_var_diff_of_full(a: &covariance::LinCov, b: &covariance::LinCov, full: &covariance::LinCov) -> f64 {
+fn max_var_diff_of_full(a: &LinCov, b: &LinCov, full: &LinCov) -> f64 {
     let vars =
         |r: &covariance::Record| -> Vec<[f64; 3]> { r.blocks().iter().map(|c| [c[0][0], c[1][1], c[2][2]]).collect() };
     assert_eq!(a.records.len(), full.records.len());
@@ -105,63 +219,74 @@ fn max_var_diff_of_full(a: &covariance::LinCov, b: &covariance::LinCov, full: &c
 }
 
 /// One recording whose maps keep each kind of process noise apart serves every selection of
-/// sources (the budget records once). A group alone replayed on it equals that group's own run to
-/// 1e-7 of the full run's variance, the scale the budget is read against (measured 1e-8: the
-/// group's kinds of noise are summed per map instead of per frame, which is round-off, amplified
-/// where a variance is the difference of much larger ones: the attitude navigation error, σ
-/// 6.9e-5 rad against attitude dispersions of 0.14 rad). A group whose noise were dropped or
-/// counted twice would be off by its whole share. A group with no process noise (the TRN's) adds
-/// none and equals its own run bit for bit. A recording that weights its noise by its own sources
-/// refuses others.
+/// sources (the budget records once). With every group on it equals the default run to 1e-7 of
+/// its variances, the scale the budget is read against: the kinds of noise are summed per map
+/// instead of per frame, which is round-off, amplified where a variance is the difference of much
+/// larger ones (the attitude navigation error, σ 6.9e-5 rad against attitude dispersions of
+/// 0.14 rad).
 #[test]
-fn split_noise_recording_serves_every_source_selection() {
+fn split_noise_recording_with_every_group_on_equals_the_default_run() {
+    use covariance::sources::Sources;
+    let s = sim::scenario::baseline();
+    let full = default_run();
+    let all = split_noise_tape().replay_sources(&s, Sources::all()).expect("replay");
+    let d = max_var_diff_of_full(&all, full, full);
+    eprintln!("every group on, split-noise recording vs the default run: {d:.3e}");
+    assert!(d < 1e-7, "split-noise recording differs from the default run by {d:.3e}");
+}
+
+/// A group with process noise (the actuators' and the IMU's two kinds and the gravity's, with
+/// their Markov processes) replayed alone on the split-noise recording equals that group's own
+/// run to 1e-7 of the full run's variance, the scale the budget is read against (round-off, as
+/// with every group on). A group whose noise were dropped or counted twice would be off by its
+/// whole share.
+#[test]
+fn a_noise_group_replayed_on_the_split_noise_recording_equals_its_own_run() {
     use covariance::sources::{Group, Sources};
     let s = sim::scenario::baseline();
     let opts = Options::default();
-    let tape = covariance::Tape::record(&s, &Options { numerics: opts.numerics.split(), ..opts })
-        .expect("the reference records");
-    let full = run(&s, &opts).expect("default run");
-    let all = tape.replay_sources(&s, Sources::all()).expect("replay");
-    let d = max_var_diff_of_full(&all, &full, &full);
-    eprintln!("every group on, split-noise recording vs the default run: {d:.3e}");
-    assert!(d < 1e-7, "split-noise recording differs from the default run by {d:.3e}");
-    // The actuators' and the IMU's two kinds of noise and the gravity's enter the maps (with
-    // their Markov processes).
     for g in [Group::Actuators, Group::Imu, Group::Gravity] {
         let sources = Sources::only(g);
-        let replayed = tape.replay_sources(&s, sources).expect("replay");
+        let replayed = split_noise_tape().replay_sources(&s, sources).expect("replay");
         let own = run(&s, &Options { sources, ..opts }).expect("own run");
-        let d = max_var_diff_of_full(&replayed, &own, &full);
+        let d = max_var_diff_of_full(&replayed, &own, default_run());
         eprintln!("group {} alone, split-noise recording vs its own run: {d:.3e} of the full run", g.name());
         assert!(d < 1e-7, "group {} replayed differs from its own run by {d:.3e}", g.name());
     }
-    let trn = Sources::only(Group::Trn);
-    assert_eq!(
-        tape.replay_sources(&s, trn).expect("replay"),
-        run(&s, &Options { sources: trn, ..opts }).expect("own run")
-    );
-    let plain = covariance::Tape::record(&s, &opts).expect("the reference records");
-    assert!(plain.replay_sources(&s, Sources::only(Group::Imu)).is_err());
-    assert!(plain.replay_sources(&s, Sources::all()).is_ok());
 }
 
-/// Two of the thesis' stated findings, on this model.
-///
-/// - Section 8.4: the main engine's errors have "a fairly small influence on the overall
-///   performance". From perfect to the large case (1 % scale, 10 mrad, 10 mm/s²) the 3σ ΔV
-///   dispersion and touchdown footprint change by less than 2 % (measured 1.0 % and 0.05 %),
-///   with and without the trigger. The largest case (0.2 rad alignment) must still show: the ΔV
-///   dispersion grows by more than 10 % (measured 90 %). If the engine errors did not reach the
-///   dispersions at all, that check would fail.
-/// - Section 8.3: TRN "eliminates a large majority of the relative navigation error" once it
-///   fixes. From PDI to the start of terminal descent, the downrange and crossrange relative
-///   navigation errors fall by more than 90 % (measured 99.2 % and 98.3 %: 3σ 4,381 m to 35.8 m
-///   downrange, 2,151 m to 36.3 m crossrange).
+/// A group with no process noise (the TRN's) adds none to the split-noise recording's maps, and
+/// replayed there equals its own run bit for bit.
 #[test]
-fn thesis_findings_engine_errors_matter_little_and_trn_removes_most_navigation_error() {
+fn a_group_without_process_noise_replays_on_the_split_noise_recording_bit_for_bit() {
+    use covariance::sources::{Group, Sources};
+    let s = sim::scenario::baseline();
+    let trn = Sources::only(Group::Trn);
+    assert_eq!(
+        split_noise_tape().replay_sources(&s, trn).expect("replay"),
+        run(&s, &Options { sources: trn, ..Options::default() }).expect("own run")
+    );
+}
+
+/// A recording that weights its noise by its own sources replays them, and refuses others.
+#[test]
+fn a_recording_weighting_its_noise_by_its_sources_refuses_other_selections() {
+    use covariance::sources::{Group, Sources};
+    let s = sim::scenario::baseline();
+    assert!(plain_tape().replay_sources(&s, Sources::only(Group::Imu)).is_err());
+    assert!(plain_tape().replay_sources(&s, Sources::all()).is_ok());
+}
+
+/// A finding the thesis states (section 8.4), on this model: the main engine's errors have "a
+/// fairly small influence on the overall performance". From perfect to the large case (1 % scale,
+/// 10 mrad, 10 mm/s²) the 3σ ΔV dispersion and touchdown footprint change by less than 2 %, with
+/// and without the trigger. The largest case (0.2 rad alignment) must still show: the ΔV
+/// dispersion grows by more than 10 %. If the engine errors did not reach the dispersions at all,
+/// that check would fail.
+#[test]
+fn thesis_finding_the_main_engines_errors_matter_little() {
     use covariance::trade::{Study, run_study};
-    let base = sim::scenario::baseline();
-    let r = run_study(Study::ThrustAccel, &base, &Options::default(), &|| {}).expect("study runs");
+    let r = run_study(Study::ThrustAccel, &sim::scenario::baseline(), &Options::default(), &|| {}).expect("study runs");
     let value = |case: &str, trig: &str, name: &str| {
         let c = r.cases.iter().find(|c| c.params.iter().map(|(_, v)| v.as_str()).eq([case, trig])).expect("case");
         c.values.iter().find(|(n, _)| n == name).expect("value").1
@@ -177,9 +302,17 @@ fn thesis_findings_engine_errors_matter_little_and_trn_removes_most_navigation_e
         }
         let (largest, perfect) =
             (value("largest", trig, "ΔV dispersion [m/s]"), value("perfect", trig, "ΔV dispersion [m/s]"));
+        eprintln!("{trig}, ΔV dispersion: largest {largest:.3} vs perfect {perfect:.3}");
         assert!(largest > 1.1 * perfect, "{trig}: the largest engine errors do not show: {largest:.3} vs {perfect:.3}");
     }
-    let l = run(&base, &Options::default()).expect("baseline");
+}
+
+/// A finding the thesis states (section 8.3), on this model: TRN "eliminates a large majority of
+/// the relative navigation error" once it fixes. From PDI to the start of terminal descent, the
+/// downrange and crossrange relative navigation errors fall by more than 90 %.
+#[test]
+fn thesis_finding_trn_removes_most_of_the_navigation_error() {
+    let l = default_run();
     let (pdi, td) = (l.event(Event::Pdi).expect("PDI"), l.event(Event::TerminalDescent).expect("terminal descent"));
     for i in 0..2 {
         let (a, b) = (sigma(&pdi.p_true_rel, i), sigma(&td.p_true_rel, i));
@@ -192,65 +325,102 @@ fn thesis_findings_engine_errors_matter_little_and_trn_removes_most_navigation_e
     }
 }
 
-/// Two more of the thesis' findings in words (section 8.2; its figures are withheld), on the
-/// baseline:
-/// 1. "The drop in navigation error at approximately 45 min is the result of the altimeter
-///    providing data beginning at an altitude of 30 km." The reference descends through 30 km at
-///    about 45 min; until then the relative navigation error grows, and the altimeter's first
-///    samples cut its altitude component by over 90 % within a minute.
-/// 2. At PDI "the downrange position dispersion decreases due to the trigger such that [it]
-///    takes the same value as the downrange position navigation error [tested above]. The drop in
-///    the range position dispersion is accompanied by a decrease in the altitude rate error, and
-///    otherwise the LVLH dispersions are nearly unchanged." Compared with the same PDI without
-///    the trigger (no shaping): the altitude-rate dispersion falls by over 20 %, and every other
-///    LVLH position and velocity component changes by under 5 %.
-#[test]
-fn thesis_findings_altimeter_cuts_the_navigation_error_at_45_min_and_the_trigger_shapes_downrange() {
-    let s = sim::scenario::baseline();
-    // When the reference first flies below the altimeter's 30 km ceiling (the plant's window is
-    // on the altitude above the mean sphere).
-    let traj = harness::closed_loop::fly_reference(&s).expect("reference");
-    let ceiling = s.sensors.altimeter.max_altitude_m;
-    let t30 = traj
+/// When the reference first flies below the altimeter's 30 km ceiling (the plant's window is on
+/// the altitude above the mean sphere).
+fn below_altimeter_ceiling_s() -> f64 {
+    let ceiling = sim::scenario::baseline().sensors.altimeter.max_altitude_m;
+    reference()
         .samples
         .iter()
         .find(|p| p.x.r_mci.norm() - interfaces::constants::R_MOON_M < ceiling)
         .expect("the reference descends below the altimeter ceiling")
         .time
-        .as_secs_f64();
-    eprintln!("reference below {ceiling} m at {t30:.0} s ({:.1} min)", t30 / 60.0);
-    // "Approximately 45 min": within a minute and a half of it (the crossing time is set by the
-    // section 8.1 orbit, 100 × 22.5 km from apolune; measured 45.8 min).
+        .as_secs_f64()
+}
+
+/// 3σ of the relative navigation error's altitude component.
+fn altitude_error(r: &covariance::Record) -> f64 {
+    3.0 * sigma(&r.p_true_rel, 2)
+}
+
+/// A finding the thesis states in words (section 8.2; its figures are withheld): "The drop in
+/// navigation error at approximately 45 min is the result of the altimeter providing data
+/// beginning at an altitude of 30 km." The reference descends through 30 km at about 45 min:
+/// within a minute and a half of it (the crossing time is set by the section 8.1 orbit,
+/// 100 × 22.5 km from apolune).
+#[test]
+fn thesis_finding_the_reference_reaches_the_altimeters_30_km_at_about_45_min() {
+    let t30 = below_altimeter_ceiling_s();
+    eprintln!("reference below the altimeter ceiling at {t30:.0} s ({:.1} min)", t30 / 60.0);
     assert!((t30 / 60.0 - 45.0).abs() < 1.5, "the reference reaches 30 km at {:.1} min", t30 / 60.0);
-    let l = run(&s, &Options::default()).expect("baseline");
-    let alt = |r: &covariance::Record| 3.0 * sigma(&r.p_true_rel, 2);
+}
+
+/// Section 8.2's drop at 45 min (above) is the altimeter's: until its first data the relative
+/// navigation error's altitude component grows, over the ten minutes before.
+#[test]
+fn thesis_finding_the_altitude_navigation_error_grows_until_the_altimeter() {
+    let t30 = below_altimeter_ceiling_s();
+    let l = default_run();
     let before: Vec<&covariance::Record> = l.records.iter().filter(|r| r.t_s > t30 - 600.0 && r.t_s <= t30).collect();
+    eprintln!("{} records in the ten minutes before the altimeter's first data", before.len());
     assert!(before.len() > 10, "records before the altimeter's first data");
     for w in before.windows(2) {
         assert!(
-            alt(w[1]) > alt(w[0]),
+            altitude_error(w[1]) > altitude_error(w[0]),
             "the altitude navigation error falls at {:.0} s, before the altimeter",
             w[1].t_s
         );
     }
-    let a0 = alt(before[before.len() - 1]);
-    let a1 = l.records.iter().find(|r| r.t_s >= t30 + 60.0).map(alt).expect("a record after");
+}
+
+/// Section 8.2's drop at 45 min (above): the altimeter's first samples cut the altitude component
+/// of the relative navigation error by over 90 % within a minute (kilometres of altitude error
+/// against 5-10 m altimeter noise).
+#[test]
+fn thesis_finding_the_altimeter_cuts_the_altitude_navigation_error_within_a_minute() {
+    let t30 = below_altimeter_ceiling_s();
+    let l = default_run();
+    let a0 = l
+        .records
+        .iter()
+        .rev()
+        .find(|r| r.t_s > t30 - 600.0 && r.t_s <= t30)
+        .map(altitude_error)
+        .expect("a record before");
+    let a1 = l.records.iter().find(|r| r.t_s >= t30 + 60.0).map(altitude_error).expect("a record after");
     eprintln!("3σ altitude navigation error (relative): {a0:.0} m at {t30:.0} s, {a1:.0} m a minute later");
-    // Measured 97 %: kilometres of altitude error against 5-10 m altimeter noise.
     assert!(a1 < 0.1 * a0, "the altimeter cuts the altitude navigation error by {:.0} % only", 100.0 * (1.0 - a1 / a0));
-    // The trigger against the same PDI unshaped. Triggering on the estimated range removes the
-    // true downrange (orbital phase) dispersion down to the navigation error; near perilune the
-    // radial velocity varies with the phase, so the altitude-rate dispersion correlated with it
-    // falls too (measured -56 % and -40 %). The other components are nearly uncorrelated with
-    // the phase (measured 0 % to -2.0 %; bound 5 %).
-    let u = run(&s, &Options { shaping: false, ..Options::default() }).expect("baseline without the trigger shaping");
-    let (p, q) = (l.event(Event::Pdi).expect("PDI"), u.event(Event::Pdi).expect("PDI"));
-    let change = |a: f64, b: f64| a / b - 1.0;
+}
+
+/// The relative change of a σ with the trigger's shaping against the same PDI unshaped.
+fn change(a: f64, b: f64) -> f64 {
+    a / b - 1.0
+}
+
+/// A finding the thesis states in words (section 8.2): at PDI "the downrange position dispersion
+/// decreases due to the trigger such that [it] takes the same value as the downrange position
+/// navigation error [tested above]. The drop in the range position dispersion is accompanied by a
+/// decrease in the altitude rate error". Against the same PDI without the trigger (no shaping):
+/// triggering on the estimated range removes the true downrange (orbital phase) dispersion down to
+/// the navigation error, by over half; near perilune the radial velocity varies with the phase,
+/// so the altitude-rate dispersion correlated with it falls too, by over 20 %.
+#[test]
+fn thesis_finding_the_trigger_cuts_the_downrange_and_altitude_rate_dispersions() {
+    let (p, q) = (default_run().event(Event::Pdi).expect("PDI"), unshaped_run().event(Event::Pdi).expect("PDI"));
     let dr = change(sigma(&p.d_true_pos, 0), sigma(&q.d_true_pos, 0));
     let alt_rate = change(sigma(&p.d_true_vel, 2), sigma(&q.d_true_vel, 2));
     eprintln!("trigger vs none at PDI: downrange {:+.1} %, altitude rate {:+.1} %", 100.0 * dr, 100.0 * alt_rate);
     assert!(dr < -0.5, "the trigger does not shape the downrange dispersion: {:+.1} %", 100.0 * dr);
     assert!(alt_rate < -0.2, "the altitude-rate dispersion does not fall with it: {:+.1} %", 100.0 * alt_rate);
+}
+
+/// A finding the thesis states in words (section 8.2): at PDI, apart from the downrange and the
+/// altitude rate, "the LVLH dispersions are nearly unchanged" by the trigger. Against the same PDI
+/// without the trigger (no shaping), every other LVLH position and velocity component changes by
+/// under 5 %: they are nearly uncorrelated with the orbital phase.
+#[test]
+fn thesis_finding_the_trigger_leaves_the_other_lvlh_dispersions_nearly_unchanged() {
+    let (p, q) = (default_run().event(Event::Pdi).expect("PDI"), unshaped_run().event(Event::Pdi).expect("PDI"));
     let others = [
         (&p.d_true_pos, &q.d_true_pos, 1),
         (&p.d_true_pos, &q.d_true_pos, 2),
@@ -281,34 +451,38 @@ struct CoastResponse {
     white: f64,
 }
 
-fn coast_response(s: &interfaces::scenario::Scenario) -> CoastResponse {
-    let traj = harness::closed_loop::fly_reference(s).expect("reference");
-    let t_pdi = traj.t_pdi_s.expect("PDI");
-    let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() < t_pdi - 1e-9).collect();
-    let end = traj.samples[coast.len()].x;
-    let h_vec = end.r_mci.cross(&end.v_mci);
-    let (h, n) = (h_vec.norm(), h_vec.normalize());
-    let dt = traj.frame_s;
-    let per_step = (sim::plant::PARAM_STEP_S / dt).round() as usize;
-    let (mut steps, mut white, mut dist) = (Vec::new(), 0.0, 0.0);
-    let response = |x: &sim::dynamics::TruthState| x.r_mci.cross(&end.r_mci).dot(&n) / h;
-    let along_body = |x: &sim::dynamics::TruthState| x.q_body_to_mci.inverse() * n;
-    // Each coast frame with the state at its end (the next sample: the first powered one for the
-    // last coast frame).
-    let frames: Vec<_> = coast.iter().zip(&traj.samples[1..]).collect();
-    for chunk in frames.chunks(per_step) {
-        let (t0, s0) = (chunk[0].0.time.as_secs_f64(), dist);
-        let (mut normal, mut body) = (0.0, interfaces::Vec3::zeros());
-        for (p, q) in chunk {
-            let g = 0.5 * (response(&p.x) + response(&q.x));
-            normal += g * dt;
-            body += 0.5 * (along_body(&p.x) + along_body(&q.x)) * (g * dt);
-            white += g * g * dt;
-            dist += sim::plant::horizontal_surface_speed(&p.x.r_mci, &p.x.v_mci) * dt;
+/// The baseline reference's coast response (`CoastResponse`).
+fn coast_response() -> &'static CoastResponse {
+    static RESPONSE: OnceLock<CoastResponse> = OnceLock::new();
+    RESPONSE.get_or_init(|| {
+        let traj = reference();
+        let t_pdi = traj.t_pdi_s.expect("PDI");
+        let coast: Vec<_> = traj.samples.iter().filter(|p| p.time.as_secs_f64() < t_pdi - 1e-9).collect();
+        let end = traj.samples[coast.len()].x;
+        let h_vec = end.r_mci.cross(&end.v_mci);
+        let (h, n) = (h_vec.norm(), h_vec.normalize());
+        let dt = traj.frame_s;
+        let per_step = (sim::plant::PARAM_STEP_S / dt).round() as usize;
+        let (mut steps, mut white, mut dist) = (Vec::new(), 0.0, 0.0);
+        let response = |x: &sim::dynamics::TruthState| x.r_mci.cross(&end.r_mci).dot(&n) / h;
+        let along_body = |x: &sim::dynamics::TruthState| x.q_body_to_mci.inverse() * n;
+        // Each coast frame with the state at its end (the next sample: the first powered one for
+        // the last coast frame).
+        let frames: Vec<_> = coast.iter().zip(&traj.samples[1..]).collect();
+        for chunk in frames.chunks(per_step) {
+            let (t0, s0) = (chunk[0].0.time.as_secs_f64(), dist);
+            let (mut normal, mut body) = (0.0, interfaces::Vec3::zeros());
+            for (p, q) in chunk {
+                let g = 0.5 * (response(&p.x) + response(&q.x));
+                normal += g * dt;
+                body += 0.5 * (along_body(&p.x) + along_body(&q.x)) * (g * dt);
+                white += g * g * dt;
+                dist += sim::plant::horizontal_surface_speed(&p.x.r_mci, &p.x.v_mci) * dt;
+            }
+            steps.push((t0, s0, normal, body));
         }
-        steps.push((t0, s0, normal, body));
-    }
-    CoastResponse { steps, white }
+        CoastResponse { steps, white }
+    })
 }
 
 /// `Σᵢ Σⱼ aᵢ·aⱼ ρ(i, j)` over the coast's steps: the response variance to a unit Markov process with
@@ -323,8 +497,8 @@ fn markov_sum(n: usize, dot: impl Fn(usize, usize) -> f64, rho: impl Fn(usize, u
     sum
 }
 
-/// The IMU's share of the crossrange navigation error at PDI (`lander budget`: 2.05 of 2.15 km
-/// 3σ) against a hand calculation. In the coast the filter integrates the accelerometers (thesis
+/// The IMU's share of the crossrange navigation error at PDI (`lander budget` lists the shares)
+/// against a hand calculation. In the coast the filter integrates the accelerometers (thesis
 /// Eq. 3.63), so the accelerometer bias `b` (30 µg per body axis, Markov with τ = 1e6 s, held
 /// over each 1 s step as the plant does) and the velocity random walk drive the out-of-plane
 /// navigation error. The out-of-plane response at `t` to a normal velocity impulse at `τ` is
@@ -333,16 +507,16 @@ fn markov_sum(n: usize, dot: impl Fn(usize, usize) -> f64, rho: impl Fn(usize, u
 /// variance is `σ_b² Σᵢ Σⱼ Wᵢ·Wⱼ e^(−|tᵢ − tⱼ| / τ) + q² Σₖ gₖ² Δt`, `Wᵢ = Σ_{k ∈ i} gₖ Rₖᵀ n̂ Δt`,
 /// taken here along the reference itself. The IMU's other errors do not reach the coast's position
 /// to first order: there is no sensed acceleration for the scale factor and misalignment to act
-/// on, and a gyro's attitude error turns only the (first-order) bias. Measured 1.4e-8, the held
-/// coast maps' midpoint rule: with every coast frame linearized the two agree to 9e-11. Bound
-/// 1e-7: it fails if the increments act half a frame off their middle (at the frame's start, the
-/// hand sum differs by 4.1e-7: the bias is constant over the coast, so its response moves with
-/// the timing), and far under the 5.2e-6 that the velocity random walk's share makes.
+/// on, and a gyro's attitude error turns only the (first-order) bias. Only the held coast maps'
+/// midpoint rule separates the two. Bound 1e-7: it fails if the increments act half a frame off
+/// their middle (at the frame's start, the hand sum differs by 4.1e-7: the bias is constant over
+/// the coast, so its response moves with the timing), and far under the 5.2e-6 that the velocity
+/// random walk's share makes.
 #[test]
 fn imu_crossrange_error_at_pdi_is_the_orbit_response_to_the_accelerometer_bias() {
     use covariance::sources::{Group, Sources};
     let s = sim::scenario::baseline();
-    let CoastResponse { steps, white } = coast_response(&s);
+    let CoastResponse { steps, white } = coast_response();
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
     let tau = match spec.accel.bias.corr {
         interfaces::errspec::Corr::Time(t) => t,
@@ -411,6 +585,108 @@ fn kepler(r0: &interfaces::Vec3, v0: &interfaces::Vec3, t: f64) -> (interfaces::
     (r, r0 * fdot + v0 * gdot)
 }
 
+/// The coast with only the initial conditions on, to 2,701 s (before the altimeter's first data):
+/// LinCov with the coast's maps held and frame by frame, and the two-body transition of the
+/// initial errors from an independent orbit model at the last record before 2,700 s.
+struct KeplerCoast {
+    held: LinCov,
+    exact: LinCov,
+    /// Distance between Kepler's and the plant reference's position at that record \[m\].
+    kepler_vs_reference_m: f64,
+    /// `Φ(t, 0) P₀ Φ(t, 0)ᵀ`'s position and velocity blocks in the LVLH axes at that record.
+    pos: interfaces::Mat3,
+    vel: interfaces::Mat3,
+}
+
+fn at_2700(l: &LinCov) -> covariance::Record {
+    l.records.iter().rev().find(|r| r.t_s <= 2700.0).cloned().expect("a record before the altimeter")
+}
+
+fn kepler_coast() -> &'static KeplerCoast {
+    static COAST: OnceLock<KeplerCoast> = OnceLock::new();
+    COAST.get_or_init(|| {
+        use covariance::sources::{Group, Sources};
+        use nalgebra::{SMatrix, Vector6};
+        let mut s = sim::scenario::baseline();
+        s.time.max_flight_time_s = 2701.0;
+        let initial = Options { sources: Sources::only(Group::Initial), ..Options::default() };
+        let held = run(&s, &initial).expect("initial only");
+        let exact = run(&s, &Options { numerics: Numerics { hold_coast: false, ..initial.numerics }, ..initial })
+            .expect("initial only, frame by frame");
+        let rec = at_2700(&held);
+        let traj = harness::closed_loop::fly_reference(&s).expect("reference");
+        let (x0, frame) = (traj.samples[0].x, traj.frame_s);
+        let xt = traj.samples[(rec.t_s / frame).round() as usize].x;
+        assert!((traj.samples[(rec.t_s / frame).round() as usize].time.as_secs_f64() - rec.t_s).abs() < 1e-6);
+        let state = |d: &Vector6<f64>| {
+            let (r, v) = kepler(&(x0.r_mci + d.fixed_rows::<3>(0)), &(x0.v_mci + d.fixed_rows::<3>(3)), rec.t_s);
+            Vector6::new(r.x, r.y, r.z, v.x, v.y, v.z)
+        };
+        let mut phi = SMatrix::<f64, 6, 6>::zeros();
+        for j in 0..6 {
+            let h = if j < 3 { 1.0 } else { 1e-3 };
+            let mut d = Vector6::zeros();
+            d[j] = h;
+            let (p, m) = (state(&d), state(&-d));
+            phi.set_column(j, &((p - m) / (2.0 * h)));
+        }
+        let (rk, _) = kepler(&x0.r_mci, &x0.v_mci, rec.t_s);
+        let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
+        let p0 = fsw::partition::initial_covariance(&spec, &harness::initial_estimate(&s));
+        let (ip, iv) = (fsw::nav::idx::POS, fsw::nav::idx::VEL);
+        let p0rv = SMatrix::<f64, 6, 6>::from_fn(|i, j| {
+            let a = if i < 3 { ip + i } else { iv + i - 3 };
+            let b = if j < 3 { ip + j } else { iv + j - 3 };
+            p0[(a, b)]
+        });
+        let pt = phi * p0rv * phi.transpose();
+        let lv = interfaces::conventions::lvlh_to_mci(&xt.r_mci, &xt.v_mci);
+        KeplerCoast {
+            held,
+            exact,
+            kepler_vs_reference_m: (rk - xt.r_mci).norm(),
+            pos: lv.transpose() * pt.fixed_view::<3, 3>(0, 0) * lv,
+            vel: lv.transpose() * pt.fixed_view::<3, 3>(3, 3) * lv,
+        }
+    })
+}
+
+/// Largest relative difference of LinCov's 1σ (the true dispersion and the navigation error,
+/// position and velocity, each LVLH axis) from the two-body transition's at the record before
+/// 2,700 s.
+fn worst_against_kepler(l: &LinCov, label: &str) -> f64 {
+    let k = kepler_coast();
+    let rec = at_2700(l);
+    let mut worst: f64 = 0.0;
+    for i in 0..3 {
+        for (name, lincov, kep) in [
+            ("D_true position", sigma(&rec.d_true_pos, i), k.pos[(i, i)].sqrt()),
+            ("P_true position", sigma(&rec.p_true_pos, i), k.pos[(i, i)].sqrt()),
+            ("D_true velocity", sigma(&rec.d_true_vel, i), k.vel[(i, i)].sqrt()),
+            ("P_true velocity", sigma(&rec.p_true_vel, i), k.vel[(i, i)].sqrt()),
+        ] {
+            let rel = (lincov / kep - 1.0).abs();
+            worst = worst.max(rel);
+            eprintln!(
+                "{label}: t {:.0} s, {name} axis {i}: LinCov 3σ {:.4}, Kepler 3σ {:.4} ({rel:.1e})",
+                rec.t_s,
+                3.0 * lincov,
+                3.0 * kep
+            );
+        }
+    }
+    worst
+}
+
+/// The independent orbit model of the coast checks below (a universal-variable Kepler
+/// propagator) reproduces the plant's reference to a metre over the coast.
+#[test]
+fn kepler_reproduces_the_reference_coast_to_a_metre() {
+    let d = kepler_coast().kepler_vs_reference_m;
+    eprintln!("Kepler and the reference differ by {d:.3} m at 2,700 s");
+    assert!(d < 1.0, "Kepler and the reference differ by {d:.3} m");
+}
+
 /// The coast's covariance propagation end to end against an independent orbit model. With only
 /// the initial conditions on, the filter (star tracker only, before the altimeter's first data at
 /// 2,747 s) never corrects position, so the true dispersion and the navigation error at `t` are
@@ -418,80 +694,23 @@ fn kepler(r0: &interfaces::Vec3, v0: &interfaces::Vec3, t: f64) -> (interfaces::
 /// differences of a universal-variable Kepler propagator, not of the plant. LinCov composes
 /// 135,000 frames of the plant's RK4 tangent maps, held in 5 s blocks (midpoint rule); 2.5e-4 on
 /// each LVLH σ is the coast holding's difference from frame by frame over the whole run (2.4e-4,
-/// the largest of the coast's records; `lander bench --lincov`). Measured: 3.3e-5 (altitude). With every coast frame linearized
-/// the two agree to 1.3e-10 (RK4 at 20 ms and the central differences against Kepler); bound
-/// 1e-8, 75 times that and far under any error of the tangent maps themselves, which compounds
-/// over the 135,000 frames. Both runs stop at 2,701 s.
+/// the largest of the coast's records; `lander bench --lincov`). The run stops at 2,701 s.
 #[test]
-fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
-    use covariance::sources::{Group, Sources};
-    use nalgebra::{SMatrix, Vector6};
-    let mut s = sim::scenario::baseline();
-    s.time.max_flight_time_s = 2701.0;
-    let initial = Options { sources: Sources::only(Group::Initial), ..Options::default() };
-    let held = run(&s, &initial).expect("initial only");
-    let exact = run(&s, &Options { numerics: Numerics { hold_coast: false, ..initial.numerics }, ..initial })
-        .expect("initial only, frame by frame");
-    let at_2700 = |l: &covariance::LinCov| {
-        l.records.iter().rev().find(|r| r.t_s <= 2700.0).cloned().expect("a record before the altimeter")
-    };
-    let rec = at_2700(&held);
-    let traj = harness::closed_loop::fly_reference(&s).expect("reference");
-    let (x0, frame) = (traj.samples[0].x, traj.frame_s);
-    let xt = traj.samples[(rec.t_s / frame).round() as usize].x;
-    assert!((traj.samples[(rec.t_s / frame).round() as usize].time.as_secs_f64() - rec.t_s).abs() < 1e-6);
-    let state = |d: &Vector6<f64>| {
-        let (r, v) = kepler(&(x0.r_mci + d.fixed_rows::<3>(0)), &(x0.v_mci + d.fixed_rows::<3>(3)), rec.t_s);
-        Vector6::new(r.x, r.y, r.z, v.x, v.y, v.z)
-    };
-    let mut phi = SMatrix::<f64, 6, 6>::zeros();
-    for j in 0..6 {
-        let h = if j < 3 { 1.0 } else { 1e-3 };
-        let mut d = Vector6::zeros();
-        d[j] = h;
-        let (p, m) = (state(&d), state(&-d));
-        phi.set_column(j, &((p - m) / (2.0 * h)));
-    }
-    // Kepler reproduces the plant's reference to a metre over the coast.
-    let (rk, _) = kepler(&x0.r_mci, &x0.v_mci, rec.t_s);
-    assert!((rk - xt.r_mci).norm() < 1.0, "Kepler and the reference differ by {:.3} m", (rk - xt.r_mci).norm());
-    let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
-    let p0 = fsw::partition::initial_covariance(&spec, &harness::initial_estimate(&s));
-    let (ip, iv) = (fsw::nav::idx::POS, fsw::nav::idx::VEL);
-    let p0rv = SMatrix::<f64, 6, 6>::from_fn(|i, j| {
-        let a = if i < 3 { ip + i } else { iv + i - 3 };
-        let b = if j < 3 { ip + j } else { iv + j - 3 };
-        p0[(a, b)]
-    });
-    let pt = phi * p0rv * phi.transpose();
-    let lv = interfaces::conventions::lvlh_to_mci(&xt.r_mci, &xt.v_mci);
-    let pos = lv.transpose() * pt.fixed_view::<3, 3>(0, 0) * lv;
-    let vel = lv.transpose() * pt.fixed_view::<3, 3>(3, 3) * lv;
-    let worst = |l: &covariance::LinCov, label: &str| {
-        let rec = at_2700(l);
-        let mut worst: f64 = 0.0;
-        for i in 0..3 {
-            for (name, lincov, kep) in [
-                ("D_true position", sigma(&rec.d_true_pos, i), pos[(i, i)].sqrt()),
-                ("P_true position", sigma(&rec.p_true_pos, i), pos[(i, i)].sqrt()),
-                ("D_true velocity", sigma(&rec.d_true_vel, i), vel[(i, i)].sqrt()),
-                ("P_true velocity", sigma(&rec.p_true_vel, i), vel[(i, i)].sqrt()),
-            ] {
-                let rel = (lincov / kep - 1.0).abs();
-                worst = worst.max(rel);
-                eprintln!(
-                    "{label}: t {:.0} s, {name} axis {i}: LinCov 3σ {:.4}, Kepler 3σ {:.4} ({rel:.1e})",
-                    rec.t_s,
-                    3.0 * lincov,
-                    3.0 * kep
-                );
-            }
-        }
-        worst
-    };
-    let (w_held, w_exact) = (worst(&held, "held"), worst(&exact, "frame by frame"));
-    assert!(w_held < 2.5e-4, "LinCov (held coast maps) differs from the two-body transition by {w_held:.2e}");
-    assert!(w_exact < 1e-8, "LinCov (frame by frame) differs from the two-body transition by {w_exact:.2e}");
+fn coast_covariance_with_held_maps_equals_the_two_body_transition_of_the_initial_errors() {
+    let w = worst_against_kepler(&kepler_coast().held, "held");
+    eprintln!("held: largest relative difference {w:.2e}");
+    assert!(w < 2.5e-4, "LinCov (held coast maps) differs from the two-body transition by {w:.2e}");
+}
+
+/// As above with every coast frame linearized: LinCov's 135,000 composed RK4 tangent maps equal
+/// the two-body transition of the initial errors to the accuracy of RK4 at 20 ms and of the
+/// central differences against Kepler. Bound 1e-8: far under any error of the tangent maps
+/// themselves, which compounds over the 135,000 frames. The run stops at 2,701 s.
+#[test]
+fn coast_covariance_frame_by_frame_equals_the_two_body_transition_of_the_initial_errors() {
+    let w = worst_against_kepler(&kepler_coast().exact, "frame by frame");
+    eprintln!("frame by frame: largest relative difference {w:.2e}");
+    assert!(w < 1e-8, "LinCov (frame by frame) differs from the two-body transition by {w:.2e}");
 }
 
 /// The site's bookkeeping: with only the site's initial error on (33.3 m horizontal, 3.33 m
@@ -500,16 +719,14 @@ fn coast_covariance_equals_the_two_body_transition_of_the_initial_errors() {
 /// at 6 km altitude), so at PDI the relative navigation error and the relative dispersion are the
 /// site's error itself: its covariance, turned with the Moon for the 3,330 s coast, in the
 /// vehicle's LVLH axes 500 km from the site (16.5° of arc: the site's vertical error shows in
-/// the vehicle's downrange). 1e-9 of the largest entry: round-off of the frames' rotations
-/// (measured 6.1e-12).
+/// the vehicle's downrange). 1e-9 of the largest entry: round-off of the frames' rotations.
 #[test]
 fn site_error_alone_is_the_relative_error_at_pdi() {
     use covariance::sources::{Group, Sources};
     let s = sim::scenario::baseline();
     let l = run(&s, &Options { sources: Sources::only(Group::Site), ..Options::default() }).expect("site only");
     let pdi = l.event(Event::Pdi).expect("PDI");
-    let traj = harness::closed_loop::fly_reference(&s).expect("reference");
-    let at = traj.samples.iter().find(|p| (p.time.as_secs_f64() - pdi.t_s).abs() < 1e-6).expect("the PDI frame");
+    let at = reference().samples.iter().find(|p| (p.time.as_secs_f64() - pdi.t_s).abs() < 1e-6).expect("the PDI frame");
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
     let [h, v] = spec.ic_site_m;
     let e = interfaces::conventions::enu_axes(&at.r_site_mci);
@@ -548,22 +765,22 @@ fn site_error_alone_is_the_relative_error_at_pdi() {
 /// exactly over the surface distance covered, Eq. 3.40) and the white random acceleration
 /// (0.4 and 0.01 mm/s/√s), through the orbit's out-of-plane response `g(τ) = (r(τ) × r(t))·n̂ / h`
 /// (as in the accelerometer check above). Nothing observes the crossrange position in the coast
-/// (the altimeter, from 45.8 min, sees the altitude, and the motion along the orbit normal is
+/// (the altimeter, from about 45 min, sees the altitude, and the motion along the orbit normal is
 /// decoupled from it), so the crossrange navigation error is the truth's response: per axis, `σ_g² Σᵢ Σⱼ Gᵢ Gⱼ e^(−|sᵢ − sⱼ| / d) + q² Σₖ
 /// gₖ² Δt`, with `Gᵢ` the response to step `i`'s held disturbance and `sᵢ` the surface distance
 /// at its start. This checks the exact Markov transitions in distance and the white noise
 /// accumulated through the held maps end to end. The hand sum holds the disturbance and the noise
-/// as the plant does, so only the held coast maps' midpoint rule separates the two (measured
-/// 1.6e-8; 2.8e-11 with every coast frame linearized). Bound 1e-7: far under the 1.4e-4 that the
-/// actuators' 0.01 mm/s/√s share of the white acceleration makes, or a correlation distance off
-/// by 1 %. (Unlike the accelerometer's, this check cannot tell the frame's middle from its start,
-/// 1.2e-9 apart: the disturbance decorrelates over the coast, and the response is a fifth of its
-/// largest at the coast's start and zero at its end, where a shift of the timing would show.)
+/// as the plant does, so only the held coast maps' midpoint rule separates the two. Bound 1e-7:
+/// far under the 1.4e-4 that the actuators' 0.01 mm/s/√s share of the white acceleration makes,
+/// or a correlation distance off by 1 %. (Unlike the accelerometer's, this check cannot tell the
+/// frame's middle from its start, 1.2e-9 apart: the disturbance decorrelates over the coast, and
+/// the response is a fifth of its largest at the coast's start and zero at its end, where a shift
+/// of the timing would show.)
 #[test]
 fn gravity_crossrange_error_at_pdi_is_the_orbit_response_to_the_disturbance_model() {
     use covariance::sources::{Group, Sources};
     let s = sim::scenario::baseline();
-    let CoastResponse { steps, white } = coast_response(&s);
+    let CoastResponse { steps, white } = coast_response();
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
     let d = match spec.g_d.corr {
         interfaces::errspec::Corr::Distance(d) => d,
@@ -590,60 +807,84 @@ fn gravity_crossrange_error_at_pdi_is_the_orbit_response_to_the_disturbance_mode
 /// The trade studies' cases are valid scenarios of the sizes the thesis gives (Table 8.5: 36).
 #[test]
 fn trade_studies_have_their_cases() {
-    use covariance::trade::{Study, case_count, cases};
+    use covariance::trade::{Study, case_count};
     let s = sim::scenario::baseline();
     assert_eq!(case_count(Study::MultiParameter, &s).unwrap(), 36);
     assert_eq!(case_count(Study::ThrustAccel, &s).unwrap(), 8);
     assert_eq!(case_count(Study::InertialNav, &s).unwrap(), 9);
     assert!(case_count(Study::TrnAltitude, &s).unwrap() >= 8);
-    // "No trigger" is the time trigger at the reference PDI time.
-    let c = cases(Study::MultiParameter, &s, 3328.72).unwrap();
-    let untriggered = c.iter().filter(|c| c.scenario.pdi.trigger == interfaces::scenario::PdiTrigger::Time).count();
-    assert_eq!(untriggered, 18);
-    assert!(Study::from_name("nope").is_err());
 }
 
-fn max_rel_records(a: &covariance::LinCov, b: &covariance::LinCov) -> f64 {
+/// "No trigger" in the multi-parameter study is the time trigger at the reference PDI time: half
+/// of its 36 cases.
+#[test]
+fn no_trigger_cases_fire_pdi_on_the_clock() {
+    use covariance::trade::{Study, cases};
+    let c = cases(Study::MultiParameter, &sim::scenario::baseline(), 3328.72).unwrap();
+    let untriggered = c.iter().filter(|c| c.scenario.pdi.trigger == interfaces::scenario::PdiTrigger::Time).count();
+    assert_eq!(untriggered, 18);
+}
+
+/// A study is named; an unknown name is refused.
+#[test]
+fn an_unknown_study_name_is_refused() {
+    assert!(covariance::trade::Study::from_name("nope").is_err());
+}
+
+fn max_rel_records(a: &LinCov, b: &LinCov) -> f64 {
     a.max_rel_difference(b).expect("the runs' records correspond")
 }
 
-/// A case replayed on the base's recorded reference equals its own run: the base exactly (the
-/// same steps in the same order, whether the maps are composed in parallel or in order, replayed
-/// after the flight or streamed during it), and cases with other error levels, TRN cycles three and six
-/// times the base's and the time trigger to 1e-4. Their own references are the same nominal
-/// trajectory but not bit for bit the base's: on the noise-free plant the flight filter's estimate
-/// drifts ~0.1 mm from the truth (its midpoint propagation against the plant's RK4), and each
-/// case's gains pull it back differently (the base's and the low-DSN case's estimates are up to
-/// 2.1 mm apart: `cargo run --release -p analysis --example reference_spread`), which moves their
-/// σ's by ~1e-5. The same case replayed on the base's TRN cycle
-/// differs from its own run by more than 1e-2: the bound resolves the schedule.
+/// The multi-parameter study's cases on the base's reference.
+fn multi_parameter_cases() -> Vec<covariance::trade::Case> {
+    use covariance::trade::{Study, cases};
+    cases(Study::MultiParameter, &sim::scenario::baseline(), plain_tape().t_pdi_s()).unwrap()
+}
+
+/// The multi-parameter case of these trigger, TRN cycle, gravity and DSN levels.
+fn multi_parameter_case(all: &[covariance::trade::Case], v: [&str; 4]) -> interfaces::scenario::Scenario {
+    all.iter().find(|c| c.params.iter().map(|(_, x)| x.as_str()).eq(v)).expect("case").scenario.clone()
+}
+
+/// The base replayed on its own recording (maps composed in parallel, steps replayed after the
+/// flight) equals its run with the maps composed in order on the recording thread and applied at
+/// once: the same steps in the same order, bit for bit.
+#[test]
+fn base_replayed_on_its_recording_equals_its_in_order_run_bit_for_bit() {
+    let base = sim::scenario::baseline();
+    assert_eq!(
+        plain_tape().replay(&base).expect("base replay"),
+        *in_order_run(),
+        "the base replayed differs from its run"
+    );
+}
+
+/// The default run (the steps streamed to a replay thread as the maps arrive) equals the run with
+/// the maps composed in order, bit for bit.
+#[test]
+fn streamed_run_equals_the_in_order_run_bit_for_bit() {
+    assert_eq!(default_run(), in_order_run(), "the streamed run differs from the in-order one");
+}
+
+/// A case replayed on the base's recorded reference equals its own run: cases with other error
+/// levels, TRN cycles three and six times the base's and the time trigger to 1e-4 (every σ and
+/// the PDI time slip). Their own references are the same nominal trajectory but not bit for bit
+/// the base's: on the noise-free plant the flight filter's estimate drifts ~0.1 mm from the truth
+/// (its midpoint propagation against the plant's RK4), and each case's gains pull it back
+/// differently (the base's and the low-DSN case's estimates are millimetres apart: `cargo run
+/// --release -p analysis --example reference_spread`), which moves their σ's by far less than the
+/// bound. The same case replayed on the base's TRN cycle differs from its own run by more than
+/// 1e-2: the bound resolves the schedule.
 #[test]
 fn replayed_cases_equal_their_own_runs() {
-    use covariance::trade::{Study, cases};
-    let base = sim::scenario::baseline();
-    let opts = Options::default();
-    let tape = covariance::Tape::record(&base, &opts).expect("the base reference records");
-    // The maps composed in order on the recording thread and applied at once, against the tape
-    // (maps composed in parallel, steps replayed after the flight): the same bit for bit.
-    let own =
-        run(&base, &Options { numerics: Numerics { sequential: true, ..opts.numerics }, ..opts }).expect("base run");
-    assert_eq!(tape.replay(&base).expect("base replay"), own, "the base replayed differs from its run");
-    // And the default run: the steps streamed to a replay thread as the maps arrive.
-    assert_eq!(run(&base, &opts).expect("streamed run"), own, "the streamed run differs from the in-order one");
-    let all = cases(Study::MultiParameter, &base, tape.t_pdi_s()).unwrap();
-    let pick = |trig: &str, cycle: &str, g: &str, q: &str| {
-        all.iter()
-            .find(|c| {
-                let v: Vec<&str> = c.params.iter().map(|(_, v)| v.as_str()).collect();
-                v == [trig, cycle, g, q]
-            })
-            .expect("case")
-            .scenario
-            .clone()
-    };
-    for s in [pick("none", "60", "20", "low"), pick("great circle", "30", "2", "high")] {
+    let (base, tape) = (sim::scenario::baseline(), plain_tape());
+    let all = multi_parameter_cases();
+    for s in [
+        multi_parameter_case(&all, ["none", "60", "20", "low"]),
+        multi_parameter_case(&all, ["great circle", "30", "2", "high"]),
+    ] {
         let replayed = tape.replay(&s).expect("replay");
-        let alone = run(&s, &opts).expect("own run");
+        let alone = run(&s, &Options::default()).expect("own run");
         let d = max_rel_records(&replayed, &alone);
         let mut base_cycle = s.clone();
         base_cycle.sensors.trn.period_s = base.sensors.trn.period_s;
@@ -657,8 +898,14 @@ fn replayed_cases_equal_their_own_runs() {
         assert!(wrong > 1e-2, "the wrong TRN schedule is not resolved: {wrong:.3e}");
         assert!((replayed.pdi_time_sigma_s - alone.pdi_time_sigma_s).abs() <= 1e-4 * alone.pdi_time_sigma_s);
     }
-    // A group (one error level: three TRN cycles, with and without the trigger) replayed
-    // together to where they part equals each replayed alone, bit for bit.
+}
+
+/// A group of cases (one error level: three TRN cycles, with and without the trigger) replayed
+/// together on the base's recording to where they part equals each replayed alone, bit for bit.
+#[test]
+fn a_group_replayed_together_equals_each_case_replayed_alone() {
+    let tape = plain_tape();
+    let all = multi_parameter_cases();
     let group: Vec<&interfaces::scenario::Scenario> =
         all.iter().filter(|c| c.params[2].1 == "20" && c.params[3].1 == "low").map(|c| &c.scenario).collect();
     assert_eq!(group.len(), 6);
@@ -666,9 +913,21 @@ fn replayed_cases_equal_their_own_runs() {
     for (s, l) in group.iter().zip(&together) {
         assert_eq!(&tape.replay(s).expect("replay"), l, "group replay differs from the case's own replay");
     }
-    assert!(tape.replay_group(&[&base, &pick("none", "10", "20", "low")]).is_err(), "error levels differ");
-    // Not on this reference: another TRN window, a cycle that is not a multiple, a time trigger
-    // off the recorded PDI frame.
+}
+
+/// Cases of different error levels are not replayed as one group.
+#[test]
+fn a_group_of_different_error_levels_is_refused() {
+    let all = multi_parameter_cases();
+    let other = multi_parameter_case(&all, ["none", "10", "20", "low"]);
+    assert!(plain_tape().replay_group(&[&sim::scenario::baseline(), &other]).is_err(), "error levels differ");
+}
+
+/// A scenario not on a recording's reference is refused: another TRN window, a TRN cycle that is
+/// not a multiple of the recorded one, a time trigger off the recorded PDI frame.
+#[test]
+fn a_recording_refuses_scenarios_off_its_reference() {
+    let (base, tape) = (sim::scenario::baseline(), plain_tape());
     let mut s = base.clone();
     s.sensors.trn.min_altitude_km = 3.0;
     assert!(tape.compatible(&s).is_err());
@@ -681,121 +940,217 @@ fn replayed_cases_equal_their_own_runs() {
     assert!(tape.compatible(&s).is_err() && tape.replay(&s).is_err());
 }
 
+/// The TRN-altitude study's cases and the recording they share: the scenario whose TRN window is
+/// the union of the cases' windows, recorded.
+struct TrnWindowStudy {
+    cases: Vec<covariance::trade::Case>,
+    reference: interfaces::scenario::Scenario,
+    tape: Tape,
+}
+
+fn trn_window_study() -> &'static TrnWindowStudy {
+    static STUDY: OnceLock<TrnWindowStudy> = OnceLock::new();
+    STUDY.get_or_init(|| {
+        use covariance::trade::{Study, cases, shared_reference};
+        let base = sim::scenario::baseline();
+        let t_pdi = covariance::reference_pdi_time(&base).expect("reference PDI");
+        let cases = cases(Study::TrnAltitude, &base, t_pdi).unwrap();
+        let reference = shared_reference(&base, &cases);
+        let tape = Tape::record(&reference, &Options::default()).expect("the shared reference records");
+        TrnWindowStudy { cases, reference, tape }
+    })
+}
+
 /// The TRN-altitude study's cases differ from the baseline only in the TRN window, so they share
-/// one recording whose TRN is on from 15 km down to 0.5 km (the union of their windows): each
-/// case replays the TRN fixes its own plant would make (a subset of the recorded ones) and equals
-/// its own run to 1e-4, as a case on another TRN cycle does (`replayed_cases_equal_their_own_runs`:
-/// the references are the same nominal trajectory but the filters' estimates differ by
-/// millimetres; measured 1.0e-5 and 2.5e-5 over every σ of every record, 8.5e-6 over the study's
-/// table). The same case with the recorded window differs by more than 1e-2 (measured 0.88 and
-/// 0.98): the bound resolves the window.
+/// one recording whose TRN is on from 15 km down to 0.5 km: the union of their windows.
 #[test]
-fn trn_window_cases_share_one_recording() {
-    use covariance::trade::{Study, cases, shared_reference};
-    let base = sim::scenario::baseline();
-    let opts = Options::default();
-    let t_pdi = covariance::reference_pdi_time(&base).expect("reference PDI");
-    let all = cases(Study::TrnAltitude, &base, t_pdi).unwrap();
-    let reference = shared_reference(&base, &all);
-    let trn = &reference.sensors.trn;
+fn trn_window_cases_share_a_reference_with_the_union_of_their_windows() {
+    let trn = &trn_window_study().reference.sensors.trn;
     assert_eq!((trn.min_altitude_km, trn.max_altitude_km), (0.5, 15.0), "the union of the cases' windows");
-    let tape = covariance::Tape::record(&reference, &opts).expect("the shared reference records");
-    for c in &all {
-        assert!(tape.compatible(&c.scenario).is_ok(), "case {:?} does not share the reference", c.params);
+}
+
+/// Every TRN-altitude case is on the shared recording.
+#[test]
+fn every_trn_window_case_is_on_the_shared_recording() {
+    let st = trn_window_study();
+    for c in &st.cases {
+        assert!(st.tape.compatible(&c.scenario).is_ok(), "case {:?} does not share the reference", c.params);
     }
+}
+
+/// Each TRN-altitude case replayed on the shared recording replays the TRN fixes its own plant
+/// would make (a subset of the recorded ones) and equals its own run to 1e-4, as a case on another
+/// TRN cycle does (`replayed_cases_equal_their_own_runs`: the references are the same nominal
+/// trajectory but the filters' estimates differ by millimetres). The same case with the recorded
+/// window differs by more than 1e-2: the bound resolves the window.
+#[test]
+fn trn_window_cases_replayed_on_the_shared_recording_equal_their_own_runs() {
+    let st = trn_window_study();
     let pick = |v: [&str; 3]| {
-        all.iter().find(|c| c.params.iter().map(|(_, x)| x.as_str()).eq(v)).expect("case").scenario.clone()
+        st.cases.iter().find(|c| c.params.iter().map(|(_, x)| x.as_str()).eq(v)).expect("case").scenario.clone()
     };
     for s in [pick(["great circle", "15", "4"]), pick(["none", "6", "0.5"])] {
-        let alone = run(&s, &opts).expect("own run");
-        let d = max_rel_records(&tape.replay(&s).expect("replay"), &alone);
+        let alone = run(&s, &Options::default()).expect("own run");
+        let d = max_rel_records(&st.tape.replay(&s).expect("replay"), &alone);
         let mut wide = s.clone();
-        wide.sensors.trn = reference.sensors.trn;
-        let wrong = max_rel_records(&tape.replay(&wide).expect("replay"), &alone);
+        wide.sensors.trn = st.reference.sensors.trn;
+        let wrong = max_rel_records(&st.tape.replay(&wide).expect("replay"), &alone);
         eprintln!("TRN window case replayed vs own run: {d:.3e}; with the recorded window {wrong:.3e}");
         assert!(d < 1e-4, "replay differs from the case's own run by {d:.3e}");
         assert!(wrong > 1e-2, "the TRN window is not resolved: {wrong:.3e}");
     }
-    // A window reaching beyond the recorded one is not on this reference.
-    let mut s = base.clone();
-    s.sensors.trn.max_altitude_km = 20.0;
-    assert!(tape.compatible(&s).is_err());
 }
 
-/// The thrust-accel and inertial-navigation studies' cases share one recording each
-/// (`trade::shared_reference`): the first differ from the baseline in the main engine's error
-/// levels, its white noise included (the maps keep each kind of noise apart), the second from
-/// their nominal case in the altimeter's error levels and window, the gravity level and the DSN.
-/// A case replayed there differs from its own run only because its own flight filter, with its
-/// own gains, estimates the noise-free reference slightly differently.
-///
-/// - Engine levels barely move the filter on the reference: every σ of every record within 1e-4
-///   of the case's own run (measured 1.1e-7), as for `replayed_cases_equal_their_own_runs`.
-/// - Without TRN the estimates of the inertial-navigation cases drift apart by up to 7.7 mm and
-///   0.5 mm/s by the final approach, and the approach's dispersions are sensitive to where the
-///   closed loop is linearized: within 3e-3 (measured 2.0e-3, on a vertical velocity σ of 8 mm/s
-///   at 3,950 s; 2-3e-4 on the larger σ's of the approach). The study's tabulated navigation
-///   errors agree to 5.5e-7 (`lander trade --study inertial-nav` against the cases run alone).
-///
-/// The flight software skips altimeter samples within 3σ (of its own horizontal uncertainty) of
-/// the terrain switch range, so which samples a case uses depends on its own covariance; without
-/// TRN that uncertainty is hundreds of metres. The recording keeps the samples its filter skipped
-/// by that rule and the replay applies the rule with the case's own covariance (a recording of
-/// only the used samples put the altimeter cases' tables up to 4e-3 off). Each case's own run
-/// checks its onboard covariance against the flight software's (1e-6; measured 1e-11 to 2e-10);
-/// a replay ignoring the rule fails that by 0.34. The same case replayed with the recorded
-/// levels or window differs by more than 0.5: the bounds resolve them.
+/// A TRN window reaching beyond the recorded one is not on the shared recording.
 #[test]
-fn error_level_cases_share_one_recording() {
+fn a_trn_window_beyond_the_recorded_one_is_refused() {
+    let mut s = sim::scenario::baseline();
+    s.sensors.trn.max_altitude_km = 20.0;
+    assert!(trn_window_study().tape.compatible(&s).is_err());
+}
+
+/// A study whose cases share one recording (`trade::shared_reference`): the thrust-accel study's
+/// cases differ from the baseline in the main engine's error levels, its white noise included (the
+/// maps keep each kind of noise apart), the inertial-navigation study's from their nominal case in
+/// the altimeter's error levels and window, the gravity level and the DSN. Two cases of each are
+/// replayed there and run alone.
+struct ErrorLevelStudy {
+    study: covariance::trade::Study,
+    /// The bound on a replayed case's difference from its own run (every σ of every record).
+    bound: f64,
+    cases: Vec<covariance::trade::Case>,
+    reference: interfaces::scenario::Scenario,
+    tape: Tape,
+    picks: Vec<ErrorLevelPick>,
+}
+
+/// A case of an [`ErrorLevelStudy`] replayed on its shared recording and run alone.
+struct ErrorLevelPick {
+    params: Vec<(String, String)>,
+    /// The case's own run's onboard covariance against the flight software's.
+    phat_vs_fsw: f64,
+    /// The replay against the case's own run.
+    replayed: f64,
+    /// The recorded scenario with the case's trigger (the recorded levels and windows) replayed,
+    /// against the case's own run.
+    at_recorded_levels: f64,
+}
+
+fn error_level_study(study: covariance::trade::Study) -> &'static ErrorLevelStudy {
     use covariance::trade::{Study, cases, shared_reference};
-    let base = sim::scenario::baseline();
-    let opts = Options::default();
-    let t_pdi = covariance::reference_pdi_time(&base).expect("reference PDI");
-    let picks: [(Study, f64, [&[&str]; 2]); 2] = [
-        (Study::ThrustAccel, 1e-4, [&["largest", "great circle"], &["perfect", "none"]]),
-        (Study::InertialNav, 3e-3, [&["altimeter on at 15 km"], &["terrain 66.7 m"]]),
-    ];
-    for (study, bound, picks) in picks {
+    static THRUST_ACCEL: OnceLock<ErrorLevelStudy> = OnceLock::new();
+    static INERTIAL_NAV: OnceLock<ErrorLevelStudy> = OnceLock::new();
+    let (cell, bound, picks): (_, f64, [&[&str]; 2]) = match study {
+        Study::ThrustAccel => (&THRUST_ACCEL, 1e-4, [&["largest", "great circle"], &["perfect", "none"]]),
+        Study::InertialNav => (&INERTIAL_NAV, 3e-3, [&["altimeter on at 15 km"], &["terrain 66.7 m"]]),
+        other => panic!("{other:?} is not an error-level study"),
+    };
+    cell.get_or_init(|| {
+        let base = sim::scenario::baseline();
+        let opts = Options::default();
+        let t_pdi = covariance::reference_pdi_time(&base).expect("reference PDI");
         let all = cases(study, &base, t_pdi).unwrap();
         let reference = shared_reference(&base, &all);
-        let tape = covariance::Tape::record(&reference, &Options { numerics: opts.numerics.split(), ..opts })
-            .expect("records");
-        for c in &all {
-            assert!(tape.compatible(&c.scenario).is_ok(), "case {:?} does not share the reference", c.params);
-        }
-        for v in picks {
-            let c = all.iter().find(|c| c.params.iter().map(|(_, x)| x.as_str()).eq(v.iter().copied())).expect("case");
-            let alone = run(&c.scenario, &opts).expect("own run");
-            // On its own reference the case's onboard covariance is the flight software's (the
-            // inertial cases exercise the altimeter's ambiguity rule: the replay's copy of it).
-            let phat = alone.p_hat_vs_fsw_max_rel.expect("compared on the case's own reference");
-            assert!(phat < 1e-6, "{:?}: P̂ differs from the flight software's by {phat:.3e}", c.params);
-            let d = max_rel_records(&tape.replay(&c.scenario).expect("replay"), &alone);
-            // The recorded scenario with the case's trigger: the recorded levels and windows.
-            let mut recorded = reference.clone();
-            recorded.pdi = c.scenario.pdi;
-            let wrong = max_rel_records(&tape.replay(&recorded).expect("replay"), &alone);
-            eprintln!(
-                "{} {:?} replayed vs own run: {d:.3e}; at the recorded levels {wrong:.3e}; own P̂ vs fsw {phat:.3e}",
-                study.name(),
-                c.params
-            );
-            assert!(d < bound, "{:?} replayed differs from its own run by {d:.3e}", c.params);
-            assert!(wrong > 0.5, "{:?}: the levels are not resolved ({wrong:.3e})", c.params);
+        let tape = Tape::record(&reference, &Options { numerics: opts.numerics.split(), ..opts }).expect("records");
+        let picks = picks
+            .iter()
+            .map(|v| {
+                let c =
+                    all.iter().find(|c| c.params.iter().map(|(_, x)| x.as_str()).eq(v.iter().copied())).expect("case");
+                let alone = run(&c.scenario, &opts).expect("own run");
+                let phat_vs_fsw = alone.p_hat_vs_fsw_max_rel.expect("compared on the case's own reference");
+                let replayed = max_rel_records(&tape.replay(&c.scenario).expect("replay"), &alone);
+                let mut recorded = reference.clone();
+                recorded.pdi = c.scenario.pdi;
+                let at_recorded_levels = max_rel_records(&tape.replay(&recorded).expect("replay"), &alone);
+                ErrorLevelPick { params: c.params.clone(), phat_vs_fsw, replayed, at_recorded_levels }
+            })
+            .collect();
+        ErrorLevelStudy { study, bound, cases: all, reference, tape, picks }
+    })
+}
+
+fn error_level_studies() -> [&'static ErrorLevelStudy; 2] {
+    use covariance::trade::Study;
+    [error_level_study(Study::ThrustAccel), error_level_study(Study::InertialNav)]
+}
+
+/// Every case of the thrust-accel and inertial-navigation studies is on its study's shared
+/// recording.
+#[test]
+fn error_level_cases_are_all_on_their_studys_shared_recording() {
+    for st in error_level_studies() {
+        for c in &st.cases {
+            assert!(st.tape.compatible(&c.scenario).is_ok(), "case {:?} does not share the reference", c.params);
         }
     }
-    let inertial = shared_reference(&base, &cases(Study::InertialNav, &base, t_pdi).unwrap());
-    assert_eq!(inertial.sensors.altimeter.max_altitude_m, 30e3, "the union of the altimeter windows");
+}
+
+/// On its own reference an error-level case's onboard covariance is the flight software's (1e-6;
+/// the inertial cases exercise the altimeter's ambiguity rule: the replay's copy of it). The
+/// flight software skips altimeter samples within 3σ (of its own horizontal uncertainty) of the
+/// terrain switch range, so which samples a case uses depends on its own covariance; without TRN
+/// that uncertainty is hundreds of metres. A replay ignoring the rule fails this by 0.34.
+#[test]
+fn error_level_cases_own_onboard_covariance_equals_the_flight_softwares() {
+    for st in error_level_studies() {
+        for p in &st.picks {
+            eprintln!("{} {:?}: own P̂ vs fsw {:.3e}", st.study.name(), p.params, p.phat_vs_fsw);
+            assert!(
+                p.phat_vs_fsw < 1e-6,
+                "{:?}: P̂ differs from the flight software's by {:.3e}",
+                p.params,
+                p.phat_vs_fsw
+            );
+        }
+    }
+}
+
+/// A case replayed on its study's shared recording differs from its own run only because its own
+/// flight filter, with its own gains, estimates the noise-free reference slightly differently.
+///
+/// - Engine levels barely move the filter on the reference: every σ of every record within 1e-4
+///   of the case's own run, as for `replayed_cases_equal_their_own_runs`.
+/// - Without TRN the estimates of the inertial-navigation cases drift apart by up to 7.7 mm and
+///   0.5 mm/s by the final approach, and the approach's dispersions are sensitive to where the
+///   closed loop is linearized: within 3e-3 (the largest on the approach's smallest σ, the
+///   vertical velocity's, 8 mm/s at 3,950 s).
+///
+/// The recording keeps the altimeter samples its filter skipped by the ambiguity rule and the
+/// replay applies the rule with the case's own covariance (a recording of only the used samples
+/// put the altimeter cases' tables up to 4e-3 off). The same case replayed with the recorded
+/// levels or window differs by more than 0.5: the bounds resolve them.
+#[test]
+fn error_level_cases_replayed_on_the_shared_recording_equal_their_own_runs() {
+    for st in error_level_studies() {
+        for p in &st.picks {
+            let (d, wrong) = (p.replayed, p.at_recorded_levels);
+            eprintln!(
+                "{} {:?} replayed vs own run: {d:.3e}; at the recorded levels {wrong:.3e}",
+                st.study.name(),
+                p.params
+            );
+            assert!(d < st.bound, "{:?} replayed differs from its own run by {d:.3e}", p.params);
+            assert!(wrong > 0.5, "{:?}: the levels are not resolved ({wrong:.3e})", p.params);
+        }
+    }
+}
+
+/// The inertial-navigation study's shared reference has the union of its cases' altimeter
+/// windows: on from 30 km.
+#[test]
+fn the_inertial_nav_recording_spans_the_union_of_the_altimeter_windows() {
+    let st = error_level_study(covariance::trade::Study::InertialNav);
+    assert_eq!(st.reference.sensors.altimeter.max_altitude_m, 30e3, "the union of the altimeter windows");
 }
 
 /// The held maps (coast frames over an interval and coast intervals five at a time, powered
 /// frames between guidance steps, braking's guidance cycles in blocks by the time to go, each
 /// the power of its midpoint map) stay within 1e-3 of frame-by-frame linearization in every σ of
-/// every record. Measured: 2.8e-4 (2.4e-4 without the braking blocks). The midpoint rule is
-/// second order in the maps' drift over the held span, so the bound resolves the span: holding
-/// every powered phase's cycles ten at a time, with no regard to the time to go, differs by
-/// 4.6e-3, and the test checks that this fails the bound (`lander bench --lincov 20` measures
-/// these and their speed).
+/// every record. The midpoint rule is second order in the maps' drift over the held span, so the
+/// bound resolves the span: holding every powered phase's cycles ten at a time, with no regard to
+/// the time to go, fails the bound, and the test checks that it does (`lander bench --lincov 20`
+/// measures these and their speed).
 #[test]
 fn held_maps_equal_frame_by_frame_linearization() {
     let s = sim::scenario::baseline();
