@@ -1,50 +1,104 @@
 //! Monte Carlo campaign machinery and the filter's consistency on a CI-sized campaign.
+//!
+//! The campaigns several tests read (the small one, its two shards, the CI-sized one) run once
+//! per test binary: each is a `OnceLock` helper below.
 
-use analysis::mc::{merge, run_shard, statistics, write_shard};
+use analysis::mc::{CampaignStats, Shard, merge, run_shard, statistics, write_shard};
+use std::sync::OnceLock;
 
-#[test]
-fn shards_merge_to_the_unsharded_campaign_and_runs_reproduce_alone() {
-    let s = tests::baseline();
-    let (seed, runs) = (2026, 8);
-    let whole = run_shard(&s, seed, runs, 0, 1, false).unwrap();
-    let dir = std::env::temp_dir().join(format!("lander-campaign-{}", std::process::id()));
+/// The small campaign: seed and runs.
+const SMALL: (u64, u64) = (2026, 8);
+
+/// The small campaign unsharded.
+fn small_campaign() -> &'static Shard {
+    static WHOLE: OnceLock<Shard> = OnceLock::new();
+    WHOLE.get_or_init(|| run_shard(&tests::baseline(), SMALL.0, SMALL.1, 0, 1, false).unwrap())
+}
+
+/// The small campaign's statistics, computed from all its runs in index order.
+fn small_campaign_stats() -> &'static CampaignStats {
+    static STATS: OnceLock<CampaignStats> = OnceLock::new();
+    STATS.get_or_init(|| {
+        let st = statistics(small_campaign().members.clone(), SMALL.0, SMALL.1).unwrap();
+        println!("{}", analysis::mc::stats_text(&st));
+        st
+    })
+}
+
+/// The small campaign in two shards.
+fn small_campaign_shards() -> &'static [Shard; 2] {
+    static SHARDS: OnceLock<[Shard; 2]> = OnceLock::new();
+    SHARDS.get_or_init(|| [0, 1].map(|i| run_shard(&tests::baseline(), SMALL.0, SMALL.1, i, 2, false).unwrap()))
+}
+
+/// A fresh directory for one test's shard files.
+fn shard_dir(test: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("lander-campaign-{}-{test}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    for i in 0..2 {
-        let shard = run_shard(&s, seed, runs, i, 2, false).unwrap();
-        write_shard(&dir, &shard, i, 2).unwrap();
+    dir
+}
+
+/// Shards merge to the unsharded campaign exactly, not approximately: the statistics are always
+/// computed from all runs in index order, and shards store exact values. Compared as bytes so
+/// that NaN entries (grid epochs past the reference's touchdown) compare equal to themselves.
+#[test]
+fn shards_merge_to_the_unsharded_campaign() {
+    let dir = shard_dir("merge");
+    for (i, shard) in small_campaign_shards().iter().enumerate() {
+        write_shard(&dir, shard, i as u64, 2).unwrap();
     }
     let merged = merge(std::slice::from_ref(&dir)).unwrap();
-    let direct = statistics(whole.members.clone(), seed, runs).unwrap();
-    // Exactly equal, not approximately: the statistics are always computed from all runs in
-    // index order, and shards store exact values. Compared as bytes so that NaN entries (grid
-    // epochs past the reference's touchdown) compare equal to themselves.
-    assert_eq!(postcard::to_stdvec(&merged).unwrap(), postcard::to_stdvec(&direct).unwrap());
-    // Campaign run 5 is `lander run --seed 2026 --run 5`.
-    let alone = harness::run::run_dispersed(&s, seed, 5, &mut |_| {}).unwrap();
-    assert_eq!(whole.members[5].summary, alone.summary);
-    // A missing shard is refused, not silently averaged.
-    std::fs::remove_file(dir.join("shard-1-of-2.bin")).unwrap();
-    assert!(merge(std::slice::from_ref(&dir)).unwrap_err().to_string().contains("campaign"));
     let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(postcard::to_stdvec(&merged).unwrap(), postcard::to_stdvec(small_campaign_stats()).unwrap());
+}
 
-    // Consistency of the filter on this small campaign: the average NEES of each block sits in
-    // its two-sided 95 % χ² band for N = 8 at most grid epochs, and so does each sensor's average
-    // NIS at its measurement epochs. With 8 runs the NEES band is wide ([1.5, 4.9]); 80 % of
-    // epochs is the bar here (a 95 % band misses 5 % of independent epochs; the grid's epochs are
-    // correlated, so one campaign's fraction scatters far more than that). The pooled mean NIS
-    // per degree of freedom is checked against its two-sided 99.9 % band: four checks at 95 %
-    // would fail one in five seeds by chance alone.
-    println!("{}", analysis::mc::stats_text(&direct));
+/// Campaign run 5 is `lander run --seed 2026 --run 5`: a run reproduces alone.
+#[test]
+fn a_campaign_run_reproduces_alone() {
+    let alone = harness::run::run_dispersed(&tests::baseline(), SMALL.0, 5, &mut |_| {}).unwrap();
+    assert_eq!(small_campaign().members[5].summary, alone.summary);
+}
+
+/// A missing shard is refused, not silently averaged.
+#[test]
+fn a_missing_shard_is_refused() {
+    let dir = shard_dir("missing");
+    write_shard(&dir, &small_campaign_shards()[0], 0, 2).unwrap();
+    let err = merge(std::slice::from_ref(&dir)).unwrap_err().to_string();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(err.contains("campaign"), "{err}");
+}
+
+/// Consistency of the filter on the small campaign: the average NEES of each block sits in its
+/// two-sided 95 % χ² band for N = 8 at most grid epochs. With 8 runs the band is wide
+/// ([1.5, 4.9]); 80 % of epochs is the bar here (a 95 % band misses 5 % of independent epochs;
+/// the grid's epochs are correlated, so one campaign's fraction scatters far more than that).
+#[test]
+fn nees_is_inside_its_band_at_most_epochs_of_a_small_campaign() {
+    let st = small_campaign_stats();
+    eprintln!("NEES fraction of epochs inside, per block: {:?}", st.nees_fraction_inside);
     for k in 0..3 {
-        assert!(direct.nees_fraction_inside[k] >= 0.8, "NEES block {k}: {:?}", direct.nees_fraction_inside);
+        assert!(st.nees_fraction_inside[k] >= 0.8, "NEES block {k}: {:?}", st.nees_fraction_inside);
     }
-    for n in &direct.nis {
+}
+
+/// Consistency of the filter on the small campaign: each sensor's average NIS sits in its
+/// two-sided 95 % χ² band at 80 % of its measurement epochs (as the NEES above), and its pooled
+/// mean per degree of freedom in its two-sided 99.9 % band: four checks at 95 % would fail one in
+/// five seeds by chance alone.
+#[test]
+fn nis_is_inside_its_band_for_every_sensor_of_a_small_campaign() {
+    for n in &small_campaign_stats().nis {
         if n.samples >= 20 {
             let dof: f64 = match n.sensor.as_str() {
                 "altimeter" => n.samples as f64,
                 _ => 3.0 * n.samples as f64,
             };
             let b = [analysis::mc::chi2_quantile(dof, -3.29) / dof, analysis::mc::chi2_quantile(dof, 3.29) / dof];
+            eprintln!(
+                "NIS {}: mean per dof {:.3} in {b:.3?}, epochs inside {:.3}",
+                n.sensor, n.mean_per_dof, n.epoch_fraction_inside
+            );
             assert!(
                 n.mean_per_dof >= b[0] && n.mean_per_dof <= b[1],
                 "NIS {}: {} outside {b:?}",
@@ -54,7 +108,12 @@ fn shards_merge_to_the_unsharded_campaign_and_runs_reproduce_alone() {
             assert!(n.epoch_fraction_inside >= 0.8, "NIS {}: epochs inside {}", n.sensor, n.epoch_fraction_inside);
         }
     }
-    assert_eq!(direct.landed, runs);
+}
+
+/// Every run of the small campaign lands.
+#[test]
+fn every_run_of_a_small_campaign_lands() {
+    assert_eq!(small_campaign_stats().landed, SMALL.1);
 }
 
 #[test]
@@ -66,6 +125,30 @@ fn chi_square_quantiles_are_accurate() {
     assert!((q(100.0, -1.96) / 74.222 - 1.0).abs() < 1e-3 && (q(100.0, 1.96) / 129.561 - 1.0).abs() < 1e-3);
 }
 
+/// The CI-sized campaign: 40 runs of seed 2027.
+fn ci_campaign_stats() -> &'static CampaignStats {
+    static STATS: OnceLock<CampaignStats> = OnceLock::new();
+    STATS.get_or_init(|| {
+        let (seed, runs) = (2027, 40);
+        let shard = run_shard(&sim::scenario::baseline(), seed, runs, 0, 1, false).unwrap();
+        let st = statistics(shard.members, seed, runs).unwrap();
+        eprintln!("{}", analysis::mc::stats_text(&st));
+        st
+    })
+}
+
+/// The NEES gate on the CI-sized campaign: each block's fraction of epochs inside its band,
+/// against the distribution of that fraction for a consistent filter with this campaign's
+/// correlation between epochs. A campaign with as few epochs inside in fewer than 0.1 % of
+/// consistent campaigns fails.
+#[test]
+fn ci_campaign_passes_the_nees_gate() {
+    for (b, g) in ci_campaign_stats().nees_gate.iter().enumerate() {
+        eprintln!("NEES block {b}: {g:?}");
+        assert!(g.p_as_few_inside >= 1e-3, "NEES block {b}: {g:?}");
+    }
+}
+
 /// A CI-sized campaign agrees with LinCov: every compared quantity (navigation errors at PDI and
 /// at the start of terminal descent (position, velocity, relative position, attitude), PDI time,
 /// touchdown position, velocity, relative navigation error and ΔV: 34 rows) has its Monte Carlo σ / LinCov σ inside the interval 40 runs allow.
@@ -74,20 +157,10 @@ fn chi_square_quantiles_are_accurate() {
 /// linearization (the filter's and the guidance's nonlinearity over kilometre-sized errors).
 #[test]
 fn ci_campaign_agrees_with_lincov() {
-    let s = sim::scenario::baseline();
-    let (seed, runs) = (2027, 40);
-    let shard = run_shard(&s, seed, runs, 0, 1, false).unwrap();
-    let st = statistics(shard.members, seed, runs).unwrap();
-    let l = covariance::run(&s, &covariance::Options::default()).unwrap();
-    let c = analysis::compare::compare(&l, &st, 3.09, 0.05);
+    // LinCov first: a test thread that starts on the campaign meanwhile runs it beside this one.
+    let l = covariance::run(&sim::scenario::baseline(), &covariance::Options::default()).unwrap();
+    let c = analysis::compare::compare(&l, ci_campaign_stats(), 3.09, 0.05);
     eprintln!("{}", analysis::compare::text(&c));
-    // The NEES gate: each block's fraction of epochs inside its band, against the distribution
-    // of that fraction for a consistent filter with this campaign's correlation between epochs.
-    // A campaign with as few epochs inside in fewer than 0.1 % of consistent campaigns fails.
-    eprintln!("{}", analysis::mc::stats_text(&st));
-    for (b, g) in st.nees_gate.iter().enumerate() {
-        assert!(g.p_as_few_inside >= 1e-3, "NEES block {b}: {g:?}");
-    }
     assert_eq!(c.rows.len(), 34);
     for r in &c.rows {
         assert!(
