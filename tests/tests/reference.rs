@@ -1,49 +1,110 @@
 //! The nominal powered descent: the flight software's guidance and steering flying the plant's
 //! truth dynamics with perfect navigation, checked against the thesis' section 8.1 profile
-//! (tolerances from the issue "Workspace foundation and the nominal powered descent").
+//! (tolerances from the issue "Workspace foundation and the nominal powered descent"). The
+//! baseline reference is flown once per test binary (`nominal`).
 
 use harness::closed_loop::{Trajectory, fly_reference, relative};
 use interfaces::msgs::Phase;
 use interfaces::scenario::{GuidanceLaw, PdiTrigger};
 use report::text::summarize;
 use sim::orbit::Elements;
+use std::sync::OnceLock;
 
 fn event<'a>(sum: &'a report::text::Summary, name: &str) -> &'a report::text::Event {
     sum.events.iter().find(|e| e.name == name).unwrap_or_else(|| panic!("no event {name}"))
 }
 
+/// The baseline reference and its summary.
+fn nominal() -> &'static (Trajectory, report::text::Summary) {
+    static NOMINAL: OnceLock<(Trajectory, report::text::Summary)> = OnceLock::new();
+    NOMINAL.get_or_init(|| {
+        let s = tests::baseline();
+        let traj = fly_reference(&s).unwrap();
+        let sum = summarize(&s, &traj);
+        println!("{}", report::text::event_table(&sum));
+        println!("{}", report::text::summary_text(&sum));
+        (traj, sum)
+    })
+}
+
+fn profile() -> &'static report::text::Summary {
+    &nominal().1
+}
+
+/// The reference lands.
 #[test]
-fn reference_reproduces_the_section_8_1_profile() {
-    let s = tests::baseline();
-    let traj = fly_reference(&s).unwrap();
-    let sum = summarize(&s, &traj);
-    println!("{}", report::text::event_table(&sum));
-    println!("{}", report::text::summary_text(&sum));
-    assert!(sum.landed);
-    let pdi = event(&sum, "PDI");
+fn reference_lands() {
+    assert!(profile().landed);
+}
+
+/// PDI (section 8.1): 500 km from the site (±500 m), at 22.65 km altitude (±1 km).
+#[test]
+fn reference_pdi_is_at_the_section_8_1_range_and_altitude() {
+    let pdi = event(profile(), "PDI");
+    eprintln!("PDI range {:.1} m, altitude {:.1} m", pdi.range_to_site_m, pdi.altitude_m);
     assert!((pdi.range_to_site_m - 500_000.0).abs() < 500.0, "PDI range {}", pdi.range_to_site_m);
     assert!((pdi.altitude_m - 22_650.0).abs() < 1_000.0, "PDI altitude {}", pdi.altitude_m);
-    let [braking, pitch_up, approach, terminal] = sum.phase_durations_s;
+}
+
+/// Phase durations (section 8.1): braking 540 ± 30 s, pitch-up 20 s and approach 50 s (both set
+/// by the design), terminal descent 30 s (±1 s: 30 m at 1 m/s).
+#[test]
+fn reference_phases_last_the_section_8_1_durations() {
+    let [braking, pitch_up, approach, terminal] = profile().phase_durations_s;
+    eprintln!("braking {braking:.2} s, pitch-up {pitch_up:.6} s, approach {approach:.6} s, terminal {terminal:.2} s");
     assert!((braking - 540.0).abs() <= 30.0, "braking {braking}");
     assert!((pitch_up - 20.0).abs() < 1e-6, "pitch-up {pitch_up}");
     assert!((approach - 50.0).abs() < 1e-6, "approach {approach}");
-    let eb = event(&sum, "end of braking");
-    let ep = event(&sum, "end of pitch-up");
-    let ea = event(&sum, "end of approach");
+    assert!((terminal - 30.0).abs() < 1.0, "terminal {terminal}");
+}
+
+/// The pitch-up (section 8.1) starts 412 ± 40 m above the site and 1,368 ± 50 m from it, and
+/// ends 136 ± 15 m above and 389 ± 30 m from it.
+#[test]
+fn reference_pitch_up_starts_and_ends_at_the_section_8_1_heights_and_ranges() {
+    let (eb, ep) = (event(profile(), "end of braking"), event(profile(), "end of pitch-up"));
+    eprintln!(
+        "pitch-up from {:.1} m high, {:.1} m away to {:.1} m high, {:.1} m away",
+        eb.height_above_site_m, eb.range_to_site_m, ep.height_above_site_m, ep.range_to_site_m
+    );
     assert!((eb.height_above_site_m - 412.0).abs() <= 40.0, "pitch-up start height {}", eb.height_above_site_m);
     assert!((ep.height_above_site_m - 136.0).abs() <= 15.0, "pitch-up end height {}", ep.height_above_site_m);
     assert!((eb.range_to_site_m - 1368.0).abs() <= 50.0, "pitch-up start range {}", eb.range_to_site_m);
     assert!((ep.range_to_site_m - 389.0).abs() <= 30.0, "pitch-up end range {}", ep.range_to_site_m);
-    // Glide slope: line-of-sight elevation from the approach-end point over the first 70 % of
-    // the approach (the last 30 % is the flare to the vertical that the 0.9 m/s final descent
-    // forces; see analysis::design).
-    assert!((sum.approach_glide_slope_deg - 15.0).abs() <= 1.0, "glide slope {}", sum.approach_glide_slope_deg);
+}
+
+/// The approach (section 8.1) flies a 15° ± 1° glide slope: the line-of-sight elevation from the
+/// approach-end point over the first 70 % of the approach (the last 30 % is the flare to the
+/// vertical that the 0.9 m/s final descent forces; see analysis::design).
+#[test]
+fn reference_approach_flies_the_section_8_1_glide_slope() {
+    let g = profile().approach_glide_slope_deg;
+    eprintln!("glide slope {g:.3}°");
+    assert!((g - 15.0).abs() <= 1.0, "glide slope {g}");
+}
+
+/// The approach ends (section 8.1) 30 ± 3 m above the site, nearly hovering (horizontal speed
+/// under 0.5 m/s) and descending at 0.8 to 1.0 m/s.
+#[test]
+fn reference_approach_ends_30_m_above_the_site_descending_slowly() {
+    let ea = event(profile(), "end of approach");
+    eprintln!(
+        "approach end: {:.2} m high, horizontal {:.3} m/s, vertical {:.3} m/s",
+        ea.height_above_site_m, ea.horizontal_speed_m_s, ea.vertical_velocity_m_s
+    );
     assert!((ea.height_above_site_m - 30.0).abs() <= 3.0, "approach end height {}", ea.height_above_site_m);
     assert!(ea.horizontal_speed_m_s < 0.5, "approach end horizontal speed {}", ea.horizontal_speed_m_s);
     assert!((0.8..=1.0).contains(&-ea.vertical_velocity_m_s), "approach end descent {}", ea.vertical_velocity_m_s);
-    // Terminal descent: 30 s at 1.00 ± 0.05 m/s (mean rate over the phase, and the rate at
-    // touchdown); the duration follows from 30 m at 1 m/s.
-    assert!((terminal - 30.0).abs() < 1.0, "terminal {terminal}");
+}
+
+/// Terminal descent: at 1.00 ± 0.05 m/s, the mean rate over the phase and the rate at touchdown.
+#[test]
+fn reference_terminal_descent_is_at_one_metre_per_second() {
+    let sum = profile();
+    eprintln!(
+        "terminal mean descent rate {:.4} m/s, touchdown velocity {:?} m/s",
+        sum.terminal_mean_descent_rate_m_s, sum.touchdown_velocity_lf_m_s
+    );
     assert!(
         (sum.terminal_mean_descent_rate_m_s - 1.0).abs() <= 0.05,
         "terminal rate {}",
@@ -54,12 +115,38 @@ fn reference_reproduces_the_section_8_1_profile() {
         "touchdown rate {:?}",
         sum.touchdown_velocity_lf_m_s
     );
-    assert!(sum.touchdown_miss_m < 1.0, "touchdown miss {}", sum.touchdown_miss_m);
-    assert!((sum.dv_total_m_s - 1934.4).abs() <= 60.0, "dV {}", sum.dv_total_m_s);
-    assert!(sum.thrust_accel_min_powered_m_s2 > 0.0, "thrust went to {}", sum.thrust_accel_min_powered_m_s2);
-    // The descent descends: from PDI to touchdown the altitude never climbs back by more than
-    // 0.1 m above its running minimum (a polynomial braking path flown from the orbit tangent can
-    // climb kilometres over the curving surface; the design rules that out).
+}
+
+/// The reference touches down within a metre of the site.
+#[test]
+fn reference_touches_down_on_the_site() {
+    let miss = profile().touchdown_miss_m;
+    eprintln!("touchdown miss {miss:.4} m");
+    assert!(miss < 1.0, "touchdown miss {miss}");
+}
+
+/// The powered descent's ΔV is section 8.1's 1,934.4 m/s (±60 m/s).
+#[test]
+fn reference_delta_v_is_section_8_1s() {
+    let dv = profile().dv_total_m_s;
+    eprintln!("ΔV {dv:.2} m/s");
+    assert!((dv - 1934.4).abs() <= 60.0, "dV {dv}");
+}
+
+/// The engine never throttles to zero in powered flight.
+#[test]
+fn reference_thrust_stays_positive_in_powered_flight() {
+    let a = profile().thrust_accel_min_powered_m_s2;
+    eprintln!("least powered thrust acceleration {a:.4} m/s²");
+    assert!(a > 0.0, "thrust went to {a}");
+}
+
+/// The descent descends: from PDI to touchdown the altitude never climbs back by more than 0.1 m
+/// above its running minimum (a polynomial braking path flown from the orbit tangent can climb
+/// kilometres over the curving surface; the design rules that out).
+#[test]
+fn reference_altitude_never_climbs_after_pdi() {
+    let traj = &nominal().0;
     let i_pdi = traj.phase_start[Phase::Braking as usize].unwrap();
     let mut lowest = f64::INFINITY;
     for smp in &traj.samples[i_pdi..] {
@@ -72,7 +159,7 @@ fn reference_reproduces_the_section_8_1_profile() {
 #[test]
 fn coast_arc_agrees_with_kepler_to_a_metre() {
     let s = tests::baseline();
-    let traj = fly_reference(&s).unwrap();
+    let traj = &nominal().0;
     let el = Elements::from_config(&s.orbit);
     let nu0 = s.orbit.start_true_anomaly_deg.to_radians();
     let i_pdi = traj.phase_start[Phase::Braking as usize].unwrap();
@@ -103,11 +190,10 @@ fn bits(traj: &Trajectory) -> Vec<u64> {
 
 #[test]
 fn reference_is_bit_for_bit_reproducible() {
-    let s = tests::baseline();
-    let a = fly_reference(&s).unwrap();
-    let b = fly_reference(&s).unwrap();
+    // A second flight of the same scenario, against the shared one.
+    let (a, b) = (&nominal().0, fly_reference(&tests::baseline()).unwrap());
     assert_eq!(a.samples.len(), b.samples.len());
-    assert!(bits(&a) == bits(&b), "two runs of the same scenario differ");
+    assert!(bits(a) == bits(&b), "two runs of the same scenario differ");
 }
 
 #[test]
@@ -116,7 +202,7 @@ fn pd_guidance_about_the_onboard_reference_flies_the_same_descent() {
     // should stay on it: what remains is interpolation and the 10 Hz guidance hold, well under a
     // metre at every phase switch and at touchdown.
     let s = tests::baseline();
-    let nominal = fly_reference(&s).unwrap();
+    let nominal = &nominal().0;
     let mut pd = s.clone();
     for p in [&mut pd.guidance.braking, &mut pd.guidance.pitch_up, &mut pd.guidance.approach] {
         p.law = GuidanceLaw::Pd;
@@ -150,7 +236,7 @@ fn linear_braking_law_is_selectable_and_lands() {
 #[test]
 fn every_trigger_fires_at_its_own_range_or_time() {
     let base = tests::baseline();
-    let nominal = fly_reference(&base).unwrap();
+    let nominal = &nominal().0;
     let i_pdi = nominal.phase_start[Phase::Braking as usize].unwrap();
     let pdi = nominal.samples[i_pdi];
     let (r, site) = (pdi.x.r_mci, pdi.r_site_mci);
