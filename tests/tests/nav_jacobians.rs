@@ -3,7 +3,7 @@
 //! Jacobian against its prediction, and the gyro correction against e⁻¹.
 
 use fsw::nav::{
-    ErrVec, Estimate, ImuData, MarkovModel, N, NC, NP, altimeter_model, frame_transition, idx, propagate_state,
+    ErrVec, Estimate, ImuData, MarkovModel, N, NC, altimeter_model, frame_transition, idx, propagate_state,
     star_tracker_model, trn_model, velocimeter_model,
 };
 use interfaces::Vec3;
@@ -201,10 +201,10 @@ fn velocimeter_jacobian_matches_central_differences() {
     check_h("velocimeter", &x0, &p.h, &f, 1e-6);
 }
 
+/// The correction's partials ∂e⁻¹/∂ξ̂ at a non-zero estimate (used for the accelerometer
+/// coupling and the gyro correction) against central differences.
 #[test]
 fn correction_partials_match_central_differences() {
-    // ∂e⁻¹/∂ξ̂ at a non-zero estimate (used for the accelerometer coupling and the gyro
-    // correction), and at ξ̂ = 0 it is −E_ξ (Eq. 3.60).
     let z = Vec3::new(3.0, 0.4, -0.2);
     let xi = ErrorParams {
         scale: Vec3::new(2e-4, -1e-4, 3e-4),
@@ -223,9 +223,16 @@ fn correction_partials_match_central_differences() {
         };
         let fd = (remove_errors(&z, &mk(1.0)) - remove_errors(&z, &mk(-1.0))) / (2.0 * h);
         // e⁻¹ is bilinear in (s, ε): central differences are exact up to round-off ~1e-10.
-        assert!((fd - j.column(k)).norm() < 1e-9, "column {k}");
+        let diff = (fd - j.column(k)).norm();
+        eprintln!("column {k}: |fd − analytic| {diff:.2e}");
+        assert!(diff < 1e-9, "column {k}");
     }
+}
+
+/// At ξ̂ = 0 the correction's partials are −E_ξ (Eq. 3.60).
+#[test]
+fn correction_partials_at_zero_are_minus_e_xi() {
+    let z = Vec3::new(3.0, 0.4, -0.2);
     let j0 = interfaces::errmodel::remove_errors_xi(&z, &ErrorParams::ZERO);
     assert!((j0 + e_xi(&z)).abs().max() < 1e-15);
-    let _ = NP;
 }

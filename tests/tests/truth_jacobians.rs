@@ -104,14 +104,21 @@ fn steps(j: usize) -> (f64, f64) {
     }
 }
 
+/// The linearizing step advances the state exactly like `rk4_step`.
+#[test]
+fn linearizing_step_advances_exactly_like_rk4() {
+    let (x0, u0) = (state(), inputs());
+    let (next, _) = rk4_step_with_jacobian(&vehicle(), &x0, &u0, 0.02);
+    assert_eq!(next, rk4_step(&vehicle(), &x0, &u0, 0.02), "the linearizing step must advance exactly like rk4_step");
+}
+
 #[test]
 fn plant_frame_jacobian_matches_central_differences_of_rk4() {
     let veh = vehicle();
     let (x0, u0) = (state(), inputs());
     let dt = 0.02;
-    let (next, jac) = rk4_step_with_jacobian(&veh, &x0, &u0, dt);
+    let (_, jac) = rk4_step_with_jacobian(&veh, &x0, &u0, dt);
     let base = rk4_step(&veh, &x0, &u0, dt);
-    assert_eq!(next, base, "the linearizing step must advance exactly like rk4_step");
     let mut worst: f64 = 0.0;
     for j in 0..col::N {
         let (small, large) = steps(j);
