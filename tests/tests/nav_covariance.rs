@@ -84,6 +84,7 @@ fn interval_transition_equals_the_dense_product_of_the_frames() {
     for j in 0..NP {
         worst = worst.max((d[j] - total[(NC + j, NC + j)]).abs());
     }
+    eprintln!("largest difference {:.2e} of the largest entry", worst / scale);
     assert!(worst <= 1e-12 * scale, "largest difference {worst:e} of {scale:e}");
     // And the structure is real: the zero blocks are zero in the dense product too.
     for c in 0..NC {
@@ -134,31 +135,39 @@ fn parameter_noise_over_the_interval_equals_the_per_frame_recursion() {
     assert!(checked > 40, "only {checked} parameters carry process noise");
 }
 
+/// The filter's measurement update of `covariance(seed)` with a star-tracker-like H (attitude
+/// and alignment columns only: `sparse`) or a dense one; returns the prior, H, R and the updated
+/// covariance.
+fn updated(seed: u64, sparse: bool) -> (Cov, SMatrix<f64, 3, N>, SMatrix<f64, 3, 3>, Cov) {
+    let p0 = covariance(seed);
+    let mut f = Filter::new(estimate(), p0, &spec(), 0.02);
+    let h = SMatrix::<f64, 3, N>::from_fn(|r, c| {
+        if sparse {
+            if c == idx::ATT + r || c == idx::STAR + r {
+                1.0
+            } else if c == idx::ATT + (r + 1) % 3 {
+                0.3
+            } else {
+                0.0
+            }
+        } else {
+            ((r * N + c) as f64 * 0.37).sin()
+        }
+    });
+    let r = SMatrix::<f64, 3, 3>::new(0.5, 0.1, 0.0, 0.1, 0.4, 0.05, 0.0, 0.05, 0.6);
+    let y = nalgebra::SVector::<f64, 3>::new(0.1, -0.2, 0.05);
+    let out = f.update(&y, &h, &r, f64::INFINITY);
+    assert!(out.accepted);
+    (p0, h, r, *f.covariance())
+}
+
+/// The two updates checked: a star-tracker-like H (seed 3) and a dense one (seed 4).
+const UPDATES: [(u64, bool); 2] = [(3, true), (4, false)];
+
 #[test]
 fn measurement_update_equals_the_textbook_joseph_form() {
-    let s = spec();
-    for (seed, sparse) in [(3, true), (4, false)] {
-        let p0 = covariance(seed);
-        let mut f = Filter::new(estimate(), p0, &s, 0.02);
-        // A star-tracker-like H (attitude and alignment columns only) and a dense one.
-        let h = SMatrix::<f64, 3, N>::from_fn(|r, c| {
-            if sparse {
-                if c == idx::ATT + r || c == idx::STAR + r {
-                    1.0
-                } else if c == idx::ATT + (r + 1) % 3 {
-                    0.3
-                } else {
-                    0.0
-                }
-            } else {
-                ((r * N + c) as f64 * 0.37).sin()
-            }
-        });
-        let r = SMatrix::<f64, 3, 3>::new(0.5, 0.1, 0.0, 0.1, 0.4, 0.05, 0.0, 0.05, 0.6);
-        let y = nalgebra::SVector::<f64, 3>::new(0.1, -0.2, 0.05);
-        let out = f.update(&y, &h, &r, f64::INFINITY);
-        assert!(out.accepted);
-        let p = f.covariance();
+    for (seed, sparse) in UPDATES {
+        let (p0, h, r, p) = updated(seed, sparse);
         // Reference: K = P Hᵀ (H P Hᵀ + R)⁻¹, (I − KH) P (I − KH)ᵀ + K R Kᵀ, densely.
         let sm = h * p0 * h.transpose() + r;
         let k = p0 * h.transpose() * sm.try_inverse().unwrap();
@@ -166,9 +175,23 @@ fn measurement_update_equals_the_textbook_joseph_form() {
         let reference = ikh * p0 * ikh.transpose() + k * r * k.transpose();
         // Two evaluations of the same O(n² m) expression: 1e-12 of the largest entry.
         let diff = (p - reference).abs().max();
+        eprintln!("sparse {sparse}: largest difference {:.2e} of the largest entry", diff / p0.abs().max());
         assert!(diff <= 1e-12 * p0.abs().max(), "sparse {sparse}: {diff:e}");
-        assert_eq!(*p, p.transpose(), "the update is symmetric by construction");
-        assert!(check_covariance(p).is_ok());
+    }
+}
+
+#[test]
+fn measurement_update_is_exactly_symmetric() {
+    for (seed, sparse) in UPDATES {
+        let p = updated(seed, sparse).3;
+        assert_eq!(p, p.transpose(), "sparse {sparse}: the update is symmetric by construction");
+    }
+}
+
+#[test]
+fn measurement_update_leaves_a_valid_covariance() {
+    for (seed, sparse) in UPDATES {
+        assert!(check_covariance(&updated(seed, sparse).3).is_ok(), "sparse {sparse}");
     }
 }
 
@@ -246,12 +269,11 @@ fn covariance_check_on_the_correlated_states_equals_the_dense_criterion() {
     assert_eq!((pd, not_pd), (30, 30));
 }
 
-#[test]
-fn covariance_propagation_equals_the_dense_transition_and_noise() {
-    // With the white noises off, the epoch's propagation is P' = Φ P Φᵀ + Q with only the Markov
-    // parameters' noise: Q_pp = σ² (1 − Π d²), reaching the core through the coupling as
-    // Q_cp = ½ B q and Q_cc = ⅓ B q Bᵀ. The reference evaluates that densely from the
-    // accumulated Φ.
+/// An epoch's covariance propagation with the white noises off, after 50 frames from
+/// `covariance(6)`: the propagated covariance, and the dense reference `Φ P Φᵀ + Q` with only the
+/// Markov parameters' noise, `Q_pp = σ² (1 − Π d²)`, reaching the core through the coupling as
+/// `Q_cp = ½ B q` and `Q_cc = ⅓ B q Bᵀ`, evaluated densely from the accumulated Φ.
+fn propagated_without_white_noise() -> (Cov, DMatrix<f64>) {
     let mut s = spec();
     s.gyro.noise = 0.0;
     s.accel.noise = 0.0;
@@ -299,7 +321,12 @@ fn covariance_propagation_equals_the_dense_transition_and_noise() {
     let p_dense = DMatrix::<f64>::from_column_slice(N, N, p_start.as_slice());
     let reference = &phi * &p_dense * phi.transpose() + q;
     f.propagate_covariance();
-    let p = f.covariance();
+    (*f.covariance(), reference)
+}
+
+#[test]
+fn covariance_propagation_equals_the_dense_transition_and_noise() {
+    let (p, reference) = propagated_without_white_noise();
     // Structured against dense products of the same matrices: 1e-12 of the largest entry.
     let mut worst: f64 = 0.0;
     for r in 0..N {
@@ -308,8 +335,14 @@ fn covariance_propagation_equals_the_dense_transition_and_noise() {
         }
     }
     let scale = reference.abs().max();
+    eprintln!("largest difference {:.2e} of the largest entry", worst / scale);
     assert!(worst <= 1e-12 * scale, "largest difference {worst:e} of {scale:e}");
-    // (No positive-definiteness check here: without gyro noise the rate rows are an exact linear
-    // function of the gyro rows, so this P is singular by construction.)
-    assert_eq!(*p, p.transpose());
+}
+
+/// (No positive-definiteness check here: without gyro noise the rate rows are an exact linear
+/// function of the gyro rows, so this P is singular by construction.)
+#[test]
+fn covariance_propagation_is_exactly_symmetric() {
+    let p = propagated_without_white_noise().0;
+    assert_eq!(p, p.transpose());
 }
