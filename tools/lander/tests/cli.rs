@@ -1,6 +1,7 @@
 //! The `lander` command line as a user runs it.
 
 use std::process::Command;
+use std::sync::OnceLock;
 
 fn lander(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_lander")).args(args).output().expect("run lander");
@@ -42,22 +43,39 @@ fn bad_scenario_is_refused_with_file_field_value_and_range() {
     );
 }
 
+/// One `lander reference --json --csv FILE`: its exit code, stdout, stderr and the CSV file's text.
+fn reference_json_and_csv() -> &'static (i32, String, String, String) {
+    static OUT: OnceLock<(i32, String, String, String)> = OnceLock::new();
+    OUT.get_or_init(|| {
+        let csv = tmp("ref.csv");
+        let (code, out, err) = lander(&["reference", "--json", "--csv", csv.to_str().unwrap()]);
+        let text = std::fs::read_to_string(&csv).unwrap_or_default();
+        (code, out, err, text)
+    })
+}
+
 #[test]
-fn reference_json_and_csv() {
-    let csv = tmp("ref.csv");
-    let (code, out, err) = lander(&["reference", "--json", "--csv", csv.to_str().unwrap()]);
-    assert_eq!(code, 0, "{err}");
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+fn reference_json_names_every_event_and_lands() {
+    let (code, out, err, _) = reference_json_and_csv();
+    assert_eq!(*code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out).unwrap();
     let names: Vec<&str> = v["events"].as_array().unwrap().iter().map(|e| e["name"].as_str().unwrap()).collect();
     assert_eq!(names, ["start", "PDI", "end of braking", "end of pitch-up", "end of approach", "touchdown"]);
     assert!(v["landed"].as_bool().unwrap());
-    let text = std::fs::read_to_string(&csv).unwrap();
+}
+
+/// One CSV row per 20 ms frame from the epoch to touchdown (~3969 s), every row with the
+/// header's columns.
+#[test]
+fn reference_csv_has_a_row_per_frame() {
+    let (code, _, err, text) = reference_json_and_csv();
+    assert_eq!(*code, 0, "{err}");
     let mut lines = text.lines();
     let header = lines.next().unwrap();
     let cols = header.split(',').count();
     assert!(header.starts_with("t_s,phase,"));
     let rows: Vec<&str> = lines.collect();
-    // One row per 20 ms frame from the epoch to touchdown (~3969 s).
+    eprintln!("{} rows of {cols} columns", rows.len());
     assert!(rows.len() > 190_000, "{} rows", rows.len());
     assert!(rows.iter().all(|r| r.split(',').count() == cols));
 }
