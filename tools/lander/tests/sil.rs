@@ -9,6 +9,9 @@
 //! decodes with the `mcap` crate's own reader (every channel, schema and message); `lander
 //! replay` reproduces every command; each fault (plant, host or recorder killed; malformed or
 //! non-finite messages) is noticed, reported and handled. Every child run has a watchdog.
+//!
+//! A SIL run that several tests read is started once per test binary (a `OnceLock` helper beside
+//! its tests); each test checks one property of it.
 
 use harness::run::{DIGEST_START, RunSummary, digest_command, run_dispersed, run_dispersed_observed};
 use interfaces::msgs::ActuatorCmd;
@@ -18,12 +21,13 @@ use sil::supervisor::truth_bits;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 const LANDER: &str = env!("CARGO_BIN_EXE_lander");
 
 /// Longest any one `lander` invocation may take before the test kills it and fails: a hang
-/// guard, not a speed requirement (a full recorded run takes about 10 s on 2 cores).
+/// guard, not a speed requirement (a full recorded run takes a small fraction of it).
 const WATCHDOG: Duration = Duration::from_secs(300);
 
 fn tmp(name: &str) -> PathBuf {
@@ -72,7 +76,7 @@ fn sil(args: &[&str]) -> (i32, Value) {
     sil_unlocked(args)
 }
 
-/// Runs without the pre-flight LinCov (7 s each) unless `args` holds the marker `+lincov` (or
+/// Runs without the pre-flight LinCov (a whole LinCov run each) unless `args` holds the marker `+lincov` (or
 /// supplies an envelope file).
 fn sil_unlocked(args: &[&str]) -> (i32, Value) {
     let mut all = vec!["sil", "--json"];
@@ -149,7 +153,9 @@ fn decode_recording(path: &Path) -> Decoded {
     d
 }
 
-fn check_recording(d: &Decoded, frames: u64, in_process_cmds: &[ActuatorCmd]) {
+/// The recording has every channel with the schemas Foxglove recognizes, each at its rate, with
+/// Foxglove's fields where Foxglove looks for them.
+fn check_recording(d: &Decoded, frames: u64) {
     // Every channel, with the schema names Foxglove recognizes and JSON Schema encoding.
     for c in rec::channels() {
         let (schema, schema_enc, enc) = d.schemas.get(c.topic).unwrap_or_else(|| panic!("channel {} missing", c.topic));
@@ -215,40 +221,73 @@ fn check_recording(d: &Decoded, frames: u64, in_process_cmds: &[ActuatorCmd]) {
     for k in ["error", "filter_plus_3sigma", "filter_minus_3sigma"] {
         assert!(nav[k]["pos_m"]["up"].is_f64(), "{k}: {nav}");
     }
-    // Every recorded command equals the in-process command of that frame, bit for bit.
-    assert_eq!(d.commands.len(), in_process_cmds.len());
-    for ((k, c), want) in d.commands.iter().zip(in_process_cmds) {
-        assert_eq!(cmd_bits(c), cmd_bits(want), "command of frame {k}");
-    }
-    assert!(d.commands.iter().enumerate().all(|(i, (k, _))| *k as usize == i), "commands out of order");
 }
 
+/// Two SIL runs at once (seed 1 recorded, with the pre-flight LinCov envelope; seed 2) and the
+/// same seeds run in process (seed 1's commands kept).
+struct TwoRuns {
+    record: PathBuf,
+    a: (i32, Value),
+    b: (i32, Value),
+    cmds1: Vec<ActuatorCmd>,
+    r1: harness::run::RunResult,
+    r2: harness::run::RunResult,
+}
+
+fn two_runs() -> &'static TwoRuns {
+    static RUNS: OnceLock<TwoRuns> = OnceLock::new();
+    RUNS.get_or_init(|| {
+        let s = sim::scenario::baseline();
+        let record = tmp("seed1.mcap");
+        let record_s = record.to_str().unwrap().to_owned();
+        let a = std::thread::spawn(move || sil(&["--seed", "1", "--record", &record_s, "+lincov"]));
+        let b = std::thread::spawn(|| sil(&["--seed", "2"]));
+        let mut cmds1 = Vec::new();
+        let r1 = run_dispersed_observed(&s, 1, 0, &mut |_| {}, &mut |_, c| cmds1.push(*c)).unwrap();
+        let r2 = run_dispersed(&s, 2, 0, &mut |_| {}).unwrap();
+        let (a, b) = (a.join().unwrap(), b.join().unwrap());
+        for (_, v) in [&a, &b] {
+            println!(
+                "seed {}: {:.2} s wall for {:.1} s flight ({:.0}x), IPC round trip median {} us p99 {} us",
+                v["seed"],
+                v["wall_s"].as_f64().unwrap(),
+                v["flight_s"].as_f64().unwrap(),
+                v["speedup"].as_f64().unwrap(),
+                v["ipc_round_trip"]["median_us"],
+                v["ipc_round_trip"]["p99_us"]
+            );
+        }
+        TwoRuns { record, a, b, cmds1, r1, r2 }
+    })
+}
+
+impl TwoRuns {
+    /// Each SIL run with its exit code and the in-process run of its seed.
+    fn each(&self) -> [(i32, &Value, &harness::run::RunResult); 2] {
+        [(self.a.0, &self.a.1, &self.r1), (self.b.0, &self.b.1, &self.r2)]
+    }
+}
+
+/// Two SIL runs at once do not interfere: each has its own domain.
 #[test]
-fn two_sil_runs_at_once_land_bit_identical_to_in_process_and_the_recording_replays() {
-    let s = sim::scenario::baseline();
-    let record = tmp("seed1.mcap");
-    let record_s = record.to_str().unwrap().to_owned();
-    let a = std::thread::spawn(move || sil(&["--seed", "1", "--record", &record_s, "+lincov"]));
-    let b = std::thread::spawn(|| sil(&["--seed", "2"]));
-    let mut cmds1 = Vec::new();
-    let r1 = run_dispersed_observed(&s, 1, 0, &mut |_| {}, &mut |_, c| cmds1.push(*c)).unwrap();
-    let r2 = run_dispersed(&s, 2, 0, &mut |_| {}).unwrap();
-    let (code_a, va) = a.join().unwrap();
-    let (code_b, vb) = b.join().unwrap();
-    assert_ne!(va["domain"], vb["domain"], "two runs shared a domain");
-    // The truth topic is read by the checker and the recorder, never by the host.
-    assert_eq!(va["truth_readers"], serde_json::json!(["checker", "recorder"]));
-    assert_eq!(vb["truth_readers"], serde_json::json!(["checker"]));
-    for (code, v, r) in [(code_a, &va, &r1), (code_b, &vb, &r2)] {
-        println!(
-            "seed {}: {:.2} s wall for {:.1} s flight ({:.0}x), IPC round trip median {} us p99 {} us",
-            v["seed"],
-            v["wall_s"].as_f64().unwrap(),
-            v["flight_s"].as_f64().unwrap(),
-            v["speedup"].as_f64().unwrap(),
-            v["ipc_round_trip"]["median_us"],
-            v["ipc_round_trip"]["p99_us"]
-        );
+fn two_sil_runs_at_once_have_their_own_domains() {
+    let t = two_runs();
+    assert_ne!(t.a.1["domain"], t.b.1["domain"], "two runs shared a domain");
+}
+
+/// The truth topic is read by the checker and the recorder, never by the host.
+#[test]
+fn the_truth_topic_is_read_by_the_checker_and_the_recorder_only() {
+    let t = two_runs();
+    assert_eq!(t.a.1["truth_readers"], serde_json::json!(["checker", "recorder"]));
+    assert_eq!(t.b.1["truth_readers"], serde_json::json!(["checker"]));
+}
+
+/// A SIL run lands and reproduces the in-process run of the same seed bit for bit: summary,
+/// every command (their digest), final truth, frames.
+#[test]
+fn sil_runs_land_bit_identical_to_in_process() {
+    for (code, v, r) in two_runs().each() {
         assert_eq!(code, 0, "{v}");
         assert_eq!(v["end"], "touchdown");
         let summary: RunSummary = serde_json::from_value(v["summary"].clone()).unwrap();
@@ -258,40 +297,82 @@ fn two_sil_runs_at_once_land_bit_identical_to_in_process_and_the_recording_repla
         let bits: Vec<u64> = serde_json::from_value(v["final_truth_bits"].clone()).unwrap();
         assert_eq!(bits, truth_bits(&r.final_truth), "final truth differs");
         assert_eq!(v["frames_checked"].as_u64().unwrap(), r.frames);
-        // The baseline filter is consistent: the live check passes, against the filter's own 3σ
-        // and (seed 1) against the envelope LinCov computed before the flight.
+    }
+}
+
+/// The baseline filter is consistent: the live check passes, against the filter's own 3σ and
+/// (seed 1) against the envelope LinCov computed before the flight.
+#[test]
+fn the_live_check_passes_on_the_baseline() {
+    for (_, v, _) in two_runs().each() {
         assert_eq!(v["check"]["pass"], true, "{}", v["check"]);
         if v["seed"] == 1 {
             assert_eq!(v["check"]["lincov"]["pass"], true, "{}", v["check"]);
         } else {
             assert!(v["check"]["lincov"].is_null());
         }
+    }
+}
+
+/// No frame of a SIL run is out of sequence or refused, and every frame's IPC round trip is
+/// measured.
+#[test]
+fn sil_runs_lose_and_refuse_no_frame() {
+    for (_, v, r) in two_runs().each() {
         assert_eq!(v["plant"]["out_of_sequence"], 0);
         assert_eq!(v["fsw"]["frames_refused"], 0);
         assert!(v["ipc_round_trip"]["samples"].as_u64().unwrap() == r.frames);
     }
-    assert_eq!(va["recorder"]["frames"].as_u64().unwrap(), r1.frames);
-    assert_eq!(va["recorder"]["incomplete"], 0);
-    let d = decode_recording(&record);
-    check_recording(&d, r1.frames, &cmds1);
-    let digest = cmds1.iter().fold(DIGEST_START, digest_command);
-    assert_eq!(digest, r1.commands_digest);
+}
 
-    let (code, out) = lander(&["replay", record.to_str().unwrap(), "--json"]);
+/// The recorder takes every frame and closes a complete file that the `mcap` crate's own reader
+/// decodes: every channel, schema and message (`check_recording`).
+#[test]
+fn the_recording_is_complete_and_decodes_with_the_mcap_reader() {
+    let t = two_runs();
+    assert_eq!(t.a.1["recorder"]["frames"].as_u64().unwrap(), t.r1.frames);
+    assert_eq!(t.a.1["recorder"]["incomplete"], 0);
+    check_recording(&decode_recording(&t.record), t.r1.frames);
+}
+
+/// Every recorded command equals the in-process command of that frame, bit for bit, in order.
+#[test]
+fn the_recording_holds_every_command_bit_identical_to_in_process() {
+    let t = two_runs();
+    // The commands kept in process are the ones the in-process run digested.
+    assert_eq!(t.cmds1.iter().fold(DIGEST_START, digest_command), t.r1.commands_digest);
+    let d = decode_recording(&t.record);
+    assert_eq!(d.commands.len(), t.cmds1.len());
+    for ((k, c), want) in d.commands.iter().zip(&t.cmds1) {
+        assert_eq!(cmd_bits(c), cmd_bits(want), "command of frame {k}");
+    }
+    assert!(d.commands.iter().enumerate().all(|(i, (k, _))| *k as usize == i), "commands out of order");
+}
+
+/// `lander replay` reproduces every recorded command.
+#[test]
+fn replay_reproduces_every_recorded_command() {
+    let t = two_runs();
+    let (code, out) = lander(&["replay", t.record.to_str().unwrap(), "--json"]);
     assert_eq!(code, 0, "{out}");
     let rp: Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(rp["commands"].as_u64().unwrap() as usize, cmds1.len());
+    assert_eq!(rp["commands"].as_u64().unwrap() as usize, t.cmds1.len());
     assert_eq!(rp["identical"], rp["commands"]);
     assert!(rp["first_mismatch"].is_null());
-    assert_eq!(rp["commands_digest"].as_str().unwrap(), format!("{:016x}", r1.commands_digest));
+    assert_eq!(rp["commands_digest"].as_str().unwrap(), format!("{:016x}", t.r1.commands_digest));
+}
 
+/// `lander report` reads the recording whole and plots its curves.
+#[test]
+fn report_reads_the_recording_and_plots_its_curves() {
+    let t = two_runs();
     let plots = tmp("plots");
-    let (code, out) = lander(&["report", record.to_str().unwrap(), "--plots", plots.to_str().unwrap(), "--json"]);
+    let (code, out) = lander(&["report", t.record.to_str().unwrap(), "--plots", plots.to_str().unwrap(), "--json"]);
     assert_eq!(code, 0);
     let rr: Value = serde_json::from_str(&out).unwrap();
     assert_eq!(rr["complete"], true);
     assert_eq!(rr["summary"]["landed"], true);
-    assert_eq!(rr["messages"]["/sil/sensor_frame"].as_u64().unwrap() as usize, cmds1.len());
+    assert_eq!(rr["messages"]["/sil/sensor_frame"].as_u64().unwrap() as usize, t.cmds1.len());
     for f in ["nav_error_position_up.svg", "nav_error_attitude_z.svg", "delta_v.svg", "thrust.svg"] {
         let text = std::fs::read_to_string(plots.join(f)).unwrap();
         assert!(text.contains("<svg") && text.contains("polyline"), "{f} has no curve");
@@ -324,30 +405,54 @@ fn an_envelope_that_is_too_tight_fails_the_check_and_the_exit_code() {
     assert!(l["min_fraction_inside"].as_f64().unwrap() < 0.01, "{l}");
 }
 
+/// Seed 4, recorded, the plant killed when the checker has seen frame 3000.
+fn plant_killed() -> &'static (PathBuf, i32, Value) {
+    static RUN: OnceLock<(PathBuf, i32, Value)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let record = tmp("kill-plant.mcap");
+        let (code, v) = sil(&[
+            "--seed",
+            "4",
+            "--frames",
+            "40000",
+            "--fault",
+            "kill-plant@3000",
+            "--record",
+            record.to_str().unwrap(),
+        ]);
+        (record, code, v)
+    })
+}
+
 #[test]
 fn killing_the_plant_is_noticed_by_the_host_within_a_second() {
-    let record = tmp("kill-plant.mcap");
-    let (code, v) =
-        sil(&["--seed", "4", "--frames", "40000", "--fault", "kill-plant@3000", "--record", record.to_str().unwrap()]);
-    assert_eq!(code, 2, "{v}");
+    let (_, code, v) = plant_killed();
+    assert_eq!(*code, 2, "{v}");
     assert!(v["end"].is_null() && v["summary"].is_null());
-    let plant = process(&v, "plant");
+    let plant = process(v, "plant");
     assert_eq!(plant["signal"], 9);
     assert_eq!(plant["killed_by_fault"], true);
     // The host exits by itself (code 3: plant lost), having noticed within 1 s of the last frame.
-    let fsw = process(&v, "fsw");
+    let fsw = process(v, "fsw");
     assert_eq!(fsw["exit_code"], 3, "{fsw}");
     let after = v["fsw"]["plant_lost_after_ms"].as_f64().unwrap();
+    eprintln!("host noticed after {after} ms");
     assert!(after < 1000.0, "host noticed after {after} ms");
     assert!(v["fsw"]["end"].as_str().unwrap().contains("plant process died"));
-    // The recorder closes the file; it is complete and ends where the run stopped.
-    assert_eq!(process(&v, "recorder")["exit_code"], 3);
-    let d = decode_recording(&record);
-    // The kill came when the checker had seen frame 3000; the plant is never more than a window
-    // ahead of any consumer, so the recorder had taken at least 3000 - WINDOW frames, and at most
-    // what the plant had flown, 3000 + WINDOW.
+}
+
+/// When the plant is killed the recorder closes the file; it is complete and ends where the run
+/// stopped. The kill came when the checker had seen frame 3000; the plant is never more than a
+/// window ahead of any consumer, so the recorder had taken at least 3000 - WINDOW frames, and at
+/// most what the plant had flown, 3000 + WINDOW.
+#[test]
+fn killing_the_plant_leaves_a_complete_recording_ending_where_the_run_stopped() {
+    let (record, _, v) = plant_killed();
+    assert_eq!(process(v, "recorder")["exit_code"], 3);
+    let d = decode_recording(record);
     let n = d.counts[rec::SENSOR_FRAME.topic];
     let w = sil::WINDOW;
+    eprintln!("{n} frames recorded");
     assert!((3000 - w..=3000 + w).contains(&n), "{n} frames recorded");
     assert_eq!(d.counts[rec::ACTUATOR_CMD.topic], n);
     assert_eq!(d.json["/sil/summary"][0]["end"], "plant lost");
@@ -365,32 +470,45 @@ fn killing_the_host_is_noticed_by_the_plant_which_ends_the_run() {
     assert!(v["plant"]["frames"].as_u64().unwrap() < 3000 + sil::WINDOW + 1);
 }
 
+/// Seed 6, 30,000 frames, recorded, the recorder killed at frame 5000.
+const RECORDER_KILLED_FRAMES: u64 = 30000;
+
+fn recorder_killed() -> &'static (PathBuf, i32, Value) {
+    static RUN: OnceLock<(PathBuf, i32, Value)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let record = tmp("kill-recorder.mcap");
+        let (code, v) = sil(&[
+            "--seed",
+            "6",
+            "--frames",
+            &RECORDER_KILLED_FRAMES.to_string(),
+            "--fault",
+            "kill-recorder@5000",
+            "--record",
+            record.to_str().unwrap(),
+        ]);
+        (record, code, v)
+    })
+}
+
+/// Killing the recorder leaves the run going: it completes; only the recorder failed.
 #[test]
-fn killing_the_recorder_leaves_the_run_going_and_the_recording_readable() {
-    let record = tmp("kill-recorder.mcap");
-    let frames = 30000;
-    let (code, v) = sil(&[
-        "--seed",
-        "6",
-        "--frames",
-        &frames.to_string(),
-        "--fault",
-        "kill-recorder@5000",
-        "--record",
-        record.to_str().unwrap(),
-    ]);
-    // The run itself completed; only the recorder failed.
-    assert_eq!(code, 3, "{v}");
+fn killing_the_recorder_leaves_the_run_going() {
+    let (_, code, v) = recorder_killed();
+    assert_eq!(*code, 3, "{v}");
     assert_eq!(v["end"], "frame limit");
-    assert_eq!(v["plant"]["frames"], frames);
-    assert_eq!(v["frames_checked"], frames);
+    assert_eq!(v["plant"]["frames"], RECORDER_KILLED_FRAMES);
+    assert_eq!(v["frames_checked"], RECORDER_KILLED_FRAMES);
     assert_eq!(v["plant"]["consumers_lost"], serde_json::json!(["recorder"]));
-    assert_eq!(process(&v, "recorder")["signal"], 9);
-    assert_eq!(process(&v, "plant")["exit_code"], 0);
-    assert_eq!(process(&v, "fsw")["exit_code"], 0);
-    // No footer; the mcap crate reads it with IgnoreEndMagic up to the first damaged record.
-    let bytes = std::fs::read(&record).unwrap();
-    assert!(mcap::Summary::read(&bytes).is_err() || mcap::Summary::read(&bytes).unwrap().is_none());
+    assert_eq!(process(v, "recorder")["signal"], 9);
+    assert_eq!(process(v, "plant")["exit_code"], 0);
+    assert_eq!(process(v, "fsw")["exit_code"], 0);
+}
+
+/// The sensor frames a killed recorder's file holds (read with the mcap crate's IgnoreEndMagic up
+/// to the first damaged record: there is no footer), in order, and the file's bytes.
+fn frames_readable_after_the_recorders_kill() -> (Vec<u32>, Vec<u8>) {
+    let bytes = std::fs::read(&recorder_killed().0).unwrap();
     let mut seqs = Vec::new();
     let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
     for m in mcap::MessageStream::new_with_options(&bytes, opts).unwrap() {
@@ -400,14 +518,29 @@ fn killing_the_recorder_leaves_the_run_going_and_the_recording_readable() {
             seqs.push(m.sequence);
         }
     }
-    // Frames 0..n, none missing, and at least what was flushed before the kill: the recorder
-    // flushes every 250 ms and took frames 0..5000 before it was killed; the first flush comes
-    // after at most 250 ms, i.e. within the first frames of a run that covers thousands per
-    // second, so some hundreds of frames are the least a readable file can hold.
+    (seqs, bytes)
+}
+
+/// A killed recorder leaves no footer, and the file readable: frames 0..n, none missing, and at
+/// least what was flushed before the kill. The recorder flushes every 250 ms and took frames
+/// 0..5000 before it was killed; the first flush comes after at most 250 ms, i.e. within the
+/// first frames of a run that covers thousands per second, so some hundreds of frames are the
+/// least a readable file can hold.
+#[test]
+fn killing_the_recorder_leaves_the_recording_readable() {
+    let (seqs, bytes) = frames_readable_after_the_recorders_kill();
+    assert!(mcap::Summary::read(&bytes).is_err() || mcap::Summary::read(&bytes).unwrap().is_none());
+    eprintln!("{} frames readable", seqs.len());
     assert!(seqs.len() > 100, "{} frames readable", seqs.len());
     assert!(seqs.iter().enumerate().all(|(i, k)| *k as usize == i), "recorded frames not contiguous");
     assert!(seqs.len() <= 5000 + sil::WINDOW as usize);
-    // The tolerant reader behind `lander report` agrees.
+}
+
+/// The tolerant reader behind `lander report` reads a killed recorder's file as truncated, with
+/// its scenario and the frames the mcap crate reads.
+#[test]
+fn the_tolerant_reader_agrees_on_a_killed_recorders_file() {
+    let (seqs, bytes) = frames_readable_after_the_recorders_kill();
     let rb = rec::read_tolerant(&bytes).unwrap();
     assert!(!rb.complete && rb.truncated.is_some());
     assert!(rb.scenario_toml.is_some());
@@ -448,39 +581,66 @@ fn a_non_finite_sensor_value_is_counted_by_the_partition_exactly_as_in_process()
     assert_eq!(v["commands_digest"].as_str().unwrap(), format!("{digest:016x}"));
 }
 
+/// Seed 8, 8000 frames, recorded: frame 1000 malformed, the command of frame 3000 made
+/// non-finite by the host after the partition computed it.
+fn data_faults() -> &'static (PathBuf, i32, Value) {
+    static RUN: OnceLock<(PathBuf, i32, Value)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let record = tmp("data-faults.mcap");
+        let (code, v) = sil(&[
+            "--seed",
+            "8",
+            "--frames",
+            "8000",
+            "--fault",
+            "malformed-frame@1000",
+            "--fault",
+            "nonfinite-cmd@3000",
+            "--record",
+            record.to_str().unwrap(),
+        ]);
+        (record, code, v)
+    })
+}
+
+/// The host refuses a malformed frame and holds its command; the partition sees one frame
+/// missing; the recorder counts the malformed frame and records the hold.
 #[test]
-fn malformed_frames_and_non_finite_commands_are_refused_counted_and_replayed() {
-    let record = tmp("data-faults.mcap");
-    let (code, v) = sil(&[
-        "--seed",
-        "8",
-        "--frames",
-        "8000",
-        "--fault",
-        "malformed-frame@1000",
-        "--fault",
-        "nonfinite-cmd@3000",
-        "--record",
-        record.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{v}");
-    // The host refused the malformed frame and held its command; the partition saw one frame
-    // missing; the plant refused the NaN command and held the previous one.
+fn a_malformed_frame_is_refused_held_and_counted() {
+    let (record, code, v) = data_faults();
+    assert_eq!(*code, 0, "{v}");
     assert_eq!(v["fsw"]["frames_refused"], 1);
     assert_eq!(v["fsw"]["frames_stepped"], 7999);
     assert_eq!(v["summary"]["frame_health"][1], 1, "frames missed");
-    assert_eq!(v["plant"]["commands_refused"], 1);
     assert_eq!(v["recorder"]["frames_malformed"], 1);
-    let d = decode_recording(&record);
+    let d = decode_recording(record);
     assert_eq!(d.counts[rec::SENSOR_FRAME.topic], 7999);
     assert_eq!(d.counts[rec::HELD.topic], 1);
     assert_eq!(d.json[rec::HELD.topic][0]["frame"], 1000);
+}
+
+/// The plant refuses a non-finite command and holds the previous one.
+#[test]
+fn a_non_finite_command_is_refused_by_the_plant() {
+    let (_, code, v) = data_faults();
+    assert_eq!(*code, 0, "{v}");
+    assert_eq!(v["plant"]["commands_refused"], 1);
+}
+
+/// Both refusals are logged in the recording.
+#[test]
+fn the_refused_frame_and_command_are_logged() {
+    let d = decode_recording(&data_faults().0);
     let logs: Vec<&str> = d.json["/log"].iter().map(|l| l["message"].as_str().unwrap()).collect();
     assert!(logs.iter().any(|l| l.contains("malformed sensor frame refused")), "{logs:?}");
     assert!(logs.iter().any(|l| l.contains("command not finite")), "{logs:?}");
-    // Replay holds at the refused frame, and finds the command the host corrupted after the
-    // partition computed it: exactly frame 3000 differs.
-    let (code, out) = lander(&["replay", record.to_str().unwrap(), "--json"]);
+}
+
+/// Replay holds at the refused frame, and finds the command the host corrupted after the
+/// partition computed it: exactly frame 3000 differs.
+#[test]
+fn replay_holds_at_a_refused_frame_and_finds_the_corrupted_command() {
+    let (code, out) = lander(&["replay", data_faults().0.to_str().unwrap(), "--json"]);
     assert_ne!(code, 0);
     let rp: Value = serde_json::from_str(&out).unwrap();
     assert_eq!(rp["held"], 1);
