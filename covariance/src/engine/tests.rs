@@ -5,6 +5,7 @@ use crate::engine::maps::{Acc, Frame, FrameCtx, guidance_frame, pre_map};
 use crate::engine::noise::NW;
 use crate::engine::propagate::{PSD_TOL, propagate, propagate_dense, psd_within, update_ca};
 use crate::engine::recording::{TruthParams, truth_sensitivity};
+use crate::engine::replay::MapOp;
 use crate::layout::{H, LOCAL_TO_AUG, M, N, NA, T, loc};
 use crate::lin::{self, LocalRows};
 use fsw::nav::{Estimate, ImuData, MarkovModel, idx, propagate_state, surface_speed};
@@ -234,12 +235,17 @@ fn guidance_step_equals_its_full_composition() {
     assert!((before.phi - rows.phi).abs().max() > 0.1 * top_phi);
 }
 
-#[test]
-fn structured_propagation_equals_the_dense_one() {
+/// A random C_A and four random frames (seed 7).
+fn random_c_and_frames() -> (DMatrix<f64>, Vec<Frame>) {
     let mut k = 7u64;
     let g = DMatrix::<f64>::from_fn(NA, NA, |_, _| rnd(&mut k));
     let c0 = &g * g.transpose() / NA as f64;
-    let frames: Vec<Frame> = (0..4).map(|_| random_frame(&mut k)).collect();
+    (c0, (0..4).map(|_| random_frame(&mut k)).collect())
+}
+
+#[test]
+fn structured_propagation_equals_the_dense_one() {
+    let (c0, frames) = random_c_and_frames();
     let ctx = test_ctx();
     // Structured: the frames composed, then one propagation.
     let mut c_s = c0.clone();
@@ -258,24 +264,31 @@ fn structured_propagation_equals_the_dense_one() {
     }
     let scale = c_d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let diff = (&c_s - &c_d).iter().fold(0.0f64, |m, v| m.max(v.abs())) / scale;
+    eprintln!("structured vs dense: {diff:.3e}");
     // Round-off of a few hundred-term sums on entries of order one.
     assert!(diff < 1e-12, "structured vs dense: {diff:.3e}");
-    // Binary powering equals repeated composition.
-    let f = &frames[0];
+}
+
+/// Binary powering of a frame equals its repeated composition.
+#[test]
+fn frame_power_equals_repeated_composition() {
+    let f = &random_c_and_frames().1[0];
     let p = Box::new(f.clone()).power(5);
     let r = f.then(f).then(f).then(f).then(f);
     let d = (p.a - r.a).abs().max() + (p.b - r.b).abs().max() + (p.q[0] - r.q[0]).abs().max();
+    eprintln!("power vs composition: {d:.3e}");
     assert!(d < 1e-12, "power vs composition: {d:.3e}");
 }
 
-/// The sparse product (the coast's maps) and the blocked one agree with the dense
-/// propagation, and each map takes the form its density calls for.
-#[test]
-fn sparse_and_blocked_propagation_equal_the_dense_one() {
+/// A random C_A (seed 3) and, for a frame thinned to 8 % of its entries and a dense one, the frame
+/// map, C_A propagated by `propagate` (the sparse or blocked product, as the map's form calls for)
+/// and by the dense propagation.
+fn sparse_and_dense_propagations() -> Vec<(f64, MapOp, DMatrix<f64>, DMatrix<f64>)> {
     let mut k = 3u64;
     let g = DMatrix::<f64>::from_fn(NA, NA, |_, _| rnd(&mut k));
     let c0 = &g * g.transpose() / NA as f64;
     let ctx = test_ctx();
+    let mut out = Vec::new();
     for keep in [0.08, 1.0] {
         let mut f = random_frame(&mut k);
         let mut thin = |v: &mut f64| {
@@ -296,16 +309,41 @@ fn sparse_and_blocked_propagation_equal_the_dense_one() {
         let mut acc = Acc::new(1);
         acc.apply_frame(&f);
         let m = acc.map(&ctx);
-        assert_eq!(m.sparse.is_some(), keep < 0.5, "density {keep}");
         let mut c_s = c0.clone();
         propagate(&mut c_s, &m, &[1.0]);
         let mut c_d = c0.clone();
         propagate_dense(&mut c_d, &m, &[1.0]);
+        out.push((keep, m, c_s, c_d));
+    }
+    out
+}
+
+/// Each map takes the form its density calls for: the sparse product for a thin map (the coast's
+/// maps), the blocked one for a dense map.
+#[test]
+fn a_map_takes_the_form_its_density_calls_for() {
+    for (keep, m, _, _) in sparse_and_dense_propagations() {
+        assert_eq!(m.sparse.is_some(), keep < 0.5, "density {keep}");
+    }
+}
+
+/// The sparse product (the coast's maps) and the blocked one agree with the dense propagation.
+#[test]
+fn sparse_and_blocked_propagation_equal_the_dense_one() {
+    for (keep, _, c_s, c_d) in sparse_and_dense_propagations() {
         let scale = c_d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let diff = (&c_s - &c_d).iter().fold(0.0f64, |a, v| a.max(v.abs())) / scale;
+        eprintln!("density {keep}: structured vs dense {diff:.3e}");
         // Round-off of ~100-term sums on entries of order one.
         assert!(diff < 1e-12, "density {keep}: structured vs dense {diff:.3e}");
-        assert!((0..NA).all(|i| (0..i).all(|j| c_s[(i, j)] == c_s[(j, i)])), "not exactly symmetric");
+    }
+}
+
+/// The sparse and the blocked propagation leave C_A exactly symmetric.
+#[test]
+fn sparse_and_blocked_propagation_are_exactly_symmetric() {
+    for (keep, _, c_s, _) in sparse_and_dense_propagations() {
+        assert!((0..NA).all(|i| (0..i).all(|j| c_s[(i, j)] == c_s[(j, i)])), "density {keep}: not exactly symmetric");
     }
 }
 
@@ -356,8 +394,10 @@ fn psd_check_on_the_correlated_states_equals_the_dense_criterion() {
     assert!(yes >= 20 && no >= 20, "{yes} semi-definite, {no} not");
 }
 
-#[test]
-fn rank_update_equals_the_dense_joseph_form() {
+/// A random C_A (seed 11) updated by `update_ca` with a random gain, truth and filter
+/// sensitivities and noise, and the same update in the dense Joseph form
+/// `(I + U W) C (I + U W)ᵀ + U R Uᵀ`.
+fn rank_update_and_dense() -> (DMatrix<f64>, DMatrix<f64>) {
     let mut k = 11u64;
     let g = DMatrix::<f64>::from_fn(NA, NA, |_, _| rnd(&mut k));
     let c0 = &g * g.transpose() / NA as f64;
@@ -392,11 +432,22 @@ fn rank_update_equals_the_dense_joseph_form() {
     let rd = DMatrix::<f64>::from_fn(3, 3, |i, j| r[(i, j)]);
     let a = DMatrix::<f64>::identity(NA, NA) + &u * &w;
     let dense = &a * &c0 * a.transpose() + &u * rd * u.transpose();
+    (c, dense)
+}
+
+#[test]
+fn rank_update_equals_the_dense_joseph_form() {
+    let (c, dense) = rank_update_and_dense();
     let scale = dense.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let diff = (&c - &dense).iter().fold(0.0f64, |m, v| m.max(v.abs())) / scale;
+    eprintln!("rank-2m update vs dense Joseph form: {diff:.3e}");
     // Round-off of ~NA-term sums on entries of order one.
     assert!(diff < 1e-12, "rank-2m update vs dense Joseph form: {diff:.3e}");
-    // Exactly symmetric.
+}
+
+#[test]
+fn rank_update_is_exactly_symmetric() {
+    let c = rank_update_and_dense().0;
     assert!((0..NA).all(|i| (0..i).all(|j| c[(i, j)] == c[(j, i)])));
 }
 
