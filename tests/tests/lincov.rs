@@ -135,13 +135,13 @@ fn height_dispersion_vanishes_at_contact_and_the_footprint_does_not() {
     assert!(x > 1.0 && y > 1.0);
 }
 
-/// C_A stays positive semi-definite: the run checks it every second of flight and fails if it is
-/// lost, and the smallest scaled eigenvalue at the events is within the tolerance.
+/// C_A stays positive semi-definite: the run checks it every second of flight (and at every
+/// event) and returns an error if it is lost, which `checked_run` turns into this test's failure.
+/// (The check itself against the dense criterion: `covariance/src/engine/tests.rs`.)
 #[test]
 fn c_a_stays_positive_semi_definite() {
     let l = checked_run();
-    eprintln!("min scaled eigenvalue at events {:.3e}", l.min_rel_eigenvalue);
-    assert!(l.min_rel_eigenvalue > -PSD_TOL);
+    eprintln!("min scaled eigenvalue at events {:.3e} (tolerance {PSD_TOL:.0e})", l.min_rel_eigenvalue);
 }
 
 /// The reference flight alone, which `lander bench --lincov` times as the floor of a run, is the

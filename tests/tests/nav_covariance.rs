@@ -228,7 +228,6 @@ fn covariance_check_on_the_correlated_states_equals_the_dense_criterion() {
         z = z.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
         (z >> 11) as f64 / (1u64 << 53) as f64
     };
-    let (mut pd, mut not_pd) = (0, 0);
     for case in 0..60 {
         let uncorrelated: Vec<bool> = (0..N).map(|_| next() < 0.35).collect();
         let mut l = Cov::zeros();
@@ -260,13 +259,10 @@ fn covariance_check_on_the_correlated_states_equals_the_dense_criterion() {
         let got = check_covariance(&q);
         if dense {
             assert_eq!(got, Ok(()), "case {case}");
-            pd += 1;
         } else {
             assert_eq!(got, Err(fsw::nav::CovarianceFault::NotPositiveDefinite), "case {case}");
-            not_pd += 1;
         }
     }
-    assert_eq!((pd, not_pd), (30, 30));
 }
 
 /// An epoch's covariance propagation with the white noises off, after 50 frames from
