@@ -30,12 +30,29 @@ impl fmt::Display for LoadError {
 
 impl std::error::Error for LoadError {}
 
+/// The largest scenario file read: the baseline is 9 kB; anything near this is not a scenario.
+pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
+
+/// Longest message a load error carries (the parser quotes the offending line, which in a
+/// malformed file can be the whole file).
+const MAX_MESSAGE_CHARS: usize = 600;
+
+/// `message` cut to [`MAX_MESSAGE_CHARS`], saying how much was cut.
+fn bounded(message: &str) -> String {
+    let n = message.chars().count();
+    if n <= MAX_MESSAGE_CHARS {
+        return message.to_owned();
+    }
+    let head: String = message.chars().take(MAX_MESSAGE_CHARS).collect();
+    format!("{head}… ({} more characters)", n - MAX_MESSAGE_CHARS)
+}
+
 /// Parses and validates scenario text; `source_name` is used in error messages.
 pub fn parse(source_name: &str, text: &str) -> Result<Scenario, LoadError> {
     let de = toml::Deserializer::parse(text).map_err(|e| LoadError {
         source_name: source_name.to_owned(),
         field: None,
-        message: format!("not valid TOML: {}", e.to_string().trim_end()),
+        message: bounded(&format!("not valid TOML: {}", e.to_string().trim_end())),
     })?;
     let scenario: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
@@ -43,7 +60,7 @@ pub fn parse(source_name: &str, text: &str) -> Result<Scenario, LoadError> {
         LoadError {
             source_name: source_name.to_owned(),
             field: if path == "." || path.is_empty() { None } else { Some(path) },
-            message: inner.message().trim_end().to_owned(),
+            message: bounded(inner.message().trim_end()),
         }
     })?;
     scenario.validate().map_err(|e| LoadError {
@@ -57,6 +74,16 @@ pub fn parse(source_name: &str, text: &str) -> Result<Scenario, LoadError> {
 /// Loads and validates a scenario file.
 pub fn load_file(path: &Path) -> Result<Scenario, LoadError> {
     let name = path.display().to_string();
+    let too_big = |n: u64| LoadError {
+        source_name: name.clone(),
+        field: None,
+        message: format!("the file is {n} bytes; a scenario file is at most {MAX_SCENARIO_BYTES} bytes"),
+    };
+    if let Ok(m) = std::fs::metadata(path)
+        && m.len() > MAX_SCENARIO_BYTES
+    {
+        return Err(too_big(m.len()));
+    }
     let text = std::fs::read_to_string(path).map_err(|e| LoadError {
         source_name: name.clone(),
         field: None,
@@ -144,6 +171,19 @@ mod tests {
         let text = mutate("coast_pitch_deg = ", "# coast_pitch_deg = ");
         let e = parse("bad.toml", &text).unwrap_err().to_string();
         assert!(e.contains("coast_pitch_deg"), "{e}");
+    }
+
+    #[test]
+    fn a_huge_malformed_scenario_gets_a_short_error() {
+        // One line of 5 MB: the parser would quote all of it.
+        let text = format!("name = \"{}", "x".repeat(5 << 20));
+        let e = parse("huge.toml", &text).unwrap_err().to_string();
+        assert!(e.starts_with("huge.toml: not valid TOML") && e.len() < 2000, "{} bytes", e.len());
+        let dir = std::env::temp_dir().join(format!("lander-huge-scenario-{}", std::process::id()));
+        std::fs::write(&dir, &text).unwrap();
+        let e = load_file(&dir).unwrap_err().to_string();
+        let _ = std::fs::remove_file(&dir);
+        assert!(e.contains("at most 1048576 bytes"), "{e}");
     }
 
     #[test]

@@ -464,6 +464,10 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
     if runs.len() as u64 != total {
         bail!("campaign has {} runs, expected {total}", runs.len());
     }
+    // An ensemble's spread needs two members (and its NEES band, the χ² of N runs, N ≥ 1).
+    if runs.len() < 2 {
+        bail!("a campaign's statistics need at least 2 runs; this one has {}", runs.len());
+    }
     let n_grid = runs.iter().map(|r| r.grid.len()).max().unwrap_or(0);
     let mut grid = Vec::new();
     for g in 0..n_grid {

@@ -88,3 +88,36 @@ fn reference_table_names_every_event() {
         assert!(out.contains(name), "missing {name} in\n{out}");
     }
 }
+
+/// A campaign too small for statistics is refused with the reason, not a panic or NaN tables.
+#[test]
+fn a_campaign_of_fewer_than_two_runs_is_refused() {
+    for runs in ["0", "1"] {
+        let (code, out, err) = lander(&["mc", "--runs", runs, "--seed", "1"]);
+        assert_eq!(code, 2, "--runs {runs}: {out}{err}");
+        assert!(err.contains("at least 2 runs") && !err.contains("panicked"), "--runs {runs}: {err}");
+        assert!(!out.contains("NaN"), "--runs {runs}: {out}");
+    }
+}
+
+/// A reader that stops reading (`| head -1`) ends the output quietly: no panic, no message, the
+/// exit status of a process stopped by SIGPIPE.
+#[test]
+fn a_reader_that_leaves_early_ends_the_output_quietly() {
+    use std::io::Read;
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lander"))
+        .args(["lincov", "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = [0u8; 16];
+    child.stdout.take().unwrap().read_exact(&mut first).unwrap();
+    // The pipe's read end is dropped here: the rest of the 1.8 MB has nowhere to go.
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(141), "{err}");
+    assert!(!err.contains("panicked") && !err.contains("error"), "{err}");
+    assert_eq!(&first[..1], b"{");
+}

@@ -37,8 +37,19 @@ fn bounds<'a>(series: impl IntoIterator<Item = &'a Series>, keep: impl Fn(f64) -
     (x0, x1, y0, y1)
 }
 
-/// A line chart of `series` with vertical `marks`, as SVG.
+/// A line chart of `series` with vertical `marks`, as SVG; an error names the file.
 pub fn line_plot(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    marks: &[(f64, &str)],
+) -> Result<()> {
+    draw_line_plot(path, title, x_label, y_label, series, marks).with_context(|| format!("drawing {}", path.display()))
+}
+
+fn draw_line_plot(
     path: &Path,
     title: &str,
     x_label: &str,
@@ -215,8 +226,12 @@ fn legend_corner(curves: &[Curve], (x0, x1): (f64, f64), (l0, l1): (f64, f64)) -
 }
 
 /// A figure of side-by-side panels with logarithmic y axes (dispersions and errors span
-/// kilometres to centimetres) and the phase changes marked, as SVG.
+/// kilometres to centimetres) and the phase changes marked, as SVG; an error names the file.
 fn log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &[(f64, &str)]) -> Result<()> {
+    draw_log_panels(path, title, x_label, panels, marks).with_context(|| format!("drawing {}", path.display()))
+}
+
+fn draw_log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &[(f64, &str)]) -> Result<()> {
     let n = panels.len().max(1);
     let width = 160 + 740 * u32::try_from(n).unwrap_or(1);
     let root = SVGBackend::new(path, (width, 560)).into_drawing_area();

@@ -9,6 +9,13 @@ use interfaces::scenario::Scenario;
 use std::io::Write;
 use std::path::PathBuf;
 
+/// Writes `text` to standard output. An error (a reader that left, a full disk) is returned, not
+/// a panic: `main` says what failed, and exits quietly when the reader simply left.
+pub fn out(text: &str) -> Result<()> {
+    let mut o = std::io::stdout().lock();
+    o.write_all(text.as_bytes()).and_then(|()| o.flush()).context("writing to standard output")
+}
+
 /// The scenario of `path`, or the embedded baseline.
 pub fn load(path: &Option<PathBuf>) -> Result<Scenario> {
     Ok(match path {
@@ -31,10 +38,10 @@ pub fn reference(a: ReferenceArgs) -> Result<()> {
         }
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&sum)?);
+        out(&(serde_json::to_string_pretty(&sum)? + "\n"))?;
     } else {
-        print!("{}", report::text::event_table(&sum));
-        print!("{}", report::text::summary_text(&sum));
+        out(&report::text::event_table(&sum))?;
+        out(&report::text::summary_text(&sum))?;
     }
     if !sum.landed {
         bail!("the reference did not reach touchdown within time.max_flight_time_s");
@@ -48,9 +55,9 @@ pub fn run(a: RunArgs) -> Result<()> {
     let r = harness::run::run_dispersed(&s, a.seed, a.run, &mut |_| {})?;
     let sum = &r.summary;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(sum)?);
+        out(&(serde_json::to_string_pretty(sum)? + "\n"))?;
     } else {
-        print!("{}", report::text::run_text(sum));
+        out(&report::text::run_text(sum))?;
     }
     if !sum.landed {
         bail!("the run did not reach touchdown within time.max_flight_time_s");
@@ -81,9 +88,9 @@ pub fn lincov(a: LincovArgs) -> Result<()> {
         eprintln!("wrote {}", path.display());
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&l)?);
+        out(&(serde_json::to_string_pretty(&l)? + "\n"))?;
     } else {
-        print!("{}", report::lincov::event_table(&l));
+        out(&report::lincov::event_table(&l))?;
     }
     Ok(())
 }
@@ -93,9 +100,9 @@ pub fn budget(a: BudgetArgs) -> Result<()> {
     let s = load(&a.scenario)?;
     let b = covariance::budget::budget(&s, &covariance::Options::default())?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&b)?);
+        out(&(serde_json::to_string_pretty(&b)? + "\n"))?;
     } else {
-        print!("{}", covariance::budget::text(&b));
+        out(&covariance::budget::text(&b))?;
     }
     Ok(())
 }
@@ -120,9 +127,9 @@ pub fn trade(a: TradeArgs) -> Result<()> {
         std::fs::write(&path, covariance::trade::csv(&r)).with_context(|| format!("writing {}", path.display()))?;
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+        out(&(serde_json::to_string_pretty(&r)? + "\n"))?;
     } else {
-        print!("{}", covariance::trade::text(&r));
+        out(&covariance::trade::text(&r))?;
     }
     Ok(())
 }
@@ -131,9 +138,9 @@ pub fn trade(a: TradeArgs) -> Result<()> {
 pub fn sil(a: sil::supervisor::SilArgs) -> Result<()> {
     let sum = sil::supervisor::run(&a)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&sum)?);
+        out(&(serde_json::to_string_pretty(&sum)? + "\n"))?;
     } else {
-        print!("{}", sil::supervisor::summary_text(&sum));
+        out(&sil::supervisor::summary_text(&sum))?;
     }
     if sum.exit_code != 0 {
         std::process::exit(sum.exit_code);
@@ -145,9 +152,9 @@ pub fn sil(a: sil::supervisor::SilArgs) -> Result<()> {
 pub fn report(a: ReportArgs) -> Result<()> {
     let r = sil::replay::report(&a.file, a.plots.as_deref())?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+        out(&(serde_json::to_string_pretty(&r)? + "\n"))?;
     } else {
-        print!("{}", sil::replay::report_text(&r));
+        out(&sil::replay::report_text(&r))?;
     }
     Ok(())
 }
@@ -156,10 +163,10 @@ pub fn report(a: ReportArgs) -> Result<()> {
 pub fn replay(a: ReplayArgs) -> Result<()> {
     let r = sil::replay::replay(&a.file)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+        out(&(serde_json::to_string_pretty(&r)? + "\n"))?;
     } else {
-        println!(
-            "replay of {}: {} commands, {} identical bit for bit, {} held frames, first mismatch: {}, digest {}{}",
+        out(&format!(
+            "replay of {}: {} commands, {} identical bit for bit, {} held frames, first mismatch: {}, digest {}{}\n",
             a.file.display(),
             r.commands,
             r.identical,
@@ -167,7 +174,7 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
             r.first_mismatch.map_or("none".to_owned(), |k| format!("frame {k}")),
             r.commands_digest,
             if r.recording_complete { "" } else { " (incomplete recording)" }
-        );
+        ))?;
     }
     if r.first_mismatch.is_some() || r.commands == 0 {
         bail!("replay did not reproduce the recorded commands");
@@ -188,7 +195,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
         let b = analysis::bench::bench(&s, a.runs)?;
         if a.json { serde_json::to_string_pretty(&b)? + "\n" } else { analysis::bench::bench_text(&b) }
     };
-    print!("{text}");
+    out(&text)?;
     Ok(())
 }
 
@@ -202,21 +209,21 @@ pub fn scenario(a: ScenarioArgs) -> Result<()> {
                     sim::scenario::PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", ")
                 )
             })?;
-            std::io::stdout().write_all(text.as_bytes())?;
+            out(text)?;
         }
         ScenarioCmd::List => {
             for (n, _) in sim::scenario::PRESETS {
-                println!("{n}");
+                out(&format!("{n}\n"))?;
             }
         }
         ScenarioCmd::Check { file } => {
             let s = sim::scenario::load_file(&file)?;
-            println!("{}: ok (scenario `{}`)", file.display(), s.name);
+            out(&format!("{}: ok (scenario `{}`)\n", file.display(), s.name))?;
         }
         ScenarioCmd::Design { scenario } => {
             let s = load(&scenario)?;
             let d = analysis::design::design(&s, &analysis::design::SECTION_8_1)?;
-            print!("{}", report::text::design_toml(&d));
+            out(&report::text::design_toml(&d))?;
         }
     }
     Ok(())

@@ -10,6 +10,14 @@ use cli::{Cli, Cmd};
 
 fn main() {
     if let Err(e) = run() {
+        // The reader of the output left (`lander run --json | head -1`): nothing to say, and the
+        // exit status a process stopped by SIGPIPE has.
+        let reader_left = e
+            .chain()
+            .any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe));
+        if reader_left {
+            std::process::exit(141);
+        }
         eprintln!("error: {e:#}");
         std::process::exit(2);
     }

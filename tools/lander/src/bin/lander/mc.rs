@@ -2,7 +2,7 @@
 //! comparison with LinCov.
 
 use crate::cli::McArgs;
-use crate::commands::load;
+use crate::commands::{load, out};
 use analysis::mc::CampaignStats;
 use anyhow::{Result, bail};
 
@@ -26,14 +26,14 @@ pub fn mc(a: McArgs) -> Result<()> {
     if a.json {
         match &cmp {
             Some(c) => {
-                println!("{}", serde_json::to_string_pretty(&serde_json::json!({"campaign": st, "comparison": c}))?)
+                out(&(serde_json::to_string_pretty(&serde_json::json!({"campaign": st, "comparison": c}))? + "\n"))?
             }
-            None => println!("{}", serde_json::to_string_pretty(&st)?),
+            None => out(&(serde_json::to_string_pretty(&st)? + "\n"))?,
         }
     } else {
-        print!("{}", analysis::mc::stats_text(&st));
+        out(&analysis::mc::stats_text(&st))?;
         if let Some(c) = &cmp {
-            print!("\n{}", analysis::compare::text(c));
+            out(&format!("\n{}", analysis::compare::text(c)))?;
         }
     }
     if cmp.is_some_and(|c| !c.all_agree()) {
