@@ -2,15 +2,25 @@
 
 use interfaces::scenario::Scenario;
 
-/// The embedded baseline scenario.
+/// The embedded baseline scenario. Also turns the flight software's strict invariants on for
+/// this test process ([`strict`]): every test that flies the flight software gets its scenario
+/// here.
 pub fn baseline() -> Scenario {
+    strict();
     sim::scenario::baseline()
+}
+
+/// A violated navigation invariant panics in this process instead of being counted
+/// (`fsw::nav::set_strict_invariants`): the tests stop at a defect where it happens.
+pub fn strict() {
+    fsw::nav::set_strict_invariants(true);
 }
 
 /// A representative onboard estimate in powered flight near the TRN window: 5 km up, 60 km from
 /// the site, rotating, with error parameters at about their 1σ values (for the filter's unit-level
 /// tests).
 pub fn powered_estimate() -> fsw::nav::Estimate {
+    strict();
     use interfaces::errmodel::ErrorParams;
     use interfaces::{Quat, Vec3};
     let p = |s: f64| ErrorParams {

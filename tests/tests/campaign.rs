@@ -130,7 +130,7 @@ fn ci_campaign_stats() -> &'static CampaignStats {
     static STATS: OnceLock<CampaignStats> = OnceLock::new();
     STATS.get_or_init(|| {
         let (seed, runs) = (2027, 40);
-        let shard = run_shard(&sim::scenario::baseline(), seed, runs, 0, 1, false).unwrap();
+        let shard = run_shard(&tests::baseline(), seed, runs, 0, 1, false).unwrap();
         let st = statistics(shard.members, seed, runs).unwrap();
         eprintln!("{}", analysis::mc::stats_text(&st));
         st
@@ -158,7 +158,7 @@ fn ci_campaign_passes_the_nees_gate() {
 #[test]
 fn ci_campaign_agrees_with_lincov() {
     // LinCov first: a test thread that starts on the campaign meanwhile runs it beside this one.
-    let l = covariance::run(&sim::scenario::baseline(), &covariance::Options::default()).unwrap();
+    let l = covariance::run(&tests::baseline(), &covariance::Options::default()).unwrap();
     let c = analysis::compare::compare(&l, ci_campaign_stats(), 3.09, 0.05);
     eprintln!("{}", analysis::compare::text(&c));
     assert_eq!(c.rows.len(), 34);

@@ -2,7 +2,7 @@
 //! source of the thesis on. Touchdown limits from the issue "Sensors, error processes and the
 //! onboard navigation filter": within 50 m of the site, vertical speed 1 ± 0.3 m/s, horizontal
 //! speed below 0.5 m/s; no non-finite value; the covariance checks (symmetric, finite, positive
-//! definite; run after every propagation and update, and with `strict-invariants` panicking on a
+//! definite; run after every propagation and update, and with the tests' strict invariants panicking on a
 //! violation) never fail.
 //!
 //! Each fault-injection run is flown once per test binary (a `OnceLock` helper beside its tests):

@@ -22,7 +22,7 @@ fn checked_run() -> &'static LinCov {
     static RUN: OnceLock<LinCov> = OnceLock::new();
     RUN.get_or_init(|| {
         let opts = Options { check_psd_every_s: Some(1.0), ..Options::default() };
-        run(&sim::scenario::baseline(), &opts).expect("LinCov runs to touchdown with C_A positive semi-definite")
+        run(&tests::baseline(), &opts).expect("LinCov runs to touchdown with C_A positive semi-definite")
     })
 }
 
@@ -30,14 +30,14 @@ fn checked_run() -> &'static LinCov {
 /// arrive).
 fn default_run() -> &'static LinCov {
     static RUN: OnceLock<LinCov> = OnceLock::new();
-    RUN.get_or_init(|| run(&sim::scenario::baseline(), &Options::default()).expect("baseline"))
+    RUN.get_or_init(|| run(&tests::baseline(), &Options::default()).expect("baseline"))
 }
 
 /// The baseline run without the trigger's covariance shaping.
 fn unshaped_run() -> &'static LinCov {
     static RUN: OnceLock<LinCov> = OnceLock::new();
     RUN.get_or_init(|| {
-        run(&sim::scenario::baseline(), &Options { shaping: false, ..Options::default() })
+        run(&tests::baseline(), &Options { shaping: false, ..Options::default() })
             .expect("baseline without the trigger shaping")
     })
 }
@@ -47,7 +47,7 @@ fn in_order_run() -> &'static LinCov {
     static RUN: OnceLock<LinCov> = OnceLock::new();
     RUN.get_or_init(|| {
         let opts = Options::default();
-        run(&sim::scenario::baseline(), &Options { numerics: Numerics { sequential: true, ..opts.numerics }, ..opts })
+        run(&tests::baseline(), &Options { numerics: Numerics { sequential: true, ..opts.numerics }, ..opts })
             .expect("base run")
     })
 }
@@ -55,16 +55,14 @@ fn in_order_run() -> &'static LinCov {
 /// The baseline's noise-free reference flight.
 fn reference() -> &'static Trajectory {
     static TRAJ: OnceLock<Trajectory> = OnceLock::new();
-    TRAJ.get_or_init(|| harness::closed_loop::fly_reference(&sim::scenario::baseline()).expect("reference"))
+    TRAJ.get_or_init(|| harness::closed_loop::fly_reference(&tests::baseline()).expect("reference"))
 }
 
 /// The baseline's reference recorded with the default options (maps composed in parallel, steps
 /// replayed after the flight).
 fn plain_tape() -> &'static Tape {
     static TAPE: OnceLock<Tape> = OnceLock::new();
-    TAPE.get_or_init(|| {
-        Tape::record(&sim::scenario::baseline(), &Options::default()).expect("the base reference records")
-    })
+    TAPE.get_or_init(|| Tape::record(&tests::baseline(), &Options::default()).expect("the base reference records"))
 }
 
 /// The baseline's reference recorded with maps that keep each kind of process noise apart.
@@ -72,7 +70,7 @@ fn split_noise_tape() -> &'static Tape {
     static TAPE: OnceLock<Tape> = OnceLock::new();
     TAPE.get_or_init(|| {
         let opts = Options::default();
-        Tape::record(&sim::scenario::baseline(), &Options { numerics: opts.numerics.split(), ..opts })
+        Tape::record(&tests::baseline(), &Options { numerics: opts.numerics.split(), ..opts })
             .expect("the reference records")
     })
 }
@@ -150,7 +148,7 @@ fn c_a_stays_positive_semi_definite() {
 fn reference_flight_alone_is_the_recordings_loop() {
     let l = checked_run();
     let td = l.event(Event::Touchdown).expect("touchdown");
-    let f = covariance::reference_flight(&sim::scenario::baseline()).expect("the reference reaches the surface");
+    let f = covariance::reference_flight(&tests::baseline()).expect("the reference reaches the surface");
     assert_eq!((f.t_pdi_s, f.frames), (l.t_pdi_s, l.frames), "the reference flight differs from the recording's");
     assert_eq!(f.t_contact_s, Some(td.t_s), "contact time");
 }
@@ -158,7 +156,7 @@ fn reference_flight_alone_is_the_recordings_loop() {
 fn baseline_budget() -> &'static covariance::budget::Budget {
     static BUDGET: OnceLock<covariance::budget::Budget> = OnceLock::new();
     BUDGET.get_or_init(|| {
-        let b = covariance::budget::budget(&sim::scenario::baseline(), &Options::default()).expect("budget runs");
+        let b = covariance::budget::budget(&tests::baseline(), &Options::default()).expect("budget runs");
         eprintln!("{}", covariance::budget::text(&b));
         b
     })
@@ -227,7 +225,7 @@ fn max_var_diff_of_full(a: &LinCov, b: &LinCov, full: &LinCov) -> f64 {
 #[test]
 fn split_noise_recording_with_every_group_on_equals_the_default_run() {
     use covariance::sources::Sources;
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     let full = default_run();
     let all = split_noise_tape().replay_sources(&s, Sources::all()).expect("replay");
     let d = max_var_diff_of_full(&all, full, full);
@@ -243,7 +241,7 @@ fn split_noise_recording_with_every_group_on_equals_the_default_run() {
 #[test]
 fn a_noise_group_replayed_on_the_split_noise_recording_equals_its_own_run() {
     use covariance::sources::{Group, Sources};
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     let opts = Options::default();
     for g in [Group::Actuators, Group::Imu, Group::Gravity] {
         let sources = Sources::only(g);
@@ -260,7 +258,7 @@ fn a_noise_group_replayed_on_the_split_noise_recording_equals_its_own_run() {
 #[test]
 fn a_group_without_process_noise_replays_on_the_split_noise_recording_bit_for_bit() {
     use covariance::sources::{Group, Sources};
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     let trn = Sources::only(Group::Trn);
     assert_eq!(
         split_noise_tape().replay_sources(&s, trn).expect("replay"),
@@ -272,7 +270,7 @@ fn a_group_without_process_noise_replays_on_the_split_noise_recording_bit_for_bi
 #[test]
 fn a_recording_weighting_its_noise_by_its_sources_refuses_other_selections() {
     use covariance::sources::{Group, Sources};
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     assert!(plain_tape().replay_sources(&s, Sources::only(Group::Imu)).is_err());
     assert!(plain_tape().replay_sources(&s, Sources::all()).is_ok());
 }
@@ -286,7 +284,7 @@ fn a_recording_weighting_its_noise_by_its_sources_refuses_other_selections() {
 #[test]
 fn thesis_finding_the_main_engines_errors_matter_little() {
     use covariance::trade::{Study, run_study};
-    let r = run_study(Study::ThrustAccel, &sim::scenario::baseline(), &Options::default(), &|| {}).expect("study runs");
+    let r = run_study(Study::ThrustAccel, &tests::baseline(), &Options::default(), &|| {}).expect("study runs");
     let value = |case: &str, trig: &str, name: &str| {
         let c = r.cases.iter().find(|c| c.params.iter().map(|(_, v)| v.as_str()).eq([case, trig])).expect("case");
         c.values.iter().find(|(n, _)| n == name).expect("value").1
@@ -328,7 +326,7 @@ fn thesis_finding_trn_removes_most_of_the_navigation_error() {
 /// When the reference first flies below the altimeter's 30 km ceiling (the plant's window is on
 /// the altitude above the mean sphere).
 fn below_altimeter_ceiling_s() -> f64 {
-    let ceiling = sim::scenario::baseline().sensors.altimeter.max_altitude_m;
+    let ceiling = tests::baseline().sensors.altimeter.max_altitude_m;
     reference()
         .samples
         .iter()
@@ -515,7 +513,7 @@ fn markov_sum(n: usize, dot: impl Fn(usize, usize) -> f64, rho: impl Fn(usize, u
 #[test]
 fn imu_crossrange_error_at_pdi_is_the_orbit_response_to_the_accelerometer_bias() {
     use covariance::sources::{Group, Sources};
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     let CoastResponse { steps, white } = coast_response();
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
     let tau = match spec.accel.bias.corr {
@@ -607,7 +605,7 @@ fn kepler_coast() -> &'static KeplerCoast {
     COAST.get_or_init(|| {
         use covariance::sources::{Group, Sources};
         use nalgebra::{SMatrix, Vector6};
-        let mut s = sim::scenario::baseline();
+        let mut s = tests::baseline();
         s.time.max_flight_time_s = 2701.0;
         let initial = Options { sources: Sources::only(Group::Initial), ..Options::default() };
         let held = run(&s, &initial).expect("initial only");
@@ -723,7 +721,7 @@ fn coast_covariance_frame_by_frame_equals_the_two_body_transition_of_the_initial
 #[test]
 fn site_error_alone_is_the_relative_error_at_pdi() {
     use covariance::sources::{Group, Sources};
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     let l = run(&s, &Options { sources: Sources::only(Group::Site), ..Options::default() }).expect("site only");
     let pdi = l.event(Event::Pdi).expect("PDI");
     let at = reference().samples.iter().find(|p| (p.time.as_secs_f64() - pdi.t_s).abs() < 1e-6).expect("the PDI frame");
@@ -779,7 +777,7 @@ fn site_error_alone_is_the_relative_error_at_pdi() {
 #[test]
 fn gravity_crossrange_error_at_pdi_is_the_orbit_response_to_the_disturbance_model() {
     use covariance::sources::{Group, Sources};
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     let CoastResponse { steps, white } = coast_response();
     let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
     let d = match spec.g_d.corr {
@@ -808,7 +806,7 @@ fn gravity_crossrange_error_at_pdi_is_the_orbit_response_to_the_disturbance_mode
 #[test]
 fn trade_studies_have_their_cases() {
     use covariance::trade::{Study, case_count};
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     assert_eq!(case_count(Study::MultiParameter, &s).unwrap(), 36);
     assert_eq!(case_count(Study::ThrustAccel, &s).unwrap(), 8);
     assert_eq!(case_count(Study::InertialNav, &s).unwrap(), 9);
@@ -820,7 +818,7 @@ fn trade_studies_have_their_cases() {
 #[test]
 fn no_trigger_cases_fire_pdi_on_the_clock() {
     use covariance::trade::{Study, cases};
-    let c = cases(Study::MultiParameter, &sim::scenario::baseline(), 3328.72).unwrap();
+    let c = cases(Study::MultiParameter, &tests::baseline(), 3328.72).unwrap();
     let untriggered = c.iter().filter(|c| c.scenario.pdi.trigger == interfaces::scenario::PdiTrigger::Time).count();
     assert_eq!(untriggered, 18);
 }
@@ -838,7 +836,7 @@ fn max_rel_records(a: &LinCov, b: &LinCov) -> f64 {
 /// The multi-parameter study's cases on the base's reference.
 fn multi_parameter_cases() -> Vec<covariance::trade::Case> {
     use covariance::trade::{Study, cases};
-    cases(Study::MultiParameter, &sim::scenario::baseline(), plain_tape().t_pdi_s()).unwrap()
+    cases(Study::MultiParameter, &tests::baseline(), plain_tape().t_pdi_s()).unwrap()
 }
 
 /// The multi-parameter case of these trigger, TRN cycle, gravity and DSN levels.
@@ -851,7 +849,7 @@ fn multi_parameter_case(all: &[covariance::trade::Case], v: [&str; 4]) -> interf
 /// once: the same steps in the same order, bit for bit.
 #[test]
 fn base_replayed_on_its_recording_equals_its_in_order_run_bit_for_bit() {
-    let base = sim::scenario::baseline();
+    let base = tests::baseline();
     assert_eq!(
         plain_tape().replay(&base).expect("base replay"),
         *in_order_run(),
@@ -877,7 +875,7 @@ fn streamed_run_equals_the_in_order_run_bit_for_bit() {
 /// 1e-2: the bound resolves the schedule.
 #[test]
 fn replayed_cases_equal_their_own_runs() {
-    let (base, tape) = (sim::scenario::baseline(), plain_tape());
+    let (base, tape) = (tests::baseline(), plain_tape());
     let all = multi_parameter_cases();
     for s in [
         multi_parameter_case(&all, ["none", "60", "20", "low"]),
@@ -920,14 +918,14 @@ fn a_group_replayed_together_equals_each_case_replayed_alone() {
 fn a_group_of_different_error_levels_is_refused() {
     let all = multi_parameter_cases();
     let other = multi_parameter_case(&all, ["none", "10", "20", "low"]);
-    assert!(plain_tape().replay_group(&[&sim::scenario::baseline(), &other]).is_err(), "error levels differ");
+    assert!(plain_tape().replay_group(&[&tests::baseline(), &other]).is_err(), "error levels differ");
 }
 
 /// A scenario not on a recording's reference is refused: another TRN window, a TRN cycle that is
 /// not a multiple of the recorded one, a time trigger off the recorded PDI frame.
 #[test]
 fn a_recording_refuses_scenarios_off_its_reference() {
-    let (base, tape) = (sim::scenario::baseline(), plain_tape());
+    let (base, tape) = (tests::baseline(), plain_tape());
     let mut s = base.clone();
     s.sensors.trn.min_altitude_km = 3.0;
     assert!(tape.compatible(&s).is_err());
@@ -952,7 +950,7 @@ fn trn_window_study() -> &'static TrnWindowStudy {
     static STUDY: OnceLock<TrnWindowStudy> = OnceLock::new();
     STUDY.get_or_init(|| {
         use covariance::trade::{Study, cases, shared_reference};
-        let base = sim::scenario::baseline();
+        let base = tests::baseline();
         let t_pdi = covariance::reference_pdi_time(&base).expect("reference PDI");
         let cases = cases(Study::TrnAltitude, &base, t_pdi).unwrap();
         let reference = shared_reference(&base, &cases);
@@ -1004,7 +1002,7 @@ fn trn_window_cases_replayed_on_the_shared_recording_equal_their_own_runs() {
 /// A TRN window reaching beyond the recorded one is not on the shared recording.
 #[test]
 fn a_trn_window_beyond_the_recorded_one_is_refused() {
-    let mut s = sim::scenario::baseline();
+    let mut s = tests::baseline();
     s.sensors.trn.max_altitude_km = 20.0;
     assert!(trn_window_study().tape.compatible(&s).is_err());
 }
@@ -1046,7 +1044,7 @@ fn error_level_study(study: covariance::trade::Study) -> &'static ErrorLevelStud
         other => panic!("{other:?} is not an error-level study"),
     };
     cell.get_or_init(|| {
-        let base = sim::scenario::baseline();
+        let base = tests::baseline();
         let opts = Options::default();
         let t_pdi = covariance::reference_pdi_time(&base).expect("reference PDI");
         let all = cases(study, &base, t_pdi).unwrap();
@@ -1153,7 +1151,7 @@ fn the_inertial_nav_recording_spans_the_union_of_the_altimeter_windows() {
 /// measures these and their speed).
 #[test]
 fn held_maps_equal_frame_by_frame_linearization() {
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     let base = Options { check_psd_every_s: None, ..Options::default() };
     let held = run(&s, &base).expect("default run");
     let exact = run(&s, &Options { numerics: Numerics::frame_by_frame(), ..base }).expect("frame by frame");

@@ -342,3 +342,16 @@ fn covariance_propagation_is_exactly_symmetric() {
     let p = propagated_without_white_noise().0;
     assert_eq!(p, p.transpose());
 }
+
+/// The tests run with the flight software's strict invariants on: a violated invariant panics
+/// where it happens (a flight build counts it and goes on, `tests/tests/dispersed.rs`).
+#[test]
+#[should_panic(expected = "navigation invariant violated")]
+fn a_violated_invariant_panics_in_the_tests() {
+    let x = tests::powered_estimate();
+    let spec = ErrorSpec::from_scenario(&tests::baseline());
+    let mut p = Cov::identity();
+    p[(idx::POS, idx::POS)] = f64::NAN;
+    let mut f = Filter::new(x, p, &spec, 0.02);
+    let _ = f.assert_invariants();
+}

@@ -42,7 +42,7 @@ fn allocs() -> u64 {
 
 #[test]
 fn partition_step_never_allocates_over_a_whole_descent() {
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     let cfg = GncConfig::from_scenario(&s, false);
     let mut gnc = Gnc::new(cfg, None).unwrap();
     let vehicle = sim::dynamics::Vehicle::new(cfg.inertia_body);
@@ -74,7 +74,7 @@ fn partition_step_never_allocates_over_a_whole_descent() {
 
 #[test]
 fn navigating_partition_step_never_allocates_over_a_whole_dispersed_run() {
-    let s = sim::scenario::baseline();
+    let s = tests::baseline();
     let mut part = Box::new(harness::flight_software(&s).unwrap());
     let mut plant = harness::run::PlantLoop::new(&s, 11, 0, None);
     let (mut counted, mut frames, mut landed) = (0u64, 0u64, false);

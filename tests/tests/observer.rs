@@ -89,7 +89,7 @@ struct Observed {
 fn observed() -> &'static Observed {
     static RUN: OnceLock<Observed> = OnceLock::new();
     RUN.get_or_init(|| {
-        let s = sim::scenario::baseline();
+        let s = tests::baseline();
         let mut fsw = harness::flight_software(&s).unwrap();
         let mut plant = PlantLoop::new(&s, 3, 0, None);
         let mut obs = Counts::default();
@@ -132,8 +132,7 @@ fn the_observer_is_told_every_frame_and_propagation() {
 #[test]
 fn the_observer_is_told_every_covariance_epoch() {
     let obs = &observed().obs;
-    let divider =
-        u64::from(fsw::partition::PartitionConfig::from_scenario(&sim::scenario::baseline()).covariance_divider);
+    let divider = u64::from(fsw::partition::PartitionConfig::from_scenario(&tests::baseline()).covariance_divider);
     eprintln!("{} epochs for {} propagations (divider {divider})", obs.epochs, obs.propagations);
     assert_eq!(obs.epochs, (obs.propagations) / divider, "one epoch per covariance interval propagated");
 }
@@ -167,7 +166,7 @@ fn every_measurement_the_observer_is_told_has_a_well_formed_model_and_gain() {
 /// Both model switches, once each, the one of the larger range first.
 #[test]
 fn the_observer_is_told_both_model_switches_in_range_order() {
-    let spec = interfaces::errspec::ErrorSpec::from_scenario(&sim::scenario::baseline());
+    let spec = interfaces::errspec::ErrorSpec::from_scenario(&tests::baseline());
     let expect = if spec.map_switch_range_m > spec.altimeter_near_site_range_m {
         [ModelSwitch::NearMap, ModelSwitch::NearSiteTerrain]
     } else {
@@ -184,7 +183,7 @@ fn the_observer_is_told_pdi_with_the_triggers_range() {
     assert_eq!(obs.pdi.len(), 1);
     let pdi = obs.pdi[0];
     assert_eq!(pdi.time, tel.t_pdi);
-    let cfg = fsw::config::GncConfig::from_scenario(&sim::scenario::baseline(), false);
+    let cfg = fsw::config::GncConfig::from_scenario(&tests::baseline(), false);
     let r = interfaces::Vec3::from(pdi_nav.r_mci_m);
     let site = interfaces::Vec3::from(pdi_nav.r_site_mci_m);
     let expect = fsw::trigger::range(cfg.pdi_trigger, &r, &site, cfg.range_radius_m).expect("a range trigger");
@@ -207,7 +206,7 @@ fn the_observer_is_told_the_phases_in_order_and_every_guidance_cycle() {
             "no guidance cycle at the change to {to:?}"
         );
     }
-    let cfg = fsw::config::GncConfig::from_scenario(&sim::scenario::baseline(), false);
+    let cfg = fsw::config::GncConfig::from_scenario(&tests::baseline(), false);
     let expected_cycles = obs.frames.div_ceil(u64::from(cfg.guidance_divider));
     eprintln!("{} guidance cycles for {} frames", obs.guidance.len(), obs.frames);
     assert!(obs.guidance.len() as u64 >= expected_cycles, "{} cycles for {} frames", obs.guidance.len(), obs.frames);

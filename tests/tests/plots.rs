@@ -10,7 +10,7 @@ use std::sync::OnceLock;
 fn figures() -> &'static Vec<(String, String)> {
     static FIGURES: OnceLock<Vec<(String, String)>> = OnceLock::new();
     FIGURES.get_or_init(|| {
-        let s = sim::scenario::baseline();
+        let s = tests::baseline();
         let l = run(&s, &Options::default()).expect("baseline");
         let mut st = s.clone();
         st.pdi.trigger = interfaces::scenario::PdiTrigger::Time;

@@ -32,7 +32,7 @@ mod state;
 mod transition;
 
 pub use covariance_check::{CovarianceFault, check_covariance};
-pub use filter::{Filter, IntervalState, UpdateOutcome};
+pub use filter::{Filter, IntervalState, UpdateOutcome, set_strict_invariants, strict_invariants};
 pub use markov::{MarkovModel, surface_speed};
 pub use measurement::{Prediction, altimeter_model, star_tracker_model, trn_model, velocimeter_model};
 pub use propagation::{ImuData, propagate_state};

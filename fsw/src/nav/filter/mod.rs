@@ -13,6 +13,7 @@ use super::markov::MarkovModel;
 use super::state::{Cov, Estimate, N, NC, NP, idx};
 use super::transition::IntervalTransition;
 use crate::Vec3;
+use core::sync::atomic::{AtomicBool, Ordering};
 use interfaces::Mat3;
 use interfaces::errmodel::{remove_errors, remove_errors_xi};
 use interfaces::errspec::ErrorSpec;
@@ -62,6 +63,23 @@ pub struct IntervalState {
     pending_rate: Option<SMatrix<f64, 3, 9>>,
 }
 
+/// Whether a violated navigation invariant panics instead of being counted. Off in every binary;
+/// a test process turns it on at run time to stop at a defect where it happens. A run-time switch
+/// rather than a cargo feature, so that no build of a binary (not even one made by
+/// `cargo test`, which unifies the tests' features into it) behaves differently from another.
+static STRICT_INVARIANTS: AtomicBool = AtomicBool::new(false);
+
+/// Makes a violated navigation invariant panic (`true`) or only be counted (`false`, the default)
+/// for this whole process. For tests.
+pub fn set_strict_invariants(on: bool) {
+    STRICT_INVARIANTS.store(on, Ordering::Relaxed);
+}
+
+/// Whether [`set_strict_invariants`] is on.
+pub fn strict_invariants() -> bool {
+    STRICT_INVARIANTS.load(Ordering::Relaxed)
+}
+
 impl Filter {
     /// A filter at estimate `x0` with covariance `p0`; `frame_s` is the minor frame.
     pub fn new(x0: Estimate, p0: Cov, spec: &ErrorSpec, frame_s: f64) -> Filter {
@@ -99,16 +117,17 @@ impl Filter {
         }
     }
 
-    /// Checks the covariance invariants; a failure is counted (and, with the
-    /// `strict-invariants` feature, panics: it is a defect, not bad data).
-    #[allow(clippy::panic)] // Only with `strict-invariants`: a defect, not bad input.
+    /// Checks the covariance invariants; a failure is counted (and, in a process that turned
+    /// [`set_strict_invariants`] on, panics: it is a defect, not bad data).
+    #[allow(clippy::panic)] // Only where strict invariants were asked for: a defect, not bad input.
     pub fn assert_invariants(&mut self) -> Result<(), CovarianceFault> {
         let r = check_covariance(&self.p);
         if r.is_err() || !self.x.is_valid() {
             self.covariance_faults = self.covariance_faults.saturating_add(1);
             // A violated invariant is a defect, not bad input: stop loudly where asked to.
-            #[cfg(feature = "strict-invariants")]
-            panic!("navigation invariant violated: {r:?}, estimate valid: {}", self.x.is_valid());
+            if strict_invariants() {
+                panic!("navigation invariant violated: {r:?}, estimate valid: {}", self.x.is_valid());
+            }
         }
         r
     }
@@ -136,18 +155,18 @@ impl Filter {
     /// O(n)). The full check, with the Cholesky factorization, runs after every covariance
     /// propagation and measurement update; between them the covariance is unchanged except for
     /// the rate rows, and the diagonal checked is the one kept since the full check.
-    #[allow(clippy::panic)] // Only with `strict-invariants`: a defect, not bad input.
+    #[allow(clippy::panic)] // Only where strict invariants were asked for: a defect, not bad input.
     pub fn assert_invariants_cheap(&mut self) -> Result<(), CovarianceFault> {
         // The diagonal kept since the full check, as evaluated when it was last written.
         let diag_ok = self.diag_ok;
         if !diag_ok || !self.x.is_valid() {
             self.covariance_faults = self.covariance_faults.saturating_add(1);
-            #[cfg(feature = "strict-invariants")]
-            panic!(
-                "navigation invariant violated at a frame: diagonal ok {diag_ok}, estimate valid {}",
-                self.x.is_valid()
-            );
-            #[cfg(not(feature = "strict-invariants"))]
+            if strict_invariants() {
+                panic!(
+                    "navigation invariant violated at a frame: diagonal ok {diag_ok}, estimate valid {}",
+                    self.x.is_valid()
+                );
+            }
             return Err(CovarianceFault::NonFinite);
         }
         Ok(())
