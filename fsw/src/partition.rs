@@ -143,7 +143,12 @@ impl core::fmt::Display for PartitionError {
         match self {
             PartitionError::Guidance(e) => write!(f, "guidance refused its configuration: {e:?}"),
             PartitionError::InitialCovariance(e) => {
-                write!(f, "the error model's initial covariance fails its check: {e:?}")
+                write!(
+                    f,
+                    "the error model's initial covariance fails its check ({e:?}): it is built from the \
+                     initial_conditions, environment.map_error and every Markov sigma; a spread of \
+                     variances wider than double precision carries (about 1e16) makes it singular"
+                )
             }
             PartitionError::InitialEstimate => f.write_str("the initial estimate is not finite or not normalized"),
         }

@@ -163,7 +163,7 @@ mod tests {
         );
         let text = mutate("tau_s = 1e6", "tau_s = -1.0");
         let e = parse("bad.toml", &text).unwrap_err().to_string();
-        assert!(e.contains("tau_s") && e.contains("> 0"), "{e}");
+        assert!(e.contains("tau_s") && e.contains("-1") && e.contains("1e-3 ..= 1e12 s"), "{e}");
     }
 
     #[test]

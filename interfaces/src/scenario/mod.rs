@@ -11,6 +11,7 @@ mod gnc;
 mod mission;
 mod sensors;
 mod validation;
+mod verdict;
 
 pub use actuators::{ActuatorsConfig, MainEngineConfig, TorquerConfig};
 pub use environment::{
@@ -23,6 +24,7 @@ pub use sensors::{
     VelocimeterConfig,
 };
 pub use validation::ScenarioError;
+pub use verdict::VerdictConfig;
 
 use serde::{Deserialize, Serialize};
 
@@ -58,6 +60,8 @@ pub struct Scenario {
     pub actuators: ActuatorsConfig,
     /// Onboard navigation filter.
     pub navigation: NavigationConfig,
+    /// The limits a run is judged against.
+    pub verdict: VerdictConfig,
 }
 
 /// A time-correlated first-order Markov (ECRV) parameter: steady-state σ and time constant.

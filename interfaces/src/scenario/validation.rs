@@ -20,14 +20,37 @@ impl core::fmt::Display for ScenarioError {
     }
 }
 
+/// Largest magnitude of a σ, noise density or distance (in its field's unit). Squared, it is
+/// 1e24; the covariances built from it (times lever arms of the Moon's radius, 1.7e6 m, and
+/// flight times of 1e6 s) stay far from the 1.8e308 where a double overflows.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+/// Smallest white-noise σ of each measurement, in its field's unit: star tracker 1e-3 arcsec,
+/// altimeter 1e-3 m (every band), TRN 1e-3 m, velocimeter 1e-3 mm/s. A noise-free measurement
+/// makes the innovation covariance singular once the covariance has converged, and updates with
+/// far smaller noise than the prior leave a covariance that is no longer positive definite in
+/// double precision: at 1e-6 of these units the baseline counts covariance faults, at the
+/// floors none (`tests/tests/verdict.rs`). The floors are far below any real instrument (the
+/// baseline's are 50 arcsec, 2-10 m, 1 m and 60 mm/s).
+pub const NOISE_FLOORS: [(&str, f64); 4] =
+    [("star_tracker", 1e-3), ("altimeter", 1e-3), ("trn", 1e-3), ("velocimeter", 1e-3)];
+
 struct Check;
 
 impl Check {
     fn range(field: &'static str, v: f64, lo: f64, hi: f64, allowed: &'static str) -> Result<(), ScenarioError> {
         if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(ScenarioError { field, value: v, allowed }) }
     }
+    /// A standard deviation, a noise density or a distance: finite, `>= 0` and at most
+    /// [`MAX_MAGNITUDE`], so that its square and the covariances built from it stay finite.
     fn nonneg(field: &'static str, v: f64) -> Result<(), ScenarioError> {
-        Self::range(field, v, 0.0, f64::MAX, "a finite value >= 0")
+        Self::range(field, v, 0.0, MAX_MAGNITUDE, "a finite value in 0 ..= 1e12")
+    }
+    /// A measurement's white-noise σ: at least `floor` (in the field's unit), because the
+    /// measurement update divides by the innovation covariance and a noise-free measurement
+    /// collapses the covariance onto a singular one (see [`NOISE_FLOORS`]).
+    fn noise(field: &'static str, v: f64, floor: f64, allowed: &'static str) -> Result<(), ScenarioError> {
+        Self::range(field, v, floor, MAX_MAGNITUDE, allowed)
     }
     fn positive(field: &'static str, v: f64) -> Result<(), ScenarioError> {
         if v.is_finite() && v > 0.0 {
@@ -38,7 +61,8 @@ impl Check {
     }
     fn markov(field_sigma: &'static str, field_tau: &'static str, m: &Markov) -> Result<(), ScenarioError> {
         Self::nonneg(field_sigma, m.sigma)?;
-        Self::positive(field_tau, m.tau_s)
+        // The driving noise of the process is 2σ²/τ: a τ near zero would overflow it.
+        Self::range(field_tau, m.tau_s, 1e-3, MAX_MAGNITUDE, "1e-3 ..= 1e12 s")
     }
 }
 
@@ -207,7 +231,12 @@ impl Scenario {
         let s = &self.sensors;
         Check::positive("sensors.star_tracker.period_s", s.star_tracker.period_s)?;
         markov!("sensors.star_tracker.alignment_arcsec", s.star_tracker.alignment_arcsec)?;
-        Check::nonneg("sensors.star_tracker.noise_arcsec", s.star_tracker.noise_arcsec)?;
+        Check::noise(
+            "sensors.star_tracker.noise_arcsec",
+            s.star_tracker.noise_arcsec,
+            NOISE_FLOORS[0].1,
+            "1e-3 ..= 1e12 arcsec",
+        )?;
         markov!("sensors.gyro.scale_ppm", s.gyro.scale_ppm)?;
         markov!("sensors.gyro.alignment_arcsec", s.gyro.alignment_arcsec)?;
         markov!("sensors.gyro.bias_arcsec_s", s.gyro.bias_arcsec_s)?;
@@ -244,9 +273,14 @@ impl Scenario {
             "0 ..= 1",
         )?;
         Check::nonneg("sensors.altimeter.terrain_bias.near_site_range_km", a.terrain_bias.near_site_range_km)?;
-        Check::nonneg("sensors.altimeter.noise_above_20km_m", a.noise_above_20km_m)?;
-        Check::nonneg("sensors.altimeter.noise_2_to_20km_m", a.noise_2_to_20km_m)?;
-        Check::nonneg("sensors.altimeter.noise_below_2km_m", a.noise_below_2km_m)?;
+        Check::noise(
+            "sensors.altimeter.noise_above_20km_m",
+            a.noise_above_20km_m,
+            NOISE_FLOORS[1].1,
+            "1e-3 ..= 1e12 m",
+        )?;
+        Check::noise("sensors.altimeter.noise_2_to_20km_m", a.noise_2_to_20km_m, NOISE_FLOORS[1].1, "1e-3 ..= 1e12 m")?;
+        Check::noise("sensors.altimeter.noise_below_2km_m", a.noise_below_2km_m, NOISE_FLOORS[1].1, "1e-3 ..= 1e12 m")?;
         let trn = &s.trn;
         Check::positive("sensors.trn.period_s", trn.period_s)?;
         Check::nonneg("sensors.trn.min_altitude_km", trn.min_altitude_km)?;
@@ -260,7 +294,7 @@ impl Scenario {
         markov!("sensors.trn.scale_ppm", trn.scale_ppm)?;
         markov!("sensors.trn.alignment_arcsec", trn.alignment_arcsec)?;
         markov!("sensors.trn.bias_m", trn.bias_m)?;
-        Check::nonneg("sensors.trn.noise_m", trn.noise_m)?;
+        Check::noise("sensors.trn.noise_m", trn.noise_m, NOISE_FLOORS[2].1, "1e-3 ..= 1e12 m")?;
         let vm = &s.velocimeter;
         Check::positive("sensors.velocimeter.period_s", vm.period_s)?;
         Check::nonneg("sensors.velocimeter.min_altitude_m", vm.min_altitude_m)?;
@@ -274,7 +308,7 @@ impl Scenario {
         markov!("sensors.velocimeter.scale_pct", vm.scale_pct)?;
         markov!("sensors.velocimeter.alignment_arcsec", vm.alignment_arcsec)?;
         markov!("sensors.velocimeter.bias_mm_s", vm.bias_mm_s)?;
-        Check::nonneg("sensors.velocimeter.noise_mm_s", vm.noise_mm_s)?;
+        Check::noise("sensors.velocimeter.noise_mm_s", vm.noise_mm_s, NOISE_FLOORS[3].1, "1e-3 ..= 1e12 mm/s")?;
 
         let act = &self.actuators;
         markov!("actuators.torquer.scale_ppm", act.torquer.scale_ppm)?;
@@ -308,6 +342,12 @@ impl Scenario {
         Check::range("navigation.imu_max_rate_deg_s", n.imu_max_rate_deg_s, 1.0, 3600.0, "1 ..= 3600 deg/s")?;
         Check::range("navigation.imu_max_accel_m_s2", n.imu_max_accel_m_s2, 1.0, 1000.0, "1 ..= 1000 m/s²")?;
         Check::range("navigation.silence_periods", n.silence_periods as f64, 1.0, 1000.0, "1 ..= 1000")?;
+
+        let vd = &self.verdict;
+        Check::range("verdict.max_miss_m", vd.max_miss_m, 0.01, 1e7, "0.01 ..= 1e7 m")?;
+        Check::range("verdict.max_vertical_speed_m_s", vd.max_vertical_speed_m_s, 0.01, 1e4, "0.01 ..= 1e4 m/s")?;
+        Check::range("verdict.max_horizontal_speed_m_s", vd.max_horizontal_speed_m_s, 0.01, 1e4, "0.01 ..= 1e4 m/s")?;
+        Check::range("verdict.max_tilt_deg", vd.max_tilt_deg, 0.1, 180.0, "0.1 ..= 180 deg")?;
         Ok(())
     }
 }

@@ -10,6 +10,7 @@
 use anyhow::{Context, Result, bail};
 use harness::closed_loop::{Trajectory, fly_reference};
 use harness::run::{NavSample, RunSummary, SAMPLE_EVERY_S, run_dispersed};
+use harness::verdict::{HEALTH_LIMITS, NO_TOUCHDOWN, TOUCHDOWN_LIMITS};
 use interfaces::conventions::{attitude_error_body, lvlh_to_mci};
 use interfaces::msgs::Phase;
 use interfaces::scenario::Scenario;
@@ -225,6 +226,11 @@ pub struct CampaignStats {
     pub runs: u64,
     /// Runs that landed.
     pub landed: u64,
+    /// Runs whose verdict passed (contact within every limit, flight software healthy).
+    pub verdict_pass: u64,
+    /// Runs whose verdict failed for each kind: no touchdown, contact outside a limit,
+    /// flight-software health outside a limit (a run may fail for more than one).
+    pub verdict_failed: [u64; 3],
     /// Grid statistics (every `SAMPLE_EVERY_S` from the epoch).
     pub grid: Vec<PointStats>,
     /// PDI, start of terminal descent, touchdown.
@@ -515,6 +521,10 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
         seed,
         runs: total,
         landed: runs.iter().filter(|r| r.summary.landed).count() as u64,
+        verdict_pass: runs.iter().filter(|r| r.summary.verdict.pass).count() as u64,
+        verdict_failed: [NO_TOUCHDOWN, TOUCHDOWN_LIMITS, HEALTH_LIMITS].map(|bit| {
+            runs.iter().filter(|r| r.summary.verdict.failures.iter().any(|f| f.kind.bit() == bit)).count() as u64
+        }),
         grid,
         events,
         nees_bounds,
@@ -585,7 +595,12 @@ pub fn write_shard(dir: &Path, shard: &Shard, index: u64, count: u64) -> Result<
 
 /// Summary text of campaign statistics.
 pub fn stats_text(c: &CampaignStats) -> String {
-    let mut out = format!("campaign seed {} runs {}: {} landed\n", c.seed, c.runs, c.landed);
+    let [no_td, td, health] = c.verdict_failed;
+    let mut out = format!(
+        "campaign seed {} runs {}: {} landed, {} within every [verdict] limit (failed: no touchdown {no_td}, \
+         contact limits {td}, health limits {health})\n",
+        c.seed, c.runs, c.landed, c.verdict_pass
+    );
     out.push_str(&format!(
         "{:<22} {:>5} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} | {:>7} {:>7} {:>7} | {:>7}\n",
         "event", "n", "3s DR", "3s CR", "3s ALT", "nav DR", "nav CR", "nav ALT", "NEES r", "NEES v", "NEES a", "3s dV"

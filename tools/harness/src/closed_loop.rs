@@ -163,6 +163,35 @@ pub fn fly_reference(s: &Scenario) -> Result<Trajectory> {
     fly(s, false, Some(&table))
 }
 
+/// Why a reference that did not touch down did not, naming the real cause (for the message of
+/// a command that needs a landed reference).
+pub fn not_landed_cause(s: &Scenario, traj: &Trajectory) -> String {
+    let max_t = s.time.max_flight_time_s;
+    let Some(last) = traj.samples.last() else { return "the reference flew no frame".to_owned() };
+    let pdi = match traj.t_pdi_s {
+        Some(t) => format!("PDI at {t:.2} s"),
+        None if s.pdi.trigger == interfaces::scenario::PdiTrigger::Time => {
+            format!("PDI never triggered (pdi.time_s = {} s)", s.pdi.time_s)
+        }
+        None => format!("PDI never triggered (pdi.range_km = {} km not reached)", s.pdi.range_km),
+    };
+    let r = last.x.r_mci;
+    let finite = r.iter().chain(last.x.v_mci.iter()).all(|c| c.is_finite());
+    let why = if finite {
+        format!("no contact within time.max_flight_time_s = {max_t} s")
+    } else {
+        "a truth value became non-finite".to_owned()
+    };
+    format!(
+        "the reference did not touch down: {why}; at its last frame (t = {:.2} s, phase {}): altitude {:.1} m, \
+         {:.3} km from the site; {pdi}",
+        last.time.as_secs_f64(),
+        last.phase.name(),
+        r.norm() - interfaces::constants::R_MOON_M,
+        interfaces::constants::R_MOON_M * r.angle(&last.r_site_mci) * 1e-3,
+    )
+}
+
 /// Onboard reference table from a trajectory: knots every `spacing_s` after PDI (the knot times
 /// must fall on frames), holding position, velocity, guidance acceleration and site.
 pub fn reference_table(traj: &Trajectory, spacing_s: f64) -> Result<Box<ReferenceTable>> {

@@ -9,6 +9,8 @@
 //! * [`run`]: the dispersed loop (plant side, analysis side, digests, summary).
 //! * [`closed_loop`]: guidance and control on the truth with every error off (the reference
 //!   trajectory and its onboard table), and site-relative kinematics for reports.
+//! * [`verdict`]: the run judged against the scenario's limits (contact, health), with the exit
+//!   code that says which failed.
 
 use anyhow::{Result, bail};
 use fsw::nav::Estimate;
@@ -20,6 +22,7 @@ use sim::plant::nominal_initial_state;
 
 pub mod closed_loop;
 pub mod run;
+pub mod verdict;
 
 /// The ground's initial state vector for the filter: the nominal initial state, nominal site,
 /// zero error parameters (what every run's filter starts from).

@@ -1,6 +1,7 @@
 //! One dispersed closed-loop run in process: the plant (every error source, seeded) and the
 //! flight-software partition (navigation → guidance → steering), one minor frame at a time.
 
+use crate::verdict::{Verdict, judge};
 use crate::{contact, flight_software};
 use anyhow::{Result, bail};
 use interfaces::Vec3;
@@ -53,6 +54,20 @@ pub struct RunSummary {
     pub time_resyncs: u32,
     /// Whether every truth and estimate value stayed finite.
     pub all_finite: bool,
+    /// Angle between the engine axis and the local vertical at contact \[deg\].
+    pub touchdown_tilt_deg: f64,
+    /// How the run ended ([`EndReason::name`]).
+    pub end: String,
+    /// Time of the last frame flown \[s\].
+    pub end_time_s: f64,
+    /// Phase at the last frame flown.
+    pub end_phase: String,
+    /// Altitude above the mean lunar sphere at the last frame flown \[m\].
+    pub end_altitude_m: f64,
+    /// Great-circle range to the true site at the last frame flown \[m\].
+    pub end_range_m: f64,
+    /// The run judged against the scenario's `[verdict]` limits.
+    pub verdict: Verdict,
 }
 
 /// The full navigation picture at one instant (taken on the statistics grid and at events).
@@ -466,6 +481,13 @@ impl RunRecord {
             frame_health,
             time_resyncs: last_telemetry.time_resyncs,
             all_finite: self.all_finite,
+            touchdown_tilt_deg: f64::NAN,
+            end: end.reason.name().to_owned(),
+            end_time_s: last_truth.time.as_secs_f64(),
+            end_phase: last_telemetry.phase.name().to_owned(),
+            end_altitude_m: last_truth.x.r_mci.norm() - interfaces::constants::R_MOON_M,
+            end_range_m: interfaces::constants::R_MOON_M * last_truth.x.r_mci.angle(&last_truth.site_mci),
+            verdict: Verdict { pass: false, exit_code: 0, failures: Vec::new() },
         };
         if let Some(td) = end.touchdown {
             let tel = last_telemetry;
@@ -492,7 +514,11 @@ impl RunRecord {
             summary.nav_error_velocity_lf_m_s = nav_vel.into();
             summary.nav_error_attitude_arcsec = att;
             summary.dv_true_m_s = td.dv_m_s;
+            let axis = end.final_x.q_body_to_mci * Vec3::from(s.vehicle.engine_axis_body);
+            let cos_tilt = axis.normalize().dot(&r.normalize()).clamp(-1.0, 1.0);
+            summary.touchdown_tilt_deg = cos_tilt.acos().to_degrees();
         }
+        summary.verdict = judge(s, &summary);
         Ok(RunResult {
             summary,
             frames: self.frames,

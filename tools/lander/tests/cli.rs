@@ -121,3 +121,47 @@ fn a_reader_that_leaves_early_ends_the_output_quietly() {
     assert!(!err.contains("panicked") && !err.contains("error"), "{err}");
     assert_eq!(&first[..1], b"{");
 }
+
+/// The baseline's text with `from` replaced by `to` (once), written to `name` in the test's
+/// directory.
+fn variant(name: &str, from: &str, to: &str) -> std::path::PathBuf {
+    let base = sim::scenario::preset_text("baseline").unwrap();
+    assert!(base.contains(from), "the baseline has no `{from}`");
+    let path = tmp(name);
+    std::fs::write(&path, base.replacen(from, to, 1)).unwrap();
+    path
+}
+
+/// A run that crosses the site's plane 2 km away at 45 m/s is not a landing: the verdict fails,
+/// the exit code says "contact outside a limit" (8 + 2), and standard error names the limits.
+#[test]
+fn a_run_outside_the_contact_limits_exits_with_the_verdict_code() {
+    let path = variant("gates-1.toml", "gate_star_tracker = 21.11", "gate_star_tracker = 1.0");
+    let path = path.to_str().unwrap();
+    let text = std::fs::read_to_string(path).unwrap();
+    let text = ["gate_altimeter = 15.13", "gate_trn = 40.0", "gate_velocimeter = 21.11"]
+        .iter()
+        .fold(text, |t, g| t.replacen(g, &format!("{} = 1.0", g.split(' ').next().unwrap()), 1));
+    std::fs::write(path, text).unwrap();
+    let (code, out, err) = lander(&["run", "--seed", "1", "--scenario", path, "--json"]);
+    assert_eq!(code, 10, "{err}");
+    assert!(err.contains("verdict.max_miss_m") && err.contains("verdict.max_vertical_speed_m_s"), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["verdict"]["pass"], false);
+    assert_eq!(v["verdict"]["exit_code"], 10);
+}
+
+/// LinCov of a reference that never reaches PDI refuses to pretend: it says PDI was never
+/// triggered (no "PDI at NaN s") and exits with an error naming the flight-time limit.
+#[test]
+fn lincov_of_a_reference_that_never_lands_names_the_cause() {
+    let path = variant("short.toml", "max_flight_time_s = 5000.0", "max_flight_time_s = 2000.0");
+    let path = path.to_str().unwrap();
+    let text = std::fs::read_to_string(path).unwrap().replacen("time_s = 3300.0", "time_s = 1000.0", 1);
+    std::fs::write(path, text).unwrap();
+    let (code, out, err) = lander(&["lincov", "--scenario", path]);
+    assert_eq!(code, 2, "{err}");
+    assert!(!out.contains("NaN"), "{out}");
+    assert!(out.contains("PDI: the reference never triggered it"), "{out}");
+    assert!(err.contains("time.max_flight_time_s = 2000") && err.contains("PDI never triggered"), "{err}");
+}

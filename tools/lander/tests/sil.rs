@@ -696,3 +696,22 @@ fn stale_resources_of_a_dead_run_are_removed_by_the_next_run() {
     assert!(!domain.root().exists(), "stale domain directory still there");
     assert_eq!(shm_of(domain.name()), 0, "stale shared memory still there");
 }
+
+/// SIL judges a run as `lander run` does: a contact far outside the limits (every gate at 1)
+/// exits with the verdict's code, and the summary names the limits.
+#[test]
+fn sil_exits_with_the_verdict_of_a_run_outside_the_contact_limits() {
+    let base = sim::scenario::preset_text("baseline").unwrap().to_owned();
+    let text = ["gate_star_tracker = 21.11", "gate_altimeter = 15.13", "gate_trn = 40.0", "gate_velocimeter = 21.11"]
+        .iter()
+        .fold(base, |t, g| t.replacen(g, &format!("{} = 1.0", g.split(' ').next().unwrap()), 1));
+    let dir = std::env::temp_dir().join(format!("lander-sil-verdict-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("gates-1.toml");
+    std::fs::write(&path, text).unwrap();
+    let (code, v) = sil(&["--seed", "1", "--scenario", path.to_str().unwrap()]);
+    assert_eq!(code, 10, "{v}");
+    let failures = v["summary"]["verdict"]["failures"].as_array().unwrap();
+    assert!(failures.iter().any(|f| f["limit"] == "verdict.max_miss_m"), "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

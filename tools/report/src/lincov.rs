@@ -17,13 +17,17 @@ fn fmt3(v: [f64; 3]) -> String {
 pub fn event_table(l: &LinCov) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "LinCov 3σ (LVLH: downrange, crossrange, altitude)");
-    let _ = writeln!(
-        out,
-        "PDI at {:.2} s; shaped: {}; time slip 3σ {:.3} s",
-        l.t_pdi_s,
-        l.shaped,
-        3.0 * l.pdi_time_sigma_s
-    );
+    if l.t_pdi_s.is_finite() {
+        let _ = writeln!(
+            out,
+            "PDI at {:.2} s; shaped: {}; time slip 3σ {:.3} s",
+            l.t_pdi_s,
+            l.shaped,
+            3.0 * l.pdi_time_sigma_s
+        );
+    } else {
+        let _ = writeln!(out, "PDI: the reference never triggered it");
+    }
     for (e, name) in
         [(Event::Pdi, "PDI"), (Event::TerminalDescent, "terminal descent"), (Event::Touchdown, "touchdown")]
     {

@@ -387,14 +387,14 @@ pub fn run_text(r: &harness::run::RunSummary) -> String {
     let mut out = format!(
         "seed {} run {}: {}\n\
          PDI at t = {:.2} s; touchdown at t = {:.2} s\n\
-         touchdown (truth, landing frame): position [{:.2}, {:.2}, {:.2}] m (miss {:.2} m), velocity [{:.3}, {:.3}, {:.3}] m/s (horizontal {:.3} m/s)\n\
+         touchdown (truth, landing frame): position [{:.2}, {:.2}, {:.2}] m (miss {:.2} m), velocity [{:.3}, {:.3}, {:.3}] m/s (horizontal {:.3} m/s), tilt {:.2} deg\n\
          navigation error at touchdown: site-relative position [{:.2}, {:.2}, {:.2}] m, velocity [{:.3}, {:.3}, {:.3}] m/s, attitude {:.1} arcsec\n\
          dV (PDI to touchdown): true {:.1} m/s, estimated {:.1} m/s\n\
          frames: refused (time) {}, missed {}; time re-synchronisations {}; covariance faults {}; guidance rejects {}; all values finite: {}\n\
          {:<13} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
         r.seed,
         r.run,
-        if r.landed { "landed" } else { "DID NOT LAND" },
+        if r.landed { "landed".to_owned() } else { format!("DID NOT LAND ({} at t = {:.2} s)", r.end, r.end_time_s) },
         r.pdi_time_s,
         r.touchdown_time_s,
         p[0],
@@ -405,6 +405,7 @@ pub fn run_text(r: &harness::run::RunSummary) -> String {
         v[1],
         v[2],
         r.touchdown_horizontal_speed_m_s,
+        r.touchdown_tilt_deg,
         n[0],
         n[1],
         n[2],
@@ -434,5 +435,6 @@ pub fn run_text(r: &harness::run::RunSummary) -> String {
             name, c.accepted, c.rejected_invalid, c.rejected_time, c.rejected_gate, c.silences, c.unused_ambiguous
         ));
     }
+    out.push_str(&r.verdict.text());
     out
 }

@@ -7,10 +7,12 @@
 //! command the plant applied) and feeds the same [`RunRecord`], so its summary is comparable
 //! field for field with `lander run`.
 //!
-//! Exit codes: 0 the run ended as asked (touchdown, or the `--frames` limit) and every envelope
-//! passed; 1 it ended as asked but an envelope failed; 2 the run failed (no touchdown, a non-finite
-//! value, the plant or the host died or failed); 3 only the recorder failed (the recording is
-//! readable up to its last flush).
+//! Exit codes: 0 the run ended as asked (touchdown within the scenario's `[verdict]` limits, or
+//! the `--frames` limit with the flight software healthy) and every envelope passed; 1 it ended
+//! as asked but an envelope failed; 2 the SIL run itself failed (the plant or the host died,
+//! hung or failed, no summary); 3 only the recorder failed (the recording is readable up to its
+//! last flush); 9-15 the verdict failed (`harness::verdict`: 8 plus 1 no touchdown, 2 contact
+//! outside a limit, 4 flight-software health outside a limit).
 
 use super::check::{CheckSummary, Envelope, EnvelopeCheck};
 use super::consumer::Consumer;
@@ -20,6 +22,7 @@ use super::recorder::RecorderReport;
 use super::{Domain, Fault, FaultKind, Ipc, LIVENESS_PERIOD, Latency, role};
 use anyhow::{Context, Result, anyhow, bail};
 use harness::run::{FrameTruth, PlantEnd, RunRecord, RunSummary};
+use harness::verdict;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetAttachmentId, WaitSetBuilder};
 use interfaces::msgs::{ActuatorCmd, Telemetry};
@@ -537,7 +540,7 @@ fn summarize(
     let kill_time = kills.iter().find_map(|(_, t)| *t);
     let processes = process_statuses(children, kill_time);
     let check_summary = check.summary();
-    let exit_code = exit_code(a, end.as_ref(), &processes, result.is_some(), check_summary.pass);
+    let exit_code = exit_code(a, end.as_ref(), &processes, result.as_ref().map(|r| &r.summary), check_summary.pass);
     let flight_s = end.map_or(frames_checked, |e| e.frames) as f64 * frame_s;
     Ok(SilSummary {
         scenario: s.name.to_string(),
@@ -597,20 +600,23 @@ fn exit_code(
     a: &SilArgs,
     end: Option<&PlantEnd>,
     processes: &[ProcessStatus],
-    summarized: bool,
+    summary: Option<&RunSummary>,
     envelopes_pass: bool,
 ) -> i32 {
     let ok = |r: &str| processes.iter().find(|p| p.role == r).is_none_or(|p| p.exit_code == Some(0) && !p.hung);
-    let ended_as_asked = match end {
-        Some(e) => match e.reason {
-            EndReason::Touchdown => true,
-            EndReason::FrameLimit => a.frames.is_some_and(|n| e.frames == n),
-            EndReason::NonFinite | EndReason::FswLost | EndReason::SupervisorLost => false,
-        },
-        None => false,
+    // The plant ended the run itself (touchdown, the frame limit, a non-finite value) rather than
+    // losing a peer; a run stopped by `--frames` is judged on its health alone.
+    let judged_on = match end.map(|e| (e.reason, e.frames)) {
+        Some((EndReason::FrameLimit, n)) if a.frames == Some(n) => Some(verdict::HEALTH_LIMITS),
+        Some((EndReason::Touchdown | EndReason::FrameLimit | EndReason::NonFinite, _)) => {
+            Some(verdict::NO_TOUCHDOWN | verdict::TOUCHDOWN_LIMITS | verdict::HEALTH_LIMITS)
+        }
+        Some((EndReason::FswLost | EndReason::SupervisorLost, _)) | None => None,
     };
-    if !(ended_as_asked && ok(role::PLANT) && ok(role::FSW) && summarized) {
-        2
+    let (Some(bits), Some(sum), true, true) = (judged_on, summary, ok(role::PLANT), ok(role::FSW)) else { return 2 };
+    let judged = sum.verdict.exit_code_of(bits);
+    if judged != 0 {
+        judged
     } else if !ok(role::RECORDER) {
         3
     } else if !envelopes_pass {

@@ -44,7 +44,7 @@ pub fn reference(a: ReferenceArgs) -> Result<()> {
         out(&report::text::summary_text(&sum))?;
     }
     if !sum.landed {
-        bail!("the reference did not reach touchdown within time.max_flight_time_s");
+        bail!("{}", harness::closed_loop::not_landed_cause(&s, &traj));
     }
     Ok(())
 }
@@ -59,8 +59,17 @@ pub fn run(a: RunArgs) -> Result<()> {
     } else {
         out(&report::text::run_text(sum))?;
     }
-    if !sum.landed {
-        bail!("the run did not reach touchdown within time.max_flight_time_s");
+    exit_on_verdict(&sum.verdict, "the run")
+}
+
+/// Ends the process with the verdict's exit code (after saying on standard error which limits
+/// failed) if the verdict failed.
+pub fn exit_on_verdict(v: &harness::verdict::Verdict, what: &str) -> Result<()> {
+    if !v.pass {
+        for f in &v.failures {
+            eprintln!("{what} failed its verdict: {}: {}", f.limit, f.text);
+        }
+        std::process::exit(v.exit_code);
     }
     Ok(())
 }
@@ -91,6 +100,10 @@ pub fn lincov(a: LincovArgs) -> Result<()> {
         out(&(serde_json::to_string_pretty(&l)? + "\n"))?;
     } else {
         out(&report::lincov::event_table(&l))?;
+    }
+    if l.event(covariance::Event::Touchdown).is_none() {
+        let traj = harness::closed_loop::fly_reference(&s)?;
+        bail!("no analysis to contact: {}", harness::closed_loop::not_landed_cause(&s, &traj));
     }
     Ok(())
 }
