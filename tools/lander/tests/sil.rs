@@ -371,6 +371,7 @@ fn report_reads_the_recording_and_plots_its_curves() {
     assert_eq!(code, 0);
     let rr: Value = serde_json::from_str(&out).unwrap();
     assert_eq!(rr["complete"], true);
+    assert_eq!(rr["verdict"]["status"], "complete");
     assert_eq!(rr["summary"]["landed"], true);
     assert_eq!(rr["messages"]["/sil/sensor_frame"].as_u64().unwrap() as usize, t.cmds1.len());
     for f in ["nav_error_position_up.svg", "nav_error_attitude_z.svg", "delta_v.svg", "thrust.svg"] {
@@ -538,15 +539,34 @@ fn killing_the_recorder_leaves_the_recording_readable() {
     assert!(seqs.len() <= 20000 + sil::WINDOW as usize);
 }
 
-/// The tolerant reader behind `lander report` reads a killed recorder's file as truncated, with
-/// its scenario and the frames the mcap crate reads.
+/// The reader behind `lander report` and `lander replay` finds a killed recorder's file
+/// incomplete (not corrupt), with its scenario and the frames the mcap crate reads.
 #[test]
-fn the_tolerant_reader_agrees_on_a_killed_recorders_file() {
+fn the_verifying_reader_agrees_on_a_killed_recorders_file() {
     let (seqs, bytes) = frames_readable_after_the_recorders_kill();
-    let rb = rec::read_tolerant(&bytes).unwrap();
-    assert!(!rb.complete && rb.truncated.is_some());
+    let rb = rec::read_verified(&bytes);
+    assert!(matches!(rb.verdict, rec::Verdict::Incomplete { .. }), "{}", rb.verdict);
     assert!(rb.scenario_toml.is_some());
     assert_eq!(rb.messages.iter().filter(|m| m.topic == rec::SENSOR_FRAME.topic).count(), seqs.len());
+}
+
+/// `lander report` and `lander replay` review a killed recorder's file up to its last complete
+/// record, every command reproduced, and exit 3: incomplete.
+#[test]
+fn report_and_replay_of_a_killed_recorders_file_exit_3() {
+    let (seqs, _) = frames_readable_after_the_recorders_kill();
+    let file = recorder_killed().0.to_str().unwrap();
+    let (code, out) = lander(&["report", file, "--json"]);
+    assert_eq!(code, 3, "{out}");
+    let rr: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(rr["complete"], false);
+    assert_eq!(rr["verdict"]["status"], "incomplete");
+    assert_eq!(rr["messages"][rec::SENSOR_FRAME.topic].as_u64().unwrap() as usize, seqs.len());
+    let (code, out) = lander(&["replay", file, "--json"]);
+    assert_eq!(code, 3, "{out}");
+    let rp: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(rp["identical"], rp["commands"]);
+    assert_eq!(rp["recording_complete"], false);
 }
 
 #[test]

@@ -41,7 +41,8 @@
 //! - [`plant_host`]: the plant process (`lander-plant`), which drives the lockstep.
 //! - [`fsw_host`]: the flight-software host process (`lander-fsw`).
 //! - [`recorder`]: the recorder process (`lander-recorder`), which writes the MCAP recording.
-//! - [`recording`]: the MCAP channels and schemas, the writer and the tolerant reader.
+//! - [`recording`]: the MCAP channels and schemas, the writer with its digest, and the reader that
+//!   proves a recording (complete, incomplete or corrupt).
 //! - [`check`]: the live envelope check (filter 3σ and LinCov envelopes).
 //! - [`supervisor`]: `lander sil`: starts and watches the children, checks the run, reports.
 //! - [`replay`]: `lander replay` and `lander report` on a recording.

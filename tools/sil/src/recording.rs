@@ -1,5 +1,6 @@
 //! The MCAP recording of a SIL run: the channel list, the schemas, a writer that keeps the file
-//! readable when its process dies, and a tolerant reader.
+//! readable when its process dies and closes it with a digest of its contents, and the reader
+//! that proves a file before anything uses it ([`read`]).
 //!
 //! Foxglove channels use Foxglove's well-known schemas (`foxglove.FrameTransform`,
 //! `foxglove.SceneUpdate`, `foxglove.Log`) encoded as JSON with a JSON Schema; plot channels are
@@ -12,6 +13,11 @@ use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
+
+mod read;
+pub use read::{CHUNK_LIMIT, MAX_EXPANSION, ReadBack, Verdict, read_verified};
+#[cfg(test)]
+mod tests;
 
 /// One channel of the recording.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -140,6 +146,112 @@ pub fn channels() -> Vec<ChannelSpec> {
 pub const SCENARIO_ATTACHMENT: &str = "scenario.toml";
 /// Name of the metadata record with the run's identity.
 pub const RUN_METADATA: &str = "lander.run";
+/// Name of the metadata record that closes the data of a recording: its [`Digest`] (`digest`, 16
+/// hex digits), the number of messages it covers (`messages`) and how the writer ended (`end`:
+/// [`END_FINISHED`] or [`END_DROPPED`]).
+pub const DIGEST_METADATA: &str = "lander.digest";
+/// `end` of a writer that was finished: the run ended and the recording holds all of it.
+pub const END_FINISHED: &str = "finished";
+/// `end` of a writer dropped without being finished (its process failed with an error): what the
+/// file holds is proven, but the run did not end there, so the reader calls it incomplete.
+pub const END_DROPPED: &str = "dropped";
+
+/// The running digest of a recording: the scenario attachment, the run metadata and every
+/// message, in the order they are written, each field of each message (topic, schema, encoding,
+/// sequence, log time, payload) with its length. The writer keeps it as it writes and stores it
+/// last ([`DIGEST_METADATA`]); the reader recomputes it over what it read, so an edit that kept
+/// the MCAP CRCs valid (or recomputed them) is still found.
+///
+/// The word-wise FNV-1a of `harness::run::digest_command` (same offset basis, prime and
+/// shift-xor), over 8-byte little-endian words. It is tamper *evidence* against edits and
+/// damage, not cryptography: anyone who edits a recording can recompute it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Digest {
+    h: u64,
+    messages: u64,
+}
+
+impl Default for Digest {
+    fn default() -> Self {
+        Digest { h: harness::run::DIGEST_START, messages: 0 }
+    }
+}
+
+/// What a digested item is; each starts with its tag, so no sequence of items can be read as
+/// another.
+const TAG_SCENARIO: u64 = 1;
+const TAG_METADATA: u64 = 2;
+const TAG_MESSAGE: u64 = 3;
+
+impl Digest {
+    fn word(&mut self, w: u64) {
+        let h = (self.h ^ w).wrapping_mul(0x0000_0100_0000_01b3);
+        self.h = h ^ (h >> 29);
+    }
+
+    fn bytes(&mut self, b: &[u8]) {
+        self.word(b.len() as u64);
+        let mut words = b.chunks_exact(8);
+        for w in &mut words {
+            let mut a = [0u8; 8];
+            a.copy_from_slice(w);
+            self.word(u64::from_le_bytes(a));
+        }
+        let rest = words.remainder();
+        if !rest.is_empty() {
+            let mut a = [0u8; 8];
+            a[..rest.len()].copy_from_slice(rest);
+            self.word(u64::from_le_bytes(a));
+        }
+    }
+
+    /// The scenario attachment's bytes.
+    pub fn scenario(&mut self, toml: &[u8]) {
+        self.word(TAG_SCENARIO);
+        self.bytes(toml);
+    }
+
+    /// The run metadata.
+    pub fn metadata(&mut self, meta: &BTreeMap<String, String>) {
+        self.word(TAG_METADATA);
+        self.word(meta.len() as u64);
+        for (k, v) in meta {
+            self.bytes(k.as_bytes());
+            self.bytes(v.as_bytes());
+        }
+    }
+
+    /// One message, every field a [`Message`] read back has.
+    pub fn message(&mut self, topic: &str, schema: &str, encoding: &str, sequence: u32, log_time: u64, data: &[u8]) {
+        self.word(TAG_MESSAGE);
+        self.bytes(topic.as_bytes());
+        self.bytes(schema.as_bytes());
+        self.bytes(encoding.as_bytes());
+        self.word(u64::from(sequence));
+        self.word(log_time);
+        self.bytes(data);
+        self.messages += 1;
+    }
+
+    /// The digest value.
+    pub fn value(&self) -> u64 {
+        self.h
+    }
+
+    /// Messages digested.
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    /// The content of the [`DIGEST_METADATA`] record.
+    pub fn record(&self, end: &str) -> BTreeMap<String, String> {
+        BTreeMap::from([
+            ("digest".to_owned(), format!("{:016x}", self.h)),
+            ("messages".to_owned(), self.messages.to_string()),
+            ("end".to_owned(), end.to_owned()),
+        ])
+    }
+}
 
 fn vec3_schema() -> Value {
     json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}})
@@ -234,15 +346,22 @@ pub fn schema_json(name: &str) -> Value {
     b
 }
 
-/// The recording writer.
+/// The recording writer. [`RecordingWriter::finish`] closes the data with the [`Digest`]
+/// record and writes the summary and footer; dropped unfinished, it writes the digest record with
+/// `end` [`END_DROPPED`] (mcap's writer then finishes the file on drop).
 pub struct RecordingWriter<W: Write + Seek> {
     w: mcap::Writer<W>,
     ids: BTreeMap<&'static str, u16>,
+    digest: Digest,
+    finished: bool,
 }
 
 impl<W: Write + Seek> std::fmt::Debug for RecordingWriter<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("RecordingWriter").field("channels", &self.ids).finish_non_exhaustive()
+        f.debug_struct("RecordingWriter")
+            .field("channels", &self.ids)
+            .field("digest", &self.digest)
+            .finish_non_exhaustive()
     }
 }
 
@@ -277,6 +396,9 @@ impl<W: Write + Seek> RecordingWriter<W> {
             media_type: "application/toml".into(),
             data: std::borrow::Cow::Owned(scenario_toml.as_bytes().to_vec()),
         })?;
+        let mut digest = Digest::default();
+        digest.scenario(scenario_toml.as_bytes());
+        digest.metadata(&meta);
         w.write_metadata(&mcap::records::Metadata { name: RUN_METADATA.into(), metadata: meta })?;
         let mut ids = BTreeMap::new();
         let mut schema_ids: BTreeMap<&str, u16> = BTreeMap::new();
@@ -298,21 +420,18 @@ impl<W: Write + Seek> RecordingWriter<W> {
             let id = w.add_channel(schema_id, c.topic, c.encoding, &md)?;
             ids.insert(c.topic, id);
         }
-        Ok(RecordingWriter { w, ids })
+        Ok(RecordingWriter { w, ids, digest, finished: false })
     }
 
     /// Writes raw bytes on `channel`.
     pub fn write_bytes(&mut self, channel: &ChannelSpec, frame: u64, t_ns: u64, data: &[u8]) -> Result<()> {
         let Some(&channel_id) = self.ids.get(channel.topic) else { bail!("no channel {}", channel.topic) };
+        let sequence = frame.min(u64::from(u32::MAX)) as u32;
         self.w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id,
-                sequence: frame.min(u64::from(u32::MAX)) as u32,
-                log_time: t_ns,
-                publish_time: t_ns,
-            },
+            &mcap::records::MessageHeader { channel_id, sequence, log_time: t_ns, publish_time: t_ns },
             data,
         )?;
+        self.digest.message(channel.topic, channel.schema, channel.encoding, sequence, t_ns, data);
         Ok(())
     }
 
@@ -329,10 +448,29 @@ impl<W: Write + Seek> RecordingWriter<W> {
         Ok(())
     }
 
-    /// Writes the summary section and the footer.
+    /// The digest of everything written so far.
+    pub fn digest(&self) -> Digest {
+        self.digest
+    }
+
+    /// Closes the data with the digest record, then writes the summary section and the footer.
     pub fn finish(mut self) -> Result<()> {
+        self.finished = true;
+        let metadata = self.digest.record(END_FINISHED);
+        self.w.write_metadata(&mcap::records::Metadata { name: DIGEST_METADATA.into(), metadata })?;
         self.w.finish()?;
         Ok(())
+    }
+}
+
+impl<W: Write + Seek> Drop for RecordingWriter<W> {
+    fn drop(&mut self) {
+        if !self.finished {
+            // Best effort: the process is failing already; mcap's writer finishes the file when
+            // it is dropped right after this.
+            let metadata = self.digest.record(END_DROPPED);
+            let _ = self.w.write_metadata(&mcap::records::Metadata { name: DIGEST_METADATA.into(), metadata });
+        }
     }
 }
 
@@ -351,62 +489,4 @@ pub struct Message {
     pub log_time: u64,
     /// Payload.
     pub data: Vec<u8>,
-}
-
-/// What a tolerant read found.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ReadBack {
-    /// The messages, in file order.
-    pub messages: Vec<Message>,
-    /// The scenario attachment, if found.
-    pub scenario_toml: Option<String>,
-    /// The run metadata, if found.
-    pub metadata: BTreeMap<String, String>,
-    /// Whether the file ended properly (footer and end magic); false for a recording whose
-    /// process died, which is then read up to its last complete record.
-    pub complete: bool,
-    /// Why reading stopped early, if it did.
-    pub truncated: Option<String>,
-}
-
-/// Reads a recording, also one whose writer died: every complete record up to the first damaged
-/// or missing one.
-pub fn read_tolerant(bytes: &[u8]) -> Result<ReadBack> {
-    let complete = mcap::read::footer(bytes).is_ok();
-    let mut out =
-        ReadBack { messages: Vec::new(), scenario_toml: None, metadata: BTreeMap::new(), complete, truncated: None };
-    let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
-    // Attachments and metadata live outside chunks: a linear pass over the top-level records.
-    let reader = mcap::read::LinearReader::new_with_options(bytes, opts)?;
-    for rec in reader {
-        match rec {
-            Ok(mcap::records::Record::Attachment { header, data, .. }) if header.name == SCENARIO_ATTACHMENT => {
-                out.scenario_toml = Some(String::from_utf8_lossy(&data).into_owned());
-            }
-            Ok(mcap::records::Record::Metadata(m)) if m.name == RUN_METADATA => out.metadata = m.metadata,
-            Ok(_) => {}
-            Err(_) => break,
-        }
-    }
-    let stream = mcap::MessageStream::new_with_options(bytes, opts)?;
-    for m in stream {
-        match m {
-            Ok(m) => out.messages.push(Message {
-                topic: m.channel.topic.clone(),
-                schema: m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone()),
-                encoding: m.channel.message_encoding.clone(),
-                sequence: m.sequence,
-                log_time: m.log_time,
-                data: m.data.into_owned(),
-            }),
-            Err(e) => {
-                out.truncated = Some(e.to_string());
-                break;
-            }
-        }
-    }
-    if !complete && out.truncated.is_none() {
-        out.truncated = Some("no footer (the recorder did not finish the file)".into());
-    }
-    Ok(out)
 }

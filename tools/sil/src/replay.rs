@@ -1,7 +1,10 @@
 //! Review of a recording: `lander replay` (the flight software again on the recorded sensor
-//! frames, every command checked bit for bit) and `lander report` (summary and plots).
+//! frames, every command checked bit for bit) and `lander report` (summary and plots). Both read
+//! the file with [`rec::read_verified`]: a corrupt file is an error (the file, the byte range, what
+//! failed); an incomplete one is reviewed up to its last complete record and says so in its
+//! verdict.
 
-use super::recording::{self as rec, ReadBack, read_tolerant};
+use super::recording::{self as rec, ReadBack, Verdict, read_verified};
 use anyhow::{Context, Result, bail};
 use harness::flight_software;
 use harness::run::{DIGEST_START, digest_command};
@@ -12,10 +15,15 @@ use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-/// Reads a recording file tolerantly.
+/// Reads and proves a recording file: complete or incomplete, or an error naming the file, the
+/// damaged byte range and what failed.
 pub fn read_file(path: &Path) -> Result<ReadBack> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    read_tolerant(&bytes).with_context(|| format!("decoding {}", path.display()))
+    let rb = read_verified(&bytes);
+    if rb.verdict.is_corrupt() {
+        bail!("{}: {}", path.display(), rb.verdict);
+    }
+    Ok(rb)
 }
 
 /// The scenario a recording was made with.
@@ -37,8 +45,10 @@ pub struct ReplayReport {
     pub first_mismatch: Option<u64>,
     /// Digest of the replayed commands (`harness::run::digest_command`), hex.
     pub commands_digest: String,
-    /// Whether the recording was complete.
+    /// Whether the recording was complete (and valid).
     pub recording_complete: bool,
+    /// The reader's verdict on the recording (complete or incomplete: a corrupt one is an error).
+    pub verdict: Verdict,
 }
 
 fn same(a: &ActuatorCmd, b: &ActuatorCmd) -> bool {
@@ -73,7 +83,8 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         held: 0,
         first_mismatch: None,
         commands_digest: String::new(),
-        recording_complete: rb.complete,
+        recording_complete: rb.complete(),
+        verdict: rb.verdict.clone(),
     };
     let mut digest = DIGEST_START;
     let mut last: Option<ActuatorCmd> = None;
@@ -113,10 +124,13 @@ pub struct RecordingReport {
     pub path: String,
     /// Run metadata (seed, run, scenario, ...).
     pub metadata: BTreeMap<String, String>,
-    /// Whether the file ended properly.
+    /// Whether the file is complete and valid.
     pub complete: bool,
     /// Why reading stopped, for an incomplete file.
     pub truncated: Option<String>,
+    /// The reader's verdict (complete or incomplete: a corrupt file is an error), with the byte
+    /// range after the last complete record of an incomplete one.
+    pub verdict: Verdict,
     /// Messages per topic.
     pub messages: BTreeMap<String, u64>,
     /// Log messages per level (2 info, 3 warning, 4 error).
@@ -147,8 +161,12 @@ pub fn report(path: &Path, plots: Option<&Path>) -> Result<RecordingReport> {
     let mut out = RecordingReport {
         path: path.display().to_string(),
         metadata: rb.metadata.clone(),
-        complete: rb.complete,
-        truncated: rb.truncated.clone(),
+        complete: rb.complete(),
+        truncated: match &rb.verdict {
+            Verdict::Incomplete { what, .. } => Some(what.clone()),
+            _ => None,
+        },
+        verdict: rb.verdict.clone(),
         messages: BTreeMap::new(),
         log_levels: BTreeMap::new(),
         first_warnings: Vec::new(),
@@ -257,10 +275,13 @@ fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// A recording report as text.
 pub fn report_text(r: &RecordingReport) -> String {
-    let mut out = format!("recording {}: {}\n", r.path, if r.complete { "complete" } else { "INCOMPLETE" });
-    if let Some(t) = &r.truncated {
-        out.push_str(&format!("  read up to the last complete record ({t})\n"));
-    }
+    let mut out = match &r.verdict {
+        Verdict::Incomplete { start, end, what } => format!(
+            "recording {}: INCOMPLETE: read up to the last complete record, byte {start} of {end} ({what})\n",
+            r.path
+        ),
+        v => format!("recording {}: {v}\n", r.path),
+    };
     for (k, v) in &r.metadata {
         out.push_str(&format!("  {k}: {v}\n"));
     }

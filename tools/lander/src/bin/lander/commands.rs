@@ -161,7 +161,12 @@ pub fn sil(a: sil::supervisor::SilArgs) -> Result<()> {
     Ok(())
 }
 
-/// `lander report`.
+/// Exit status of `lander report` and `lander replay` on an incomplete recording (read and
+/// reviewed up to its last complete record); a corrupt one is an error (2).
+pub const INCOMPLETE_RECORDING: i32 = 3;
+
+/// `lander report`: 0 on a complete, valid recording; [`INCOMPLETE_RECORDING`] on an incomplete
+/// one, after its report; an error on a corrupt one.
 pub fn report(a: ReportArgs) -> Result<()> {
     let r = sil::replay::report(&a.file, a.plots.as_deref())?;
     if a.json {
@@ -169,10 +174,16 @@ pub fn report(a: ReportArgs) -> Result<()> {
     } else {
         out(&sil::replay::report_text(&r))?;
     }
+    if !r.complete {
+        eprintln!("{}: {}", a.file.display(), r.verdict);
+        std::process::exit(INCOMPLETE_RECORDING);
+    }
     Ok(())
 }
 
-/// `lander replay`.
+/// `lander replay`: 0 when the recording is complete and valid and every command is reproduced;
+/// an error when a command is not reproduced or the recording is corrupt; otherwise (every
+/// command of an incomplete recording reproduced) [`INCOMPLETE_RECORDING`].
 pub fn replay(a: ReplayArgs) -> Result<()> {
     let r = sil::replay::replay(&a.file)?;
     if a.json {
@@ -191,6 +202,10 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
     }
     if r.first_mismatch.is_some() || r.commands == 0 {
         bail!("replay did not reproduce the recorded commands");
+    }
+    if !r.recording_complete {
+        eprintln!("{}: {}", a.file.display(), r.verdict);
+        std::process::exit(INCOMPLETE_RECORDING);
     }
     Ok(())
 }
