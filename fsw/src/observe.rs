@@ -109,6 +109,11 @@ pub trait Observer {
     /// the step \[ns\].
     fn propagation_step(&mut self, _imu: &ImuData, _from: &Estimate, _step_ns: u64) {}
 
+    /// The propagation step just reported ran `held_ns` on held IMU data (a refused or missing
+    /// sample, or bridged frames) and the filter took the held-IMU noise for it
+    /// ([`crate::nav::Filter::add_unmeasured_motion`]).
+    fn imu_held(&mut self, _held_ns: u64) {}
+
     /// A covariance epoch: `filter` carries the interval's accumulated transition and noise,
     /// just before `P ← Φ P Φᵀ + Q`.
     fn covariance_epoch(&mut self, _filter: &Filter) {}

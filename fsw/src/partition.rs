@@ -59,6 +59,8 @@ pub struct PartitionConfig {
     pub imu_limits: [f64; 2],
     /// Silence threshold in sensor periods.
     pub silence_periods: u32,
+    /// White noise taken while the IMU is held: attitude \[rad/√s\], velocity \[m/s/√s\].
+    pub imu_hold_noise: [f64; 2],
 }
 
 impl PartitionConfig {
@@ -72,6 +74,10 @@ impl PartitionConfig {
             gates: [n.gate_star_tracker, n.gate_altimeter, n.gate_trn, n.gate_velocimeter],
             imu_limits: [n.imu_max_rate_deg_s * interfaces::constants::DEG_RAD, n.imu_max_accel_m_s2],
             silence_periods: n.silence_periods.max(1),
+            imu_hold_noise: [
+                n.imu_hold_attitude_noise_deg_rtsec * interfaces::constants::DEG_RAD,
+                n.imu_hold_velocity_noise_m_s_rtsec,
+            ],
         }
     }
 }
@@ -259,26 +265,28 @@ impl<'r> Partition<'r> {
         self.cfg.gnc.frame_ns as f64 * 1e-9
     }
 
+    /// The frame's IMU data, and whether it was measured: a sample that is missing, malformed,
+    /// mistimed or implausible is refused (counted) and the last good one held.
     fn imu_sample<O: Observer + ?Sized>(
         &mut self,
         s: &Sample<interfaces::msgs::ImuSample>,
         now: TimeNs,
         obs: &mut O,
-    ) -> ImuData {
+    ) -> (ImuData, bool) {
         let c = &mut self.counters[Sensor::Imu as usize];
         if !s.well_formed() {
             c.rejected_invalid = c.rejected_invalid.saturating_add(1);
             obs.sample_refused(Sensor::Imu, s.time);
-            return self.last_imu;
+            return (self.last_imu, false);
         }
         if !s.is_present() {
             c.silences = c.silences.saturating_add(1);
-            return self.last_imu;
+            return (self.last_imu, false);
         }
         if s.time != now {
             c.rejected_time = c.rejected_time.saturating_add(1);
             obs.sample_refused(Sensor::Imu, s.time);
-            return self.last_imu;
+            return (self.last_imu, false);
         }
         let dt = self.cfg.gnc.frame_ns as f64 * 1e-9;
         let w = Vec3::from(s.value.delta_theta_body_rad) / dt;
@@ -290,12 +298,12 @@ impl<'r> Partition<'r> {
         if !ok {
             c.rejected_invalid = c.rejected_invalid.saturating_add(1);
             obs.sample_refused(Sensor::Imu, s.time);
-            return self.last_imu;
+            return (self.last_imu, false);
         }
         c.accepted = c.accepted.saturating_add(1);
         let imu = ImuData { omega_raw: w, accel_raw: a, engine_on: false };
         self.last_imu = imu;
-        imu
+        (imu, true)
     }
 
     /// Checks an aiding sample's time: after the last one of its sensor, and no older than one
@@ -583,7 +591,11 @@ impl<'r> Partition<'r> {
         if gap_frames > 1 {
             self.frames_missed = self.frames_missed.saturating_add((gap_frames - 1).min(u64::from(u32::MAX)) as u32);
         }
-        let mut imu = if gap_frames == 0 { self.last_imu } else { self.imu_sample(&f.imu, now, obs) };
+        let (mut imu, measured) =
+            if gap_frames == 0 { (self.last_imu, true) } else { self.imu_sample(&f.imu, now, obs) };
+        // Time the IMU did not measure: the frames bridged before this one, and this one's too
+        // when its sample was refused (the last good sample is held over it).
+        let held_ns = if measured { elapsed_ns.saturating_sub(frame_ns) } else { elapsed_ns };
         // The engine state over the frame just ended is the one last commanded.
         imu.engine_on = Vec3::from(self.last_cmd.thrust_accel_body_m_s2).norm() > 0.0;
         let steps = gap_frames.min(MAX_GAP_FRAMES);
@@ -595,6 +607,13 @@ impl<'r> Partition<'r> {
             self.filter.gyro_correction(&imu.omega_raw);
             obs.propagation_step(&imu, &self.filter.x, step_ns);
             self.filter.propagate_frame(&imu, step_ns as f64 * 1e-9);
+            if held_ns > 0 {
+                // The step's share of the held time (in u128: no product overflows).
+                let held_step_ns = (u128::from(step_ns) * u128::from(held_ns) / u128::from(elapsed_ns.max(1))) as u64;
+                obs.imu_held(held_step_ns);
+                let [att, vel] = self.cfg.imu_hold_noise;
+                self.filter.add_unmeasured_motion(held_step_ns as f64 * 1e-9, att, vel);
+            }
             let before = self.propagated_ns / epoch_ns;
             self.propagated_ns = self.propagated_ns.saturating_add(step_ns);
             if self.propagated_ns / epoch_ns > before {

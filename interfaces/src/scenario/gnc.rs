@@ -114,4 +114,10 @@ pub struct NavigationConfig {
     /// An aiding sensor is declared silent after this many of its periods without a sample
     /// while inside its operating window.
     pub silence_periods: u32,
+    /// While the IMU is held (its sample missing, malformed or refused, or frames bridged), the
+    /// filter's attitude takes this white rate noise \[deg/√s\]: the body rate is not measured.
+    pub imu_hold_attitude_noise_deg_rtsec: f64,
+    /// While the IMU is held, the filter's velocity takes this white specific-force noise
+    /// \[m/s/√s\]: the specific force is not measured.
+    pub imu_hold_velocity_noise_m_s_rtsec: f64,
 }

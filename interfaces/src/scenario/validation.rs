@@ -342,6 +342,20 @@ impl Scenario {
         Check::range("navigation.imu_max_rate_deg_s", n.imu_max_rate_deg_s, 1.0, 3600.0, "1 ..= 3600 deg/s")?;
         Check::range("navigation.imu_max_accel_m_s2", n.imu_max_accel_m_s2, 1.0, 1000.0, "1 ..= 1000 m/s²")?;
         Check::range("navigation.silence_periods", n.silence_periods as f64, 1.0, 1000.0, "1 ..= 1000")?;
+        Check::range(
+            "navigation.imu_hold_attitude_noise_deg_rtsec",
+            n.imu_hold_attitude_noise_deg_rtsec,
+            0.0,
+            10.0,
+            "0 ..= 10 deg/√s",
+        )?;
+        Check::range(
+            "navigation.imu_hold_velocity_noise_m_s_rtsec",
+            n.imu_hold_velocity_noise_m_s_rtsec,
+            0.0,
+            10.0,
+            "0 ..= 10 m/s/√s",
+        )?;
 
         let vd = &self.verdict;
         Check::range("verdict.max_miss_m", vd.max_miss_m, 0.01, 1e7, "0.01 ..= 1e7 m")?;

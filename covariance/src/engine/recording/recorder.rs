@@ -554,6 +554,11 @@ impl Observer for Recorder<'_, '_> {
     /// The frame's map job: the plant's RK4 step under the previous command, the IMU data the
     /// filter propagated on, the filter's frame from the estimate it propagated from (its rate
     /// corrected) and before the correction; a coast frame's map is held with its neighbours.
+    fn imu_held(&mut self, _held_ns: u64) {
+        let t = self.frame.now.as_secs_f64();
+        self.fail(anyhow!("the reference's flight software held its IMU at t = {t} s: LinCov models a measured IMU"));
+    }
+
     fn propagation_step(&mut self, imu: &ImuData, from: &Estimate, step_ns: u64) {
         if self.reported.propagated || step_ns != self.frame_ns {
             let t = self.frame.now.as_secs_f64();

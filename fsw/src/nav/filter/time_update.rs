@@ -37,6 +37,17 @@ impl Filter {
         }
     }
 
+    /// White noise for motion the IMU did not measure over `dt` \[s\] (its sample held): the
+    /// attitude takes `attitude_rad_rtsec`² · dt and the velocity `velocity_m_s_rtsec`² · dt per
+    /// axis, into the interval's accumulated core noise like the IMU's own random walks.
+    pub fn add_unmeasured_motion(&mut self, dt: f64, attitude_rad_rtsec: f64, velocity_m_s_rtsec: f64) {
+        let (qa, qv) = (attitude_rad_rtsec * attitude_rad_rtsec * dt, velocity_m_s_rtsec * velocity_m_s_rtsec * dt);
+        for k in 0..3 {
+            self.acc_qc[idx::ATT + k] += qa;
+            self.acc_qc[idx::VEL + k] += qv;
+        }
+    }
+
     /// The transition accumulated over the covariance interval so far, `Φ = Φ_k ⋯ Φ_1`: its core
     /// block, its coupling of the [`COUPLED`] parameters (as they stood at the interval start)
     /// into the core, and the parameters' decay factors.
