@@ -7,10 +7,13 @@
 //!   allows.
 //! * [`design`]: the reference design (site placement, coast attitude, guidance targets) that
 //!   reproduces the thesis' section 8.1 profile.
+//! * [`faults`]: the fault campaign's schedules, the faulty bus between plant and partition, the
+//!   in-process flight under faults and the table per fault kind (`lander faults`).
 //! * [`bench`](mod@bench): the partition's step time by frame class, LinCov's structured arithmetic against
 //!   the dense one, whole runs and studies (`lander bench`).
 
 pub mod bench;
 pub mod compare;
 pub mod design;
+pub mod faults;
 pub mod mc;

@@ -45,6 +45,11 @@ pub enum Cmd {
     Bench(BenchArgs),
     /// Scenario presets and design.
     Scenario(ScenarioArgs),
+    /// Fault campaign: N runs, each with a seeded random schedule of faults (dropouts, non-finite,
+    /// malformed, 10σ and 1000σ outliers, stale, duplicate, reordered and future-dated frames,
+    /// process kills), and a table per fault kind. Exit 1 if any run panicked, hung, went
+    /// non-finite, left an unreadable recording or had a kill go undetected.
+    Faults(FaultsArgs),
 }
 
 #[derive(Args, Debug)]
@@ -207,6 +212,39 @@ pub struct BenchArgs {
     /// recording against every case a run of its own (about 4 minutes).
     #[arg(long, conflicts_with = "lincov")]
     pub studies: bool,
+    /// Fuzz every decoder (sensor frame, actuator command, shard, recording, scenario) with this
+    /// many seeded mutants each, timed against reads of the valid inputs; fails on any panic.
+    #[arg(long, conflicts_with_all = ["lincov", "studies"])]
+    pub fuzz: Option<u64>,
+}
+
+#[derive(Args, Debug)]
+pub struct FaultsArgs {
+    /// Scenario TOML file (default: the embedded baseline).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Runs.
+    #[arg(long, default_value_t = 50)]
+    pub runs: u64,
+    /// Campaign seed (run I flies the dispersions of `lander run --seed S --run I`).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print the campaign (table and every run's outcome) as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// A run that has not ended after this many seconds of wall time is counted as hung.
+    #[arg(long, default_value_t = 600.0)]
+    pub timeout_s: f64,
+    /// Runs flown at once (default: the machine's cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Keep the SIL runs' recordings in this directory (default: a temporary one, removed).
+    #[arg(long)]
+    pub keep: Option<PathBuf>,
+    /// Fly the in-process runs with the filter's strict invariants on: a covariance fault panics
+    /// (and is counted as a panic) instead of being counted and repaired.
+    #[arg(long)]
+    pub strict_invariants: bool,
 }
 
 #[derive(Args, Debug)]

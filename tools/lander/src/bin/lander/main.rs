@@ -3,6 +3,7 @@
 
 mod cli;
 mod commands;
+mod faults;
 mod mc;
 
 use clap::Parser;
@@ -35,6 +36,7 @@ fn run() -> anyhow::Result<()> {
         Cmd::Report(a) => commands::report(a),
         Cmd::Replay(a) => commands::replay(a),
         Cmd::Bench(a) => commands::bench(a),
+        Cmd::Faults(a) => faults::faults(a),
         Cmd::Scenario(a) => commands::scenario(a),
     }
 }
