@@ -301,8 +301,20 @@ pub fn nees_gate(x: &nalgebra::DMatrix<f64>, bounds: [f64; 2], draws: usize, see
     let sum_sq: f64 = rho.iter().map(|v| v * v).sum();
     let effective_epochs = if sum_sq > 0.0 { (ne * ne) as f64 / sum_sq } else { f64::NAN };
     // g ~ N(0, ρ) by the eigen-decomposition (ρ is positive semi-definite; rounding's negative
-    // eigenvalues are clipped).
-    let eig = rho.symmetric_eigen();
+    // eigenvalues are clipped). No epochs, a non-finite ρ (runs with non-finite NEES) or a
+    // decomposition that does not converge in bounded iterations leave the null unknown.
+    let unknown = NeesGate {
+        epochs: ne,
+        effective_epochs,
+        fraction_inside,
+        null_mean_fraction: f64::NAN,
+        null_below_90: f64::NAN,
+        p_as_few_inside: f64::NAN,
+    };
+    if ne == 0 || !rho.iter().all(|v| v.is_finite()) {
+        return unknown;
+    }
+    let Some(eig) = rho.clone().try_symmetric_eigen(f64::EPSILON, 10_000) else { return unknown };
     let scale = eig.eigenvalues.map(|l| l.max(0.0).sqrt());
     let mut rng = sim::random::Stream::new(seed, run, sim::random::StreamId::InitialConditions);
     let (mut mean, mut below, mut as_few) = (0.0, 0usize, 0usize);

@@ -46,12 +46,15 @@
 //! - [`check`]: the live envelope check (filter 3σ and LinCov envelopes).
 //! - [`supervisor`]: `lander sil`: starts and watches the children, checks the run, reports.
 //! - [`replay`]: `lander replay` and `lander report` on a recording.
+//! - [`fuzz`]: decoder fuzzing of what the tools read from outside (frames, commands, shards,
+//!   recordings, scenarios): CI's fixed budget and `lander bench --fuzz`.
 
 pub mod check;
 pub mod consumer;
 pub mod domain;
 pub mod fault;
 pub mod fsw_host;
+pub mod fuzz;
 pub mod latency;
 pub mod peer;
 pub mod plant_host;

@@ -213,7 +213,16 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
 /// `lander bench`: the studies, LinCov, or the partition and whole runs.
 pub fn bench(a: BenchArgs) -> Result<()> {
     let s = load(&a.scenario)?;
-    let text = if a.studies {
+    let text = if let Some(inputs) = a.fuzz {
+        let rows = sil::fuzz::bench(inputs, 1)?;
+        let panics: u64 = rows.iter().map(|r| r.report.panics).sum();
+        let text = if a.json { serde_json::to_string_pretty(&rows)? + "\n" } else { sil::fuzz::bench_text(&rows) };
+        if panics > 0 {
+            out(&text)?;
+            bail!("{panics} decoder panics");
+        }
+        text
+    } else if a.studies {
         let b = analysis::bench::studies_bench(&s)?;
         if a.json { serde_json::to_string_pretty(&b)? + "\n" } else { analysis::bench::studies_bench_text(&b) }
     } else if let Some(window) = a.lincov {
