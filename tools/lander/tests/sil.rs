@@ -735,3 +735,24 @@ fn sil_exits_with_the_verdict_of_a_run_outside_the_contact_limits() {
     assert!(failures.iter().any(|f| f["limit"] == "verdict.max_miss_m"), "{v}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The future-dated frame of issue 22 in SIL: frame 100,000 (2,000 s, in the coast) dated
+/// 1,000 s ahead of its index. The host checks the frame's time against its index, refuses it
+/// and holds its last command; the partition bridges the one missing frame; the run lands within
+/// its verdict, 2 cm from where it lands without the fault.
+#[test]
+fn a_frame_from_the_future_costs_one_frame() {
+    let (code, v) = sil(&["--seed", "1", "--fault", "future-frame@100000"]);
+    assert_eq!(code, 0, "{v}");
+    assert_eq!(v["plant"]["faults"][0], "future-frame@100000", "the plant was given the fault");
+    assert_eq!(v["fsw"]["frames_refused"], 1);
+    assert_eq!(v["summary"]["frame_health"][1], 1, "one frame bridged");
+    assert_eq!(v["summary"]["time_resyncs"], 0);
+    assert_eq!(v["summary"]["verdict"]["pass"], true);
+    // Against the in-process run without the fault: one frame of IMU coasting in the coast moves
+    // the touchdown by centimetres (0.1 m bound: a tenth of the run-to-run miss spread's
+    // smallest scale, far above the 2 cm measured).
+    let clean = run_dispersed(&sim::scenario::baseline(), 1, 0, &mut |_| {}).unwrap().summary;
+    let miss = v["summary"]["touchdown_miss_m"].as_f64().unwrap();
+    assert!((miss - clean.touchdown_miss_m).abs() < 0.1, "{miss} vs {}", clean.touchdown_miss_m);
+}

@@ -349,7 +349,7 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
         if a.realtime {
             args.push("--realtime".to_owned());
         }
-        args.extend(faults_of(a, &[FaultKind::MalformedFrame, FaultKind::NonFiniteFrame]));
+        args.extend(faults_of(a, &[FaultKind::MalformedFrame, FaultKind::NonFiniteFrame, FaultKind::FutureFrame]));
         let mut c = spawn(role::PLANT, "lander-plant", &args, &tx)?;
         await_ready(&mut c, &lines, &mut children)?;
         children.push(c);
