@@ -376,6 +376,29 @@ enum Section {
     End,
 }
 
+/// Whether a record of `opcode` may stand in `section`.
+fn allowed_in(section: Section, opcode: u8) -> bool {
+    match section {
+        Section::Start => opcode == op::HEADER,
+        Section::Data => matches!(
+            opcode,
+            op::SCHEMA | op::CHANNEL | op::MESSAGE | op::MESSAGE_INDEX | op::ATTACHMENT | op::METADATA | op::DATA_END
+        ),
+        Section::Summary => matches!(
+            opcode,
+            op::SCHEMA
+                | op::CHANNEL
+                | op::CHUNK_INDEX
+                | op::ATTACHMENT_INDEX
+                | op::METADATA_INDEX
+                | op::STATISTICS
+                | op::SUMMARY_OFFSET
+                | op::FOOTER
+        ),
+        Section::End => false,
+    }
+}
+
 /// What one read keeps as it goes.
 struct Reading<'a> {
     bytes: &'a [u8],
@@ -504,6 +527,12 @@ impl Reading<'_> {
         if let Some(Damage { start, end, what }) = failure {
             return Verdict::Corrupt { start, end, what };
         }
+        self.ending(len)
+    }
+
+    /// The verdict on a read that ran to its end without a failure: complete only if it reached
+    /// the footer after a finished digest record.
+    fn ending(&self, len: u64) -> Verdict {
         let missing = match (self.section, self.digest_end.as_deref()) {
             (Section::End, Some(END_FINISHED)) => None,
             (Section::End, Some(END_DROPPED)) => {
@@ -565,31 +594,7 @@ impl Reading<'_> {
         check_layout(opcode, data)?;
         let rec =
             mcap::parse_record(opcode, data).map_err(|e| format!("a malformed {} record: {e}", opcode_name(opcode)))?;
-        let allowed = match self.section {
-            Section::Start => opcode == op::HEADER,
-            Section::Data => matches!(
-                opcode,
-                op::SCHEMA
-                    | op::CHANNEL
-                    | op::MESSAGE
-                    | op::MESSAGE_INDEX
-                    | op::ATTACHMENT
-                    | op::METADATA
-                    | op::DATA_END
-            ),
-            Section::Summary => matches!(
-                opcode,
-                op::SCHEMA
-                    | op::CHANNEL
-                    | op::CHUNK_INDEX
-                    | op::ATTACHMENT_INDEX
-                    | op::METADATA_INDEX
-                    | op::STATISTICS
-                    | op::SUMMARY_OFFSET
-                    | op::FOOTER
-            ),
-            Section::End => false,
-        };
+        let allowed = allowed_in(self.section, opcode);
         if !allowed {
             return Err(format!("a {} record where it cannot be ({:?} section)", opcode_name(opcode), self.section));
         }
@@ -615,61 +620,9 @@ impl Reading<'_> {
                 }
                 self.channels.insert(c.id, c);
             }
-            Record::Message { header, data } => {
-                if after_digest {
-                    return Err(format!("a message after the {DIGEST_METADATA} record"));
-                }
-                let Some(c) = self.channels.get(&header.channel_id) else {
-                    return Err(format!("a message on the unknown channel {}", header.channel_id));
-                };
-                let schema = self.schemas.get(&c.schema_id).map_or("", |s| s.0.as_str());
-                self.digest.message(&c.topic, schema, &c.message_encoding, header.sequence, header.log_time, &data);
-                *self.counts.entry(header.channel_id).or_insert(0) += 1;
-                self.out.messages.push(Message {
-                    topic: c.topic.clone(),
-                    schema: schema.to_owned(),
-                    encoding: c.message_encoding.clone(),
-                    sequence: header.sequence,
-                    log_time: header.log_time,
-                    data: data.into_owned(),
-                });
-            }
-            Record::Attachment { header, data, .. } => {
-                self.attachments += 1;
-                if header.name != SCENARIO_ATTACHMENT {
-                    return Err(format!(
-                        "an attachment {:?} (the recorder writes only {SCENARIO_ATTACHMENT})",
-                        header.name
-                    ));
-                }
-                if self.out.scenario_toml.is_some() || after_digest || !self.out.metadata.is_empty() {
-                    return Err(format!("a second or misplaced {SCENARIO_ATTACHMENT} attachment"));
-                }
-                self.digest.scenario(&data);
-                let text = String::from_utf8(data.into_owned())
-                    .map_err(|_| format!("a {SCENARIO_ATTACHMENT} attachment that is not UTF-8"))?;
-                self.out.scenario_toml = Some(text);
-            }
-            Record::Metadata(m) => {
-                self.metadata_records += 1;
-                if after_digest {
-                    return Err(format!("a metadata record after the {DIGEST_METADATA} record"));
-                }
-                if m.name == RUN_METADATA {
-                    if !self.out.metadata.is_empty() || self.digest.messages() > 0 {
-                        return Err(format!("a second or misplaced {RUN_METADATA} record"));
-                    }
-                    self.digest.metadata(&m.metadata);
-                    self.out.metadata = m.metadata;
-                } else if m.name == DIGEST_METADATA {
-                    self.check_digest(&m.metadata)?;
-                } else {
-                    return Err(format!(
-                        "a metadata record {:?} (the recorder writes {RUN_METADATA} and {DIGEST_METADATA})",
-                        m.name
-                    ));
-                }
-            }
+            Record::Message { header, data } => self.message(&header, &data, after_digest)?,
+            Record::Attachment { header, data, .. } => self.attachment(&header.name, &data, after_digest)?,
+            Record::Metadata(m) => self.metadata(m, after_digest)?,
             Record::DataEnd(d) => {
                 if d.data_section_crc == 0 {
                     return Err("a data end record without a data-section CRC".into());
@@ -677,50 +630,123 @@ impl Reading<'_> {
                 self.section = Section::Summary;
                 self.data_end_at = fed;
             }
-            Record::ChunkIndex(ci) => {
-                self.chunk_indexes += 1;
-                let frames = &self.framing.frames;
-                let at = frames.partition_point(|f| f.start < ci.chunk_start_offset);
-                let points_at_chunk = frames.get(at).is_some_and(|f| {
-                    f.opcode == op::CHUNK && f.start == ci.chunk_start_offset && f.end - f.start == ci.chunk_length
-                });
-                if !points_at_chunk {
-                    return Err(format!(
-                        "a chunk index pointing at bytes {}..+{}, where there is no chunk",
-                        ci.chunk_start_offset, ci.chunk_length
-                    ));
-                }
-            }
+            Record::ChunkIndex(ci) => self.check_chunk_index(&ci)?,
             Record::Statistics(s) => self.check_statistics(&s)?,
             Record::SummaryOffset(_) => {
                 self.first_summary_offset.get_or_insert(good);
             }
-            Record::Footer(f) => {
-                if f.summary_crc == 0 {
-                    return Err("a footer without a summary-section CRC".into());
-                }
-                let summary_start = if self.data_end_at < good { self.data_end_at } else { 0 };
-                if f.summary_start != summary_start || f.summary_offset_start != self.first_summary_offset.unwrap_or(0)
-                {
-                    return Err(format!(
-                        "a footer whose summary starts at byte {} and its offsets at {} (they are at {} and {})",
-                        f.summary_start,
-                        f.summary_offset_start,
-                        summary_start,
-                        self.first_summary_offset.unwrap_or(0)
-                    ));
-                }
-                let chunks = self.chunks();
-                if self.chunk_indexes != chunks {
-                    return Err(format!("{} chunk indexes for {chunks} chunks", self.chunk_indexes));
-                }
-                self.section = Section::End;
-            }
+            Record::Footer(f) => self.check_footer(&f, good)?,
             Record::MessageIndex(_) | Record::AttachmentIndex(_) | Record::MetadataIndex(_) => {}
             Record::Chunk { .. } | Record::Unknown { .. } => {
                 return Err(format!("an unexpected {} record", opcode_name(opcode)));
             }
         }
+        Ok(())
+    }
+
+    /// A message: on a known channel, before the digest record; digested and kept.
+    fn message(
+        &mut self,
+        header: &mcap::records::MessageHeader,
+        data: &[u8],
+        after_digest: bool,
+    ) -> Result<(), String> {
+        if after_digest {
+            return Err(format!("a message after the {DIGEST_METADATA} record"));
+        }
+        let Some(c) = self.channels.get(&header.channel_id) else {
+            return Err(format!("a message on the unknown channel {}", header.channel_id));
+        };
+        let schema = self.schemas.get(&c.schema_id).map_or("", |s| s.0.as_str());
+        self.digest.message(&c.topic, schema, &c.message_encoding, header.sequence, header.log_time, data);
+        *self.counts.entry(header.channel_id).or_insert(0) += 1;
+        self.out.messages.push(Message {
+            topic: c.topic.clone(),
+            schema: schema.to_owned(),
+            encoding: c.message_encoding.clone(),
+            sequence: header.sequence,
+            log_time: header.log_time,
+            data: data.to_vec(),
+        });
+        Ok(())
+    }
+
+    /// The scenario attachment: the only one, before the run metadata; digested and kept.
+    fn attachment(&mut self, name: &str, data: &[u8], after_digest: bool) -> Result<(), String> {
+        self.attachments += 1;
+        if name != SCENARIO_ATTACHMENT {
+            return Err(format!("an attachment {:?} (the recorder writes only {SCENARIO_ATTACHMENT})", name));
+        }
+        if self.out.scenario_toml.is_some() || after_digest || !self.out.metadata.is_empty() {
+            return Err(format!("a second or misplaced {SCENARIO_ATTACHMENT} attachment"));
+        }
+        self.digest.scenario(data);
+        let text = String::from_utf8(data.to_vec())
+            .map_err(|_| format!("a {SCENARIO_ATTACHMENT} attachment that is not UTF-8"))?;
+        self.out.scenario_toml = Some(text);
+        Ok(())
+    }
+
+    /// The run metadata (once, before any message) or the digest record (checked).
+    fn metadata(&mut self, m: mcap::records::Metadata, after_digest: bool) -> Result<(), String> {
+        self.metadata_records += 1;
+        if after_digest {
+            return Err(format!("a metadata record after the {DIGEST_METADATA} record"));
+        }
+        if m.name == RUN_METADATA {
+            if !self.out.metadata.is_empty() || self.digest.messages() > 0 {
+                return Err(format!("a second or misplaced {RUN_METADATA} record"));
+            }
+            self.digest.metadata(&m.metadata);
+            self.out.metadata = m.metadata;
+        } else if m.name == DIGEST_METADATA {
+            self.check_digest(&m.metadata)?;
+        } else {
+            return Err(format!(
+                "a metadata record {:?} (the recorder writes {RUN_METADATA} and {DIGEST_METADATA})",
+                m.name
+            ));
+        }
+        Ok(())
+    }
+
+    /// A chunk index points at a chunk the framing found, of its length.
+    fn check_chunk_index(&mut self, ci: &mcap::records::ChunkIndex) -> Result<(), String> {
+        self.chunk_indexes += 1;
+        let frames = &self.framing.frames;
+        let at = frames.partition_point(|f| f.start < ci.chunk_start_offset);
+        let points_at_chunk = frames.get(at).is_some_and(|f| {
+            f.opcode == op::CHUNK && f.start == ci.chunk_start_offset && f.end - f.start == ci.chunk_length
+        });
+        if !points_at_chunk {
+            return Err(format!(
+                "a chunk index pointing at bytes {}..+{}, where there is no chunk",
+                ci.chunk_start_offset, ci.chunk_length
+            ));
+        }
+        Ok(())
+    }
+
+    /// The footer: its CRC present, its offsets where the summary is, one index per chunk.
+    fn check_footer(&mut self, f: &mcap::records::Footer, good: u64) -> Result<(), String> {
+        if f.summary_crc == 0 {
+            return Err("a footer without a summary-section CRC".into());
+        }
+        let summary_start = if self.data_end_at < good { self.data_end_at } else { 0 };
+        if f.summary_start != summary_start || f.summary_offset_start != self.first_summary_offset.unwrap_or(0) {
+            return Err(format!(
+                "a footer whose summary starts at byte {} and its offsets at {} (they are at {} and {})",
+                f.summary_start,
+                f.summary_offset_start,
+                summary_start,
+                self.first_summary_offset.unwrap_or(0)
+            ));
+        }
+        let chunks = self.chunks();
+        if self.chunk_indexes != chunks {
+            return Err(format!("{} chunk indexes for {chunks} chunks", self.chunk_indexes));
+        }
+        self.section = Section::End;
         Ok(())
     }
 
