@@ -84,20 +84,6 @@ impl FaultKind {
         FaultKind::KillPlant,
     ];
 
-    /// The kinds flown in process.
-    pub const IN_PROCESS: [FaultKind; 10] = [
-        FaultKind::DropoutImu,
-        FaultKind::DropoutAiding,
-        FaultKind::NonFinite,
-        FaultKind::Malformed,
-        FaultKind::Outlier10Sigma,
-        FaultKind::Outlier1000Sigma,
-        FaultKind::Stale,
-        FaultKind::Duplicate,
-        FaultKind::Reordered,
-        FaultKind::FutureDated,
-    ];
-
     /// Table name.
     pub fn name(self) -> &'static str {
         match self {
@@ -226,14 +212,11 @@ pub fn schedule(seed: u64, run: u64, expected_frames: u64, frame_s: f64) -> Vec<
         }
         return events;
     }
+    let in_process: Vec<FaultKind> = FaultKind::ALL.into_iter().filter(|k| !k.is_kill()).collect();
     let n = 1 + rng.below(3);
     let mut events = Vec::new();
     for i in 0..n {
-        let kind = if i == 0 {
-            primary
-        } else {
-            FaultKind::IN_PROCESS[rng.below(FaultKind::IN_PROCESS.len() as u64) as usize]
-        };
+        let kind = if i == 0 { primary } else { in_process[rng.below(in_process.len() as u64) as usize] };
         let frame = 1 + rng.below(last.max(2));
         events.push(event(&mut rng, kind, frame, frame_s));
     }
