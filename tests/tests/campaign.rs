@@ -152,14 +152,16 @@ fn ci_campaign_passes_the_nees_gate() {
 /// A CI-sized campaign agrees with LinCov: every compared quantity (navigation errors at PDI and
 /// at the start of terminal descent (position, velocity, relative position, attitude), PDI time,
 /// touchdown position, velocity, relative navigation error and ΔV: 34 rows) has its Monte Carlo σ / LinCov σ inside the interval 40 runs allow.
-/// The intervals are family-wise: z = 3.09 gives each row 1 − 0.05/34 (Bonferroni), so the
-/// whole table has at least 95 % coverage if LinCov is right; 5 % is added on each side for the
-/// linearization (the filter's and the guidance's nonlinearity over kilometre-sized errors).
+/// The intervals are family-wise, as `lander mc --compare` takes them by default: each row at
+/// the Šidák level 1 − 0.95^(1/34) (z = 3.17), so the whole table has at least 95 % coverage if
+/// LinCov is right; 5 % is added on each side for the linearization (the filter's and the
+/// guidance's nonlinearity over kilometre-sized errors).
 #[test]
 fn ci_campaign_agrees_with_lincov() {
     // LinCov first: a test thread that starts on the campaign meanwhile runs it beside this one.
     let l = covariance::run(&tests::baseline(), &covariance::Options::default()).unwrap();
-    let c = analysis::compare::compare(&l, ci_campaign_stats(), 3.09, 0.05);
+    let c =
+        analysis::compare::compare(&l, ci_campaign_stats(), analysis::compare::Level::FamilyWise { alpha: 0.05 }, 0.05);
     eprintln!("{}", analysis::compare::text(&c));
     assert_eq!(c.rows.len(), 34);
     for r in &c.rows {

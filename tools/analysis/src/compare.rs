@@ -1,5 +1,12 @@
 //! LinCov against Monte Carlo (`lander mc --compare`): per quantity and event, the LinCov 3σ,
 //! the campaign's 3σ, their ratio, the interval that N runs allow for that ratio, and a verdict.
+//!
+//! The rows are tested together: with m rows each tested at 95 %, a campaign that agrees
+//! exactly with LinCov fails at least one row with probability 1 − 0.95^m (83 % for the 34 rows
+//! of the baseline). By default every row is therefore tested at the Šidák level that makes the
+//! family's false-alarm probability `family_alpha` (5 %): per row 1 − (1 − α)^(1/m), z = 3.17
+//! for 34 rows ([`Level::FamilyWise`]; the rows are correlated, so this is conservative).
+//! [`Level::PerRow`] tests each row at a given z instead.
 
 #![allow(clippy::needless_range_loop)] // Axis loops index several parallel arrays.
 
@@ -20,10 +27,64 @@ pub struct Row {
     pub mc_3sigma: f64,
     /// MC σ / LinCov σ.
     pub ratio: f64,
-    /// Two-sided 95 % interval of that ratio for N runs if LinCov were exact.
+    /// Two-sided interval of that ratio for N runs if LinCov were exact, at the comparison's z.
     pub interval: [f64; 2],
     /// Whether the ratio lies inside the interval widened by the allowance.
     pub agrees: bool,
+}
+
+/// The level each row is tested at.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Level {
+    /// Every row at the Šidák level that makes the probability of any false disagreement among
+    /// all the rows `alpha` (module docs).
+    FamilyWise {
+        /// Family-wise false-alarm probability.
+        alpha: f64,
+    },
+    /// Every row at standard normal quantile `z` (1.96: 95 % per row).
+    PerRow {
+        /// Two-sided standard normal quantile.
+        z: f64,
+    },
+}
+
+/// Standard normal CDF.
+fn normal_cdf(x: f64) -> f64 {
+    0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// Two-sided standard normal quantile for a two-sided tail probability `p`: Φ(z) = 1 − p/2
+/// (bisection on the CDF to 1e-12; p clamped to [1e-15, 1]).
+pub fn two_sided_z(p: f64) -> f64 {
+    let target = 1.0 - 0.5 * p.clamp(1e-15, 1.0);
+    let (mut lo, mut hi) = (0.0f64, 40.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if normal_cdf(mid) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo < 1e-12 {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+impl Level {
+    /// The z each of `rows` rows is tested at.
+    pub fn z(self, rows: usize) -> f64 {
+        match self {
+            Level::PerRow { z } => z,
+            Level::FamilyWise { alpha } => {
+                let per_row = 1.0 - (1.0 - alpha.clamp(0.0, 1.0)).powf(1.0 / rows.max(1) as f64);
+                two_sided_z(per_row)
+            }
+        }
+    }
 }
 
 /// The comparison.
@@ -31,7 +92,9 @@ pub struct Row {
 pub struct Comparison {
     /// Runs.
     pub runs: usize,
-    /// Standard normal quantile of the intervals.
+    /// How the rows were tested.
+    pub level: Level,
+    /// Standard normal quantile every row's interval was taken at.
     pub z: f64,
     /// Relative allowance for linearization added to each side of the interval.
     pub allowance: f64,
@@ -53,24 +116,23 @@ pub fn ratio_interval(n: usize, z: f64) -> [f64; 2] {
     [(chi2_quantile(k, -z) / k).sqrt(), (chi2_quantile(k, z) / k).sqrt()]
 }
 
-/// Compares `l` with campaign statistics `mc`: each row's interval at standard normal quantile
-/// `z`, widened by `allowance` (relative) on each side.
-pub fn compare(l: &LinCov, mc: &CampaignStats, z: f64, allowance: f64) -> Comparison {
+/// Compares `l` with campaign statistics `mc`: each row's interval at the z of `level` for the
+/// number of rows, widened by `allowance` (relative) on each side.
+pub fn compare(l: &LinCov, mc: &CampaignStats, level: Level, allowance: f64) -> Comparison {
     let s3 = |v: f64| 3.0 * v.max(0.0).sqrt();
-    let mut rows = Vec::new();
+    // (row without its interval, the sample size its interval is for)
+    let mut rows: Vec<(Row, usize)> = Vec::new();
     let mut push = |event: &str, quantity: String, lin3: f64, mc1: f64, n: usize| {
-        let ci = ratio_interval(n, z);
-        let ratio = 3.0 * mc1 / lin3;
-        let agrees = ratio.is_finite() && ratio >= ci[0] * (1.0 - allowance) && ratio <= ci[1] * (1.0 + allowance);
-        rows.push(Row {
+        let row = Row {
             event: event.to_owned(),
             quantity,
             lincov_3sigma: lin3,
             mc_3sigma: 3.0 * mc1,
-            ratio,
-            interval: ci,
-            agrees,
-        });
+            ratio: 3.0 * mc1 / lin3,
+            interval: [f64::NAN; 2],
+            agrees: false,
+        };
+        rows.push((row, n));
     };
     let ax = ["downrange", "crossrange", "altitude"];
     let events = [(Event::Pdi, 0usize, "PDI"), (Event::TerminalDescent, 1, "terminal descent")];
@@ -134,18 +196,37 @@ pub fn compare(l: &LinCov, mc: &CampaignStats, z: f64, allowance: f64) -> Compar
     if let Some(r) = l.event(Event::Touchdown) {
         push("touchdown", "ΔV [m/s]".to_owned(), s3(r.dv_true_var), td.dv_sigma, td.n);
     }
-    Comparison { runs: mc.runs as usize, z, allowance, rows }
+    let z = level.z(rows.len());
+    let rows = rows
+        .into_iter()
+        .map(|(mut r, n)| {
+            r.interval = ratio_interval(n, z);
+            r.agrees = r.ratio.is_finite()
+                && r.ratio >= r.interval[0] * (1.0 - allowance)
+                && r.ratio <= r.interval[1] * (1.0 + allowance);
+            r
+        })
+        .collect();
+    Comparison { runs: mc.runs as usize, level, z, allowance, rows }
 }
 
 /// The comparison as a table.
 pub fn text(c: &Comparison) -> String {
     use std::fmt::Write as _;
     let mut out = String::new();
+    let how = match c.level {
+        Level::FamilyWise { alpha } => format!(
+            "{} rows tested together: each at z = {:.2} (Šidák, {:.0} % family-wise false-alarm probability)",
+            c.rows.len(),
+            c.z,
+            100.0 * alpha
+        ),
+        Level::PerRow { z } => format!("each of {} rows tested alone at z = {z:.2}", c.rows.len()),
+    };
     let _ = writeln!(
         out,
-        "LinCov vs Monte Carlo ({} runs; interval of the σ ratio at z = {:.2}, widened by {:.0} % for linearization)",
+        "LinCov vs Monte Carlo ({} runs; {how}; the σ ratio's interval widened by {:.0} % for linearization)",
         c.runs,
-        c.z,
         100.0 * c.allowance
     );
     let _ = writeln!(
@@ -170,4 +251,24 @@ pub fn text(c: &Comparison) -> String {
     let n_ok = c.rows.iter().filter(|r| r.agrees).count();
     let _ = writeln!(out, "{n_ok} of {} rows agree", c.rows.len());
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The quantile against known values (Φ⁻¹(0.975) = 1.959964, Φ⁻¹(0.9995) = 3.290527), and
+    /// the Šidák level: one row is 95 % alone; 34 rows at 5 % family-wise need z = 3.17.
+    #[test]
+    fn family_wise_levels() {
+        assert!((two_sided_z(0.05) - 1.959_964).abs() < 1e-6);
+        assert!((two_sided_z(0.001) - 3.290_527).abs() < 1e-6);
+        assert!((Level::FamilyWise { alpha: 0.05 }.z(1) - 1.959_964).abs() < 1e-6);
+        let z34 = Level::FamilyWise { alpha: 0.05 }.z(34);
+        assert!((z34 - 3.17).abs() < 0.01, "{z34}");
+        // The family's false-alarm probability for independent rows is α again.
+        let per_row = 2.0 * (1.0 - normal_cdf(z34));
+        assert!((1.0 - (1.0 - per_row).powi(34) - 0.05).abs() < 1e-9);
+        assert_eq!(Level::PerRow { z: 1.96 }.z(34), 1.96);
+    }
 }

@@ -165,3 +165,27 @@ fn lincov_of_a_reference_that_never_lands_names_the_cause() {
     assert!(out.contains("PDI: the reference never triggered it"), "{out}");
     assert!(err.contains("time.max_flight_time_s = 2000") && err.contains("PDI never triggered"), "{err}");
 }
+
+/// `lander mc --compare` tests its rows together: the consistent 20-run campaign of seed 2027
+/// agrees on all 34 rows at the family-wise level (each row at z = 3.17) and exits 0; tested
+/// row by row at z = 1.96 it has three rows outside their intervals (crossrange at terminal
+/// descent and touchdown, the expected ~1.7 false alarms of 34 independent 95 % tests, more
+/// because the rows are correlated) and exits 1.
+#[test]
+fn mc_compare_is_family_wise_by_default() {
+    let (code, out, err) = lander(&["mc", "--runs", "20", "--seed", "2027", "--compare", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let c = &v["comparison"];
+    assert_eq!(c["level"]["family_wise"]["alpha"], 0.05);
+    assert!((c["z"].as_f64().unwrap() - 3.17).abs() < 0.01);
+    let rows = c["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 34);
+    assert!(rows.iter().all(|r| r["agrees"] == true));
+    let (code, out, _) =
+        lander(&["mc", "--runs", "20", "--seed", "2027", "--compare", "--per-row-z", "1.96", "--json"]);
+    assert_eq!(code, 1);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let disagree = v["comparison"]["rows"].as_array().unwrap().iter().filter(|r| r["agrees"] == false).count();
+    assert_eq!(disagree, 3);
+}

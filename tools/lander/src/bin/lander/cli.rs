@@ -160,12 +160,21 @@ pub struct McArgs {
     #[arg(long, num_args = 1..)]
     pub merge: Vec<PathBuf>,
     /// Also run LinCov on the scenario and compare: LinCov 3σ, campaign 3σ, ratio, the
-    /// interval N runs allow, verdict per row (the exit code is 1 if any row disagrees).
+    /// interval N runs allow, verdict per row (the exit code is 1 if any row disagrees; the rows
+    /// are tested family-wise, see --family-alpha).
     #[arg(long)]
     pub compare: bool,
     /// Relative linearization allowance added to each side of the comparison's intervals.
     #[arg(long, default_value_t = 0.05)]
     pub allowance: f64,
+    /// Probability that a campaign agreeing with LinCov fails any row of `--compare`: every row
+    /// is tested at the Šidák level for it (34 rows at 0.05: z = 3.17 per row).
+    #[arg(long, default_value_t = 0.05)]
+    pub family_alpha: f64,
+    /// Test each row of `--compare` alone at this standard normal quantile instead (1.96: 95 %
+    /// per row).
+    #[arg(long)]
+    pub per_row_z: Option<f64>,
     /// Write SVG figures overlaying the runs' navigation errors and dispersions on the LinCov
     /// ±3σ and the filter's own ±3σ into this directory (runs LinCov; not with --merge).
     #[arg(long)]

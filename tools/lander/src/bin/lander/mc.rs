@@ -19,7 +19,11 @@ pub fn mc(a: McArgs) -> Result<()> {
     let cmp = if a.compare {
         let s = load(&a.scenario)?;
         let l = covariance::run(&s, &covariance::Options::default())?;
-        Some(analysis::compare::compare(&l, &st, 1.96, a.allowance))
+        let level = match a.per_row_z {
+            Some(z) => analysis::compare::Level::PerRow { z },
+            None => analysis::compare::Level::FamilyWise { alpha: a.family_alpha },
+        };
+        Some(analysis::compare::compare(&l, &st, level, a.allowance))
     } else {
         None
     };
