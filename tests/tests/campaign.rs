@@ -44,8 +44,8 @@ fn shard_dir(test: &str) -> std::path::PathBuf {
 #[test]
 fn shards_merge_to_the_unsharded_campaign() {
     let dir = shard_dir("merge");
-    for (i, shard) in small_campaign_shards().iter().enumerate() {
-        write_shard(&dir, shard, i as u64, 2).unwrap();
+    for shard in small_campaign_shards() {
+        write_shard(&dir, shard).unwrap();
     }
     let merged = merge(std::slice::from_ref(&dir)).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
@@ -63,10 +63,68 @@ fn a_campaign_run_reproduces_alone() {
 #[test]
 fn a_missing_shard_is_refused() {
     let dir = shard_dir("missing");
-    write_shard(&dir, &small_campaign_shards()[0], 0, 2).unwrap();
+    write_shard(&dir, &small_campaign_shards()[0]).unwrap();
     let err = merge(std::slice::from_ref(&dir)).unwrap_err().to_string();
     let _ = std::fs::remove_dir_all(&dir);
     assert!(err.contains("campaign"), "{err}");
+}
+
+/// The error of merging the small campaign's shard 0 with `other` (written as shard 1).
+fn merge_error(name: &str, other: &Shard) -> String {
+    let dir = shard_dir(name);
+    write_shard(&dir, &small_campaign_shards()[0]).unwrap();
+    write_shard(&dir, other).unwrap();
+    let err = format!("{:#}", merge(std::slice::from_ref(&dir)).unwrap_err());
+    let _ = std::fs::remove_dir_all(&dir);
+    err
+}
+
+/// Shards know what they are: a shard 1 of another scenario with the same name (`range_km`
+/// 500 → 450, the case that used to merge), of another seed or build, or a shard given twice is
+/// refused, naming what differs.
+#[test]
+fn a_shard_of_another_campaign_is_refused() {
+    let mut s = tests::baseline();
+    s.pdi.range_km = 450.0;
+    assert_eq!(s.name, tests::baseline().name);
+    let other = run_shard(&s, SMALL.0, SMALL.1, 1, 2, false).unwrap();
+    let err = merge_error("other-scenario", &other);
+    assert!(err.contains("scenario (canonical hash)") && err.contains("shard-0-of-2.bin"), "{err}");
+    let mut other = small_campaign_shards()[1].clone();
+    other.identity.seed += 1;
+    assert!(merge_error("other-seed", &other).contains("its seed is 2027"));
+    let mut other = small_campaign_shards()[1].clone();
+    other.identity.commit = "0123abcd".into();
+    assert!(merge_error("other-commit", &other).contains("its commit is 0123abcd"));
+    let again = small_campaign_shards()[0].clone();
+    let dir = shard_dir("twice");
+    write_shard(&dir, &again).unwrap();
+    let copy = dir.join("copy");
+    write_shard(&copy, &again).unwrap();
+    let err = format!("{:#}", merge(&[dir.clone(), copy]).unwrap_err());
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(err.contains("given twice"), "{err}");
+}
+
+/// A file that is not a shard of this format, and a shard whose runs are not its own, are
+/// refused.
+#[test]
+fn a_shard_of_another_format_or_with_foreign_runs_is_refused() {
+    let shard = &small_campaign_shards()[1];
+    // The unversioned format 1: postcard of (seed, runs, name, members), no magic.
+    let old = postcard::to_stdvec(&(SMALL.0, SMALL.1, "baseline", &shard.members)).unwrap();
+    let err = format!("{:#}", analysis::mc::decode_shard(&old).unwrap_err());
+    assert!(err.contains("format 2"), "{err}");
+    let mut bytes = analysis::mc::SHARD_MAGIC.to_vec();
+    bytes.extend(postcard::to_stdvec(&3u32).unwrap());
+    let err = format!("{:#}", analysis::mc::decode_shard(&bytes).unwrap_err());
+    assert!(err.contains("format 3"), "{err}");
+    let mut foreign = shard.clone();
+    foreign.members[0].run = 0;
+    let mut bytes = analysis::mc::SHARD_MAGIC.to_vec();
+    bytes.extend(postcard::to_stdvec(&foreign).unwrap());
+    let err = format!("{:#}", analysis::mc::decode_shard(&bytes).unwrap_err());
+    assert!(err.contains("run 0 is not one of shard 1/2"), "{err}");
 }
 
 /// Consistency of the filter on the small campaign: the average NEES of each block sits in its

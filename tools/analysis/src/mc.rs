@@ -56,17 +56,55 @@ pub struct CampaignRun {
     pub nis: [Vec<(u64, f64, u8)>; 4],
 }
 
-/// A shard file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Shard {
+/// The format of shard files this build writes and reads (1: the unversioned files before it).
+pub const SHARD_FORMAT: u32 = 2;
+
+/// The first bytes of a shard file.
+pub const SHARD_MAGIC: &[u8; 8] = b"LDRSHARD";
+
+/// The commit this build was made from (`git rev-parse HEAD` when it was built; "unknown"
+/// outside a git checkout).
+pub const COMMIT: &str = env!("LANDER_COMMIT");
+
+/// What a shard is: which campaign of which scenario, which of its runs, made by which build.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardIdentity {
+    /// [`SHARD_FORMAT`] of the file.
+    pub format: u32,
+    /// Scenario name (for messages; the hash is what must agree).
+    pub scenario: String,
+    /// [`scenario_hash`] of the scenario the runs flew, hex.
+    pub scenario_hash: String,
     /// Campaign seed.
     pub seed: u64,
     /// Total runs of the campaign.
     pub runs: u64,
-    /// Scenario name.
-    pub scenario: String,
+    /// This shard's index I of `shards` K: it holds the runs i ≡ I mod K.
+    pub shard: u64,
+    /// Shards of the campaign.
+    pub shards: u64,
+    /// [`COMMIT`] of the build that flew the runs.
+    pub commit: String,
+}
+
+/// A shard file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Shard {
+    /// What it is.
+    pub identity: ShardIdentity,
     /// This shard's runs.
     pub members: Vec<CampaignRun>,
+}
+
+/// The canonical hash of a scenario's parsed content (every parameter, exactly; not its name
+/// nor its file's layout or comments): FNV-1a 64 over its postcard encoding with the name
+/// cleared, hex.
+pub fn scenario_hash(s: &Scenario) -> String {
+    let mut c = s.clone();
+    c.name.clear();
+    let bytes = postcard::to_stdvec(&c).unwrap_or_default();
+    let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3));
+    format!("{h:016x}")
 }
 
 fn nees(e: &[f64], cov: &[[f64; 9]; 9], first: usize) -> f64 {
@@ -191,7 +229,17 @@ pub fn run_shard(s: &Scenario, seed: u64, runs: u64, shard: u64, shards: u64, pr
         })
         .collect();
     bar.finish_and_clear();
-    Ok(Shard { seed, runs, scenario: s.name.to_string(), members: out? })
+    let identity = ShardIdentity {
+        format: SHARD_FORMAT,
+        scenario: s.name.to_string(),
+        scenario_hash: scenario_hash(s),
+        seed,
+        runs,
+        shard,
+        shards,
+        commit: COMMIT.to_owned(),
+    };
+    Ok(Shard { identity, members: out? })
 }
 
 /// Ensemble statistics of one quantity set at one time.
@@ -554,12 +602,17 @@ pub fn merge(paths: &[std::path::PathBuf]) -> Result<CampaignStats> {
 }
 
 /// Reads shard files (and the `shard-*.bin` files of directories) of one campaign: its runs, in
-/// file order, with the campaign's seed and size; shards of different campaigns are refused.
+/// file order, with the campaign's seed and size.
 pub fn read_shards(paths: &[std::path::PathBuf]) -> Result<(Vec<CampaignRun>, u64, u64)> {
-    let mut members = Vec::new();
-    let mut meta: Option<(u64, u64)> = None;
+    let (members, id) = read_campaign(paths)?;
+    Ok((members, id.seed, id.runs))
+}
+
+/// The shard files among `paths` (a directory stands for its `shard-*.bin` files, sorted).
+fn shard_files(paths: &[std::path::PathBuf]) -> Result<Vec<std::path::PathBuf>> {
+    let mut out = Vec::new();
     for p in paths {
-        let files: Vec<std::path::PathBuf> = if p.is_dir() {
+        if p.is_dir() {
             let mut v: Vec<_> = std::fs::read_dir(p)
                 .with_context(|| format!("reading {}", p.display()))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
@@ -570,36 +623,97 @@ pub fn read_shards(paths: &[std::path::PathBuf]) -> Result<(Vec<CampaignRun>, u6
                 })
                 .collect();
             v.sort();
-            v
+            out.extend(v);
         } else {
-            vec![p.clone()]
-        };
-        for f in files {
-            let bytes = std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?;
-            let shard: Shard = postcard::from_bytes(&bytes).with_context(|| format!("decoding {}", f.display()))?;
-            match meta {
-                None => meta = Some((shard.seed, shard.runs)),
-                Some(m) if m != (shard.seed, shard.runs) => bail!(
-                    "{}: shard of a different campaign (seed/runs {:?} vs {m:?})",
-                    f.display(),
-                    (shard.seed, shard.runs)
-                ),
-                _ => {}
-            }
-            members.extend(shard.members);
+            out.push(p.clone());
         }
     }
-    let Some((seed, runs)) = meta else { bail!("no shard files found") };
-    Ok((members, seed, runs))
+    Ok(out)
 }
 
-/// Writes a shard file `shard-I-of-K.bin` (postcard: exact floating-point values, NaN included)
-/// into `dir`, atomically (written to a temporary name, then renamed).
-pub fn write_shard(dir: &Path, shard: &Shard, index: u64, count: u64) -> Result<std::path::PathBuf> {
+/// Decodes a shard file's bytes: the magic, the format, then the shard.
+pub fn decode_shard(bytes: &[u8]) -> Result<Shard> {
+    let Some(rest) = bytes.strip_prefix(SHARD_MAGIC.as_slice()) else {
+        bail!("not a lander shard of format {SHARD_FORMAT} (no {:?} magic: a file from before format 2?)", "LDRSHARD")
+    };
+    let (format, _) = postcard::take_from_bytes::<u32>(rest).context("reading the shard's format")?;
+    if format != SHARD_FORMAT {
+        bail!("a shard of format {format}; this lander reads format {SHARD_FORMAT}");
+    }
+    let shard: Shard = postcard::from_bytes(rest).context("decoding the shard")?;
+    let id = &shard.identity;
+    if id.shards == 0 || id.shard >= id.shards {
+        bail!("a shard numbered {}/{}", id.shard, id.shards);
+    }
+    if let Some(r) = shard.members.iter().find(|r| r.run >= id.runs || r.run % id.shards != id.shard) {
+        bail!("run {} is not one of shard {}/{} of a {}-run campaign", r.run, id.shard, id.shards, id.runs);
+    }
+    Ok(shard)
+}
+
+/// Reads the shard files of one campaign (as [`read_shards`]) with their common identity. A
+/// shard of another campaign, scenario, format, build or sharding, or one given twice, is
+/// refused naming the file and what differs; a shard whose runs are not all there is refused;
+/// a missing shard is named.
+pub fn read_campaign(paths: &[std::path::PathBuf]) -> Result<(Vec<CampaignRun>, ShardIdentity)> {
+    let mut members = Vec::new();
+    let mut first: Option<(ShardIdentity, std::path::PathBuf)> = None;
+    let mut seen = std::collections::BTreeSet::new();
+    for f in shard_files(paths)? {
+        let bytes = std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?;
+        let shard = decode_shard(&bytes).with_context(|| format!("{}", f.display()))?;
+        let id = shard.identity;
+        if let Some((a, from)) = &first {
+            let differs = [
+                (
+                    "scenario (canonical hash)",
+                    format!("{} {}", a.scenario, a.scenario_hash),
+                    format!("{} {}", id.scenario, id.scenario_hash),
+                ),
+                ("seed", a.seed.to_string(), id.seed.to_string()),
+                ("runs", a.runs.to_string(), id.runs.to_string()),
+                ("shards", a.shards.to_string(), id.shards.to_string()),
+                ("commit", a.commit.clone(), id.commit.clone()),
+            ];
+            if let Some((what, x, y)) = differs.into_iter().find(|(_, x, y)| x != y) {
+                bail!("{}: a shard of another campaign: its {what} is {y}, {}'s is {x}", f.display(), from.display());
+            }
+        }
+        let expected = (0..id.runs).filter(|i| i % id.shards == id.shard).count();
+        if shard.members.len() != expected {
+            bail!(
+                "{}: shard {}/{} holds {} of its {expected} runs",
+                f.display(),
+                id.shard,
+                id.shards,
+                shard.members.len()
+            );
+        }
+        if !seen.insert(id.shard) {
+            bail!("{}: shard {}/{} given twice", f.display(), id.shard, id.shards);
+        }
+        members.extend(shard.members);
+        first.get_or_insert((id, f));
+    }
+    let Some((id, _)) = first else { bail!("no shard files found") };
+    let missing: Vec<String> =
+        (0..id.shards).filter(|i| !seen.contains(i)).map(|i| format!("{i}/{}", id.shards)).collect();
+    if !missing.is_empty() {
+        bail!("campaign incomplete: shard {} missing (rerun those array tasks)", missing.join(", "));
+    }
+    Ok((members, id))
+}
+
+/// Writes a shard file `shard-I-of-K.bin` (the magic, then postcard: exact floating-point
+/// values, NaN included) into `dir`, atomically (written to a temporary name, then renamed: a
+/// task killed meanwhile leaves no shard file).
+pub fn write_shard(dir: &Path, shard: &Shard) -> Result<std::path::PathBuf> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let (index, count) = (shard.identity.shard, shard.identity.shards);
     let path = dir.join(format!("shard-{index}-of-{count}.bin"));
     let tmp = path.with_extension("bin.tmp");
-    let bytes = postcard::to_stdvec(shard).context("encoding shard")?;
+    let mut bytes = SHARD_MAGIC.to_vec();
+    bytes.extend(postcard::to_stdvec(shard).context("encoding shard")?);
     std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, &path)?;
     Ok(path)

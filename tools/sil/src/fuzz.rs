@@ -30,7 +30,8 @@ pub enum Target {
     SensorFrame,
     /// A recorded actuator command: postcard, the wire check.
     ActuatorCmd,
-    /// A Monte Carlo shard: postcard, then the campaign statistics of its runs.
+    /// A Monte Carlo shard: its magic, format and identity, then the campaign statistics of its
+    /// runs.
     Shard,
     /// An MCAP recording: the verifying reader.
     Recording,
@@ -200,8 +201,19 @@ impl Corpus {
             }
             Target::Shard => {
                 let runs: Vec<_> = (0..2).map(|i| small_campaign_run(&s, i)).collect::<anyhow::Result<_>>()?;
-                let shard = Shard { seed: 1, runs: 2, scenario: s.name.to_string(), members: runs };
-                vec![postcard::to_stdvec(&shard)?]
+                let identity = analysis::mc::ShardIdentity {
+                    format: analysis::mc::SHARD_FORMAT,
+                    scenario: s.name.to_string(),
+                    scenario_hash: analysis::mc::scenario_hash(&s),
+                    seed: 1,
+                    runs: 2,
+                    shard: 0,
+                    shards: 1,
+                    commit: analysis::mc::COMMIT.to_owned(),
+                };
+                let mut bytes = analysis::mc::SHARD_MAGIC.to_vec();
+                bytes.extend(postcard::to_stdvec(&Shard { identity, members: runs })?);
+                vec![bytes]
             }
             Target::Recording => vec![sample_recording(&s)?],
             Target::Scenario => vec![sim::scenario::preset_text("baseline").unwrap_or_default().as_bytes().to_vec()],
@@ -252,8 +264,11 @@ fn read(target: Target, bytes: &[u8], partition: &mut Option<fsw::partition::Par
         Target::ActuatorCmd => {
             accepted(postcard::from_bytes::<ActuatorCmd>(bytes).is_ok_and(|c: ActuatorCmd| c.check().is_ok()))
         }
-        Target::Shard => match postcard::from_bytes::<Shard>(bytes) {
-            Ok(shard) => accepted(analysis::mc::statistics(shard.members, shard.seed, shard.runs).is_ok()),
+        Target::Shard => match analysis::mc::decode_shard(bytes) {
+            Ok(shard) => {
+                let id = shard.identity;
+                accepted(analysis::mc::statistics(shard.members, id.seed, id.runs).is_ok())
+            }
             Err(_) => Reading::Refused,
         },
         Target::Recording => accepted(rec::read_verified(bytes).complete()),

@@ -11,7 +11,7 @@ pub fn mc(a: McArgs) -> Result<()> {
     if let Some(t) = a.threads {
         rayon::ThreadPoolBuilder::new().num_threads(t).build_global()?;
     }
-    let stats = if a.merge.is_empty() { campaign(&a)? } else { Some(analysis::mc::merge(&a.merge)?) };
+    let stats = if a.merge.is_empty() { campaign(&a)? } else { Some(merge(&a)?) };
     let Some(st) = stats else { return Ok(()) };
     if let Some(dir) = &a.out {
         std::fs::write(dir.join("campaign.json"), serde_json::to_string_pretty(&st)?)?;
@@ -46,6 +46,26 @@ pub fn mc(a: McArgs) -> Result<()> {
     Ok(())
 }
 
+/// `--merge`: the shards' statistics; with `--compare`, only if the scenario LinCov is run on is
+/// the one the shards flew.
+fn merge(a: &McArgs) -> Result<CampaignStats> {
+    let (members, id) = analysis::mc::read_campaign(&a.merge)?;
+    if a.compare {
+        let s = load(&a.scenario)?;
+        let hash = analysis::mc::scenario_hash(&s);
+        if hash != id.scenario_hash {
+            bail!(
+                "the shards flew scenario {} (canonical hash {}), --scenario gives {} ({hash}): compare against \
+                 the campaign's own scenario",
+                id.scenario,
+                id.scenario_hash,
+                s.name
+            );
+        }
+    }
+    analysis::mc::statistics(members, id.seed, id.runs)
+}
+
 /// `--shard I/K` (the whole campaign, 0/1, without it).
 fn shard(text: Option<&str>) -> Result<(u64, u64)> {
     let Some(text) = text else { return Ok((0, 1)) };
@@ -64,7 +84,7 @@ fn campaign(a: &McArgs) -> Result<Option<CampaignStats>> {
     let (i, k) = shard(a.shard.as_deref())?;
     let sh = analysis::mc::run_shard(&s, seed, runs, i, k, !a.json)?;
     if let Some(dir) = &a.out {
-        let p = analysis::mc::write_shard(dir, &sh, i, k)?;
+        let p = analysis::mc::write_shard(dir, &sh)?;
         eprintln!("wrote {}", p.display());
     } else if k > 1 {
         bail!("a shard needs --out DIR to write its runs to");
