@@ -47,8 +47,10 @@ pub enum FaultKind {
     /// A sample's presence word neither present nor absent.
     Malformed,
     /// A sample 10σ of its noise off.
+    #[serde(rename = "outlier-10sigma")]
     Outlier10Sigma,
     /// A sample 1000σ of its noise off.
+    #[serde(rename = "outlier-1000sigma")]
     Outlier1000Sigma,
     /// An older frame delivered in a frame's place.
     Stale,
@@ -717,6 +719,14 @@ mod tests {
 
     fn baseline() -> Scenario {
         sim::scenario::baseline()
+    }
+
+    /// The JSON name of a kind is its table name.
+    #[test]
+    fn kinds_have_one_name() {
+        for k in FaultKind::ALL {
+            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
+        }
     }
 
     #[test]

@@ -58,17 +58,18 @@ fn fifty_faulted_runs_hold() {
     assert_eq!(outcomes.len(), 50);
     let landed = outcomes.iter().filter(|o| o["landed"] == true).count() as u64;
     assert_eq!(all["landed"].as_u64().unwrap(), landed);
-    // A run whose faults leave the IMU's data alone and kill neither the plant nor the host
-    // lands within its limits: an outlier, a non-finite or malformed sample, a stale, repeated,
-    // late or future-dated frame costs at most a measurement or a frame of propagation, and an
-    // aiding dropout of up to a minute leaves the IMU to carry the estimate. (An IMU dropout is
-    // a zero-order hold of the last sample for up to a minute, and a 1000σ IMU sample is a real
-    // velocity or attitude error: either may rightly fail the landing.)
+    // A run whose faults leave the IMU's data alone, kill neither the plant nor the host and
+    // hold no 1000σ sample lands within its limits: a 10σ outlier, a non-finite or malformed
+    // sample, a stale, repeated, late or future-dated frame costs at most a measurement or a
+    // frame of propagation, and an aiding dropout of up to a minute leaves the IMU to carry the
+    // estimate. (An IMU dropout holds the last sample for up to a minute through manoeuvres; a
+    // 1000σ IMU sample is a real velocity or attitude error; a 1000σ TRN sample is 1 km off,
+    // inside the gate of a first fix whose prior is kilometre-sized: each may rightly fail the
+    // landing. `lander faults --runs 1000` in docs/results.md shows which did.)
     for o in outcomes {
         let benign = o["events"].as_array().unwrap().iter().all(|e| {
             let kind = e["kind"].as_str().unwrap();
-            let imu_outlier = kind == "outlier-1000sigma" && e["sensor"] == 0;
-            !["dropout-imu", "kill-fsw", "kill-plant"].contains(&kind) && !imu_outlier
+            !["dropout-imu", "outlier-1000sigma", "kill-fsw", "kill-plant"].contains(&kind)
         });
         if benign {
             assert_eq!(o["verdict_pass"], true, "run {}: {}", o["run"], o["note"]);
