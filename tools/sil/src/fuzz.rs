@@ -295,6 +295,9 @@ pub struct Report {
     pub inputs: u64,
     /// Accepted by the decoder.
     pub accepted: u64,
+    /// Of those, mutants that differ from their seed input (for a recording, which proves its
+    /// every byte, this must be 0: an edit that reads as complete is an edit not caught).
+    pub accepted_changed: u64,
     /// Refused with an error.
     pub refused: u64,
     /// Panicked.
@@ -318,6 +321,7 @@ fn run_corpus(corpus: &mut Corpus, inputs: u64, seed: u64) -> Report {
         target: corpus.target,
         inputs,
         accepted: 0,
+        accepted_changed: 0,
         refused: 0,
         panics: 0,
         first_panic: None,
@@ -333,7 +337,10 @@ fn run_corpus(corpus: &mut Corpus, inputs: u64, seed: u64) -> Report {
         let which = (i % corpus.seeds.len() as u64) as usize;
         let m = mutate(&corpus.seeds[which], &mut Rng::new(seed.wrapping_add(i)));
         match corpus.read(&m) {
-            Ok(Reading::Accepted) => r.accepted += 1,
+            Ok(Reading::Accepted) => {
+                r.accepted += 1;
+                r.accepted_changed += u64::from(m != corpus.seeds[which]);
+            }
             Ok(Reading::Refused) => r.refused += 1,
             Err(msg) => {
                 r.panics += 1;
@@ -382,15 +389,16 @@ pub fn bench(inputs: u64, seed: u64) -> anyhow::Result<Vec<BenchRow>> {
 /// The bench as a table.
 pub fn bench_text(rows: &[BenchRow]) -> String {
     let mut out = format!(
-        "{:<14} {:>9} {:>9} {:>9} {:>6} {:>8} {:>12} {:>12} {:>7}\n",
-        "target", "inputs", "accepted", "refused", "panics", "wall s", "inputs/s", "seeds/s", "ratio"
+        "{:<14} {:>9} {:>9} {:>9} {:>9} {:>6} {:>8} {:>12} {:>12} {:>7}\n",
+        "target", "inputs", "accepted", "(edited)", "refused", "panics", "wall s", "inputs/s", "seeds/s", "ratio"
     );
     for r in rows {
         out.push_str(&format!(
-            "{:<14} {:>9} {:>9} {:>9} {:>6} {:>8.1} {:>12.0} {:>12.0} {:>7.2}\n",
+            "{:<14} {:>9} {:>9} {:>9} {:>9} {:>6} {:>8.1} {:>12.0} {:>12.0} {:>7.2}\n",
             r.report.target.name(),
             r.report.inputs,
             r.report.accepted,
+            r.report.accepted_changed,
             r.report.refused,
             r.report.panics,
             r.wall_s,
@@ -402,7 +410,10 @@ pub fn bench_text(rows: &[BenchRow]) -> String {
             out.push_str(&format!("  first panic: mutant seed {seed} of seed input {which}: {msg}\n"));
         }
     }
-    out.push_str("(ratio: mutants read per second over valid inputs read per second, same decoder, same run)\n");
+    out.push_str(
+        "(edited: accepted mutants that differ from their valid input; ratio: mutants read per second over valid \
+         inputs read per second, same decoder, same run)\n",
+    );
     out
 }
 
@@ -430,7 +441,9 @@ mod tests {
             // Mutants reach both answers: the mutator makes inputs the decoder accepts and ones
             // it refuses (a fuzzer whose every input fails at the first byte tests nothing).
             assert!(r.refused > 0, "{}: no mutant refused", target.name());
-            if target != Target::Recording {
+            if target == Target::Recording {
+                assert_eq!(r.accepted_changed, 0, "an edited recording read as complete");
+            } else {
                 assert!(r.accepted > 0, "{}: no mutant accepted", target.name());
             }
         }

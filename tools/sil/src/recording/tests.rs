@@ -488,3 +488,20 @@ fn a_chunk_left_open_by_a_killed_writer_is_incomplete() {
     b.extend_from_slice(&[0; 3]);
     assert!(!read_verified(&b).complete());
 }
+
+/// Every bit of a small recording flipped, one at a time: every one of them is found (corrupt).
+/// The recording holds every kind of record the recorder writes (header, scenario attachment, run
+/// metadata, schemas, channels, chunks with their message indexes, the digest record, the
+/// summary with its indexes and statistics, the footer).
+#[test]
+fn every_bit_of_a_small_recording_flipped_is_corrupt() {
+    let (bytes, _) = sample(20);
+    let mut failures = Vec::new();
+    for at in 0..bytes.len() {
+        for bit in 0..8 {
+            flip_is_corrupt(&bytes, at, bit, &mut failures);
+        }
+    }
+    assert!(failures.is_empty(), "{} flips not found: {:#?}", failures.len(), &failures[..failures.len().min(20)]);
+    eprintln!("{} bytes, {} flips, all corrupt", bytes.len(), bytes.len() * 8);
+}
