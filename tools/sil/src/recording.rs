@@ -1,6 +1,6 @@
 //! The MCAP recording of a SIL run: the channel list, the schemas, a writer that keeps the file
 //! readable when its process dies and closes it with a digest of its contents, and the reader
-//! that proves a file before anything uses it ([`read`]).
+//! that proves a file before anything uses it ([`read_verified`]).
 //!
 //! Foxglove channels use Foxglove's well-known schemas (`foxglove.FrameTransform`,
 //! `foxglove.SceneUpdate`, `foxglove.Log`) encoded as JSON with a JSON Schema; plot channels are
