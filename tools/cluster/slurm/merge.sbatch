@@ -13,5 +13,8 @@ set -euo pipefail
 args=(mc --merge "$OUT" --json)
 if [ -n "${SCENARIO:-}" ]; then args+=(--scenario "$SCENARIO"); fi
 if [ "${COMPARE:-0}" = 1 ]; then args+=(--compare); fi
-"$LANDER" "${args[@]}" >"$OUT/campaign.json.tmp"
-mv "$OUT/campaign.json.tmp" "$OUT/campaign.json"
+# The table is kept whatever the verdict; the job's status is the comparison's (1: a row disagrees).
+status=0
+"$LANDER" "${args[@]}" >"$OUT/campaign.json.tmp" || status=$?
+if [ -s "$OUT/campaign.json.tmp" ]; then mv "$OUT/campaign.json.tmp" "$OUT/campaign.json"; fi
+exit "$status"
