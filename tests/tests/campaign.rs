@@ -230,3 +230,133 @@ fn ci_campaign_agrees_with_lincov() {
         );
     }
 }
+
+/// The tables a merge assembles are the unsharded campaign's, byte for byte (the statistics are
+/// computed from all runs in index order, and nothing in a table says how it was sharded).
+#[test]
+fn tables_of_merged_shards_are_the_unsharded_tables() {
+    let dir = shard_dir("tables");
+    for shard in small_campaign_shards() {
+        write_shard(&dir, shard).unwrap();
+    }
+    let (members, id) = analysis::mc::read_campaign(std::slice::from_ref(&dir)).unwrap();
+    let whole = small_campaign();
+    let l = small_lincov();
+    let merged = analysis::tables::write_campaign_tables(&dir.join("merged"), &members, &id, Some(l)).unwrap();
+    let unsharded =
+        analysis::tables::write_campaign_tables(&dir.join("whole"), &whole.members, &whole.identity, Some(l)).unwrap();
+    for (a, b) in merged.iter().zip(&unsharded) {
+        assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap(), "{}", a.display());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// LinCov of the baseline, for the tables' LinCov σ.
+fn small_lincov() -> &'static covariance::LinCov {
+    static L: OnceLock<covariance::LinCov> = OnceLock::new();
+    L.get_or_init(|| covariance::run(&tests::baseline(), &covariance::Options::default()).unwrap())
+}
+
+/// A column's f64 values.
+fn f64_column<'t>(t: &'t analysis::tables::Table, name: &str) -> &'t [Option<f64>] {
+    match t.column(name).map(|c| &c.values) {
+        Some(analysis::tables::Values::F64(v)) => v,
+        other => panic!("column {name}: {other:?}"),
+    }
+}
+
+/// A column's text values.
+fn str_column<'t>(t: &'t analysis::tables::Table, name: &str) -> &'t [Option<String>] {
+    match t.column(name).map(|c| &c.values) {
+        Some(analysis::tables::Values::Str(v)) => v,
+        other => panic!("column {name}: {other:?}"),
+    }
+}
+
+/// The tidy table's σ are the campaign statistics' σ exactly, at every event and grid epoch
+/// (one definition of a σ, two presentations), and LinCov's σ stands beside them at the events.
+#[test]
+#[allow(clippy::needless_range_loop)] // Axis loops index several parallel arrays.
+fn tidy_statistics_are_the_campaign_statistics() {
+    let whole = small_campaign();
+    let st = small_campaign_stats();
+    let t = analysis::tables::statistics_table(&whole.members, &whole.identity, Some(small_lincov()));
+    let (epoch, q, axis) = (str_column(&t, "epoch"), str_column(&t, "quantity"), str_column(&t, "axis"));
+    let (sigma, lin, ts) = (f64_column(&t, "sigma"), f64_column(&t, "lincov_sigma"), f64_column(&t, "t_s"));
+    let find = |e: &str, quantity: &str, a: Option<&str>, t_s: Option<f64>| {
+        (0..t.rows())
+            .find(|&i| {
+                epoch[i].as_deref() == Some(e)
+                    && q[i].as_deref() == Some(quantity)
+                    && axis[i].as_deref() == a
+                    && t_s.is_none_or(|v| ts[i] == Some(v))
+            })
+            .unwrap_or_else(|| panic!("no row {e} {quantity} {a:?} {t_s:?}"))
+    };
+    let axes = ["downrange", "crossrange", "up"];
+    let same = |row: usize, want: f64| {
+        let got = sigma[row].unwrap();
+        assert!(got.to_bits() == want.to_bits(), "row {row}: {got} against {want}");
+    };
+    let mut checked = 0;
+    for (k, e) in ["pdi", "terminal", "touchdown"].iter().enumerate() {
+        let ps = &st.events[k];
+        for i in 0..3 {
+            same(find(e, "nav_error_pos", Some(axes[i]), None), ps.nav_error_sigma[i]);
+            same(find(e, "nav_error_vel", Some(axes[i]), None), ps.nav_error_sigma[3 + i]);
+            same(find(e, "dispersion_pos", Some(axes[i]), None), ps.dispersion_sigma[i]);
+            same(find(e, "rel_nav_error_pos", Some(axes[i]), None), ps.relative_nav_error_sigma[i]);
+            let row = find(e, "nav_error_pos", Some(axes[i]), None);
+            assert!(lin[row].is_some_and(|v| v > 0.0), "{e}: no LinCov σ");
+            checked += 4;
+        }
+        same(find(e, "dv_dispersion", None, None), ps.dv_sigma);
+    }
+    for g in &st.grid {
+        for i in 0..3 {
+            same(find("grid", "nav_error_pos", Some(axes[i]), Some(g.t_s)), g.nav_error_sigma[i]);
+            same(find("grid", "dispersion_vel", Some(axes[i]), Some(g.t_s)), g.dispersion_sigma[3 + i]);
+            checked += 2;
+        }
+    }
+    for i in 0..3 {
+        same(find("contact", "pos", Some(axes[i]), None), st.touchdown.position_sigma[i]);
+        same(find("contact", "vel", Some(axes[i]), None), st.touchdown.velocity_sigma[i]);
+    }
+    assert!(checked > 200, "{checked}");
+}
+
+/// The per-run table holds each run's own values, and its final-descent epoch is as long after
+/// the run's PDI as the reference's start of final descent is after the reference's PDI.
+#[test]
+fn the_run_table_holds_the_runs() {
+    let whole = small_campaign();
+    let t = analysis::tables::runs_table(&whole.members, &whole.identity);
+    assert_eq!(t.rows(), whole.members.len());
+    let reference = harness::closed_loop::fly_reference(&tests::baseline()).unwrap();
+    let k3 = analysis::mc::final_descent_frame(&reference).unwrap();
+    let kp = reference.phase_start[interfaces::msgs::Phase::Braking as usize].unwrap() as u64;
+    let after_pdi_s = (k3 - kp) as f64 * reference.frame_s;
+    // The reference is at 3 km between about 50 and 500 s after PDI (the thesis' braking phase
+    // alone lasts minutes): a frame found in the wrong place fails here.
+    assert!(after_pdi_s > 50.0 && after_pdi_s < 500.0, "{after_pdi_s}");
+    for (i, r) in whole.members.iter().enumerate() {
+        let s = &r.summary;
+        assert_eq!(f64_column(&t, "contact_pos_downrange_m")[i], Some(s.touchdown_position_lf_m[0]));
+        assert_eq!(f64_column(&t, "contact_vel_up_m_s")[i], Some(s.touchdown_velocity_lf_m_s[2]));
+        assert_eq!(f64_column(&t, "dv_estimated_m_s")[i], Some(s.dv_estimated_m_s));
+        let pdi = r.events[0].unwrap();
+        assert_eq!(f64_column(&t, "pdi_nav_error_pos_crossrange_m")[i], Some(pdi.nav_error[1]));
+        assert_eq!(f64_column(&t, "pdi_nees_att")[i], Some(pdi.nees[2]));
+        let (t3, tp) = (f64_column(&t, "descent_3km_t_s")[i].unwrap(), f64_column(&t, "pdi_t_s")[i].unwrap());
+        // Frame times are integer nanoseconds: the interval is exact to the seconds' rounding.
+        assert!((t3 - tp - after_pdi_s).abs() < 1e-6, "run {i}: {t3} - {tp} against {after_pdi_s}");
+        match t.column("trn_accepted").map(|c| &c.values) {
+            Some(analysis::tables::Values::I64(v)) => {
+                let c = s.counters.iter().find(|(n, _)| n == "trn").unwrap().1.accepted;
+                assert_eq!(v[i], i64::from(c));
+            }
+            other => panic!("trn_accepted: {other:?}"),
+        }
+    }
+}

@@ -9,6 +9,8 @@
 //!   reproduces the thesis' section 8.1 profile.
 //! * [`faults`]: the fault campaign's schedules, the faulty bus between plant and partition, the
 //!   in-process flight under faults and the table per fault kind (`lander faults`).
+//! * [`tables`]: a campaign's per-run table and tidy statistics (with LinCov's σ beside them)
+//!   as Parquet.
 //! * [`bench`](mod@bench): the partition's step time by frame class, LinCov's structured arithmetic against
 //!   the dense one, whole runs and studies (`lander bench`).
 
@@ -17,3 +19,4 @@ pub mod compare;
 pub mod design;
 pub mod faults;
 pub mod mc;
+pub mod tables;

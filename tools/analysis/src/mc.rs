@@ -9,7 +9,10 @@
 
 use anyhow::{Context, Result, bail};
 use harness::closed_loop::{Trajectory, fly_reference};
-use harness::run::{NavSample, RunSummary, SAMPLE_EVERY_S, run_dispersed};
+use harness::run::{
+    EVENT_AFTER_PDI, EVENT_PDI, EVENT_TERMINAL, EVENT_TOUCHDOWN, NavSample, RunSummary, SAMPLE_EVERY_S,
+    run_dispersed_sampled,
+};
 use harness::verdict::{HEALTH_LIMITS, NO_TOUCHDOWN, TOUCHDOWN_LIMITS};
 use interfaces::conventions::{attitude_error_body, lvlh_to_mci};
 use interfaces::msgs::Phase;
@@ -51,13 +54,17 @@ pub struct CampaignRun {
     pub grid: Vec<Option<Point>>,
     /// PDI, start of terminal descent, touchdown.
     pub events: [Option<Point>; 3],
+    /// At the start of the final descent: as long after the run's own PDI as the reference's
+    /// ([`final_descent_frame`]) is after its PDI, where LinCov's event of that name is.
+    pub final_descent_3km: Option<Point>,
     /// NIS per sensor (star tracker, altimeter, TRN, velocimeter): (measurement time \[ms\],
     /// NIS, dimension).
     pub nis: [Vec<(u64, f64, u8)>; 4],
 }
 
-/// The format of shard files this build writes and reads (1: the unversioned files before it).
-pub const SHARD_FORMAT: u32 = 2;
+/// The format of shard files this build writes and reads (1: the unversioned files before it;
+/// 2: without the final-descent point).
+pub const SHARD_FORMAT: u32 = 3;
 
 /// The first bytes of a shard file.
 pub const SHARD_MAGIC: &[u8; 8] = b"LDRSHARD";
@@ -174,18 +181,36 @@ pub fn ref_at(traj: &Trajectory, t_s: f64) -> Option<&harness::closed_loop::Samp
     traj.samples.get(k)
 }
 
-/// Reference event sample: PDI, start of terminal descent, touchdown frame.
+/// Altitude of the final descent's start \[m\] (the thesis' "3 km" epoch).
+pub const FINAL_DESCENT_ALTITUDE_M: f64 = 3000.0;
+
+/// The frame at which the reference starts its final descent: its first frame after PDI whose
+/// altitude above the mean sphere is below [`FINAL_DESCENT_ALTITUDE_M`] (LinCov's
+/// `FinalDescent3Km`).
+pub fn final_descent_frame(traj: &Trajectory) -> Option<u64> {
+    let pdi = traj.phase_start[Phase::Braking as usize]?;
+    let below = |smp: &harness::closed_loop::Sample| {
+        smp.x.r_mci.norm() - interfaces::constants::R_MOON_M < FINAL_DESCENT_ALTITUDE_M
+    };
+    traj.samples.get(pdi..)?.iter().position(below).map(|i| (pdi + i) as u64)
+}
+
+/// Reference event sample ([`harness::run::RunResult::events`]' indices): PDI, start of terminal
+/// descent, touchdown frame, start of the final descent.
 fn ref_event(traj: &Trajectory, e: usize) -> Option<&harness::closed_loop::Sample> {
     match e {
-        0 => traj.phase_start[Phase::Braking as usize].and_then(|i| traj.samples.get(i)),
-        1 => traj.phase_start[Phase::TerminalDescent as usize].and_then(|i| traj.samples.get(i)),
+        EVENT_PDI => traj.phase_start[Phase::Braking as usize].and_then(|i| traj.samples.get(i)),
+        EVENT_TERMINAL => traj.phase_start[Phase::TerminalDescent as usize].and_then(|i| traj.samples.get(i)),
+        EVENT_AFTER_PDI => final_descent_frame(traj).and_then(|k| traj.samples.get(k as usize)),
         _ => traj.samples.last(),
     }
 }
 
 /// Flies run `run` and reduces it to campaign values.
 pub fn campaign_run(s: &Scenario, reference: &Trajectory, seed: u64, run: u64) -> Result<CampaignRun> {
-    let r = run_dispersed(s, seed, run, &mut |_| {})?;
+    let pdi = reference.phase_start[Phase::Braking as usize].map(|k| k as u64);
+    let after_pdi = final_descent_frame(reference).zip(pdi).map(|(k, p)| k - p);
+    let r = run_dispersed_sampled(s, seed, run, after_pdi)?;
     let n_grid = (s.time.max_flight_time_s / SAMPLE_EVERY_S) as usize + 1;
     let mut grid = vec![None; n_grid];
     for (i, smp) in r.samples.iter().enumerate() {
@@ -197,17 +222,16 @@ pub fn campaign_run(s: &Scenario, reference: &Trajectory, seed: u64, run: u64) -
             *slot = Some(point(smp, ref_at(reference, smp.t_s)));
         }
     }
-    let mut events = [None; 3];
-    for (e, slot) in events.iter_mut().enumerate() {
-        *slot = r.events[e].and_then(|i| r.samples.get(i)).map(|smp| point(smp, ref_event(reference, e)));
-    }
+    let at = |e: usize| r.events[e].and_then(|i| r.samples.get(i)).map(|smp| point(smp, ref_event(reference, e)));
+    let events = [EVENT_PDI, EVENT_TERMINAL, EVENT_TOUCHDOWN].map(at);
+    let final_descent_3km = at(EVENT_AFTER_PDI);
     let mut nis: [Vec<(u64, f64, u8)>; 4] = Default::default();
     for n in &r.nis {
         if let Some(v) = nis.get_mut(n.sensor as usize - 1) {
             v.push(((n.t_s * 1e3).round() as u64, n.nis, n.dim));
         }
     }
-    Ok(CampaignRun { run, summary: r.summary, grid, events, nis })
+    Ok(CampaignRun { run, summary: r.summary, grid, events, final_descent_3km, nis })
 }
 
 /// Runs the members `i ≡ shard (mod shards)` of a campaign of `runs` runs, in parallel.

@@ -2,7 +2,8 @@
 # The merge of a campaign's shards, after every array task succeeded:
 #   sbatch --dependency=afterok:ARRAY_JOB_ID tools/cluster/slurm/merge.sbatch
 # Environment as campaign.sbatch. Writes OUT/campaign.json (the statistics; with COMPARE=1 also
-# LinCov's comparison, and the job fails if a row disagrees). --merge refuses shards of another
+# LinCov's comparison, and the job fails if a row disagrees), OUT/runs.parquet and
+# OUT/statistics.parquet (README, "Campaign tables"); each appears whole or not at all. --merge refuses shards of another
 # scenario, seed, size, format or build, and names a missing shard.
 #SBATCH --job-name=lander-mc-merge
 #SBATCH --ntasks=1

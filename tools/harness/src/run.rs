@@ -125,11 +125,11 @@ pub struct RunResult {
     /// and velocity variances, in order: two runs with the same digest flew the same trajectory
     /// and estimate bit for bit (to the strength of a 64-bit hash).
     pub trajectory_digest: u64,
-    /// Navigation samples every [`SAMPLE_EVERY_S`] and at PDI, start of terminal descent and
-    /// touchdown (flagged by `events`).
+    /// Navigation samples every [`SAMPLE_EVERY_S`] and at the events (flagged by `events`).
     pub samples: Vec<NavSample>,
-    /// Indices into `samples` of PDI, start of terminal descent and touchdown.
-    pub events: [Option<usize>; 3],
+    /// Indices into `samples` of the events, indexed by [`EVENT_PDI`], [`EVENT_TERMINAL`],
+    /// [`EVENT_TOUCHDOWN`] and [`EVENT_AFTER_PDI`].
+    pub events: [Option<usize>; 4],
     /// Every measurement's NIS.
     pub nis: Vec<NisSample>,
     /// Telemetry of the last frame.
@@ -144,6 +144,18 @@ pub struct RunResult {
 
 /// Spacing of the navigation samples \[s\] (the statistics grid).
 pub const SAMPLE_EVERY_S: f64 = 10.0;
+
+/// [`RunResult::events`]: PDI (the frame the flight software entered braking).
+pub const EVENT_PDI: usize = 0;
+/// [`RunResult::events`]: start of terminal descent.
+pub const EVENT_TERMINAL: usize = 1;
+/// [`RunResult::events`]: the touchdown frame.
+pub const EVENT_TOUCHDOWN: usize = 2;
+/// [`RunResult::events`]: the frame [`RunRecord::sample_after_pdi`] frames after the run's own
+/// PDI (a campaign names the frames from the reference's PDI to the start of its final descent,
+/// so that every run is sampled where LinCov's event of that name is: LinCov's dispersions after
+/// PDI are those of runs that began at their own PDI times).
+pub const EVENT_AFTER_PDI: usize = 3;
 
 /// The truth at one frame, before that frame's command applies.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -371,7 +383,9 @@ pub struct RunRecord {
     frames: u64,
     trajectory_digest: u64,
     samples: Vec<NavSample>,
-    events: [Option<usize>; 3],
+    events: [Option<usize>; 4],
+    after_pdi: Option<u64>,
+    pdi_frame: u64,
     nis: Vec<NisSample>,
     all_finite: bool,
     last_phase: PhaseCode,
@@ -386,12 +400,21 @@ impl RunRecord {
             frames: 0,
             trajectory_digest: DIGEST_START,
             samples: Vec::new(),
-            events: [None; 3],
+            events: [None; 4],
+            after_pdi: None,
+            pdi_frame: 0,
             nis: Vec::new(),
             all_finite: true,
             last_phase: PhaseCode::of(Phase::Coast),
             digest: DIGEST_START,
         }
+    }
+
+    /// Also takes a sample `frames` frames after PDI ([`EVENT_AFTER_PDI`]).
+    #[must_use]
+    pub fn sample_after_pdi(mut self, frames: Option<u64>) -> RunRecord {
+        self.after_pdi = frames;
+        self
     }
 
     /// Frames observed so far.
@@ -420,18 +443,30 @@ impl RunRecord {
                 });
             }
         }
-        let event = if self.last_phase == Phase::Coast && tel.phase == Phase::Braking {
-            Some(0)
+        let mut on_event = false;
+        let phase_event = if self.last_phase == Phase::Coast && tel.phase == Phase::Braking {
+            Some(EVENT_PDI)
         } else if self.last_phase == Phase::Approach && tel.phase == Phase::TerminalDescent {
-            Some(1)
+            Some(EVENT_TERMINAL)
         } else {
             None
         };
+        let pdi_frame = self.events[EVENT_PDI].map(|_| self.pdi_frame);
+        let at_frame = (pdi_frame.zip(self.after_pdi).map(|(p, d)| p.saturating_add(d)) == Some(truth.k))
+            .then_some(EVENT_AFTER_PDI);
         self.last_phase = tel.phase;
-        if let Some(e) = event {
-            self.events[e] = Some(self.samples.len());
-            self.samples.push(nav_sample(truth, tel));
-        } else if truth.k.is_multiple_of(self.every) {
+        // An event takes the sample it is on (one sample for two events on the same frame).
+        for e in [phase_event, at_frame].into_iter().flatten() {
+            if e == EVENT_PDI {
+                self.pdi_frame = truth.k;
+            }
+            self.events[e] = Some(self.samples.len() - usize::from(on_event));
+            if !on_event {
+                self.samples.push(nav_sample(truth, tel));
+            }
+            on_event = true;
+        }
+        if !on_event && truth.k.is_multiple_of(self.every) {
             self.samples.push(nav_sample(truth, tel));
         }
         self.digest = digest_command(self.digest, cmd);
@@ -450,7 +485,7 @@ impl RunRecord {
         let Some((last_truth, last_telemetry)) = last.filter(|_| self.frames > 0) else { bail!("no frame was flown") };
         let last_sample = nav_sample(last_truth, last_telemetry);
         if end.touchdown.is_some() {
-            self.events[2] = Some(self.samples.len());
+            self.events[EVENT_TOUCHDOWN] = Some(self.samples.len());
             self.samples.push(last_sample);
         }
         let pdi = if last_telemetry.t_pdi.0 == u64::MAX { f64::NAN } else { last_telemetry.t_pdi.as_secs_f64() };
@@ -540,6 +575,12 @@ pub fn run_dispersed(s: &Scenario, seed: u64, run: u64, inject: &mut dyn FnMut(&
     run_dispersed_observed(s, seed, run, inject, &mut |_, _| {})
 }
 
+/// [`run_dispersed`] without faults, also sampled `k` frames after PDI
+/// ([`RunRecord::sample_after_pdi`]).
+pub fn run_dispersed_sampled(s: &Scenario, seed: u64, run: u64, k: Option<u64>) -> Result<RunResult> {
+    run_loop(s, seed, run, &mut |_| {}, &mut |_, _| {}, k)
+}
+
 /// [`run_dispersed`], also handing every frame's (sensor frame as flown, command) to `observe`.
 pub fn run_dispersed_observed(
     s: &Scenario,
@@ -548,9 +589,20 @@ pub fn run_dispersed_observed(
     inject: &mut dyn FnMut(&mut SensorFrame),
     observe: &mut dyn FnMut(&SensorFrame, &ActuatorCmd),
 ) -> Result<RunResult> {
+    run_loop(s, seed, run, inject, observe, None)
+}
+
+fn run_loop(
+    s: &Scenario,
+    seed: u64,
+    run: u64,
+    inject: &mut dyn FnMut(&mut SensorFrame),
+    observe: &mut dyn FnMut(&SensorFrame, &ActuatorCmd),
+    after_pdi: Option<u64>,
+) -> Result<RunResult> {
     let mut fsw = flight_software(s)?;
     let mut plant = PlantLoop::new(s, seed, run, None);
-    let mut record = RunRecord::new(plant.frame_s());
+    let mut record = RunRecord::new(plant.frame_s()).sample_after_pdi(after_pdi);
     while let Some((mut sf, truth)) = plant.next_frame() {
         inject(&mut sf);
         let out = fsw.step(&sf);
