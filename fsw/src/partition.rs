@@ -69,7 +69,7 @@ impl PartitionConfig {
         let n = &s.navigation;
         PartitionConfig {
             gnc: GncConfig::from_scenario(s, false),
-            spec: ErrorSpec::from_scenario(s),
+            spec: ErrorSpec::from_scenario(s).with_white_noise_scaled(n.filter_noise_scale),
             covariance_divider: n.covariance_divider.max(1),
             gates: [n.gate_star_tracker, n.gate_altimeter, n.gate_trn, n.gate_velocimeter],
             imu_limits: [n.imu_max_rate_deg_s * interfaces::constants::DEG_RAD, n.imu_max_accel_m_s2],

@@ -290,6 +290,29 @@ impl ErrorSpec {
         local_covariance(e, self.map_near_m[0], self.map_near_m[1])
     }
 
+    /// The model with every white noise (IMU angle and velocity random walks, the star
+    /// tracker's, altimeter's, TRN's and velocimeter's measurement noise, the thrust and torque
+    /// noise, the random accelerations) times `k`; the Markov parameters, the initial errors and
+    /// the schedules as they are. `k = 1` is the model itself, exactly.
+    #[must_use]
+    pub fn with_white_noise_scaled(mut self, k: f64) -> ErrorSpec {
+        for n in [
+            &mut self.gyro.noise,
+            &mut self.accel.noise,
+            &mut self.star_tracker_noise_rad,
+            &mut self.torquer.noise,
+            &mut self.thrust.noise,
+            &mut self.velocimeter.noise,
+            &mut self.trn.noise,
+            &mut self.random_angular_rad_s_rtsec,
+        ] {
+            *n *= k;
+        }
+        self.alt_noise_bands_m = self.alt_noise_bands_m.map(|n| n * k);
+        self.random_accel_m_s_rtsec = self.random_accel_m_s_rtsec.map(|n| n * k);
+        self
+    }
+
     /// Altimeter noise 1σ at `altitude_m` (altitude bands of Table 8.2).
     pub fn altimeter_noise_m(&self, altitude_m: f64) -> f64 {
         if altitude_m > 20_000.0 {

@@ -1164,3 +1164,51 @@ fn held_maps_equal_frame_by_frame_linearization() {
     assert!(d < 1e-3, "held maps differ from frame by frame by {d:.3e}");
     assert!(dc > 1e-3, "the bound does not resolve ten held cycles ({dc:.3e})");
 }
+
+/// A filter that models every white noise 20 % too small (`filter_noise_scale` 0.8): LinCov's P̂
+/// is still the flight software's exactly (it follows the filter's own model), while its
+/// P_true takes the plant's noise through the filter's gains. The filter then claims less than
+/// the truth at every record, relative to what the matched filter claims (its P̂ is not exactly
+/// its P_true either: the filter's process noise is a model of the plant's; 1e-6 relative for
+/// round-off), and the truth stays near the matched filter's: scaling Q and R together leaves the
+/// steady-state gains as they are, so the errors are those of nearly the same gains (10 %: the
+/// transient gains differ while the initial errors dominate). How much less it claims depends on
+/// how much of each error is white noise: little for the states (the Markov biases and the
+/// initial errors dominate; `lander mc --compare` finds this filter by its innovations).
+#[test]
+fn lincov_follows_an_overconfident_filter() {
+    let mut s = tests::baseline();
+    s.navigation.filter_noise_scale = 0.8;
+    let l = covariance::run(&s, &Options::default()).unwrap();
+    let d = l.p_hat_vs_fsw_max_rel.expect("the run's own reference");
+    assert_eq!(d, 0.0, "P̂ differs from the mismatched flight software's by {d:.3e}");
+    let matched = checked_run();
+    assert_eq!(l.records.len(), matched.records.len());
+    let (mut lowest, mut highest) = (f64::INFINITY, 0.0f64);
+    for (r, m) in l.records.iter().zip(&matched.records) {
+        let blocks = [
+            (r.p_hat_pos, r.p_true_pos, m.p_hat_pos, m.p_true_pos),
+            (r.p_hat_vel, r.p_true_vel, m.p_hat_vel, m.p_true_vel),
+            (r.p_hat_att, r.p_true_att, m.p_hat_att, m.p_true_att),
+        ];
+        for (hat, truth, hat_matched, truth_matched) in blocks {
+            for i in 0..3 {
+                let (claim, t, tm) = (hat[i][i].sqrt(), truth[i][i].sqrt(), truth_matched[i][i].sqrt());
+                let claim_matched = hat_matched[i][i].sqrt();
+                assert!(
+                    claim / t <= claim_matched / tm * (1.0 + 1e-6),
+                    "t = {} s: P̂/P_true σ {:.6} above the matched filter's {:.6}",
+                    r.t_s,
+                    claim / t,
+                    claim_matched / tm
+                );
+                assert!((t / tm - 1.0).abs() < 0.1, "t = {} s: P_true σ {t:.4e}, matched filter's {tm:.4e}", r.t_s);
+                lowest = lowest.min(claim / t);
+                highest = highest.max(t / tm);
+            }
+        }
+    }
+    eprintln!("claimed over true σ: lowest {lowest:.3}; true over the matched filter's: highest {highest:.3}");
+    // Somewhere the white noise dominates and the claim falls well below the truth.
+    assert!(lowest < 0.95, "{lowest}");
+}

@@ -142,6 +142,9 @@ pub(crate) enum Op {
 #[derive(Clone)]
 pub(crate) struct Replay {
     pub(crate) spec: ErrorSpec,
+    /// The onboard filter's model of the errors: `spec` with its white noise scaled by the
+    /// scenario's `filter_noise_scale` (the same as `spec` for a filter matched to the plant).
+    pub(crate) filter_spec: ErrorSpec,
     pub(crate) opts: Options,
     pub(crate) c: DMatrix<f64>,
     pub(crate) phat: Filter,
@@ -187,9 +190,10 @@ impl Replay {
             .collect();
         Replay {
             spec,
+            filter_spec: cfg.spec,
             opts: *opts,
             c,
-            phat: Filter::new(x0, p0, &spec, dt),
+            phat: Filter::new(x0, p0, &cfg.spec, dt),
             psd_scale,
             markov: MarkovModel::new(&spec),
             periods: sim::plant::sample_periods(&spec, dt),
@@ -341,27 +345,40 @@ impl Replay {
         {
             return;
         }
-        let (sig, group) = match u.sensor {
-            Sensor::StarTracker => (spec.star_tracker_noise_rad, Group::StarTracker),
-            Sensor::Altimeter => (spec.altimeter_noise_m(u.alt_m), Group::Altimeter),
-            Sensor::Trn => (spec.trn.noise, Group::Trn),
-            Sensor::Velocimeter => (spec.velocimeter.noise, Group::Velocimeter),
+        // The sensor's noise, as the plant makes it and as the filter models it.
+        let noise = |e: &ErrorSpec| match u.sensor {
+            Sensor::StarTracker => e.star_tracker_noise_rad,
+            Sensor::Altimeter => e.altimeter_noise_m(u.alt_m),
+            Sensor::Trn => e.trn.noise,
+            Sensor::Velocimeter => e.velocimeter.noise,
+            Sensor::Imu => 0.0,
+        };
+        let group = match u.sensor {
+            Sensor::StarTracker => Group::StarTracker,
+            Sensor::Altimeter => Group::Altimeter,
+            Sensor::Trn => Group::Trn,
+            Sensor::Velocimeter => Group::Velocimeter,
             Sensor::Imu => return,
         };
+        let sig = [noise(spec), noise(&self.filter_spec)];
         match u.dim {
             1 => self.update::<1>(u, sig, group),
             _ => self.update::<3>(u, sig, group),
         }
     }
 
-    pub(crate) fn update<const R: usize>(&mut self, u: &UpdateOp, sig: f64, group: Group) {
+    /// A measurement update with noise 1σ `sig`: the plant's, then the filter's model of it. The
+    /// gain is the filter's (from its covariance and its noise model); the true errors take the
+    /// plant's noise through that gain.
+    pub(crate) fn update<const R: usize>(&mut self, u: &UpdateOp, sig: [f64; 2], group: Group) {
         let h = SMatrix::<f64, R, N>::from_column_slice(&u.h);
-        let r = SMatrix::<f64, R, R>::identity() * (sig * sig);
-        if let Some(kg) = self.phat.kalman_gain(&h, &r) {
+        let r_true = SMatrix::<f64, R, R>::identity() * (sig[0] * sig[0]);
+        let r_filter = SMatrix::<f64, R, R>::identity() * (sig[1] * sig[1]);
+        if let Some(kg) = self.phat.kalman_gain(&h, &r_filter) {
             let ht: Vec<(usize, SMatrix<f64, R, 1>)> =
                 u.ht.iter().map(|(a, v)| (*a, SMatrix::<f64, R, 1>::from_column_slice(&v[..R]))).collect();
-            update_ca(&mut self.c, &kg, &ht, &h, &(r * self.opts.sources.factor(group)));
-            self.phat.update(&SVector::<f64, R>::zeros(), &h, &r, f64::INFINITY);
+            update_ca(&mut self.c, &kg, &ht, &h, &(r_true * self.opts.sources.factor(group)));
+            self.phat.update(&SVector::<f64, R>::zeros(), &h, &r_filter, f64::INFINITY);
         }
     }
 }

@@ -279,6 +279,7 @@ impl Tape {
             .map(|(s, o)| {
                 let mut r = shared.clone();
                 r.spec = o.spec;
+                r.filter_spec = o.filter_spec;
                 r.periods = o.periods;
                 r.shape = o.shape;
                 r.q_weights = o.q_weights;

@@ -120,4 +120,8 @@ pub struct NavigationConfig {
     /// While the IMU is held, the filter's velocity takes this white specific-force noise
     /// \[m/s/√s\]: the specific force is not measured.
     pub imu_hold_velocity_noise_m_s_rtsec: f64,
+    /// The filter's model of every white noise is the truth's times this
+    /// ([`ErrorSpec::with_white_noise_scaled`](crate::errspec::ErrorSpec::with_white_noise_scaled));
+    /// 1 is a filter matched to the plant, below 1 an overconfident one.
+    pub filter_noise_scale: f64,
 }

@@ -356,6 +356,7 @@ impl Scenario {
             10.0,
             "0 ..= 10 m/s/√s",
         )?;
+        Check::range("navigation.filter_noise_scale", n.filter_noise_scale, 0.1, 10.0, "0.1 ..= 10")?;
 
         let vd = &self.verdict;
         Check::range("verdict.max_miss_m", vd.max_miss_m, 0.01, 1e7, "0.01 ..= 1e7 m")?;

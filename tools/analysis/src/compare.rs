@@ -1,11 +1,17 @@
 //! LinCov against Monte Carlo (`lander mc --compare`): per quantity and event, the LinCov 3σ,
 //! the campaign's 3σ, their ratio, the interval that N runs allow for that ratio, and a verdict.
 //!
+//! Beside them, the filter's consistency ([`ConsistencyRow`]): per NEES block and per aiding
+//! sensor's NIS, the actual σ of the errors or innovations over the σ the filter claims, from
+//! the runs' own averages (1 for a consistent filter). LinCov models the onboard filter as it
+//! is, mismatched or not, so its rows can agree with a campaign whose filter is overconfident;
+//! these rows are what finds that filter.
+//!
 //! The rows are tested together: with m rows each tested at 95 %, a campaign that agrees
-//! exactly with LinCov fails at least one row with probability 1 − 0.95^m (83 % for the 34 rows
+//! exactly with LinCov fails at least one row with probability 1 − 0.95^m (88 % for the 41 rows
 //! of the baseline). By default every row is therefore tested at the Šidák level that makes the
-//! family's false-alarm probability `family_alpha` (5 %): per row 1 − (1 − α)^(1/m), z = 3.17
-//! for 34 rows ([`Level::FamilyWise`]; the rows are correlated, so this is conservative).
+//! family's false-alarm probability `family_alpha` (5 %): per row 1 − (1 − α)^(1/m), z = 3.23
+//! for 41 rows ([`Level::FamilyWise`]; the rows are correlated, so this is conservative).
 //! [`Level::PerRow`] tests each row at a given z instead.
 
 #![allow(clippy::needless_range_loop)] // Axis loops index several parallel arrays.
@@ -100,12 +106,31 @@ pub struct Comparison {
     pub allowance: f64,
     /// Rows.
     pub rows: Vec<Row>,
+    /// The filter's consistency: its errors' and innovations' actual σ against the σ it claims,
+    /// tested in the same family as the rows.
+    pub consistency: Vec<ConsistencyRow>,
+}
+
+/// One consistency row: a [`crate::mc::Consistency`] statistic as a σ ratio and its interval.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ConsistencyRow {
+    /// Statistic (`nees_pos`, ..., `nis_velocimeter`).
+    pub statistic: String,
+    /// Runs with a value.
+    pub runs: usize,
+    /// Actual σ over the filter's σ: the square root of the mean variance ratio.
+    pub ratio: f64,
+    /// Its interval for a consistent filter at the comparison's z: the square roots of
+    /// 1 ± z × the standard error.
+    pub interval: [f64; 2],
+    /// Whether the ratio lies inside the interval widened by the allowance.
+    pub agrees: bool,
 }
 
 impl Comparison {
-    /// Whether every row agrees.
+    /// Whether every row, and every consistency row, agrees.
     pub fn all_agree(&self) -> bool {
-        self.rows.iter().all(|r| r.agrees)
+        self.rows.iter().all(|r| r.agrees) && self.consistency.iter().all(|r| r.agrees)
     }
 }
 
@@ -196,18 +221,34 @@ pub fn compare(l: &LinCov, mc: &CampaignStats, level: Level, allowance: f64) -> 
     if let Some(r) = l.event(Event::Touchdown) {
         push("touchdown", "ΔV [m/s]".to_owned(), s3(r.dv_true_var), td.dv_sigma, td.n);
     }
-    let z = level.z(rows.len());
+    let z = level.z(rows.len() + mc.consistency.len());
+    let inside = |ratio: f64, interval: [f64; 2]| {
+        ratio.is_finite() && ratio >= interval[0] * (1.0 - allowance) && ratio <= interval[1] * (1.0 + allowance)
+    };
+    let consistency = mc
+        .consistency
+        .iter()
+        .map(|c| {
+            let ratio = c.mean_ratio.max(0.0).sqrt();
+            let interval = [(1.0 - z * c.standard_error).max(0.0).sqrt(), (1.0 + z * c.standard_error).sqrt()];
+            ConsistencyRow {
+                statistic: c.statistic.clone(),
+                runs: c.runs,
+                ratio,
+                interval,
+                agrees: inside(ratio, interval),
+            }
+        })
+        .collect();
     let rows = rows
         .into_iter()
         .map(|(mut r, n)| {
             r.interval = ratio_interval(n, z);
-            r.agrees = r.ratio.is_finite()
-                && r.ratio >= r.interval[0] * (1.0 - allowance)
-                && r.ratio <= r.interval[1] * (1.0 + allowance);
+            r.agrees = inside(r.ratio, r.interval);
             r
         })
         .collect();
-    Comparison { runs: mc.runs as usize, level, z, allowance, rows }
+    Comparison { runs: mc.runs as usize, level, z, allowance, rows, consistency }
 }
 
 /// The comparison as a table.
@@ -217,11 +258,13 @@ pub fn text(c: &Comparison) -> String {
     let how = match c.level {
         Level::FamilyWise { alpha } => format!(
             "{} rows tested together: each at z = {:.2} (Šidák, {:.0} % family-wise false-alarm probability)",
-            c.rows.len(),
+            c.rows.len() + c.consistency.len(),
             c.z,
             100.0 * alpha
         ),
-        Level::PerRow { z } => format!("each of {} rows tested alone at z = {z:.2}", c.rows.len()),
+        Level::PerRow { z } => {
+            format!("each of {} rows tested alone at z = {z:.2}", c.rows.len() + c.consistency.len())
+        }
     };
     let _ = writeln!(
         out,
@@ -248,8 +291,26 @@ pub fn text(c: &Comparison) -> String {
             if r.agrees { "agree" } else { "DISAGREE" }
         );
     }
-    let n_ok = c.rows.iter().filter(|r| r.agrees).count();
-    let _ = writeln!(out, "{n_ok} of {} rows agree", c.rows.len());
+    let _ = writeln!(
+        out,
+        "\nthe filter's consistency: actual σ over the σ the filter claims (NEES per run over its grid epochs, NIS per \
+         run over its measurements; mean of the runs, interval from their spread)"
+    );
+    let _ = writeln!(out, "{:<54} {:>5} {:>7} {:>15}  verdict", "statistic", "runs", "ratio", "interval");
+    for r in &c.consistency {
+        let _ = writeln!(
+            out,
+            "{:<54} {:>5} {:>7.3} [{:>5.3}, {:>5.3}]  {}",
+            r.statistic,
+            r.runs,
+            r.ratio,
+            r.interval[0],
+            r.interval[1],
+            if r.agrees { "consistent" } else { "INCONSISTENT" }
+        );
+    }
+    let n_ok = c.rows.iter().filter(|r| r.agrees).count() + c.consistency.iter().filter(|r| r.agrees).count();
+    let _ = writeln!(out, "{n_ok} of {} rows agree", c.rows.len() + c.consistency.len());
     out
 }
 

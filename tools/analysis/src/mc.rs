@@ -319,6 +319,63 @@ pub struct CampaignStats {
     pub nis: Vec<NisStats>,
     /// Touchdown at contact (the runs' summaries, interpolated to zero height), landing frame.
     pub touchdown: TouchdownStats,
+    /// The filter's consistency run by run: NEES of position, velocity, attitude, then NIS of
+    /// each aiding sensor ([`consistency`]).
+    pub consistency: Vec<Consistency>,
+}
+
+/// One consistency statistic of the filter over a campaign, from its runs' own averages: for
+/// NEES, each run's average over its grid epochs divided by the 3 degrees of freedom; for NIS,
+/// each run's sum over its measurements divided by their degrees of freedom. Each is the ratio
+/// of the error's actual variance to the variance the filter claims (1 for a consistent filter);
+/// the runs are independent, so their mean's standard error is the runs' spread over √N, however
+/// the values within a run are correlated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Consistency {
+    /// `nees_pos`, `nees_vel`, `nees_att`, `nis_star_tracker`, `nis_altimeter`, `nis_trn`,
+    /// `nis_velocimeter`.
+    pub statistic: String,
+    /// Runs with a value.
+    pub runs: usize,
+    /// Mean over the runs of their variance ratio.
+    pub mean_ratio: f64,
+    /// Its standard error (sample σ of the runs' ratios over √runs).
+    pub standard_error: f64,
+}
+
+/// The [`Consistency`] statistics of `runs` (statistics of fewer than two runs are left out).
+pub fn consistency(runs: &[CampaignRun]) -> Vec<Consistency> {
+    let mut per_run: Vec<(String, Vec<f64>)> = Vec::new();
+    for (b, name) in ["pos", "vel", "att"].iter().enumerate() {
+        let v = runs
+            .iter()
+            .filter_map(|r| {
+                let x: Vec<f64> = r.grid.iter().flatten().map(|p| p.nees[b]).collect();
+                (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64 / 3.0)
+            })
+            .collect();
+        per_run.push((format!("nees_{name}"), v));
+    }
+    for (k, name) in ["star_tracker", "altimeter", "trn", "velocimeter"].iter().enumerate() {
+        let v = runs
+            .iter()
+            .filter_map(|r| {
+                let dof: f64 = r.nis[k].iter().map(|x| f64::from(x.2)).sum();
+                (dof > 0.0).then(|| r.nis[k].iter().map(|x| x.1).sum::<f64>() / dof)
+            })
+            .collect();
+        per_run.push((format!("nis_{name}"), v));
+    }
+    per_run
+        .into_iter()
+        .filter(|(_, v)| v.len() >= 2)
+        .map(|(statistic, v)| {
+            let n = v.len() as f64;
+            let m = v.iter().sum::<f64>() / n;
+            let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+            Consistency { statistic, runs: v.len(), mean_ratio: m, standard_error: sd / n.sqrt() }
+        })
+        .collect()
 }
 
 /// The "average NEES inside its band at most epochs" criterion for one block, with what it means
@@ -616,6 +673,7 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
         nees_gate,
         nis,
         touchdown: touchdown_stats(&runs),
+        consistency: consistency(&runs),
     })
 }
 

@@ -167,7 +167,8 @@ fn lincov_of_a_reference_that_never_lands_names_the_cause() {
 }
 
 /// `lander mc --compare` tests its rows together: the consistent 20-run campaign of seed 2027
-/// agrees on all 34 rows at the family-wise level (each row at z = 3.17) and exits 0; tested
+/// agrees on all 34 σ rows and 7 consistency rows at the family-wise level (each row at
+/// z = 3.23) and exits 0; tested
 /// row by row at z = 1.96 it has three rows outside their intervals (crossrange at terminal
 /// descent and touchdown, the expected ~1.7 false alarms of 34 independent 95 % tests, more
 /// because the rows are correlated) and exits 1.
@@ -178,14 +179,57 @@ fn mc_compare_is_family_wise_by_default() {
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let c = &v["comparison"];
     assert_eq!(c["level"]["family_wise"]["alpha"], 0.05);
-    assert!((c["z"].as_f64().unwrap() - 3.17).abs() < 0.01);
+    // 34 σ rows and 7 consistency rows at 5 % family-wise: Šidák z = 3.23.
+    assert!((c["z"].as_f64().unwrap() - 3.23).abs() < 0.01, "{}", c["z"]);
     let rows = c["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 34);
     assert!(rows.iter().all(|r| r["agrees"] == true));
+    assert_eq!(c["consistency"].as_array().unwrap().len(), 7);
     let (code, out, _) =
         lander(&["mc", "--runs", "20", "--seed", "2027", "--compare", "--per-row-z", "1.96", "--json"]);
     assert_eq!(code, 1);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let disagree = v["comparison"]["rows"].as_array().unwrap().iter().filter(|r| r["agrees"] == false).count();
     assert_eq!(disagree, 3);
+}
+
+/// A consistent 40-run campaign exits 0 from `--compare`, LinCov's rows and the filter's
+/// consistency alike; a campaign whose filter models every white noise 20 % too small (its
+/// `filter_noise_scale` 0.8) exits 1, and the rows that say so are the innovations of the
+/// high-rate sensors, whose actual σ is 1/0.8 = 1.25 of the σ the filter claims. LinCov models
+/// the mismatched filter (its gains on the plant's noise), so its σ rows still agree: the verdict
+/// is the filter's, not LinCov's.
+#[test]
+fn mc_compare_finds_an_overconfident_filter() {
+    let (code, out, err) = lander(&["mc", "--runs", "40", "--seed", "2027", "--compare", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["comparison"]["consistency"].as_array().unwrap().iter().all(|r| r["agrees"] == true));
+
+    let dir = std::env::temp_dir().join(format!("lander-overconfident-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (_, toml, _) = lander(&["scenario", "show", "baseline"]);
+    assert!(toml.contains("filter_noise_scale = 1.0"));
+    let path = dir.join("overconfident.toml");
+    std::fs::write(&path, toml.replace("filter_noise_scale = 1.0", "filter_noise_scale = 0.8")).unwrap();
+    let p = path.to_str().unwrap();
+    let (code, out, err) = lander(&["mc", "--scenario", p, "--runs", "20", "--seed", "2027", "--compare", "--json"]);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(code, 1, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let c = &v["comparison"];
+    assert!(c["rows"].as_array().unwrap().iter().all(|r| r["agrees"] == true), "LinCov's rows: {}", c["rows"]);
+    let failed: Vec<&str> = c["consistency"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["agrees"] == false)
+        .map(|r| r["statistic"].as_str().unwrap())
+        .collect();
+    assert_eq!(failed, ["nis_star_tracker", "nis_velocimeter"]);
+    for r in c["consistency"].as_array().unwrap().iter().filter(|r| r["agrees"] == false) {
+        // 1/0.8 to within the 20 runs' sampling (standard errors of 0.2 % and 1.5 %).
+        let ratio = r["ratio"].as_f64().unwrap();
+        assert!((ratio - 1.25).abs() < 0.05, "{r}");
+    }
 }

@@ -153,22 +153,25 @@ pub struct McArgs {
     /// Print the statistics as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Directory for the shard file (and, unsharded, campaign.json).
+    /// Directory for the shard file; for a whole campaign or a merge also campaign.json (what
+    /// --json prints), runs.parquet and statistics.parquet.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Merge shard files (or directories of them) instead of running.
     #[arg(long, num_args = 1..)]
     pub merge: Vec<PathBuf>,
     /// Also run LinCov on the scenario and compare: LinCov 3σ, campaign 3σ, ratio, the
-    /// interval N runs allow, verdict per row (the exit code is 1 if any row disagrees; the rows
-    /// are tested family-wise, see --family-alpha).
+    /// interval N runs allow, verdict per row, and the filter's consistency (NEES, NIS: actual σ
+    /// over claimed σ); the exit code is 1 if any row disagrees; the rows are tested
+    /// family-wise, see --family-alpha.
     #[arg(long)]
     pub compare: bool,
     /// Relative linearization allowance added to each side of the comparison's intervals.
     #[arg(long, default_value_t = 0.05)]
     pub allowance: f64,
     /// Probability that a campaign agreeing with LinCov fails any row of `--compare`: every row
-    /// is tested at the Šidák level for it (34 rows at 0.05: z = 3.17 per row).
+    /// is tested at the Šidák level for it (the baseline's 34 σ rows and 7 filter-consistency
+    /// rows at 0.05: z = 3.23 per row).
     #[arg(long, default_value_t = 0.05)]
     pub family_alpha: f64,
     /// Test each row of `--compare` alone at this standard normal quantile instead (1.96: 95 %
