@@ -140,12 +140,14 @@ fn multi_parameter_cases(base: &Scenario, t_pdi_s: f64) -> Result<Vec<Case>> {
 /// Table 8.4's cases: main-engine error levels, with and without the trigger.
 fn thrust_accel_cases(base: &Scenario, t_pdi_s: f64) -> Vec<Case> {
     let mut out = Vec::new();
-    // 3σ scale [%], alignment [mrad], bias and noise [mm/s²] (Table 8.4).
+    // 3σ scale [%], alignment [mrad], bias and noise [mm/s²] (Table 8.4, its largest case as
+    // corrected: the header's 3σ = 0.02 read as the other columns are, 20 mrad and 20 mm/s², not
+    // the printed 0.2 rad and 0.2 m/s²).
     for (name, sc, al, bi) in [
         ("perfect", 0.0, 0.0, 0.0),
         ("nominal", 0.1, 1.0, 1.0),
         ("large", 1.0, 10.0, 10.0),
-        ("largest", 2.0, 200.0, 200.0),
+        ("largest", 2.0, 20.0, 20.0),
     ] {
         for on in [false, true] {
             let mut s = base.clone();
@@ -161,14 +163,19 @@ fn thrust_accel_cases(base: &Scenario, t_pdi_s: f64) -> Vec<Case> {
     out
 }
 
+/// The TRN cycle of section 8.3's altitude study \[s\] ("the TRN cycle is 2 s" there; the
+/// baseline's is 10 s).
+pub const TRN_ALTITUDE_CYCLE_S: f64 = 2.0;
+
 /// Section 8.3's cases: the TRN upper limit raised and the lower limit lowered, with and without
-/// the trigger.
+/// the trigger, at the study's TRN cycle ([`TRN_ALTITUDE_CYCLE_S`]).
 fn trn_altitude_cases(base: &Scenario, t_pdi_s: f64) -> Vec<Case> {
     let mut out = Vec::new();
     for on in [false, true] {
         for hi in [6.0, 8.0, 10.0, 12.0, 15.0] {
             let mut s = base.clone();
             trig(&mut s, on, t_pdi_s);
+            s.sensors.trn.period_s = TRN_ALTITUDE_CYCLE_S;
             s.sensors.trn.min_altitude_km = 4.0;
             s.sensors.trn.max_altitude_km = hi;
             out.push(Case {
@@ -183,6 +190,7 @@ fn trn_altitude_cases(base: &Scenario, t_pdi_s: f64) -> Vec<Case> {
         for lo in [3.0, 2.0, 1.0, 0.5] {
             let mut s = base.clone();
             trig(&mut s, on, t_pdi_s);
+            s.sensors.trn.period_s = TRN_ALTITUDE_CYCLE_S;
             s.sensors.trn.min_altitude_km = lo;
             s.sensors.trn.max_altitude_km = 6.0;
             out.push(Case {

@@ -278,9 +278,11 @@ fn a_recording_weighting_its_noise_by_its_sources_refuses_other_selections() {
 /// A finding the thesis states (section 8.4), on this model: the main engine's errors have "a
 /// fairly small influence on the overall performance". From perfect to the large case (1 % scale,
 /// 10 mrad, 10 mm/s²) the 3σ ΔV dispersion and touchdown footprint change by less than 2 %, with
-/// and without the trigger. The largest case (0.2 rad alignment) must still show: the ΔV
-/// dispersion grows by more than 10 %. If the engine errors did not reach the dispersions at all,
-/// that check would fail.
+/// and without the trigger. The largest case (Table 8.4 as corrected: 2 %, 20 mrad, 20 mm/s²;
+/// printed 0.2 rad and 0.2 m/s²) must still show and still be small: the ΔV dispersion grows
+/// step by step from perfect to largest, by 2-10 % in all (about 4 % here). If the engine errors
+/// did not reach the dispersions at all, the lower bound would fail; the upper one is the
+/// thesis' "fairly small".
 #[test]
 fn thesis_finding_the_main_engines_errors_matter_little() {
     use covariance::trade::{Study, run_study};
@@ -298,10 +300,18 @@ fn thesis_finding_the_main_engines_errors_matter_little() {
                 assert!((v / perfect - 1.0).abs() < 0.02, "{trig}, {name}: {case} {v:.3} vs perfect {perfect:.3}");
             }
         }
-        let (largest, perfect) =
-            (value("largest", trig, "ΔV dispersion [m/s]"), value("perfect", trig, "ΔV dispersion [m/s]"));
-        eprintln!("{trig}, ΔV dispersion: largest {largest:.3} vs perfect {perfect:.3}");
-        assert!(largest > 1.1 * perfect, "{trig}: the largest engine errors do not show: {largest:.3} vs {perfect:.3}");
+        let dv: Vec<f64> =
+            ["perfect", "nominal", "large", "largest"].iter().map(|c| value(c, trig, "ΔV dispersion [m/s]")).collect();
+        eprintln!("{trig}, ΔV dispersion perfect → largest: {dv:.3?}");
+        assert!(
+            dv.windows(2).all(|w| w[1] >= w[0]),
+            "{trig}: ΔV dispersion not growing with the engine errors: {dv:?}"
+        );
+        let grown = dv[3] / dv[0] - 1.0;
+        assert!(
+            grown > 0.02 && grown < 0.10,
+            "{trig}: the largest engine errors change the ΔV dispersion by {grown:.3}"
+        );
     }
 }
 
