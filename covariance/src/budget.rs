@@ -30,19 +30,19 @@ pub fn quantities(l: &LinCov) -> Quantities {
             put(format!("terminal nav error rel. position {} [m]", ax[i]), r.p_true_rel[i][i]);
         }
     }
-    if let Some(r) = l.event(Event::Touchdown) {
-        if let Some(lf) = &r.landing_frame {
-            for i in 0..2 {
-                put(format!("touchdown position {} [m]", ax[i]), lf.position[i][i]);
-            }
-            for (i, a) in ["downrange", "crossrange", "vertical"].iter().enumerate() {
-                put(format!("touchdown velocity {a} [m/s]"), lf.velocity[i][i]);
-            }
-            for i in 0..3 {
-                put(format!("touchdown nav error rel. position {} [m]", ax[i]), lf.relative_nav_error[i][i]);
-            }
+    if let Some(lf) = l.event(Event::Touchdown).and_then(|r| r.landing_frame.as_ref()) {
+        for i in 0..2 {
+            put(format!("touchdown position {} [m]", ax[i]), lf.position[i][i]);
         }
-        put("ΔV dispersion [m/s]".to_owned(), r.dv_true_var);
+        for (i, a) in ["downrange", "crossrange", "vertical"].iter().enumerate() {
+            put(format!("touchdown velocity {a} [m/s]"), lf.velocity[i][i]);
+        }
+        for i in 0..3 {
+            put(format!("touchdown nav error rel. position {} [m]", ax[i]), lf.relative_nav_error[i][i]);
+        }
+    }
+    for (name, var) in crate::trade::dv_dispersions(l) {
+        put(name.to_owned(), var);
     }
     out
 }

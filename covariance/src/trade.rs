@@ -273,6 +273,22 @@ fn s3(v: f64) -> f64 {
     3.0 * v.max(0.0).sqrt()
 }
 
+/// The ΔV dispersion's variances as the tables report them, each labelled: where the thesis reads
+/// it, along the reference at fixed times (the start of terminal descent, the nominal touchdown),
+/// then at contact (each run's ΔV to its own contact, which the spread of the contact time
+/// dominates).
+pub fn dv_dispersions(l: &LinCov) -> Vec<(&'static str, f64)> {
+    let mut out = Vec::new();
+    if let Some(r) = l.event(Event::TerminalDescent) {
+        out.push(("ΔV at terminal descent [m/s]", r.dv_true_var_fixed_time));
+    }
+    if let Some(r) = l.event(Event::Touchdown) {
+        out.push(("ΔV at nominal touchdown [m/s]", r.dv_true_var_fixed_time));
+        out.push(("ΔV at contact [m/s]", r.dv_true_var));
+    }
+    out
+}
+
 /// The numbers a study reports from one run.
 fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
     let mut out = Vec::new();
@@ -293,8 +309,8 @@ fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
         }
     };
     let dv = |out: &mut Vec<(String, f64)>| {
-        if let Some(r) = l.event(Event::Touchdown) {
-            out.push(("ΔV dispersion [m/s]".into(), s3(r.dv_true_var)));
+        for (name, var) in dv_dispersions(l) {
+            out.push((name.into(), s3(var)));
         }
     };
     match study {

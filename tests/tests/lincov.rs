@@ -279,10 +279,10 @@ fn a_recording_weighting_its_noise_by_its_sources_refuses_other_selections() {
 /// fairly small influence on the overall performance". From perfect to the large case (1 % scale,
 /// 10 mrad, 10 mm/s²) the 3σ ΔV dispersion and touchdown footprint change by less than 2 %, with
 /// and without the trigger. The largest case (Table 8.4 as corrected: 2 %, 20 mrad, 20 mm/s²;
-/// printed 0.2 rad and 0.2 m/s²) must still show and still be small: the ΔV dispersion grows
-/// step by step from perfect to largest, by 2-10 % in all (about 4 % here). If the engine errors
-/// did not reach the dispersions at all, the lower bound would fail; the upper one is the
-/// thesis' "fairly small".
+/// printed 0.2 rad and 0.2 m/s²) must still show and still be small: the ΔV dispersion at contact
+/// grows step by step from perfect to largest, by 2-10 % in all (about 4 % here; at the fixed
+/// times the thesis reads it, under 2 %). If the engine errors did not reach the dispersions at
+/// all, the lower bound would fail; the upper one is the thesis' "fairly small".
 #[test]
 fn thesis_finding_the_main_engines_errors_matter_little() {
     use covariance::trade::{Study, run_study};
@@ -292,7 +292,13 @@ fn thesis_finding_the_main_engines_errors_matter_little() {
         c.values.iter().find(|(n, _)| n == name).expect("value").1
     };
     for trig in ["none", "great circle"] {
-        for name in ["ΔV dispersion [m/s]", "touchdown position DR [m]", "touchdown position CR [m]"] {
+        for name in [
+            "ΔV at terminal descent [m/s]",
+            "ΔV at nominal touchdown [m/s]",
+            "ΔV at contact [m/s]",
+            "touchdown position DR [m]",
+            "touchdown position CR [m]",
+        ] {
             let perfect = value("perfect", trig, name);
             for case in ["nominal", "large"] {
                 let v = value(case, trig, name);
@@ -301,7 +307,7 @@ fn thesis_finding_the_main_engines_errors_matter_little() {
             }
         }
         let dv: Vec<f64> =
-            ["perfect", "nominal", "large", "largest"].iter().map(|c| value(c, trig, "ΔV dispersion [m/s]")).collect();
+            ["perfect", "nominal", "large", "largest"].iter().map(|c| value(c, trig, "ΔV at contact [m/s]")).collect();
         eprintln!("{trig}, ΔV dispersion perfect → largest: {dv:.3?}");
         assert!(
             dv.windows(2).all(|w| w[1] >= w[0]),
@@ -1221,4 +1227,25 @@ fn lincov_follows_an_overconfident_filter() {
     eprintln!("claimed over true σ: lowest {lowest:.3}; true over the matched filter's: highest {highest:.3}");
     // Somewhere the white noise dominates and the claim falls well below the truth.
     assert!(lowest < 0.95, "{lowest}");
+}
+
+/// Where the ΔV dispersion is read (the thesis reads it along the reference at fixed times;
+/// thesis-map erratum 10). Away from touchdown the fixed-time value is the record's own, bit for
+/// bit. From the start of terminal descent to the nominal touchdown time the vehicles fly the
+/// same constant-rate descent, so the fixed-time dispersion hardly moves (within 5 %); at contact
+/// each run has hovered down to its own contact time, whose spread (the altitude error it
+/// lands with, at 1 m/s) adds about g·Δt of ΔV: the contact value is over three times the
+/// fixed-time one on the baseline (12.3 against 2.8 m/s 3σ).
+#[test]
+fn dv_dispersion_is_read_at_fixed_times_and_at_contact() {
+    let l = default_run();
+    for r in l.records.iter().filter(|r| r.landing_frame.is_none()) {
+        assert_eq!(r.dv_true_var_fixed_time.to_bits(), r.dv_true_var.to_bits(), "t = {} s", r.t_s);
+    }
+    let (term, td) = (l.event(Event::TerminalDescent).unwrap(), l.event(Event::Touchdown).unwrap());
+    let (at_term, at_nominal, at_contact) =
+        (term.dv_true_var_fixed_time.sqrt(), td.dv_true_var_fixed_time.sqrt(), td.dv_true_var.sqrt());
+    eprintln!("ΔV 1σ: terminal descent {at_term:.3}, nominal touchdown {at_nominal:.3}, contact {at_contact:.3} m/s");
+    assert!((at_nominal / at_term - 1.0).abs() < 0.05, "{at_nominal} against {at_term}");
+    assert!(at_contact > 3.0 * at_nominal, "{at_contact} against {at_nominal}");
 }

@@ -71,8 +71,13 @@ pub struct Record {
     pub p_hat_att: Cov3,
     /// P̂: position relative to the site.
     pub p_hat_rel: Cov3,
-    /// Variance of the true ΔV dispersion \[m²/s²\].
+    /// Variance of the true ΔV dispersion \[m²/s²\]; at touchdown, at contact (the contact
+    /// shaping: each run's ΔV to its own contact time).
     pub dv_true_var: f64,
+    /// Variance of the true ΔV dispersion at the record's reference time, never shaped to
+    /// contact (the thesis reads its ΔV dispersion so: along the reference at fixed times); the
+    /// same as `dv_true_var` except at touchdown \[m²/s²\].
+    pub dv_true_var_fixed_time: f64,
     /// Variance of the ΔV estimate's error.
     pub dv_nav_err_var: f64,
     /// Onboard ΔV variance.

@@ -251,7 +251,8 @@ impl Replay {
                 let rec = match &r.contact {
                     Some((kv, xd)) => {
                         let ct = shape(&self.c, kv, xd).map_or_else(|| self.c.clone(), |(ct, _)| ct);
-                        record(&ct, &mut self.phat, r)
+                        let fixed = self.c[(T + idx::DV, T + idx::DV)];
+                        Record { dv_true_var_fixed_time: fixed, ..record(&ct, &mut self.phat, r) }
                     }
                     None => record(&self.c, &mut self.phat, r),
                 };
@@ -462,6 +463,7 @@ pub(crate) fn record(c: &DMatrix<f64>, phat: &mut Filter, r: &RecordOp) -> Recor
         p_hat_att: ph(&[(idx::ATT, 1.0)], &i3),
         p_hat_rel: ph(&[(idx::POS, 1.0), (idx::SITE, -1.0)], &l),
         dv_true_var: dv(&[(T + idx::DV, 1.0)]),
+        dv_true_var_fixed_time: dv(&[(T + idx::DV, 1.0)]),
         dv_nav_err_var: dv(&[(H + idx::DV, 1.0), (T + idx::DV, -1.0)]),
         dv_hat_var: p[(idx::DV, idx::DV)],
         landing_frame,

@@ -50,10 +50,15 @@ pub fn event_table(l: &LinCov) -> String {
         for (n, v) in rows {
             let _ = writeln!(out, "  {n:<44} {}", fmt3(v));
         }
+        let at_contact = if r.landing_frame.is_some() {
+            format!(" (at contact {:.3})", 3.0 * r.dv_true_var.max(0.0).sqrt())
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             out,
-            "  ΔV dispersion 3σ {:.3} m/s; ΔV estimate error 3σ {:.3} m/s (filter {:.3})",
-            3.0 * r.dv_true_var.max(0.0).sqrt(),
+            "  ΔV dispersion 3σ {:.3} m/s at this time{at_contact}; ΔV estimate error 3σ {:.3} m/s (filter {:.3})",
+            3.0 * r.dv_true_var_fixed_time.max(0.0).sqrt(),
             3.0 * r.dv_nav_err_var.max(0.0).sqrt(),
             3.0 * r.dv_hat_var.max(0.0).sqrt()
         );

@@ -480,7 +480,7 @@ fn lvlh_plots(
     Ok(out)
 }
 
-/// Fig. 8.5: the ΔV dispersion (with and, given the run without the trigger `unt` and its
+/// Fig. 8.5: the ΔV dispersion along the reference at fixed times (with and, given the run without the trigger `unt` and its
 /// records, without the trigger) and the ΔV estimate's error over `recs`.
 fn delta_v_plot(
     l: &covariance::LinCov,
@@ -490,7 +490,7 @@ fn delta_v_plot(
     dir: &Path,
 ) -> Result<PathBuf> {
     let p = dir.join("lincov_delta_v.svg");
-    let dv = |r: &covariance::Record| 3.0 * r.dv_true_var.max(0.0).sqrt();
+    let dv = |r: &covariance::Record| 3.0 * r.dv_true_var_fixed_time.max(0.0).sqrt();
     let mut curves = vec![
         Curve::solid("ΔV dispersion (trigger)", series_of(l, recs, &dv), RED),
         Curve::solid("ΔV estimate error", series_of(l, recs, &|r| 3.0 * r.dv_nav_err_var.max(0.0).sqrt()), BLUE),
