@@ -360,11 +360,25 @@ pub fn shared_reference(base: &Scenario, cases: &[Case]) -> Scenario {
         let n = cases.iter().filter(|c| shares_reference(&r, &c.scenario).is_ok()).count();
         (r, n)
     };
-    let (r, n) = from(base);
-    match cases.first().map(|c| from(&c.scenario)) {
-        Some((rc, nc)) if nc > n => rc,
-        _ => r,
+    // Candidates in order of preference (a later one must serve more cases): the base; the base
+    // on the first case's TRN cycle (a study that flies every case on another cycle, keeping the
+    // base's PDI trigger, which its time-triggered cases can replay at the recorded PDI frame);
+    // the first case.
+    let mut candidates = vec![base.clone()];
+    if let Some(c) = cases.first() {
+        let mut b = base.clone();
+        b.sensors.trn.period_s = c.scenario.sensors.trn.period_s;
+        candidates.push(b);
+        candidates.push(c.scenario.clone());
     }
+    let mut best = from(base);
+    for c in &candidates[1..] {
+        let (r, n) = from(c);
+        if n > best.1 {
+            best = (r, n);
+        }
+    }
+    best.0
 }
 
 /// Runs `study` on `base` in parallel; `done` is called after each case.

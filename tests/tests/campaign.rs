@@ -115,10 +115,12 @@ fn a_shard_of_another_format_or_with_foreign_runs_is_refused() {
     let old = postcard::to_stdvec(&(SMALL.0, SMALL.1, "baseline", &shard.members)).unwrap();
     let err = format!("{:#}", analysis::mc::decode_shard(&old).unwrap_err());
     assert!(err.contains("format 2"), "{err}");
+    // A format this build does not read (the next one).
+    let next = analysis::mc::SHARD_FORMAT + 1;
     let mut bytes = analysis::mc::SHARD_MAGIC.to_vec();
-    bytes.extend(postcard::to_stdvec(&3u32).unwrap());
+    bytes.extend(postcard::to_stdvec(&next).unwrap());
     let err = format!("{:#}", analysis::mc::decode_shard(&bytes).unwrap_err());
-    assert!(err.contains("format 3"), "{err}");
+    assert!(err.contains(&format!("a shard of format {next}")), "{err}");
     let mut foreign = shard.clone();
     foreign.members[0].run = 0;
     let mut bytes = analysis::mc::SHARD_MAGIC.to_vec();
