@@ -1249,3 +1249,24 @@ fn dv_dispersion_is_read_at_fixed_times_and_at_contact() {
     assert!((at_nominal / at_term - 1.0).abs() < 0.05, "{at_nominal} against {at_term}");
     assert!(at_contact > 3.0 * at_nominal, "{at_contact} against {at_nominal}");
 }
+
+/// `lander lincov --csv`: every row has the header's columns, one row per record, and the ΔV
+/// columns at touchdown are the fixed-time and the contact values, in that order.
+#[test]
+fn the_lincov_csv_is_rectangular_and_carries_both_dv_readings() {
+    let l = default_run();
+    let csv = report::lincov::csv(&l);
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|r| r.split(',').collect()).collect();
+    assert_eq!(rows.len(), l.records.len());
+    assert!(rows.iter().all(|r| r.len() == header.len()), "a row without the header's {} columns", header.len());
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let (fixed, contact) = (col("dv_true_fixed_time_3sigma"), col("dv_true_3sigma"));
+    let (last, rec) = (rows.last().unwrap(), l.records.last().unwrap());
+    let parse = |s: &str| s.parse::<f64>().unwrap();
+    // Printed to 7 significant digits: 1e-6 relative.
+    let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-6;
+    assert!(close(parse(last[fixed]), 3.0 * rec.dv_true_var_fixed_time.sqrt()));
+    assert!(close(parse(last[contact]), 3.0 * rec.dv_true_var.sqrt()));
+}

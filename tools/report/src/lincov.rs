@@ -108,7 +108,9 @@ pub fn csv(l: &LinCov) -> String {
             let _ = write!(out, ",{n}_{ax}_3sigma");
         }
     }
-    out.push_str(",dv_true_3sigma,dv_nav_err_3sigma\n");
+    // ΔV: along the reference at the record's time (where the thesis reads it), then as the
+    // record has it (at touchdown: at contact), then the estimate's error.
+    out.push_str(",dv_true_fixed_time_3sigma,dv_true_3sigma,dv_nav_err_3sigma\n");
     for r in &l.records {
         let _ = write!(out, "{:.3},{:?},{}", r.t_s, r.phase, r.event.map_or(String::new(), |e| format!("{e:?}")));
         for (_, f) in &blocks {
@@ -118,7 +120,8 @@ pub fn csv(l: &LinCov) -> String {
         }
         let _ = writeln!(
             out,
-            ",{:.6e},{:.6e}",
+            ",{:.6e},{:.6e},{:.6e}",
+            3.0 * r.dv_true_var_fixed_time.max(0.0).sqrt(),
             3.0 * r.dv_true_var.max(0.0).sqrt(),
             3.0 * r.dv_nav_err_var.max(0.0).sqrt()
         );
