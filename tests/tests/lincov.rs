@@ -1255,7 +1255,7 @@ fn dv_dispersion_is_read_at_fixed_times_and_at_contact() {
 #[test]
 fn the_lincov_csv_is_rectangular_and_carries_both_dv_readings() {
     let l = default_run();
-    let csv = report::lincov::csv(&l);
+    let csv = report::lincov::csv(l);
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
     let rows: Vec<Vec<&str>> = lines.map(|r| r.split(',').collect()).collect();
