@@ -62,6 +62,23 @@ pub struct CampaignRun {
     pub nis: [Vec<(u64, f64, u8)>; 4],
 }
 
+impl CampaignRun {
+    /// The run's NEES of block `b` (position, velocity, attitude) averaged over its grid
+    /// epochs; `None` without any.
+    pub fn nees_mean(&self, b: usize) -> Option<f64> {
+        let x: Vec<f64> = self.grid.iter().flatten().map(|p| p.nees[b]).collect();
+        (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64)
+    }
+
+    /// The run's NIS of aiding sensor `k` (star tracker, altimeter, TRN, velocimeter) summed
+    /// over its measurements per degree of freedom; `None` without any.
+    pub fn nis_per_dof(&self, k: usize) -> Option<f64> {
+        let v = self.nis.get(k)?;
+        let dof: f64 = v.iter().map(|x| f64::from(x.2)).sum();
+        (dof > 0.0).then(|| v.iter().map(|x| x.1).sum::<f64>() / dof)
+    }
+}
+
 /// The format of shard files this build writes and reads (1: the unversioned files before it;
 /// 2: without the final-descent point).
 pub const SHARD_FORMAT: u32 = 3;
@@ -347,23 +364,11 @@ pub struct Consistency {
 pub fn consistency(runs: &[CampaignRun]) -> Vec<Consistency> {
     let mut per_run: Vec<(String, Vec<f64>)> = Vec::new();
     for (b, name) in ["pos", "vel", "att"].iter().enumerate() {
-        let v = runs
-            .iter()
-            .filter_map(|r| {
-                let x: Vec<f64> = r.grid.iter().flatten().map(|p| p.nees[b]).collect();
-                (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64 / 3.0)
-            })
-            .collect();
+        let v = runs.iter().filter_map(|r| r.nees_mean(b).map(|m| m / 3.0)).collect();
         per_run.push((format!("nees_{name}"), v));
     }
     for (k, name) in ["star_tracker", "altimeter", "trn", "velocimeter"].iter().enumerate() {
-        let v = runs
-            .iter()
-            .filter_map(|r| {
-                let dof: f64 = r.nis[k].iter().map(|x| f64::from(x.2)).sum();
-                (dof > 0.0).then(|| r.nis[k].iter().map(|x| x.1).sum::<f64>() / dof)
-            })
-            .collect();
+        let v = runs.iter().filter_map(|r| r.nis_per_dof(k)).collect();
         per_run.push((format!("nis_{name}"), v));
     }
     per_run

@@ -239,8 +239,7 @@ fn event_columns(t: &mut Table, runs: &[CampaignRun], event: &str, at: &dyn Fn(&
 fn nees_columns(t: &mut Table, runs: &[CampaignRun]) {
     for (b, name) in ["pos", "vel", "att"].iter().enumerate() {
         let values = |r: &CampaignRun| r.grid.iter().flatten().map(|p| p.nees[b]).collect::<Vec<f64>>();
-        let mean = |v: &[f64]| Some(v.iter().sum::<f64>() / v.len() as f64).filter(|_| !v.is_empty());
-        t.push(format!("nees_{name}_mean"), f64s(runs, |r| mean(&values(r))));
+        t.push(format!("nees_{name}_mean"), f64s(runs, |r| r.nees_mean(b)));
         t.push(
             format!("nees_{name}_max"),
             f64s(runs, |r| values(r).into_iter().fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))))),
@@ -276,13 +275,7 @@ fn sensor_columns(t: &mut Table, runs: &[CampaignRun]) {
     }
     for (k, s) in SENSORS[1..].iter().enumerate() {
         t.push(format!("{s}_nis_samples"), i64s(runs, |r| r.nis[k].len() as u64));
-        t.push(
-            format!("{s}_nis_mean_per_dof"),
-            f64s(runs, |r| {
-                let dof: f64 = r.nis[k].iter().map(|x| f64::from(x.2)).sum();
-                Some(r.nis[k].iter().map(|x| x.1).sum::<f64>() / dof).filter(|_| dof > 0.0)
-            }),
-        );
+        t.push(format!("{s}_nis_mean_per_dof"), f64s(runs, |r| r.nis_per_dof(k)));
     }
 }
 
