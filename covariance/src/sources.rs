@@ -14,8 +14,10 @@ pub enum Group {
     StarTracker,
     /// Altimeter scale, bias, terrain bias and noise.
     Altimeter,
-    /// TRN scale, misalignment, bias, noise and the map errors.
+    /// TRN scale, misalignment, bias and noise.
     Trn,
+    /// The map errors the TRN sees (far and near map, distance-correlated).
+    Map,
     /// Velocimeter scale, misalignment, bias and noise.
     Velocimeter,
     /// Main engine and torquers: scale, misalignment, bias, noise.
@@ -30,11 +32,12 @@ pub enum Group {
 
 impl Group {
     /// Every group, in budget order.
-    pub const ALL: [Group; 9] = [
+    pub const ALL: [Group; 10] = [
         Group::Imu,
         Group::StarTracker,
         Group::Altimeter,
         Group::Trn,
+        Group::Map,
         Group::Velocimeter,
         Group::Actuators,
         Group::Gravity,
@@ -49,6 +52,7 @@ impl Group {
             Group::StarTracker => "star-tracker",
             Group::Altimeter => "altimeter",
             Group::Trn => "trn",
+            Group::Map => "map",
             Group::Velocimeter => "velocimeter",
             Group::Actuators => "actuators",
             Group::Gravity => "gravity",
@@ -62,7 +66,7 @@ impl Group {
         match i {
             _ if i < idx::POS => Group::Site,
             _ if i < idx::MAP => Group::Initial,
-            _ if i < idx::GYRO => Group::Trn,
+            _ if i < idx::GYRO => Group::Map,
             _ if i < idx::STAR => Group::Imu,
             _ if i < idx::TORQ => Group::StarTracker,
             _ if i < idx::THR + 9 => Group::Actuators,
@@ -78,7 +82,7 @@ impl Group {
 /// Which groups are on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Sources {
-    on: [bool; 9],
+    on: [bool; 10],
 }
 
 impl Default for Sources {
@@ -90,12 +94,12 @@ impl Default for Sources {
 impl Sources {
     /// Every group on.
     pub fn all() -> Sources {
-        Sources { on: [true; 9] }
+        Sources { on: [true; 10] }
     }
 
     /// Only `g` on.
     pub fn only(g: Group) -> Sources {
-        let mut on = [false; 9];
+        let mut on = [false; 10];
         on[g as usize] = true;
         Sources { on }
     }

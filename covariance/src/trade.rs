@@ -21,11 +21,15 @@ pub enum Study {
     TrnAltitude,
     /// Tables 7.1-7.2: inertial navigation (TRN off) and five one-at-a-time variations.
     InertialNav,
+    /// The map error's correlation distance (not in the thesis, whose Table 8.1 value is
+    /// unreadable) × TRN cycle, with the trigger: the footprint against it.
+    MapCorrelation,
 }
 
 impl Study {
     /// Every study.
-    pub const ALL: [Study; 4] = [Study::MultiParameter, Study::ThrustAccel, Study::TrnAltitude, Study::InertialNav];
+    pub const ALL: [Study; 5] =
+        [Study::MultiParameter, Study::ThrustAccel, Study::TrnAltitude, Study::InertialNav, Study::MapCorrelation];
 
     /// Command-line name.
     pub fn name(self) -> &'static str {
@@ -34,6 +38,7 @@ impl Study {
             Study::ThrustAccel => "thrust-accel",
             Study::TrnAltitude => "trn-altitude",
             Study::InertialNav => "inertial-nav",
+            Study::MapCorrelation => "map-correlation",
         }
     }
 
@@ -90,6 +95,7 @@ pub fn cases(study: Study, base: &Scenario, t_pdi_s: f64) -> Result<Vec<Case>> {
         Study::ThrustAccel => thrust_accel_cases(base, t_pdi_s),
         Study::TrnAltitude => trn_altitude_cases(base, t_pdi_s),
         Study::InertialNav => inertial_nav_cases(base),
+        Study::MapCorrelation => map_correlation_cases(base),
     };
     for c in &out {
         c.scenario.validate().map_err(|e| anyhow::anyhow!("a {} case is not a valid scenario: {e}", study.name()))?;
@@ -248,6 +254,29 @@ fn inertial_nav_cases(base: &Scenario) -> Vec<Case> {
         a.noise_2_to_20km_m = 1e-3;
         a.noise_above_20km_m = 1e-3;
     });
+    out
+}
+
+/// The map error's correlation distances of the map-correlation study \[km\]: from a map whose
+/// error decorrelates between TRN fixes (1 km, against the ~4 km the baseline covers in a 10 s
+/// cycle inside the TRN window) to one that is constant over the descent (10⁶ km).
+pub const MAP_CORRELATION_KM: [f64; 7] = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 1e6];
+
+/// The map-correlation study's cases: correlation distance × TRN cycle (10, 30, 60 s), with the
+/// base's trigger.
+fn map_correlation_cases(base: &Scenario) -> Vec<Case> {
+    let mut out = Vec::new();
+    for d in MAP_CORRELATION_KM {
+        for cycle in [10.0, 30.0, 60.0] {
+            let mut s = base.clone();
+            s.environment.map_error.correlation_distance_km = d;
+            s.sensors.trn.period_s = cycle;
+            out.push(Case {
+                params: vec![("map d_corr [km]".into(), format!("{d}")), ("TRN cycle [s]".into(), format!("{cycle}"))],
+                scenario: s,
+            });
+        }
+    }
     out
 }
 

@@ -99,7 +99,7 @@ pub fn initial_covariance(spec: &ErrorSpec, x0: &Estimate) -> Cov {
     p.fixed_view_mut::<3, 3>(idx::VEL, idx::VEL).copy_from(&pm.fixed_view::<3, 3>(3, 3));
     let local = |h: f64, v: f64| local_covariance(&enu_axes(&x0.r_site), h, v);
     p.fixed_view_mut::<3, 3>(idx::SITE, idx::SITE).copy_from(&local(spec.ic_site_m[0], spec.ic_site_m[1]));
-    p.fixed_view_mut::<3, 3>(idx::MAP, idx::MAP).copy_from(&local(spec.map_far_m[0], spec.map_far_m[1]));
+    p.fixed_view_mut::<3, 3>(idx::MAP, idx::MAP).copy_from(&spec.far_map_covariance(&enu_axes(&x0.r_site)));
     for k in 0..3 {
         p[(idx::ATT + k, idx::ATT + k)] = spec.ic_attitude_rad * spec.ic_attitude_rad;
         p[(idx::RATE + k, idx::RATE + k)] = spec.ic_rate_rad_s * spec.ic_rate_rad_s;

@@ -71,6 +71,9 @@ pub struct WindowSpec {
     pub min_altitude_m: f64,
     /// Highest operating altitude \[m\].
     pub max_altitude_m: f64,
+    /// Sampling phase \[s\]: samples at `phase + k · period` (a time grid from t = 0) if given,
+    /// else from the first covariance epoch the window is open on the truth.
+    pub phase_s: Option<f64>,
 }
 
 impl WindowSpec {
@@ -123,6 +126,8 @@ pub struct ErrorSpec {
     pub g_d: MarkovSpec,
     /// Map error far from the site: horizontal, vertical \[m\].
     pub map_far_m: [f64; 2],
+    /// Correlation of both maps' errors (in distance along the surface).
+    pub map_corr: Corr,
     /// Map error near the site: horizontal, vertical \[m\].
     pub map_near_m: [f64; 2],
     /// Range to the site at which the near map takes over \[m\].
@@ -172,6 +177,8 @@ impl ErrorSpec {
                 period_s: sn.star_tracker.period_s,
                 min_altitude_m: f64::NEG_INFINITY,
                 max_altitude_m: f64::INFINITY,
+                // Always in its window: on the time grid from t = 0.
+                phase_s: Some(0.0),
             },
             torquer: DeviceSpec {
                 scale: MarkovSpec::time(&act.torquer.scale_ppm, PPM),
@@ -195,6 +202,7 @@ impl ErrorSpec {
                 period_s: sn.velocimeter.period_s,
                 min_altitude_m: sn.velocimeter.min_altitude_m,
                 max_altitude_m: sn.velocimeter.max_altitude_m,
+                phase_s: sn.velocimeter.phase_s,
             },
             trn: DeviceSpec {
                 scale: MarkovSpec::time(&sn.trn.scale_ppm, PPM),
@@ -206,6 +214,7 @@ impl ErrorSpec {
                 period_s: sn.trn.period_s,
                 min_altitude_m: sn.trn.min_altitude_km * 1e3,
                 max_altitude_m: sn.trn.max_altitude_km * 1e3,
+                phase_s: sn.trn.phase_s,
             },
             alt_scale: MarkovSpec::time(&sn.altimeter.scale_pct, 1e-2),
             alt_bias: MarkovSpec::time(&sn.altimeter.bias_m, 1.0),
@@ -224,12 +233,14 @@ impl ErrorSpec {
                 period_s: sn.altimeter.period_s,
                 min_altitude_m: sn.altimeter.min_altitude_m,
                 max_altitude_m: sn.altimeter.max_altitude_m,
+                phase_s: sn.altimeter.phase_s,
             },
             g_d: MarkovSpec {
                 sigma: env.gravity_disturbance.sigma_mgal * MGAL_M_S2,
                 corr: Corr::Distance(env.gravity_disturbance.correlation_distance_km * 1e3),
             },
             map_far_m: [env.map_error.far_horizontal_m, env.map_error.far_vertical_m],
+            map_corr: Corr::Distance(env.map_error.correlation_distance_km * 1e3),
             map_near_m: [env.map_error.near_horizontal_m, env.map_error.near_vertical_m],
             map_switch_range_m: env.map_error.switch_range_km * 1e3,
             random_accel_m_s_rtsec: [
@@ -283,6 +294,11 @@ impl ErrorSpec {
     pub fn near_terrain_variance(&self) -> f64 {
         let s = self.terrain.sigma * self.terrain_near_fraction;
         s * s
+    }
+
+    /// Covariance of the far map's error in the site's local axes `e` (columns east, north, up).
+    pub fn far_map_covariance(&self, e: &Mat3) -> Mat3 {
+        local_covariance(e, self.map_far_m[0], self.map_far_m[1])
     }
 
     /// Covariance of the near map's error in the site's local axes `e` (columns east, north, up).

@@ -11,6 +11,7 @@
 //! * [`orbit`]: Keplerian elements and the analytic propagation the integrator is checked with.
 //! * [`site`]: the landing site on the rotating Moon.
 //! * [`scenario`]: scenario files and the embedded presets.
+//! * [`schedule`]: when each aiding sensor samples (its window opening on the truth, then its period).
 //!
 //! The plant never calls flight code: the closed loop is assembled in `tools/harness`.
 
@@ -21,6 +22,7 @@ pub mod plant;
 pub mod processes;
 pub mod random;
 pub mod scenario;
+pub mod schedule;
 pub mod sensors;
 pub mod site;
 

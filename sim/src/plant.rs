@@ -15,22 +15,23 @@
 //! * altimeter: `(1 + s) h + b + b_terr + η`, h the altitude above the mean sphere, and inside the
 //!   near-site range the height above the site with a per-run terrain constant of
 //!   `near_site_fraction` of the terrain σ;
-//! * TRN: `e(T_bi (r − (r_site + e_map)), ξ_trn) + η`; the map error is a random constant per
-//!   map (far map above the switch range to the site, near map inside), horizontal/vertical at the
-//!   site;
+//! * TRN: `e(T_bi (r − (r_site + e_map)), ξ_trn) + η`; the map error is a Markov process in
+//!   surface distance per map (far map above the switch range to the site, near map inside, each
+//!   its own process), horizontal/vertical in the site's local axes;
 //! * velocimeter: `e(T_bi (v − ω_moon × r), ξ_vel) + η`.
 
 use crate::dynamics::{StepInputs, TruthState, Vehicle, rk4_step};
 use crate::orbit::Elements;
 use crate::processes::{Correlation, Markov3};
 use crate::random::{Stream, StreamId};
+use crate::schedule::Schedules;
 use crate::sensors;
 use crate::site::Site;
 use crate::{Mat3, Quat, Vec3};
 use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{TimeNs, coast_direction, enu_axes, lvlh_to_mci, to_thesis};
 use interfaces::errmodel::ErrorParams;
-use interfaces::errspec::{Corr, DeviceSpec, ErrorSpec, MarkovSpec, WindowSpec};
+use interfaces::errspec::{Corr, DeviceSpec, ErrorSpec, MarkovSpec};
 use interfaces::msgs::{ActuatorCmd, ImuSample, Sample, SensorFrame};
 use interfaces::scenario::Scenario;
 
@@ -107,10 +108,11 @@ pub struct TruthErrors {
     pub terrain_near_m: f64,
     /// Gravity disturbance, MCI, distance-correlated.
     pub g_d: Markov3,
-    /// Far-map error, MCI \[m\].
-    pub map_far_mci: Vec3,
-    /// Near-map error, MCI \[m\].
-    pub map_near_mci: Vec3,
+    /// Far-map error in the map's local axes (east, north, up: [`Plant::map_axes`]) \[m\],
+    /// distance-correlated.
+    pub map_far: Markov3,
+    /// Near-map error in the map's local axes \[m\], distance-correlated.
+    pub map_near: Markov3,
 }
 
 /// The truth state at t0 on the scenario orbit with the coast attitude, before dispersion.
@@ -148,7 +150,8 @@ pub struct Plant {
     rng_alt: Stream,
     rng_trn: Stream,
     rng_vel: Stream,
-    periods: [u64; 4],
+    rng_map: Stream,
+    schedules: Schedules,
     last_thrust_body: Vec3,
     param_frames: u64,
     param_dt: f64,
@@ -160,12 +163,11 @@ pub struct Plant {
 /// transition over the period keeps their statistics exact; the value is held in between.
 pub const PARAM_STEP_S: f64 = 1.0;
 
-/// The aiding sensors' sample periods in frames (star tracker, altimeter, TRN, velocimeter:
-/// index `Sensor as usize - 1`): a sensor samples at the frames whose index is a multiple of its
-/// period (inside its window).
-pub fn sample_periods(spec: &ErrorSpec, frame_s: f64) -> [u64; 4] {
-    let per = |w: &WindowSpec| ((w.period_s / frame_s).round() as u64).max(1);
-    [per(&spec.star_tracker), per(&spec.altimeter_window), per(&spec.trn_window), per(&spec.velocimeter_window)]
+/// The aiding sensors' schedules of scenario `s` ([`Schedules`]): sampling epochs on the flight
+/// software's covariance epochs.
+pub fn schedules(s: &Scenario) -> Schedules {
+    let frame_s = 1.0 / f64::from(s.time.minor_frame_hz.max(1));
+    Schedules::new(&ErrorSpec::from_scenario(s), frame_s, u64::from(s.navigation.covariance_divider.max(1)))
 }
 
 impl Plant {
@@ -186,7 +188,12 @@ impl Plant {
             let enu = enu_axes(up);
             enu * Vec3::new(h * rng.normal(), h * rng.normal(), v * rng.normal())
         };
-        let (mut map_far, mut map_near, mut terrain_near) = (Vec3::zeros(), Vec3::zeros(), 0.0);
+        // The maps' errors in their local axes, started from their stationary distribution.
+        let map_corr = corr(spec.map_corr);
+        let map_sigma = |hv: [f64; 2]| Vec3::new(hv[0], hv[0], hv[1]);
+        let mut map_far = Markov3::zero(map_sigma(spec.map_far_m), map_corr);
+        let mut map_near = Markov3::zero(map_sigma(spec.map_near_m), map_corr);
+        let mut terrain_near = 0.0;
         if dispersed {
             // Vehicle translational state: DSN covariance in LVLH, rotated to MCI.
             let l = lvlh_to_mci(&x.r_mci, &x.v_mci);
@@ -199,10 +206,8 @@ impl Plant {
             x.omega_body += rng_ic.normal3() * spec.ic_rate_rad_s;
             let up = site.r_mcmf.normalize();
             site.r_mcmf += local_cov(spec.ic_site_m[0], spec.ic_site_m[1], &up, &mut rng_ic);
-            let site_mci = site.r_mci(0.0);
-            let up_i = site_mci.normalize();
-            map_far = local_cov(spec.map_far_m[0], spec.map_far_m[1], &up_i, &mut rng_ic);
-            map_near = local_cov(spec.map_near_m[0], spec.map_near_m[1], &up_i, &mut rng_ic);
+            map_far.value = rng_ic.normal3().component_mul(&map_far.sigma);
+            map_near.value = rng_ic.normal3().component_mul(&map_near.sigma);
             terrain_near = spec.terrain.sigma * spec.terrain_near_fraction * rng_ic.normal();
         }
         let errors = TruthErrors {
@@ -218,11 +223,11 @@ impl Plant {
             terrain: markov(&spec.terrain, dispersed, &mut rng_params),
             terrain_near_m: terrain_near,
             g_d: markov(&spec.g_d, dispersed, &mut rng_params),
-            map_far_mci: map_far,
-            map_near_mci: map_near,
+            map_far,
+            map_near,
         };
         Plant {
-            periods: sample_periods(&spec, frame_s),
+            schedules: schedules(s),
             spec,
             vehicle,
             site_now: site.r_mci(0.0),
@@ -241,6 +246,7 @@ impl Plant {
             rng_alt: Stream::new(seed, run, StreamId::Altimeter),
             rng_trn: Stream::new(seed, run, StreamId::Trn),
             rng_vel: Stream::new(seed, run, StreamId::Velocimeter),
+            rng_map: Stream::new(seed, run, StreamId::Map),
             last_thrust_body: Vec3::zeros(),
             param_frames: ((PARAM_STEP_S / frame_s).round() as u64).max(1),
             param_dt: 0.0,
@@ -322,8 +328,11 @@ impl Plant {
         enu_axes(&self.site.r_mci(0.0).normalize())
     }
 
-    fn due(&self, i: usize) -> bool {
-        self.k.is_multiple_of(self.periods[i])
+    /// The map error the TRN sees now (the near map's inside the switch range, else the far
+    /// map's), MCI \[m\].
+    pub fn map_error_mci(&self) -> Vec3 {
+        let m = if self.near_map() { &self.errors.map_near } else { &self.errors.map_far };
+        self.map_axes() * m.value
     }
 
     /// The sensor frame at the current time.
@@ -337,12 +346,14 @@ impl Plant {
         let x = self.x;
         let noisy = self.dispersed;
         let alt = self.altitude_m();
-        if self.due(0) {
+        // Each sensor's own schedule, windows included.
+        let due = self.schedules.sample(self.k, alt);
+        if due[0] {
             let eta = if noisy { self.rng_st.normal3() * self.spec.star_tracker_noise_rad } else { Vec3::zeros() };
             let q = sensors::star_tracker(&x, &self.errors.star_tracker_alignment.value, &eta);
             f.star_tracker = Sample::new(time, to_thesis(&q));
         }
-        if self.due(1) && self.spec.altimeter_window.contains(alt) {
+        if due[1] {
             let site = self.site.r_mci(t_s);
             let sigma = self.spec.altimeter_noise_m(alt);
             let eta = if noisy { self.rng_alt.normal() * sigma } else { 0.0 };
@@ -352,13 +363,13 @@ impl Plant {
             let value = sensors::altimeter(&x, &site, near, e.alt_scale.value.x, e.alt_bias.value.x, terr, eta);
             f.altimeter_m = Sample::new(time, value);
         }
-        if self.due(2) && self.spec.trn_window.contains(alt) {
-            let map = if self.near_map() { self.errors.map_near_mci } else { self.errors.map_far_mci };
+        if due[2] {
+            let map = self.map_error_mci();
             let eta = if noisy { self.rng_trn.normal3() * self.spec.trn.noise } else { Vec3::zeros() };
             let z = sensors::trn(&x, &self.site.r_mci(t_s), &map, &self.errors.trn.params(), &eta);
             f.trn_body_m = Sample::new(time, z.into());
         }
-        if self.due(3) && self.spec.velocimeter_window.contains(alt) {
+        if due[3] {
             let eta = if noisy { self.rng_vel.normal3() * self.spec.velocimeter.noise } else { Vec3::zeros() };
             let z = sensors::velocimeter(&x, &self.errors.velocimeter.params(), &eta);
             f.velocimeter_body_m_s = Sample::new(time, z.into());
@@ -434,6 +445,8 @@ impl Plant {
             er.alt_bias.step(dt, ds, rng);
             er.terrain.step(dt, ds, rng);
             er.g_d.step(dt, ds, rng);
+            er.map_far.step(dt, ds, &mut self.rng_map);
+            er.map_near.step(dt, ds, &mut self.rng_map);
         }
         self.x = next;
         self.k += 1;

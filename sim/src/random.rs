@@ -27,6 +27,8 @@ pub enum StreamId {
     Trn = 7,
     /// Velocimeter noise.
     Velocimeter = 8,
+    /// The map errors' driving noise (their initial draws are initial conditions).
+    Map = 9,
 }
 
 /// SplitMix64 finalizer: decorrelates nearby seeds.

@@ -95,3 +95,97 @@ fn parameter_draws_have_their_stationary_sigma() {
         assert!(rel.abs() < 0.11, "{name}: sample variance off by {rel}");
     }
 }
+
+/// The plant's far-map error at the start (what its TRN sees beyond the switch range) is drawn
+/// from the covariance the filter starts its map states with: horizontal/vertical in the site's
+/// local axes. Sample covariance of n = 4000 draws in those axes: the variances to 11 % (5σ of
+/// the relative standard error √(2/n) = 2.2 %), the correlations to 0.08 (5σ of 1/√n = 0.016).
+#[test]
+fn map_error_draws_have_the_filters_initial_covariance() {
+    let s = tests::baseline();
+    let spec = ErrorSpec::from_scenario(&s);
+    let p0 = fsw::partition::initial_covariance(&spec, &harness::initial_estimate(&s));
+    let c_map = p0.fixed_view::<3, 3>(idx::MAP, idx::MAP).into_owned();
+    let n = 4000;
+    let mut cov = nalgebra::Matrix3::<f64>::zeros();
+    let mut axes = nalgebra::Matrix3::<f64>::identity();
+    for run in 0..n {
+        let p = Plant::new(&s, 11, run, true);
+        assert!(!p.near_map(), "the run starts beyond the near map's range");
+        let m = p.map_error_mci();
+        cov += m * m.transpose();
+        axes = p.map_axes();
+    }
+    let cov = cov / n as f64;
+    // Both in the local axes of the (last run's) site: east, north, up.
+    let (sample, expected) = (axes.transpose() * cov * axes, axes.transpose() * c_map * axes);
+    for i in 0..3 {
+        let rel = sample[(i, i)] / expected[(i, i)] - 1.0;
+        eprintln!("map error variance {i}: sample/expected − 1 = {rel:+.4}");
+        assert!(rel.abs() < 0.11, "map error variance {i}: sample {} expected {}", sample[(i, i)], expected[(i, i)]);
+        for j in 0..i {
+            let rho = sample[(i, j)] / (sample[(i, i)] * sample[(j, j)]).sqrt();
+            let rho_expected = expected[(i, j)] / (expected[(i, i)] * expected[(j, j)]).sqrt();
+            assert!((rho - rho_expected).abs() < 0.08, "map error correlation ({i},{j}) {rho} vs {rho_expected}");
+        }
+    }
+    // The filter's local axes are the nominal site's, the plant's the dispersed site's (tens of
+    // metres apart on a 1737 km sphere: 1e-5 rad), which mixes 1e-10 of the horizontal variance
+    // into the vertical: 1e-6 relative.
+    let (h, v) = (expected[(0, 0)].sqrt(), expected[(2, 2)].sqrt());
+    eprintln!("filter's map σ in the plant's axes: horizontal {h} m, vertical {v} m");
+    assert!((h / spec.map_far_m[0] - 1.0).abs() < 1e-6 && (v / spec.map_far_m[1] - 1.0).abs() < 1e-6);
+}
+
+/// The plant's map error is a Markov process in surface distance: stepped over a surface distance
+/// D in steps of any time, its variance stays the stationary σ² and its correlation with the start
+/// is exp(−D / d_corr), the correlation distance of the scenario. n = 4000 runs, D = d_corr:
+/// the variances to 11 % as above, the correlation exp(−1) = 0.368 to 0.08 (5σ of its standard
+/// error (1 − ρ²)/√n = 0.014); and the time spent does not matter (the same steps over ten times
+/// the time give the same values bit for bit).
+#[test]
+fn map_error_decorrelates_over_surface_distance() {
+    let s = tests::baseline();
+    let spec = ErrorSpec::from_scenario(&s);
+    let d_corr = match spec.map_corr {
+        interfaces::errspec::Corr::Distance(d) => d,
+        other => panic!("the map error is distance-correlated, not {other:?}"),
+    };
+    assert_eq!(d_corr, s.environment.map_error.correlation_distance_km * 1e3);
+    let n = 4000;
+    let steps = 20;
+    let (mut v0, mut v1, mut c) =
+        (nalgebra::Vector3::<f64>::zeros(), nalgebra::Vector3::<f64>::zeros(), nalgebra::Vector3::<f64>::zeros());
+    for run in 0..n {
+        let e = *Plant::new(&s, 12, run, true).errors();
+        let (mut a, mut b) = (e.map_far, e.map_far);
+        let mut rng_a = sim::random::Stream::new(12, run, sim::random::StreamId::Map);
+        let mut rng_b = rng_a.clone();
+        for _ in 0..steps {
+            a.step(1.0, d_corr / steps as f64, &mut rng_a);
+            b.step(10.0, d_corr / steps as f64, &mut rng_b);
+        }
+        assert_eq!(a.value, b.value, "time does not decorrelate the map error");
+        v0 += e.map_far.value.component_mul(&e.map_far.value);
+        v1 += a.value.component_mul(&a.value);
+        c += e.map_far.value.component_mul(&a.value);
+    }
+    let sigma2 = e_sigma2(&spec);
+    for i in 0..3 {
+        let (v0, v1, c) = (v0[i] / n as f64, v1[i] / n as f64, c[i] / n as f64);
+        let rho = c / (v0 * v1).sqrt();
+        eprintln!(
+            "map error axis {i}: variance start/σ² {:.4}, after D {:.4}; correlation {rho:.4}",
+            v0 / sigma2[i],
+            v1 / sigma2[i]
+        );
+        assert!((v0 / sigma2[i] - 1.0).abs() < 0.11 && (v1 / sigma2[i] - 1.0).abs() < 0.11);
+        assert!((rho - (-1.0f64).exp()).abs() < 0.08, "axis {i}: correlation {rho}");
+    }
+}
+
+/// The far map's stationary variances in its local axes (east, north, up).
+fn e_sigma2(spec: &ErrorSpec) -> [f64; 3] {
+    let [h, v] = spec.map_far_m;
+    [h * h, h * h, v * v]
+}

@@ -98,12 +98,17 @@ fn interval_transition_equals_the_dense_product_of_the_frames() {
 #[test]
 fn parameter_noise_over_the_interval_equals_the_per_frame_recursion() {
     // From zero parameter covariance, n frames of q ← d² q + σ² (1 − d²) give the parameter
-    // variances at the epoch. The filter sums them in closed form, σ² (1 − Π d²).
+    // variances at the epoch. The filter sums them in closed form, σ² (1 − Π d²). The map error
+    // (σ zero in the model: its stationary covariance C_map is a full 3×3 block in MCI) likewise:
+    // Q ← d² Q + (1 − d²) C_map per frame, (1 − Π d²) C_map in closed form.
     let dt = 0.02;
     let s = spec();
     let p0 = Cov::identity() * 1e-30;
     let mut f = Filter::new(estimate(), p0, &s, dt);
     let mut q = [0.0; NP];
+    let mut q_map = nalgebra::Matrix3::<f64>::zeros();
+    let c_map = *f.map_covariance();
+    let mut distance = 0.0;
     let n = 50;
     for k in 0..n {
         let imu = imu(k);
@@ -113,13 +118,34 @@ fn parameter_noise_over_the_interval_equals_the_per_frame_recursion() {
             let sg = f.model().sigma(j);
             q[j] = d[j] * d[j] * q[j] + sg * sg * (1.0 - d[j] * d[j]);
         }
+        let dm = d[idx::MAP - NC];
+        q_map = q_map * (dm * dm) + c_map * (1.0 - dm * dm);
+        distance += fsw::nav::surface_speed(&f.x.r, &f.x.v) * dt;
         f.propagate_frame(&imu, dt);
     }
     let (_, _, d) = f.interval_transition();
     f.propagate_covariance();
     let p = f.covariance();
     let mut checked = 0;
-    for j in 0..NP {
+    let dm = d[idx::MAP - NC];
+    let lost = 1.0 - dm * dm;
+    assert!(lost > 1e-9, "the map error decorrelates over the interval (1 − Π d² = {lost:e})");
+    // Its decay is that of a Markov process in the surface distance the estimate covered.
+    let interfaces::errspec::Corr::Distance(d_corr) = s.map_corr else {
+        panic!("the map error is distance-correlated")
+    };
+    assert!((dm - (-distance / d_corr).exp()).abs() < 1e-14, "map decay {dm} over {distance} m of {d_corr} m");
+    for i in 0..3 {
+        for j in 0..3 {
+            let expect = q_map[(i, j)] + if i == j { 1e-30 * dm * dm } else { 0.0 };
+            let got = p[(idx::MAP + i, idx::MAP + j)];
+            // As below: a relative error 4 n ε / (1 − Π d²) of the noise (1 − Π d²) C_map, i.e.
+            // 4 n ε of the block's largest entry (its off-diagonal terms can be small).
+            let tol = 4.0 * n as f64 * f64::EPSILON * c_map.abs().max();
+            assert!((got - expect).abs() <= tol, "map [{i},{j}]: {got:e} vs {expect:e}");
+        }
+    }
+    for j in 3..NP {
         let expect = q[j] + 1e-30 * d[j] * d[j];
         // Both evaluations subtract a number near one from one (Π d² here, d² per frame in the
         // recursion) and keep only the digits of 1 − Π d²: n frames of round-off ε each leave a
@@ -132,7 +158,7 @@ fn parameter_noise_over_the_interval_equals_the_per_frame_recursion() {
             checked += 1;
         }
     }
-    assert!(checked > 40, "only {checked} parameters carry process noise");
+    assert!(checked > 37, "only {checked} parameters carry process noise");
 }
 
 /// The filter's measurement update of `covariance(seed)` with a star-tracker-like H (attitude
@@ -298,6 +324,13 @@ fn propagated_without_white_noise() -> (Cov, DMatrix<f64>) {
         phi[(NC + j, NC + j)] = d[j];
         let sg = f.model().sigma(j);
         q[(NC + j, NC + j)] = sg * sg * (1.0 - d[j] * d[j]);
+    }
+    // The map error's noise block (its σ in the model is zero).
+    let dm = d[idx::MAP - NC];
+    for i in 0..3 {
+        for j in 0..3 {
+            q[(idx::MAP + i, idx::MAP + j)] += (1.0 - dm * dm) * f.map_covariance()[(i, j)];
+        }
     }
     for (c, &i) in COUPLED.iter().enumerate() {
         for r in 0..NC {

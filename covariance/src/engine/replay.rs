@@ -23,6 +23,7 @@ use interfaces::scenario::{PdiTrigger, Scenario};
 use nalgebra::{DMatrix, SMatrix, SVector};
 use sim::dynamics::TruthState;
 use sim::processes::Markov3;
+use sim::schedule::Schedules;
 
 /// One covariance interval's map as the replay applies it (see [`propagate`]).
 pub(crate) struct MapOp {
@@ -58,8 +59,6 @@ impl MapOp {
 pub(crate) struct UpdateOp {
     pub(crate) sensor: Sensor,
     pub(crate) frame: u64,
-    /// The plant's altitude when it sampled the sensor (its operating window is on the truth).
-    pub(crate) plant_alt_m: f64,
     pub(crate) dim: usize,
     pub(crate) h: Vec<f64>,
     pub(crate) ht: Vec<(usize, [f64; 3])>,
@@ -67,18 +66,11 @@ pub(crate) struct UpdateOp {
 }
 
 impl UpdateOp {
-    /// Whether the plant of a case with error model `spec` and sample periods `periods` makes
-    /// this sample: a sensor of a longer period, or of a narrower altitude window, samples a
-    /// subset of the recorded frames.
-    pub(crate) fn sampled_by(&self, spec: &ErrorSpec, periods: &[u64; 4]) -> bool {
-        let window = match self.sensor {
-            Sensor::Altimeter => Some(spec.altimeter_window),
-            Sensor::Trn => Some(spec.trn_window),
-            Sensor::Velocimeter => Some(spec.velocimeter_window),
-            Sensor::StarTracker | Sensor::Imu => None,
-        };
-        self.frame.is_multiple_of(periods[self.sensor as usize - 1])
-            && window.is_none_or(|w| w.contains(self.plant_alt_m))
+    /// Whether the plant of a case whose schedules decided `due_at` at the last sampling epoch
+    /// ([`Replay::due_at`]) makes this sample (its schedule samples a subset of the recorded
+    /// frames: [`sim::schedule::SensorSchedule::subset_of`]).
+    pub(crate) fn sampled_by(&self, due_at: &[Option<u64>; 4]) -> bool {
+        (self.sensor as usize).checked_sub(1).and_then(|i| due_at.get(i)).is_some_and(|d| *d == Some(self.frame))
     }
 }
 
@@ -103,6 +95,9 @@ pub(crate) struct RecordOp {
 pub(crate) enum Op {
     /// `C ← Φ C Φᵀ + Q` with the interval's map (shared by a block of held coast intervals).
     Map(std::sync::Arc<MapOp>),
+    /// A sampling epoch of the plant's sensors (frame `frame`, the truth at `plant_alt_m`): the
+    /// case's schedules decide which of its sensors sample there ([`sim::schedule`]).
+    SampleEpoch { frame: u64, plant_alt_m: f64 },
     /// The plant's parameter processes advanced over `dt` seconds and `ds` metres of surface.
     ParamStep { dt: f64, ds: f64, truth_near_site: bool },
     /// The plant switched to the near-site terrain bias.
@@ -150,7 +145,13 @@ pub(crate) struct Replay {
     pub(crate) phat: Filter,
     psd_scale: Vec<f64>,
     markov: MarkovModel,
-    pub(crate) periods: [u64; 4],
+    /// Stationary covariance of the map error the plant's TRN sees (MCI, the sources' factor
+    /// applied): the far map's, then the near map's from the plant's switch.
+    truth_map_cov: Mat3,
+    /// The case's sensor schedules, as they stand at the last sampling epoch.
+    pub(crate) schedules: Schedules,
+    /// Per sensor, the last sampling epoch's frame if the case's plant sampled it there.
+    pub(crate) due_at: [Option<u64>; 4],
     pub(crate) shape: bool,
     pub(crate) records: Vec<Record>,
     pub(crate) pdi_sigma: f64,
@@ -196,7 +197,10 @@ impl Replay {
             phat: Filter::new(x0, p0, &cfg.spec, dt),
             psd_scale,
             markov: MarkovModel::new(&spec),
-            periods: sim::plant::sample_periods(&spec, dt),
+            truth_map_cov: p0.fixed_view::<3, 3>(idx::MAP, idx::MAP).into_owned()
+                * src.factor(Group::of_state(idx::MAP)),
+            schedules: sim::plant::schedules(s),
+            due_at: [None; 4],
             shape: opts.shaping && cfg.gnc.pdi_trigger != PdiTrigger::Time,
             records: Vec::new(),
             pdi_sigma: 0.0,
@@ -222,6 +226,7 @@ impl Replay {
                     propagate(&mut self.c, m, &self.q_weights);
                 }
             }
+            Op::SampleEpoch { frame, plant_alt_m } => self.sample_epoch(*frame, *plant_alt_m),
             Op::ParamStep { dt, ds, truth_near_site } => self.param_step(*dt, *ds, *truth_near_site),
             Op::TruthTerrainReset | Op::TruthMapReset(_) | Op::NavTerrainReset | Op::NavMapReset => self.reset(op),
             Op::PhatSync(st) => self.phat.restore_interval_state(st),
@@ -273,9 +278,19 @@ impl Replay {
         Ok(())
     }
 
+    /// A sampling epoch: the case's schedules decide which of its sensors sample at `frame`.
+    pub(crate) fn sample_epoch(&mut self, frame: u64, plant_alt_m: f64) {
+        let due = self.schedules.sample(frame, plant_alt_m);
+        for (d, on) in self.due_at.iter_mut().zip(due) {
+            *d = on.then_some(frame);
+        }
+    }
+
     /// The plant's parameter processes over `dt` seconds and `ds` metres of surface. Truth
     /// parameter j: the plant's process for the same specification the filter's model holds. The
-    /// maps are constants; so is the near-site terrain bias once the plant uses it.
+    /// near-site terrain bias is a constant once the plant uses it. The map error (either map's,
+    /// one correlation distance) decays by `φ` and takes `(1 − φ²) C_map`, its current map's
+    /// stationary covariance (not diagonal in MCI).
     fn param_step(&mut self, dt: f64, ds: f64, truth_near_site: bool) {
         let src = self.opts.sources;
         let mut f = [1.0; NA];
@@ -295,10 +310,20 @@ impl Replay {
             f[a] = phi;
             add[a] = m.sigma * m.sigma * (1.0 - phi * phi) * src.factor(Group::of_state(a - T));
         }
+        let phi_map = Markov3::phi(sim::plant::corr(self.spec.map_corr), dt, ds);
+        for k in 0..3 {
+            f[T + idx::MAP + k] = phi_map;
+        }
         // Scaled by f_i f_j (exactly symmetric), then the new variance.
         scale_sym(&mut self.c, &f);
         for a in 0..NA {
             self.c[(a, a)] += add[a];
+        }
+        let q = 1.0 - phi_map * phi_map;
+        for j in 0..3 {
+            for i in 0..3 {
+                self.c[(T + idx::MAP + i, T + idx::MAP + j)] += q * self.truth_map_cov[(i, j)];
+            }
         }
     }
 
@@ -316,8 +341,10 @@ impl Replay {
             }
             Op::TruthMapReset(e) => {
                 let cov = spec.near_map_covariance(e);
-                let f = src.factor(Group::Trn);
-                reset_block(c, T + idx::MAP, 3, &DMatrix::from_fn(3, 3, |i, j| cov[(i, j)] * f));
+                let f = src.factor(Group::of_state(idx::MAP));
+                let cov = (cov + cov.transpose()) * (0.5 * f);
+                reset_block(c, T + idx::MAP, 3, &DMatrix::from_fn(3, 3, |i, j| cov[(i, j)]));
+                self.truth_map_cov = cov;
             }
             Op::NavTerrainReset => {
                 self.phat.enter_near_site_terrain();
@@ -336,7 +363,7 @@ impl Replay {
     fn measurement(&mut self, u: &UpdateOp) {
         let spec = &self.spec;
         // The case's own schedule and windows.
-        if !u.sampled_by(spec, &self.periods) {
+        if !u.sampled_by(&self.due_at) {
             return;
         }
         // The flight software's own rule, on the case's own onboard covariance: an altimeter

@@ -10,15 +10,14 @@ use crate::sources::Sources;
 use anyhow::{Result, bail};
 use fsw::partition::PartitionConfig;
 use interfaces::errspec::ErrorSpec;
-use interfaces::msgs::Sensor;
 use interfaces::scenario::{PdiTrigger, Scenario};
+use sim::schedule::{AIDING, SensorSchedule};
 
-/// Whether `a` and `b` differ at most in the TRN cycle, the sensors' altitude windows and the
-/// PDI trigger (cases that [`Tape::replay_group`] replays together).
+/// Whether `a` and `b` differ at most in the aiding sensors' schedules (periods, phases,
+/// altitude windows) and the PDI trigger (cases that [`Tape::replay_group`] replays together).
 pub fn same_error_levels(a: &Scenario, b: &Scenario) -> bool {
     let mut n = a.clone();
-    n.sensors.trn.period_s = b.sensors.trn.period_s;
-    set_windows(&mut n, b);
+    set_schedules(&mut n, b);
     n.pdi = b.pdi;
     n == *b
 }
@@ -31,9 +30,13 @@ pub fn same_map_noise(a: &Scenario, b: &Scenario) -> bool {
         == noise_intensities(&ErrorSpec::from_scenario(b), Sources::all(), dt)
 }
 
-/// `s` with `from`'s altitude windows of the altimeter, the TRN and the velocimeter.
-fn set_windows(s: &mut Scenario, from: &Scenario) {
+/// `s` with `from`'s schedules (period, phase, altitude window) of the altimeter, the TRN and the
+/// velocimeter.
+fn set_schedules(s: &mut Scenario, from: &Scenario) {
     let (a, f) = (&mut s.sensors, &from.sensors);
+    (a.altimeter.period_s, a.altimeter.phase_s) = (f.altimeter.period_s, f.altimeter.phase_s);
+    (a.trn.period_s, a.trn.phase_s) = (f.trn.period_s, f.trn.phase_s);
+    (a.velocimeter.period_s, a.velocimeter.phase_s) = (f.velocimeter.period_s, f.velocimeter.phase_s);
     (a.altimeter.min_altitude_m, a.altimeter.max_altitude_m) = (f.altimeter.min_altitude_m, f.altimeter.max_altitude_m);
     (a.trn.min_altitude_km, a.trn.max_altitude_km) = (f.trn.min_altitude_km, f.trn.max_altitude_km);
     (a.velocimeter.min_altitude_m, a.velocimeter.max_altitude_m) =
@@ -41,28 +44,49 @@ fn set_windows(s: &mut Scenario, from: &Scenario) {
 }
 
 /// `s` with each of the altimeter's, the TRN's and the velocimeter's altitude windows widened to
-/// cover `other`'s where the two overlap (disjoint windows are left: their union would sample
-/// the gap between them too).
+/// cover `other`'s where the two overlap and differ, that sensor then sampling at every sampling
+/// epoch from its time grid's start (every schedule inside the widened window samples a subset of
+/// those epochs: another window opens at another epoch); disjoint windows are left (their union
+/// would sample the gap between them too).
 pub fn widen_windows(s: &mut Scenario, other: &Scenario) {
+    let epoch_s = f64::from(s.navigation.covariance_divider.max(1)) / f64::from(s.time.minor_frame_hz.max(1));
     let (a, o) = (&mut s.sensors, &other.sensors);
-    let widen = |lo: &mut f64, hi: &mut f64, olo: f64, ohi: f64| {
-        if olo <= *hi && ohi >= *lo {
+    let widen = |lo: &mut f64, hi: &mut f64, period: &mut f64, phase: &mut Option<f64>, olo: f64, ohi: f64| {
+        if olo <= *hi && ohi >= *lo && (olo, ohi) != (*lo, *hi) {
             *lo = lo.min(olo);
             *hi = hi.max(ohi);
+            *period = epoch_s;
+            *phase = None;
         }
     };
+    let al = &mut a.altimeter;
+    let oa = &o.altimeter;
     widen(
-        &mut a.altimeter.min_altitude_m,
-        &mut a.altimeter.max_altitude_m,
-        o.altimeter.min_altitude_m,
-        o.altimeter.max_altitude_m,
+        &mut al.min_altitude_m,
+        &mut al.max_altitude_m,
+        &mut al.period_s,
+        &mut al.phase_s,
+        oa.min_altitude_m,
+        oa.max_altitude_m,
     );
-    widen(&mut a.trn.min_altitude_km, &mut a.trn.max_altitude_km, o.trn.min_altitude_km, o.trn.max_altitude_km);
+    let t = &mut a.trn;
     widen(
-        &mut a.velocimeter.min_altitude_m,
-        &mut a.velocimeter.max_altitude_m,
-        o.velocimeter.min_altitude_m,
-        o.velocimeter.max_altitude_m,
+        &mut t.min_altitude_km,
+        &mut t.max_altitude_km,
+        &mut t.period_s,
+        &mut t.phase_s,
+        o.trn.min_altitude_km,
+        o.trn.max_altitude_km,
+    );
+    let v = &mut a.velocimeter;
+    let ov = &o.velocimeter;
+    widen(
+        &mut v.min_altitude_m,
+        &mut v.max_altitude_m,
+        &mut v.period_s,
+        &mut v.phase_s,
+        ov.min_altitude_m,
+        ov.max_altitude_m,
     );
 }
 
@@ -70,8 +94,10 @@ pub fn widen_windows(s: &mut Scenario, other: &Scenario) {
 /// trigger must fire at the recorded PDI frame, which only the recording knows, and other noise
 /// levels need maps that keep them apart: [`Tape::compatible`]), if it cannot: `s` may differ only
 /// in the DSN quality, the gravity disturbance level, the main engine's and the altimeter's error
-/// levels (σ's and white noise, not correlation times), a TRN cycle that is a multiple of the
-/// base's, sensor altitude windows within the base's, and the PDI trigger. Error levels enter the
+/// levels (σ's and white noise, not correlation times), the aiding sensors' schedules where each
+/// samples a subset of the base's sampling epochs ([`SensorSchedule::subset_of`]: a multiple of
+/// the base's cycle from the same window opening or grid, or any schedule inside a window the base
+/// samples at every epoch), and the PDI trigger. Error levels enter the
 /// covariance arithmetic only in the replay (initial covariances, Markov variances, measurement
 /// noise, gains); on the reference they change only how the flight filter's gains act on its
 /// millimetre-level residuals.
@@ -80,8 +106,7 @@ pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<()
     let mut n = s.clone();
     n.initial_conditions.dsn = b.initial_conditions.dsn.clone();
     n.environment.gravity_disturbance.sigma_mgal = b.environment.gravity_disturbance.sigma_mgal;
-    n.sensors.trn.period_s = b.sensors.trn.period_s;
-    set_windows(&mut n, b);
+    set_schedules(&mut n, b);
     {
         let (e, f) = (&mut n.actuators.main_engine, &b.actuators.main_engine);
         e.scale_ppm.sigma = f.scale_ppm.sigma;
@@ -99,26 +124,25 @@ pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<()
     n.pdi = b.pdi;
     if n != *b {
         return Err("it differs from the recorded scenario beyond the DSN quality, the gravity disturbance \
-                    level, the main engine's and the altimeter's error levels, the TRN cycle, the sensors' \
-                    altitude windows and the PDI trigger"
+                    level, the main engine's and the altimeter's error levels, the sensors' schedules \
+                    and the PDI trigger"
             .into());
     }
-    let dt = PartitionConfig::from_scenario(b).gnc.frame_ns as f64 * 1e-9;
-    let (sb, sc) = (ErrorSpec::from_scenario(b), ErrorSpec::from_scenario(s));
-    let pb = sim::plant::sample_periods(&sb, dt)[Sensor::Trn as usize - 1];
-    let pc = sim::plant::sample_periods(&sc, dt)[Sensor::Trn as usize - 1];
-    if !pc.is_multiple_of(pb) {
-        return Err(format!("its TRN cycle ({pc} frames) is not a multiple of the recorded one ({pb} frames)"));
-    }
-    for (name, wb, wc) in [
-        ("altimeter", sb.altimeter_window, sc.altimeter_window),
-        ("TRN", sb.trn_window, sc.trn_window),
-        ("velocimeter", sb.velocimeter_window, sc.velocimeter_window),
-    ] {
-        if wc.min_altitude_m < wb.min_altitude_m || wc.max_altitude_m > wb.max_altitude_m {
+    let (sb, sc) = (sim::plant::schedules(b), sim::plant::schedules(s));
+    for (k, (cb, cc)) in sb.sensors.iter().zip(sc.sensors.iter()).enumerate() {
+        if !cc.subset_of(cb, sb.grid) {
+            let w = |c: &SensorSchedule| {
+                let phase = c.phase.map_or_else(|| "from its window's opening".to_owned(), |p| format!("phase {p}"));
+                format!(
+                    "every {} frames {phase}, {:.0}-{:.0} m",
+                    c.period, c.window.min_altitude_m, c.window.max_altitude_m
+                )
+            };
             return Err(format!(
-                "its {name} window ({:.0}-{:.0} m) is not within the recorded one ({:.0}-{:.0} m)",
-                wc.min_altitude_m, wc.max_altitude_m, wb.min_altitude_m, wb.max_altitude_m
+                "its {:?} schedule ({}) does not sample a subset of the recorded one's epochs ({})",
+                AIDING[k],
+                w(cc),
+                w(cb)
             ));
         }
     }
@@ -241,7 +265,7 @@ impl Tape {
     }
 
     /// The runs of scenarios, each compatible with this tape, that differ from each other only in
-    /// the TRN cycle and the PDI trigger. Their steps coincide up to the first measurement one of
+    /// the sensors' schedules and the PDI trigger. Their steps coincide up to the first measurement one of
     /// them uses and another does not, or the PDI if their shaping differs (on the baseline: the
     /// PDI, after five sixths of the steps), so they are replayed together to there and each on its
     /// own from there. Each result equals [`Tape::replay`] of its scenario bit for bit.
@@ -252,24 +276,32 @@ impl Tape {
                 bail!("the scenario cannot be replayed on this reference: {why}");
             }
             if !same_error_levels(s, first) {
-                bail!("a group replays scenarios that differ only in the TRN cycle and the PDI trigger");
+                bail!("a group replays scenarios that differ only in the sensors' schedules and the PDI trigger");
             }
         }
-        let own: Vec<Replay> = group.iter().map(|s| self.replayer(s, self.opts.sources)).collect();
-        let lead = &own[0];
-        let split = self
-            .ops
-            .iter()
-            .position(|op| match op {
-                Op::Pdi { .. } => own.iter().any(|r| r.shape != lead.shape),
-                Op::Update(u) => {
-                    let due = |r: &Replay| u.sampled_by(&r.spec, &r.periods);
-                    own.iter().any(|r| due(r) != due(lead))
+        let mut own: Vec<Replay> = group.iter().map(|s| self.replayer(s, self.opts.sources)).collect();
+        // The first step at which their runs part: a PDI they shape differently, or a sample one
+        // of them makes and another does not (each one's schedules advanced to there).
+        let mut split = self.ops.len();
+        for (i, op) in self.ops.iter().enumerate() {
+            let parts = match op {
+                Op::Pdi { .. } => own.iter().any(|r| r.shape != own[0].shape),
+                Op::SampleEpoch { frame, plant_alt_m } => {
+                    for r in &mut own {
+                        r.sample_epoch(*frame, *plant_alt_m);
+                    }
+                    false
                 }
+                Op::Update(u) => own.iter().any(|r| u.sampled_by(&r.due_at) != u.sampled_by(&own[0].due_at)),
                 _ => false,
-            })
-            .unwrap_or(self.ops.len());
-        let mut shared = lead.clone();
+            };
+            if parts {
+                split = i;
+                break;
+            }
+        }
+        // The lead's schedules from the start again: the shared replay advances them itself.
+        let mut shared = self.replayer(first, self.opts.sources);
         for op in &self.ops[..split] {
             shared.apply(op)?;
         }
@@ -280,7 +312,8 @@ impl Tape {
                 let mut r = shared.clone();
                 r.spec = o.spec;
                 r.filter_spec = o.filter_spec;
-                r.periods = o.periods;
+                r.schedules = o.schedules;
+                r.due_at = o.due_at;
                 r.shape = o.shape;
                 r.q_weights = o.q_weights;
                 for op in &self.ops[split..] {

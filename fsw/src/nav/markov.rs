@@ -43,9 +43,11 @@ impl MarkovModel {
             put(i + 3, d.misalignment);
             put(i + 6, d.bias);
         };
-        // Map error: a random constant per map; its σ is the far map's horizontal (the initial
-        // covariance sets the horizontal/vertical shape).
-        put(idx::MAP, MarkovSpec { sigma: spec.map_far_m[0], corr: interfaces::errspec::Corr::Constant });
+        // Map error: a Markov process in surface distance whose stationary covariance is the
+        // current map's (horizontal/vertical in the site's local axes, not diagonal in MCI): the
+        // decay is this model's, the driving noise the filter's block `(1 − d²) C_map`
+        // ([`Filter::map_covariance`](super::Filter::map_covariance)), so σ here is zero.
+        put(idx::MAP, MarkovSpec { sigma: 0.0, corr: spec.map_corr });
         dev(&mut put, idx::GYRO, &spec.gyro);
         put(idx::STAR, spec.star_tracker_alignment);
         dev(&mut put, idx::TORQ, &spec.torquer);

@@ -25,7 +25,10 @@ pub struct RandomAccelConfig {
     pub angular_actuator_urad_s_rtsec: f64,
 }
 
-/// Map error e_map (Table 8.1, partly unreadable; values from `docs/thesis-notes.md`, "Gaps").
+/// Map error e_map (Table 8.1, partly unreadable; values from `docs/thesis-notes.md`, "Gaps"): a
+/// Markov process in the distance travelled over the surface (thesis section 3, Eqs. 3.38-3.39),
+/// horizontal/vertical in the site's local axes; the far map's above `switch_range_km` of range
+/// to the site, an independent finer map's inside.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MapErrorConfig {
@@ -39,6 +42,8 @@ pub struct MapErrorConfig {
     pub near_vertical_m: f64,
     /// Range to the site at which the finer map takes over \[km\].
     pub switch_range_km: f64,
+    /// Correlation distance d_corr of both maps' errors along the surface track \[km\].
+    pub correlation_distance_km: f64,
 }
 
 /// Environment error processes.

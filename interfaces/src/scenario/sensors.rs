@@ -68,6 +68,12 @@ pub struct AltimeterConfig {
     pub min_altitude_m: f64,
     /// Highest operating altitude \[m\].
     pub max_altitude_m: f64,
+    /// Sampling phase \[s\], optional: if given, the sensor samples at t = phase + k·period
+    /// while its window is open (a time grid from t = 0); if absent (the default) its first
+    /// sample is at the first covariance epoch its window is open on the truth, then one per
+    /// period. A multiple of the covariance interval.
+    #[serde(default)]
+    pub phase_s: Option<f64>,
     /// Scale factor \[%\].
     pub scale_pct: Markov,
     /// Bias \[m\]. Table 8.2 prints "0.1 m/s" (erratum 5): read as a length, 0.1 m.
@@ -92,6 +98,12 @@ pub struct TrnConfig {
     pub min_altitude_km: f64,
     /// Highest operating altitude \[km\].
     pub max_altitude_km: f64,
+    /// Sampling phase \[s\], optional: if given, the sensor samples at t = phase + k·period
+    /// while its window is open (a time grid from t = 0); if absent (the default) its first
+    /// sample is at the first covariance epoch its window is open on the truth, then one per
+    /// period. A multiple of the covariance interval.
+    #[serde(default)]
+    pub phase_s: Option<f64>,
     /// Scale factor \[PPM\]. Not given by the thesis: chosen small.
     pub scale_ppm: Markov,
     /// Alignment \[arcsec\]. Not given by the thesis: chosen small.
@@ -112,6 +124,12 @@ pub struct VelocimeterConfig {
     pub min_altitude_m: f64,
     /// Highest operating altitude \[m\].
     pub max_altitude_m: f64,
+    /// Sampling phase \[s\], optional: if given, the sensor samples at t = phase + k·period
+    /// while its window is open (a time grid from t = 0); if absent (the default) its first
+    /// sample is at the first covariance epoch its window is open on the truth, then one per
+    /// period. A multiple of the covariance interval.
+    #[serde(default)]
+    pub phase_s: Option<f64>,
     /// Scale factor \[%\].
     pub scale_pct: Markov,
     /// Alignment \[arcsec\]. Table 8.2 prints "1/3 µrad" (erratum 5): read as 1/3 mrad.

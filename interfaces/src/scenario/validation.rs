@@ -212,6 +212,13 @@ impl Scenario {
         Check::nonneg("environment.map_error.near_horizontal_m", me.near_horizontal_m)?;
         Check::nonneg("environment.map_error.near_vertical_m", me.near_vertical_m)?;
         Check::nonneg("environment.map_error.switch_range_km", me.switch_range_km)?;
+        Check::range(
+            "environment.map_error.correlation_distance_km",
+            me.correlation_distance_km,
+            1e-3,
+            1e9,
+            "1e-3 ..= 1e9 km (1 m to effectively constant)",
+        )?;
 
         let ic = &self.initial_conditions;
         Check::nonneg("initial_conditions.attitude_arcsec", ic.attitude_arcsec)?;
@@ -334,6 +341,22 @@ impl Scenario {
                 value: n.covariance_divider as f64,
                 allowed: "a divisor of every sensor period in frames (updates fall on covariance epochs)",
             });
+        }
+        for (field, phase) in [
+            ("sensors.altimeter.phase_s", self.sensors.altimeter.phase_s),
+            ("sensors.trn.phase_s", self.sensors.trn.phase_s),
+            ("sensors.velocimeter.phase_s", self.sensors.velocimeter.phase_s),
+        ] {
+            if let Some(p) = phase {
+                Check::range(field, p, 0.0, 1e7, "0 ..= 1e7 s, a multiple of the covariance interval")?;
+                if frac(p * hz / div) > 1e-9 {
+                    return Err(ScenarioError {
+                        field,
+                        value: p,
+                        allowed: "a multiple of the covariance interval (updates fall on covariance epochs)",
+                    });
+                }
+            }
         }
         Check::range("navigation.gate_star_tracker", n.gate_star_tracker, 1.0, 1e6, "1 ..= 1e6")?;
         Check::range("navigation.gate_altimeter", n.gate_altimeter, 1.0, 1e6, "1 ..= 1e6")?;

@@ -855,15 +855,16 @@ pub fn stats_text(c: &CampaignStats) -> String {
         ));
     }
     for n in &c.nis {
+        // Each run's windowed sensors start when their windows open on its own truth, so their
+        // samples need not share epochs across the runs.
+        let epochs = if n.epochs == 0 {
+            "no epoch measured by half the runs".to_owned()
+        } else {
+            format!("epochs inside their 95 % band {:>3.0} % of {:>5}", 100.0 * n.epoch_fraction_inside, n.epochs)
+        };
         out.push_str(&format!(
-            "NIS {:<13}: {:>7} samples, epochs inside their 95 % band {:>3.0} % of {:>5}; pooled mean per dof {:.3} (95 % bounds for independent samples [{:.3}, {:.3}])\n",
-            n.sensor,
-            n.samples,
-            100.0 * n.epoch_fraction_inside,
-            n.epochs,
-            n.mean_per_dof,
-            n.bounds[0],
-            n.bounds[1]
+            "NIS {:<13}: {:>7} samples, {epochs}; pooled mean per dof {:.3} (95 % bounds for independent samples [{:.3}, {:.3}])\n",
+            n.sensor, n.samples, n.mean_per_dof, n.bounds[0], n.bounds[1]
         ));
     }
     out

@@ -168,10 +168,10 @@ fn lincov_of_a_reference_that_never_lands_names_the_cause() {
 
 /// `lander mc --compare` tests its rows together: the consistent 20-run campaign of seed 2027
 /// agrees on all 34 σ rows and 7 consistency rows at the family-wise level (each row at
-/// z = 3.23) and exits 0; tested
-/// row by row at z = 1.96 it has three rows outside their intervals (crossrange at terminal
-/// descent and touchdown, the expected ~1.7 false alarms of 34 independent 95 % tests, more
-/// because the rows are correlated) and exits 1.
+/// z = 3.23) and exits 0. Tested row by row (`--per-row-z 1.96`) it says so, its intervals are
+/// the narrower ones of that z, every row outside the family-wise interval is outside the
+/// per-row one, and the exit code is 1 exactly when some row is outside (whether one is depends
+/// on the draws: 34 correlated 95 % tests make ~1.7 false alarms on average).
 #[test]
 fn mc_compare_is_family_wise_by_default() {
     let (code, out, err) = lander(&["mc", "--runs", "20", "--seed", "2027", "--compare", "--json"]);
@@ -187,10 +187,19 @@ fn mc_compare_is_family_wise_by_default() {
     assert_eq!(c["consistency"].as_array().unwrap().len(), 7);
     let (code, out, _) =
         lander(&["mc", "--runs", "20", "--seed", "2027", "--compare", "--per-row-z", "1.96", "--json"]);
-    assert_eq!(code, 1);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    let disagree = v["comparison"]["rows"].as_array().unwrap().iter().filter(|r| r["agrees"] == false).count();
-    assert_eq!(disagree, 3);
+    let per_row = &v["comparison"];
+    assert!((per_row["z"].as_f64().unwrap() - 1.96).abs() < 1e-12, "{}", per_row["z"]);
+    let narrow = per_row["rows"].as_array().unwrap();
+    assert_eq!(narrow.len(), 34);
+    let width = |r: &serde_json::Value| r["interval"][1].as_f64().unwrap() - r["interval"][0].as_f64().unwrap();
+    for (w, n) in rows.iter().zip(narrow) {
+        assert!(width(n) < width(w), "{n} is not narrower than {w}");
+        assert!(w["agrees"] == true || n["agrees"] == false);
+    }
+    let disagree = narrow.iter().filter(|r| r["agrees"] == false).count()
+        + per_row["consistency"].as_array().unwrap().iter().filter(|r| r["agrees"] == false).count();
+    assert_eq!(code, i32::from(disagree > 0), "{disagree} rows disagree");
 }
 
 /// A consistent 40-run campaign exits 0 from `--compare`, LinCov's rows and the filter's

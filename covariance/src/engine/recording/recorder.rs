@@ -280,6 +280,11 @@ impl<'a, 's> Recorder<'a, 's> {
             map_axes: plant.map_axes(),
         };
         self.reported = Reported::default();
+        // The plant's sampling epochs (its schedules decided this frame's samples on this altitude).
+        let grid = (self.epoch_ns / self.frame_ns).max(1);
+        if truth.k.is_multiple_of(grid) {
+            self.emit(Op::SampleEpoch { frame: truth.k, plant_alt_m: self.frame.altitude_m });
+        }
     }
 
     /// After the partition's step: the onboard covariance's check, the PDI, the events, the
@@ -634,7 +639,6 @@ impl Observer for Recorder<'_, '_> {
         let op = UpdateOp {
             sensor: m.sensor,
             frame: f.now.0 / self.frame_ns,
-            plant_alt_m: f.altitude_m,
             dim: m.dim,
             h: m.h.to_vec(),
             ht,

@@ -29,6 +29,9 @@ pub struct Filter {
     pub p: Cov,
     model: MarkovModel,
     spec: ErrorSpec,
+    /// Stationary covariance of the map error the TRN currently sees (MCI): the far map's until
+    /// [`Filter::enter_near_map`], the near map's from then on.
+    map_cov: Mat3,
     acc: IntervalTransition,
     acc_d: SVector<f64, NP>,
     /// Variance of the white part of the corrected body rate (gyro noise over one frame).
@@ -63,6 +66,11 @@ pub struct IntervalState {
     pending_rate: Option<SMatrix<f64, 3, 9>>,
 }
 
+/// `(m + mᵀ) / 2`: exactly symmetric.
+fn symmetric(m: &Mat3) -> Mat3 {
+    (m + m.transpose()) * 0.5
+}
+
 /// Whether a violated navigation invariant panics instead of being counted. Off in every binary;
 /// a test process turns it on at run time to stop at a defect where it happens. A run-time switch
 /// rather than a cargo feature, so that no build of a binary (not even one made by
@@ -88,6 +96,7 @@ impl Filter {
             p: p0,
             model: MarkovModel::new(spec).with_frame(frame_s),
             spec: *spec,
+            map_cov: symmetric(&spec.far_map_covariance(&interfaces::conventions::enu_axes(&x0.r_site))),
             acc: IntervalTransition::IDENTITY,
             acc_d: SVector::<f64, NP>::repeat(1.0),
             rate_noise_var: spec.gyro.noise * spec.gyro.noise / frame_s,
@@ -105,6 +114,14 @@ impl Filter {
     /// The Markov model.
     pub fn model(&self) -> &MarkovModel {
         &self.model
+    }
+
+    /// Stationary covariance of the map error the TRN currently sees (MCI; the far map's in the
+    /// estimated site's local axes at the start, the near map's after [`Filter::enter_near_map`]):
+    /// over a covariance interval whose decay factor is `d` the map states take the noise
+    /// `(1 − d²) C_map`, the exact discrete noise of a Markov process with that covariance.
+    pub fn map_covariance(&self) -> &Mat3 {
+        &self.map_cov
     }
 
     fn symmetrize(&mut self) {
@@ -273,10 +290,12 @@ impl Filter {
     }
 
     /// The near map takes over: the map-error estimate restarts at zero with covariance `cov`
-    /// (MCI) and no correlations with the rest of the state.
+    /// (MCI) and no correlations with the rest of the state, and `cov` is the map error's
+    /// stationary covariance from now on.
     pub fn reset_map(&mut self, cov: &Mat3) {
         self.clear_rows(idx::MAP, 3);
         self.p.fixed_view_mut::<3, 3>(idx::MAP, idx::MAP).copy_from(cov);
+        self.map_cov = symmetric(cov);
         self.x.map = Vec3::zeros();
         self.symmetrize();
         self.changed = true;

@@ -123,6 +123,16 @@ impl Filter {
             }
             self.p[(NC + j, NC + j)] += qpp[j];
         }
+        // The map error's noise: its three states share one decay (one correlation distance), so
+        // the exact discrete noise of the stationary covariance C_map is `(1 − d²) C_map` (its σ
+        // in the model is zero: C_map is not diagonal in MCI). Written symmetric exactly.
+        let dm = d[idx::MAP - NC];
+        let qm = 1.0 - dm * dm;
+        for j in 0..3 {
+            for i in 0..3 {
+                self.p[(idx::MAP + i, idx::MAP + j)] += qm * self.map_cov[(i, j)];
+            }
+        }
         for k in 0..3 {
             self.p[(idx::RATE + k, idx::RATE + k)] += self.rate_noise_var;
         }
