@@ -42,6 +42,15 @@ impl Study {
         }
     }
 
+    /// The preset the study runs on unless told otherwise: chapter 7's for the inertial-navigation
+    /// study (Tables 7.1-7.2, PDI at 17.5 km), the baseline for chapter 8's.
+    pub fn preset(self) -> &'static str {
+        match self {
+            Study::InertialNav => "chapter7",
+            _ => "baseline",
+        }
+    }
+
     /// The study called `name`.
     pub fn from_name(name: &str) -> Result<Study> {
         Study::ALL.iter().copied().find(|s| s.name() == name).with_context(|| {
@@ -212,20 +221,12 @@ fn trn_altitude_cases(base: &Scenario, t_pdi_s: f64) -> Vec<Case> {
     out
 }
 
-/// Tables 7.1-7.2's cases: the inertial-navigation nominal and its one-at-a-time variations.
+/// Tables 7.1-7.2's cases: the inertial-navigation nominal (`base` with the TRN off: the
+/// `chapter7` preset is Tables 7.1-7.2's nominal exactly) and its one-at-a-time variations.
 fn inertial_nav_cases(base: &Scenario) -> Vec<Case> {
     let mut out = Vec::new();
-    // Table 7.1/7.2 nominal: TRN off, 20 mGal gravity, altimeter from 20 km with a 0.5 m
-    // bias and 1/5/10 m noise bands.
     let mut nominal = base.clone();
     trn_off(&mut nominal);
-    nominal.environment.gravity_disturbance.sigma_mgal = 20.0;
-    let a = &mut nominal.sensors.altimeter;
-    a.max_altitude_m = 20_000.0;
-    a.bias_m.sigma = 0.5;
-    a.noise_below_2km_m = 1.0;
-    a.noise_2_to_20km_m = 5.0;
-    a.noise_above_20km_m = 10.0;
     let mut add = |label: &str, f: &dyn Fn(&mut Scenario)| {
         let mut s = nominal.clone();
         f(&mut s);
@@ -344,14 +345,24 @@ fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
     };
     match study {
         Study::InertialNav => {
-            rel(&mut out, "PDI", Event::Pdi);
-            rel(&mut out, "3 km", Event::FinalDescent3Km);
-            if let Some(lf) = l.event(Event::Touchdown).and_then(|r| r.landing_frame.as_ref()) {
-                let c = &lf.relative_nav_error;
-                for i in 0..3 {
-                    out.push((format!("touchdown nav error {} [m]", ax[i]), s3(c[i][i])));
+            // Table 7.3's layout: the relative navigation error's position and velocity (DR, CT,
+            // ALT, magnitude) before PDI, at the start of final descent (3 km) and at touchdown
+            // (in the landing frame there, whose downrange is defined where the LVLH's is not).
+            let mut put = |label: &str, pos: &crate::engine::Cov3, vel: &crate::engine::Cov3| {
+                for (q, c, unit) in [("position", pos, "m"), ("velocity", vel, "m/s")] {
+                    for (i, a) in ["DR", "CT", "ALT"].iter().enumerate() {
+                        out.push((format!("{label} {q} {a} [{unit}]"), s3(c[i][i])));
+                    }
+                    out.push((format!("{label} {q} |{}| [{unit}]", &q[..1]), s3(c[0][0] + c[1][1] + c[2][2])));
                 }
-                out.push(("touchdown nav error |r| [m]".into(), s3(c[0][0] + c[1][1] + c[2][2])));
+            };
+            for (label, e) in [("pre-PDI", Event::Pdi), ("3 km", Event::FinalDescent3Km)] {
+                if let Some(r) = l.event(e) {
+                    put(label, &r.p_true_rel, &r.p_true_vel);
+                }
+            }
+            if let Some(lf) = l.event(Event::Touchdown).and_then(|r| r.landing_frame.as_ref()) {
+                put("touchdown", &lf.relative_nav_error, &lf.velocity_nav_error);
             }
         }
         _ => {
@@ -491,8 +502,29 @@ pub fn run_study_with(
     }
     flat.sort_by_key(|(i, _)| *i);
     let results: Vec<Result<CaseResult>> = flat.into_iter().map(|(_, c)| Ok(c)).collect();
-    let cases = results.into_iter().collect::<Result<Vec<_>>>()?;
+    let mut cases = results.into_iter().collect::<Result<Vec<_>>>()?;
+    if study == Study::InertialNav {
+        percent_changes(&mut cases);
+    }
     Ok(StudyResult { study: study.name().to_owned(), cases })
+}
+
+/// Table 7.3's comparison: each value of each case also as its change from the first case's (the
+/// nominal), `100 (v / v_nominal − 1)` \[%\], appended after the values as "`name` change [%]".
+fn percent_changes(cases: &mut [CaseResult]) {
+    let Some(nominal) = cases.first().map(|c| c.values.clone()) else { return };
+    for c in cases.iter_mut() {
+        let changes: Vec<(String, f64)> = c
+            .values
+            .iter()
+            .zip(&nominal)
+            .map(|((name, v), (_, v0))| {
+                let base = name.rsplit_once(" [").map_or(name.as_str(), |(b, _)| b);
+                (format!("{base} change [%]"), 100.0 * (v / v0 - 1.0))
+            })
+            .collect();
+        c.values.extend(changes);
+    }
 }
 
 /// Number of cases of `study`.

@@ -6,7 +6,8 @@ use std::fmt;
 use std::path::Path;
 
 /// Embedded presets: (name, TOML text).
-pub const PRESETS: &[(&str, &str)] = &[("baseline", include_str!("../presets/baseline.toml"))];
+pub const PRESETS: &[(&str, &str)] =
+    &[("baseline", include_str!("../presets/baseline.toml")), ("chapter7", include_str!("../presets/chapter7.toml"))];
 
 /// Why a scenario could not be loaded.
 #[derive(Debug)]
@@ -108,6 +109,14 @@ pub fn load_preset(name: &str) -> Result<Scenario, LoadError> {
         ),
     })?;
     parse(&format!("preset:{name}"), text)
+}
+
+/// The scenario file `path`, or the embedded preset of that name where no such file exists.
+pub fn load_file_or_preset(path: &std::path::Path) -> Result<Scenario, LoadError> {
+    match path.to_str() {
+        Some(name) if !path.exists() && preset_text(name).is_some() => load_preset(name),
+        _ => load_file(path),
+    }
 }
 
 /// The embedded baseline.

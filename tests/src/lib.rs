@@ -10,6 +10,15 @@ pub fn baseline() -> Scenario {
     sim::scenario::baseline()
 }
 
+/// The embedded preset `name` (in a process with the strict invariants on).
+pub fn preset(name: &str) -> Scenario {
+    strict();
+    match sim::scenario::load_preset(name) {
+        Ok(s) => s,
+        Err(e) => panic!("embedded preset {name} is invalid: {e}"),
+    }
+}
+
 /// A violated navigation invariant panics in this process instead of being counted
 /// (`fsw::nav::set_strict_invariants`): the tests stop at a defect where it happens.
 pub fn strict() {

@@ -1060,7 +1060,7 @@ fn error_level_study(study: covariance::trade::Study) -> &'static ErrorLevelStud
         other => panic!("{other:?} is not an error-level study"),
     };
     cell.get_or_init(|| {
-        let base = tests::baseline();
+        let base = tests::preset(study.preset());
         let opts = Options::default();
         let t_pdi = covariance::reference_pdi_time(&base).expect("reference PDI");
         let all = cases(study, &base, t_pdi).unwrap();

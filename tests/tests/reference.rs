@@ -275,3 +275,73 @@ fn baseline_targets_are_what_the_design_computes() {
     d.apply(&mut again);
     assert_eq!(again, s, "baseline.toml is stale: run `lander scenario design` and update it");
 }
+
+/// The chapter 7 preset's site and targets are what `lander scenario design --pdi-altitude-km
+/// 17.5` computes on it (as the baseline's are with section 8.1's 22.65 km).
+#[test]
+fn chapter7_targets_are_what_the_design_computes() {
+    let s = tests::preset("chapter7");
+    let spec = analysis::design::ProfileSpec { pdi_altitude_m: 17_500.0, ..analysis::design::SECTION_8_1 };
+    let d = analysis::design::design(&s, &spec).unwrap();
+    let mut again = s.clone();
+    d.apply(&mut again);
+    assert_eq!(again, s, "chapter7.toml is stale: run `lander scenario design --pdi-altitude-km 17.5` on it");
+}
+
+/// Chapter 7's reference (Table 7.3: "Pre-PDI (17.5 km)"): PDI 500 km from the site (±500 m) at
+/// 17.5 km (±100 m: the design puts the orbit's 17.5 km point there, and the range trigger fires
+/// on the first frame inside 500 km, 34 m of flight); below the altimeter's 20 km turn-on, so the
+/// altimeter aids the coast before PDI; it lands on the site (within 1 m) after the same phase
+/// sequence as the baseline; and its TRN never samples.
+#[test]
+fn chapter7_reference_has_pdi_at_17_5_km_and_lands() {
+    let s = tests::preset("chapter7");
+    let traj = fly_reference(&s).unwrap();
+    let sum = summarize(&s, &traj);
+    let pdi = event(&sum, "PDI");
+    assert!((pdi.altitude_m - 17_500.0).abs() < 100.0, "PDI at {} m", pdi.altitude_m);
+    assert!((pdi.range_to_site_m - 500e3).abs() < 500.0, "PDI at {} m range", pdi.range_to_site_m);
+    assert!(pdi.altitude_m < s.sensors.altimeter.max_altitude_m);
+    assert!(sum.landed, "chapter 7's reference lands");
+    assert!(sum.touchdown_miss_m < 1.0, "touchdown {} m from the site", sum.touchdown_miss_m);
+    let spec = interfaces::errspec::ErrorSpec::from_scenario(&s);
+    assert!(traj.samples.iter().all(|x| !spec.trn_window.contains(x.x.r_mci.norm() - interfaces::constants::R_MOON_M)));
+}
+
+/// The chapter 7 preset is Tables 7.1-7.2's nominal, field by field where the tables give one.
+#[test]
+fn chapter7_preset_is_tables_7_1_and_7_2() {
+    let s = tests::preset("chapter7");
+    let (e, sn) = (&s.environment, &s.sensors);
+    assert_eq!((e.gravity_disturbance.sigma_mgal, e.gravity_disturbance.correlation_distance_km), (20.0, 400.0));
+    assert_eq!(e.random_accel.gravitational_mm_s_rtsec.hypot(e.random_accel.translational_actuator_mm_s_rtsec), 0.4);
+    let ic = &s.initial_conditions;
+    assert_eq!(
+        (ic.attitude_arcsec, ic.angular_rate_arcsec_s, ic.site_horizontal_m, ic.site_vertical_m),
+        (50.0, 5.0, 33.3, 3.33)
+    );
+    let d = &ic.dsn;
+    assert_eq!([d.downrange_m, d.crossrange_m, d.altitude_m], [1500.0, 200.0, 50.0]);
+    assert_eq!([d.downrange_rate_m_s, d.crossrange_rate_m_s, d.altitude_rate_m_s], [0.04, 0.2, 1.5]);
+    assert_eq!((sn.star_tracker.noise_arcsec, sn.star_tracker.alignment_arcsec.sigma), (50.0, 20.0));
+    let g = &sn.gyro;
+    assert_eq!(
+        [g.scale_ppm.sigma, g.alignment_arcsec.sigma, g.bias_arcsec_s.sigma, g.angle_random_walk_deg_rtsec],
+        [1.6, 20.0, 0.02, 0.00005]
+    );
+    let a = &sn.accelerometer;
+    assert_eq!([a.scale_ppm.sigma, a.alignment_arcsec.sigma, a.bias_ug.sigma], [66.0, 20.0, 30.0]);
+    assert_eq!([a.scale_ppm.tau_s, a.alignment_arcsec.tau_s, a.bias_ug.tau_s], [1e4; 3]);
+    assert_eq!(a.velocity_random_walk_mm_s_rtsec, 0.05);
+    let v = &sn.velocimeter;
+    assert_eq!(
+        [v.scale_pct.sigma, v.alignment_arcsec.sigma, v.bias_mm_s.sigma, v.noise_mm_s],
+        [0.1, 50.0, 100.0, 500.0]
+    );
+    assert_eq!([v.scale_pct.tau_s, v.bias_mm_s.tau_s], [100.0, 100.0]);
+    let h = &sn.altimeter;
+    assert_eq!((h.min_altitude_m, h.max_altitude_m), (10.0, 20e3));
+    assert_eq!([h.scale_pct.sigma, h.scale_pct.tau_s, h.bias_m.sigma, h.bias_m.tau_s], [0.1, 100.0, 0.5, 100.0]);
+    assert_eq!([h.noise_below_2km_m, h.noise_2_to_20km_m, h.noise_above_20km_m], [1.0, 5.0, 10.0]);
+    assert_eq!((h.terrain_bias.sigma_m, h.terrain_bias.correlation_distance_km), (33.3, 10.0));
+}

@@ -12,7 +12,7 @@ pub struct ChildArgs {
     /// iceoryx2 domain of the run.
     #[arg(long)]
     pub domain: String,
-    /// Scenario TOML file (default: the embedded baseline).
+    /// Scenario TOML file or embedded preset name (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
 }
@@ -28,10 +28,10 @@ pub struct RunId {
     pub run: u64,
 }
 
-/// The scenario from a file or the embedded baseline.
+/// The scenario from a file (or an embedded preset's name) or the embedded baseline.
 pub fn load_scenario(path: Option<&Path>) -> Result<Scenario> {
     Ok(match path {
-        Some(p) => sim::scenario::load_file(p)?,
+        Some(p) => sim::scenario::load_file_or_preset(p)?,
         None => sim::scenario::load_preset("baseline")?,
     })
 }

@@ -42,7 +42,7 @@ pub const VIOLATIONS_PRINTED_MAX: u64 = 20;
 /// Arguments of `lander sil`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct SilArgs {
-    /// Scenario TOML file (default: the embedded baseline).
+    /// Scenario TOML file or embedded preset name (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     #[command(flatten)]

@@ -54,7 +54,7 @@ pub enum Cmd {
 
 #[derive(Args, Debug)]
 pub struct ReferenceArgs {
-    /// Scenario TOML file (default: the embedded baseline).
+    /// Scenario TOML file or embedded preset name (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Print a machine-readable summary instead of the table.
@@ -70,7 +70,7 @@ pub struct ReferenceArgs {
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
-    /// Scenario TOML file (default: the embedded baseline).
+    /// Scenario TOML file or embedded preset name (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Campaign seed.
@@ -86,7 +86,7 @@ pub struct RunArgs {
 
 #[derive(Args, Debug)]
 pub struct LincovArgs {
-    /// Scenario TOML file (default: the embedded baseline).
+    /// Scenario TOML file or embedded preset name (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Print the whole analysis as JSON.
@@ -106,7 +106,7 @@ pub struct LincovArgs {
 
 #[derive(Args, Debug)]
 pub struct BudgetArgs {
-    /// Scenario TOML file (default: the embedded baseline).
+    /// Scenario TOML file or embedded preset name (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Print the budget as JSON.
@@ -116,10 +116,11 @@ pub struct BudgetArgs {
 
 #[derive(Args, Debug)]
 pub struct TradeArgs {
-    /// multi-parameter, thrust-accel, trn-altitude or inertial-nav.
+    /// multi-parameter, thrust-accel, trn-altitude, inertial-nav or map-correlation.
     #[arg(long)]
     pub study: String,
-    /// Scenario TOML file the variations start from (default: the embedded baseline).
+    /// Scenario TOML file or preset name the variations start from (default: the study's preset:
+    /// chapter7 for inertial-nav, baseline for the others).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Print the results as JSON.
@@ -141,7 +142,7 @@ pub struct McArgs {
     /// Campaign seed.
     #[arg(long, required_unless_present = "merge")]
     pub seed: Option<u64>,
-    /// Scenario TOML file (default: the embedded baseline).
+    /// Scenario TOML file or embedded preset name (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Worker threads (default: all cores).
@@ -207,7 +208,7 @@ pub struct ReplayArgs {
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// Scenario TOML file (default: the embedded baseline).
+    /// Scenario TOML file or embedded preset name (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Timed full runs.
@@ -232,7 +233,7 @@ pub struct BenchArgs {
 
 #[derive(Args, Debug)]
 pub struct FaultsArgs {
-    /// Scenario TOML file (default: the embedded baseline).
+    /// Scenario TOML file or embedded preset name (default: the embedded baseline).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Runs.
@@ -283,8 +284,12 @@ pub enum ScenarioCmd {
     /// Recompute the site, coast attitude and guidance targets that reproduce the section 8.1
     /// profile, and print them as TOML to paste into the scenario.
     Design {
-        /// Scenario TOML file (default: the embedded baseline).
+        /// Scenario TOML file or preset name (default: the embedded baseline).
         #[arg(long)]
         scenario: Option<PathBuf>,
+        /// Altitude at PDI, reached before perilune \[km\] (default: section 8.1's 22.65 km;
+        /// chapter 7's trajectory: 17.5 km).
+        #[arg(long)]
+        pdi_altitude_km: Option<f64>,
     },
 }

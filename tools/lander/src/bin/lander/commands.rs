@@ -18,9 +18,15 @@ pub fn out(text: &str) -> Result<()> {
 
 /// The scenario of `path`, or the embedded baseline.
 pub fn load(path: &Option<PathBuf>) -> Result<Scenario> {
+    load_or(path, "baseline")
+}
+
+/// The scenario `path` names (a file, or an embedded preset's name where no such file exists),
+/// else the preset `default`.
+pub fn load_or(path: &Option<PathBuf>, default: &str) -> Result<Scenario> {
     Ok(match path {
-        Some(p) => sim::scenario::load_file(p)?,
-        None => sim::scenario::load_preset("baseline")?,
+        Some(p) => sim::scenario::load_file_or_preset(p)?,
+        None => sim::scenario::load_preset(default)?,
     })
 }
 
@@ -122,8 +128,8 @@ pub fn budget(a: BudgetArgs) -> Result<()> {
 
 /// `lander trade`.
 pub fn trade(a: TradeArgs) -> Result<()> {
-    let s = load(&a.scenario)?;
     let st = covariance::trade::Study::from_name(&a.study)?;
+    let s = load_or(&a.scenario, st.preset())?;
     let n = covariance::trade::case_count(st, &s)?;
     let bar = indicatif::ProgressBar::new(n as u64);
     bar.set_style(
@@ -257,9 +263,16 @@ pub fn scenario(a: ScenarioArgs) -> Result<()> {
             let s = sim::scenario::load_file(&file)?;
             out(&format!("{}: ok (scenario `{}`)\n", file.display(), s.name))?;
         }
-        ScenarioCmd::Design { scenario } => {
+        ScenarioCmd::Design { scenario, pdi_altitude_km } => {
             let s = load(&scenario)?;
-            let d = analysis::design::design(&s, &analysis::design::SECTION_8_1)?;
+            let mut spec = analysis::design::SECTION_8_1;
+            if let Some(h) = pdi_altitude_km {
+                if !(h.is_finite() && h > 0.0) {
+                    anyhow::bail!("--pdi-altitude-km must be a finite altitude > 0 km, not {h}");
+                }
+                spec.pdi_altitude_m = h * 1e3;
+            }
+            let d = analysis::design::design(&s, &spec)?;
             out(&report::text::design_toml(&d))?;
         }
     }
