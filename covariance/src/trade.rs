@@ -353,7 +353,7 @@ fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
                     for (i, a) in ["DR", "CT", "ALT"].iter().enumerate() {
                         out.push((format!("{label} {q} {a} [{unit}]"), s3(c[i][i])));
                     }
-                    out.push((format!("{label} {q} |{}| [{unit}]", &q[..1]), s3(c[0][0] + c[1][1] + c[2][2])));
+                    out.push((format!("{label} {q} magnitude [{unit}]"), s3(c[0][0] + c[1][1] + c[2][2])));
                 }
             };
             for (label, e) in [("pre-PDI", Event::Pdi), ("3 km", Event::FinalDescent3Km)] {

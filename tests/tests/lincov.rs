@@ -169,7 +169,7 @@ fn baseline_budget() -> &'static covariance::budget::Budget {
 fn budget_groups_add_up_to_the_full_run() {
     let b = baseline_budget();
     eprintln!("RSS of the groups vs the full run: {:.3e}", b.rss_mismatch);
-    assert_eq!(b.groups.len(), 9);
+    assert_eq!(b.groups.len(), 10);
     assert!(b.rss_mismatch < 1e-6, "RSS of the groups differs from the full run by {:.3e}", b.rss_mismatch);
 }
 
@@ -182,14 +182,19 @@ fn every_budget_group_contributes() {
     }
 }
 
-/// The touchdown footprint is the TRN's: its map error and noise set the last position fix.
+/// The touchdown footprint is the TRN fixes': the map error they see (distance-correlated, the
+/// larger part) and the lidar's own errors set the last position fix, together over 98 % of its
+/// variance; the map error alone over 80 %, so a faster TRN cycle (more, less correlated fixes)
+/// is what shrinks it.
 #[test]
 fn trn_sets_the_touchdown_footprint() {
     let b = baseline_budget();
     let i = b.quantities.iter().position(|q| q.starts_with("touchdown position downrange")).unwrap();
-    let trn = b.groups.iter().find(|g| g.group == "trn").unwrap().sigma3[i];
-    eprintln!("TRN share of the touchdown footprint {:.3}", trn / b.all.sigma3[i]);
-    assert!(trn / b.all.sigma3[i] > 0.9, "TRN share of the touchdown footprint {:.2}", trn / b.all.sigma3[i]);
+    let share = |g: &str| b.groups.iter().find(|x| x.group == g).unwrap().sigma3[i].powi(2) / b.all.sigma3[i].powi(2);
+    let (trn, map) = (share("trn"), share("map"));
+    eprintln!("variance shares of the touchdown footprint: map {map:.3}, TRN lidar {trn:.3}");
+    assert!(trn + map > 0.98, "TRN and map share of the touchdown footprint's variance {:.3}", trn + map);
+    assert!(map > 0.8, "map share of the touchdown footprint's variance {map:.3}");
 }
 
 /// Largest difference of the variances (diagonals of every block: `Record::blocks`) of two runs' records,

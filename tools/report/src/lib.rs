@@ -6,7 +6,10 @@
 //!   TOML, a run's summary.
 //! * [`lincov`]: LinCov's event table and time-history CSV.
 //! * [`plots`]: the SVG figures.
+//! * [`thesis`]: every table and figure of the thesis' chapters 7-8 the project computes, into one
+//!   directory (`lander thesis`).
 
 pub mod lincov;
 pub mod plots;
 pub mod text;
+pub mod thesis;

@@ -45,11 +45,25 @@ pub enum Cmd {
     Bench(BenchArgs),
     /// Scenario presets and design.
     Scenario(ScenarioArgs),
+    /// Every table and figure of the thesis' chapters 7 and 8 the project computes (Tables 7.3,
+    /// 8.6, 8.7; Figs. 7.1, 8.3-8.8) into one directory: Markdown tables laid out like the
+    /// thesis', SVG figures, the JSON behind each and an index naming what produced each.
+    Thesis(ThesisArgs),
     /// Fault campaign: N runs, each with a seeded random schedule of faults (dropouts, non-finite,
     /// malformed, 10σ and 1000σ outliers, stale, duplicate, reordered and future-dated frames,
     /// process kills), and a table per fault kind. Exit 1 if any run panicked, hung, went
     /// non-finite, left an unreadable recording or had a kill go undetected.
     Faults(FaultsArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ThesisArgs {
+    /// Output directory (created if need be).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 #[derive(Args, Debug)]

@@ -2,7 +2,7 @@
 
 use crate::cli::{
     BenchArgs, BudgetArgs, LincovArgs, ReferenceArgs, ReplayArgs, ReportArgs, RunArgs, ScenarioArgs, ScenarioCmd,
-    TradeArgs,
+    ThesisArgs, TradeArgs,
 };
 use anyhow::{Context, Result, bail};
 use interfaces::scenario::Scenario;
@@ -239,6 +239,18 @@ pub fn bench(a: BenchArgs) -> Result<()> {
         if a.json { serde_json::to_string_pretty(&b)? + "\n" } else { analysis::bench::bench_text(&b) }
     };
     out(&text)?;
+    Ok(())
+}
+
+/// `lander thesis`.
+pub fn thesis(a: ThesisArgs) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(a.threads.unwrap_or(0)).build()?;
+    let arts = pool.install(|| {
+        report::thesis::write(&a.out, &|step| eprintln!("[{:5.1} s] {step}", t0.elapsed().as_secs_f64()))
+    })?;
+    eprintln!("{} files in {} in {:.1} s", arts.len() + 1, a.out.display(), t0.elapsed().as_secs_f64());
+    out(&report::thesis::index(&arts))?;
     Ok(())
 }
 

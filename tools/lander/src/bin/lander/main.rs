@@ -38,5 +38,6 @@ fn run() -> anyhow::Result<()> {
         Cmd::Bench(a) => commands::bench(a),
         Cmd::Faults(a) => faults::faults(a),
         Cmd::Scenario(a) => commands::scenario(a),
+        Cmd::Thesis(a) => commands::thesis(a),
     }
 }
