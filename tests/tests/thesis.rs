@@ -55,6 +55,13 @@ fn every_listed_artefact_exists_and_the_index_names_it() {
         assert!(index.contains(&a.file) && index.contains(&a.produced_by), "the index lacks {}", a.file);
         if a.file.ends_with(".svg") {
             assert!(std::fs::read_to_string(&p).unwrap().contains("<svg"), "{} is not SVG", a.file);
+            // Every figure also as PNG.
+            let png = a.file.replace(".svg", ".png");
+            assert!(w.artefacts.iter().any(|b| b.file == png), "{} has no PNG", a.file);
+        }
+        if a.file.ends_with(".png") {
+            let bytes = std::fs::read(&p).unwrap();
+            assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000, "{} is not a PNG figure", a.file);
         }
     }
     for item in [

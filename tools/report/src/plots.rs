@@ -37,7 +37,24 @@ fn bounds<'a>(series: impl IntoIterator<Item = &'a Series>, keep: impl Fn(f64) -
     (x0, x1, y0, y1)
 }
 
-/// A line chart of `series` with vertical `marks`, as SVG; an error names the file.
+/// The embedded font every figure's text is laid out with (and, in PNG, drawn with): DejaVu Sans,
+/// registered once as "sans-serif", so that a figure looks the same on every machine.
+fn fonts() -> Result<()> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular()).is_ok()
+    });
+    anyhow::ensure!(ok, "the embedded DejaVu Sans font did not load");
+    Ok(())
+}
+
+/// Whether `path` names a PNG file (else the figure is SVG).
+fn is_png(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"))
+}
+
+/// A line chart of `series` with vertical `marks`, as SVG, or PNG if `path` ends in `.png`; an
+/// error names the file.
 pub fn line_plot(
     path: &Path,
     title: &str,
@@ -46,18 +63,27 @@ pub fn line_plot(
     series: &[Series],
     marks: &[(f64, &str)],
 ) -> Result<()> {
-    draw_line_plot(path, title, x_label, y_label, series, marks).with_context(|| format!("drawing {}", path.display()))
+    fonts()?;
+    let size = (900, 540);
+    let drawn = if is_png(path) {
+        draw_line_plot(BitMapBackend::new(path, size).into_drawing_area(), title, x_label, y_label, series, marks)
+    } else {
+        draw_line_plot(SVGBackend::new(path, size).into_drawing_area(), title, x_label, y_label, series, marks)
+    };
+    drawn.with_context(|| format!("drawing {}", path.display()))
 }
 
-fn draw_line_plot(
-    path: &Path,
+fn draw_line_plot<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
     x_label: &str,
     y_label: &str,
     series: &[Series],
     marks: &[(f64, &str)],
-) -> Result<()> {
-    let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
     root.fill(&WHITE)?;
     let (x0, x1, y0, y1) = bounds(series, |_| true);
     let pad = (y1 - y0).abs().max(1e-9) * 0.05;
@@ -226,15 +252,31 @@ fn legend_corner(curves: &[Curve], (x0, x1): (f64, f64), (l0, l1): (f64, f64)) -
 }
 
 /// A figure of side-by-side panels with logarithmic y axes (dispersions and errors span
-/// kilometres to centimetres) and the phase changes marked, as SVG; an error names the file.
+/// kilometres to centimetres) and the phase changes marked, as SVG, or PNG if `path` ends in
+/// `.png`; an error names the file.
 fn log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &[(f64, &str)]) -> Result<()> {
-    draw_log_panels(path, title, x_label, panels, marks).with_context(|| format!("drawing {}", path.display()))
+    fonts()?;
+    let n = panels.len().max(1);
+    let size = (160 + 740 * u32::try_from(n).unwrap_or(1), 560);
+    let drawn = if is_png(path) {
+        draw_log_panels(BitMapBackend::new(path, size).into_drawing_area(), title, x_label, panels, marks)
+    } else {
+        draw_log_panels(SVGBackend::new(path, size).into_drawing_area(), title, x_label, panels, marks)
+    };
+    drawn.with_context(|| format!("drawing {}", path.display()))
 }
 
-fn draw_log_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &[(f64, &str)]) -> Result<()> {
+fn draw_log_panels<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    x_label: &str,
+    panels: &[Panel],
+    marks: &[(f64, &str)],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
     let n = panels.len().max(1);
-    let width = 160 + 740 * u32::try_from(n).unwrap_or(1);
-    let root = SVGBackend::new(path, (width, 560)).into_drawing_area();
     root.fill(&WHITE)?;
     let root = root.titled(title, ("sans-serif", 20))?;
     for (area, panel) in root.split_evenly((1, n)).iter().zip(panels) {
@@ -351,16 +393,26 @@ pub fn lincov_plots(
     untriggered: Option<&covariance::LinCov>,
     dir: &Path,
 ) -> Result<Vec<PathBuf>> {
+    lincov_plots_as(l, untriggered, dir, "svg")
+}
+
+/// [`lincov_plots`] as files of extension `ext` (`svg` or `png`).
+pub fn lincov_plots_as(
+    l: &covariance::LinCov,
+    untriggered: Option<&covariance::LinCov>,
+    dir: &Path,
+    ext: &str,
+) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let recs = window(l);
     let ur = untriggered.map(window);
     let unt = untriggered.zip(ur.as_deref());
     let marks = phase_marks(&recs, l.t_pdi_s);
-    let mut out = magnitude_plots(l, &recs, &marks, dir)?;
-    out.extend(lvlh_plots(l, &recs, unt, &marks, dir)?);
-    out.push(delta_v_plot(l, &recs, unt, &marks, dir)?);
+    let mut out = magnitude_plots(l, &recs, &marks, dir, ext)?;
+    out.extend(lvlh_plots(l, &recs, unt, &marks, dir, ext)?);
+    out.push(delta_v_plot(l, &recs, unt, &marks, dir, ext)?);
     if let Some((u, ur)) = unt {
-        out.push(trigger_plot(l, &recs, u, ur, &marks, dir)?);
+        out.push(trigger_plot(l, &recs, u, ur, &marks, dir, ext)?);
     }
     Ok(out)
 }
@@ -372,6 +424,7 @@ fn magnitude_plots(
     recs: &[covariance::Record],
     marks: &[(f64, &str)],
     dir: &Path,
+    ext: &str,
 ) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     type Pick = fn(&covariance::Record) -> [&Cov3; 3];
@@ -406,7 +459,7 @@ fn magnitude_plots(
                 Curve::dashed("navigation error (filter)", series_of(l, recs, &|r| mag(pick(r)[2]) * k), GREEN),
             ]
         };
-        let p = dir.join(file);
+        let p = dir.join(file.replace(".svg", &format!(".{ext}")));
         log_panels(
             &p,
             title,
@@ -431,6 +484,7 @@ fn lvlh_plots(
     unt: Option<(&covariance::LinCov, &[covariance::Record])>,
     marks: &[(f64, &str)],
     dir: &Path,
+    ext: &str,
 ) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     let colors = [RED, BLUE, GREEN];
@@ -473,7 +527,7 @@ fn lvlh_plots(
             }
             panels.push(Panel { caption, y_label: unit, curves });
         }
-        let p = dir.join(file);
+        let p = dir.join(file.replace(".svg", &format!(".{ext}")));
         log_panels(&p, title, PDI_TIME_LABEL, &panels, marks)?;
         out.push(p);
     }
@@ -488,8 +542,9 @@ fn delta_v_plot(
     unt: Option<(&covariance::LinCov, &[covariance::Record])>,
     marks: &[(f64, &str)],
     dir: &Path,
+    ext: &str,
 ) -> Result<PathBuf> {
-    let p = dir.join("lincov_delta_v.svg");
+    let p = dir.join(format!("lincov_delta_v.{ext}"));
     let dv = |r: &covariance::Record| 3.0 * r.dv_true_var_fixed_time.max(0.0).sqrt();
     let mut curves = vec![
         Curve::solid("ΔV dispersion (trigger)", series_of(l, recs, &dv), RED),
@@ -511,8 +566,9 @@ fn trigger_plot(
     ur: &[covariance::Record],
     marks: &[(f64, &str)],
     dir: &Path,
+    ext: &str,
 ) -> Result<PathBuf> {
-    let p = dir.join("lincov_trigger.svg");
+    let p = dir.join(format!("lincov_trigger.{ext}"));
     let curves = vec![
         Curve::solid("range trigger (shaped)", series_of(l, recs, &|r| mag(&r.d_true_rel)), RED),
         Curve::dashed("time trigger", series_of(u, ur, &|r| mag(&r.d_true_rel)), BLUE),

@@ -1,7 +1,7 @@
 //! `lander thesis`: every table and figure of the thesis' chapters 7 and 8 that the project
 //! computes, into one directory a reviewer holds next to the thesis ("Linear Covariance Analysis
-//! for Lunar Powered Descent", 2010): Markdown tables laid out like the thesis', SVG figures, the
-//! JSON behind each, and an index (`README.md`) naming for each the thesis item, the scenario and
+//! for Lunar Powered Descent", 2010): Markdown tables laid out like the thesis', SVG and PNG figures,
+//! the JSON behind each, and an index (`README.md`) naming for each the thesis item, the scenario and
 //! the options that produced it.
 //!
 //! * Table 7.3 (section 7.1): the inertial-navigation study on the `chapter7` preset;
@@ -17,7 +17,7 @@
 //! * Fig. 8.8 (section 8.4): the ΔV dispersion against the main engine's error level (Table 8.4
 //!   as corrected).
 
-use crate::plots::{Series, lincov_plots, line_plot};
+use crate::plots::{Series, lincov_plots_as, line_plot};
 use anyhow::{Context, Result};
 use covariance::trade::{StudyResult, run_study};
 use covariance::{LinCov, Options, run};
@@ -204,18 +204,21 @@ fn fig_7_1(dir: &Path, chapter7: &Scenario, opts: &Options) -> Result<Vec<Artefa
         });
         series.push(Series { name, points, color: PALETTE[k] });
     }
-    line_plot(
-        &dir.join("fig-7.1.svg"),
-        "Fig. 7.1: inertial-only navigation, position error relative to the site (3σ magnitude)",
-        "time from PDI [s]",
-        "3σ [m]",
-        &series,
-        &[(0.0, "PDI")],
-    )?;
+    for ext in ["svg", "png"] {
+        line_plot(
+            &dir.join(format!("fig-7.1.{ext}")),
+            "Fig. 7.1: inertial-only navigation, position error relative to the site (3σ magnitude)",
+            "time from PDI [s]",
+            "3σ [m]",
+            &series,
+            &[(0.0, "PDI")],
+        )?;
+    }
     write_json(dir, "fig-7.1.json", &json)?;
     let by = "lander lincov --scenario chapter7, TRN off, altimeter max_altitude_m 30/25/20/15 km".to_owned();
     Ok(vec![
         Artefact { file: "fig-7.1.svg".into(), thesis: "Fig. 7.1".into(), produced_by: by.clone() },
+        Artefact { file: "fig-7.1.png".into(), thesis: "Fig. 7.1 (PNG)".into(), produced_by: by.clone() },
         Artefact { file: "fig-7.1.json".into(), thesis: "Fig. 7.1 (data)".into(), produced_by: by },
     ])
 }
@@ -274,7 +277,8 @@ fn figs_8_3_to_8_5(dir: &Path, baseline: &Scenario) -> Result<Vec<Artefact>> {
     st.pdi.trigger = PdiTrigger::Time;
     st.pdi.time_s = l.t_pdi_s - 1e-3;
     let u = run(&st, &opts)?;
-    let files = lincov_plots(&l, Some(&u), dir)?;
+    let mut files = lincov_plots_as(&l, Some(&u), dir, "svg")?;
+    files.extend(lincov_plots_as(&l, Some(&u), dir, "png")?);
     // Compact (every record of both runs: the whole-flight panels plot them all).
     let series = serde_json::to_string(&[("triggered", figure_series(&l)), ("untriggered", figure_series(&u))])?;
     write_file(dir, "figs-8.3-8.5.json", &(series + "\n"))?;
@@ -283,13 +287,15 @@ fn figs_8_3_to_8_5(dir: &Path, baseline: &Scenario) -> Result<Vec<Artefact>> {
         .iter()
         .filter_map(|p| p.file_name().and_then(|f| f.to_str()).map(str::to_owned))
         .map(|f| {
-            let thesis = match f.as_str() {
-                "lincov_position.svg" | "lincov_velocity.svg" | "lincov_attitude.svg" => "Fig. 8.3",
-                "lincov_dispersion_lvlh.svg" | "lincov_nav_error_lvlh.svg" => "Fig. 8.4",
-                "lincov_delta_v.svg" => "Fig. 8.5",
+            let (stem, ext) = f.rsplit_once('.').unwrap_or((f.as_str(), ""));
+            let thesis = match stem {
+                "lincov_position" | "lincov_velocity" | "lincov_attitude" => "Fig. 8.3",
+                "lincov_dispersion_lvlh" | "lincov_nav_error_lvlh" => "Fig. 8.4",
+                "lincov_delta_v" => "Fig. 8.5",
                 _ => "section 8.2 (the trigger's effect)",
             };
-            Artefact { file: f, thesis: thesis.into(), produced_by: by.into() }
+            let thesis = if ext == "png" { format!("{thesis} (PNG)") } else { thesis.to_owned() };
+            Artefact { file: f.clone(), thesis, produced_by: by.into() }
         })
         .collect();
     out.push(Artefact {
@@ -357,8 +363,8 @@ fn figure_series(l: &LinCov) -> Vec<FigureRecord> {
         .collect()
 }
 
-/// A figure of study values against one parameter: one curve per (value, trigger), x the
-/// parameter parsed as a number.
+/// A figure of study values against one parameter, `file` (no extension) as SVG and PNG: one curve
+/// per (value, trigger).
 fn study_plot(
     dir: &Path,
     file: &str,
@@ -372,7 +378,8 @@ fn study_plot(
         .enumerate()
         .map(|(k, (name, pts))| Series { name, points: pts.clone(), color: PALETTE[k % PALETTE.len()] })
         .collect();
-    line_plot(&dir.join(file), title, x_label, y_label, &series, &[])
+    line_plot(&dir.join(format!("{file}.svg")), title, x_label, y_label, &series, &[])?;
+    line_plot(&dir.join(format!("{file}.png")), title, x_label, y_label, &series, &[])
 }
 
 /// (x, value) of the cases of `r` with `filter`, x read from parameter `x_param`.
@@ -413,13 +420,21 @@ fn figs_8_6_8_7(dir: &Path, r: &StudyResult) -> Result<Vec<Artefact>> {
             ("crossrange, trigger", points(r, &t, x_param, "touchdown position CR [m]")),
             ("crossrange, no trigger", points(r, &n, x_param, "touchdown position CR [m]")),
         ];
-        let f_dv = format!("fig-{fig}-delta-v.svg");
-        let f_td = format!("fig-{fig}-touchdown.svg");
+        let f_dv = format!("fig-{fig}-delta-v");
+        let f_td = format!("fig-{fig}-touchdown");
         study_plot(dir, &f_dv, &format!("Fig. {fig}: ΔV dispersion (3σ)"), x_label, "3σ [m/s]", &dv)?;
         study_plot(dir, &f_td, &format!("Fig. {fig}: touchdown position dispersion (3σ)"), x_label, "3σ [m]", &td)?;
         let by = format!("lander trade --study trn-altitude (cases with {fixed_param} = {fixed})");
-        out.push(Artefact { file: f_dv, thesis: format!("Fig. {fig} (ΔV)"), produced_by: by.clone() });
-        out.push(Artefact { file: f_td, thesis: format!("Fig. {fig} (touchdown)"), produced_by: by });
+        for ext in ["svg", "png"] {
+            let png = if ext == "png" { " (PNG)" } else { "" };
+            for (f, what) in [(&f_dv, "ΔV"), (&f_td, "touchdown")] {
+                out.push(Artefact {
+                    file: format!("{f}.{ext}"),
+                    thesis: format!("Fig. {fig} ({what}){png}"),
+                    produced_by: by.clone(),
+                });
+            }
+        }
     }
     write_json(dir, "figs-8.6-8.7.json", r)?;
     out.push(Artefact {
@@ -451,7 +466,7 @@ fn fig_8_8(dir: &Path, r: &StudyResult) -> Result<Vec<Artefact>> {
     ];
     study_plot(
         dir,
-        "fig-8.8.svg",
+        "fig-8.8",
         "Fig. 8.8: ΔV dispersion against the thrust-acceleration uncertainty (3σ)",
         "3σ level of Table 8.4 (scale, alignment [rad], bias and noise [m/s²])",
         "3σ [m/s]",
@@ -461,6 +476,7 @@ fn fig_8_8(dir: &Path, r: &StudyResult) -> Result<Vec<Artefact>> {
     let by = "lander trade --study thrust-accel".to_owned();
     Ok(vec![
         Artefact { file: "fig-8.8.svg".into(), thesis: "Fig. 8.8".into(), produced_by: by.clone() },
+        Artefact { file: "fig-8.8.png".into(), thesis: "Fig. 8.8 (PNG)".into(), produced_by: by.clone() },
         Artefact { file: "fig-8.8.json".into(), thesis: "Fig. 8.8 (data)".into(), produced_by: by },
     ])
 }

@@ -47,7 +47,7 @@ pub enum Cmd {
     Scenario(ScenarioArgs),
     /// Every table and figure of the thesis' chapters 7 and 8 the project computes (Tables 7.3,
     /// 8.6, 8.7; Figs. 7.1, 8.3-8.8) into one directory: Markdown tables laid out like the
-    /// thesis', SVG figures, the JSON behind each and an index naming what produced each.
+    /// thesis', SVG and PNG figures, the JSON behind each and an index naming what produced each.
     Thesis(ThesisArgs),
     /// Fault campaign: N runs, each with a seeded random schedule of faults (dropouts, non-finite,
     /// malformed, 10σ and 1000σ outliers, stale, duplicate, reordered and future-dated frames,
