@@ -701,11 +701,15 @@ pub fn estimated_range(x: &Estimate) -> f64 {
 /// uncertainty in `p`, horizontal, relative to the site) of the range at which the altimeter's
 /// terrain switches from the far terrain to the site's (`spec.altimeter_near_site_range_m`):
 /// the vehicle may be on either side, so the measurement model is ambiguous and the partition
-/// does not use the sample. A pure function of the filter's state, so that an analysis
+/// does not use the sample (never if that range is zero: no switch). A pure function of the filter's state, so that an analysis
 /// replaying the filter (LinCov) makes the same decision with its own covariance.
 pub fn altimeter_model_ambiguous(x: &Estimate, p: &Cov, spec: &ErrorSpec) -> bool {
     let range_m = estimated_range(x);
     let switch_m = spec.altimeter_near_site_range_m;
+    // A switch range of zero is no switch: the altimeter never becomes site-relative.
+    if switch_m <= 0.0 {
+        return false;
+    }
     let up = x.r_site.normalize();
     let d = x.r - x.r_site;
     let horiz = d - up * d.dot(&up);

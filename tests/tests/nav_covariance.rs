@@ -388,3 +388,21 @@ fn a_violated_invariant_panics_in_the_tests() {
     let mut f = Filter::new(x, p, &spec, 0.02);
     let _ = f.assert_invariants();
 }
+
+/// The altimeter's ambiguity rule: within 3σ of the terrain switch range a sample is not used;
+/// with no switch (range zero: the altimeter never becomes site-relative) no sample is ambiguous,
+/// however uncertain the range.
+#[test]
+fn altimeter_ambiguity_needs_a_switch() {
+    let x = tests::powered_estimate();
+    let mut spec = ErrorSpec::from_scenario(&tests::baseline());
+    let range = fsw::partition::estimated_range(&x);
+    let mut p = Cov::identity();
+    for k in 0..3 {
+        p[(idx::POS + k, idx::POS + k)] = (range / 2.0).powi(2);
+    }
+    spec.altimeter_near_site_range_m = range;
+    assert!(fsw::partition::altimeter_model_ambiguous(&x, &p, &spec), "at the switch range");
+    spec.altimeter_near_site_range_m = 0.0;
+    assert!(!fsw::partition::altimeter_model_ambiguous(&x, &p, &spec), "no switch, no ambiguity");
+}
