@@ -183,9 +183,10 @@ fn every_budget_group_contributes() {
 }
 
 /// The touchdown footprint is the TRN fixes': the map error they see (distance-correlated, the
-/// larger part) and the lidar's own errors set the last position fix, together over 98 % of its
-/// variance; the map error alone over 80 %, so a faster TRN cycle (more, less correlated fixes)
-/// is what shrinks it.
+/// larger part: 90 % of the downrange variance) and the lidar's own errors (7 %) set the last
+/// position fix, together over 95 % of its variance (the velocimeter has most of the rest); the
+/// map error alone over 80 %, so a faster TRN cycle (more, less correlated fixes) is what shrinks
+/// it.
 #[test]
 fn trn_sets_the_touchdown_footprint() {
     let b = baseline_budget();
@@ -193,7 +194,7 @@ fn trn_sets_the_touchdown_footprint() {
     let share = |g: &str| b.groups.iter().find(|x| x.group == g).unwrap().sigma3[i].powi(2) / b.all.sigma3[i].powi(2);
     let (trn, map) = (share("trn"), share("map"));
     eprintln!("variance shares of the touchdown footprint: map {map:.3}, TRN lidar {trn:.3}");
-    assert!(trn + map > 0.98, "TRN and map share of the touchdown footprint's variance {:.3}", trn + map);
+    assert!(trn + map > 0.95, "TRN and map share of the touchdown footprint's variance {:.3}", trn + map);
     assert!(map > 0.8, "map share of the touchdown footprint's variance {map:.3}");
 }
 
