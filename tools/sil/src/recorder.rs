@@ -468,9 +468,13 @@ impl<W: Write + std::io::Seek> Recorder<W> {
     }
 }
 
-/// The scenario's TOML text (the file, or the embedded baseline).
+/// The scenario's TOML text: the file, or the embedded preset of that name where no such file
+/// exists (the rule of `sim::scenario::load_file_or_preset`), or the embedded baseline.
 pub fn scenario_text(path: Option<&std::path::Path>) -> Result<String> {
     match path {
+        Some(p) if !p.exists() && p.to_str().and_then(sim::scenario::preset_text).is_some() => {
+            Ok(p.to_str().and_then(sim::scenario::preset_text).unwrap_or_default().to_owned())
+        }
         Some(p) => std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display())),
         None => Ok(sim::scenario::preset_text("baseline").unwrap_or_default().to_owned()),
     }
@@ -548,4 +552,20 @@ fn run(args: RecorderArgs) -> Result<i32> {
     let report = r.finish(end, consumer.incomplete)?;
     super::announce_report(&report)?;
     Ok(if lost { 3 } else { 0 })
+}
+
+#[cfg(test)]
+mod scenario_text_tests {
+    use super::scenario_text;
+    use std::path::Path;
+
+    /// The recording embeds the text of the scenario the run flew, a preset named on the
+    /// command line included.
+    #[test]
+    fn a_preset_name_gives_the_presets_text() {
+        let want = sim::scenario::preset_text("chapter7").unwrap();
+        assert_eq!(scenario_text(Some(Path::new("chapter7"))).unwrap(), want);
+        assert!(scenario_text(Some(Path::new("no-such-scenario-or-preset"))).is_err());
+        assert_eq!(scenario_text(None).unwrap(), sim::scenario::preset_text("baseline").unwrap());
+    }
 }
