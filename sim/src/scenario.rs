@@ -111,11 +111,21 @@ pub fn load_preset(name: &str) -> Result<Scenario, LoadError> {
     parse(&format!("preset:{name}"), text)
 }
 
+/// The embedded preset `path` names, if no file of that name exists and a preset does: the one
+/// rule by which a `--scenario` argument names a preset.
+pub fn preset_named(path: &std::path::Path) -> Option<&'static str> {
+    let name = path.to_str()?;
+    if path.exists() {
+        return None;
+    }
+    PRESETS.iter().find(|(n, _)| *n == name).map(|(n, _)| *n)
+}
+
 /// The scenario file `path`, or the embedded preset of that name where no such file exists.
 pub fn load_file_or_preset(path: &std::path::Path) -> Result<Scenario, LoadError> {
-    match path.to_str() {
-        Some(name) if !path.exists() && preset_text(name).is_some() => load_preset(name),
-        _ => load_file(path),
+    match preset_named(path) {
+        Some(name) => load_preset(name),
+        None => load_file(path),
     }
 }
 

@@ -472,8 +472,8 @@ impl<W: Write + std::io::Seek> Recorder<W> {
 /// exists (the rule of `sim::scenario::load_file_or_preset`), or the embedded baseline.
 pub fn scenario_text(path: Option<&std::path::Path>) -> Result<String> {
     match path {
-        Some(p) if !p.exists() && p.to_str().and_then(sim::scenario::preset_text).is_some() => {
-            Ok(p.to_str().and_then(sim::scenario::preset_text).unwrap_or_default().to_owned())
+        Some(p) if let Some(name) = sim::scenario::preset_named(p) => {
+            Ok(sim::scenario::preset_text(name).unwrap_or_default().to_owned())
         }
         Some(p) => std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display())),
         None => Ok(sim::scenario::preset_text("baseline").unwrap_or_default().to_owned()),
