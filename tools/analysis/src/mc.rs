@@ -30,10 +30,11 @@ pub struct Point {
     /// True dispersion from the reference at the same time: position (LVLH of the reference:
     /// downrange, crossrange, up) and velocity \[m, m/s\].
     pub dispersion: [f64; 6],
-    /// Navigation error, estimate minus truth: position and velocity (LVLH of the truth), attitude
-    /// (body) \[m, m/s, rad\].
+    /// Navigation error, estimate minus truth: position and velocity (LVLH of the reference at
+    /// the same time, LinCov's axes; the truth's where the run outlives the reference), attitude
+    /// (the reference's body axes; the run's own where it outlives the reference) \[m, m/s, rad\].
     pub nav_error: [f64; 9],
-    /// Site-relative position navigation error (LVLH of the truth) \[m\].
+    /// Site-relative position navigation error (the axes of `nav_error`) \[m\].
     pub relative_nav_error: [f64; 3],
     /// NEES of position, velocity and attitude error (3 degrees of freedom each).
     pub nees: [f64; 3],
@@ -143,16 +144,28 @@ fn nees(e: &[f64], cov: &[[f64; 9]; 9], first: usize) -> f64 {
 }
 
 fn point(smp: &NavSample, reference: Option<&harness::closed_loop::Sample>) -> Point {
-    let l_true = lvlh_to_mci(&smp.r_true, &smp.v_true).transpose();
+    // The navigation error's axes are LinCov's: the reference's LVLH at the same time. Each
+    // run's own LVLH would turn with its velocity, which in a dispersed final approach can point
+    // tens of degrees away from the reference's (a kilometre-level position correction steered
+    // out in the last minute of `chapter7`), and so mix downrange into crossrange.
+    // The attitude error likewise goes into the reference's body axes: a run rolled about its
+    // thrust axis relative to the reference would otherwise mix body y into z.
+    let (l_axes, b_axes) = match reference {
+        Some(r) => (
+            lvlh_to_mci(&r.x.r_mci, &r.x.v_mci).transpose(),
+            (r.x.q_body_to_mci.inverse() * smp.q_true).to_rotation_matrix().into_inner(),
+        ),
+        None => (lvlh_to_mci(&smp.r_true, &smp.v_true).transpose(), interfaces::Mat3::identity()),
+    };
     let er = smp.r_est - smp.r_true;
     let ev = smp.v_est - smp.v_true;
-    let ea = attitude_error_body(&smp.q_est, &smp.q_true);
-    let (pe, ve) = (l_true * er, l_true * ev);
-    let rel = l_true * ((smp.r_est - smp.site_est) - (smp.r_true - smp.site_true));
+    let ea_body = attitude_error_body(&smp.q_est, &smp.q_true);
+    let ea = b_axes * ea_body;
+    let (pe, ve) = (l_axes * er, l_axes * ev);
+    let rel = l_axes * ((smp.r_est - smp.site_est) - (smp.r_true - smp.site_true));
     let (disp, dv) = match reference {
         Some(r) => {
-            let l = lvlh_to_mci(&r.x.r_mci, &r.x.v_mci).transpose();
-            let (dp, dvv) = (l * (smp.r_true - r.x.r_mci), l * (smp.v_true - r.x.v_mci));
+            let (dp, dvv) = (l_axes * (smp.r_true - r.x.r_mci), l_axes * (smp.v_true - r.x.v_mci));
             ([dp.x, dp.y, dp.z, dvv.x, dvv.y, dvv.z], smp.dv_true - r.x.dv_m_s)
         }
         None => ([f64::NAN; 6], f64::NAN),
@@ -165,19 +178,19 @@ fn point(smp: &NavSample, reference: Option<&harness::closed_loop::Sample>) -> P
         nees: [
             nees(&[er.x, er.y, er.z], &smp.cov, 0),
             nees(&[ev.x, ev.y, ev.z], &smp.cov, 3),
-            nees(&[ea.x, ea.y, ea.z], &smp.cov, 6),
+            nees(&[ea_body.x, ea_body.y, ea_body.z], &smp.cov, 6),
         ],
         dv_dispersion: dv,
-        filter_sigma: filter_sigma(&smp.cov, &l_true),
+        filter_sigma: filter_sigma(&smp.cov, &l_axes, &b_axes),
     }
 }
 
 /// 1σ per axis of the filter's position and velocity covariance rotated into `l` (MCI → LVLH),
-/// and of its attitude covariance (body).
-fn filter_sigma(cov: &[[f64; 9]; 9], l: &interfaces::Mat3) -> [f64; 9] {
+/// and of its attitude covariance rotated into `b` (the run's body → the axes of the report).
+fn filter_sigma(cov: &[[f64; 9]; 9], l: &interfaces::Mat3, b: &interfaces::Mat3) -> [f64; 9] {
     let block = |first: usize| interfaces::Mat3::from_fn(|i, j| cov[first + i][first + j]);
     let (p, v, a) = (block(0), block(3), block(6));
-    let (pl, vl) = (l * p * l.transpose(), l * v * l.transpose());
+    let (pl, vl, a) = (l * p * l.transpose(), l * v * l.transpose(), b * a * b.transpose());
     let s = |x: f64| x.max(0.0).sqrt();
     [
         s(pl[(0, 0)]),
@@ -884,6 +897,73 @@ mod tests {
     fn bounds(n: usize) -> [f64; 2] {
         let k = 3.0 * n as f64;
         [chi2_quantile(k, -1.96) / n as f64, chi2_quantile(k, 1.96) / n as f64]
+    }
+
+    /// The navigation error is resolved in the reference's LVLH, LinCov's axes, not in the run's
+    /// own: a run whose velocity turned 40° away from the reference's (as `chapter7`'s late
+    /// corrections make it) still reports a pure downrange error as downrange. In the run's own
+    /// LVLH the same error would read 0.766 downrange and 0.643 crossrange.
+    #[test]
+    fn navigation_errors_are_resolved_in_the_reference_lvlh() {
+        use interfaces::Vec3;
+        let r = Vec3::new(interfaces::constants::R_MOON_M + 2000.0, 0.0, 0.0);
+        let v_ref = Vec3::new(0.0, 10.0, 0.0);
+        let turn = 40f64.to_radians();
+        let v_run = Vec3::new(0.0, 10.0 * turn.cos(), 10.0 * turn.sin());
+        let q = interfaces::Quat::identity();
+        let x = |v: Vec3| sim::dynamics::TruthState {
+            r_mci: r,
+            v_mci: v,
+            q_body_to_mci: q,
+            omega_body: Vec3::zeros(),
+            dv_m_s: 0.0,
+        };
+        let downrange_ref = lvlh_to_mci(&r, &v_ref).column(0).into_owned();
+        let mut cov = [[0.0; 9]; 9];
+        for (i, row) in cov.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        let smp = NavSample {
+            t_s: 100.0,
+            phase: interfaces::msgs::PhaseCode::of(Phase::Approach),
+            r_true: r,
+            v_true: v_run,
+            q_true: q,
+            site_true: Vec3::zeros(),
+            r_est: r + 100.0 * downrange_ref,
+            v_est: v_run,
+            q_est: q,
+            site_est: Vec3::zeros(),
+            cov,
+            dv_true: 0.0,
+        };
+        let reference = harness::closed_loop::Sample {
+            time: interfaces::conventions::TimeNs(100_000_000_000),
+            phase: Phase::Approach,
+            x: x(v_ref),
+            r_site_mci: Vec3::zeros(),
+            thrust_cmd_body: Vec3::zeros(),
+            torque_cmd_body: Vec3::zeros(),
+            a_guid_mci: Vec3::zeros(),
+            jerk_guid_mci: Vec3::zeros(),
+            pointing_error_rad: 0.0,
+        };
+        // 1e-9 m of 100 m: the rotation's rounding, far below the 64 m the run's own axes would
+        // put into crossrange.
+        let p = point(&smp, Some(&reference));
+        assert!((p.nav_error[0] - 100.0).abs() < 1e-9 && p.nav_error[1].abs() < 1e-9, "{:?}", p.nav_error);
+        assert!((p.relative_nav_error[0] - 100.0).abs() < 1e-9 && p.relative_nav_error[1].abs() < 1e-9);
+        // A run rolled 90° about its thrust axis (body x) relative to the reference: its 10 µrad
+        // attitude error about its own body y is about the reference's body z.
+        let roll = interfaces::Quat::from_axis_angle(&Vec3::x_axis(), 90f64.to_radians());
+        let tilt = interfaces::Quat::from_axis_angle(&Vec3::y_axis(), 1e-5);
+        let rolled = NavSample { q_true: roll, q_est: roll * tilt, ..smp };
+        let a = point(&rolled, Some(&reference)).nav_error;
+        assert!(a[6].abs() < 1e-15 && a[7].abs() < 1e-15 && (a[8] - 1e-5).abs() < 1e-15, "{a:?}");
+        // Without a reference (a run that outlives it) the run's own axes are the fallback.
+        let own = point(&smp, None);
+        assert!((own.nav_error[0] - 100.0 * turn.cos()).abs() < 1e-9, "{:?}", own.nav_error);
+        assert!((own.nav_error[1].abs() - 100.0 * turn.sin()).abs() < 1e-9, "{:?}", own.nav_error);
     }
 
     #[test]
