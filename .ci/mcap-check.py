@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """A recording read by a reader nobody here wrote: the official Python `mcap` package.
 
-Usage: mcap-check.py RECORDING.mcap REPORT.json
+Usage: mcap-check.py RECORDING.mcap REPORT.json [END]
 
 Reads the file twice, with the seeking reader and the streaming (non-seeking) reader, both with
 CRC validation on, and checks that they agree with each other and with `lander report --json`
 (REPORT.json): the message count per topic, the scenario attachment, the run metadata, and the
-`lander.digest` record that closes the data (its message count equal to the messages read).
-Exits non-zero, naming what differs, on any disagreement.
+`lander.digest` record that closes the data (its message count equal to the messages read, its
+`end` equal to END: `finished` by default, `recovered` for a file `lander recover` wrote). Both
+readers also read every message in log-time order (the seeking reader through the summary's
+indexes). Exits non-zero, naming what differs, on any disagreement.
 """
 
 import json
@@ -24,6 +26,11 @@ def read(path, reader_type):
         reader = reader_type(f, validate_crcs=True)
         topics = Counter(channel.topic for _, channel, _ in reader.iter_messages(log_time_order=False))
     with open(path, "rb") as f:
+        times = [m.log_time for _, _, m in reader_type(f, validate_crcs=True).iter_messages(log_time_order=True)]
+    if len(times) != sum(topics.values()) or times != sorted(times):
+        raise SystemExit(f"{path}: {reader_type.__name__} in log-time order: {len(times)} messages, "
+                         f"{sum(topics.values())} in file order, sorted: {times == sorted(times)}")
+    with open(path, "rb") as f:
         metadata = {m.name: dict(m.metadata) for m in reader_type(f, validate_crcs=True).iter_metadata()}
     with open(path, "rb") as f:
         attachments = [a.name for a in reader_type(f, validate_crcs=True).iter_attachments()]
@@ -32,6 +39,7 @@ def read(path, reader_type):
 
 def main():
     path, report_path = sys.argv[1], sys.argv[2]
+    end = sys.argv[3] if len(sys.argv) > 3 else "finished"
     with open(report_path) as f:
         report = json.load(f)
     seeking = read(path, SeekingReader)
@@ -48,8 +56,8 @@ def main():
     if metadata.get("lander.run") != report["metadata"]:
         failures.append(f"run metadata {metadata.get('lander.run')} vs lander report {report['metadata']}")
     digest = metadata.get("lander.digest")
-    if digest is None or digest.get("end") != "finished":
-        failures.append(f"lander.digest record {digest}: expected one with end=finished")
+    if digest is None or digest.get("end") != end:
+        failures.append(f"lander.digest record {digest}: expected one with end={end}")
     elif int(digest["messages"]) != sum(topics.values()):
         failures.append(f"lander.digest covers {digest['messages']} messages, the file holds {sum(topics.values())}")
     if failures:

@@ -569,6 +569,44 @@ fn report_and_replay_of_a_killed_recorders_file_exit_3() {
     assert_eq!(rp["recording_complete"], false);
 }
 
+/// `lander recover` rewrites a killed recorder's file as one the mcap crate's indexed (summary)
+/// reader opens, which it could not before: every message the verifying reader proved in the
+/// killed file, in the same order; `lander replay` reproduces every command of it.
+#[test]
+fn a_killed_recorders_file_recovers_to_an_indexed_file() {
+    let (seqs, bytes) = frames_readable_after_the_recorders_kill();
+    let out = tmp("kill-recorder-recovered.mcap");
+    let _ = std::fs::remove_file(&out);
+    let (code, text) = lander(&["recover", recorder_killed().0.to_str().unwrap(), out.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{text}");
+    let r: Value = serde_json::from_str(&text).unwrap();
+    let recovered = std::fs::read(&out).unwrap();
+    let summary = mcap::Summary::read(&recovered).unwrap().expect("a recovered file has a summary");
+    let indexed: Vec<_> = summary
+        .chunk_indexes
+        .iter()
+        .flat_map(|ci| summary.stream_chunk(&recovered, ci).unwrap().map(|m| m.unwrap()))
+        .collect();
+    let proven = rec::read_verified(&bytes).messages;
+    assert_eq!(indexed.len(), proven.len());
+    assert_eq!(r["messages"].as_u64().unwrap() as usize, proven.len());
+    for (m, p) in indexed.iter().zip(&proven) {
+        assert!(
+            m.channel.topic == p.topic && m.sequence == p.sequence && m.log_time == p.log_time && *m.data == p.data[..]
+        );
+    }
+    let frames = indexed.iter().filter(|m| m.channel.topic == rec::SENSOR_FRAME.topic).count();
+    assert_eq!(frames, seqs.len());
+    let (code, text) = lander(&["replay", out.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 3, "{text}");
+    let rp: Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(rp["identical"], rp["commands"]);
+    // The recorder writes each frame's command after its sensor frame: the last chunk the killed
+    // writer completed may end between the two.
+    let commands = rp["commands"].as_u64().unwrap() as usize;
+    assert!(commands == frames || commands + 1 == frames, "{commands} commands, {frames} frames");
+}
+
 #[test]
 fn a_non_finite_sensor_value_is_counted_by_the_partition_exactly_as_in_process() {
     let frames = 8000u64;

@@ -155,6 +155,10 @@ pub const END_FINISHED: &str = "finished";
 /// `end` of a writer dropped without being finished (its process failed with an error): what the
 /// file holds is proven, but the run did not end there, so the reader calls it incomplete.
 pub const END_DROPPED: &str = "dropped";
+/// `end` of a recording [`recover`] rewrote from one whose writer died: a complete, indexed MCAP
+/// file (any reader's seeking and streaming modes read it), holding the run only up to the last
+/// record the dead writer completed, so the reader still calls it incomplete.
+pub const END_RECOVERED: &str = "recovered";
 
 /// The running digest of a recording: the scenario attachment, the run metadata and every
 /// message, in the order they are written, each field of each message (topic, schema, encoding,
@@ -454,9 +458,14 @@ impl<W: Write + Seek> RecordingWriter<W> {
     }
 
     /// Closes the data with the digest record, then writes the summary section and the footer.
-    pub fn finish(mut self) -> Result<()> {
+    pub fn finish(self) -> Result<()> {
+        self.finish_as(END_FINISHED)
+    }
+
+    /// [`finish`](Self::finish) with the digest record's `end` set to `end`.
+    fn finish_as(mut self, end: &str) -> Result<()> {
         self.finished = true;
-        let metadata = self.digest.record(END_FINISHED);
+        let metadata = self.digest.record(end);
         self.w.write_metadata(&mcap::records::Metadata { name: DIGEST_METADATA.into(), metadata })?;
         self.w.finish()?;
         Ok(())
@@ -489,4 +498,107 @@ pub struct Message {
     pub log_time: u64,
     /// Payload.
     pub data: Vec<u8>,
+}
+
+/// What [`recover`] read and wrote.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Recovery {
+    /// The damaged recording.
+    pub input: String,
+    /// The recovered file.
+    pub output: String,
+    /// The reader's verdict on the input.
+    pub input_verdict: String,
+    /// Bytes of the input read as complete records.
+    pub input_bytes_read: u64,
+    /// Bytes of the input after its last complete record (lost: an unfinished chunk or record).
+    pub input_bytes_lost: u64,
+    /// Messages recovered (every message of the input's complete records).
+    pub messages: u64,
+    /// Messages per topic.
+    pub messages_per_topic: BTreeMap<String, u64>,
+    /// Log time of the last message recovered \[s of flight\], if any.
+    pub last_log_time_s: Option<f64>,
+    /// The recovered file's digest (the same as the input's over the same messages), 16 hex digits.
+    pub digest: String,
+}
+
+/// Rewrites the readable part of a recording whose writer died (`--fault kill-recorder@K`, a
+/// killed or crashed recorder: no summary, no footer, perhaps an unfinished chunk) as a complete,
+/// indexed MCAP file at `output`: the same scenario, run metadata, channels and messages, in the
+/// same order, then a digest record with `end` [`END_RECOVERED`], the summary and the footer.
+///
+/// Refuses, writing nothing: an input that is complete (nothing to recover), one that is corrupt
+/// (its messages are not proven: a damaged chunk or a changed message is not laundered into a
+/// valid file), one without its scenario, `output` the same file as `input`, and an `output`
+/// that exists. The file is written next to `output` and renamed into place, so a failure
+/// leaves no partial `output`.
+pub fn recover(input: &std::path::Path, output: &std::path::Path) -> Result<Recovery> {
+    let bytes = std::fs::read(input).with_context(|| format!("reading {}", input.display()))?;
+    if output.exists() {
+        bail!("{} exists: recover writes a new file and overwrites nothing", output.display());
+    }
+    let rb = read_verified(&bytes);
+    let (start, end) = match &rb.verdict {
+        Verdict::Complete => bail!("{}: complete and valid: there is nothing to recover", input.display()),
+        Verdict::Corrupt { .. } => {
+            bail!("{}: {}: not recovered (a damaged file's messages are not proven)", input.display(), rb.verdict)
+        }
+        Verdict::Incomplete { start, end, .. } => (*start, *end),
+    };
+    let Some(scenario) = rb.scenario_toml.as_deref() else {
+        bail!("{}: no scenario attachment was read: the writer died before its first records", input.display())
+    };
+    let specs = channels();
+    let mut per_topic = BTreeMap::new();
+    let tmp = output.with_file_name(format!(
+        ".{}.partial",
+        output.file_name().map_or("recovered".into(), |n| n.to_string_lossy().into_owned())
+    ));
+    let written = (|| -> Result<Digest> {
+        let mut w = RecordingWriter::create(&tmp, scenario, rb.metadata.clone())?;
+        for m in &rb.messages {
+            let Some(spec) = specs.iter().find(|c| c.topic == m.topic) else {
+                bail!("a message on {:?}, which this recorder does not write", m.topic)
+            };
+            if spec.schema != m.schema || spec.encoding != m.encoding {
+                bail!(
+                    "{:?} holds schema {:?}, encoding {:?}; this recorder's channel has {:?}, {:?}",
+                    m.topic,
+                    m.schema,
+                    m.encoding,
+                    spec.schema,
+                    spec.encoding
+                );
+            }
+            w.write_bytes(spec, u64::from(m.sequence), m.log_time, &m.data)?;
+            *per_topic.entry(m.topic.clone()).or_insert(0u64) += 1;
+        }
+        let digest = w.digest();
+        w.finish_as(END_RECOVERED)?;
+        Ok(digest)
+    })();
+    let digest = match written {
+        Ok(d) => d,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e.context(format!("recovering {}", input.display())));
+        }
+    };
+    if output.exists() {
+        let _ = std::fs::remove_file(&tmp);
+        bail!("{} appeared while it was being written: recover overwrites nothing", output.display());
+    }
+    std::fs::rename(&tmp, output).with_context(|| format!("renaming {} to {}", tmp.display(), output.display()))?;
+    Ok(Recovery {
+        input: input.display().to_string(),
+        output: output.display().to_string(),
+        input_verdict: rb.verdict.to_string(),
+        input_bytes_read: start,
+        input_bytes_lost: end - start,
+        messages: digest.messages(),
+        messages_per_topic: per_topic,
+        last_log_time_s: rb.messages.iter().map(|m| m.log_time).max().map(|t| t as f64 * 1e-9),
+        digest: format!("{:016x}", digest.value()),
+    })
 }

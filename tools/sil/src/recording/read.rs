@@ -27,7 +27,9 @@
 //! at most [`MAX_EXPANSION`] times the file's size (plus one chunk), which bounds the messages
 //! kept. zstd refuses by itself a frame whose window exceeds its default limit (2^27 bytes).
 
-use super::{DIGEST_METADATA, Digest, END_DROPPED, END_FINISHED, Message, RUN_METADATA, SCENARIO_ATTACHMENT};
+use super::{
+    DIGEST_METADATA, Digest, END_DROPPED, END_FINISHED, END_RECOVERED, Message, RUN_METADATA, SCENARIO_ATTACHMENT,
+};
 use mcap::records::{Record, op};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use serde::{Deserialize, Serialize};
@@ -541,6 +543,15 @@ impl Reading<'_> {
                     end: len,
                     what: "the recorder's writer was dropped before the end of the run (its process failed); \
                         the recording is proven up to there"
+                        .into(),
+                };
+            }
+            (Section::End, Some(END_RECOVERED)) => {
+                return Verdict::Incomplete {
+                    start: len,
+                    end: len,
+                    what: "recovered by `lander recover` from a recording whose writer died: a complete, indexed \
+                        file that holds the run up to the last record the writer completed"
                         .into(),
                 };
             }

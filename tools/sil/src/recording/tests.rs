@@ -505,3 +505,102 @@ fn every_bit_of_a_small_recording_flipped_is_corrupt() {
     assert!(failures.is_empty(), "{} flips not found: {:#?}", failures.len(), &failures[..failures.len().min(20)]);
     eprintln!("{} bytes, {} flips, all corrupt", bytes.len(), bytes.len() * 8);
 }
+
+/// A fresh directory for a test's files.
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("lander-recover-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Every message of a chunked file, read through its summary's chunk indexes (what a seeking
+/// reader does), or `None` without a summary.
+fn indexed_messages(bytes: &[u8]) -> Option<usize> {
+    let summary = mcap::Summary::read(bytes).ok()??;
+    Some(summary.chunk_indexes.iter().map(|ci| summary.stream_chunk(bytes, ci).unwrap().count()).sum())
+}
+
+/// A recording cut inside a chunk, at a chunk's end and inside its summary (a killed recorder
+/// leaves the first two) is rewritten as a file with a summary and a footer that holds exactly the
+/// messages the reader proved in the cut file, with the same scenario and run metadata, and whose
+/// digest the reader verifies; it reads as incomplete (the run is not all there), saying it was
+/// recovered, and recovering it again gives the same messages.
+#[test]
+fn a_cut_recording_recovers_to_an_indexed_file_with_the_same_messages() {
+    let (bytes, _) = standard();
+    let dir = scratch("cut");
+    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+    let second = &summary.chunk_indexes[1];
+    let mid_chunk = (second.chunk_start_offset + second.chunk_length / 2) as usize;
+    let chunk_end = (second.chunk_start_offset + second.chunk_length) as usize;
+    for (i, cut) in [mid_chunk, chunk_end, summary_start(bytes) + 20].into_iter().enumerate() {
+        let input = dir.join(format!("cut-{i}.mcap"));
+        let output = dir.join(format!("recovered-{i}.mcap"));
+        std::fs::write(&input, &bytes[..cut]).unwrap();
+        let before = read_verified(&bytes[..cut]);
+        assert!(matches!(before.verdict, Verdict::Incomplete { .. }), "cut at {cut}: {}", before.verdict);
+        assert!(indexed_messages(&bytes[..cut]).is_none(), "cut at {cut} still has a summary");
+        let r = recover(&input, &output).unwrap();
+        let out = std::fs::read(&output).unwrap();
+        let after = read_verified(&out);
+        match &after.verdict {
+            Verdict::Incomplete { what, start, end } => {
+                assert!(what.contains("recovered"), "{what}");
+                assert_eq!((*start, *end), (out.len() as u64, out.len() as u64));
+            }
+            v => panic!("cut at {cut}: the recovered file is {v}"),
+        }
+        assert_eq!(after.messages, before.messages, "cut at {cut}");
+        assert_eq!(after.scenario_toml.as_deref(), Some(SCENARIO));
+        assert_eq!(after.metadata, run_metadata());
+        assert_eq!(r.messages as usize, before.messages.len());
+        assert_eq!(r.input_bytes_read + r.input_bytes_lost, cut as u64);
+        assert_eq!(indexed_messages(&out), Some(before.messages.len()), "cut at {cut}");
+        let again = dir.join(format!("again-{i}.mcap"));
+        assert_eq!(recover(&output, &again).unwrap().digest, r.digest);
+        assert_eq!(read_verified(&std::fs::read(&again).unwrap()).messages, before.messages);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `recover` writes nothing for a complete file (nothing to recover), a corrupt one (its
+/// messages are not proven), a file that is not a recording, and an output that exists (which it
+/// leaves as it was).
+#[test]
+fn recover_refuses_complete_corrupt_and_existing_outputs() {
+    let (bytes, _) = standard();
+    let dir = scratch("refuse");
+    let out = dir.join("out.mcap");
+    let mut flipped = bytes.clone();
+    let at = first_chunk(bytes) + 200;
+    flipped[at] ^= 0x10;
+    let cut = {
+        let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+        let ci = &summary.chunk_indexes[1];
+        bytes[..(ci.chunk_start_offset + ci.chunk_length) as usize].to_vec()
+    };
+    for (name, data, expect) in [
+        ("complete", bytes.clone(), "nothing to recover"),
+        ("flipped", flipped, "not recovered"),
+        ("not-a-recording", b"name = \"baseline\"\n".to_vec(), "not recovered"),
+    ] {
+        let input = dir.join(format!("{name}.mcap"));
+        std::fs::write(&input, &data).unwrap();
+        let e = format!("{:#}", recover(&input, &out).unwrap_err());
+        assert!(e.contains(expect), "{name}: {e}");
+        assert!(!out.exists(), "{name}: an output was written");
+    }
+    let input = dir.join("cut.mcap");
+    std::fs::write(&input, &cut).unwrap();
+    std::fs::write(&out, b"keep").unwrap();
+    let e = format!("{:#}", recover(&input, &out).unwrap_err());
+    assert!(e.contains("overwrites nothing"), "{e}");
+    assert_eq!(std::fs::read(&out).unwrap(), b"keep");
+    let e = format!("{:#}", recover(&input, &input).unwrap_err());
+    assert!(e.contains("overwrites nothing"), "{e}");
+    assert_eq!(std::fs::read(&input).unwrap(), cut);
+    let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(leftovers.len(), 5, "{leftovers:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -41,6 +41,10 @@ pub enum Cmd {
     /// Run the flight software again on a recording's sensor frames and check every command bit
     /// for bit.
     Replay(ReplayArgs),
+    /// Rewrite a recording whose recorder died (no summary, no footer) as a complete, indexed
+    /// MCAP file that every reader opens: the same scenario, metadata and messages, up to the last
+    /// record the recorder completed. Refuses a complete or a corrupt input and an existing OUT.
+    Recover(RecoverArgs),
     /// Benchmark the flight-software partition's step time and whole-run wall time.
     Bench(BenchArgs),
     /// Scenario presets and design.
@@ -206,6 +210,17 @@ pub struct ReportArgs {
     /// Write SVG figures (navigation error with its envelopes, ΔV, thrust) here.
     #[arg(long)]
     pub plots: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct RecoverArgs {
+    /// The recording whose recorder died.
+    pub input: PathBuf,
+    /// The recovered file (must not exist).
+    pub output: PathBuf,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

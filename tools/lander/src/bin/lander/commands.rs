@@ -1,8 +1,8 @@
 //! The subcommands, one function each (`lander mc` is in `mc`).
 
 use crate::cli::{
-    BenchArgs, BudgetArgs, LincovArgs, ReferenceArgs, ReplayArgs, ReportArgs, RunArgs, ScenarioArgs, ScenarioCmd,
-    ThesisArgs, TradeArgs,
+    BenchArgs, BudgetArgs, LincovArgs, RecoverArgs, ReferenceArgs, ReplayArgs, ReportArgs, RunArgs, ScenarioArgs,
+    ScenarioCmd, ThesisArgs, TradeArgs,
 };
 use anyhow::{Context, Result, bail};
 use interfaces::scenario::Scenario;
@@ -183,6 +183,22 @@ pub fn report(a: ReportArgs) -> Result<()> {
     if !r.complete {
         eprintln!("{}: {}", a.file.display(), r.verdict);
         std::process::exit(INCOMPLETE_RECORDING);
+    }
+    Ok(())
+}
+
+/// `lander recover`: 0 when OUT was written.
+pub fn recover(a: RecoverArgs) -> Result<()> {
+    let r = sil::recording::recover(&a.input, &a.output)?;
+    if a.json {
+        out(&(serde_json::to_string_pretty(&r)? + "\n"))?;
+    } else {
+        let last = r.last_log_time_s.map_or("no message".to_owned(), |t| format!("flight time {t:.3} s"));
+        out(&format!(
+            "recovered {} messages (up to {last}) from {} ({}; {} bytes after the last complete record lost) into {}, \
+             digest {}\n",
+            r.messages, r.input, r.input_verdict, r.input_bytes_lost, r.output, r.digest
+        ))?;
     }
     Ok(())
 }

@@ -34,6 +34,7 @@ fn run() -> anyhow::Result<()> {
         Cmd::Mc(a) => mc::mc(a),
         Cmd::Sil(a) => commands::sil(a),
         Cmd::Report(a) => commands::report(a),
+        Cmd::Recover(a) => commands::recover(a),
         Cmd::Replay(a) => commands::replay(a),
         Cmd::Bench(a) => commands::bench(a),
         Cmd::Faults(a) => faults::faults(a),
