@@ -195,16 +195,35 @@ fn check_recording(d: &Decoded, frames: u64) {
         assert!((n - 1.0).abs() < 1e-9, "rotation not a unit quaternion: {q}");
         assert!(tf["timestamp"]["sec"].is_u64() && tf["timestamp"]["nsec"].is_u64());
     }
-    for u in &d.json["/scene"] {
+    // The trajectory goes out incrementally: the segments, one per message while the vehicle
+    // flies, overlap by one point and together hold the whole track (a point per second); every
+    // message also replaces the coarse overview. Each message is bounded whatever the flight's
+    // length: 2 × 128 overview points and 2 × 11 segment points of about 70 bytes of JSON each
+    // are 20 kB; the bound leaves room for the fixed entities.
+    let mut track: Vec<Value> = Vec::new();
+    for (n, u) in d.json["/scene"].iter().enumerate() {
         let ids: Vec<&str> = u["entities"].as_array().unwrap().iter().map(|e| e["id"].as_str().unwrap()).collect();
-        assert_eq!(ids, ["site", "moon", "trajectory", "vehicle"]);
+        assert_eq!(ids[..4], ["site", "moon", "trajectory", "vehicle"]);
+        if let Some(seg) = u["entities"].get(4) {
+            assert_eq!(ids[4], format!("trajectory/{n:05}"), "segments numbered in order");
+            let points = seg["lines"][0]["points"].as_array().unwrap();
+            if let Some(last) = track.last() {
+                assert_eq!(&points[0], last, "segment {n} starts where the previous one ended");
+            }
+            track.extend(points.iter().skip(usize::from(!track.is_empty())).cloned());
+        }
+        assert!(ids.len() <= 5);
+        let bytes = serde_json::to_vec(u).unwrap().len();
+        assert!(bytes < 32 << 10, "scene message {n}: {bytes} bytes");
     }
+    assert_eq!(track.len() as u64, frames.div_ceil(50));
     let last_scene = d.json["/scene"].last().unwrap();
-    let line = &last_scene["entities"][2]["lines"][0];
-    assert_eq!(line["points"].as_array().unwrap().len() as u64, frames.div_ceil(50));
+    let overview = last_scene["entities"][2]["lines"][0]["points"].as_array().unwrap();
+    assert!(overview.len() <= sil::recorder::SCENE_OVERVIEW_POINTS && overview.len() >= 2);
+    assert_eq!((overview.first(), overview.last()), (track.first(), track.last()));
     // The true trajectory ends at the site: the dispersed-landing limit is 50 m from the true site
     // (dispersed.rs), and the last point is at most 1 s of terminal descent (< 1.3 m/s) above it.
-    let p = line["points"].as_array().unwrap().last().unwrap();
+    let p = track.last().unwrap();
     let dist = ["x", "y", "z"].iter().map(|k| p[k].as_f64().unwrap().powi(2)).sum::<f64>().sqrt();
     assert!(dist < 50.0 + 1.3, "last trajectory point {dist} m from the site");
     let logs = &d.json["/log"];

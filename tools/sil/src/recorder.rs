@@ -30,6 +30,19 @@ pub const PLOT_EVERY: u64 = 10;
 pub const TRACK_EVERY: u64 = 50;
 /// The 3D scene is republished every this many frames (10 s).
 pub const SCENE_EVERY: u64 = 500;
+/// Points per line of the scene's whole-trajectory overview at most: each `/scene` message is
+/// bounded (the overview, and the segment flown since the previous message at one point per
+/// [`TRACK_EVERY`]), whatever the flight's length.
+pub const SCENE_OVERVIEW_POINTS: usize = 128;
+
+/// At most `max` of `points`, evenly strided, always the first and the last (`max` ≥ 2).
+fn decimated(points: &[Value], max: usize) -> Vec<Value> {
+    if points.len() <= max {
+        return points.to_vec();
+    }
+    let n = points.len() - 1;
+    (0..max).map(|i| points[i * n / (max - 1)].clone()).collect()
+}
 /// Envelope violations written to the log at most (the summary counts them all).
 pub const VIOLATIONS_LOGGED_MAX: u64 = 500;
 /// The recording is flushed (chunk closed, file written) at least this often: what a killed
@@ -158,6 +171,10 @@ struct Recorder<W: Write + std::io::Seek> {
     moon_radius_m: f64,
     track_true: Vec<Value>,
     track_est: Vec<Value>,
+    /// Track points already sent in a segment.
+    track_sent: usize,
+    /// Segments sent.
+    segments: u64,
     last_tel: Option<Telemetry>,
     last_k: u64,
     last_t_ns: u64,
@@ -180,6 +197,8 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             moon_radius_m: interfaces::constants::R_MOON_M,
             track_true: Vec::new(),
             track_est: Vec::new(),
+            track_sent: 0,
+            segments: 0,
             last_tel: None,
             last_k: 0,
             last_t_ns: 0,
@@ -416,11 +435,35 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             json!([{"pose": pose(&Vec3::new(0.0, 0.0, -self.moon_radius_m), &id),
             "size": v3(&Vec3::repeat(d)), "color": {"r": 0.5, "g": 0.5, "b": 0.5, "a": 0.6}}]),
         );
+        // The trajectory goes out incrementally: each message adds the segment flown since the
+        // previous one at full resolution (its own entity, kept by the viewer: lifetime 0), so a
+        // viewer that plays the file or the live run accumulates the whole path; and it replaces
+        // a coarse overview of the whole path (at most SCENE_OVERVIEW_POINTS per line), which a
+        // viewer that seeks (and sees only the latest message) draws.
         let mut traj = entity(t_ns, "site", "trajectory", false);
         traj.insert(
             "lines".into(),
-            json!([line(&self.track_true, color(0.1, 0.9, 0.2)), line(&self.track_est, color(0.2, 0.5, 1.0))]),
+            json!([
+                line(&decimated(&self.track_true, SCENE_OVERVIEW_POINTS), color(0.1, 0.9, 0.2)),
+                line(&decimated(&self.track_est, SCENE_OVERVIEW_POINTS), color(0.2, 0.5, 1.0))
+            ]),
         );
+        let from = self.track_sent.saturating_sub(1);
+        let segment = (self.track_true.len() > self.track_sent).then(|| {
+            let mut seg = entity(t_ns, "site", &format!("trajectory/{:05}", self.segments), false);
+            seg.insert(
+                "lines".into(),
+                json!([
+                    line(&self.track_true[from..].to_vec(), color(0.1, 0.9, 0.2)),
+                    line(&self.track_est[from..].to_vec(), color(0.2, 0.5, 1.0))
+                ]),
+            );
+            seg
+        });
+        if segment.is_some() {
+            self.segments += 1;
+            self.track_sent = self.track_true.len();
+        }
         let mut vehicle = entity(t_ns, "lander", "vehicle", true);
         let axis = Quat::rotation_between(&Vec3::x(), &self.engine_axis_body).unwrap_or(id);
         vehicle.insert(
@@ -432,7 +475,9 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             json!([{"pose": pose(&Vec3::zeros(), &axis), "shaft_length": 8.0,
             "shaft_diameter": 1.0, "head_length": 3.0, "head_diameter": 2.0, "color": color(1.0, 0.3, 0.1)}]),
         );
-        let update = json!({"deletions": [], "entities": [site, moon, traj, vehicle]});
+        let mut entities = vec![Value::Object(site), Value::Object(moon), Value::Object(traj), Value::Object(vehicle)];
+        entities.extend(segment.map(Value::Object));
+        let update = json!({"deletions": [], "entities": entities});
         self.out.write_json(&rec::SCENE, k, t_ns, &update)
     }
 

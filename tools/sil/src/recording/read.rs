@@ -39,10 +39,11 @@ use std::collections::BTreeMap;
 /// recording may hold when the file is smaller than this (the reader's record length limit is the
 /// larger of the file's size and this). The recorder's writer closes a chunk before a message once
 /// the chunk holds more than 1 MiB, so a chunk is at most 1 MiB plus one message (and the schema
-/// and channel records it repeats). The largest message is the final 3D scene with its two
-/// trajectory lines, about 145 bytes per second of flight: 575 kB for the 3966 s of seed 1 (whose
-/// largest chunk is 1.56 MB), 0.73 MB at the baseline's 5000 s `time.max_flight_time_s`. 16 MiB
-/// leaves eight times that, enough for a scene of a flight of over a day.
+/// and channel records it repeats). The largest message is a 3D scene, bounded whatever the
+/// flight's length (its overview has at most `recorder::SCENE_OVERVIEW_POINTS` points a line and
+/// its segment 10 s of track): 23 kB for seed 1. 16 MiB leaves room for recordings of other
+/// writers' larger chunks (the recorder's own before the scene was sent incrementally held the
+/// whole track in every scene: 575 kB for seed 1's 3966 s).
 pub const CHUNK_LIMIT: usize = 16 << 20;
 
 /// The chunks of a recording may together decompress to at most this many times the file's size
