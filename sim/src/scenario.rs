@@ -205,6 +205,25 @@ mod tests {
         assert!(e.contains("at most 1048576 bytes"), "{e}");
     }
 
+    /// The epoch: an impossible date and a date outside 1970-2200 name the field and what is
+    /// allowed; an absent one is the default; a given one round-trips through the parsed form.
+    #[test]
+    fn the_epoch_is_a_checked_utc_date_time() {
+        let line = "epoch_utc = \"2028-01-01T00:00:00Z\"";
+        let e = parse("bad.toml", &mutate(line, "epoch_utc = \"2028-02-30T00:00:00Z\"")).unwrap_err().to_string();
+        assert!(e.contains("bad.toml") && e.contains("time.epoch_utc") && e.contains("YYYY-MM-DDTHH:MM:SSZ"), "{e}");
+        let e = parse("bad.toml", &mutate(line, "epoch_utc = \"2300-01-01T00:00:00Z\"")).unwrap_err().to_string();
+        assert!(e.contains("time.epoch_utc") && e.contains("2200-01-01T00:00:00Z"), "{e}");
+        let e = parse("bad.toml", &mutate(line, "epoch_utc = 2028")).unwrap_err().to_string();
+        assert!(e.contains("time.epoch_utc"), "{e}");
+        let absent = parse("ok.toml", &mutate(line, "")).unwrap();
+        assert_eq!(absent.time.epoch_utc, interfaces::scenario::UtcEpoch::DEFAULT);
+        let given = parse("ok.toml", &mutate(line, "epoch_utc = \"2031-07-20T20:17:40Z\"")).unwrap();
+        assert_eq!(given.time.epoch_utc.format().as_str(), "2031-07-20T20:17:40Z");
+        let text = toml::to_string(&given).unwrap();
+        assert_eq!(parse("again.toml", &text).unwrap(), given);
+    }
+
     #[test]
     fn unknown_preset_lists_available() {
         let e = load_preset("nope").unwrap_err().to_string();

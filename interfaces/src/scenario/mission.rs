@@ -14,6 +14,11 @@ pub struct TimeConfig {
     pub guidance_divider: u32,
     /// The run is stopped (and reported as not landed) after this much flight time \[s\].
     pub max_flight_time_s: f64,
+    /// The UTC instant of flight time zero, `YYYY-MM-DDTHH:MM:SSZ`: recordings stamp every
+    /// message with it plus the flight time. It labels time only (the Moon's orientation is
+    /// `moon.initial_meridian_deg`). Optional: [`UtcEpoch::DEFAULT`].
+    #[serde(default)]
+    pub epoch_utc: super::UtcEpoch,
 }
 
 /// Moon orientation.

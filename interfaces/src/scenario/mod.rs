@@ -7,6 +7,7 @@
 
 mod actuators;
 mod environment;
+mod epoch;
 mod gnc;
 mod mission;
 mod sensors;
@@ -17,6 +18,7 @@ pub use actuators::{ActuatorsConfig, MainEngineConfig, TorquerConfig};
 pub use environment::{
     DsnConfig, EnvironmentConfig, GravityDisturbanceConfig, InitialConditionsConfig, MapErrorConfig, RandomAccelConfig,
 };
+pub use epoch::UtcEpoch;
 pub use gnc::{ControlConfig, GuidanceConfig, GuidanceLaw, NavigationConfig, PhaseConfig, TerminalConfig};
 pub use mission::{MoonConfig, OrbitConfig, PdiConfig, PdiTrigger, SiteConfig, TimeConfig, VehicleConfig};
 pub use sensors::{

@@ -87,6 +87,13 @@ impl Scenario {
         }
         Check::range("time.guidance_divider", t.guidance_divider as f64, 1.0, 1000.0, "1..=1000")?;
         Check::range("time.max_flight_time_s", t.max_flight_time_s, 1.0, 1e6, "1 s ..= 1e6 s")?;
+        if !(super::UtcEpoch::MIN..=super::UtcEpoch::MAX).contains(&t.epoch_utc) {
+            return Err(ScenarioError {
+                field: "time.epoch_utc",
+                value: t.epoch_utc.0 as f64,
+                allowed: "1970-01-01T00:00:00Z ..= 2200-01-01T00:00:00Z (the value shown in seconds since 1970)",
+            });
+        }
         Check::range("moon.initial_meridian_deg", self.moon.initial_meridian_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
         Check::range(
             "site.latitude_deg",

@@ -138,7 +138,12 @@ fn decode_recording(path: &Path) -> Decoded {
                 d.commands.push((m.sequence, postcard::from_bytes(&m.data).unwrap()));
             }
             "postcard" => {
-                let _: interfaces::msgs::SensorFrame = postcard::from_bytes(&m.data).unwrap();
+                let f: interfaces::msgs::SensorFrame = postcard::from_bytes(&m.data).unwrap();
+                // Log and publish times are real instants: the baseline's epoch
+                // (2028-01-01T00:00:00Z) plus the frame's flight time.
+                let epoch_ns = sim::scenario::baseline().time.epoch_utc.unix_ns();
+                assert_eq!(epoch_ns, 1_830_297_600_000_000_000);
+                assert_eq!((m.log_time, m.publish_time), (epoch_ns + f.time.0, epoch_ns + f.time.0));
                 d.frames += 1;
             }
             other => panic!("unexpected message encoding {other}"),
@@ -193,7 +198,9 @@ fn check_recording(d: &Decoded, frames: u64) {
         let q = &tf["rotation"];
         let n: f64 = ["x", "y", "z", "w"].iter().map(|k| q[k].as_f64().unwrap().powi(2)).sum();
         assert!((n - 1.0).abs() < 1e-9, "rotation not a unit quaternion: {q}");
-        assert!(tf["timestamp"]["sec"].is_u64() && tf["timestamp"]["nsec"].is_u64());
+        assert!(
+            tf["timestamp"]["sec"].as_u64().is_some_and(|t| t >= 1_830_297_600) && tf["timestamp"]["nsec"].is_u64()
+        );
     }
     // The trajectory goes out incrementally: the segments, one per message while the vehicle
     // flies, overlap by one point and together hold the whole track (a point per second); every

@@ -125,8 +125,8 @@ fn axes(v: &[f64; 9], sign: f64) -> Value {
     })
 }
 
-fn log(level: u8, t_ns: u64, message: &str) -> Value {
-    json!({"timestamp": rec::stamp(t_ns), "level": level, "message": message, "name": "lander", "file": "", "line": 0})
+fn log(level: u8, unix_ns: u64, message: &str) -> Value {
+    json!({"timestamp": rec::stamp(unix_ns), "level": level, "message": message, "name": "lander", "file": "", "line": 0})
 }
 
 const INFO: u8 = 2;
@@ -141,10 +141,10 @@ fn pose(p: &Vec3, q: &Quat) -> Value {
     json!({"position": v3(p), "orientation": quat(q)})
 }
 
-fn entity(t_ns: u64, frame_id: &str, id: &str, frame_locked: bool) -> serde_json::Map<String, Value> {
+fn entity(unix_ns: u64, frame_id: &str, id: &str, frame_locked: bool) -> serde_json::Map<String, Value> {
     let mut m = serde_json::Map::new();
     for (k, v) in [
-        ("timestamp", rec::stamp(t_ns)),
+        ("timestamp", rec::stamp(unix_ns)),
         ("frame_id", json!(frame_id)),
         ("id", json!(id)),
         ("lifetime", json!({"sec": 0, "nsec": 0})),
@@ -169,6 +169,9 @@ struct Recorder<W: Write + std::io::Seek> {
     azimuth_rad: f64,
     site: Option<SiteFrame>,
     moon_radius_m: f64,
+    /// The scenario's epoch \[ns since 1970\]: JSON timestamps are it plus the flight time, as the
+    /// writer's log times are.
+    epoch_ns: u64,
     track_true: Vec<Value>,
     track_est: Vec<Value>,
     /// Track points already sent in a segment.
@@ -195,6 +198,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             azimuth_rad: s.site.approach_azimuth_deg.to_radians(),
             site: None,
             moon_radius_m: interfaces::constants::R_MOON_M,
+            epoch_ns: s.time.epoch_utc.unix_ns(),
             track_true: Vec::new(),
             track_est: Vec::new(),
             track_sent: 0,
@@ -214,7 +218,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
     }
 
     fn log(&mut self, k: u64, t_ns: u64, level: u8, msg: &str) -> Result<()> {
-        self.out.write_json(&rec::LOG, k, t_ns, &log(level, t_ns, msg))
+        self.out.write_json(&rec::LOG, k, t_ns, &log(level, self.epoch_ns + t_ns, msg))
     }
 
     fn frame(&mut self, fs: &FrameSet) -> Result<()> {
@@ -305,7 +309,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         let r_est = Vec3::from(tel.nav.r_mci_m);
         for (child, r, q) in [("lander", truth.x.r_mci, truth.x.q_body_to_mci), ("lander_estimate", r_est, q_est)] {
             let tf = json!({
-                "timestamp": rec::stamp(t_ns), "parent_frame_id": "site", "child_frame_id": child,
+                "timestamp": rec::stamp(self.epoch_ns + t_ns), "parent_frame_id": "site", "child_frame_id": child,
                 "translation": v3(&sf.position(t_s, &r, &truth.site_mci)), "rotation": quat(&sf.orientation(t_s, &q)),
             });
             self.out.write_json(&rec::TF, k, t_ns, &tf)?;
@@ -421,14 +425,15 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             json!({"type": 0, "pose": pose(&Vec3::zeros(), &id), "thickness": 3.0, "scale_invariant": true,
                 "points": points, "color": c, "colors": [], "indices": []})
         };
-        let mut site = entity(t_ns, "site", "site", false);
+        let at = self.epoch_ns + t_ns;
+        let mut site = entity(at, "site", "site", false);
         site.insert("cubes".into(), json!([{"pose": pose(&Vec3::zeros(), &id), "size": v3(&Vec3::repeat(10.0)), "color": color(1.0, 0.8, 0.0)}]));
         site.insert(
             "texts".into(),
             json!([{"pose": pose(&Vec3::new(0.0, 0.0, 20.0), &id), "billboard": true,
             "font_size": 14.0, "scale_invariant": true, "color": color(1.0, 1.0, 1.0), "text": "site"}]),
         );
-        let mut moon = entity(t_ns, "site", "moon", false);
+        let mut moon = entity(at, "site", "moon", false);
         let d = 2.0 * self.moon_radius_m;
         moon.insert(
             "spheres".into(),
@@ -440,7 +445,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         // viewer that plays the file or the live run accumulates the whole path; and it replaces
         // a coarse overview of the whole path (at most SCENE_OVERVIEW_POINTS per line), which a
         // viewer that seeks (and sees only the latest message) draws.
-        let mut traj = entity(t_ns, "site", "trajectory", false);
+        let mut traj = entity(at, "site", "trajectory", false);
         traj.insert(
             "lines".into(),
             json!([
@@ -450,7 +455,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         );
         let from = self.track_sent.saturating_sub(1);
         let segment = (self.track_true.len() > self.track_sent).then(|| {
-            let mut seg = entity(t_ns, "site", &format!("trajectory/{:05}", self.segments), false);
+            let mut seg = entity(at, "site", &format!("trajectory/{:05}", self.segments), false);
             seg.insert(
                 "lines".into(),
                 json!([
@@ -464,7 +469,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             self.segments += 1;
             self.track_sent = self.track_true.len();
         }
-        let mut vehicle = entity(t_ns, "lander", "vehicle", true);
+        let mut vehicle = entity(at, "lander", "vehicle", true);
         let axis = Quat::rotation_between(&Vec3::x(), &self.engine_axis_body).unwrap_or(id);
         vehicle.insert(
             "cubes".into(),
@@ -547,8 +552,9 @@ fn run(args: RecorderArgs) -> Result<i32> {
         ("scenario".to_owned(), s.name.to_string()),
         ("domain".to_owned(), args.child.domain.clone()),
         ("recorder".to_owned(), format!("lander-recorder {}", env!("CARGO_PKG_VERSION"))),
+        ("epoch_utc".to_owned(), s.time.epoch_utc.format().to_string()),
     ]);
-    let out = RecordingWriter::create(&args.record, &toml, meta)?;
+    let out = RecordingWriter::create(&args.record, &toml, meta)?.with_epoch_ns(s.time.epoch_utc.unix_ns());
     let mut r: Recorder<BufWriter<std::fs::File>> =
         Recorder::new(&s, out, envelope, &args.record.display().to_string())?;
     let mut plant = Peer::new(role::PLANT);

@@ -358,6 +358,8 @@ pub struct RecordingWriter<W: Write + Seek> {
     ids: BTreeMap<&'static str, u16>,
     digest: Digest,
     finished: bool,
+    /// Added to every time handed to `write_*` to give the message's log and publish time.
+    epoch_ns: u64,
 }
 
 impl<W: Write + Seek> std::fmt::Debug for RecordingWriter<W> {
@@ -369,7 +371,14 @@ impl<W: Write + Seek> std::fmt::Debug for RecordingWriter<W> {
     }
 }
 
-/// Foxglove time of `t_ns`.
+/// The flight time of a message's log time, given the recording's epoch (both in ns; the epoch
+/// since 1970): a recording made before scenarios had an epoch stamped flight time itself, which
+/// is earlier than any epoch a scenario may give after 1970-01-01 plus 1e6 s.
+pub fn flight_ns(log_time: u64, epoch_ns: u64) -> u64 {
+    log_time.checked_sub(epoch_ns).unwrap_or(log_time)
+}
+
+/// Foxglove time of `t_ns` (nanoseconds since 1970).
 pub fn stamp(t_ns: u64) -> Value {
     json!({"sec": t_ns / 1_000_000_000, "nsec": t_ns % 1_000_000_000})
 }
@@ -424,13 +433,25 @@ impl<W: Write + Seek> RecordingWriter<W> {
             let id = w.add_channel(schema_id, c.topic, c.encoding, &md)?;
             ids.insert(c.topic, id);
         }
-        Ok(RecordingWriter { w, ids, digest, finished: false })
+        Ok(RecordingWriter { w, ids, digest, finished: false, epoch_ns: 0 })
     }
 
-    /// Writes raw bytes on `channel`.
+    /// Times handed to `write_*` are from now on nanoseconds since `epoch_ns` (nanoseconds since
+    /// 1970-01-01T00:00:00Z: the scenario's `time.epoch_utc`), so that log and publish times are
+    /// real instants. Without it (a rewrite of messages already stamped) they are written as given.
+    #[must_use]
+    pub fn with_epoch_ns(mut self, epoch_ns: u64) -> Self {
+        self.epoch_ns = epoch_ns;
+        self
+    }
+
+    /// Writes raw bytes on `channel`, at `t_ns` after the epoch ([`with_epoch_ns`](Self::with_epoch_ns)).
     pub fn write_bytes(&mut self, channel: &ChannelSpec, frame: u64, t_ns: u64, data: &[u8]) -> Result<()> {
         let Some(&channel_id) = self.ids.get(channel.topic) else { bail!("no channel {}", channel.topic) };
         let sequence = frame.min(u64::from(u32::MAX)) as u32;
+        let Some(t_ns) = self.epoch_ns.checked_add(t_ns) else {
+            bail!("a log time of {t_ns} ns after the epoch {} ns does not fit in 64 bits", self.epoch_ns)
+        };
         self.w.write_to_known_channel(
             &mcap::records::MessageHeader { channel_id, sequence, log_time: t_ns, publish_time: t_ns },
             data,
@@ -517,8 +538,9 @@ pub struct Recovery {
     pub messages: u64,
     /// Messages per topic.
     pub messages_per_topic: BTreeMap<String, u64>,
-    /// Log time of the last message recovered \[s of flight\], if any.
-    pub last_log_time_s: Option<f64>,
+    /// Flight time of the last message recovered (its log time less the scenario's epoch)
+    /// \[s\], if any.
+    pub last_flight_time_s: Option<f64>,
     /// The recovered file's digest (the same as the input's over the same messages), 16 hex digits.
     pub digest: String,
 }
@@ -549,6 +571,7 @@ pub fn recover(input: &std::path::Path, output: &std::path::Path) -> Result<Reco
     let Some(scenario) = rb.scenario_toml.as_deref() else {
         bail!("{}: no scenario attachment was read: the writer died before its first records", input.display())
     };
+    let epoch_ns = sim::scenario::parse(SCENARIO_ATTACHMENT, scenario).map_or(0, |s| s.time.epoch_utc.unix_ns());
     let specs = channels();
     let mut per_topic = BTreeMap::new();
     let tmp = output.with_file_name(format!(
@@ -598,7 +621,7 @@ pub fn recover(input: &std::path::Path, output: &std::path::Path) -> Result<Reco
         input_bytes_lost: end - start,
         messages: digest.messages(),
         messages_per_topic: per_topic,
-        last_log_time_s: rb.messages.iter().map(|m| m.log_time).max().map(|t| t as f64 * 1e-9),
+        last_flight_time_s: rb.messages.iter().map(|m| m.log_time).max().map(|t| flight_ns(t, epoch_ns) as f64 * 1e-9),
         digest: format!("{:016x}", digest.value()),
     })
 }

@@ -176,6 +176,7 @@ pub fn report(path: &Path, plots: Option<&Path>) -> Result<RecordingReport> {
     for c in rec::channels() {
         out.messages.insert(c.topic.to_owned(), 0);
     }
+    let epoch_ns = scenario_of(&rb).map_or(0, |s| s.time.epoch_utc.unix_ns());
     for m in &rb.messages {
         *out.messages.entry(m.topic.clone()).or_insert(0) += 1;
         if m.topic == rec::LOG.topic
@@ -184,7 +185,7 @@ pub fn report(path: &Path, plots: Option<&Path>) -> Result<RecordingReport> {
             let level = v.get("level").and_then(Value::as_u64).unwrap_or(0) as u8;
             *out.log_levels.entry(level).or_insert(0) += 1;
             if level >= 3 && out.first_warnings.len() < 20 {
-                let t = m.log_time as f64 * 1e-9;
+                let t = rec::flight_ns(m.log_time, epoch_ns) as f64 * 1e-9;
                 out.first_warnings
                     .push(format!("t = {t:.2} s: {}", v.get("message").and_then(Value::as_str).unwrap_or("")));
             }

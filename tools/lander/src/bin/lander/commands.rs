@@ -193,7 +193,7 @@ pub fn recover(a: RecoverArgs) -> Result<()> {
     if a.json {
         out(&(serde_json::to_string_pretty(&r)? + "\n"))?;
     } else {
-        let last = r.last_log_time_s.map_or("no message".to_owned(), |t| format!("flight time {t:.3} s"));
+        let last = r.last_flight_time_s.map_or("no message".to_owned(), |t| format!("flight time {t:.3} s"));
         out(&format!(
             "recovered {} messages (up to {last}) from {} ({}; {} bytes after the last complete record lost) into {}, \
              digest {}\n",
