@@ -16,7 +16,7 @@ pub struct TimeConfig {
     pub max_flight_time_s: f64,
     /// The UTC instant of flight time zero, `YYYY-MM-DDTHH:MM:SSZ`: recordings stamp every
     /// message with it plus the flight time. It labels time only (the Moon's orientation is
-    /// `moon.initial_meridian_deg`). Optional: [`UtcEpoch::DEFAULT`].
+    /// `moon.initial_meridian_deg`). Optional: [`super::UtcEpoch::DEFAULT`].
     #[serde(default)]
     pub epoch_utc: super::UtcEpoch,
 }
