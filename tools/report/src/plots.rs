@@ -23,6 +23,76 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// Line colour.
     pub color: RGBColor,
+    /// Drawn dashed (a bound beside another that may lie on it: the filter's own ±3σ beside
+    /// LinCov's).
+    pub dashed: bool,
+}
+
+/// The figures' colours: the Okabe-Ito palette, told apart with any of the common colour-vision
+/// deficiencies and in greyscale by lightness (Okabe & Ito, "Color Universal Design", 2008).
+pub mod palette {
+    use plotters::style::RGBColor;
+    /// Blue.
+    pub const BLUE: RGBColor = RGBColor(0, 114, 178);
+    /// Vermillion.
+    pub const VERMILLION: RGBColor = RGBColor(213, 94, 0);
+    /// Bluish green.
+    pub const GREEN: RGBColor = RGBColor(0, 158, 115);
+    /// Orange.
+    pub const ORANGE: RGBColor = RGBColor(230, 159, 0);
+    /// Reddish purple.
+    pub const PURPLE: RGBColor = RGBColor(204, 121, 167);
+    /// Sky blue.
+    pub const SKY: RGBColor = RGBColor(86, 180, 233);
+    /// Grey, for the many thin lines of individual runs.
+    pub const GREY: RGBColor = RGBColor(160, 160, 160);
+    /// Black.
+    pub const BLACK: RGBColor = RGBColor(0, 0, 0);
+}
+
+/// A tick label: at most four significant digits and no trailing zeros ("10000", "0.3", "-3000"),
+/// powers of ten written "1e5" beyond 1e5 and below 1e-3 (a log axis spans many decades).
+pub fn tick(v: &f64) -> String {
+    let v = *v;
+    if v == 0.0 || !v.is_finite() {
+        return if v == 0.0 { "0".to_owned() } else { format!("{v}") };
+    }
+    let a = v.abs();
+    let trim = |s: String| -> String {
+        if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_owned() } else { s }
+    };
+    if !(1e-3..1e5).contains(&a) {
+        let s = format!("{v:.3e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        return format!("{}e{e}", trim(m.to_owned()));
+    }
+    let decimals = usize::try_from(3 - a.log10().floor() as i64).unwrap_or(0);
+    trim(format!("{v:.decimals$}"))
+}
+
+/// The corner whose legend box (about a third of the plot wide and a line per entry high) covers
+/// the fewest points, for points already mapped into the unit square (`None`: not drawn). Ties go
+/// to the lower corners first: the phase marks' labels are at the top.
+fn least_covered_corner(
+    points: impl Iterator<Item = Option<(f64, f64)>> + Clone,
+    entries: usize,
+) -> SeriesLabelPosition {
+    let (bw, bh) = (0.36, 0.05 + 0.045 * entries as f64);
+    let corners = [
+        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
+        (SeriesLabelPosition::LowerRight, 1.0 - bw, 0.0),
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0 - bh),
+        (SeriesLabelPosition::UpperRight, 1.0 - bw, 1.0 - bh),
+    ];
+    let mut best = (usize::MAX, SeriesLabelPosition::LowerLeft);
+    for (pos, u0, v0) in corners {
+        let covered =
+            points.clone().flatten().filter(|(u, v)| *u >= u0 && *u <= u0 + bw && *v >= v0 && *v <= v0 + bh).count();
+        if covered < best.0 {
+            best = (covered, pos);
+        }
+    }
+    best.1
 }
 
 /// Extent of the points of `series` whose y satisfies `keep`: (x min, x max, y min, y max).
@@ -73,6 +143,40 @@ pub fn line_plot(
     drawn.with_context(|| format!("drawing {}", path.display()))
 }
 
+/// Draws `$series` on `$chart` with its method `$draw` (`draw_series` for the primary axes,
+/// `draw_secondary_series` for the secondary): named series 2 px wide and in the legend; an
+/// unnamed series in the colour of a named one before it is that one's continuation (the −3σ of
+/// a ±3σ pair), drawn alike; other unnamed series (the individual runs of a campaign) 1 px and not
+/// in the legend. Dashed series are dashed.
+macro_rules! draw_curves {
+    ($chart:expr, $series:expr, $draw:ident) => {{
+        let mut named: Vec<RGBColor> = Vec::new();
+        for s in $series {
+            let c = s.color;
+            let continuation = s.name.is_empty() && named.contains(&c);
+            let width = if s.name.is_empty() && !continuation { 1 } else { 2 };
+            let style = c.stroke_width(width);
+            let pts = s.points.iter().copied();
+            if s.dashed {
+                let drawn = $chart.$draw(DashedLineSeries::new(pts, 8, 5, style))?;
+                if !s.name.is_empty() {
+                    drawn
+                        .label(s.name)
+                        .legend(move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 3, style));
+                }
+            } else {
+                let drawn = $chart.$draw(LineSeries::new(pts, style))?;
+                if !s.name.is_empty() {
+                    drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+                }
+            }
+            if !s.name.is_empty() {
+                named.push(c);
+            }
+        }
+    }};
+}
+
 fn draw_line_plot<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
@@ -93,16 +197,8 @@ where
         .x_label_area_size(40)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
-    chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
-    for s in series {
-        // Unnamed series (e.g. the individual runs of a campaign) are thin and not in the legend.
-        let c = s.color;
-        let width = if s.name.is_empty() { 1 } else { 2 };
-        let drawn = chart.draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(width)))?;
-        if !s.name.is_empty() {
-            drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
-        }
-    }
+    chart.configure_mesh().x_desc(x_label).y_desc(y_label).x_label_formatter(&tick).y_label_formatter(&tick).draw()?;
+    draw_curves!(chart, series, draw_series);
     for (k, &(x, label)) in marks.iter().enumerate() {
         if x >= x0 && x <= x1 {
             chart.draw_series(LineSeries::new(vec![(x, y0 - pad), (x, y1 + pad)], BLACK.mix(0.3)))?;
@@ -110,13 +206,91 @@ where
             chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), ("sans-serif", 13))))?;
         }
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    let unit = |(x, y): (f64, f64)| ((x - x0) / (x1 - x0), (y - y0 + pad) / (y1 - y0 + 2.0 * pad));
+    let entries = series.iter().filter(|s| !s.name.is_empty()).count();
+    let corner =
+        least_covered_corner(series.iter().flat_map(|s| s.points.iter().map(move |p| Some(unit(*p)))), entries);
+    chart.configure_series_labels().position(corner).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
     root.present()?;
     Ok(())
 }
 
-/// Writes the reference figures into `dir`; returns the files written.
+/// A line chart with two y axes: `left`'s series on the left axis, `right`'s on the right (each
+/// axis labelled with its quantity and unit), and vertical `marks`; SVG, or PNG if `path` ends in
+/// `.png`; an error names the file.
+pub fn line_plot_2y(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    left: (&str, &[Series]),
+    right: (&str, &[Series]),
+    marks: &[(f64, &str)],
+) -> Result<()> {
+    fonts()?;
+    let size = (900, 540);
+    let drawn = if is_png(path) {
+        draw_line_plot_2y(BitMapBackend::new(path, size).into_drawing_area(), title, x_label, left, right, marks)
+    } else {
+        draw_line_plot_2y(SVGBackend::new(path, size).into_drawing_area(), title, x_label, left, right, marks)
+    };
+    drawn.with_context(|| format!("drawing {}", path.display()))
+}
+
+fn draw_line_plot_2y<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    x_label: &str,
+    (y_label, left): (&str, &[Series]),
+    (z_label, right): (&str, &[Series]),
+    marks: &[(f64, &str)],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let (x0, x1, _, _) = bounds(left.iter().chain(right), |_| true);
+    let (_, _, ly0, ly1) = bounds(left, |_| true);
+    let (_, _, rz0, rz1) = bounds(right, |_| true);
+    let (lpad, rpad) = ((ly1 - ly0).abs().max(1e-9) * 0.05, (rz1 - rz0).abs().max(1e-9) * 0.05);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .right_y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, (ly0 - lpad)..(ly1 + lpad))?
+        .set_secondary_coord(x0..x1, (rz0 - rpad)..(rz1 + rpad));
+    chart.configure_mesh().x_desc(x_label).y_desc(y_label).x_label_formatter(&tick).y_label_formatter(&tick).draw()?;
+    chart.configure_secondary_axes().y_desc(z_label).y_label_formatter(&tick).draw()?;
+    draw_curves!(chart, left, draw_series);
+    draw_curves!(chart, right, draw_secondary_series);
+    for (k, &(x, label)) in marks.iter().enumerate() {
+        if x >= x0 && x <= x1 {
+            chart.draw_series(LineSeries::new(vec![(x, ly0 - lpad), (x, ly1 + lpad)], BLACK.mix(0.3)))?;
+            let y = ly1 - 1.2 * lpad * mark_level(k) as f64;
+            chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), ("sans-serif", 13))))?;
+        }
+    }
+    let unit_l = |(x, y): (f64, f64)| ((x - x0) / (x1 - x0), (y - ly0 + lpad) / (ly1 - ly0 + 2.0 * lpad));
+    let unit_r = |(x, z): (f64, f64)| ((x - x0) / (x1 - x0), (z - rz0 + rpad) / (rz1 - rz0 + 2.0 * rpad));
+    let points = left
+        .iter()
+        .flat_map(move |s| s.points.iter().map(move |p| Some(unit_l(*p))))
+        .chain(right.iter().flat_map(move |s| s.points.iter().map(move |p| Some(unit_r(*p)))));
+    let entries = left.iter().chain(right).filter(|s| !s.name.is_empty()).count();
+    let corner = least_covered_corner(points, entries);
+    chart.configure_series_labels().position(corner).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// Writes the reference figures into `dir` as SVG; returns the files written.
 pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Vec<PathBuf>> {
+    reference_plots_as(s, traj, dir, "svg")
+}
+
+/// [`reference_plots`] with the files' extension `ext` ("svg" or "png").
+pub fn reference_plots_as(s: &Scenario, traj: &Trajectory, dir: &Path, ext: &str) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let t_pdi = traj.t_pdi_s.unwrap_or(0.0);
     let powered: Vec<_> = traj.samples.iter().filter(|x| x.phase != Phase::Coast).step_by(10).collect();
@@ -132,7 +306,7 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
             })
             .collect();
     let mut out = Vec::new();
-    let p = dir.join("altitude_vs_range.svg");
+    let p = dir.join(format!("altitude_vs_range.{ext}"));
     line_plot(
         &p,
         "Reference descent: altitude against range to the site",
@@ -141,12 +315,13 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
         &[Series {
             name: "reference",
             points: rel.iter().map(|(_, r, _)| (r.range_m / 1e3, r.altitude_m / 1e3)).collect(),
-            color: BLUE,
+            color: palette::BLUE,
+            dashed: false,
         }],
         &[],
     )?;
     out.push(p);
-    let p = dir.join("final_approach.svg");
+    let p = dir.join(format!("final_approach.{ext}"));
     line_plot(
         &p,
         "Pitch-up, approach and terminal descent: height against downrange",
@@ -159,12 +334,13 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
                 .filter(|(_, r, _)| r.pos_lf_m.x > -2000.0 && r.height_m < 600.0)
                 .map(|(_, r, _)| (r.pos_lf_m.x, r.height_m))
                 .collect(),
-            color: BLUE,
+            color: palette::BLUE,
+            dashed: false,
         }],
         &[],
     )?;
     out.push(p);
-    let p = dir.join("thrust_and_pitch.svg");
+    let p = dir.join(format!("thrust_and_pitch.{ext}"));
     let thrust: Vec<(f64, f64)> = rel.iter().map(|(t, _, x)| (t - t_pdi, x.thrust_cmd_body.norm())).collect();
     // Pitch: angle of the engine axis above the local horizontal.
     let pitch: Vec<(f64, f64)> = rel
@@ -173,18 +349,21 @@ pub fn reference_plots(s: &Scenario, traj: &Trajectory, dir: &Path) -> Result<Ve
             let e = s.vehicle.engine_axis_body;
             let axis = x.x.q_body_to_mci * interfaces::Vec3::new(e[0], e[1], e[2]);
             let up = x.x.r_mci.normalize();
-            (t - t_pdi, axis.dot(&up).clamp(-1.0, 1.0).asin().to_degrees() / 10.0)
+            (t - t_pdi, axis.dot(&up).clamp(-1.0, 1.0).asin().to_degrees())
         })
         .collect();
-    line_plot(
+    line_plot_2y(
         &p,
         "Thrust acceleration and pitch from PDI",
         "time from PDI [s]",
-        "thrust acceleration [m/s²]; engine-axis elevation [10 deg]",
-        &[
-            Series { name: "thrust acceleration [m/s²]", points: thrust, color: RED },
-            Series { name: "engine axis above horizontal [10 deg]", points: pitch, color: BLUE },
-        ],
+        (
+            "thrust acceleration [m/s²]",
+            &[Series { name: "thrust acceleration (left)", points: thrust, color: palette::VERMILLION, dashed: false }],
+        ),
+        (
+            "engine axis above the horizontal [deg]",
+            &[Series { name: "engine-axis elevation (right)", points: pitch, color: palette::BLUE, dashed: false }],
+        ),
         &marks,
     )?;
     out.push(p);
@@ -203,16 +382,15 @@ fn mark_level(k: usize) -> usize {
 /// one with it).
 struct Curve {
     series: Series,
-    dashed: bool,
 }
 
 impl Curve {
     fn solid(name: &'static str, points: Vec<(f64, f64)>, color: RGBColor) -> Curve {
-        Curve { series: Series { name, points, color }, dashed: false }
+        Curve { series: Series { name, points, color, dashed: false } }
     }
 
     fn dashed(name: &'static str, points: Vec<(f64, f64)>, color: RGBColor) -> Curve {
-        Curve { series: Series { name, points, color }, dashed: true }
+        Curve { series: Series { name, points, color, dashed: true } }
     }
 }
 
@@ -223,32 +401,14 @@ struct Panel {
     curves: Vec<Curve>,
 }
 
-/// The corner of a log-y panel whose legend box would cover the fewest curve points (ties: lower
-/// left): the box is about a third of the panel wide and a line per curve high.
+/// The corner of a log-y panel whose legend box would cover the fewest curve points
+/// ([`least_covered_corner`]).
 fn legend_corner(curves: &[Curve], (x0, x1): (f64, f64), (l0, l1): (f64, f64)) -> SeriesLabelPosition {
-    let (bw, bh) = (0.36, 0.05 + 0.045 * curves.len() as f64);
-    let corners = [
-        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
-        (SeriesLabelPosition::LowerRight, 1.0 - bw, 0.0),
-        (SeriesLabelPosition::UpperLeft, 0.0, 1.0 - bh),
-        (SeriesLabelPosition::UpperRight, 1.0 - bw, 1.0 - bh),
-    ];
-    let mut best = (usize::MAX, SeriesLabelPosition::LowerLeft);
-    for (pos, u0, v0) in corners {
-        let covered = curves
-            .iter()
-            .flat_map(|c| c.series.points.iter())
-            .filter(|(_, y)| *y > 0.0 && y.is_finite())
-            .filter(|(x, y)| {
-                let (u, v) = ((x - x0) / (x1 - x0), (y.ln() - l0) / (l1 - l0));
-                u >= u0 && u <= u0 + bw && v >= v0 && v <= v0 + bh
-            })
-            .count();
-        if covered < best.0 {
-            best = (covered, pos);
-        }
-    }
-    best.1
+    let points = curves
+        .iter()
+        .flat_map(|c| c.series.points.iter())
+        .map(move |&(x, y)| (y > 0.0 && y.is_finite()).then(|| ((x - x0) / (x1 - x0), (y.ln() - l0) / (l1 - l0))));
+    least_covered_corner(points, curves.len())
 }
 
 /// A figure of side-by-side panels with logarithmic y axes (dispersions and errors span
@@ -294,12 +454,18 @@ where
             .x_label_area_size(40)
             .y_label_area_size(70)
             .build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
-        chart.configure_mesh().x_desc(x_label).y_desc(panel.y_label).draw()?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(panel.y_label)
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .draw()?;
         for c in &panel.curves {
             let color = c.series.color;
             let pts: Vec<(f64, f64)> =
                 c.series.points.iter().copied().filter(|(_, y)| *y > 0.0 && y.is_finite()).collect();
-            if c.dashed {
+            if c.series.dashed {
                 chart
                     .draw_series(DashedLineSeries::new(pts, 8, 5, color.stroke_width(2)))?
                     .label(c.series.name)
@@ -454,9 +620,13 @@ fn magnitude_plots(
     for (file, title, unit, pick, k) in figs {
         let curves = |recs: &[covariance::Record]| {
             vec![
-                Curve::solid("true dispersion", series_of(l, recs, &|r| mag(pick(r)[0]) * k), RED),
-                Curve::solid("navigation error (true)", series_of(l, recs, &|r| mag(pick(r)[1]) * k), BLUE),
-                Curve::dashed("navigation error (filter)", series_of(l, recs, &|r| mag(pick(r)[2]) * k), GREEN),
+                Curve::solid("true dispersion", series_of(l, recs, &|r| mag(pick(r)[0]) * k), palette::VERMILLION),
+                Curve::solid("navigation error (true)", series_of(l, recs, &|r| mag(pick(r)[1]) * k), palette::BLUE),
+                Curve::dashed(
+                    "navigation error (filter)",
+                    series_of(l, recs, &|r| mag(pick(r)[2]) * k),
+                    palette::GREEN,
+                ),
             ]
         };
         let p = dir.join(file.replace(".svg", &format!(".{ext}")));
@@ -487,7 +657,7 @@ fn lvlh_plots(
     ext: &str,
 ) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
-    let colors = [RED, BLUE, GREEN];
+    let colors = [palette::VERMILLION, palette::BLUE, palette::GREEN];
     type PickLvlh = fn(&covariance::Record) -> [Cov3; 2];
     // File, title, the solid curves' blocks, the dashed curves' blocks from the same run (`None`:
     // the solid ones' from the run without the trigger), and the curves' names.
@@ -547,11 +717,15 @@ fn delta_v_plot(
     let p = dir.join(format!("lincov_delta_v.{ext}"));
     let dv = |r: &covariance::Record| 3.0 * r.dv_true_var_fixed_time.max(0.0).sqrt();
     let mut curves = vec![
-        Curve::solid("ΔV dispersion (trigger)", series_of(l, recs, &dv), RED),
-        Curve::solid("ΔV estimate error", series_of(l, recs, &|r| 3.0 * r.dv_nav_err_var.max(0.0).sqrt()), BLUE),
+        Curve::solid("ΔV dispersion (trigger)", series_of(l, recs, &dv), palette::VERMILLION),
+        Curve::solid(
+            "ΔV estimate error",
+            series_of(l, recs, &|r| 3.0 * r.dv_nav_err_var.max(0.0).sqrt()),
+            palette::BLUE,
+        ),
     ];
     if let Some((u, ur)) = unt {
-        curves.push(Curve::dashed("ΔV dispersion (no trigger)", series_of(u, ur, &dv), MAGENTA));
+        curves.push(Curve::dashed("ΔV dispersion (no trigger)", series_of(u, ur, &dv), palette::PURPLE));
     }
     log_panels(&p, "ΔV: 3σ", PDI_TIME_LABEL, &[Panel { caption: "", y_label: "3σ [m/s]", curves }], marks)?;
     Ok(p)
@@ -570,8 +744,8 @@ fn trigger_plot(
 ) -> Result<PathBuf> {
     let p = dir.join(format!("lincov_trigger.{ext}"));
     let curves = vec![
-        Curve::solid("range trigger (shaped)", series_of(l, recs, &|r| mag(&r.d_true_rel)), RED),
-        Curve::dashed("time trigger", series_of(u, ur, &|r| mag(&r.d_true_rel)), BLUE),
+        Curve::solid("range trigger (shaped)", series_of(l, recs, &|r| mag(&r.d_true_rel)), palette::VERMILLION),
+        Curve::dashed("time trigger", series_of(u, ur, &|r| mag(&r.d_true_rel)), palette::BLUE),
     ];
     log_panels(
         &p,
@@ -659,25 +833,38 @@ pub fn campaign_plots(
             let mut series = run_series(runs, max_runs, t0, k, idx, disp);
             let lin: Vec<(f64, f64)> =
                 l.records.iter().filter(|r| r.t_s >= t0).map(|r| (r.t_s, k * comp(&pick(r), ax))).collect();
-            series.push(Series { name: "LinCov +3σ", points: lin.clone(), color: RED });
+            // LinCov's bounds solid, the filter's own dashed over them: where they coincide (a
+            // consistent filter) both stay visible.
+            series
+                .push(Series { name: "LinCov ±3σ", points: lin.clone(), color: palette::VERMILLION, dashed: false });
             series.push(Series {
-                name: "LinCov −3σ", points: lin.iter().map(|&(t, y)| (t, -y)).collect(), color: RED
+                name: "",
+                points: lin.iter().map(|&(t, y)| (t, -y)).collect(),
+                color: palette::VERMILLION,
+                dashed: false,
             });
             if !disp {
                 let fs = filter_sigma(runs, t0, k, idx);
-                series.push(Series { name: "filter +3σ", points: fs.clone(), color: BLUE });
                 series.push(Series {
-                    name: "filter −3σ",
+                    name: "filter ±3σ (mean of the runs)",
+                    points: fs.clone(),
+                    color: palette::BLUE,
+                    dashed: true,
+                });
+                series.push(Series {
+                    name: "",
                     points: fs.iter().map(|&(t, y)| (t, -y)).collect(),
-                    color: BLUE,
+                    color: palette::BLUE,
+                    dashed: true,
                 });
             }
             let p = dir.join(format!("{stem}{suffix}.svg"));
+            let what = if disp { "dispersion" } else { "navigation error" };
             line_plot(
                 &p,
                 &format!("{title} ({label}, {} runs)", runs.len().min(max_runs)),
-                "time [s]",
-                unit,
+                "flight time [s]",
+                &format!("{what} [{unit}]"),
                 &series,
                 &[],
             )?;
@@ -707,7 +894,7 @@ fn run_series(
             .map(|p| (p.t_s, k * if disp { p.dispersion[idx] } else { p.nav_error[idx] }))
             .filter(|(_, y)| y.is_finite())
             .collect();
-        series.push(Series { name: "", points: pts, color: RGBColor(150, 150, 150) });
+        series.push(Series { name: "", points: pts, color: palette::GREY, dashed: false });
     }
     series
 }
@@ -731,4 +918,57 @@ fn filter_sigma(runs: &[analysis::mc::CampaignRun], t0: f64, k: f64, idx: usize)
         }
     }
     fs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_labels_are_short_and_exact() {
+        for (v, want) in [
+            (10000.0, "10000"),
+            (0.30000000000000004, "0.3"),
+            (-3000.0, "-3000"),
+            (2.5, "2.5"),
+            (0.001, "0.001"),
+            (1e5, "1e5"),
+            (2.5e-4, "2.5e-4"),
+            (1234.5678, "1235"),
+            (0.0, "0"),
+        ] {
+            assert_eq!(tick(&v), want, "{v}");
+        }
+    }
+
+    /// Points only in the lower left: the legend goes to the lower right (the next corner in
+    /// preference); points everywhere but the upper right: there.
+    #[test]
+    fn the_legend_goes_where_it_covers_the_fewest_points() {
+        let lower_left = (0..50).map(|i| Some((f64::from(i) * 0.005, f64::from(i) * 0.004)));
+        assert!(matches!(least_covered_corner(lower_left, 2), SeriesLabelPosition::LowerRight));
+        let grid: Vec<_> = (0..20)
+            .flat_map(|i| (0..20).map(move |j| (f64::from(i) / 19.0, f64::from(j) / 19.0)))
+            .filter(|(u, v)| !(*u > 0.6 && *v > 0.8))
+            .map(Some)
+            .collect();
+        assert!(matches!(least_covered_corner(grid.into_iter(), 2), SeriesLabelPosition::UpperRight));
+    }
+
+    /// Two quantities on one figure get an axis each, labelled with quantity and unit, and the
+    /// ticks read as numbers ("10000", not "10000.0").
+    #[test]
+    fn a_two_axis_figure_labels_both_axes() {
+        let dir = std::env::temp_dir().join(format!("lander-plot-2y-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("two.svg");
+        let a = [Series { name: "a", points: vec![(0.0, 0.0), (1.0, 10000.0)], color: palette::BLUE, dashed: false }];
+        let b = [Series { name: "b", points: vec![(0.0, 90.0), (1.0, 0.0)], color: palette::VERMILLION, dashed: true }];
+        line_plot_2y(&p, "t", "time [s]", ("left quantity [m]", &a), ("right quantity [deg]", &b), &[]).unwrap();
+        let svg = std::fs::read_to_string(&p).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(svg.contains("left quantity [m]") && svg.contains("right quantity [deg]"));
+        assert!(svg.contains("\n10000\n") && !svg.contains("10000.0"), "tick labels");
+        assert!(svg.contains("stroke-dasharray") || svg.matches("<polyline").count() > 2, "the dashed series");
+    }
 }

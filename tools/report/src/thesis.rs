@@ -17,7 +17,7 @@
 //! * Fig. 8.8 (section 8.4): the ΔV dispersion against the main engine's error level (Table 8.4
 //!   as corrected).
 
-use crate::plots::{Series, lincov_plots_as, line_plot};
+use crate::plots::{Series, lincov_plots_as, line_plot, palette};
 use anyhow::{Context, Result};
 use covariance::trade::{StudyResult, run_study};
 use covariance::{LinCov, Options, run};
@@ -38,10 +38,9 @@ pub struct Artefact {
     pub produced_by: String,
 }
 
-/// Colours of up to four cases (blue, orange, green, purple: distinguishable in print and for
-/// the common colour-vision deficiencies), and a dark grey.
-const PALETTE: [RGBColor; 5] =
-    [RGBColor(0, 90, 181), RGBColor(230, 120, 0), RGBColor(0, 150, 80), RGBColor(140, 60, 170), RGBColor(80, 80, 80)];
+/// Colours of up to five cases, from the Okabe-Ito palette (distinguishable in print and with the
+/// common colour-vision deficiencies).
+const PALETTE: [RGBColor; 5] = [palette::BLUE, palette::VERMILLION, palette::GREEN, palette::PURPLE, palette::ORANGE];
 
 /// Writes everything into `dir` (created if need be); `progress` is told each step's name.
 /// Returns the artefacts, in the index's order.
@@ -202,7 +201,7 @@ fn fig_7_1(dir: &Path, chapter7: &Scenario, opts: &Options) -> Result<Vec<Artefa
             y_label: "3σ position error relative to the site [m]".into(),
             points: points.clone(),
         });
-        series.push(Series { name, points, color: PALETTE[k] });
+        series.push(Series { name, points, color: PALETTE[k], dashed: false });
     }
     for ext in ["svg", "png"] {
         line_plot(
@@ -376,7 +375,7 @@ fn study_plot(
     let series: Vec<Series> = curves
         .iter()
         .enumerate()
-        .map(|(k, (name, pts))| Series { name, points: pts.clone(), color: PALETTE[k % PALETTE.len()] })
+        .map(|(k, (name, pts))| Series { name, points: pts.clone(), color: PALETTE[k % PALETTE.len()], dashed: false })
         .collect();
     line_plot(&dir.join(format!("{file}.svg")), title, x_label, y_label, &series, &[])?;
     line_plot(&dir.join(format!("{file}.png")), title, x_label, y_label, &series, &[])

@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use harness::flight_software;
 use harness::run::{DIGEST_START, digest_command};
 use interfaces::msgs::{ActuatorCmd, SensorFrame};
-use report::plots::{RGBColor, Series, line_plot};
+use report::plots::{Series, line_plot};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
@@ -209,9 +209,7 @@ fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
         ("vel_m_s", "velocity", "m/s", ["downrange", "crossrange", "up"]),
         ("att_arcsec", "attitude", "arcsec", ["x", "y", "z"]),
     ];
-    let red = RGBColor(200, 30, 30);
-    let blue = RGBColor(30, 80, 200);
-    let green = RGBColor(20, 150, 60);
+    use report::plots::palette::{BLUE, GREEN, VERMILLION};
     for (key, what, unit, axes) in groups {
         for axis in axes {
             let series_of = |field: &str| -> Vec<(f64, f64)> {
@@ -220,25 +218,33 @@ fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
                     .filter(|(_, y)| y.is_finite())
                     .collect()
             };
-            let mut series = vec![
-                Series { name: "truth - estimate", points: series_of("error"), color: red },
-                Series { name: "filter +3 sigma", points: series_of("filter_plus_3sigma"), color: blue },
-                Series { name: "filter -3 sigma", points: series_of("filter_minus_3sigma"), color: blue },
-            ];
+            // The error first, LinCov's bounds solid, the filter's own dashed over them: where the
+            // two coincide (a consistent filter) both stay visible.
+            let mut series =
+                vec![Series {
+                    name: "truth − estimate", points: series_of("error"), color: VERMILLION, dashed: false
+                }];
             let lp = series_of("lincov_plus_3sigma");
             if !lp.is_empty() {
-                series.push(Series { name: "LinCov +3 sigma", points: lp, color: green });
-                series.push(Series { name: "LinCov -3 sigma", points: series_of("lincov_minus_3sigma"), color: green });
+                series.push(Series { name: "LinCov ±3σ", points: lp, color: GREEN, dashed: false });
+                series.push(Series { name: "", points: series_of("lincov_minus_3sigma"), color: GREEN, dashed: false });
             }
+            series.push(Series {
+                name: "filter ±3σ",
+                points: series_of("filter_plus_3sigma"),
+                color: BLUE,
+                dashed: true,
+            });
+            series.push(Series { name: "", points: series_of("filter_minus_3sigma"), color: BLUE, dashed: true });
             if series[0].points.is_empty() {
                 continue;
             }
             let p = dir.join(format!("nav_error_{what}_{axis}.svg"));
             line_plot(
                 &p,
-                &format!("navigation error, {what} {axis}"),
-                "time since epoch [s]",
-                &format!("[{unit}]"),
+                &format!("Navigation error, {what} {axis}"),
+                "flight time [s]",
+                &format!("{what} error, {axis} [{unit}]"),
                 &series,
                 &[],
             )?;
@@ -254,21 +260,21 @@ fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
             .collect()
     };
     let dv = [
-        Series { name: "true", points: pick(rec::DV.topic, "true_m_s"), color: red },
-        Series { name: "estimated", points: pick(rec::DV.topic, "estimate_m_s"), color: blue },
+        Series { name: "true", points: pick(rec::DV.topic, "true_m_s"), color: VERMILLION, dashed: false },
+        Series { name: "estimated", points: pick(rec::DV.topic, "estimate_m_s"), color: BLUE, dashed: true },
     ];
     if !dv[0].points.is_empty() {
         let p = dir.join("delta_v.svg");
-        line_plot(&p, "delta-V", "time since epoch [s]", "[m/s]", &dv, &[])?;
+        line_plot(&p, "ΔV spent", "flight time [s]", "ΔV [m/s]", &dv, &[])?;
         written.push(p);
     }
     let th = [
-        Series { name: "commanded", points: pick(rec::THRUST.topic, "commanded_m_s2"), color: blue },
-        Series { name: "true", points: pick(rec::THRUST.topic, "true_m_s2"), color: red },
+        Series { name: "true", points: pick(rec::THRUST.topic, "true_m_s2"), color: VERMILLION, dashed: false },
+        Series { name: "commanded", points: pick(rec::THRUST.topic, "commanded_m_s2"), color: BLUE, dashed: true },
     ];
     if !th[0].points.is_empty() {
         let p = dir.join("thrust.svg");
-        line_plot(&p, "thrust acceleration", "time since epoch [s]", "[m/s^2]", &th, &[])?;
+        line_plot(&p, "Thrust acceleration", "flight time [s]", "thrust acceleration [m/s²]", &th, &[])?;
         written.push(p);
     }
     Ok(written)
