@@ -70,6 +70,30 @@ pub fn tick(v: &f64) -> String {
     trim(format!("{v:.decimals$}"))
 }
 
+/// A tick label on a logarithmic axis: a power of ten as 10ⁿ ("10⁴", "10⁻²"), anything else as
+/// [`tick`].
+pub fn log_tick(v: &f64) -> String {
+    let e = v.log10().round();
+    if *v > 0.0 && (v.log10() - e).abs() < 1e-9 && e.abs() < 400.0 {
+        let sup = |c: char| match c {
+            '-' => '⁻',
+            '0' => '⁰',
+            '1' => '¹',
+            '2' => '²',
+            '3' => '³',
+            '4' => '⁴',
+            '5' => '⁵',
+            '6' => '⁶',
+            '7' => '⁷',
+            '8' => '⁸',
+            _ => '⁹',
+        };
+        format!("10{}", format!("{}", e as i64).chars().map(sup).collect::<String>())
+    } else {
+        tick(v)
+    }
+}
+
 /// The corner whose legend box (about a third of the plot wide and a line per entry high) covers
 /// the fewest points, for points already mapped into the unit square (`None`: not drawn). Ties go
 /// to the lower corners first: the phase marks' labels are at the top.
@@ -116,6 +140,14 @@ fn fonts() -> Result<()> {
     });
     anyhow::ensure!(ok, "the embedded DejaVu Sans font did not load");
     Ok(())
+}
+
+/// The figures `draw` writes for each extension, SVG then PNG: every command's figures are
+/// written in both (SVG to zoom into, PNG for documents and viewers without SVG).
+pub fn svg_and_png(mut draw: impl FnMut(&str) -> Result<Vec<PathBuf>>) -> Result<Vec<PathBuf>> {
+    let mut files = draw("svg")?;
+    files.extend(draw("png")?);
+    Ok(files)
 }
 
 /// Whether `path` names a PNG file (else the figure is SVG).
@@ -459,7 +491,7 @@ where
             .x_desc(x_label)
             .y_desc(panel.y_label)
             .x_label_formatter(&tick)
-            .y_label_formatter(&tick)
+            .y_label_formatter(&log_tick)
             .draw()?;
         for c in &panel.curves {
             let color = c.series.color;
@@ -825,6 +857,17 @@ pub fn campaign_plots(
     max_runs: usize,
     dir: &Path,
 ) -> Result<Vec<PathBuf>> {
+    campaign_plots_as(l, runs, max_runs, dir, "svg")
+}
+
+/// [`campaign_plots`] with the files' extension `ext` ("svg" or "png").
+pub fn campaign_plots_as(
+    l: &covariance::LinCov,
+    runs: &[analysis::mc::CampaignRun],
+    max_runs: usize,
+    dir: &Path,
+    ext: &str,
+) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let t_end = l.records.last().map_or(0.0, |r| r.t_s);
     let mut out = Vec::new();
@@ -858,7 +901,7 @@ pub fn campaign_plots(
                     dashed: true,
                 });
             }
-            let p = dir.join(format!("{stem}{suffix}.svg"));
+            let p = dir.join(format!("{stem}{suffix}.{ext}"));
             let what = if disp { "dispersion" } else { "navigation error" };
             line_plot(
                 &p,
@@ -938,6 +981,15 @@ mod tests {
             (0.0, "0"),
         ] {
             assert_eq!(tick(&v), want, "{v}");
+        }
+    }
+
+    #[test]
+    fn log_ticks_are_powers_of_ten() {
+        for (v, want) in
+            [(1e4, "10⁴"), (100.0, "10²"), (1.0, "10⁰"), (0.01, "10⁻²"), (1e-12, "10⁻¹²"), (20.0, "20"), (0.5, "0.5")]
+        {
+            assert_eq!(log_tick(&v), want, "{v}");
         }
     }
 

@@ -17,7 +17,7 @@
 //! * Fig. 8.8 (section 8.4): the ΔV dispersion against the main engine's error level (Table 8.4
 //!   as corrected).
 
-use crate::plots::{Series, lincov_plots_as, line_plot, palette};
+use crate::plots::{Series, lincov_plots_as, line_plot, palette, svg_and_png};
 use anyhow::{Context, Result};
 use covariance::trade::{StudyResult, run_study};
 use covariance::{LinCov, Options, run};
@@ -276,8 +276,7 @@ fn figs_8_3_to_8_5(dir: &Path, baseline: &Scenario) -> Result<Vec<Artefact>> {
     st.pdi.trigger = PdiTrigger::Time;
     st.pdi.time_s = l.t_pdi_s - 1e-3;
     let u = run(&st, &opts)?;
-    let mut files = lincov_plots_as(&l, Some(&u), dir, "svg")?;
-    files.extend(lincov_plots_as(&l, Some(&u), dir, "png")?);
+    let files = svg_and_png(|ext| lincov_plots_as(&l, Some(&u), dir, ext))?;
     // Compact (every record of both runs: the whole-flight panels plot them all).
     let series = serde_json::to_string(&[("triggered", figure_series(&l)), ("untriggered", figure_series(&u))])?;
     write_file(dir, "figs-8.3-8.5.json", &(series + "\n"))?;

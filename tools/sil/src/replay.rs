@@ -200,7 +200,12 @@ pub fn report(path: &Path, plots: Option<&Path>) -> Result<RecordingReport> {
     Ok(out)
 }
 
+/// Every figure of `rb` as SVG and as PNG.
 fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
+    report::plots::svg_and_png(|ext| write_plots_as(rb, dir, ext))
+}
+
+fn write_plots_as(rb: &ReadBack, dir: &Path, ext: &str) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let nav: Vec<Value> = rb.messages.iter().filter(|m| m.topic == rec::NAV_ERROR.topic).filter_map(json_of).collect();
     let mut written = Vec::new();
@@ -239,7 +244,7 @@ fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
             if series[0].points.is_empty() {
                 continue;
             }
-            let p = dir.join(format!("nav_error_{what}_{axis}.svg"));
+            let p = dir.join(format!("nav_error_{what}_{axis}.{ext}"));
             line_plot(
                 &p,
                 &format!("Navigation error, {what} {axis}"),
@@ -264,7 +269,7 @@ fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
         Series { name: "estimated", points: pick(rec::DV.topic, "estimate_m_s"), color: BLUE, dashed: true },
     ];
     if !dv[0].points.is_empty() {
-        let p = dir.join("delta_v.svg");
+        let p = dir.join(format!("delta_v.{ext}"));
         line_plot(&p, "ΔV spent", "flight time [s]", "ΔV [m/s]", &dv, &[])?;
         written.push(p);
     }
@@ -273,7 +278,7 @@ fn write_plots(rb: &ReadBack, dir: &Path) -> Result<Vec<PathBuf>> {
         Series { name: "commanded", points: pick(rec::THRUST.topic, "commanded_m_s2"), color: BLUE, dashed: true },
     ];
     if !th[0].points.is_empty() {
-        let p = dir.join("thrust.svg");
+        let p = dir.join(format!("thrust.{ext}"));
         line_plot(&p, "Thrust acceleration", "flight time [s]", "thrust acceleration [m/s²]", &th, &[])?;
         written.push(p);
     }

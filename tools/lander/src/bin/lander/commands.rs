@@ -39,7 +39,7 @@ pub fn reference(a: ReferenceArgs) -> Result<()> {
         report::text::write_csv(&s, &traj, &path).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(dir) = a.plots {
-        for p in report::plots::reference_plots(&s, &traj, &dir)? {
+        for p in report::plots::svg_and_png(|ext| report::plots::reference_plots_as(&s, &traj, &dir, ext))? {
             eprintln!("wrote {}", p.display());
         }
     }
@@ -92,7 +92,7 @@ pub fn lincov(a: LincovArgs) -> Result<()> {
         st.pdi.trigger = interfaces::scenario::PdiTrigger::Time;
         st.pdi.time_s = l.t_pdi_s - 1e-3;
         let u = covariance::run(&st, &opts)?;
-        for p in report::plots::lincov_plots(&l, Some(&u), dir)? {
+        for p in report::plots::svg_and_png(|ext| report::plots::lincov_plots_as(&l, Some(&u), dir, ext))? {
             eprintln!("wrote {}", p.display());
         }
     }

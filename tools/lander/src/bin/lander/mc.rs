@@ -129,7 +129,7 @@ fn campaign(a: &McArgs) -> Result<Option<Complete>> {
             bail!("--plots needs the whole campaign (no --shard)");
         }
         let l = covariance::run(&s, &covariance::Options { sample_every_s: 2.0, ..covariance::Options::default() })?;
-        for p in report::plots::campaign_plots(&l, &sh.members, 50, dir)? {
+        for p in report::plots::svg_and_png(|ext| report::plots::campaign_plots_as(&l, &sh.members, 50, dir, ext))? {
             eprintln!("wrote {}", p.display());
         }
     }
