@@ -231,19 +231,39 @@ where
         .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
     chart.configure_mesh().x_desc(x_label).y_desc(y_label).x_label_formatter(&tick).y_label_formatter(&tick).draw()?;
     draw_curves!(chart, series, draw_series);
-    for (k, &(x, label)) in marks.iter().enumerate() {
-        if x >= x0 && x <= x1 {
-            chart.draw_series(LineSeries::new(vec![(x, y0 - pad), (x, y1 + pad)], BLACK.mix(0.3)))?;
-            let y = y1 - 1.2 * pad * mark_level(k) as f64;
-            chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), ("sans-serif", 13))))?;
-        }
-    }
+    draw_marks(&mut chart, marks, (x0, x1), (y0 - pad, y1 + pad))?;
     let unit = |(x, y): (f64, f64)| ((x - x0) / (x1 - x0), (y - y0 + pad) / (y1 - y0 + 2.0 * pad));
     let entries = series.iter().filter(|s| !s.name.is_empty()).count();
     let corner =
         least_covered_corner(series.iter().flat_map(|s| s.points.iter().map(move |p| Some(unit(*p)))), entries);
     chart.configure_series_labels().position(corner).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
     root.present()?;
+    Ok(())
+}
+
+/// The phase `marks` on a linear chart whose y axis spans `ylo..yhi`: a grey vertical line each
+/// and its label near the top, the labels on three levels in turn ([`mark_level`]).
+fn draw_marks<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    marks: &[(f64, &str)],
+    (x0, x1): (f64, f64),
+    (ylo, yhi): (f64, f64),
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let pad = (yhi - ylo) / 1.1 * 0.05;
+    for (k, &(x, label)) in marks.iter().enumerate() {
+        if x >= x0 && x <= x1 {
+            chart.draw_series(LineSeries::new(vec![(x, ylo), (x, yhi)], BLACK.mix(0.3)))?;
+            let y = yhi - pad - 1.2 * pad * mark_level(k) as f64;
+            chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), ("sans-serif", 13))))?;
+        }
+    }
     Ok(())
 }
 
@@ -296,13 +316,7 @@ where
     chart.configure_secondary_axes().y_desc(z_label).y_label_formatter(&tick).draw()?;
     draw_curves!(chart, left, draw_series);
     draw_curves!(chart, right, draw_secondary_series);
-    for (k, &(x, label)) in marks.iter().enumerate() {
-        if x >= x0 && x <= x1 {
-            chart.draw_series(LineSeries::new(vec![(x, ly0 - lpad), (x, ly1 + lpad)], BLACK.mix(0.3)))?;
-            let y = ly1 - 1.2 * lpad * mark_level(k) as f64;
-            chart.draw_series(std::iter::once(Text::new(label.to_owned(), (x, y), ("sans-serif", 13))))?;
-        }
-    }
+    draw_marks(&mut chart, marks, (x0, x1), (ly0 - lpad, ly1 + lpad))?;
     let unit_l = |(x, y): (f64, f64)| ((x - x0) / (x1 - x0), (y - ly0 + lpad) / (ly1 - ly0 + 2.0 * lpad));
     let unit_r = |(x, z): (f64, f64)| ((x - x0) / (x1 - x0), (z - rz0 + rpad) / (rz1 - rz0 + 2.0 * rpad));
     let points = left
