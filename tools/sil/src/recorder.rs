@@ -169,9 +169,6 @@ struct Recorder<W: Write + std::io::Seek> {
     azimuth_rad: f64,
     site: Option<SiteFrame>,
     moon_radius_m: f64,
-    /// The scenario's epoch \[ns since 1970\]: JSON timestamps are it plus the flight time, as the
-    /// writer's log times are.
-    epoch_ns: u64,
     track_true: Vec<Value>,
     track_est: Vec<Value>,
     /// Track points already sent in a segment.
@@ -198,7 +195,6 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             azimuth_rad: s.site.approach_azimuth_deg.to_radians(),
             site: None,
             moon_radius_m: interfaces::constants::R_MOON_M,
-            epoch_ns: s.time.epoch_utc.unix_ns(),
             track_true: Vec::new(),
             track_est: Vec::new(),
             track_sent: 0,
@@ -218,7 +214,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
     }
 
     fn log(&mut self, k: u64, t_ns: u64, level: u8, msg: &str) -> Result<()> {
-        self.out.write_json(&rec::LOG, k, t_ns, &log(level, self.epoch_ns + t_ns, msg))
+        self.out.write_json(&rec::LOG, k, t_ns, &log(level, self.out.epoch_ns() + t_ns, msg))
     }
 
     fn frame(&mut self, fs: &FrameSet) -> Result<()> {
@@ -309,7 +305,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         let r_est = Vec3::from(tel.nav.r_mci_m);
         for (child, r, q) in [("lander", truth.x.r_mci, truth.x.q_body_to_mci), ("lander_estimate", r_est, q_est)] {
             let tf = json!({
-                "timestamp": rec::stamp(self.epoch_ns + t_ns), "parent_frame_id": "site", "child_frame_id": child,
+                "timestamp": rec::stamp(self.out.epoch_ns() + t_ns), "parent_frame_id": "site", "child_frame_id": child,
                 "translation": v3(&sf.position(t_s, &r, &truth.site_mci)), "rotation": quat(&sf.orientation(t_s, &q)),
             });
             self.out.write_json(&rec::TF, k, t_ns, &tf)?;
@@ -425,7 +421,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             json!({"type": 0, "pose": pose(&Vec3::zeros(), &id), "thickness": 3.0, "scale_invariant": true,
                 "points": points, "color": c, "colors": [], "indices": []})
         };
-        let at = self.epoch_ns + t_ns;
+        let at = self.out.epoch_ns() + t_ns;
         let mut site = entity(at, "site", "site", false);
         site.insert("cubes".into(), json!([{"pose": pose(&Vec3::zeros(), &id), "size": v3(&Vec3::repeat(10.0)), "color": color(1.0, 0.8, 0.0)}]));
         site.insert(

@@ -445,6 +445,12 @@ impl<W: Write + Seek> RecordingWriter<W> {
         self
     }
 
+    /// The epoch the times handed to `write_*` count from \[ns since 1970\] (JSON timestamps in
+    /// the messages use it too).
+    pub fn epoch_ns(&self) -> u64 {
+        self.epoch_ns
+    }
+
     /// Writes raw bytes on `channel`, at `t_ns` after the epoch ([`with_epoch_ns`](Self::with_epoch_ns)).
     pub fn write_bytes(&mut self, channel: &ChannelSpec, frame: u64, t_ns: u64, data: &[u8]) -> Result<()> {
         let Some(&channel_id) = self.ids.get(channel.topic) else { bail!("no channel {}", channel.topic) };
