@@ -86,7 +86,7 @@ pub fn budget_with(s: &interfaces::scenario::Scenario, opts: &Options, share: bo
         None
     };
     let mut cases: Vec<Option<Group>> = vec![None];
-    cases.extend(Group::ALL.iter().map(|&g| Some(g)));
+    cases.extend(Group::ALL.iter().filter(|g| g.fitted(s)).map(|&g| Some(g)));
     let runs: Vec<Result<(Option<Group>, Quantities)>> = cases
         .par_iter()
         .map(|g| {

@@ -8,7 +8,7 @@
 use crate::layout::{loc, nav_local};
 use fsw::gnc::Gnc;
 use fsw::guidance::GuidanceCmd;
-use fsw::nav::{ErrVec, Estimate, ImuData, MarkovModel, idx, propagate_state, surface_speed};
+use fsw::nav::{ErrVec, Estimate, ImuData, MarkovModel, N, idx, propagate_state, surface_speed};
 use fsw::partition::nav_state;
 use interfaces::conventions::TimeNs;
 use interfaces::errmodel::ErrorParams;
@@ -179,11 +179,11 @@ pub fn d_truth<const R: usize>(f: impl Fn(&TruthState) -> SMatrix<f64, R, 1>, x:
 
 /// The filter propagation's response to the accelerometer input: ∂(estimate after the frame)/∂
 /// (specific force `accel_raw`), rows in the navigation error-state layout.
-pub fn propagation_accel_jacobian(x: &Estimate, imu: &ImuData, model: &MarkovModel, dt: f64) -> SMatrix<f64, 82, 3> {
+pub fn propagation_accel_jacobian(x: &Estimate, imu: &ImuData, model: &MarkovModel, dt: f64) -> SMatrix<f64, N, 3> {
     let v_surf = surface_speed(&x.r, &x.v);
     let mut base = *x;
     propagate_state(&mut base, imu, model, dt, v_surf);
-    let mut j = SMatrix::<f64, 82, 3>::zeros();
+    let mut j = SMatrix::<f64, N, 3>::zeros();
     let h = 1e-5;
     for k in 0..3 {
         let mut out = [ErrVec::zeros(); 2];

@@ -28,11 +28,13 @@ pub enum Group {
     Initial,
     /// Landing-site position.
     Site,
+    /// HDA imager scale, misalignment, bias and noise.
+    Hda,
 }
 
 impl Group {
     /// Every group, in budget order.
-    pub const ALL: [Group; 10] = [
+    pub const ALL: [Group; 11] = [
         Group::Imu,
         Group::StarTracker,
         Group::Altimeter,
@@ -43,6 +45,7 @@ impl Group {
         Group::Gravity,
         Group::Initial,
         Group::Site,
+        Group::Hda,
     ];
 
     /// Short name.
@@ -58,7 +61,14 @@ impl Group {
             Group::Gravity => "gravity",
             Group::Initial => "initial",
             Group::Site => "site",
+            Group::Hda => "hda",
         }
+    }
+
+    /// Whether scenario `s` has the group's sources at all (the HDA imager is fitted only on the
+    /// final approach): a budget lists the groups that are.
+    pub fn fitted(self, s: &interfaces::scenario::Scenario) -> bool {
+        self != Group::Hda || s.sensors.hda.is_some()
     }
 
     /// The group owning truth error-state component `i` (layout [`fsw::nav::idx`]).
@@ -74,7 +84,8 @@ impl Group {
             _ if i < idx::ACC => Group::Trn,
             _ if i < idx::ALT_SCALE => Group::Imu,
             _ if i < idx::GD => Group::Altimeter,
-            _ => Group::Gravity,
+            _ if i < idx::HDA => Group::Gravity,
+            _ => Group::Hda,
         }
     }
 }
@@ -82,7 +93,7 @@ impl Group {
 /// Which groups are on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Sources {
-    on: [bool; 10],
+    on: [bool; Group::ALL.len()],
 }
 
 impl Default for Sources {
@@ -94,12 +105,12 @@ impl Default for Sources {
 impl Sources {
     /// Every group on.
     pub fn all() -> Sources {
-        Sources { on: [true; 10] }
+        Sources { on: [true; Group::ALL.len()] }
     }
 
     /// Only `g` on.
     pub fn only(g: Group) -> Sources {
-        let mut on = [false; 10];
+        let mut on = [false; Group::ALL.len()];
         on[g as usize] = true;
         Sources { on }
     }

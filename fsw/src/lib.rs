@@ -7,7 +7,7 @@
 //!   how it re-synchronises when the source's clock moves.
 //! * [`observe`]: what the partition reports as it steps, to an observer (LinCov's recording;
 //!   the flight build passes none).
-//! * [`nav`]: the 82-state error-state extended Kalman filter and its measurement models.
+//! * [`nav`]: the 91-state error-state extended Kalman filter and its measurement models.
 //! * [`gnc`]: the phase sequencer tying guidance, the PDI trigger and the command together.
 //! * [`guidance`]: targets relative to the estimated site and the guidance laws.
 //! * [`control`]: thrust command along the fixed engine axis and the attitude steering law.

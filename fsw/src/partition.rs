@@ -7,7 +7,7 @@
 //!   accumulation (block-sparse 16×16 and 16×12 products, a few thousand multiply-adds), guidance
 //!   hold, thrust command, steering;
 //! * 10 Hz: guidance law (`time.guidance_divider`);
-//! * 1 Hz: 82-state covariance propagation in block form and the covariance invariant check
+//! * 1 Hz: 91-state covariance propagation in block form and the covariance invariant check
 //!   (Cholesky, ~n³/6 ≈ 9e4 multiply-adds), once per frame in which the covariance changed;
 //! * sensor rates (0.5 Hz star tracker, altimeter, velocimeter; 0.1 Hz TRN): Joseph updates,
 //!   O(n² m) each.
@@ -25,17 +25,17 @@ use crate::clock::{Admission, FrameClock};
 use crate::config::GncConfig;
 use crate::gnc::{Gnc, StepError};
 use crate::nav::{
-    Cov, CovarianceFault, Estimate, Filter, ImuData, IntervalState, N, altimeter_model, check_covariance, idx,
-    star_tracker_model, trn_model, velocimeter_model,
+    Cov, CovarianceFault, Estimate, Filter, ImuData, IntervalState, N, altimeter_model, check_covariance, hda_model,
+    idx, star_tracker_model, trn_model, velocimeter_model,
 };
 use crate::observe::{Decision, GuidanceCycle, Measurement, ModelSwitch, NoObserver, Observer, Pdi};
 use crate::reference::ReferenceTable;
 use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{TimeNs, attitude_error_body, enu_axes, from_thesis, lvlh_to_mci, to_thesis};
-use interfaces::errspec::{ErrorSpec, WindowSpec, local_covariance};
+use interfaces::errspec::{ErrorSpec, WindowOn, WindowSpec, local_covariance};
 use interfaces::msgs::{
-    ActuatorCmd, NAV_STATES, NavState, Phase, PhaseCode, Residual, Sample, Sensor, SensorCounters, SensorFrame,
-    Telemetry,
+    ActuatorCmd, NAV_STATES, NavState, Phase, PhaseCode, Residual, SENSOR_COUNT, Sample, Sensor, SensorCounters,
+    SensorFrame, Telemetry,
 };
 use interfaces::scenario::Scenario;
 use nalgebra::{SMatrix, SVector};
@@ -53,8 +53,8 @@ pub struct PartitionConfig {
     pub spec: ErrorSpec,
     /// Covariance propagation every this many frames.
     pub covariance_divider: u32,
-    /// Chi-square gates: star tracker, altimeter, TRN, velocimeter.
-    pub gates: [f64; 4],
+    /// Chi-square gates: star tracker, altimeter, TRN, velocimeter, HDA.
+    pub gates: [f64; 5],
     /// IMU limits: rate \[rad/s\], specific force \[m/s²\].
     pub imu_limits: [f64; 2],
     /// Silence threshold in sensor periods.
@@ -71,7 +71,7 @@ impl PartitionConfig {
             gnc: GncConfig::from_scenario(s, false),
             spec: ErrorSpec::from_scenario(s).with_white_noise_scaled(n.filter_noise_scale),
             covariance_divider: n.covariance_divider.max(1),
-            gates: [n.gate_star_tracker, n.gate_altimeter, n.gate_trn, n.gate_velocimeter],
+            gates: [n.gate_star_tracker, n.gate_altimeter, n.gate_trn, n.gate_velocimeter, n.gate_hda],
             imu_limits: [n.imu_max_rate_deg_s * interfaces::constants::DEG_RAD, n.imu_max_accel_m_s2],
             silence_periods: n.silence_periods.max(1),
             imu_hold_noise: [
@@ -190,11 +190,11 @@ pub struct Partition<'r> {
     propagated_ns: u64,
     clock: FrameClock,
     last_imu: ImuData,
-    counters: [SensorCounters; 5],
-    residuals: [Residual; 5],
-    last_sample: [Option<TimeNs>; 5],
-    frames_since_sample: [u64; 5],
-    silent: [bool; 5],
+    counters: [SensorCounters; SENSOR_COUNT],
+    residuals: [Residual; SENSOR_COUNT],
+    last_sample: [Option<TimeNs>; SENSOR_COUNT],
+    frames_since_sample: [u64; SENSOR_COUNT],
+    silent: [bool; SENSOR_COUNT],
     near_site: bool,
     near_map: bool,
     frames_rejected_time: u32,
@@ -231,11 +231,11 @@ impl<'r> Partition<'r> {
             propagated_ns: 0,
             clock: FrameClock::new(cfg.gnc.frame_ns),
             last_imu: ImuData { omega_raw: x0.omega, accel_raw: Vec3::zeros(), engine_on: false },
-            counters: [SensorCounters::default(); 5],
-            residuals: [Residual::default(); 5],
-            last_sample: [None; 5],
-            frames_since_sample: [0; 5],
-            silent: [false; 5],
+            counters: [SensorCounters::default(); SENSOR_COUNT],
+            residuals: [Residual::default(); SENSOR_COUNT],
+            last_sample: [None; SENSOR_COUNT],
+            frames_since_sample: [0; SENSOR_COUNT],
+            silent: [false; SENSOR_COUNT],
             near_site: false,
             near_map: false,
             frames_rejected_time: 0,
@@ -257,7 +257,7 @@ impl<'r> Partition<'r> {
     }
 
     /// Per-sensor counters.
-    pub fn counters(&self) -> &[SensorCounters; 5] {
+    pub fn counters(&self) -> &[SensorCounters; SENSOR_COUNT] {
         &self.counters
     }
 
@@ -380,7 +380,7 @@ impl<'r> Partition<'r> {
     fn aiding<O: Observer + ?Sized>(&mut self, f: &SensorFrame, obs: &mut O) {
         let now = f.time;
         let spec = self.cfg.spec;
-        let [g_st, g_alt, g_trn, g_vel] = self.cfg.gates;
+        let [g_st, g_alt, g_trn, g_vel, g_hda] = self.cfg.gates;
         self.model_switches(obs);
         let st = f.star_tracker;
         if self.delivered(Sensor::StarTracker, &st, now, obs) {
@@ -430,6 +430,8 @@ impl<'r> Partition<'r> {
             g_vel,
             obs,
         );
+        // A position relative to the site more than 1000 km long is not a scan of the hazard field.
+        self.vector_update(Sensor::Hda, &f.hda_body_m, now, 1e6, hda_model, spec.hda.noise, g_hda, obs);
     }
 
     /// A three-axis aiding measurement: freshness, plausibility (norm below `max_norm`), then the
@@ -517,22 +519,42 @@ impl<'r> Partition<'r> {
     fn silence_check(&mut self) {
         let alt = self.estimated_altitude();
         // Only count silence when the estimate is inside the window by more than its own 3σ
-        // altitude uncertainty (plus 5 m): near a window edge the plant (which uses the truth)
-        // and the filter may legitimately disagree about whether the sensor should be on.
+        // uncertainty in the window's quantity (plus 5 m): near a window edge the plant (which
+        // uses the truth) and the filter may legitimately disagree about whether the sensor
+        // should be on.
+        let p = &self.filter.p;
+        let sigma_along =
+            |u: &Vec3, block: &nalgebra::Matrix3<f64>| libm::sqrt((u.transpose() * block * u)[(0, 0)].max(0.0));
         let u = self.filter.x.r.normalize();
-        let p_rr = self.filter.p.fixed_view::<3, 3>(idx::POS, idx::POS).into_owned();
-        let margin = 3.0 * libm::sqrt((u.transpose() * p_rr * u)[(0, 0)].max(0.0)) + 5.0;
+        let p_rr = p.fixed_view::<3, 3>(idx::POS, idx::POS).into_owned();
+        let alt_margin = 3.0 * sigma_along(&u, &p_rr) + 5.0;
+        // The slant range's: of the position relative to the site, along the line of sight.
+        let rel = self.filter.x.r - self.filter.x.r_site;
+        let slant = rel.norm();
+        let p_rel = p_rr + p.fixed_view::<3, 3>(idx::SITE, idx::SITE)
+            - p.fixed_view::<3, 3>(idx::POS, idx::SITE)
+            - p.fixed_view::<3, 3>(idx::SITE, idx::POS);
+        let slant_margin = 3.0 * sigma_along(&(rel / slant.max(1e-9)), &p_rel) + 5.0;
         let spec = self.cfg.spec;
-        let windows: [(Sensor, WindowSpec); 4] = [
+        let windows: [(Sensor, WindowSpec); 5] = [
             (Sensor::StarTracker, spec.star_tracker),
             (Sensor::Altimeter, spec.altimeter_window),
             (Sensor::Trn, spec.trn_window),
             (Sensor::Velocimeter, spec.velocimeter_window),
+            (Sensor::Hda, spec.hda_window),
         ];
         let frame_s = self.frame_s();
         for (sensor, w) in windows {
             let i = sensor as usize;
-            if !(w.contains(alt - margin) && w.contains(alt + margin)) {
+            let (value, margin) = match w.on {
+                WindowOn::Altitude => (alt, alt_margin),
+                WindowOn::SlantRange => (slant, slant_margin),
+            };
+            let c = &self.counters[i];
+            // A sensor with a sample limit that has delivered them all is done, not silent.
+            let done = w.max_samples != 0
+                && c.accepted.saturating_add(c.rejected_gate).saturating_add(c.rejected_invalid) >= w.max_samples;
+            if done || !(w.contains(value - margin) && w.contains(value + margin)) {
                 self.frames_since_sample[i] = 0;
                 continue;
             }

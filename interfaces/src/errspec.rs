@@ -62,24 +62,60 @@ pub struct DeviceSpec {
     pub noise: f64,
 }
 
+impl DeviceSpec {
+    /// A device that is not fitted: every σ zero (random constants).
+    pub const OFF: DeviceSpec = DeviceSpec {
+        scale: MarkovSpec { sigma: 0.0, corr: Corr::Constant },
+        misalignment: MarkovSpec { sigma: 0.0, corr: Corr::Constant },
+        bias: MarkovSpec { sigma: 0.0, corr: Corr::Constant },
+        noise: 0.0,
+    };
+}
+
+/// What an aiding sensor's operating window bounds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WindowOn {
+    /// Altitude above the mean sphere \[m\] (altimeter, TRN, velocimeter).
+    Altitude,
+    /// Slant range to the landing site \[m\] (the HDA imager).
+    SlantRange,
+}
+
 /// An aiding sensor's schedule and window.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WindowSpec {
     /// Sample period \[s\].
     pub period_s: f64,
-    /// Lowest operating altitude \[m\].
-    pub min_altitude_m: f64,
-    /// Highest operating altitude \[m\].
-    pub max_altitude_m: f64,
+    /// The quantity the window bounds.
+    pub on: WindowOn,
+    /// Lower edge of the window \[m\].
+    pub min_m: f64,
+    /// Upper edge of the window \[m\].
+    pub max_m: f64,
     /// Sampling phase \[s\]: samples at `phase + k · period` (a time grid from t = 0) if given,
     /// else from the first covariance epoch the window is open on the truth.
     pub phase_s: Option<f64>,
+    /// Most samples in a flight; 0: no limit (the HDA's single scan of Table 7.4's Case 1: 1).
+    pub max_samples: u32,
 }
 
 impl WindowSpec {
-    /// Whether `altitude_m` is inside the window.
-    pub fn contains(&self, altitude_m: f64) -> bool {
-        altitude_m >= self.min_altitude_m && altitude_m <= self.max_altitude_m
+    /// A window on altitude, without a sample limit.
+    pub fn altitude(period_s: f64, min_m: f64, max_m: f64, phase_s: Option<f64>) -> WindowSpec {
+        WindowSpec { period_s, on: WindowOn::Altitude, min_m, max_m, phase_s, max_samples: 0 }
+    }
+
+    /// Whether `value_m` (of the quantity [`WindowSpec::on`]) is inside the window.
+    pub fn contains(&self, value_m: f64) -> bool {
+        value_m >= self.min_m && value_m <= self.max_m
+    }
+
+    /// The window's quantity out of the altitude and the slant range to the site \[m\].
+    pub fn quantity(&self, altitude_m: f64, slant_range_m: f64) -> f64 {
+        match self.on {
+            WindowOn::Altitude => altitude_m,
+            WindowOn::SlantRange => slant_range_m,
+        }
     }
 }
 
@@ -108,6 +144,10 @@ pub struct ErrorSpec {
     pub trn: DeviceSpec,
     /// TRN schedule.
     pub trn_window: WindowSpec,
+    /// HDA imager; bias and noise \[m\]. Every σ zero without an imager.
+    pub hda: DeviceSpec,
+    /// HDA schedule: a window on the slant range to the site, possibly a limited number of scans.
+    pub hda_window: WindowSpec,
     /// Altimeter scale factor \[-\].
     pub alt_scale: MarkovSpec,
     /// Altimeter bias \[m\].
@@ -173,13 +213,8 @@ impl ErrorSpec {
             },
             star_tracker_alignment: MarkovSpec::time(&sn.star_tracker.alignment_arcsec, ARCSEC_RAD),
             star_tracker_noise_rad: sn.star_tracker.noise_arcsec * ARCSEC_RAD,
-            star_tracker: WindowSpec {
-                period_s: sn.star_tracker.period_s,
-                min_altitude_m: f64::NEG_INFINITY,
-                max_altitude_m: f64::INFINITY,
-                // Always in its window: on the time grid from t = 0.
-                phase_s: Some(0.0),
-            },
+            // Always in its window: on the time grid from t = 0.
+            star_tracker: WindowSpec::altitude(sn.star_tracker.period_s, f64::NEG_INFINITY, f64::INFINITY, Some(0.0)),
             torquer: DeviceSpec {
                 scale: MarkovSpec::time(&act.torquer.scale_ppm, PPM),
                 misalignment: MarkovSpec::time(&act.torquer.alignment_mrad, mrad),
@@ -198,24 +233,24 @@ impl ErrorSpec {
                 bias: MarkovSpec::time(&sn.velocimeter.bias_mm_s, 1e-3),
                 noise: sn.velocimeter.noise_mm_s * 1e-3,
             },
-            velocimeter_window: WindowSpec {
-                period_s: sn.velocimeter.period_s,
-                min_altitude_m: sn.velocimeter.min_altitude_m,
-                max_altitude_m: sn.velocimeter.max_altitude_m,
-                phase_s: sn.velocimeter.phase_s,
-            },
+            velocimeter_window: WindowSpec::altitude(
+                sn.velocimeter.period_s,
+                sn.velocimeter.min_altitude_m,
+                sn.velocimeter.max_altitude_m,
+                sn.velocimeter.phase_s,
+            ),
             trn: DeviceSpec {
                 scale: MarkovSpec::time(&sn.trn.scale_ppm, PPM),
                 misalignment: MarkovSpec::time(&sn.trn.alignment_arcsec, ARCSEC_RAD),
                 bias: MarkovSpec::time(&sn.trn.bias_m, 1.0),
                 noise: sn.trn.noise_m,
             },
-            trn_window: WindowSpec {
-                period_s: sn.trn.period_s,
-                min_altitude_m: sn.trn.min_altitude_km * 1e3,
-                max_altitude_m: sn.trn.max_altitude_km * 1e3,
-                phase_s: sn.trn.phase_s,
-            },
+            trn_window: WindowSpec::altitude(
+                sn.trn.period_s,
+                sn.trn.min_altitude_km * 1e3,
+                sn.trn.max_altitude_km * 1e3,
+                sn.trn.phase_s,
+            ),
             alt_scale: MarkovSpec::time(&sn.altimeter.scale_pct, 1e-2),
             alt_bias: MarkovSpec::time(&sn.altimeter.bias_m, 1.0),
             terrain: MarkovSpec {
@@ -229,11 +264,39 @@ impl ErrorSpec {
                 sn.altimeter.noise_2_to_20km_m,
                 sn.altimeter.noise_below_2km_m,
             ],
-            altimeter_window: WindowSpec {
-                period_s: sn.altimeter.period_s,
-                min_altitude_m: sn.altimeter.min_altitude_m,
-                max_altitude_m: sn.altimeter.max_altitude_m,
-                phase_s: sn.altimeter.phase_s,
+            altimeter_window: WindowSpec::altitude(
+                sn.altimeter.period_s,
+                sn.altimeter.min_altitude_m,
+                sn.altimeter.max_altitude_m,
+                sn.altimeter.phase_s,
+            ),
+            hda: match &sn.hda {
+                Some(h) => DeviceSpec {
+                    scale: MarkovSpec::time(&h.scale_ppm, PPM),
+                    misalignment: MarkovSpec::time(&h.alignment_mrad, mrad),
+                    bias: MarkovSpec::time(&h.bias_m, 1.0),
+                    noise: h.noise_m,
+                },
+                None => DeviceSpec::OFF,
+            },
+            hda_window: match &sn.hda {
+                Some(h) => WindowSpec {
+                    period_s: h.period_s,
+                    on: WindowOn::SlantRange,
+                    min_m: h.min_slant_range_m,
+                    max_m: h.max_slant_range_m,
+                    phase_s: None,
+                    max_samples: h.max_scans,
+                },
+                // No imager: a window nothing is ever inside.
+                None => WindowSpec {
+                    period_s: sn.star_tracker.period_s,
+                    on: WindowOn::SlantRange,
+                    min_m: f64::INFINITY,
+                    max_m: f64::INFINITY,
+                    phase_s: None,
+                    max_samples: 0,
+                },
             },
             g_d: MarkovSpec {
                 sigma: env.gravity_disturbance.sigma_mgal * MGAL_M_S2,
@@ -307,7 +370,7 @@ impl ErrorSpec {
     }
 
     /// The model with every white noise (IMU angle and velocity random walks, the star
-    /// tracker's, altimeter's, TRN's and velocimeter's measurement noise, the thrust and torque
+    /// tracker's, altimeter's, TRN's, velocimeter's and HDA's measurement noise, the thrust and torque
     /// noise, the random accelerations) times `k`; the Markov parameters, the initial errors and
     /// the schedules as they are. `k = 1` is the model itself, exactly.
     #[must_use]
@@ -320,6 +383,7 @@ impl ErrorSpec {
             &mut self.thrust.noise,
             &mut self.velocimeter.noise,
             &mut self.trn.noise,
+            &mut self.hda.noise,
             &mut self.random_angular_rad_s_rtsec,
         ] {
             *n *= k;

@@ -228,9 +228,9 @@ pub struct ImuSample {
 }
 
 /// Everything the sensors deliver to the flight software in one minor frame; plant → flight
-/// software (and the SIL recorder). SIL type name `lander.SensorFrame.v1`.
+/// software (and the SIL recorder). SIL type name `lander.SensorFrame.v2`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.SensorFrame.v1"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.SensorFrame.v2"))]
 #[repr(C)]
 pub struct SensorFrame {
     /// Minor-frame index k (the SIL lockstep pairs messages by it).
@@ -247,6 +247,9 @@ pub struct SensorFrame {
     pub trn_body_m: Sample<[f64; 3]>,
     /// Velocimeter: velocity relative to the surface, body axes \[m/s\].
     pub velocimeter_body_m_s: Sample<[f64; 3]>,
+    /// Hazard detection and avoidance (HDA) imager: vehicle position relative to the landing
+    /// site (the hazard field's reference point), imager (body) axes \[m\].
+    pub hda_body_m: Sample<[f64; 3]>,
 }
 
 /// Index of each aiding sensor in per-sensor arrays of telemetry.
@@ -263,12 +266,17 @@ pub enum Sensor {
     Trn = 3,
     /// Velocimeter.
     Velocimeter = 4,
+    /// Hazard detection and avoidance imager.
+    Hda = 5,
 }
+
+/// Number of sensors (the length of every per-sensor array of telemetry).
+pub const SENSOR_COUNT: usize = 6;
 
 impl Sensor {
     /// All sensors in index order.
-    pub const ALL: [Sensor; 5] =
-        [Sensor::Imu, Sensor::StarTracker, Sensor::Altimeter, Sensor::Trn, Sensor::Velocimeter];
+    pub const ALL: [Sensor; SENSOR_COUNT] =
+        [Sensor::Imu, Sensor::StarTracker, Sensor::Altimeter, Sensor::Trn, Sensor::Velocimeter, Sensor::Hda];
 
     /// Short name.
     pub fn name(self) -> &'static str {
@@ -278,6 +286,7 @@ impl Sensor {
             Sensor::Altimeter => "altimeter",
             Sensor::Trn => "trn",
             Sensor::Velocimeter => "velocimeter",
+            Sensor::Hda => "hda",
         }
     }
 }
@@ -330,12 +339,12 @@ impl Residual {
 }
 
 /// Number of onboard navigation filter states (the layout is `fsw::nav::idx`).
-pub const NAV_STATES: usize = 82;
+pub const NAV_STATES: usize = 91;
 
 /// What the flight-software partition reports each minor frame; flight software → its host, the
-/// SIL recorder and checker. SIL type name `lander.Telemetry.v3`.
+/// SIL recorder and checker. SIL type name `lander.Telemetry.v4`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.Telemetry.v3"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("lander.Telemetry.v4"))]
 #[repr(C)]
 pub struct Telemetry {
     /// Frame index k of the sensor frame this telemetry answers.
@@ -360,9 +369,9 @@ pub struct Telemetry {
     /// MCI position, MCI velocity, body attitude).
     pub cov_pos_vel_att: [[f64; 9]; 9],
     /// Per-sensor counters, indexed by [`Sensor`].
-    pub counters: [SensorCounters; 5],
+    pub counters: [SensorCounters; SENSOR_COUNT],
     /// Last residual of each sensor, indexed by [`Sensor`] (the IMU slot is unused).
-    pub residuals: [Residual; 5],
+    pub residuals: [Residual; SENSOR_COUNT],
     /// Frames refused for their index or time (not following the last accepted frame: a
     /// repeated, earlier or future-dated time; `fsw::clock`).
     pub frames_rejected_time: u32,

@@ -16,8 +16,8 @@
 #![cfg_attr(feature = "ipc", allow(unsafe_code))]
 
 use crate::msgs::{
-    ActuatorCmd, CMD_FLAG_HELD, ImuSample, NAV_STATES, NavState, PhaseCode, Residual, Sample, SensorCounters,
-    SensorFrame, Telemetry,
+    ActuatorCmd, CMD_FLAG_HELD, ImuSample, NAV_STATES, NavState, PhaseCode, Residual, SENSOR_COUNT, Sample,
+    SensorCounters, SensorFrame, Telemetry,
 };
 #[cfg(feature = "ipc")]
 use iceoryx2_bb_derive_macros::ZeroCopySend;
@@ -104,7 +104,8 @@ impl SensorFrame {
         sample("star_tracker", &self.star_tracker)?;
         sample("altimeter", &self.altimeter_m)?;
         sample("trn", &self.trn_body_m)?;
-        sample("velocimeter", &self.velocimeter_body_m_s)
+        sample("velocimeter", &self.velocimeter_body_m_s)?;
+        sample("hda", &self.hda_body_m)
     }
 }
 
@@ -264,13 +265,15 @@ pub struct AckMsg {
 
 // Layouts are part of the type names: a change here needs a new `.vN`.
 const _: () = assert!(core::mem::size_of::<Sample<ImuSample>>() == 16 + 8 * 6);
-const _: () = assert!(core::mem::size_of::<SensorFrame>() == 16 + 16 * 5 + 8 * (6 + 4 + 1 + 3 + 3));
+const _: () = assert!(core::mem::size_of::<SensorFrame>() == 16 + 16 * 6 + 8 * (6 + 4 + 1 + 3 + 3 + 3));
 const _: () = assert!(core::mem::size_of::<ActuatorCmd>() == 16 + 48 + 8 + 8);
 const _: () = assert!(core::mem::size_of::<NavState>() == 8 + 8 * 28);
 const _: () = assert!(core::mem::size_of::<Residual>() == 48);
 const _: () = assert!(core::mem::size_of::<SensorCounters>() == 24);
-const _: () =
-    assert!(core::mem::size_of::<Telemetry>() == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 120 + 240 + 24);
+const _: () = assert!(
+    core::mem::size_of::<Telemetry>()
+        == 16 + 8 + 8 + 232 + 8 + 8 * NAV_STATES + 8 * 81 + 24 * SENSOR_COUNT + 48 * SENSOR_COUNT + 24
+);
 const _: () = assert!(core::mem::size_of::<TruthMsg>() == 16 + 112 + 48);
 const _: () = assert!(core::mem::size_of::<PlantEndMsg>() == 8 + 8 + 8 + 72 + 8 + 112 + 24 + 8);
 const _: () = assert!(core::mem::size_of::<AckMsg>() == 16);
@@ -279,7 +282,7 @@ const _: () = assert!(core::mem::size_of::<AckMsg>() == 16);
 mod tests {
     use super::*;
     use crate::conventions::TimeNs;
-    use crate::msgs::{ABSENT, Phase, Sensor};
+    use crate::msgs::{ABSENT, Phase, SENSOR_COUNT, Sensor};
 
     fn frame() -> SensorFrame {
         let t = TimeNs(1_234_000_000);
@@ -294,6 +297,7 @@ mod tests {
             altimeter_m: Sample::absent(),
             trn_body_m: Sample::new(t, [f64::NAN, 1.0, 2.0]),
             velocimeter_body_m_s: Sample::new(TimeNs(5), [-1.0, 0.5, 1e300]),
+            hda_body_m: Sample::new(t, [-1500.0, 3.0, 0.25]),
         }
     }
 
@@ -313,6 +317,9 @@ mod tests {
         let mut w = frame();
         w.trn_body_m.reserved = 1;
         assert_eq!(w.check(), Err(WireError::Reserved { field: "trn" }));
+        let mut w = frame();
+        w.hda_body_m.present = 2;
+        assert_eq!(w.check(), Err(WireError::Flag { field: "hda", value: 2 }));
     }
 
     #[test]
@@ -341,9 +348,9 @@ mod tests {
 
     #[test]
     fn telemetry_flags_and_phase_are_checked() {
-        let mut counters = [SensorCounters::default(); 5];
+        let mut counters = [SensorCounters::default(); SENSOR_COUNT];
         counters[Sensor::Trn as usize].rejected_gate = 4;
-        let mut residuals = [Residual::default(); 5];
+        let mut residuals = [Residual::default(); SENSOR_COUNT];
         residuals[Sensor::Altimeter as usize] =
             Residual { time: TimeNs(9), value: [0.5, 0.0, 0.0], nis: 0.25, dim: 1, accepted: 1 };
         let t = Telemetry {

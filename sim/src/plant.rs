@@ -18,7 +18,9 @@
 //! * TRN: `e(T_bi (r − (r_site + e_map)), ξ_trn) + η`; the map error is a Markov process in
 //!   surface distance per map (far map above the switch range to the site, near map inside, each
 //!   its own process), horizontal/vertical in the site's local axes;
-//! * velocimeter: `e(T_bi (v − ω_moon × r), ξ_vel) + η`.
+//! * velocimeter: `e(T_bi (v − ω_moon × r), ξ_vel) + η`;
+//! * HDA imager: `e(T_bi (r − r_site), ξ_hda) + η`, inside its slant-range window (Table 7.4); its
+//!   parameters and noise draw from streams of their own.
 
 use crate::dynamics::{StepInputs, TruthState, Vehicle, rk4_step};
 use crate::orbit::Elements;
@@ -98,6 +100,8 @@ pub struct TruthErrors {
     pub velocimeter: DeviceErrors,
     /// TRN ξ.
     pub trn: DeviceErrors,
+    /// HDA imager ξ.
+    pub hda: DeviceErrors,
     /// Altimeter scale (x component used).
     pub alt_scale: Markov3,
     /// Altimeter bias (x component used).
@@ -151,6 +155,8 @@ pub struct Plant {
     rng_trn: Stream,
     rng_vel: Stream,
     rng_map: Stream,
+    rng_hda: Stream,
+    rng_hda_params: Stream,
     schedules: Schedules,
     last_thrust_body: Vec3,
     param_frames: u64,
@@ -182,6 +188,7 @@ impl Plant {
         let frame_s = frame_ns as f64 * 1e-9;
         let mut rng_ic = Stream::new(seed, run, StreamId::InitialConditions);
         let mut rng_params = Stream::new(seed, run, StreamId::Parameters);
+        let mut rng_hda_params = Stream::new(seed, run, StreamId::HdaParameters);
         let mut site = Site::from_scenario(s);
         let mut x = nominal_initial_state(s);
         let local_cov = |h: f64, v: f64, up: &Vec3, rng: &mut Stream| {
@@ -218,6 +225,7 @@ impl Plant {
             thrust: DeviceErrors::new(&spec.thrust, dispersed, &mut rng_params),
             velocimeter: DeviceErrors::new(&spec.velocimeter, dispersed, &mut rng_params),
             trn: DeviceErrors::new(&spec.trn, dispersed, &mut rng_params),
+            hda: DeviceErrors::new(&spec.hda, dispersed, &mut rng_hda_params),
             alt_scale: markov(&spec.alt_scale, dispersed, &mut rng_params),
             alt_bias: markov(&spec.alt_bias, dispersed, &mut rng_params),
             terrain: markov(&spec.terrain, dispersed, &mut rng_params),
@@ -247,6 +255,8 @@ impl Plant {
             rng_trn: Stream::new(seed, run, StreamId::Trn),
             rng_vel: Stream::new(seed, run, StreamId::Velocimeter),
             rng_map: Stream::new(seed, run, StreamId::Map),
+            rng_hda: Stream::new(seed, run, StreamId::Hda),
+            rng_hda_params,
             last_thrust_body: Vec3::zeros(),
             param_frames: ((PARAM_STEP_S / frame_s).round() as u64).max(1),
             param_dt: 0.0,
@@ -304,6 +314,11 @@ impl Plant {
         self.x.r_mci.norm() - R_MOON_M
     }
 
+    /// Slant range from the vehicle to the true site \[m\] (the HDA imager's window).
+    pub fn slant_range_m(&self) -> f64 {
+        (self.x.r_mci - self.site_now).norm()
+    }
+
     /// Great-circle range from the vehicle to the true site \[m\].
     pub fn range_to_site_m(&self) -> f64 {
         let s = self.site_mci();
@@ -347,7 +362,7 @@ impl Plant {
         let noisy = self.dispersed;
         let alt = self.altitude_m();
         // Each sensor's own schedule, windows included.
-        let due = self.schedules.sample(self.k, alt);
+        let due = self.schedules.sample(self.k, alt, self.slant_range_m());
         if due[0] {
             let eta = if noisy { self.rng_st.normal3() * self.spec.star_tracker_noise_rad } else { Vec3::zeros() };
             let q = sensors::star_tracker(&x, &self.errors.star_tracker_alignment.value, &eta);
@@ -373,6 +388,11 @@ impl Plant {
             let eta = if noisy { self.rng_vel.normal3() * self.spec.velocimeter.noise } else { Vec3::zeros() };
             let z = sensors::velocimeter(&x, &self.errors.velocimeter.params(), &eta);
             f.velocimeter_body_m_s = Sample::new(time, z.into());
+        }
+        if due[4] {
+            let eta = if noisy { self.rng_hda.normal3() * self.spec.hda.noise } else { Vec3::zeros() };
+            let z = sensors::hda(&x, &self.site_now, &self.errors.hda.params(), &eta);
+            f.hda_body_m = Sample::new(time, z.into());
         }
         f
     }
@@ -447,6 +467,7 @@ impl Plant {
             er.g_d.step(dt, ds, rng);
             er.map_far.step(dt, ds, &mut self.rng_map);
             er.map_near.step(dt, ds, &mut self.rng_map);
+            er.hda.step(dt, ds, &mut self.rng_hda_params);
         }
         self.x = next;
         self.k += 1;

@@ -29,6 +29,11 @@ pub enum StreamId {
     Velocimeter = 8,
     /// The map errors' driving noise (their initial draws are initial conditions).
     Map = 9,
+    /// HDA imager noise.
+    Hda = 10,
+    /// HDA imager error parameters (initial draws and driving noise): a stream of their own, so
+    /// that fitting the imager leaves every other source's numbers as they were.
+    HdaParameters = 11,
 }
 
 /// SplitMix64 finalizer: decorrelates nearby seeds.

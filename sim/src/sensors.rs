@@ -3,6 +3,7 @@
 //! differentiates them (the same functions, not a copy). Models (see [`crate::plant`]):
 //! star tracker `q_body · exp(ε) · exp(η)`; altimeter `(1 + s) h + b + b_terr + η`; TRN
 //! `e(T_bi (r − (r_site + e_map)), ξ_trn) + η`; velocimeter `e(T_bi (v − ω_moon × r), ξ_vel) + η`;
+//! HDA imager `e(T_bi (r − r_site), ξ_hda) + η`;
 //! IMU increments `e(Δθ/Δt, ξ_gyro) Δt + η_θ` and `e(a_thr, ξ_acc) Δt + η_v`.
 
 use crate::dynamics::TruthState;
@@ -28,6 +29,13 @@ pub fn altimeter(x: &TruthState, site_mci: &Vec3, near: bool, scale: f64, bias: 
 /// TRN: the vehicle's position relative to the mapped site (site plus map error `map_mci`), body.
 pub fn trn(x: &TruthState, site_mci: &Vec3, map_mci: &Vec3, xi: &ErrorParams, eta: &Vec3) -> Vec3 {
     let rel = x.r_mci - (site_mci + map_mci);
+    apply_errors(&(dcm_mci_to_body(&x.q_body_to_mci) * rel), xi) + eta
+}
+
+/// HDA imager: the vehicle's position relative to the site itself (the hazard field's reference
+/// point, which the imager sees: no map in between, unlike the TRN), body.
+pub fn hda(x: &TruthState, site_mci: &Vec3, xi: &ErrorParams, eta: &Vec3) -> Vec3 {
+    let rel = x.r_mci - site_mci;
     apply_errors(&(dcm_mci_to_body(&x.q_body_to_mci) * rel), xi) + eta
 }
 

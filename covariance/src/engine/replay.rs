@@ -69,7 +69,7 @@ impl UpdateOp {
     /// Whether the plant of a case whose schedules decided `due_at` at the last sampling epoch
     /// ([`Replay::due_at`]) makes this sample (its schedule samples a subset of the recorded
     /// frames: [`sim::schedule::SensorSchedule::subset_of`]).
-    pub(crate) fn sampled_by(&self, due_at: &[Option<u64>; 4]) -> bool {
+    pub(crate) fn sampled_by(&self, due_at: &[Option<u64>; 5]) -> bool {
         (self.sensor as usize).checked_sub(1).and_then(|i| due_at.get(i)).is_some_and(|d| *d == Some(self.frame))
     }
 }
@@ -97,7 +97,7 @@ pub(crate) enum Op {
     Map(std::sync::Arc<MapOp>),
     /// A sampling epoch of the plant's sensors (frame `frame`, the truth at `plant_alt_m`): the
     /// case's schedules decide which of its sensors sample there ([`sim::schedule`]).
-    SampleEpoch { frame: u64, plant_alt_m: f64 },
+    SampleEpoch { frame: u64, plant_alt_m: f64, plant_range_m: f64 },
     /// The plant's parameter processes advanced over `dt` seconds and `ds` metres of surface.
     ParamStep { dt: f64, ds: f64, truth_near_site: bool },
     /// The plant switched to the near-site terrain bias.
@@ -151,7 +151,7 @@ pub(crate) struct Replay {
     /// The case's sensor schedules, as they stand at the last sampling epoch.
     pub(crate) schedules: Schedules,
     /// Per sensor, the last sampling epoch's frame if the case's plant sampled it there.
-    pub(crate) due_at: [Option<u64>; 4],
+    pub(crate) due_at: [Option<u64>; 5],
     pub(crate) shape: bool,
     pub(crate) records: Vec<Record>,
     pub(crate) pdi_sigma: f64,
@@ -200,7 +200,7 @@ impl Replay {
             truth_map_cov: p0.fixed_view::<3, 3>(idx::MAP, idx::MAP).into_owned()
                 * src.factor(Group::of_state(idx::MAP)),
             schedules: sim::plant::schedules(s),
-            due_at: [None; 4],
+            due_at: [None; 5],
             shape: opts.shaping && cfg.gnc.pdi_trigger != PdiTrigger::Time,
             records: Vec::new(),
             pdi_sigma: 0.0,
@@ -226,7 +226,9 @@ impl Replay {
                     propagate(&mut self.c, m, &self.q_weights);
                 }
             }
-            Op::SampleEpoch { frame, plant_alt_m } => self.sample_epoch(*frame, *plant_alt_m),
+            Op::SampleEpoch { frame, plant_alt_m, plant_range_m } => {
+                self.sample_epoch(*frame, *plant_alt_m, *plant_range_m);
+            }
             Op::ParamStep { dt, ds, truth_near_site } => self.param_step(*dt, *ds, *truth_near_site),
             Op::TruthTerrainReset | Op::TruthMapReset(_) | Op::NavTerrainReset | Op::NavMapReset => self.reset(op),
             Op::PhatSync(st) => self.phat.restore_interval_state(st),
@@ -279,8 +281,8 @@ impl Replay {
     }
 
     /// A sampling epoch: the case's schedules decide which of its sensors sample at `frame`.
-    pub(crate) fn sample_epoch(&mut self, frame: u64, plant_alt_m: f64) {
-        let due = self.schedules.sample(frame, plant_alt_m);
+    pub(crate) fn sample_epoch(&mut self, frame: u64, plant_alt_m: f64, plant_range_m: f64) {
+        let due = self.schedules.sample(frame, plant_alt_m, plant_range_m);
         for (d, on) in self.due_at.iter_mut().zip(due) {
             *d = on.then_some(frame);
         }
@@ -379,6 +381,7 @@ impl Replay {
             Sensor::Altimeter => e.altimeter_noise_m(u.alt_m),
             Sensor::Trn => e.trn.noise,
             Sensor::Velocimeter => e.velocimeter.noise,
+            Sensor::Hda => e.hda.noise,
             Sensor::Imu => 0.0,
         };
         let group = match u.sensor {
@@ -386,6 +389,7 @@ impl Replay {
             Sensor::Altimeter => Group::Altimeter,
             Sensor::Trn => Group::Trn,
             Sensor::Velocimeter => Group::Velocimeter,
+            Sensor::Hda => Group::Hda,
             Sensor::Imu => return,
         };
         let sig = [noise(spec), noise(&self.filter_spec)];

@@ -133,10 +133,7 @@ pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<()
         if !cc.subset_of(cb, sb.grid) {
             let w = |c: &SensorSchedule| {
                 let phase = c.phase.map_or_else(|| "from its window's opening".to_owned(), |p| format!("phase {p}"));
-                format!(
-                    "every {} frames {phase}, {:.0}-{:.0} m",
-                    c.period, c.window.min_altitude_m, c.window.max_altitude_m
-                )
+                format!("every {} frames {phase}, {:.0}-{:.0} m", c.period, c.window.min_m, c.window.max_m)
             };
             return Err(format!(
                 "its {:?} schedule ({}) does not sample a subset of the recorded one's epochs ({})",
@@ -286,9 +283,9 @@ impl Tape {
         for (i, op) in self.ops.iter().enumerate() {
             let parts = match op {
                 Op::Pdi { .. } => own.iter().any(|r| r.shape != own[0].shape),
-                Op::SampleEpoch { frame, plant_alt_m } => {
+                Op::SampleEpoch { frame, plant_alt_m, plant_range_m } => {
                     for r in &mut own {
-                        r.sample_epoch(*frame, *plant_alt_m);
+                        r.sample_epoch(*frame, *plant_alt_m, *plant_range_m);
                     }
                     false
                 }

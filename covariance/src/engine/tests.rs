@@ -544,6 +544,11 @@ fn perturbed_params(site: Vec3, eps: f64) -> TruthParams {
             misalignment: Vec3::new(-1e-4, 1e-4, 2e-4) * eps,
             bias: Vec3::new(1e-3, -1e-3, 2e-3) * eps,
         },
+        hda: ErrorParams {
+            scale: Vec3::repeat(3e-4 * eps),
+            misalignment: Vec3::new(3e-4, -2e-4, 1e-4) * eps,
+            bias: Vec3::new(0.4, -0.3, 0.2) * eps,
+        },
     }
 }
 
@@ -565,6 +570,7 @@ fn perturbation_columns(site: Vec3, eps: f64) -> Vec<(usize, f64)> {
         let at9 = |e: &ErrorParams| [e.scale, e.misalignment, e.bias][k / 3][k % 3];
         v.push((T + idx::TRN + k, at9(&p.trn)));
         v.push((T + idx::VELM + k, at9(&p.velm)));
+        v.push((T + idx::HDA + k, at9(&p.hda)));
     }
     v
 }
@@ -584,6 +590,7 @@ fn truth_sensitivities_match_the_sensor_functions() {
         alt: [0.0; 3],
         trn: ErrorParams::ZERO,
         velm: ErrorParams::ZERO,
+        hda: ErrorParams::ZERO,
     };
     let dp = |eps: f64| perturbed_params(site, eps);
     let moved = |eps: f64| {
@@ -620,6 +627,16 @@ fn truth_sensitivities_match_the_sensor_functions() {
     assert_second_order(
         "velocimeter truth sensitivity",
         |eps| vel(&moved(eps), &dp(eps)) - vel(&x, &tp),
+        |eps| predict(&h, eps),
+        1e-3,
+    );
+    let hda = |xx: &TruthState, p: &TruthParams| {
+        SMatrix::<f64, 3, 1>::from(sim::sensors::hda(xx, &p.site, &p.hda, &Vec3::zeros()))
+    };
+    let h = truth_sensitivity(&x, &tp, hda);
+    assert_second_order(
+        "HDA truth sensitivity",
+        |eps| hda(&moved(eps), &dp(eps)) - hda(&x, &tp),
         |eps| predict(&h, eps),
         1e-3,
     );

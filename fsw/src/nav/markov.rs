@@ -1,4 +1,4 @@
-//! The Markov parameter model: σ and decay rate λ of each of the 66 parameters (random constant,
+//! The Markov parameter model: σ and decay rate λ of each of the 75 parameters (random constant,
 //! time-correlated, or distance-correlated through the surface speed), with the minor frame's
 //! time-correlated decay factors and the Moon's rotation over the frame cached.
 
@@ -14,7 +14,7 @@ pub fn surface_speed(r: &Vec3, v: &Vec3) -> f64 {
     interfaces::conventions::horizontal_surface_speed(r, v)
 }
 
-/// Decay rates λ of the 66 Markov parameters at surface speed `v_surf` \[1/s\], and their σ.
+/// Decay rates λ of the 75 Markov parameters at surface speed `v_surf` \[1/s\], and their σ.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MarkovModel {
     specs: [MarkovSpec; NP],
@@ -56,6 +56,7 @@ impl MarkovModel {
         dev(&mut put, idx::TRN, &spec.trn);
         dev(&mut put, idx::ACC, &spec.accel);
         put(idx::GD, spec.g_d);
+        dev(&mut put, idx::HDA, &spec.hda);
         if let Some(s) = specs.get_mut(idx::ALT_SCALE - NC) {
             *s = spec.alt_scale;
         }

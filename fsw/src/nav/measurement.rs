@@ -1,5 +1,5 @@
 //! Measurement models: each aiding sensor's predicted measurement and its Jacobian with respect to
-//! the error state (star tracker, altimeter, TRN lidar, velocimeter).
+//! the error state (star tracker, altimeter, TRN lidar, velocimeter, HDA imager).
 
 #![allow(clippy::indexing_slicing)] // Fixed-size matrices indexed by `idx` constants (checked by the const assert in `state`) and loop bounds ≤ N.
 use super::state::{Estimate, N, idx};
@@ -78,6 +78,22 @@ pub fn trn_model(x: &Estimate) -> Prediction<3> {
     put_block(&mut h, idx::ATT, &(je * skew(&rho)));
     put_block(&mut h, idx::TRN, &e_xi_at(&rho, &x.trn));
     Prediction { z: apply_errors(&rho, &x.trn), h }
+}
+
+/// HDA imager (thesis section 7.2, Table 7.4): `e(T̂_bi (r̂ − r̂_site), ξ̂_hda)`, the position
+/// relative to the site itself. Unlike the TRN's, the prediction has no map error: the imager sees
+/// the hazard field, whose reference point *is* the site, so a scan ties the vehicle to the site
+/// whatever the site's inertial (map-tie) error.
+pub fn hda_model(x: &Estimate) -> Prediction<3> {
+    let t_bi = x.q.to_rotation_matrix().matrix().transpose();
+    let rho = t_bi * (x.r - x.r_site);
+    let je = de_dz(&x.hda);
+    let mut h = SMatrix::<f64, 3, N>::zeros();
+    put_block(&mut h, idx::POS, &(je * t_bi));
+    put_block(&mut h, idx::SITE, &(-je * t_bi));
+    put_block(&mut h, idx::ATT, &(je * skew(&rho)));
+    put_block(&mut h, idx::HDA, &e_xi_at(&rho, &x.hda));
+    Prediction { z: apply_errors(&rho, &x.hda), h }
 }
 
 /// Velocimeter: `e(T̂_bi (v̂ − ω_moon × r̂), ξ̂_vel)` (`docs/thesis-notes.md`, "Gaps").

@@ -115,4 +115,5 @@ pub(super) fn propagate_state_decaying(
     scale_p(&mut x.acc, idx::ACC);
     scale3(&mut x.alt, idx::ALT_SCALE);
     scale3(&mut x.g_d, idx::GD);
+    scale_p(&mut x.hda, idx::HDA);
 }

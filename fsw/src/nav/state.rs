@@ -10,7 +10,7 @@ use interfaces::errmodel::ErrorParams;
 use nalgebra::{SMatrix, SVector};
 
 /// Number of filter states.
-pub const N: usize = 82;
+pub const N: usize = 91;
 /// Number of core (dynamic) states.
 pub const NC: usize = 16;
 /// Number of Markov parameter states.
@@ -54,9 +54,11 @@ pub mod idx {
     pub const TERRAIN: usize = 78;
     /// Gravity disturbance, MCI.
     pub const GD: usize = 79;
+    /// HDA imager scale, misalignment, bias.
+    pub const HDA: usize = 82;
 }
 
-const _: () = assert!(idx::GD + 3 == N && idx::MAP == NC && idx::DV + 1 == NC);
+const _: () = assert!(idx::GD + 3 == idx::HDA && idx::HDA + 9 == N && idx::MAP == NC && idx::DV + 1 == NC);
 
 /// Covariance matrix.
 pub type Cov = SMatrix<f64, N, N>;
@@ -117,6 +119,8 @@ pub struct Estimate {
     pub alt: Vec3,
     /// Gravity disturbance, MCI \[m/s²\].
     pub g_d: Vec3,
+    /// HDA imager ξ̂.
+    pub hda: ErrorParams,
     /// ΔV \[m/s\].
     pub dv: f64,
 }
@@ -162,6 +166,7 @@ impl Estimate {
         add_params(&mut self.acc, dx, idx::ACC);
         self.alt += seg3(dx, idx::ALT_SCALE);
         self.g_d += seg3(dx, idx::GD);
+        add_params(&mut self.hda, dx, idx::HDA);
     }
 
     /// `self ⊖ other`: the error vector that `other.inject` would need to reach `self`.
@@ -188,6 +193,7 @@ impl Estimate {
         put_params(&mut x, idx::ACC, &d(&self.acc, &other.acc));
         put3(&mut x, idx::ALT_SCALE, &(self.alt - other.alt));
         put3(&mut x, idx::GD, &(self.g_d - other.g_d));
+        put_params(&mut x, idx::HDA, &d(&self.hda, &other.hda));
         x
     }
 
@@ -196,7 +202,7 @@ impl Estimate {
         // Branch-free folds (the same work every frame, and they vectorize).
         let finite = |acc: bool, v: &Vec3| acc & v.x.is_finite() & v.y.is_finite() & v.z.is_finite();
         let v = [self.r_site, self.map, self.r, self.v, self.omega, self.star, self.alt, self.g_d];
-        let p = [self.gyro, self.torq, self.thr, self.velm, self.trn, self.acc];
+        let p = [self.gyro, self.torq, self.thr, self.velm, self.trn, self.acc, self.hda];
         let vectors_ok = v.iter().fold(true, finite);
         let params_ok = p.iter().fold(true, |acc, e| finite(finite(finite(acc, &e.scale), &e.misalignment), &e.bias));
         vectors_ok & params_ok & self.dv.is_finite() & ((self.q.norm() - 1.0).abs() < 1e-9)

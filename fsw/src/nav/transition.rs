@@ -195,7 +195,7 @@ fn right_jacobian(phi: &Vec3) -> Mat3 {
 /// One frame's transition in block form: the exact Jacobian of [`propagate_state`] (the error
 /// state after the frame as a function of the error state before it), as `A` (core), `B` (the
 /// coupled parameters of [`COUPLED`], taken at the frame start as the propagation uses them) and
-/// `D` (the exact Markov factors `exp(−λ_j Δt)` of all 66 parameters).
+/// `D` (the exact Markov factors `exp(−λ_j Δt)` of all 75 parameters).
 ///
 /// The propagation is the midpoint scheme `r_mid = r + v Δt/2 + a Δt²/8`,
 /// `a = T̂ R_h â + g(r_mid) + ĝ_d` (thrust applied at the mid-frame attitude `R_h = exp(ω̂ Δt/2)`),

@@ -107,6 +107,9 @@ pub struct NavigationConfig {
     pub gate_trn: f64,
     /// Chi-square gate, velocimeter (3 dof).
     pub gate_velocimeter: f64,
+    /// Chi-square gate, HDA imager (3 dof). Optional: 21.11, the 99.99 % point of χ²(3).
+    #[serde(default = "default_gate_hda")]
+    pub gate_hda: f64,
     /// IMU samples implying a body rate above this are refused \[deg/s\].
     pub imu_max_rate_deg_s: f64,
     /// IMU samples implying a specific force above this are refused \[m/s²\].
@@ -124,4 +127,8 @@ pub struct NavigationConfig {
     /// ([`ErrorSpec::with_white_noise_scaled`](crate::errspec::ErrorSpec::with_white_noise_scaled));
     /// 1 is a filter matched to the plant, below 1 an overconfident one.
     pub filter_noise_scale: f64,
+}
+
+fn default_gate_hda() -> f64 {
+    21.11
 }

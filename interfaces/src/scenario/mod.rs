@@ -22,8 +22,8 @@ pub use epoch::UtcEpoch;
 pub use gnc::{ControlConfig, GuidanceConfig, GuidanceLaw, NavigationConfig, PhaseConfig, TerminalConfig};
 pub use mission::{MoonConfig, OrbitConfig, PdiConfig, PdiTrigger, SiteConfig, TimeConfig, VehicleConfig};
 pub use sensors::{
-    AccelerometerConfig, AltimeterConfig, GyroConfig, SensorsConfig, StarTrackerConfig, TerrainBiasConfig, TrnConfig,
-    VelocimeterConfig,
+    AccelerometerConfig, AltimeterConfig, GyroConfig, HdaConfig, SensorsConfig, StarTrackerConfig, TerrainBiasConfig,
+    TrnConfig, VelocimeterConfig,
 };
 pub use validation::ScenarioError;
 pub use verdict::VerdictConfig;

@@ -1,5 +1,6 @@
 //! The sensors and their error processes (Table 8.2): star tracker, gyro, accelerometer,
-//! altimeter, TRN lidar, velocimeter.
+//! altimeter, TRN lidar, velocimeter; and the final approach's hazard-detection imager
+//! (Table 7.4).
 
 use super::Markov;
 use serde::{Deserialize, Serialize};
@@ -140,6 +141,32 @@ pub struct VelocimeterConfig {
     pub noise_mm_s: f64,
 }
 
+/// Hazard detection and avoidance (HDA) imager (thesis section 7.2, Table 7.4): the vehicle's
+/// position relative to the landing site (the hazard field's reference point) in imager (body)
+/// axes, `e(T_bi (r − r_site), ξ_hda) + η`, scanned inside a window on the slant range to the site.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HdaConfig {
+    /// Scan period \[s\] (Table 7.4, Case 2: 10 s).
+    pub period_s: f64,
+    /// Lowest slant range to the site at which the imager scans \[m\].
+    pub min_slant_range_m: f64,
+    /// Highest slant range to the site at which the imager scans \[m\].
+    pub max_slant_range_m: f64,
+    /// Most scans in a flight; 0 (the default): no limit. Table 7.4's Case 1 scans once, at the
+    /// first step inside the window.
+    #[serde(default)]
+    pub max_scans: u32,
+    /// Scale factor \[PPM\].
+    pub scale_ppm: Markov,
+    /// Alignment per axis \[mrad\].
+    pub alignment_mrad: Markov,
+    /// Bias per axis \[m\].
+    pub bias_m: Markov,
+    /// Noise 1σ per axis \[m\].
+    pub noise_m: f64,
+}
+
 /// Sensors.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -156,4 +183,7 @@ pub struct SensorsConfig {
     pub trn: TrnConfig,
     /// Velocimeter.
     pub velocimeter: VelocimeterConfig,
+    /// HDA imager; absent (the default): not fitted.
+    #[serde(default)]
+    pub hda: Option<HdaConfig>,
 }

@@ -26,14 +26,14 @@ impl core::fmt::Display for ScenarioError {
 pub const MAX_MAGNITUDE: f64 = 1e12;
 
 /// Smallest white-noise σ of each measurement, in its field's unit: star tracker 1e-3 arcsec,
-/// altimeter 1e-3 m (every band), TRN 1e-3 m, velocimeter 1e-3 mm/s. A noise-free measurement
+/// altimeter 1e-3 m (every band), TRN 1e-3 m, velocimeter 1e-3 mm/s, HDA 1e-3 m. A noise-free measurement
 /// makes the innovation covariance singular once the covariance has converged, and updates with
 /// far smaller noise than the prior leave a covariance that is no longer positive definite in
 /// double precision: at 1e-6 of these units the baseline counts covariance faults, at the
 /// floors none (`tests/tests/verdict.rs`). The floors are far below any real instrument (the
 /// baseline's are 50 arcsec, 2-10 m, 1 m and 60 mm/s).
-pub const NOISE_FLOORS: [(&str, f64); 4] =
-    [("star_tracker", 1e-3), ("altimeter", 1e-3), ("trn", 1e-3), ("velocimeter", 1e-3)];
+pub const NOISE_FLOORS: [(&str, f64); 5] =
+    [("star_tracker", 1e-3), ("altimeter", 1e-3), ("trn", 1e-3), ("velocimeter", 1e-3), ("hda", 1e-3)];
 
 struct Check;
 
@@ -323,6 +323,21 @@ impl Scenario {
         markov!("sensors.velocimeter.alignment_arcsec", vm.alignment_arcsec)?;
         markov!("sensors.velocimeter.bias_mm_s", vm.bias_mm_s)?;
         Check::noise("sensors.velocimeter.noise_mm_s", vm.noise_mm_s, NOISE_FLOORS[3].1, "1e-3 ..= 1e12 mm/s")?;
+        if let Some(h) = &s.hda {
+            Check::positive("sensors.hda.period_s", h.period_s)?;
+            Check::nonneg("sensors.hda.min_slant_range_m", h.min_slant_range_m)?;
+            Check::range(
+                "sensors.hda.max_slant_range_m",
+                h.max_slant_range_m,
+                h.min_slant_range_m,
+                1e7,
+                ">= sensors.hda.min_slant_range_m, at most 1e7 m",
+            )?;
+            markov!("sensors.hda.scale_ppm", h.scale_ppm)?;
+            markov!("sensors.hda.alignment_mrad", h.alignment_mrad)?;
+            markov!("sensors.hda.bias_m", h.bias_m)?;
+            Check::noise("sensors.hda.noise_m", h.noise_m, NOISE_FLOORS[4].1, "1e-3 ..= 1e12 m")?;
+        }
 
         let act = &self.actuators;
         markov!("actuators.torquer.scale_ppm", act.torquer.scale_ppm)?;
@@ -342,6 +357,7 @@ impl Scenario {
             || frac(self.sensors.altimeter.period_s * hz / div) > 1e-9
             || frac(self.sensors.trn.period_s * hz / div) > 1e-9
             || frac(self.sensors.velocimeter.period_s * hz / div) > 1e-9
+            || self.sensors.hda.is_some_and(|h| frac(h.period_s * hz / div) > 1e-9)
         {
             return Err(ScenarioError {
                 field: "navigation.covariance_divider",
@@ -369,6 +385,7 @@ impl Scenario {
         Check::range("navigation.gate_altimeter", n.gate_altimeter, 1.0, 1e6, "1 ..= 1e6")?;
         Check::range("navigation.gate_trn", n.gate_trn, 1.0, 1e6, "1 ..= 1e6")?;
         Check::range("navigation.gate_velocimeter", n.gate_velocimeter, 1.0, 1e6, "1 ..= 1e6")?;
+        Check::range("navigation.gate_hda", n.gate_hda, 1.0, 1e6, "1 ..= 1e6")?;
         Check::range("navigation.imu_max_rate_deg_s", n.imu_max_rate_deg_s, 1.0, 3600.0, "1 ..= 3600 deg/s")?;
         Check::range("navigation.imu_max_accel_m_s2", n.imu_max_accel_m_s2, 1.0, 1000.0, "1 ..= 1000 m/s²")?;
         Check::range("navigation.silence_periods", n.silence_periods as f64, 1.0, 1000.0, "1 ..= 1000")?;

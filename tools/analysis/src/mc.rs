@@ -58,9 +58,8 @@ pub struct CampaignRun {
     /// At the start of the final descent: as long after the run's own PDI as the reference's
     /// ([`final_descent_frame`]) is after its PDI, where LinCov's event of that name is.
     pub final_descent_3km: Option<Point>,
-    /// NIS per sensor (star tracker, altimeter, TRN, velocimeter): (measurement time \[ms\],
-    /// NIS, dimension).
-    pub nis: [Vec<(u64, f64, u8)>; 4],
+    /// NIS per aiding sensor ([`AIDING_SENSORS`]): (measurement time \[ms\], NIS, dimension).
+    pub nis: [Vec<(u64, f64, u8)>; AIDING_SENSORS.len()],
 }
 
 impl CampaignRun {
@@ -71,7 +70,7 @@ impl CampaignRun {
         (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64)
     }
 
-    /// The run's NIS of aiding sensor `k` (star tracker, altimeter, TRN, velocimeter) summed
+    /// The run's NIS of aiding sensor `k` ([`AIDING_SENSORS`]) summed
     /// over its measurements per degree of freedom; `None` without any.
     pub fn nis_per_dof(&self, k: usize) -> Option<f64> {
         let v = self.nis.get(k)?;
@@ -80,9 +79,12 @@ impl CampaignRun {
     }
 }
 
+/// The aiding sensors, in the flight software's order ([`interfaces::msgs::Sensor`] from 1).
+pub const AIDING_SENSORS: [&str; 5] = ["star_tracker", "altimeter", "trn", "velocimeter", "hda"];
+
 /// The format of shard files this build writes and reads (1: the unversioned files before it;
-/// 2: without the final-descent point).
-pub const SHARD_FORMAT: u32 = 3;
+/// 2: without the final-descent point; 3: without the HDA imager).
+pub const SHARD_FORMAT: u32 = 4;
 
 /// The first bytes of a shard file.
 pub const SHARD_MAGIC: &[u8; 8] = b"LDRSHARD";
@@ -255,7 +257,7 @@ pub fn campaign_run(s: &Scenario, reference: &Trajectory, seed: u64, run: u64) -
     let at = |e: usize| r.events[e].and_then(|i| r.samples.get(i)).map(|smp| point(smp, ref_event(reference, e)));
     let events = [EVENT_PDI, EVENT_TERMINAL, EVENT_TOUCHDOWN].map(at);
     let final_descent_3km = at(EVENT_AFTER_PDI);
-    let mut nis: [Vec<(u64, f64, u8)>; 4] = Default::default();
+    let mut nis: [Vec<(u64, f64, u8)>; AIDING_SENSORS.len()] = Default::default();
     for n in &r.nis {
         if let Some(v) = nis.get_mut(n.sensor as usize - 1) {
             v.push(((n.t_s * 1e3).round() as u64, n.nis, n.dim));
@@ -380,7 +382,7 @@ pub fn consistency(runs: &[CampaignRun]) -> Vec<Consistency> {
         let v = runs.iter().filter_map(|r| r.nees_mean(b).map(|m| m / 3.0)).collect();
         per_run.push((format!("nees_{name}"), v));
     }
-    for (k, name) in ["star_tracker", "altimeter", "trn", "velocimeter"].iter().enumerate() {
+    for (k, name) in AIDING_SENSORS.iter().enumerate() {
         let v = runs.iter().filter_map(|r| r.nis_per_dof(k)).collect();
         per_run.push((format!("nis_{name}"), v));
     }
@@ -656,8 +658,8 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
         nees_gate(&x, nees_bounds, NEES_GATE_DRAWS, seed, u64::MAX - b as u64)
     });
     let nees_fraction_inside = nees_gate.map(|g| g.fraction_inside);
-    let names = ["star_tracker", "altimeter", "trn", "velocimeter"];
-    let nis = (0..4)
+    let names = AIDING_SENSORS;
+    let nis = (0..names.len())
         .map(|k| {
             let all: Vec<(u64, f64, u8)> = runs.iter().flat_map(|r| r.nis[k].iter().copied()).collect();
             let dof: f64 = all.iter().map(|x| f64::from(x.2)).sum();

@@ -98,7 +98,7 @@ const AXES: [&str; 3] = ["downrange", "crossrange", "up"];
 /// Axis names of an attitude error.
 const BODY: [&str; 3] = ["x", "y", "z"];
 /// Sensors as the flight software counts them.
-const SENSORS: [&str; 5] = ["imu", "star_tracker", "altimeter", "trn", "velocimeter"];
+const SENSORS: [&str; 6] = ["imu", "star_tracker", "altimeter", "trn", "velocimeter", "hda"];
 /// The 95 % two-sided interval of one 3-degree-of-freedom NEES, χ²₃(0.025) and χ²₃(0.975).
 pub const NEES3_95: [f64; 2] = [0.215_795, 9.348_404];
 

@@ -46,6 +46,7 @@ pub fn initial_estimate(s: &Scenario) -> Estimate {
         acc: z,
         alt: Vec3::zeros(),
         g_d: Vec3::zeros(),
+        hda: z,
         dv: 0.0,
     }
 }

@@ -46,7 +46,7 @@ pub struct RunSummary {
     pub dv_true_m_s: f64,
     /// Estimated ΔV \[m/s\].
     pub dv_estimated_m_s: f64,
-    /// Per-sensor counters (imu, star_tracker, altimeter, trn, velocimeter).
+    /// Per-sensor counters (imu, star_tracker, altimeter, trn, velocimeter, hda).
     pub counters: Vec<(String, SensorCounters)>,
     /// Frames refused for time, frames missed, covariance faults, guidance rejects.
     pub frame_health: [u32; 4],

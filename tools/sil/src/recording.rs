@@ -37,7 +37,7 @@ pub const SENSOR_FRAME: ChannelSpec = ChannelSpec {
     topic: "/sil/sensor_frame",
     schema: "",
     encoding: "postcard",
-    doc: "every sensor frame the flight software flew, postcard `interfaces::msgs::SensorFrame` (layout `lander.SensorFrame.v1`; a frame the host refused is absent)",
+    doc: "every sensor frame the flight software flew, postcard `interfaces::msgs::SensorFrame` (layout `lander.SensorFrame.v2`; a frame the host refused is absent)",
 };
 /// Raw commands.
 pub const ACTUATOR_CMD: ChannelSpec = ChannelSpec {

@@ -80,6 +80,8 @@ struct PlantFrame {
     truth: TruthState,
     site: Vec3,
     altitude_m: f64,
+    /// Slant range to the true site \[m\].
+    slant_range_m: f64,
     /// The plant's measurement models: the altimeter on the site's terrain, the near map.
     site_relative: bool,
     near_map: bool,
@@ -205,6 +207,7 @@ impl<'a, 's> Recorder<'a, 's> {
                 truth,
                 site: plant.site_mci(),
                 altitude_m: plant.altitude_m(),
+                slant_range_m: plant.slant_range_m(),
                 site_relative: false,
                 near_map: false,
                 map_axes: plant.map_axes(),
@@ -275,15 +278,18 @@ impl<'a, 's> Recorder<'a, 's> {
             truth: truth.x,
             site: truth.site_mci,
             altitude_m: plant.altitude_m(),
+            slant_range_m: plant.slant_range_m(),
             site_relative: plant.altimeter_site_relative(),
             near_map: plant.near_map(),
             map_axes: plant.map_axes(),
         };
         self.reported = Reported::default();
-        // The plant's sampling epochs (its schedules decided this frame's samples on this altitude).
+        // The plant's sampling epochs (its schedules decided this frame's samples on this altitude
+        // and slant range).
         let grid = (self.epoch_ns / self.frame_ns).max(1);
         if truth.k.is_multiple_of(grid) {
-            self.emit(Op::SampleEpoch { frame: truth.k, plant_alt_m: self.frame.altitude_m });
+            let (plant_alt_m, plant_range_m) = (self.frame.altitude_m, self.frame.slant_range_m);
+            self.emit(Op::SampleEpoch { frame: truth.k, plant_alt_m, plant_range_m });
         }
     }
 
@@ -365,6 +371,7 @@ impl<'a, 's> Recorder<'a, 's> {
             alt: [0.0; 3],
             trn: ErrorParams::ZERO,
             velm: ErrorParams::ZERO,
+            hda: ErrorParams::ZERO,
         };
         let z = Vec3::zeros();
         match m.sensor {
@@ -390,6 +397,9 @@ impl<'a, 's> Recorder<'a, 's> {
             })),
             Sensor::Velocimeter => pack(truth_sensitivity(&f.truth, &tp, |x, p| {
                 SMatrix::<f64, 3, 1>::from(sim::sensors::velocimeter(x, &p.velm, &z))
+            })),
+            Sensor::Hda => pack(truth_sensitivity(&f.truth, &tp, |x, p| {
+                SMatrix::<f64, 3, 1>::from(sim::sensors::hda(x, &p.site, &p.hda, &z))
             })),
             Sensor::Imu => Vec::new(),
         }

@@ -18,6 +18,7 @@ pub(crate) struct TruthParams {
     pub(crate) alt: [f64; 3],
     pub(crate) trn: ErrorParams,
     pub(crate) velm: ErrorParams,
+    pub(crate) hda: ErrorParams,
 }
 
 /// Truth sensitivity `∂y/∂δx` of a residual `y(truth, params)` (columns: augmented indices).
@@ -51,9 +52,11 @@ pub(crate) fn truth_sensitivity<const R: usize>(
     push3(T + idx::ALT_SCALE, &|pp, v| pp.alt = [v.x, v.y, v.z], Vec3::from(p.alt), 1e-6);
     let jtrn = lin::d_xi(|xi| y(x, &TruthParams { trn: *xi, ..*p }), &p.trn);
     let jvel = lin::d_xi(|xi| y(x, &TruthParams { velm: *xi, ..*p }), &p.velm);
+    let jhda = lin::d_xi(|xi| y(x, &TruthParams { hda: *xi, ..*p }), &p.hda);
     for k in 0..9 {
         out.push((T + idx::TRN + k, jtrn.column(k).into_owned()));
         out.push((T + idx::VELM + k, jvel.column(k).into_owned()));
+        out.push((T + idx::HDA + k, jhda.column(k).into_owned()));
     }
     out.retain(|(_, c)| c.iter().any(|v| *v != 0.0));
     out
