@@ -10,6 +10,34 @@ pub fn baseline() -> Scenario {
     sim::scenario::baseline()
 }
 
+/// The imager of the thesis' final-approach study (Table 7.4, 3σ → 1σ): scale 300 PPM,
+/// alignment 0.5/√3 mrad per axis, bias and noise 1/√6 m per axis; scans every `period_s` inside
+/// the slant-range window `[lo, hi]` m, at most `max_scans` (0: no limit).
+pub fn table_7_4_hda(period_s: f64, lo: f64, hi: f64, max_scans: u32) -> interfaces::scenario::HdaConfig {
+    use interfaces::scenario::Markov;
+    let third = |x: f64| x / 3.0;
+    interfaces::scenario::HdaConfig {
+        period_s,
+        min_slant_range_m: lo,
+        max_slant_range_m: hi,
+        max_scans,
+        scale_ppm: Markov { sigma: third(300.0), tau_s: 1e6 },
+        alignment_mrad: Markov { sigma: third(0.5 / 3f64.sqrt()), tau_s: 1e6 },
+        bias_m: Markov { sigma: third(1.0 / 6f64.sqrt()), tau_s: 1e6 },
+        noise_m: third(1.0 / 6f64.sqrt()),
+    }
+}
+
+/// The baseline with the final approach's hazard-detection imager fitted (Table 7.4's errors),
+/// scanning every 10 s between 2000 m and 30 m of slant range to the site (Case 2's widest
+/// window): its last ~100 s of approach and terminal descent.
+pub fn baseline_with_hda() -> Scenario {
+    let mut s = baseline();
+    s.name = "baseline-hda".try_into().expect("a short name");
+    s.sensors.hda = Some(table_7_4_hda(10.0, 30.0, 2000.0, 0));
+    s
+}
+
 /// The embedded preset `name` (in a process with the strict invariants on).
 pub fn preset(name: &str) -> Scenario {
     strict();
@@ -54,6 +82,7 @@ pub fn powered_estimate() -> fsw::nav::Estimate {
         acc: p(1.5),
         alt: Vec3::new(1e-3, 0.1, 5.0),
         g_d: Vec3::new(1e-5, -2e-5, 1e-5),
+        hda: p(0.8),
         dv: 100.0,
     }
 }

@@ -96,6 +96,52 @@ fn parameter_draws_have_their_stationary_sigma() {
     }
 }
 
+/// The HDA imager's error parameters (drawn from a stream of their own) have the σ the filter
+/// starts its states with: the same 11 % (5σ) bound on n = 4000 draws, on each of the nine.
+#[test]
+fn hda_parameter_draws_have_the_filters_initial_sigma() {
+    let s = tests::baseline_with_hda();
+    let spec = ErrorSpec::from_scenario(&s);
+    let p0 = fsw::partition::initial_covariance(&spec, &harness::initial_estimate(&s));
+    let n = 4000;
+    let mut sum = [0.0; 9];
+    for run in 0..n {
+        let h = Plant::new(&s, 13, run, true).errors().hda.params();
+        for k in 0..3 {
+            sum[k] += h.scale[k].powi(2);
+            sum[3 + k] += h.misalignment[k].powi(2);
+            sum[6 + k] += h.bias[k].powi(2);
+        }
+    }
+    for (k, total) in sum.iter().enumerate() {
+        let rel = (total / n as f64) / p0[(idx::HDA + k, idx::HDA + k)] - 1.0;
+        eprintln!("HDA parameter {k}: sample variance / P0 − 1 = {rel:+.4}");
+        assert!(rel.abs() < 0.11, "HDA parameter {k}: sample variance off by {rel}");
+    }
+    // And they are the Table 7.4 values: 300 PPM, 0.5/√3 mrad, 1/√6 m at 3σ.
+    let third = |x: f64| x / 3.0;
+    for (k, sigma) in [(0, third(300e-6)), (3, third(0.5e-3 / 3f64.sqrt())), (6, third(1.0 / 6f64.sqrt()))] {
+        assert!((p0[(idx::HDA + k, idx::HDA + k)].sqrt() / sigma - 1.0).abs() < 1e-12);
+    }
+}
+
+/// Fitting the imager changes no other source's numbers: its parameters and noise draw from
+/// streams of their own, so the same seed and run start from the same truth and errors.
+#[test]
+fn fitting_the_hda_leaves_every_other_draw_as_it_was() {
+    let (a, b) = (Plant::new(&tests::baseline(), 5, 3, true), Plant::new(&tests::baseline_with_hda(), 5, 3, true));
+    assert_eq!(a.truth(), b.truth());
+    let (ea, eb) = (a.errors(), b.errors());
+    assert_eq!(interfaces::errmodel::ErrorParams::ZERO, ea.hda.params());
+    assert_ne!(ea.hda.params(), eb.hda.params());
+    assert_eq!(ea.gyro, eb.gyro);
+    assert_eq!(ea.accel, eb.accel);
+    assert_eq!(ea.trn, eb.trn);
+    assert_eq!(ea.velocimeter, eb.velocimeter);
+    assert_eq!(ea.map_far, eb.map_far);
+    assert_eq!(ea.g_d, eb.g_d);
+}
+
 /// The plant's far-map error at the start (what its TRN sees beyond the switch range) is drawn
 /// from the covariance the filter starts its map states with: horizontal/vertical in the site's
 /// local axes. Sample covariance of n = 4000 draws in those axes: the variances to 11 % (5σ of

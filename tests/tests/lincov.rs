@@ -90,6 +90,83 @@ fn onboard_covariance_equals_the_flight_softwares_exactly() {
     assert_eq!(d, 0.0, "P̂ differs from the flight software's by {d:.3e}");
 }
 
+/// The baseline with the HDA imager scanning its final approach ([`tests::baseline_with_hda`]).
+fn hda_run() -> &'static LinCov {
+    static RUN: OnceLock<LinCov> = OnceLock::new();
+    RUN.get_or_init(|| run(&tests::baseline_with_hda(), &Options::default()).expect("baseline with the HDA"))
+}
+
+/// With the HDA imager in the filter P̂ still equals the flight software's exactly, and its scans
+/// are on the recording: the hazard-relative navigation error at touchdown is cut from the
+/// baseline's (TRN and altimeter only) to decimetres.
+#[test]
+fn onboard_covariance_equals_the_flight_softwares_exactly_with_the_hda() {
+    let l = hda_run();
+    let d = l.p_hat_vs_fsw_max_rel.expect("the run's own reference");
+    assert_eq!(d, 0.0, "P̂ differs from the flight software's by {d:.3e}");
+    let horizontal = |l: &LinCov| {
+        let td = l.event(Event::Touchdown).and_then(|r| r.landing_frame.clone()).expect("touchdown blocks");
+        (sigma(&td.relative_nav_error, 0), sigma(&td.relative_nav_error, 1))
+    };
+    let (with, without) = (horizontal(l), horizontal(default_run()));
+    eprintln!("hazard-relative navigation error at touchdown, 1σ: {with:?} m with the HDA, {without:?} m without");
+    // Table 7.4's imager: 0.136 m noise and bias per axis (1σ) and 1e-4 of the ~100 m to go at
+    // its last scan (30 m) in scale and alignment; the last 30 s of terminal descent on the IMU
+    // and velocimeter add to it. Below 0.5 m, where the baseline's is metres.
+    assert!(with.0 < 0.5 && with.1 < 0.5, "with the HDA: {with:?}");
+    assert!(without.0 > 3.0 * with.0 && without.1 > 3.0 * with.1, "without the HDA: {without:?}");
+}
+
+/// The imager measures the position relative to the site itself, so the site's inertial
+/// (map-tie) error cancels in the hazard-relative navigation error. With the TRN off (the
+/// imager the only sensor relative to the site), the map tie is raised from 33.3 m to 333 m per
+/// horizontal axis (1σ) and the part of that increase that reaches the hazard-relative error at
+/// touchdown, `√(σ_wide² − σ_nominal²) / √(333² − 33.3²)`, is measured: without the imager all of
+/// it does (1 ± 0.1; measured 1.000), with it less than 1e-3 of it (measured 1.6e-4 downrange,
+/// 3.6e-4 crossrange: 0.30 → 0.31 and 0.32 m), while the inertial position error grows by most
+/// of it either way. What little passes is not in the
+/// measurement but in the dynamics: the filter computes gravity at its inertial position, and an
+/// inertial error δr tilts it by δr/R (1.7e-4 m/s² horizontally at 182 m), which over the ~30 s
+/// from the last scan (30 m) to contact is ½·1.7e-4·30² ≈ 0.08 m per axis (measured in
+/// quadrature: 0.05 m downrange, 0.12 m crossrange, where the inertial error is 269 m).
+#[test]
+fn the_map_tie_error_cancels_in_the_hazard_relative_error() {
+    let no_trn = |mut s: interfaces::scenario::Scenario| {
+        (s.sensors.trn.min_altitude_km, s.sensors.trn.max_altitude_km) = (1000.0, 1000.0);
+        s
+    };
+    let wide_tie = |mut s: interfaces::scenario::Scenario| {
+        s.initial_conditions.site_horizontal_m *= 10.0;
+        s.initial_conditions.site_vertical_m *= 10.0;
+        s
+    };
+    let with = no_trn(tests::baseline_with_hda());
+    let mut without = with.clone();
+    without.sensors.hda = None;
+    let at = |s: &interfaces::scenario::Scenario| {
+        let l = run(s, &Options::default()).expect("LinCov");
+        l.event(Event::Touchdown).cloned().expect("touchdown")
+    };
+    let (a, b) = (at(&with), at(&wide_tie(with.clone())));
+    let (c, d) = (at(&without), at(&wide_tie(without)));
+    let tie = with.initial_conditions.site_horizontal_m;
+    let added = tie * (100f64 - 1.0).sqrt();
+    let passed = |x: f64, y: f64| (y * y - x * x).max(0.0).sqrt() / added;
+    for i in 0..2 {
+        let (ra, rb) = (sigma(&a.p_true_rel, i), sigma(&b.p_true_rel, i));
+        let (pa, pb) = (sigma(&a.p_true_pos, i), sigma(&b.p_true_pos, i));
+        let (rc, rd) = (sigma(&c.p_true_rel, i), sigma(&d.p_true_rel, i));
+        let (with_imager, without_imager, inertial) = (passed(ra, rb), passed(rc, rd), passed(pa, pb));
+        eprintln!(
+            "axis {i}: hazard-relative with the imager {ra:.4} → {rb:.4} m ({with_imager:.2e} of the tie passes), \
+             without it {rc:.2} → {rd:.2} m ({without_imager:.3}); inertial {pa:.2} → {pb:.2} m ({inertial:.3})"
+        );
+        assert!(with_imager < 1e-3, "axis {i}: with the imager {with_imager:.3e} of the map tie passes");
+        assert!((without_imager - 1.0).abs() < 0.1, "axis {i}: without the imager {without_imager:.3} passes");
+        assert!(inertial > 0.5, "axis {i}: the inertial error takes {inertial:.3} of the map tie");
+    }
+}
+
 /// Right after the great-circle-triggered PDI the estimated range is exactly the trigger value,
 /// so the true downrange position dispersion relative to the site is the downrange relative
 /// navigation error (thesis section 8.2). 1 %: the trigger's gradient is along the great circle,

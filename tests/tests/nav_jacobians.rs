@@ -3,7 +3,7 @@
 //! Jacobian against its prediction, and the gyro correction against e⁻¹.
 
 use fsw::nav::{
-    ErrVec, Estimate, ImuData, MarkovModel, N, NC, altimeter_model, frame_transition, idx, propagate_state,
+    ErrVec, Estimate, ImuData, MarkovModel, N, NC, altimeter_model, frame_transition, hda_model, idx, propagate_state,
     star_tracker_model, trn_model, velocimeter_model,
 };
 use interfaces::Vec3;
@@ -199,6 +199,25 @@ fn velocimeter_jacobian_matches_central_differences() {
     let f = |x: &Estimate| velocimeter_model(x).z;
     // As for the TRN.
     check_h("velocimeter", &x0, &p.h, &f, 1e-6);
+}
+
+#[test]
+fn hda_jacobian_matches_central_differences() {
+    let x0 = estimate();
+    let p = hda_model(&x0);
+    let f = |x: &Estimate| hda_model(x).z;
+    // As for the TRN (the same e(z, ξ) form on a position relative to the site, here with the
+    // imager's ξ̂ at about its 1σ).
+    check_h("hda", &x0, &p.h, &f, 1e-6);
+    // The imager sees the site itself: nothing of the map error enters its prediction, and the
+    // site's and the vehicle's position enter with opposite signs (a scan ties the vehicle to
+    // the site, whatever the site's inertial error).
+    for k in 0..3 {
+        for i in 0..3 {
+            assert_eq!(p.h[(i, idx::MAP + k)], 0.0);
+            assert_eq!(p.h[(i, idx::SITE + k)], -p.h[(i, idx::POS + k)]);
+        }
+    }
 }
 
 /// The correction's partials ∂e⁻¹/∂ξ̂ at a non-zero estimate (used for the accelerometer

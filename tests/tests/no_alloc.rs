@@ -74,7 +74,17 @@ fn partition_step_never_allocates_over_a_whole_descent() {
 
 #[test]
 fn navigating_partition_step_never_allocates_over_a_whole_dispersed_run() {
-    let s = tests::baseline();
+    navigating_run_never_allocates(&tests::baseline());
+}
+
+/// The same with the HDA imager fitted and scanning the final approach (`tests::baseline_with_hda`).
+#[test]
+fn navigating_partition_step_never_allocates_with_the_hda() {
+    navigating_run_never_allocates(&tests::baseline_with_hda());
+}
+
+fn navigating_run_never_allocates(s: &interfaces::scenario::Scenario) {
+    let s = s.clone();
     let mut part = Box::new(harness::flight_software(&s).unwrap());
     let mut plant = harness::run::PlantLoop::new(&s, 11, 0, None);
     let (mut counted, mut frames, mut landed) = (0u64, 0u64, false);
@@ -90,4 +100,7 @@ fn navigating_partition_step_never_allocates_over_a_whole_dispersed_run() {
     }
     assert!(landed, "the dispersed descent did not complete");
     assert_eq!(counted, 0, "{counted} allocations in {frames} partition steps");
+    // The imager's path was flown: its scans were used.
+    let hda = part.counters()[interfaces::msgs::Sensor::Hda as usize];
+    assert_eq!(hda.accepted > 0, s.sensors.hda.is_some(), "HDA counters {hda:?}");
 }
