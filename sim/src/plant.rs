@@ -29,11 +29,13 @@ use crate::sensors;
 use crate::site::Site;
 use crate::{Mat3, Quat, Vec3};
 use interfaces::constants::R_MOON_M;
-use interfaces::conventions::{TimeNs, coast_direction, enu_axes, lvlh_to_mci, to_thesis};
+use interfaces::conventions::{
+    LandingFrame, TimeNs, coast_direction, enu_axes, lvlh_to_mci, mcmf_to_mci, omega_moon_mci, to_thesis,
+};
 use interfaces::errmodel::ErrorParams;
 use interfaces::errspec::{Corr, DeviceSpec, ErrorSpec, MarkovSpec};
 use interfaces::msgs::{ActuatorCmd, ImuSample, Sample, SensorFrame};
-use interfaces::scenario::Scenario;
+use interfaces::scenario::{Scenario, StartConfig};
 
 /// The plant's correlation model of an error specification's correlation.
 pub fn corr(c: Corr) -> Correlation {
@@ -115,8 +117,12 @@ pub struct TruthErrors {
     pub map_near: Markov3,
 }
 
-/// The truth state at t0 on the scenario orbit with the coast attitude, before dispersion.
+/// The truth state at t0, before dispersion: on the scenario orbit with the coast attitude, or,
+/// when the scenario gives a `[start]` on the final approach, at that state relative to the site.
 pub fn nominal_initial_state(s: &Scenario) -> TruthState {
+    if let Some(st) = &s.start {
+        return start_state(s, st);
+    }
     let el = Elements::from_config(&s.orbit);
     let (r, v) = el.state_at_true_anomaly(s.orbit.start_true_anomaly_deg.to_radians());
     let (d, rate) = coast_direction(&r, &v, s.control.coast_pitch_deg.to_radians());
@@ -124,6 +130,30 @@ pub fn nominal_initial_state(s: &Scenario) -> TruthState {
     let axis = Vec3::new(e[0], e[1], e[2]).normalize();
     let q = Quat::rotation_between(&axis, &d).unwrap_or_else(Quat::identity);
     TruthState { r_mci: r, v_mci: v, q_body_to_mci: q, omega_body: q.inverse() * rate, dv_m_s: 0.0 }
+}
+
+/// The truth state of a `[start]` at t = 0 with the conventions of the guidance targets
+/// (`fsw::guidance::target_mci`): `p` the site plus the landing-frame offset (MCMF),
+/// `r = R p`, `v = R (v_M + ω × p)`; the engine axis along `engine_axis_lf` (rotated the shortest
+/// way from the body's engine axis, as the coast attitude is), turning with the surface.
+fn start_state(s: &Scenario, st: &StartConfig) -> TruthState {
+    let site = Site::from_scenario(s);
+    let lf = LandingFrame::new(&site.r_mcmf, s.site.approach_azimuth_deg.to_radians());
+    let v3 = |a: [f64; 3]| Vec3::new(a[0], a[1], a[2]);
+    let p = site.r_mcmf + lf.lf_to_mcmf * v3(st.position_lf_m);
+    let v_m = lf.lf_to_mcmf * v3(st.velocity_lf_m_s);
+    let w = omega_moon_mci();
+    let rot = mcmf_to_mci(0.0, site.initial_meridian_rad);
+    let d = rot * (lf.lf_to_mcmf * v3(st.engine_axis_lf).normalize());
+    let axis = v3(s.vehicle.engine_axis_body).normalize();
+    let q = Quat::rotation_between(&axis, &d).unwrap_or_else(Quat::identity);
+    TruthState {
+        r_mci: rot * p,
+        v_mci: rot * (v_m + w.cross(&p)),
+        q_body_to_mci: q,
+        omega_body: q.inverse() * w,
+        dv_m_s: 0.0,
+    }
 }
 
 pub use interfaces::conventions::horizontal_surface_speed;
@@ -451,5 +481,36 @@ impl Plant {
         self.x = next;
         self.k += 1;
         self.site_now = self.site.r_mci(self.time().as_secs_f64());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use interfaces::conventions::height_above_site;
+
+    /// A `[start]`'s truth state, taken back to the rotating landing frame with the inverse of
+    /// its own conventions, is the configured offset and surface velocity; the engine axis points
+    /// along the configured direction; and the body turns with the Moon.
+    #[test]
+    fn a_start_on_the_final_approach_is_the_site_relative_state() {
+        let mut s = crate::scenario::baseline();
+        let (dr, dv, axis_lf) = ([-1200.0, 30.0, 400.0], [25.0, -1.0, -8.0], [-0.3, 0.0, 0.9539392014169456]);
+        s.start = Some(StartConfig { position_lf_m: dr, velocity_lf_m_s: dv, engine_axis_lf: axis_lf });
+        let x = nominal_initial_state(&s);
+        let site = Site::from_scenario(&s);
+        let lf = LandingFrame::new(&site.r_mcmf, s.site.approach_azimuth_deg.to_radians());
+        let rot = mcmf_to_mci(0.0, site.initial_meridian_rad);
+        let p = rot.transpose() * x.r_mci;
+        let v_m = rot.transpose() * x.v_mci - omega_moon_mci().cross(&p);
+        let to_lf = lf.lf_to_mcmf.transpose();
+        let v3 = |a: [f64; 3]| Vec3::new(a[0], a[1], a[2]);
+        assert!((to_lf * (p - site.r_mcmf) - v3(dr)).norm() < 1e-6);
+        assert!((to_lf * v_m - v3(dv)).norm() < 1e-9);
+        // The height above the site is z (the landing frame's up is the site's radius).
+        assert!((height_above_site(&x.r_mci, &site.r_mci(0.0)) - dr[2]).abs() < 1e-6);
+        let axis = x.q_body_to_mci * v3(s.vehicle.engine_axis_body);
+        assert!((to_lf * (rot.transpose() * axis) - v3(axis_lf)).norm() < 1e-12);
+        assert!((x.q_body_to_mci * x.omega_body - omega_moon_mci()).norm() < 1e-15);
     }
 }

@@ -129,6 +129,12 @@ pub fn load_file_or_preset(path: &std::path::Path) -> Result<Scenario, LoadError
     }
 }
 
+/// A scenario as TOML text that [`parse`] reads back to the same value (every field written, in
+/// the order of the types; no comments).
+pub fn to_toml(s: &Scenario) -> Result<String, String> {
+    toml::to_string(s).map_err(|e| format!("the scenario cannot be written as TOML: {e}"))
+}
+
 /// The embedded baseline.
 pub fn baseline() -> Scenario {
     match load_preset("baseline") {
@@ -222,6 +228,52 @@ mod tests {
         assert_eq!(given.time.epoch_utc.format().as_str(), "2031-07-20T20:17:40Z");
         let text = toml::to_string(&given).unwrap();
         assert_eq!(parse("again.toml", &text).unwrap(), given);
+    }
+
+    /// A `[start]` on the final approach: absent by default (every existing file parses as
+    /// before), parsed and round-tripped when given, its bad values named by field, and a range
+    /// trigger refused with it.
+    #[test]
+    fn a_final_approach_start_is_optional_and_checked() {
+        assert_eq!(baseline().start, None);
+        let with = |block: &str| {
+            mutate("[orbit]\n", &format!("[start]\n{block}\n[orbit]\n")).replacen(
+                "trigger = \"great_circle\"",
+                "trigger = \"time\"",
+                1,
+            )
+        };
+        let ok = parse("ok.toml", &with("position_lf_m = [-1000.0, 0.0, 500.0]\nvelocity_lf_m_s = [20.0, 0.0, -10.0]"))
+            .unwrap();
+        let st = ok.start.unwrap();
+        assert_eq!(st.engine_axis_lf, [0.0, 0.0, 1.0], "the default engine axis is the local vertical");
+        assert_eq!(parse("again.toml", &to_toml(&ok).unwrap()).unwrap(), ok);
+        for (block, field, allowed) in [
+            ("position_lf_m = [0.0, 0.0, -1.0]\nvelocity_lf_m_s = [0.0, 0.0, 0.0]", "start.position_lf_m", "0 < z"),
+            ("position_lf_m = [0.0, 0.0, 2e5]\nvelocity_lf_m_s = [0.0, 0.0, 0.0]", "start.position_lf_m", "1e5 m"),
+            ("position_lf_m = [nan, 0.0, 10.0]\nvelocity_lf_m_s = [0.0, 0.0, 0.0]", "start.position_lf_m", "1e5 m"),
+            (
+                "position_lf_m = [0.0, 0.0, 10.0]\nvelocity_lf_m_s = [1500.0, 1500.0, 0.0]",
+                "start.velocity_lf_m_s",
+                "2000",
+            ),
+            (
+                "position_lf_m = [0.0, 0.0, 10.0]\nvelocity_lf_m_s = [0.0, 0.0, 0.0]\nengine_axis_lf = [0.0, 0.0, 2.0]",
+                "start.engine_axis_lf",
+                "unit vector",
+            ),
+        ] {
+            let e = parse("bad.toml", &with(block)).unwrap_err();
+            let msg = e.to_string();
+            assert_eq!(e.field.as_deref(), Some(field), "{msg}");
+            assert!(msg.contains(allowed), "{msg}");
+        }
+        let range = mutate(
+            "[orbit]\n",
+            "[start]\nposition_lf_m = [0.0, 0.0, 10.0]\nvelocity_lf_m_s = [0.0, 0.0, 0.0]\n[orbit]\n",
+        );
+        let e = parse("bad.toml", &range).unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("pdi.trigger"), "{e}");
     }
 
     #[test]

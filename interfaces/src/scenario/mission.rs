@@ -41,7 +41,8 @@ pub struct SiteConfig {
     pub approach_azimuth_deg: f64,
 }
 
-/// Keplerian descent orbit at the start of the run (MCI).
+/// Keplerian descent orbit at the start of the run (MCI). Unused when the scenario gives a
+/// `[start]` on the final approach ([`StartConfig`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OrbitConfig {
@@ -94,4 +95,36 @@ pub struct PdiConfig {
     pub range_km: f64,
     /// Time after the epoch at which PDI fires, for the time trigger \[s\].
     pub time_s: f64,
+}
+
+/// The engine axis of a [`StartConfig`] that gives none: the local vertical.
+fn local_vertical() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+/// A run that starts on the final approach instead of on the descent orbit: the vehicle's state
+/// at flight time 0, relative to the landing site (section 7.2 of the thesis starts its
+/// trajectories at the last hazard-detection scan, 100 m to 2 km from the site).
+///
+/// The plant builds the initial truth state from it (`sim::plant::nominal_initial_state`) with
+/// the conventions of the guidance targets (`fsw::guidance::target_mci`): the site at t = 0 on
+/// the rotating Moon, `r = R p`, `v = R (v_M + ω × p)` with `p` the site plus the offset in the
+/// Moon-fixed landing frame and `v_M` the velocity over the rotating surface. With it the
+/// `[orbit]` section is still required (the file format does not change) but unused, and PDI must
+/// be triggered by time (validation): a range trigger arms only once it has seen the range above
+/// its threshold, which a start near the site never shows.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartConfig {
+    /// Position relative to the site, landing frame (x downrange, y crossrange, z up) \[m\].
+    pub position_lf_m: [f64; 3],
+    /// Velocity relative to the rotating surface, landing frame \[m/s\].
+    pub velocity_lf_m_s: [f64; 3],
+    /// Direction of the engine axis (the thrust) at t = 0, landing frame, a unit vector \[-\];
+    /// the body rotates with the surface (ω_body = ω_moon). Optional: the local vertical. A
+    /// designed final approach (`analysis::design::final_approach`) gives the direction of the
+    /// thrust its guidance commands at t = 0, so that the approach starts without a steering
+    /// transient.
+    #[serde(default = "local_vertical")]
+    pub engine_axis_lf: [f64; 3],
 }

@@ -20,7 +20,7 @@ pub use environment::{
 };
 pub use epoch::UtcEpoch;
 pub use gnc::{ControlConfig, GuidanceConfig, GuidanceLaw, NavigationConfig, PhaseConfig, TerminalConfig};
-pub use mission::{MoonConfig, OrbitConfig, PdiConfig, PdiTrigger, SiteConfig, TimeConfig, VehicleConfig};
+pub use mission::{MoonConfig, OrbitConfig, PdiConfig, PdiTrigger, SiteConfig, StartConfig, TimeConfig, VehicleConfig};
 pub use sensors::{
     AccelerometerConfig, AltimeterConfig, GyroConfig, SensorsConfig, StarTrackerConfig, TerrainBiasConfig, TrnConfig,
     VelocimeterConfig,
@@ -42,8 +42,12 @@ pub struct Scenario {
     pub moon: MoonConfig,
     /// Landing site.
     pub site: SiteConfig,
-    /// Descent orbit at the start of the run.
+    /// Descent orbit at the start of the run. Required, but unused when `start` is given.
     pub orbit: OrbitConfig,
+    /// The state at flight time 0 on the final approach, relative to the site, instead of the
+    /// orbit's. Optional: absent, the run starts on `orbit`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<StartConfig>,
     /// Vehicle mass properties and engine geometry.
     pub vehicle: VehicleConfig,
     /// Powered-descent-initiation trigger.

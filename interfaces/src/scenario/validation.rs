@@ -119,6 +119,18 @@ impl Scenario {
         Check::range("orbit.arg_periapsis_deg", o.arg_periapsis_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
         Check::range("orbit.start_true_anomaly_deg", o.start_true_anomaly_deg, -360.0, 360.0, "-360 ..= 360 deg")?;
 
+        if let Some(st) = &self.start {
+            start(st)?;
+            if self.pdi.trigger != super::PdiTrigger::Time {
+                return Err(ScenarioError {
+                    field: "pdi.trigger",
+                    value: f64::NAN,
+                    allowed: "\"time\" when [start] is given (a range trigger arms only on a range seen above its \
+                              threshold, which a start on the final approach never shows)",
+                });
+            }
+        }
+
         let v = &self.vehicle;
         for (i, row) in v.inertia_kg_m2.iter().enumerate() {
             for (j, x) in row.iter().enumerate() {
@@ -453,5 +465,48 @@ fn phase(prefix: &'static str, p: &PhaseConfig, tgo_min_s: f64) -> Result<(), Sc
     for x in p.target_acceleration_lf_m_s2 {
         Check::range(acc, x, -100.0, 100.0, "finite, |x| <= 100 m/s²")?;
     }
+    Ok(())
+}
+
+/// Largest height above the site of a `[start]` \[m\]: 100 km, far above any final approach
+/// (section 7.2 starts at most 2 km from the site) and below the descent orbit's perilune class.
+pub const MAX_START_HEIGHT_M: f64 = 100_000.0;
+
+/// Largest horizontal offset from the site of a `[start]`, per axis \[m\] (the same 100 km).
+pub const MAX_START_HORIZONTAL_M: f64 = 100_000.0;
+
+/// Largest speed over the surface of a `[start]` \[m/s\]: about the circular orbital speed
+/// (1.68 km/s at the surface), rounded up.
+pub const MAX_START_SPEED_M_S: f64 = 2_000.0;
+
+fn start(st: &super::StartConfig) -> Result<(), ScenarioError> {
+    let [x, y, z] = st.position_lf_m;
+    for c in [x, y] {
+        Check::range(
+            "start.position_lf_m",
+            c,
+            -MAX_START_HORIZONTAL_M,
+            MAX_START_HORIZONTAL_M,
+            "finite, |x|, |y| <= 1e5 m",
+        )?;
+    }
+    // On the sphere through the site the height above the site's horizontal plane, z, is a lower
+    // bound of the altitude: z > 0 puts the start above the surface.
+    if !(z.is_finite() && z > 0.0 && z <= MAX_START_HEIGHT_M) {
+        return Err(ScenarioError {
+            field: "start.position_lf_m",
+            value: z,
+            allowed: "a height above the site (z) in 0 < z <= 1e5 m",
+        });
+    }
+    let v = st.velocity_lf_m_s;
+    for c in v {
+        Check::range("start.velocity_lf_m_s", c, -MAX_START_SPEED_M_S, MAX_START_SPEED_M_S, "finite, |v| <= 2000 m/s")?;
+    }
+    let speed = libm::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    Check::range("start.velocity_lf_m_s", speed, 0.0, MAX_START_SPEED_M_S, "finite, |v| <= 2000 m/s")?;
+    let e = st.engine_axis_lf;
+    let en = libm::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+    Check::range("start.engine_axis_lf", en, 1.0 - 1e-6, 1.0 + 1e-6, "a unit vector (norm 1 within 1e-6)")?;
     Ok(())
 }

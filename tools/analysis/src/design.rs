@@ -247,6 +247,12 @@ fn braking_quartic(r0: &Vec3, v0: &Vec3, end: &Target, t: f64) -> Result<impl Fn
 
 /// Designs the site, coast attitude and targets of `s` to reproduce `spec`.
 pub fn design(s: &Scenario, spec: &ProfileSpec) -> Result<Design> {
+    if s.start.is_some() {
+        bail!(
+            "the orbit-to-touchdown design places the site from the descent orbit and flies the coast to PDI; \
+             this scenario starts on the final approach ([start]), so it has neither (design a final approach instead)"
+        );
+    }
     let theta0 = s.moon.initial_meridian_deg.to_radians();
     // 1. Site.
     let (mut d, t_pdi_design) = place_site(s, spec, theta0)?;
