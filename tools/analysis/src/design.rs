@@ -1,4 +1,7 @@
-//! Reference-trajectory design: places the site and computes the guidance targets so that the
+//! Reference-trajectory design. The orbit-to-touchdown descent of section 8.1 ([`design`], below)
+//! and the final approach of section 7.2 ([`final_approach`], its own module's docs).
+//!
+//! The orbit design places the site and computes the guidance targets so that the
 //! flight software's own laws fly the section 8.1 profile (`docs/thesis-notes.md`, "Gaps").
 //!
 //! With perfect navigation and no errors the continuously recomputed linear/quadratic laws follow
@@ -26,6 +29,13 @@
 //! expressed relative to the site in the landing frame with the inverse of
 //! `fsw::guidance::target_mci`. The coast attitude pitch is set to the braking law's first thrust
 //! direction.
+
+mod final_approach;
+
+pub use final_approach::{
+    APPROACH_LEAD_S, Cutoff, FinalApproachSpec, HOVER_GATE_HEIGHT_M, Line, PRESET, SHORT_PHASE_S, TGO_MIN_S,
+    Velocimeter, final_approach, lunar_g,
+};
 
 use anyhow::{Result, bail};
 use fsw::config::GncConfig;

@@ -1,0 +1,494 @@
+//! The final-approach design of the thesis' section 7.2 (Tables 7.4, 7.5): a scenario that starts
+//! on the final approach, at slant range R₀ from the site, on a straight line of flight-path angle
+//! γ flown at a constant thrust acceleration a (in lunar g), and ends with a vertical terminal
+//! descent; flown by the flight software's own guidance.
+//!
+//! # The trajectory
+//!
+//! In the landing frame (x downrange, y crossrange, z up; relative to the rotating surface) the
+//! vehicle flies a straight line of unit direction `u = (cos γ, 0, −sin γ)` toward the hover gate
+//! `H = (0, 0, h_gate)` directly above the site ([`HOVER_GATE_HEIGHT_M`]), decelerating at the
+//! constant rate k that makes the thrust magnitude a·g along the whole line: with gravity g down,
+//! the thrust is `−k u + g ẑ`, and `|−k u + g ẑ| = a g` gives
+//! `k = g (−sin γ + √(sin²γ + a² − 1))` (so a > 1: the vehicle must at least hover). It arrives at
+//! H at rest. The start is `P₀ = H − s₀ u` with `s₀ = −h sin γ + √(h² sin²γ + R₀² − h²)`, the line
+//! length that puts P₀ at slant range R₀ from the site; the start velocity is `√(2 k s₀) u`, the
+//! line takes `T = √(2 s₀ / k)`. g is GM/R² at the site's radius; over a final approach gravity
+//! changes by at most 2·(2 km)/R ≈ 0.2 % in magnitude and 2 km/R ≈ 1.2 mrad in direction, and the
+//! Moon's rotation adds Coriolis accelerations 2ω|v| below 1e-4 m/s²: the design neglects them, and
+//! the guidance (which works in inertial space toward the inertial image of the hover gate, as
+//! every target does, `fsw::guidance::target_mci`) flies them out; the tests bound what is left.
+//!
+//! # The phases
+//!
+//! A constant-deceleration line with consistent initial conditions *is* the linear acceleration
+//! profile (Eq. 2.10) with c₁ = 0: from any point of the line, the linear law toward H at rest at
+//! T commands the line's own acceleration. So the whole line is flown by the `linear` law toward
+//! H at T. The phase machinery stays as it is:
+//!
+//! * PDI by time at t = 0 (the first frame fires it; validation allows `pdi.time_s = 0`);
+//! * braking and pitch-up of 1 s each ([`SHORT_PHASE_S`], the shortest phase validation allows),
+//!   both flying the same linear law toward the same H at the same absolute time T. CHOICE:
+//!   zero-length phases would be skipped by the sequencer, but the PDI event of the reference, the
+//!   Monte Carlo statistics and LinCov's shaping at PDI find PDI as the first braking frame, so
+//!   the braking phase must have at least one frame; the same line flown under three names costs
+//!   nothing;
+//! * the approach, the rest of the line, ending [`APPROACH_LEAD_S`] before T (Apollo practice:
+//!   the target lies beyond the switch; the fine-count floor `guidance.tgo_min_s` is set to
+//!   [`TGO_MIN_S`], below the lead, so that it is never reached inside the phase);
+//! * the terminal descent of the base scenario (`[guidance.terminal]`: chapter 7's 1 m/s) from
+//!   about the hover gate to contact.
+//!
+//! The initial attitude points the engine axis along the line's thrust at t = 0, `−k u + g ẑ`
+//! (`[start] engine_axis_lf`), so the approach starts without a steering transient.
+//!
+//! # Navigation (Tables 7.4, 7.5)
+//!
+//! The base's sensors and environment (chapter 7: Tables 7.1-7.2), TRN off, the initial errors of
+//! Table 7.4 as 1σ (its values are 3σ): position 30 m downrange and crossrange, 10 m altitude;
+//! velocity a third of the spec's 3σ per axis; no correlation; map tie 33.333 m horizontal,
+//! 3.333 m vertical. The velocimeter of Table 7.5 ([`Velocimeter`]), with no scale-factor error
+//! (Table 7.5 gives none), its specification's or a 30 m cut-off altitude ([`Cutoff`]).
+
+use anyhow::{Result, bail};
+use interfaces::constants::{MU_MOON_M3_S2, R_MOON_M};
+use interfaces::scenario::{GuidanceLaw, Markov, PdiTrigger, Scenario, StartConfig};
+
+/// Height of the hover gate above the site, the end of the line \[m\]. CHOICE: 30 m, the end of
+/// the section 8.1 approach (about 30 m above the site, then 30 s of terminal descent at 1 m/s)
+/// and the 30 m velocimeter cut-off of Table 7.4: with that cut-off, the terminal descent is flown
+/// on inertial navigation and the altimeter.
+pub const HOVER_GATE_HEIGHT_M: f64 = 30.0;
+
+/// Duration of the braking and pitch-up phases, flown on the same line as the approach \[s\].
+pub const SHORT_PHASE_S: f64 = 1.0;
+
+/// The approach ends this long before the line reaches the hover gate \[s\]. CHOICE: the vehicle
+/// switches to the terminal descent k·0.5 s (at most 1.2 m/s at the thesis' corners) short of
+/// rest at ½k·0.25 s² (at most 0.3 m) from the gate: small enough for the terminal law to take it
+/// over without a long transient, long enough that the linear law's gains (6/t_go² ≤ 24 s⁻²) stay
+/// moderate over its last guidance cycles.
+pub const APPROACH_LEAD_S: f64 = 0.5;
+
+/// The fine-count floor on time-to-go in a designed final approach \[s\]: below the lead, so that
+/// the approach ends before the floor is reached (validation: target time ≥ duration + floor).
+pub const TGO_MIN_S: f64 = 0.2;
+
+/// Highest operating altitude of the velocimeter in a designed final approach \[m\]. CHOICE:
+/// Table 7.5 gives none; chapter 7's (the baseline's) 2 km would leave out the first seconds of a
+/// 2 km start at γ = 90°; 5 km covers every start the design allows ([`SLANT_RANGE_M`]).
+pub const VELOCIMETER_MAX_ALTITUDE_M: f64 = 5_000.0;
+
+/// Allowed flight-path angles \[deg\]: the thesis' 15-90°, extended down to 5°.
+pub const FLIGHT_PATH_ANGLE_DEG: (f64, f64) = (5.0, 90.0);
+/// Allowed thrust accelerations \[lunar g\]: above hover (the thesis' 1.05-2.0, extended to 3).
+pub const THRUST_ACCEL_G: (f64, f64) = (1.01, 3.0);
+/// Allowed initial slant ranges \[m\]: the thesis' 100 m-2 km, extended to 5 km.
+pub const SLANT_RANGE_M: (f64, f64) = (100.0, 5_000.0);
+/// Allowed initial velocity errors (3σ per axis) \[m/s\].
+pub const INITIAL_VELOCITY_3SIGMA_M_S: (f64, f64) = (0.0, 10.0);
+
+/// The velocimeter of Table 7.5.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Velocimeter {
+    /// JPL TDS Doppler radar: bias 0.001 m/s (τ = 100 s), noise 0.06 m/s, misalignment 50 arcsec,
+    /// down to 5 m.
+    Radar,
+    /// LaRC Doppler lidar: bias 0.017 m/s (τ = 100 s), noise 0.017 m/s, misalignment 50 arcsec,
+    /// down to 2 m.
+    Lidar,
+}
+
+impl Velocimeter {
+    /// Table 7.5: (bias 1σ \[mm/s\], noise 1σ \[mm/s\], misalignment \[arcsec\], minimum altitude \[m\]).
+    pub fn table_7_5(self) -> (f64, f64, f64, f64) {
+        match self {
+            Velocimeter::Radar => (1.0, 60.0, 50.0, 5.0),
+            Velocimeter::Lidar => (17.0, 17.0, 50.0, 2.0),
+        }
+    }
+
+    fn label(self) -> &'static str {
+        match self {
+            Velocimeter::Radar => "radar",
+            Velocimeter::Lidar => "lidar",
+        }
+    }
+}
+
+/// The velocimeter cut-off altitude of Table 7.4.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cutoff {
+    /// The specification's minimum operating altitude (Table 7.5).
+    Specification,
+    /// 30 m.
+    Thirty,
+}
+
+/// One case of the section 7.2 study.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FinalApproachSpec {
+    /// Flight-path angle γ below the horizontal (thesis: 15, 30, 45, 60, 75, 90) \[deg\].
+    pub flight_path_angle_deg: f64,
+    /// Thrust acceleration a (thesis: 1.05, 1.1, 1.2, 1.3, 1.4, 1.5, 2.0) \[lunar g, GM/R²\].
+    pub thrust_accel_g: f64,
+    /// Initial slant range from the site R₀ (thesis: 2000 ... 100) \[m\].
+    pub slant_range_m: f64,
+    /// Velocimeter (Table 7.5).
+    pub velocimeter: Velocimeter,
+    /// Velocimeter cut-off altitude (Table 7.4).
+    pub cutoff: Cutoff,
+    /// Initial velocity error, 3σ per axis (Table 7.4: 0.3 or 0.6 m/s in case 1, 0.1 in case 2)
+    /// \[m/s\].
+    pub initial_velocity_3sigma_m_s: f64,
+}
+
+/// The case of the embedded `final-approach` preset: γ = 15°, a = 1.05 g, R₀ = 2000 m, the LaRC
+/// lidar with its specification cut-off, 0.3 m/s (case 1).
+pub const PRESET: FinalApproachSpec = FinalApproachSpec {
+    flight_path_angle_deg: 15.0,
+    thrust_accel_g: 1.05,
+    slant_range_m: 2000.0,
+    velocimeter: Velocimeter::Lidar,
+    cutoff: Cutoff::Specification,
+    initial_velocity_3sigma_m_s: 0.3,
+};
+
+/// Lunar g at the surface, GM/R² \[m/s²\].
+pub fn lunar_g() -> f64 {
+    MU_MOON_M3_S2 / (R_MOON_M * R_MOON_M)
+}
+
+/// The designed line, landing frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Line {
+    /// Unit direction of motion, toward the hover gate.
+    pub u: [f64; 3],
+    /// The hover gate \[m\].
+    pub gate: [f64; 3],
+    /// Deceleration along the line \[m/s²\].
+    pub k_m_s2: f64,
+    /// Line length from the start to the gate \[m\].
+    pub length_m: f64,
+    /// Start position \[m\].
+    pub start_m: [f64; 3],
+    /// Start velocity over the surface \[m/s\].
+    pub start_velocity_m_s: [f64; 3],
+    /// Duration from the start to rest at the gate \[s\].
+    pub duration_s: f64,
+    /// Thrust acceleration along the line, `−k u + g ẑ` \[m/s²\].
+    pub thrust_m_s2: [f64; 3],
+}
+
+fn check(flag: &str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Result<()> {
+    if !(v.is_finite() && v >= lo && v <= hi) {
+        bail!("{flag} = {v} is out of range: allowed {lo} ..= {hi} {unit}");
+    }
+    Ok(())
+}
+
+impl FinalApproachSpec {
+    /// Checks the spec against its allowed ranges, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        check("flight_path_angle_deg", self.flight_path_angle_deg, FLIGHT_PATH_ANGLE_DEG, "deg")?;
+        check("thrust_accel_g", self.thrust_accel_g, THRUST_ACCEL_G, "lunar g")?;
+        check("slant_range_m", self.slant_range_m, SLANT_RANGE_M, "m")?;
+        check("initial_velocity_3sigma_m_s", self.initial_velocity_3sigma_m_s, INITIAL_VELOCITY_3SIGMA_M_S, "m/s")
+    }
+
+    /// The designed line (see the module docs).
+    pub fn line(&self) -> Line {
+        let g = lunar_g();
+        let gamma = self.flight_path_angle_deg.to_radians();
+        let (sg, cg) = (gamma.sin(), gamma.cos());
+        let a = self.thrust_accel_g;
+        let h = HOVER_GATE_HEIGHT_M;
+        let k = g * (-sg + (sg * sg + a * a - 1.0).sqrt());
+        let r0 = self.slant_range_m;
+        let s0 = -h * sg + (h * h * sg * sg + r0 * r0 - h * h).sqrt();
+        let u = [cg, 0.0, -sg];
+        let speed = (2.0 * k * s0).sqrt();
+        Line {
+            u,
+            gate: [0.0, 0.0, h],
+            k_m_s2: k,
+            length_m: s0,
+            start_m: [-s0 * cg, 0.0, h + s0 * sg],
+            start_velocity_m_s: [speed * cg, 0.0, -speed * sg],
+            duration_s: (2.0 * s0 / k).sqrt(),
+            thrust_m_s2: [-k * cg, 0.0, g + k * sg],
+        }
+    }
+
+    /// The scenario's name: the case's parameters.
+    pub fn name(&self) -> String {
+        let cutoff = match self.cutoff {
+            Cutoff::Specification => "spec",
+            Cutoff::Thirty => "30m",
+        };
+        let n = format!(
+            "final-approach-{}deg-{}g-{}m-{}-{}-{}mps",
+            self.flight_path_angle_deg,
+            self.thrust_accel_g,
+            self.slant_range_m,
+            self.velocimeter.label(),
+            cutoff,
+            self.initial_velocity_3sigma_m_s
+        );
+        n.chars().take(64).collect()
+    }
+}
+
+fn round_to(x: f64, digits: i32) -> f64 {
+    let f = 10f64.powi(digits);
+    let r = (x * f).round() / f;
+    // No negative zero in the file.
+    if r == 0.0 { 0.0 } else { r }
+}
+
+fn rounded(v: [f64; 3], digits: i32) -> [f64; 3] {
+    v.map(|x| round_to(x, digits))
+}
+
+/// The final-approach scenario of `spec` on `base` (meant to be chapter 7's: its sensors,
+/// environment, site, vehicle, terminal descent and verdict), as described in the module docs.
+pub fn final_approach(base: &Scenario, spec: &FinalApproachSpec) -> Result<Scenario> {
+    spec.validate()?;
+    let line = spec.line();
+    let mut s = base.clone();
+    s.name.clear();
+    if s.name.push_str(&spec.name()).is_err() {
+        bail!("the scenario name {} is longer than 64 bytes", spec.name());
+    }
+
+    // Start, trigger, phases. Times are rounded to the millisecond, the state to the mm and µm/s
+    // (what the file carries): the guidance flies the rounding out.
+    let t_gate = round_to(line.duration_s, 3);
+    let approach_s = round_to(t_gate - 2.0 * SHORT_PHASE_S - APPROACH_LEAD_S, 3);
+    if approach_s < 1.0 {
+        bail!(
+            "the line takes {t_gate} s, too short for the phases (at least {} s)",
+            2.0 * SHORT_PHASE_S + APPROACH_LEAD_S + 1.0
+        );
+    }
+    let t = line.thrust_m_s2;
+    let tn = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
+    s.start = Some(StartConfig {
+        position_lf_m: rounded(line.start_m, 3),
+        velocity_lf_m_s: rounded(line.start_velocity_m_s, 6),
+        engine_axis_lf: rounded(t.map(|x| x / tn), 9),
+    });
+    s.pdi.trigger = PdiTrigger::Time;
+    s.pdi.time_s = 0.0;
+    let terminal_s = 3.0 * HOVER_GATE_HEIGHT_M / s.guidance.terminal.descent_rate_m_s;
+    s.time.max_flight_time_s = (t_gate + terminal_s + 60.0).ceil();
+    let g = &mut s.guidance;
+    g.tgo_min_s = TGO_MIN_S;
+    for (phase, start_s, duration_s) in [
+        (&mut g.braking, 0.0, SHORT_PHASE_S),
+        (&mut g.pitch_up, SHORT_PHASE_S, SHORT_PHASE_S),
+        (&mut g.approach, 2.0 * SHORT_PHASE_S, approach_s),
+    ] {
+        phase.law = GuidanceLaw::Linear;
+        phase.reference_law = GuidanceLaw::Linear;
+        phase.duration_s = duration_s;
+        phase.target_time_s = round_to(t_gate - start_s, 3);
+        phase.target_position_lf_m = line.gate;
+        phase.target_velocity_lf_m_s = [0.0; 3];
+        phase.target_acceleration_lf_m_s2 = [0.0; 3];
+    }
+
+    // Navigation: Tables 7.4 (3σ, written as 1σ) and 7.5; TRN off.
+    let ic = &mut s.initial_conditions;
+    ic.site_horizontal_m = round_to(100.0 / 3.0, 3);
+    ic.site_vertical_m = round_to(10.0 / 3.0, 3);
+    let d = &mut ic.dsn;
+    d.quality.clear();
+    let _ = d.quality.push_str("table 7.4");
+    d.downrange_m = 30.0;
+    d.crossrange_m = 30.0;
+    d.altitude_m = 10.0;
+    let sv = round_to(spec.initial_velocity_3sigma_m_s / 3.0, 6);
+    d.downrange_rate_m_s = sv;
+    d.crossrange_rate_m_s = sv;
+    d.altitude_rate_m_s = sv;
+    d.correlation = 0.0;
+    let (bias, noise, align, min_alt) = spec.velocimeter.table_7_5();
+    let vm = &mut s.sensors.velocimeter;
+    vm.bias_mm_s = Markov { sigma: bias, tau_s: 100.0 };
+    vm.noise_mm_s = noise;
+    vm.alignment_arcsec.sigma = align;
+    vm.scale_pct.sigma = 0.0;
+    vm.min_altitude_m = match spec.cutoff {
+        Cutoff::Specification => min_alt,
+        Cutoff::Thirty => 30.0,
+    };
+    vm.max_altitude_m = VELOCIMETER_MAX_ALTITUDE_M;
+    s.sensors.trn.min_altitude_km = 1000.0;
+    s.sensors.trn.max_altitude_km = 1000.0;
+
+    let start_height = line.start_m[2];
+    if s.sensors.altimeter.max_altitude_m < start_height {
+        bail!(
+            "the base's altimeter window (up to {} m) does not cover the start, {start_height:.0} m above the site",
+            s.sensors.altimeter.max_altitude_m
+        );
+    }
+    s.validate().map_err(|e| anyhow::anyhow!("the designed scenario is invalid: {e}"))?;
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    //! The design flown by the flight software with perfect navigation
+    //! (`harness::closed_loop::fly`): the thrust, the path and the touchdown against the design.
+    use super::*;
+    use harness::closed_loop::fly;
+    use interfaces::Vec3;
+    use interfaces::conventions::{LandingFrame, mcmf_to_mci, omega_moon_mci};
+    use interfaces::msgs::Phase;
+
+    /// What a flight of a designed final approach shows against its design.
+    #[derive(Debug)]
+    struct Flown {
+        /// Largest |thrust| / (a g) − 1 over the braking, pitch-up and approach frames.
+        thrust_rel: f64,
+        /// Largest distance from the designed line over those frames \[m\].
+        off_line_m: f64,
+        /// Largest |position − designed position at the same time| \[m\].
+        off_schedule_m: f64,
+        /// Horizontal distance from the site at contact \[m\].
+        miss_m: f64,
+        /// Vertical and horizontal speed over the surface at contact \[m/s\].
+        contact_speed_m_s: (f64, f64),
+        /// Engine axis from the local vertical at contact \[deg\].
+        tilt_deg: f64,
+        /// Flight time at contact \[s\].
+        t_contact_s: f64,
+        /// PDI time \[s\] and the index of the first braking frame.
+        pdi: (Option<f64>, Option<usize>),
+    }
+
+    fn v3(a: [f64; 3]) -> Vec3 {
+        Vec3::new(a[0], a[1], a[2])
+    }
+
+    fn chapter7() -> Scenario {
+        sim::scenario::load_preset("chapter7").unwrap()
+    }
+
+    fn spec(gamma: f64, a: f64, r0: f64) -> FinalApproachSpec {
+        FinalApproachSpec { flight_path_angle_deg: gamma, thrust_accel_g: a, slant_range_m: r0, ..PRESET }
+    }
+
+    fn flown(spec: &FinalApproachSpec) -> (Scenario, Flown) {
+        let s = final_approach(&chapter7(), spec).unwrap();
+        let line = spec.line();
+        let traj = fly(&s, true, None).unwrap();
+        let site = sim::site::Site::from_scenario(&s);
+        let lf = LandingFrame::new(&site.r_mcmf, s.site.approach_azimuth_deg.to_radians());
+        let theta0 = s.moon.initial_meridian_deg.to_radians();
+        let to_lf = |t: f64, r: &Vec3, v: &Vec3| {
+            let rot = mcmf_to_mci(t, theta0);
+            let p = rot.transpose() * r;
+            let v_m = rot.transpose() * v - omega_moon_mci().cross(&p);
+            (lf.lf_to_mcmf.transpose() * (p - site.r_mcmf), lf.lf_to_mcmf.transpose() * v_m)
+        };
+        let (u, gate, p0) = (v3(line.u), v3(line.gate), v3(line.start_m));
+        let (mut thrust_rel, mut off_line_m, mut off_schedule_m) = (0.0f64, 0.0f64, 0.0f64);
+        let ag = spec.thrust_accel_g * lunar_g();
+        for smp in &traj.samples {
+            if !matches!(smp.phase, Phase::Braking | Phase::PitchUp | Phase::Approach) {
+                continue;
+            }
+            let t = smp.time.as_secs_f64();
+            let (p, _) = to_lf(t, &smp.x.r_mci, &smp.x.v_mci);
+            thrust_rel = thrust_rel.max((smp.thrust_cmd_body.norm() / ag - 1.0).abs());
+            off_line_m = off_line_m.max((p - gate).cross(&u).norm());
+            let along = line.start_velocity_m_s.map(|c| c * t);
+            let design = p0 + v3(along) - u * (0.5 * line.k_m_s2 * t * t);
+            off_schedule_m = off_schedule_m.max((p - design).norm());
+        }
+        let td = traj.touchdown.expect("no contact");
+        let (p, v) = to_lf(td.t_s, &td.x.r_mci, &td.x.v_mci);
+        let axis = td.x.q_body_to_mci * v3(s.vehicle.engine_axis_body);
+        let up = td.r_site_mci.normalize();
+        let f = Flown {
+            thrust_rel,
+            off_line_m,
+            off_schedule_m,
+            miss_m: (p.x * p.x + p.y * p.y).sqrt(),
+            contact_speed_m_s: (-v.z, (v.x * v.x + v.y * v.y).sqrt()),
+            tilt_deg: axis.angle(&up).to_degrees(),
+            t_contact_s: td.t_s,
+            pdi: (traj.t_pdi_s, traj.phase_start[Phase::Braking as usize]),
+        };
+        (s, f)
+    }
+
+    /// The corners of Table 7.4's grid flown with perfect navigation follow the design:
+    ///
+    /// * PDI fires on the first frame (t = 0), which is the first braking frame;
+    /// * thrust within 0.5 % of a·g over the line: the design takes gravity uniform at GM/R², the
+    ///   flight software's gravity (and the plant's) is the central field, which at up to 2 km
+    ///   above and 2 km downrange of the site differs by 2h/R ≤ 0.23 % in magnitude and
+    ///   x/R ≤ 1.2 mrad in direction, so |thrust| differs from a·g by at most ~0.35 %; the Moon's
+    ///   rotation adds 1e-4 m/s² (the corners show at most 0.22 %);
+    /// * position within `bow` of the designed position at the same time (and so of the line):
+    ///   the guidance flies a polynomial in inertial space toward the gate's inertial image; seen
+    ///   on the rotating surface it departs from the line by the Coriolis and centripetal
+    ///   accelerations, at most 2ω|v₀| + ω²R, which, with both ends pinned, bow a path by at most
+    ///   that times T²/8 (0.6 m at the 2 km, 60° corner), plus 1 cm for the rounding of the file
+    ///   (the corners show at most 0.13 m);
+    /// * contact within 0.25 m of the site: the switch to terminal descent is 0.5 s short of the
+    ///   gate and its horizontal loop takes the residual out over the 30 s descent (the corners
+    ///   show at most 2 cm); 0.25 m keeps the guidance's own error negligible beside the metres
+    ///   of navigation error section 7.2 studies;
+    /// * contact at the terminal law's 1 m/s (within 1 %), below the verdict's speed and tilt
+    ///   limits, about 30 s (h_gate at 1 m/s, within 1 s) after the line's end.
+    #[test]
+    fn the_corners_fly_as_designed() {
+        let omega = interfaces::constants::OMEGA_MOON_RAD_S;
+        for (g, a, r) in
+            [(15.0, 1.05, 2000.0), (60.0, 1.05, 2000.0), (90.0, 2.0, 100.0), (15.0, 2.0, 100.0), (90.0, 1.05, 2000.0)]
+        {
+            let sp = spec(g, a, r);
+            let line = sp.line();
+            let (s, f) = flown(&sp);
+            let case = format!("γ {g}° a {a} g R₀ {r} m: {f:?}");
+            assert!(f.thrust_rel < 5e-3, "{case}");
+            let v0 = v3(line.start_velocity_m_s).norm();
+            let bow = (2.0 * omega * v0 + omega * omega * R_MOON_M) * line.duration_s.powi(2) / 8.0 + 0.01;
+            assert!(f.off_schedule_m < bow && f.off_line_m < bow, "{case}: bow {bow}");
+            assert!(f.miss_m < 0.25, "{case}");
+            let vd = &s.verdict;
+            let rate = s.guidance.terminal.descent_rate_m_s;
+            assert!((f.contact_speed_m_s.0 - rate).abs() < 0.01 * rate, "{case}");
+            assert!(f.contact_speed_m_s.0 < vd.max_vertical_speed_m_s, "{case}");
+            assert!(f.contact_speed_m_s.1 < vd.max_horizontal_speed_m_s, "{case}");
+            assert!(f.tilt_deg < vd.max_tilt_deg, "{case}");
+            let t_expect = line.duration_s + HOVER_GATE_HEIGHT_M / rate;
+            assert!((f.t_contact_s - t_expect).abs() < 1.0, "{case}: expected {t_expect}");
+            assert_eq!(f.pdi, (Some(0.0), Some(0)), "{case}");
+        }
+    }
+
+    /// A spec outside its ranges is refused naming the field and the range; a base the design
+    /// cannot use (an altimeter window below the start) is refused naming the window.
+    #[test]
+    fn bad_specs_are_refused_by_name() {
+        for (sp, field) in [
+            (spec(0.0, 1.05, 2000.0), "flight_path_angle_deg"),
+            (spec(15.0, 1.0, 2000.0), "thrust_accel_g"),
+            (spec(15.0, 1.05, 50.0), "slant_range_m"),
+            (FinalApproachSpec { initial_velocity_3sigma_m_s: f64::NAN, ..PRESET }, "initial_velocity_3sigma_m_s"),
+        ] {
+            let e = final_approach(&chapter7(), &sp).unwrap_err().to_string();
+            assert!(e.starts_with(field) && e.contains("allowed"), "{e}");
+        }
+        let mut low = chapter7();
+        low.sensors.altimeter.max_altitude_m = 100.0;
+        let e = final_approach(&low, &PRESET).unwrap_err().to_string();
+        assert!(e.contains("altimeter window"), "{e}");
+    }
+}
