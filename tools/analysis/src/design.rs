@@ -34,7 +34,7 @@ mod final_approach;
 
 pub use final_approach::{
     APPROACH_LEAD_S, Cutoff, FinalApproachSpec, HOVER_GATE_HEIGHT_M, Line, PRESET, SHORT_PHASE_S, TGO_MIN_S,
-    Velocimeter, final_approach, lunar_g,
+    VELOCIMETER_MAX_ALTITUDE_M, VERDICT_MAX_MISS_M, Velocimeter, final_approach, lunar_g,
 };
 
 use anyhow::{Result, bail};

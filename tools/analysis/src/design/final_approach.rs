@@ -48,7 +48,9 @@
 //! Table 7.4 as 1σ (its values are 3σ): position 30 m downrange and crossrange, 10 m altitude;
 //! velocity a third of the spec's 3σ per axis; no correlation; map tie 33.333 m horizontal,
 //! 3.333 m vertical. The velocimeter of Table 7.5 ([`Velocimeter`]), with no scale-factor error
-//! (Table 7.5 gives none), its specification's or a 30 m cut-off altitude ([`Cutoff`]).
+//! (Table 7.5 gives none), its specification's or a 30 m cut-off altitude ([`Cutoff`]); its
+//! window reaches up to [`VELOCIMETER_MAX_ALTITUDE_M`] (chapter 7's altimeter, 10 m to 20 km,
+//! covers every start). The verdict's miss limit is [`VERDICT_MAX_MISS_M`].
 
 use anyhow::{Result, bail};
 use interfaces::constants::{MU_MOON_M3_S2, R_MOON_M};
@@ -64,20 +66,30 @@ pub const HOVER_GATE_HEIGHT_M: f64 = 30.0;
 pub const SHORT_PHASE_S: f64 = 1.0;
 
 /// The approach ends this long before the line reaches the hover gate \[s\]. CHOICE: the vehicle
-/// switches to the terminal descent k·0.5 s (at most 1.2 m/s at the thesis' corners) short of
-/// rest at ½k·0.25 s² (at most 0.3 m) from the gate: small enough for the terminal law to take it
-/// over without a long transient, long enough that the linear law's gains (6/t_go² ≤ 24 s⁻²) stay
-/// moderate over its last guidance cycles.
-pub const APPROACH_LEAD_S: f64 = 0.5;
+/// switches to the terminal descent k·1 s (at most 2.4 m/s at the thesis' corners) short of rest
+/// at ½k·1 s² (at most 1.2 m) from the gate, which the terminal law takes over in a few seconds;
+/// the linear law's gains reach 6/t_go² = 6 s⁻² at the switch. With 0.5 s (24 s⁻²) the
+/// navigation filter's late corrections on the shortest approaches (R₀ = 100 m, T ≈ 8.5 s: the
+/// altimeter's first updates fall in the last seconds) were commanded as thrust spikes that
+/// tumbled the vehicle in dispersed runs (`lander run`, seeds 1, 3 and 6 of the γ = 15°,
+/// a = 2 g, R₀ = 100 m case); with 1 s none did.
+pub const APPROACH_LEAD_S: f64 = 1.0;
 
 /// The fine-count floor on time-to-go in a designed final approach \[s\]: below the lead, so that
 /// the approach ends before the floor is reached (validation: target time ≥ duration + floor).
-pub const TGO_MIN_S: f64 = 0.2;
+pub const TGO_MIN_S: f64 = 0.5;
 
 /// Highest operating altitude of the velocimeter in a designed final approach \[m\]. CHOICE:
 /// Table 7.5 gives none; chapter 7's (the baseline's) 2 km would leave out the first seconds of a
 /// 2 km start at γ = 90°; 5 km covers every start the design allows ([`SLANT_RANGE_M`]).
 pub const VELOCIMETER_MAX_ALTITUDE_M: f64 = 5_000.0;
+
+/// The verdict's miss limit in a designed final approach \[m\]. CHOICE: without a hazard
+/// detection fix the touchdown miss is the initial site-relative knowledge of Table 7.4, 30 m of
+/// vehicle position and 33.3 m of map tie per horizontal axis (1σ), about 45 m per axis; a
+/// nominal run misses by more than 250 m with probability exp(−250²/(2·45²)) ≈ 2e-7, a guidance or
+/// navigation failure by far more. (Chapter 7's 100 m would fail one nominal run in twelve.)
+pub const VERDICT_MAX_MISS_M: f64 = 250.0;
 
 /// Allowed flight-path angles \[deg\]: the thesis' 15-90°, extended down to 5°.
 pub const FLIGHT_PATH_ANGLE_DEG: (f64, f64) = (5.0, 90.0);
@@ -327,6 +339,8 @@ pub fn final_approach(base: &Scenario, spec: &FinalApproachSpec) -> Result<Scena
     s.sensors.trn.min_altitude_km = 1000.0;
     s.sensors.trn.max_altitude_km = 1000.0;
 
+    s.verdict.max_miss_m = VERDICT_MAX_MISS_M;
+
     let start_height = line.start_m[2];
     if s.sensors.altimeter.max_altitude_m < start_height {
         bail!(
@@ -440,9 +454,9 @@ mod tests {
     ///   accelerations, at most 2ω|v₀| + ω²R, which, with both ends pinned, bow a path by at most
     ///   that times T²/8 (0.6 m at the 2 km, 60° corner), plus 1 cm for the rounding of the file
     ///   (the corners show at most 0.13 m);
-    /// * contact within 0.25 m of the site: the switch to terminal descent is 0.5 s short of the
-    ///   gate and its horizontal loop takes the residual out over the 30 s descent (the corners
-    ///   show at most 2 cm); 0.25 m keeps the guidance's own error negligible beside the metres
+    /// * contact within 0.25 m of the site: the switch to terminal descent is 1 s short of the
+    ///   gate (at most 2.4 m/s, 1.2 m) and its horizontal loop takes the residual out over the
+    ///   30 s descent (the corners show at most 0.11 m, at γ = 15°, a = 2); 0.25 m keeps the guidance's own error negligible beside the metres
     ///   of navigation error section 7.2 studies;
     /// * contact at the terminal law's 1 m/s (within 1 %), below the verdict's speed and tilt
     ///   limits, about 30 s (h_gate at 1 m/s, within 1 s) after the line's end.
