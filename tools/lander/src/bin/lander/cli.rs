@@ -311,14 +311,67 @@ pub enum ScenarioCmd {
         file: PathBuf,
     },
     /// Recompute the site, coast attitude and guidance targets that reproduce the section 8.1
-    /// profile, and print them as TOML to paste into the scenario.
+    /// profile, and print them as TOML to paste into the scenario; or, with `--final-approach`,
+    /// design a section 7.2 final approach and print the whole scenario file.
     Design {
-        /// Scenario TOML file or preset name (default: the embedded baseline).
+        /// Scenario TOML file or preset name (default: the embedded baseline; with
+        /// `--final-approach`, chapter 7's).
         #[arg(long)]
         scenario: Option<PathBuf>,
         /// Altitude at PDI, reached before perilune \[km\] (default: section 8.1's 22.65 km;
         /// chapter 7's trajectory: 17.5 km).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "final_approach")]
         pdi_altitude_km: Option<f64>,
+        /// Design a final approach of section 7.2 (Tables 7.4, 7.5) instead: a start at slant
+        /// range R₀ from the site on a straight line of flight-path angle γ flown at a constant
+        /// thrust acceleration to a hover gate 30 m above the site, then the terminal descent. The
+        /// whole scenario is printed.
+        #[arg(long)]
+        final_approach: bool,
+        #[command(flatten)]
+        approach: FinalApproachArgs,
     },
+}
+
+/// The case of `lander scenario design --final-approach`.
+#[derive(Args, Debug)]
+pub struct FinalApproachArgs {
+    /// Flight-path angle γ below the horizontal, 5 ..= 90 \[deg\] (thesis: 15, 30, 45, 60, 75, 90).
+    #[arg(long, requires = "final_approach", required_if_eq("final_approach", "true"))]
+    pub flight_path_angle_deg: Option<f64>,
+    /// Thrust acceleration, 1.01 ..= 3 \[lunar g\] (thesis: 1.05, 1.1, 1.2, 1.3, 1.4, 1.5, 2.0).
+    #[arg(long, requires = "final_approach", required_if_eq("final_approach", "true"))]
+    pub thrust_accel_g: Option<f64>,
+    /// Initial slant range from the site, 100 ..= 5000 \[m\] (thesis: 2000 ... 100).
+    #[arg(long, requires = "final_approach", required_if_eq("final_approach", "true"))]
+    pub slant_range_m: Option<f64>,
+    /// Velocimeter of Table 7.5.
+    #[arg(long, value_enum, default_value = "lidar", requires = "final_approach")]
+    pub velocimeter: VelocimeterArg,
+    /// Velocimeter cut-off altitude (Table 7.4): the specification's (Table 7.5) or 30 m.
+    #[arg(long, value_enum, default_value = "specification", requires = "final_approach")]
+    pub velocimeter_cutoff: CutoffArg,
+    /// Initial velocity error, 3σ per axis, 0 ..= 10 \[m/s\] (Table 7.4: 0.3 or 0.6, case 1;
+    /// 0.1, case 2).
+    #[arg(long, default_value_t = 0.3, requires = "final_approach")]
+    pub initial_velocity_3sigma_m_s: f64,
+}
+
+/// `--velocimeter`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum VelocimeterArg {
+    /// JPL TDS Doppler radar.
+    Radar,
+    /// LaRC Doppler lidar.
+    Lidar,
+}
+
+/// `--velocimeter-cutoff`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum CutoffArg {
+    /// The specification's minimum operating altitude (radar 5 m, lidar 2 m).
+    Specification,
+    /// 30 m.
+    #[value(name = "30")]
+    Thirty,
 }

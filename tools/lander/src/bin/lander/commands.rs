@@ -291,7 +291,10 @@ pub fn scenario(a: ScenarioArgs) -> Result<()> {
             let s = sim::scenario::load_file(&file)?;
             out(&format!("{}: ok (scenario `{}`)\n", file.display(), s.name))?;
         }
-        ScenarioCmd::Design { scenario, pdi_altitude_km } => {
+        ScenarioCmd::Design { scenario, final_approach: true, approach, .. } => {
+            out(&final_approach(&scenario, &approach)?)?;
+        }
+        ScenarioCmd::Design { scenario, pdi_altitude_km, .. } => {
             let s = load(&scenario)?;
             let mut spec = analysis::design::SECTION_8_1;
             if let Some(h) = pdi_altitude_km {
@@ -305,4 +308,38 @@ pub fn scenario(a: ScenarioArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `lander scenario design --final-approach`: the whole designed scenario as TOML, checked by
+/// loading it back.
+fn final_approach(scenario: &Option<PathBuf>, a: &crate::cli::FinalApproachArgs) -> Result<String> {
+    use crate::cli::{CutoffArg, VelocimeterArg};
+    use analysis::design::{Cutoff, FinalApproachSpec, Velocimeter};
+    let base = load_or(scenario, "chapter7")?;
+    let need = |v: Option<f64>, flag: &str| v.with_context(|| format!("--final-approach needs {flag}"));
+    let spec = FinalApproachSpec {
+        flight_path_angle_deg: need(a.flight_path_angle_deg, "--flight-path-angle-deg")?,
+        thrust_accel_g: need(a.thrust_accel_g, "--thrust-accel-g")?,
+        slant_range_m: need(a.slant_range_m, "--slant-range-m")?,
+        velocimeter: match a.velocimeter {
+            VelocimeterArg::Radar => Velocimeter::Radar,
+            VelocimeterArg::Lidar => Velocimeter::Lidar,
+        },
+        cutoff: match a.velocimeter_cutoff {
+            CutoffArg::Specification => Cutoff::Specification,
+            CutoffArg::Thirty => Cutoff::Thirty,
+        },
+        initial_velocity_3sigma_m_s: a.initial_velocity_3sigma_m_s,
+    };
+    // The spec's field names, as the flags spell them.
+    spec.validate().map_err(|e| anyhow::anyhow!("--{}", e.to_string().replace('_', "-")))?;
+    let s = analysis::design::final_approach(&base, &spec)?;
+    let text = sim::scenario::to_toml(&s).map_err(anyhow::Error::msg)?;
+    let again = sim::scenario::parse("designed scenario", &text)?;
+    anyhow::ensure!(again == s, "the designed scenario does not read back as itself");
+    Ok(format!(
+        "# {}: designed by `lander scenario design --final-approach` (the thesis' section 7.2, Tables 7.4-7.5;\n\
+         # see `analysis::design::final_approach`).\n{text}",
+        s.name
+    ))
 }
