@@ -6,8 +6,11 @@ use std::fmt;
 use std::path::Path;
 
 /// Embedded presets: (name, TOML text).
-pub const PRESETS: &[(&str, &str)] =
-    &[("baseline", include_str!("../presets/baseline.toml")), ("chapter7", include_str!("../presets/chapter7.toml"))];
+pub const PRESETS: &[(&str, &str)] = &[
+    ("baseline", include_str!("../presets/baseline.toml")),
+    ("chapter7", include_str!("../presets/chapter7.toml")),
+    ("final-approach", include_str!("../presets/final-approach.toml")),
+];
 
 /// Why a scenario could not be loaded.
 #[derive(Debug)]

@@ -505,4 +505,15 @@ mod tests {
         let e = final_approach(&low, &PRESET).unwrap_err().to_string();
         assert!(e.contains("altimeter window"), "{e}");
     }
+
+    /// The embedded `final-approach` preset is the design of [`PRESET`] on the `chapter7` preset,
+    /// field for field (its file cannot drift from the design), and it flies as designed.
+    #[test]
+    fn the_preset_is_the_design() {
+        let preset = sim::scenario::load_preset("final-approach").unwrap();
+        assert_eq!(preset, final_approach(&chapter7(), &PRESET).unwrap());
+        let (s, f) = flown(&PRESET);
+        assert_eq!(s, preset);
+        assert!(f.thrust_rel < 5e-3 && f.miss_m < 0.25, "{f:?}");
+    }
 }
