@@ -242,3 +242,81 @@ fn mc_compare_finds_an_overconfident_filter() {
         assert!((ratio - 1.25).abs() < 0.05, "{r}");
     }
 }
+
+/// `lander scenario design --final-approach` prints a whole scenario file that `scenario check`
+/// accepts and `run` flies to a landing that passes its verdict (the short R₀ = 100 m case, and
+/// the radar with the 30 m cut-off); the preset's case prints the preset's scenario; bad values
+/// are refused naming the flag and the range.
+#[test]
+fn a_designed_final_approach_is_a_scenario_that_checks_and_lands() {
+    let (code, out, err) = lander(&[
+        "scenario",
+        "design",
+        "--final-approach",
+        "--flight-path-angle-deg",
+        "15",
+        "--thrust-accel-g",
+        "2.0",
+        "--slant-range-m",
+        "100",
+        "--velocimeter",
+        "radar",
+        "--velocimeter-cutoff",
+        "30",
+        "--initial-velocity-3sigma-m-s",
+        "0.6",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let path = tmp("final-approach.toml");
+    std::fs::write(&path, &out).unwrap();
+    let p = path.to_str().unwrap();
+    let s = sim::scenario::load_file(&path).unwrap();
+    assert!(s.start.is_some() && s.sensors.velocimeter.min_altitude_m == 30.0, "{out}");
+    let (code, out, err) = lander(&["scenario", "check", p]);
+    assert_eq!(code, 0, "{out}{err}");
+    let (code, out, err) = lander(&["run", "--seed", "1", "--scenario", p, "--json"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v.to_string().contains("\"landed\":true"), "{out}");
+
+    let (code, out, err) = lander(&[
+        "scenario",
+        "design",
+        "--final-approach",
+        "--flight-path-angle-deg",
+        "15",
+        "--thrust-accel-g",
+        "1.05",
+        "--slant-range-m",
+        "2000",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let preset = sim::scenario::load_preset("final-approach").unwrap();
+    assert_eq!(sim::scenario::parse("designed", &out).unwrap(), preset);
+
+    for (flag, value, allowed) in [
+        ("--flight-path-angle-deg", "95", "5 ..= 90 deg"),
+        ("--thrust-accel-g", "0.9", "1.01 ..= 3 lunar g"),
+        ("--slant-range-m", "20", "100 ..= 5000 m"),
+    ] {
+        let mut args = vec![
+            "scenario",
+            "design",
+            "--final-approach",
+            "--flight-path-angle-deg",
+            "15",
+            "--thrust-accel-g",
+            "1.05",
+            "--slant-range-m",
+            "2000",
+        ];
+        let i = args.iter().position(|a| *a == flag).unwrap();
+        args[i + 1] = value;
+        let (code, _, err) = lander(&args);
+        assert_ne!(code, 0);
+        assert!(err.contains(flag) && err.contains(value) && err.contains(allowed), "{err}");
+    }
+    let (code, _, err) = lander(&["scenario", "design", "--final-approach", "--thrust-accel-g", "1.05"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--flight-path-angle-deg"), "{err}");
+}
