@@ -1,5 +1,6 @@
 //! Reference-trajectory design. The orbit-to-touchdown descent of section 8.1 ([`design`], below)
-//! and the final approach of section 7.2 ([`final_approach`], its own module's docs).
+//! and the final approach of section 7.2 ([`final_approach()`], [`FinalApproachSpec`]; the design in
+//! [`mod@final_approach`]).
 //!
 //! The orbit design places the site and computes the guidance targets so that the
 //! flight software's own laws fly the section 8.1 profile (`docs/thesis-notes.md`, "Gaps").
@@ -30,12 +31,9 @@
 //! `fsw::guidance::target_mci`. The coast attitude pitch is set to the braking law's first thrust
 //! direction.
 
-mod final_approach;
+pub mod final_approach;
 
-pub use final_approach::{
-    APPROACH_LEAD_S, Cutoff, FinalApproachSpec, HOVER_GATE_HEIGHT_M, Line, PRESET, SHORT_PHASE_S, TGO_MIN_S,
-    VELOCIMETER_MAX_ALTITUDE_M, VERDICT_MAX_MISS_M, Velocimeter, final_approach, lunar_g,
-};
+pub use final_approach::*;
 
 use anyhow::{Result, bail};
 use fsw::config::GncConfig;

@@ -263,7 +263,7 @@ fn rounded(v: [f64; 3], digits: i32) -> [f64; 3] {
 }
 
 /// The final-approach scenario of `spec` on `base` (meant to be chapter 7's: its sensors,
-/// environment, site, vehicle, terminal descent and verdict), as described in the module docs.
+/// environment, site, vehicle, terminal descent and verdict), as described in the [module docs](self).
 pub fn final_approach(base: &Scenario, spec: &FinalApproachSpec) -> Result<Scenario> {
     spec.validate()?;
     let line = spec.line();
