@@ -516,4 +516,26 @@ mod tests {
         assert_eq!(s, preset);
         assert!(f.thrust_rel < 5e-3 && f.miss_m < 0.25, "{f:?}");
     }
+
+    /// Table 7.4's initial errors reach LinCov of the preset as designed: the flight software's
+    /// initial estimate is the `[start]` state, and with neither TRN nor a hazard scan nothing
+    /// observes the horizontal position relative to the site, so the touchdown's relative
+    /// navigation error per horizontal axis is the initial knowledge, √(30² + 33.333²) = 44.85 m
+    /// (1σ: 90 m position and 100 m map tie, 3σ), plus what the velocimeter's bias and noise and
+    /// the initial velocity error leave (a few metres at most, in quadrature: < 2 %).
+    #[test]
+    fn lincov_of_the_preset_carries_table_7_4() {
+        let s = sim::scenario::load_preset("final-approach").unwrap();
+        let x0 = sim::plant::nominal_initial_state(&s);
+        let e0 = harness::initial_estimate(&s);
+        assert!(e0.r == x0.r_mci && e0.v == x0.v_mci && e0.q == x0.q_body_to_mci);
+        let l = covariance::run(&s, &covariance::Options::default()).unwrap();
+        assert_eq!(l.t_pdi_s, 0.0);
+        let td = l.event(covariance::Event::Touchdown).expect("touchdown");
+        let rel = td.landing_frame.as_ref().expect("landing frame").relative_nav_error;
+        let knowledge = (30.0f64.powi(2) + 33.333f64.powi(2)).sqrt();
+        for (axis, sigma) in [rel[0][0].sqrt(), rel[1][1].sqrt()].into_iter().enumerate() {
+            assert!(sigma >= knowledge * 0.999 && sigma < knowledge * 1.02, "axis {axis}: {sigma} m");
+        }
+    }
 }
