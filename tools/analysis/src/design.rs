@@ -1,4 +1,8 @@
-//! Reference-trajectory design: places the site and computes the guidance targets so that the
+//! Reference-trajectory design. The orbit-to-touchdown descent of section 8.1 ([`design`], below)
+//! and the final approach of section 7.2 ([`final_approach()`], [`FinalApproachSpec`]; the design in
+//! [`mod@final_approach`]).
+//!
+//! The orbit design places the site and computes the guidance targets so that the
 //! flight software's own laws fly the section 8.1 profile (`docs/thesis-notes.md`, "Gaps").
 //!
 //! With perfect navigation and no errors the continuously recomputed linear/quadratic laws follow
@@ -26,6 +30,10 @@
 //! expressed relative to the site in the landing frame with the inverse of
 //! `fsw::guidance::target_mci`. The coast attitude pitch is set to the braking law's first thrust
 //! direction.
+
+pub mod final_approach;
+
+pub use final_approach::*;
 
 use anyhow::{Result, bail};
 use fsw::config::GncConfig;
@@ -247,6 +255,12 @@ fn braking_quartic(r0: &Vec3, v0: &Vec3, end: &Target, t: f64) -> Result<impl Fn
 
 /// Designs the site, coast attitude and targets of `s` to reproduce `spec`.
 pub fn design(s: &Scenario, spec: &ProfileSpec) -> Result<Design> {
+    if s.start.is_some() {
+        bail!(
+            "the orbit-to-touchdown design places the site from the descent orbit and flies the coast to PDI; \
+             this scenario starts on the final approach ([start]), so it has neither (design a final approach instead)"
+        );
+    }
     let theta0 = s.moon.initial_meridian_deg.to_radians();
     // 1. Site.
     let (mut d, t_pdi_design) = place_site(s, spec, theta0)?;
