@@ -50,11 +50,14 @@
 //! 3.333 m vertical. The velocimeter of Table 7.5 ([`Velocimeter`]), with no scale-factor error
 //! (Table 7.5 gives none), its specification's or a 30 m cut-off altitude ([`Cutoff`]); its
 //! window reaches up to [`VELOCIMETER_MAX_ALTITUDE_M`] (chapter 7's altimeter, 10 m to 20 km,
-//! covers every start). The verdict's miss limit is [`VERDICT_MAX_MISS_M`].
+//! covers every start). The HDA imager of Table 7.4 ([`table_7_4_hda`]) scans once at the start
+//! (case 1) or every 10 s inside a slant-range window (case 2) ([`HdaScans`]); after its last
+//! scan the filter has the IMU, the altimeter and the velocimeter (and the star tracker, nominal
+//! in Table 7.1). The verdict's miss limit is [`VERDICT_MAX_MISS_M`].
 
 use anyhow::{Result, bail};
 use interfaces::constants::{MU_MOON_M3_S2, R_MOON_M};
-use interfaces::scenario::{GuidanceLaw, Markov, PdiTrigger, Scenario, StartConfig};
+use interfaces::scenario::{GuidanceLaw, HdaConfig, Markov, PdiTrigger, Scenario, StartConfig};
 
 /// Height of the hover gate above the site, the end of the line \[m\]. CHOICE: 30 m, the end of
 /// the section 8.1 approach (about 30 m above the site, then 30 s of terminal descent at 1 m/s)
@@ -137,6 +140,48 @@ pub enum Cutoff {
     Thirty,
 }
 
+/// The HDA imager's sampling of Table 7.4.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HdaScans {
+    /// Case 1: one scan, at the first step (t = 0, at the start's slant range).
+    Once,
+    /// Case 2: a scan every [`HDA_PERIOD_S`] while the slant range to the site is inside
+    /// `[min_m, max_m]` (thesis: [30, 500], [30, 2000], [250, 500], [250, 2000] m).
+    Window {
+        /// Lowest slant range \[m\].
+        min_m: f64,
+        /// Highest slant range \[m\].
+        max_m: f64,
+    },
+}
+
+/// Case 2's HDA scan period (Table 7.4: Δt = 10 s) \[s\].
+pub const HDA_PERIOD_S: f64 = 10.0;
+
+/// The HDA imager of Table 7.4 (3σ per axis, written as 1σ, rounded to 1e-9 of the unit):
+/// scale 300 PPM, alignment 0.5/√3 mrad, bias and noise 1/√6 m; scanning as `scans` says.
+/// CHOICE: scale, alignment and bias are random constants over the approach (τ = 1e6 s): the
+/// table gives no time constants, and a constant bias is the conservative reading (repeated scans
+/// cannot average it down).
+pub fn table_7_4_hda(scans: HdaScans) -> HdaConfig {
+    let third = |x: f64| round_to(x / 3.0, 9);
+    let (min_slant_range_m, max_slant_range_m, max_scans) = match scans {
+        // Any slant range: the first sampling epoch, t = 0.
+        HdaScans::Once => (0.0, 1e7, 1),
+        HdaScans::Window { min_m, max_m } => (min_m, max_m, 0),
+    };
+    HdaConfig {
+        period_s: HDA_PERIOD_S,
+        min_slant_range_m,
+        max_slant_range_m,
+        max_scans,
+        scale_ppm: Markov { sigma: third(300.0), tau_s: 1e6 },
+        alignment_mrad: Markov { sigma: third(0.5 / 3f64.sqrt()), tau_s: 1e6 },
+        bias_m: Markov { sigma: third(1.0 / 6f64.sqrt()), tau_s: 1e6 },
+        noise_m: third(1.0 / 6f64.sqrt()),
+    }
+}
+
 /// One case of the section 7.2 study.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FinalApproachSpec {
@@ -153,10 +198,12 @@ pub struct FinalApproachSpec {
     /// Initial velocity error, 3σ per axis (Table 7.4: 0.3 or 0.6 m/s in case 1, 0.1 in case 2)
     /// \[m/s\].
     pub initial_velocity_3sigma_m_s: f64,
+    /// The HDA imager's scans (Table 7.4: once in case 1, in a slant-range window in case 2).
+    pub hda: HdaScans,
 }
 
 /// The case of the embedded `final-approach` preset: γ = 15°, a = 1.05 g, R₀ = 2000 m, the LaRC
-/// lidar with its specification cut-off, 0.3 m/s (case 1).
+/// lidar with its specification cut-off, 0.3 m/s, one HDA scan at the start (case 1).
 pub const PRESET: FinalApproachSpec = FinalApproachSpec {
     flight_path_angle_deg: 15.0,
     thrust_accel_g: 1.05,
@@ -164,6 +211,7 @@ pub const PRESET: FinalApproachSpec = FinalApproachSpec {
     velocimeter: Velocimeter::Lidar,
     cutoff: Cutoff::Specification,
     initial_velocity_3sigma_m_s: 0.3,
+    hda: HdaScans::Once,
 };
 
 /// Lunar g at the surface, GM/R² \[m/s²\].
@@ -205,7 +253,12 @@ impl FinalApproachSpec {
         check("flight_path_angle_deg", self.flight_path_angle_deg, FLIGHT_PATH_ANGLE_DEG, "deg")?;
         check("thrust_accel_g", self.thrust_accel_g, THRUST_ACCEL_G, "lunar g")?;
         check("slant_range_m", self.slant_range_m, SLANT_RANGE_M, "m")?;
-        check("initial_velocity_3sigma_m_s", self.initial_velocity_3sigma_m_s, INITIAL_VELOCITY_3SIGMA_M_S, "m/s")
+        check("initial_velocity_3sigma_m_s", self.initial_velocity_3sigma_m_s, INITIAL_VELOCITY_3SIGMA_M_S, "m/s")?;
+        if let HdaScans::Window { min_m, max_m } = self.hda {
+            check("hda_min_slant_range_m", min_m, (0.0, SLANT_RANGE_M.1), "m")?;
+            check("hda_max_slant_range_m", max_m, (min_m, 1e7), "m (at least the lowest)")?;
+        }
+        Ok(())
     }
 
     /// The designed line (see the module docs).
@@ -238,8 +291,12 @@ impl FinalApproachSpec {
             Cutoff::Specification => "spec",
             Cutoff::Thirty => "30m",
         };
+        let hda = match self.hda {
+            HdaScans::Once => "once".to_owned(),
+            HdaScans::Window { min_m, max_m } => format!("{min_m}-{max_m}"),
+        };
         let n = format!(
-            "final-approach-{}deg-{}g-{}m-{}-{}-{}mps",
+            "final-approach-{}deg-{}g-{}m-{}-{}-{}mps-hda{hda}",
             self.flight_path_angle_deg,
             self.thrust_accel_g,
             self.slant_range_m,
@@ -338,6 +395,7 @@ pub fn final_approach(base: &Scenario, spec: &FinalApproachSpec) -> Result<Scena
     vm.max_altitude_m = VELOCIMETER_MAX_ALTITUDE_M;
     s.sensors.trn.min_altitude_km = 1000.0;
     s.sensors.trn.max_altitude_km = 1000.0;
+    s.sensors.hda = Some(table_7_4_hda(spec.hda));
 
     s.verdict.max_miss_m = VERDICT_MAX_MISS_M;
 
@@ -518,24 +576,34 @@ mod tests {
     }
 
     /// Table 7.4's initial errors reach LinCov of the preset as designed: the flight software's
-    /// initial estimate is the `[start]` state, and with neither TRN nor a hazard scan nothing
-    /// observes the horizontal position relative to the site, so the touchdown's relative
+    /// initial estimate is the `[start]` state, and without the hazard scan (and TRN off)
+    /// nothing observes the horizontal position relative to the site, so the touchdown's relative
     /// navigation error per horizontal axis is the initial knowledge, √(30² + 33.333²) = 44.85 m
     /// (1σ: 90 m position and 100 m map tie, 3σ), plus what the velocimeter's bias and noise and
-    /// the initial velocity error leave (a few metres at most, in quadrature: < 2 %).
+    /// the initial velocity error leave (a few metres at most, in quadrature: < 2 %). The
+    /// preset's one scan at the start cuts it below a tenth of that.
     #[test]
     fn lincov_of_the_preset_carries_table_7_4() {
         let s = sim::scenario::load_preset("final-approach").unwrap();
         let x0 = sim::plant::nominal_initial_state(&s);
         let e0 = harness::initial_estimate(&s);
         assert!(e0.r == x0.r_mci && e0.v == x0.v_mci && e0.q == x0.q_body_to_mci);
-        let l = covariance::run(&s, &covariance::Options::default()).unwrap();
-        assert_eq!(l.t_pdi_s, 0.0);
-        let td = l.event(covariance::Event::Touchdown).expect("touchdown");
-        let rel = td.landing_frame.as_ref().expect("landing frame").relative_nav_error;
+        let horizontal = |s: &Scenario| {
+            let l = covariance::run(s, &covariance::Options::default()).unwrap();
+            assert_eq!(l.t_pdi_s, 0.0);
+            let td = l.event(covariance::Event::Touchdown).expect("touchdown");
+            let rel = td.landing_frame.as_ref().expect("landing frame").relative_nav_error;
+            [rel[0][0].sqrt(), rel[1][1].sqrt()]
+        };
+        let mut blind = s.clone();
+        blind.sensors.hda = None;
         let knowledge = (30.0f64.powi(2) + 33.333f64.powi(2)).sqrt();
-        for (axis, sigma) in [rel[0][0].sqrt(), rel[1][1].sqrt()].into_iter().enumerate() {
+        for (axis, sigma) in horizontal(&blind).into_iter().enumerate() {
             assert!(sigma >= knowledge * 0.999 && sigma < knowledge * 1.02, "axis {axis}: {sigma} m");
+        }
+        for (axis, sigma) in horizontal(&s).into_iter().enumerate() {
+            eprintln!("after one scan at the start, axis {axis}: {sigma:.3} m (1σ)");
+            assert!(sigma < knowledge / 10.0, "axis {axis}: {sigma} m");
         }
     }
 }

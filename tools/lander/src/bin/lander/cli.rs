@@ -355,6 +355,11 @@ pub struct FinalApproachArgs {
     /// 0.1, case 2).
     #[arg(long, default_value_t = 0.3, requires = "final_approach")]
     pub initial_velocity_3sigma_m_s: f64,
+    /// The HDA imager's scans (Table 7.4): `once` (case 1: one scan at the start) or `LO-HI`, a
+    /// scan every 10 s while the slant range to the site is inside LO ..= HI m (case 2: 30-500,
+    /// 30-2000, 250-500, 250-2000).
+    #[arg(long, default_value = "once", requires = "final_approach")]
+    pub hda: String,
 }
 
 /// `--velocimeter`.

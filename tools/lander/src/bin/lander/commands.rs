@@ -310,6 +310,19 @@ pub fn scenario(a: ScenarioArgs) -> Result<()> {
     Ok(())
 }
 
+/// `--hda once` or `--hda LO-HI`.
+fn hda_scans(v: &str) -> Result<analysis::design::HdaScans> {
+    use analysis::design::HdaScans;
+    if v == "once" {
+        return Ok(HdaScans::Once);
+    }
+    let parsed = v.split_once('-').and_then(|(lo, hi)| Some((lo.parse::<f64>().ok()?, hi.parse::<f64>().ok()?)));
+    match parsed {
+        Some((min_m, max_m)) => Ok(HdaScans::Window { min_m, max_m }),
+        None => anyhow::bail!("--hda {v:?}: allowed `once` or a slant-range window `LO-HI` in metres, e.g. 30-500"),
+    }
+}
+
 /// `lander scenario design --final-approach`: the whole designed scenario as TOML, checked by
 /// loading it back.
 fn final_approach(scenario: &Option<PathBuf>, a: &crate::cli::FinalApproachArgs) -> Result<String> {
@@ -330,6 +343,7 @@ fn final_approach(scenario: &Option<PathBuf>, a: &crate::cli::FinalApproachArgs)
             CutoffArg::Thirty => Cutoff::Thirty,
         },
         initial_velocity_3sigma_m_s: a.initial_velocity_3sigma_m_s,
+        hda: hda_scans(&a.hda)?,
     };
     // The spec's field names, as the flags spell them.
     spec.validate().map_err(|e| anyhow::anyhow!("--{}", e.to_string().replace('_', "-")))?;
