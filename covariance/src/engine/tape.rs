@@ -19,6 +19,7 @@ pub fn same_error_levels(a: &Scenario, b: &Scenario) -> bool {
     let mut n = a.clone();
     set_schedules(&mut n, b);
     n.pdi = b.pdi;
+    n.name = b.name.clone();
     n == *b
 }
 
@@ -31,8 +32,12 @@ pub fn same_map_noise(a: &Scenario, b: &Scenario) -> bool {
 }
 
 /// `s` with `from`'s schedules (period, phase, altitude window) of the altimeter, the TRN and the
-/// velocimeter.
+/// velocimeter, and (both having one) the HDA imager's (period, slant-range window, scan limit).
 fn set_schedules(s: &mut Scenario, from: &Scenario) {
+    if let (Some(h), Some(f)) = (&mut s.sensors.hda, &from.sensors.hda) {
+        (h.period_s, h.min_slant_range_m, h.max_slant_range_m, h.max_scans) =
+            (f.period_s, f.min_slant_range_m, f.max_slant_range_m, f.max_scans);
+    }
     let (a, f) = (&mut s.sensors, &from.sensors);
     (a.altimeter.period_s, a.altimeter.phase_s) = (f.altimeter.period_s, f.altimeter.phase_s);
     (a.trn.period_s, a.trn.phase_s) = (f.trn.period_s, f.trn.phase_s);
@@ -43,11 +48,12 @@ fn set_schedules(s: &mut Scenario, from: &Scenario) {
         (f.velocimeter.min_altitude_m, f.velocimeter.max_altitude_m);
 }
 
-/// `s` with each of the altimeter's, the TRN's and the velocimeter's altitude windows widened to
-/// cover `other`'s where the two overlap and differ, that sensor then sampling at every sampling
-/// epoch from its time grid's start (every schedule inside the widened window samples a subset of
-/// those epochs: another window opens at another epoch); disjoint windows are left (their union
-/// would sample the gap between them too).
+/// `s` with each of the altimeter's, the TRN's and the velocimeter's altitude windows (and the HDA
+/// imager's slant-range window) widened to cover `other`'s where the two overlap and differ, that
+/// sensor then sampling at every sampling epoch from its time grid's start (every schedule inside
+/// the widened window samples a subset of those epochs: another window opens at another epoch),
+/// the imager without a scan limit; disjoint windows are left (their union would sample the gap
+/// between them too).
 pub fn widen_windows(s: &mut Scenario, other: &Scenario) {
     let epoch_s = f64::from(s.navigation.covariance_divider.max(1)) / f64::from(s.time.minor_frame_hz.max(1));
     let (a, o) = (&mut s.sensors, &other.sensors);
@@ -88,13 +94,25 @@ pub fn widen_windows(s: &mut Scenario, other: &Scenario) {
         ov.min_altitude_m,
         ov.max_altitude_m,
     );
+    if let (Some(h), Some(oh)) = (&mut a.hda, &o.hda) {
+        let overlap = oh.min_slant_range_m <= h.max_slant_range_m && oh.max_slant_range_m >= h.min_slant_range_m;
+        let differ = (oh.min_slant_range_m, oh.max_slant_range_m, oh.max_scans, oh.period_s)
+            != (h.min_slant_range_m, h.max_slant_range_m, h.max_scans, h.period_s);
+        if overlap && differ {
+            h.min_slant_range_m = h.min_slant_range_m.min(oh.min_slant_range_m);
+            h.max_slant_range_m = h.max_slant_range_m.max(oh.max_slant_range_m);
+            h.period_s = epoch_s;
+            h.max_scans = 0;
+        }
+    }
 }
 
 /// Why a recording of `base` cannot serve `s` (PDI timing and white-noise levels aside: a time
 /// trigger must fire at the recorded PDI frame, which only the recording knows, and other noise
 /// levels need maps that keep them apart: [`Tape::compatible`]), if it cannot: `s` may differ only
-/// in the DSN quality, the gravity disturbance level, the main engine's and the altimeter's error
-/// levels (σ's and white noise, not correlation times), the aiding sensors' schedules where each
+/// in the DSN quality, the gravity disturbance level, the main engine's, the altimeter's and the
+/// velocimeter's error levels (σ's and white noise, not correlation times), the aiding sensors'
+/// schedules where each
 /// samples a subset of the base's sampling epochs ([`SensorSchedule::subset_of`]: a multiple of
 /// the base's cycle from the same window opening or grid, or any schedule inside a window the base
 /// samples at every epoch), and the PDI trigger. Error levels enter the
@@ -104,6 +122,8 @@ pub fn widen_windows(s: &mut Scenario, other: &Scenario) {
 pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<(), String> {
     let b = base;
     let mut n = s.clone();
+    // The name only labels a scenario.
+    n.name = b.name.clone();
     n.initial_conditions.dsn = b.initial_conditions.dsn.clone();
     n.environment.gravity_disturbance.sigma_mgal = b.environment.gravity_disturbance.sigma_mgal;
     set_schedules(&mut n, b);
@@ -120,12 +140,17 @@ pub fn shares_reference(base: &Scenario, s: &Scenario) -> std::result::Result<()
         a.noise_above_20km_m = f.noise_above_20km_m;
         a.noise_2_to_20km_m = f.noise_2_to_20km_m;
         a.noise_below_2km_m = f.noise_below_2km_m;
+        let (v, f) = (&mut n.sensors.velocimeter, &b.sensors.velocimeter);
+        v.scale_pct.sigma = f.scale_pct.sigma;
+        v.alignment_arcsec.sigma = f.alignment_arcsec.sigma;
+        v.bias_mm_s.sigma = f.bias_mm_s.sigma;
+        v.noise_mm_s = f.noise_mm_s;
     }
     n.pdi = b.pdi;
     if n != *b {
         return Err("it differs from the recorded scenario beyond the DSN quality, the gravity disturbance \
-                    level, the main engine's and the altimeter's error levels, the sensors' schedules \
-                    and the PDI trigger"
+                    level, the main engine's, the altimeter's and the velocimeter's error levels, the \
+                    sensors' schedules and the PDI trigger"
             .into());
     }
     let (sb, sc) = (sim::plant::schedules(b), sim::plant::schedules(s));
@@ -197,6 +222,19 @@ impl Tape {
     /// Reference PDI time \[s\].
     pub fn t_pdi_s(&self) -> f64 {
         self.rec.t_pdi_s
+    }
+
+    /// The plant's sampling epochs along the recorded reference: (frame, truth altitude \[m\],
+    /// slant range to the site \[m\]), on which any case's schedules decide its samples
+    /// (`sim::schedule::Schedules::sample`).
+    pub fn sampling_epochs(&self) -> Vec<(u64, f64, f64)> {
+        self.ops
+            .iter()
+            .filter_map(|op| match op {
+                Op::SampleEpoch { frame, plant_alt_m, plant_range_m } => Some((*frame, *plant_alt_m, *plant_range_m)),
+                _ => None,
+            })
+            .collect()
     }
 
     /// Why `s` cannot be replayed on this tape, if it cannot.
