@@ -359,8 +359,13 @@ pub fn studies_bench(s: &Scenario) -> Result<Vec<StudyBench>> {
     use covariance::trade::{Study, run_study_with};
     let opts = covariance::Options::default();
     let mut out = Vec::new();
+    // The tabulated σ's, not the columns derived from them ("change [%]" against the nominal,
+    // whose relative difference near 0 % says nothing about the σ's).
     let values = |r: &covariance::trade::StudyResult| -> Vec<f64> {
-        r.cases.iter().flat_map(|c| c.values.iter().map(|(_, v)| *v)).collect()
+        r.cases
+            .iter()
+            .flat_map(|c| c.values.iter().filter(|(n, _)| !n.ends_with("change [%]")).map(|(_, v)| *v))
+            .collect()
     };
     for study in Study::ALL {
         let t0 = Instant::now();
@@ -402,13 +407,39 @@ pub fn studies_bench(s: &Scenario) -> Result<Vec<StudyBench>> {
         speedup: t_alone / t_shared,
         max_rel,
     });
+    out.push(final_approach_bench()?);
     Ok(out)
+}
+
+/// The final approach study (section 7.2, all 4,032 cases on chapter 7's preset) with references
+/// shared per trajectory and with every case a run of its own.
+fn final_approach_bench() -> Result<StudyBench> {
+    use crate::approach_study::{Which, cases, options, run};
+    let base = sim::scenario::load_preset("chapter7")?;
+    let all = cases(Which::Both);
+    let t0 = Instant::now();
+    let shared = run(&base, &all, true, &options(), &|| {})?;
+    let t_shared = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let alone = run(&base, &all, false, &options(), &|| {})?;
+    let t_alone = t0.elapsed().as_secs_f64();
+    let values = |s: &crate::approach_study::Study| -> Vec<f64> {
+        s.rows.iter().flat_map(|r| [r.downrange_3sigma_m, r.crossrange_3sigma_m, r.ellipse_radius_3sigma_m]).collect()
+    };
+    Ok(StudyBench {
+        name: "final-approach".to_owned(),
+        cases: shared.rows.len(),
+        shared_wall_s: t_shared,
+        alone_wall_s: t_alone,
+        speedup: t_alone / t_shared,
+        max_rel: max_rel_values(&values(&shared), &values(&alone)),
+    })
 }
 
 /// The studies benchmark as text.
 pub fn studies_bench_text(rows: &[StudyBench]) -> String {
     let mut out = String::from(
-        "trade studies and budget, every core, measured in this invocation:\n  study              cases   shared s    alone s  speed-up  tables' largest rel. difference\n",
+        "trade studies, budget and the final approach study, every core, measured in this invocation:\n  study              cases   shared s    alone s  speed-up  tables' largest rel. difference\n",
     );
     for r in rows {
         out.push_str(&format!(

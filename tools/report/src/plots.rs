@@ -977,6 +977,98 @@ fn filter_sigma(runs: &[analysis::mc::CampaignRun], t0: f64, k: f64, idx: usize)
     fs
 }
 
+/// Fig. 7.2 of the thesis from the final approach study: the hazard-relative horizontal
+/// navigation error at touchdown (the 3σ ellipse's radius) against the time remaining after the
+/// last HDA scan, every case a point coloured by velocimeter (radar, lidar) and shaped by Table
+/// 7.4's case (circle: one scan at the start; triangle: scans in a window), with the
+/// least-squares line and its R². Writes `fig-7-2-final-approach.{svg,png}` in `dir`.
+pub fn final_approach_plots(study: &analysis::approach_study::Study, dir: &Path) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    fonts()?;
+    svg_and_png(|ext| {
+        let path = dir.join(format!("fig-7-2-final-approach.{ext}"));
+        let size = (900, 600);
+        let drawn = if is_png(&path) {
+            draw_final_approach(BitMapBackend::new(&path, size).into_drawing_area(), study)
+        } else {
+            draw_final_approach(SVGBackend::new(&path, size).into_drawing_area(), study)
+        };
+        drawn.with_context(|| format!("drawing {}", path.display()))?;
+        Ok(vec![path])
+    })
+}
+
+fn draw_final_approach<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    study: &analysis::approach_study::Study,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let pts: Vec<(f64, f64)> = study
+        .rows
+        .iter()
+        .map(|r| (r.time_after_last_scan_s, r.ellipse_radius_3sigma_m))
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect();
+    let x1 = pts.iter().map(|p| p.0).fold(0.0, f64::max) * 1.05;
+    let y1 = pts.iter().map(|p| p.1).fold(0.0, f64::max) * 1.08;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("final approach: hazard-relative error at touchdown after the last HDA scan", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..x1.max(1.0), 0.0..y1.max(1e-3))?;
+    chart
+        .configure_mesh()
+        .x_desc("time from the last HDA scan to touchdown [s]")
+        .y_desc("horizontal navigation error, 3σ ellipse radius [m]")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .draw()?;
+    for (vel, color) in [("radar", palette::BLUE), ("lidar", palette::VERMILLION)] {
+        for case in [1u8, 2] {
+            let p: Vec<(f64, f64)> = study
+                .rows
+                .iter()
+                .filter(|r| r.velocimeter == vel && r.case == case)
+                .map(|r| (r.time_after_last_scan_s, r.ellipse_radius_3sigma_m))
+                .collect();
+            if p.is_empty() {
+                continue;
+            }
+            let style = color.mix(0.6).filled();
+            let label = format!("{vel}, case {case}");
+            if case == 1 {
+                chart
+                    .draw_series(p.iter().map(|&q| Circle::new(q, 3, style)))?
+                    .label(label)
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 4, style));
+            } else {
+                chart
+                    .draw_series(p.iter().map(|&q| TriangleMarker::new(q, 5, style)))?
+                    .label(label)
+                    .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, style));
+            }
+        }
+    }
+    let (b0, b1) = (study.fit_intercept_m, study.fit_slope_m_s);
+    let line = BLACK.stroke_width(2);
+    chart
+        .draw_series(LineSeries::new([(0.0, b0), (x1, b0 + b1 * x1)], line))?
+        .label(format!("least squares: {b0:.2} m + {b1:.4} m/s × t, R² = {:.3}", study.fit_r_squared))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], line));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -395,7 +395,15 @@ pub fn final_approach(base: &Scenario, spec: &FinalApproachSpec) -> Result<Scena
     vm.max_altitude_m = VELOCIMETER_MAX_ALTITUDE_M;
     s.sensors.trn.min_altitude_km = 1000.0;
     s.sensors.trn.max_altitude_km = 1000.0;
-    s.sensors.hda = Some(table_7_4_hda(spec.hda));
+    // A window whose upper edge is the start's slant range or beyond (Case 2's [.., 2000] from
+    // R₀ = 2 km) scans from the start: CHOICE, read so, since the start is *on* that edge and the
+    // window is decided on the truth, a metre of initial dispersion would otherwise decide at
+    // random whether the first scan is at t = 0 or a few seconds later.
+    let scans = match spec.hda {
+        HdaScans::Window { min_m, max_m } if max_m >= spec.slant_range_m => HdaScans::Window { min_m, max_m: 1e7 },
+        other => other,
+    };
+    s.sensors.hda = Some(table_7_4_hda(scans));
 
     s.verdict.max_miss_m = VERDICT_MAX_MISS_M;
 

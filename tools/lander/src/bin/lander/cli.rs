@@ -134,9 +134,17 @@ pub struct BudgetArgs {
 
 #[derive(Args, Debug)]
 pub struct TradeArgs {
-    /// multi-parameter, thrust-accel, trn-altitude, inertial-nav or map-correlation.
+    /// multi-parameter, thrust-accel, trn-altitude, inertial-nav, map-correlation or
+    /// final-approach (section 7.2: 3,360 + 672 cases).
     #[arg(long)]
     pub study: String,
+    /// final-approach only: Table 7.4's case 1 (one HDA scan at the start, 3,360 runs) or 2
+    /// (scans every 10 s in a slant-range window, 672 runs); both if absent.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=2))]
+    pub case: Option<u8>,
+    /// final-approach only: write the Fig. 7.2-like figure (SVG and PNG) into this directory.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
     /// Scenario TOML file or preset name the variations start from (default: the study's preset:
     /// chapter7 for inertial-nav, baseline for the others).
     #[arg(long)]

@@ -128,6 +128,10 @@ pub fn budget(a: BudgetArgs) -> Result<()> {
 
 /// `lander trade`.
 pub fn trade(a: TradeArgs) -> Result<()> {
+    if a.study == "final-approach" {
+        return final_approach_study(&a);
+    }
+    anyhow::ensure!(a.case.is_none() && a.plots.is_none(), "--case and --plots are for --study final-approach");
     let st = covariance::trade::Study::from_name(&a.study)?;
     let s = load_or(&a.scenario, st.preset())?;
     let n = covariance::trade::case_count(st, &s)?;
@@ -149,6 +153,46 @@ pub fn trade(a: TradeArgs) -> Result<()> {
         out(&(serde_json::to_string_pretty(&r)? + "\n"))?;
     } else {
         out(&covariance::trade::text(&r))?;
+    }
+    Ok(())
+}
+
+/// `lander trade --study final-approach`: the section 7.2 study on chapter 7's preset (or the
+/// scenario given), every case LinCov of its designed final approach, references shared per
+/// trajectory.
+fn final_approach_study(a: &TradeArgs) -> Result<()> {
+    use analysis::approach_study::{self, Which};
+    let base = load_or(&a.scenario, "chapter7")?;
+    let which = match a.case {
+        Some(1) => Which::One,
+        Some(_) => Which::Two,
+        None => Which::Both,
+    };
+    let cases = approach_study::cases(which);
+    let bar = indicatif::ProgressBar::new(cases.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} cases, {elapsed} elapsed, eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_prefix("final-approach");
+    let t0 = std::time::Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(a.threads.unwrap_or(0)).build()?;
+    let study =
+        pool.install(|| approach_study::run(&base, &cases, true, &approach_study::options(), &|| bar.inc(1)))?;
+    bar.finish_and_clear();
+    eprintln!("{} cases in {:.1} s", study.rows.len(), t0.elapsed().as_secs_f64());
+    if let Some(path) = &a.csv {
+        std::fs::write(path, approach_study::csv(&study)).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(dir) = &a.plots {
+        for f in report::plots::final_approach_plots(&study, dir)? {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    if a.json {
+        out(&(serde_json::to_string_pretty(&study)? + "\n"))?;
+    } else {
+        out(&approach_study::text(&study))?;
     }
     Ok(())
 }
