@@ -320,3 +320,42 @@ fn a_designed_final_approach_is_a_scenario_that_checks_and_lands() {
     assert_ne!(code, 0);
     assert!(err.contains("--flight-path-angle-deg"), "{err}");
 }
+
+/// `lander trade --study final-approach --case 2`: the 672 runs of Table 7.4's Case 2 as a table,
+/// a CSV of one row per case with the columns the README lists, and the Fig. 7.2 figure in SVG
+/// and PNG; `--case` outside 1-2, or on another study, is refused.
+#[test]
+fn the_final_approach_study_writes_its_table_csv_and_figure() {
+    let (csv, plots) = (tmp("final-approach.csv"), tmp("final-approach-plots"));
+    let (code, out, err) = lander(&[
+        "trade",
+        "--study",
+        "final-approach",
+        "--case",
+        "2",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--plots",
+        plots.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("least-squares line over all 672 runs"), "{out}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header, analysis::approach_study::CSV_COLUMNS);
+    assert_eq!(lines.count(), 672);
+    let readme = include_str!("../../../README.md");
+    for c in header {
+        assert!(readme.contains(&format!("`{c}`")), "the README does not list the column {c}");
+    }
+    for ext in ["svg", "png"] {
+        let f = plots.join(format!("fig-7-2-final-approach.{ext}"));
+        assert!(std::fs::metadata(&f).is_ok_and(|m| m.len() > 1000), "{}", f.display());
+    }
+    let (code, _, err) = lander(&["trade", "--study", "final-approach", "--case", "3"]);
+    assert_eq!(code, 2, "{err}");
+    let (code, _, err) = lander(&["trade", "--study", "thrust-accel", "--case", "1"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--case and --plots are for --study final-approach"), "{err}");
+}
