@@ -25,8 +25,8 @@ PLACEHOLDERS = {
     "axis": ["downrange", "crossrange", "up"],
     "body": ["x", "y", "z"],
     "event": ["pdi", "descent_3km", "terminal", "touchdown"],
-    "sensor": ["imu", "star_tracker", "altimeter", "trn", "velocimeter"],
-    "aiding": ["star_tracker", "altimeter", "trn", "velocimeter"],
+    "sensor": ["imu", "star_tracker", "altimeter", "trn", "velocimeter", "hda"],
+    "aiding": ["star_tracker", "altimeter", "trn", "velocimeter", "hda"],
     "counter": ["accepted", "rejected_invalid", "rejected_time", "rejected_gate", "silences", "unused_ambiguous"],
     "block": ["pos", "vel", "att"],
 }
