@@ -3,7 +3,7 @@
 //! LinCov on its corners, and the thesis' finding.
 
 use analysis::approach_study::{self, StudyCase, Which};
-use analysis::design::{Cutoff, FinalApproachSpec, HdaScans, Velocimeter, final_approach};
+use analysis::design::{FinalApproachSpec, HdaScans, PRESET, Velocimeter, final_approach};
 use std::sync::OnceLock;
 
 fn chapter7() -> interfaces::scenario::Scenario {
@@ -95,34 +95,17 @@ fn shared_references_equal_the_cases_run_alone() {
 /// software's exactly with the imager's scans in it.
 #[test]
 fn lincov_of_the_corners_stays_positive_semi_definite() {
+    // The preset's case (γ = 15°, 1.05 g, 2 km, lidar, one scan) and two variations of it.
     let corners = [
-        FinalApproachSpec {
-            flight_path_angle_deg: 15.0,
-            thrust_accel_g: 1.05,
-            slant_range_m: 2000.0,
-            velocimeter: Velocimeter::Lidar,
-            cutoff: Cutoff::Specification,
-            initial_velocity_3sigma_m_s: 0.3,
-            hda: HdaScans::Once,
-        },
+        PRESET,
         FinalApproachSpec {
             flight_path_angle_deg: 60.0,
-            thrust_accel_g: 1.05,
-            slant_range_m: 2000.0,
             velocimeter: Velocimeter::Radar,
-            cutoff: Cutoff::Specification,
             initial_velocity_3sigma_m_s: 0.1,
             hda: HdaScans::Window { min_m: 30.0, max_m: 2000.0 },
+            ..PRESET
         },
-        FinalApproachSpec {
-            flight_path_angle_deg: 90.0,
-            thrust_accel_g: 2.0,
-            slant_range_m: 100.0,
-            velocimeter: Velocimeter::Lidar,
-            cutoff: Cutoff::Specification,
-            initial_velocity_3sigma_m_s: 0.3,
-            hda: HdaScans::Once,
-        },
+        FinalApproachSpec { flight_path_angle_deg: 90.0, thrust_accel_g: 2.0, slant_range_m: 100.0, ..PRESET },
     ];
     for c in corners {
         let s = final_approach(&chapter7(), &c).expect("design");

@@ -279,7 +279,8 @@ fn a_designed_final_approach_is_a_scenario_that_checks_and_lands() {
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert!(v.to_string().contains("\"landed\":true"), "{out}");
 
-    let (code, out, err) = lander(&[
+    // The preset's case, as flags.
+    let preset_case = [
         "scenario",
         "design",
         "--final-approach",
@@ -289,7 +290,8 @@ fn a_designed_final_approach_is_a_scenario_that_checks_and_lands() {
         "1.05",
         "--slant-range-m",
         "2000",
-    ]);
+    ];
+    let (code, out, err) = lander(&preset_case);
     assert_eq!(code, 0, "{err}");
     let preset = sim::scenario::load_preset("final-approach").unwrap();
     assert_eq!(sim::scenario::parse("designed", &out).unwrap(), preset);
@@ -299,17 +301,7 @@ fn a_designed_final_approach_is_a_scenario_that_checks_and_lands() {
         ("--thrust-accel-g", "0.9", "1.01 ..= 3 lunar g"),
         ("--slant-range-m", "20", "100 ..= 5000 m"),
     ] {
-        let mut args = vec![
-            "scenario",
-            "design",
-            "--final-approach",
-            "--flight-path-angle-deg",
-            "15",
-            "--thrust-accel-g",
-            "1.05",
-            "--slant-range-m",
-            "2000",
-        ];
+        let mut args = preset_case.to_vec();
         let i = args.iter().position(|a| *a == flag).unwrap();
         args[i + 1] = value;
         let (code, _, err) = lander(&args);
