@@ -258,8 +258,9 @@ pub struct BenchArgs {
     /// and whole runs.
     #[arg(long)]
     pub lincov: Option<f64>,
-    /// Benchmark the trade studies and the error budget instead: their cases on one shared
-    /// recording against every case a run of its own (about 4 minutes).
+    /// Benchmark the trade studies, the error budget and the final approach study instead: their
+    /// cases on shared recordings against every case a run of its own (about 20 minutes on two
+    /// cores, most of it the final approach study's 4,032 cases one by one).
     #[arg(long, conflicts_with = "lincov")]
     pub studies: bool,
     /// Fuzz every decoder (sensor frame, actuator command, shard, recording, scenario) with this
