@@ -134,11 +134,12 @@ fn decode_recording(path: &Path) -> Decoded {
                 let v: Value = serde_json::from_slice(&m.data).unwrap();
                 d.json.entry(m.channel.topic.clone()).or_default().push(v);
             }
-            "postcard" if m.channel.topic == rec::ACTUATOR_CMD.topic => {
-                d.commands.push((m.sequence, postcard::from_bytes(&m.data).unwrap()));
+            "protobuf" if m.channel.topic == rec::ACTUATOR_CMD.topic => {
+                d.commands.push((m.sequence, rec::proto::decode_actuator_cmd(&m.data).unwrap()));
             }
-            "postcard" => {
-                let f: interfaces::msgs::SensorFrame = postcard::from_bytes(&m.data).unwrap();
+            "protobuf" => {
+                assert_eq!(m.channel.topic, rec::SENSOR_FRAME.topic);
+                let f = rec::proto::decode_sensor_frame(&m.data).unwrap();
                 // Log and publish times are real instants: the baseline's epoch
                 // (2028-01-01T00:00:00Z) plus the frame's flight time.
                 let epoch_ns = sim::scenario::baseline().time.epoch_utc.unix_ns();
@@ -161,13 +162,13 @@ fn decode_recording(path: &Path) -> Decoded {
 /// The recording has every channel with the schemas Foxglove recognizes, each at its rate, with
 /// Foxglove's fields where Foxglove looks for them.
 fn check_recording(d: &Decoded, frames: u64) {
-    // Every channel, with the schema names Foxglove recognizes and JSON Schema encoding.
+    // Every channel has a schema: the names Foxglove recognizes, JSON Schema for JSON, the
+    // embedded descriptor set for protobuf.
     for c in rec::channels() {
         let (schema, schema_enc, enc) = d.schemas.get(c.topic).unwrap_or_else(|| panic!("channel {} missing", c.topic));
         assert_eq!((schema.as_str(), enc.as_str()), (c.schema, c.encoding), "{}", c.topic);
-        if !c.schema.is_empty() {
-            assert_eq!(schema_enc, "jsonschema", "{}", c.topic);
-        }
+        let expected = if c.encoding == "protobuf" { "protobuf" } else { "jsonschema" };
+        assert_eq!(schema_enc, expected, "{}", c.topic);
     }
     assert_eq!(d.schemas["/tf"].0, "foxglove.FrameTransform");
     assert_eq!(d.schemas["/scene"].0, "foxglove.SceneUpdate");
@@ -186,8 +187,15 @@ fn check_recording(d: &Decoded, frames: u64) {
     // One scene every 10 s of flight plus the final one.
     assert_eq!(d.counts["/scene"], frames.div_ceil(500) + 1);
     for s in rec::RESIDUALS {
-        assert!(d.counts[s.topic] > 0 || s.topic.ends_with("trn"), "{} empty", s.topic);
+        assert!(d.counts[s.topic] > 0 || s.topic.ends_with("trn") || s.topic.ends_with("hda"), "{} empty", s.topic);
     }
+    // Counters at 1 Hz (frames 0, 50, 100, ...), every sensor by name.
+    assert_eq!(d.counts[rec::SENSORS.topic], frames.div_ceil(sil::recorder::SENSORS_EVERY));
+    let last = d.json[rec::SENSORS.topic].last().unwrap();
+    for s in interfaces::msgs::Sensor::ALL {
+        assert!(last["sensors"][s.name()]["accepted"].is_u64(), "{}", s.name());
+    }
+    assert!(last["sensors"]["star_tracker"]["accepted"].as_u64().unwrap() > 0);
     // Foxglove's fields are where Foxglove looks for them.
     for tf in &d.json["/tf"] {
         assert_eq!(tf["parent_frame_id"], "site");
@@ -543,7 +551,7 @@ fn frames_readable_after_the_recorders_kill() -> (Vec<u32>, Vec<u8>) {
     for m in mcap::MessageStream::new_with_options(&bytes, opts).unwrap() {
         let Ok(m) = m else { break };
         if m.channel.topic == rec::SENSOR_FRAME.topic {
-            let _: interfaces::msgs::SensorFrame = postcard::from_bytes(&m.data).unwrap();
+            rec::proto::decode_sensor_frame(&m.data).unwrap();
             seqs.push(m.sequence);
         }
     }

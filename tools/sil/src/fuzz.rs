@@ -2,7 +2,7 @@
 //! valid inputs, each read inside `catch_unwind` so that a panic is counted, not fatal.
 //!
 //! The targets ([`Target`]) are the paths bytes take into the tools: a sensor frame and an
-//! actuator command as the recorder writes them and `lander replay` decodes them (postcard,
+//! actuator command as the recorder writes them and `lander replay` decodes them (protobuf,
 //! then the wire check, then the frame stepped through a live partition: the decoded frame goes
 //! where a recorded one would), a Monte Carlo shard (postcard, then the merge's statistics), a
 //! recording (the verifying reader), and a scenario (the parser with its checks, then the
@@ -16,7 +16,7 @@
 
 use crate::recording::{self as rec, RecordingWriter};
 use analysis::mc::Shard;
-use interfaces::msgs::{ActuatorCmd, SensorFrame};
+use interfaces::msgs::ActuatorCmd;
 use interfaces::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -26,9 +26,9 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Target {
-    /// A recorded sensor frame: postcard, the wire check, a partition step.
+    /// A recorded sensor frame: protobuf, the wire check, a partition step.
     SensorFrame,
-    /// A recorded actuator command: postcard, the wire check.
+    /// A recorded actuator command: protobuf, the wire check.
     ActuatorCmd,
     /// A Monte Carlo shard: its magic, format and identity, then the campaign statistics of its
     /// runs.
@@ -156,8 +156,8 @@ fn sample_recording(s: &Scenario) -> anyhow::Result<Vec<u8>> {
         let mut plant = harness::run::PlantLoop::new(s, 1, 0, None);
         for k in 0..40u64 {
             let Some((sf, _)) = plant.next_frame() else { break };
-            w.write_bytes(&rec::SENSOR_FRAME, k, sf.time.0, &postcard::to_stdvec(&sf)?)?;
-            w.write_bytes(&rec::ACTUATOR_CMD, k, sf.time.0, &postcard::to_stdvec(&ActuatorCmd::default())?)?;
+            w.write_bytes(&rec::SENSOR_FRAME, k, sf.time.0, &rec::proto::encode_sensor_frame(&sf))?;
+            w.write_bytes(&rec::ACTUATOR_CMD, k, sf.time.0, &rec::proto::encode_actuator_cmd(&ActuatorCmd::default()))?;
             w.write_json(&rec::LOG, k, sf.time.0, &serde_json::json!({"message": "frame", "level": 2}))?;
             if k % 10 == 9 {
                 w.flush()?;
@@ -179,7 +179,7 @@ impl Corpus {
                 let mut plant = harness::run::PlantLoop::new(&s, 1, 0, None);
                 let mut out = Vec::new();
                 while let Some((sf, _)) = plant.next_frame() {
-                    out.push(postcard::to_stdvec(&sf)?);
+                    out.push(rec::proto::encode_sensor_frame(&sf));
                     if out.len() == 60 {
                         break;
                     }
@@ -192,7 +192,7 @@ impl Corpus {
                 let mut plant = harness::run::PlantLoop::new(&s, 1, 0, None);
                 let mut out = Vec::new();
                 while let Some((sf, _)) = plant.next_frame() {
-                    out.push(postcard::to_stdvec(&fsw.step(&sf).cmd)?);
+                    out.push(rec::proto::encode_actuator_cmd(&fsw.step(&sf).cmd));
                     if out.len() == 10 {
                         break;
                     }
@@ -251,7 +251,7 @@ fn small_campaign_run(s: &Scenario, run: u64) -> anyhow::Result<analysis::mc::Ca
 fn read(target: Target, bytes: &[u8], partition: &mut Option<fsw::partition::Partition<'static>>) -> Reading {
     let accepted = |ok: bool| if ok { Reading::Accepted } else { Reading::Refused };
     match target {
-        Target::SensorFrame => match postcard::from_bytes::<SensorFrame>(bytes) {
+        Target::SensorFrame => match rec::proto::decode_sensor_frame(bytes) {
             Ok(f) if f.check().is_ok() => {
                 if let Some(p) = partition {
                     let out = p.step(&f);
@@ -262,7 +262,7 @@ fn read(target: Target, bytes: &[u8], partition: &mut Option<fsw::partition::Par
             _ => Reading::Refused,
         },
         Target::ActuatorCmd => {
-            accepted(postcard::from_bytes::<ActuatorCmd>(bytes).is_ok_and(|c: ActuatorCmd| c.check().is_ok()))
+            accepted(rec::proto::decode_actuator_cmd(bytes).is_ok_and(|c: ActuatorCmd| c.check().is_ok()))
         }
         Target::Shard => match analysis::mc::decode_shard(bytes) {
             Ok(shard) => {

@@ -26,6 +26,8 @@ use std::time::Instant;
 /// Plot and pose channels are written every this many frames (5 Hz at 50 Hz): the raw channels
 /// keep every frame, the plots need no more and Foxglove draws them faster.
 pub const PLOT_EVERY: u64 = 10;
+/// Frames between two messages on `/nav/sensors` (1 Hz at 50 Hz).
+pub const SENSORS_EVERY: u64 = 50;
 /// A trajectory point every this many frames (1 s).
 pub const TRACK_EVERY: u64 = 50;
 /// The 3D scene is republished every this many frames (10 s).
@@ -163,7 +165,7 @@ struct Recorder<W: Write + std::io::Seek> {
     out: RecordingWriter<W>,
     check: EnvelopeCheck,
     reference: Trajectory,
-    gates: [f64; 4],
+    gates: [f64; 5],
     engine_axis_body: Vec3,
     meridian_rad: f64,
     azimuth_rad: f64,
@@ -189,7 +191,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             out,
             check: EnvelopeCheck::new(envelope),
             reference: fly_reference(s).context("flying the reference for the dispersion plots")?,
-            gates: [n.gate_star_tracker, n.gate_altimeter, n.gate_trn, n.gate_velocimeter],
+            gates: [n.gate_star_tracker, n.gate_altimeter, n.gate_trn, n.gate_velocimeter, n.gate_hda],
             engine_axis_body: Vec3::new(e[0], e[1], e[2]).normalize(),
             meridian_rad: fsw::config::GncConfig::from_scenario(s, false).initial_meridian_rad,
             azimuth_rad: s.site.approach_azimuth_deg.to_radians(),
@@ -230,7 +232,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         }
         // Raw channels, for replay.
         match fs.frame.map(|f| f.check().map(|()| f)) {
-            Some(Ok(sf)) => self.out.write_bytes(&rec::SENSOR_FRAME, k, t_ns, &postcard::to_stdvec(&sf)?)?,
+            Some(Ok(sf)) => self.out.write_bytes(&rec::SENSOR_FRAME, k, t_ns, &rec::proto::encode_sensor_frame(&sf))?,
             Some(Err(e)) => {
                 self.report.frames_malformed += 1;
                 self.log(k, t_ns, ERROR, &format!("frame {k}: malformed sensor frame refused ({e})"))?;
@@ -239,7 +241,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         }
         // The command as the host sent it, finite or not: the recording keeps what crossed the
         // boundary.
-        self.out.write_bytes(&rec::ACTUATOR_CMD, k, t_ns, &postcard::to_stdvec(&fs.cmd)?)?;
+        self.out.write_bytes(&rec::ACTUATOR_CMD, k, t_ns, &rec::proto::encode_actuator_cmd(&fs.cmd))?;
         if fs.cmd.phase.get().is_none() {
             self.log(k, t_ns, ERROR, &format!("frame {k}: command with unknown phase {}", fs.cmd.phase.0))?;
         }
@@ -277,6 +279,9 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         }
         self.events(k, t_ns, &tel)?;
         self.residuals(k, &tel)?;
+        if k.is_multiple_of(SENSORS_EVERY) {
+            self.sensors(k, t_ns, &tel)?;
+        }
         self.scene(&truth, &tel)?;
         self.last_tel = Some(tel);
         Ok(())
@@ -385,6 +390,25 @@ impl<W: Write + std::io::Seek> Recorder<W> {
             }
         }
         Ok(())
+    }
+
+    fn sensors(&mut self, k: u64, t_ns: u64, tel: &Telemetry) -> Result<()> {
+        let sensors: serde_json::Map<String, serde_json::Value> = Sensor::ALL
+            .iter()
+            .map(|&s| {
+                let c = tel.counters[s as usize];
+                (
+                    s.name().to_owned(),
+                    json!({"accepted": c.accepted, "rejected_invalid": c.rejected_invalid,
+                    "rejected_time": c.rejected_time, "rejected_gate": c.rejected_gate, "silences": c.silences,
+                    "unused_ambiguous": c.unused_ambiguous}),
+                )
+            })
+            .collect();
+        let v = json!({"t_s": tel.time.as_secs_f64(), "sensors": sensors, "frames_missed": tel.frames_missed,
+            "frames_rejected_time": tel.frames_rejected_time, "time_resyncs": tel.time_resyncs,
+            "covariance_faults": tel.covariance_faults, "guidance_rejects": tel.guidance_rejects});
+        self.out.write_json(&rec::SENSORS, k, t_ns, &v)
     }
 
     fn residuals(&mut self, k: u64, tel: &Telemetry) -> Result<()> {

@@ -5,7 +5,8 @@
 //! Foxglove channels use Foxglove's well-known schemas (`foxglove.FrameTransform`,
 //! `foxglove.SceneUpdate`, `foxglove.Log`) encoded as JSON with a JSON Schema; plot channels are
 //! JSON with their own `lander.*` schemas (Foxglove plots any JSON field). The raw sensor frames
-//! and commands are postcard encodings of `interfaces::msgs::{SensorFrame, ActuatorCmd}` for exact
+//! and commands are protobuf (`lander.SensorFrame`, `lander.ActuatorCmd`, the schema embedded:
+//! [`proto`]) that keeps every bit of `interfaces::msgs::{SensorFrame, ActuatorCmd}` for exact
 //! replay. Every message's `sequence` is its frame index k and its log time the flight time
 //! \[ns since the scenario epoch\].
 
@@ -14,6 +15,7 @@ use serde_json::{Value, json};
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
 
+pub mod proto;
 mod read;
 pub use read::{CHUNK_LIMIT, MAX_EXPANSION, ReadBack, Verdict, read_verified};
 #[cfg(test)]
@@ -35,16 +37,16 @@ pub struct ChannelSpec {
 /// Raw sensor frames.
 pub const SENSOR_FRAME: ChannelSpec = ChannelSpec {
     topic: "/sil/sensor_frame",
-    schema: "",
-    encoding: "postcard",
-    doc: "every sensor frame the flight software flew, postcard `interfaces::msgs::SensorFrame` (layout `lander.SensorFrame.v2`; a frame the host refused is absent)",
+    schema: proto::SENSOR_FRAME_SCHEMA,
+    encoding: "protobuf",
+    doc: "every sensor frame the flight software flew, `interfaces::msgs::SensorFrame` field for field (a frame the host refused is absent)",
 };
 /// Raw commands.
 pub const ACTUATOR_CMD: ChannelSpec = ChannelSpec {
     topic: "/sil/actuator_cmd",
-    schema: "",
-    encoding: "postcard",
-    doc: "every command the host sent, postcard `interfaces::msgs::ActuatorCmd` (layout `lander.ActuatorCmd.v1`)",
+    schema: proto::ACTUATOR_CMD_SCHEMA,
+    encoding: "protobuf",
+    doc: "every command the host sent, `interfaces::msgs::ActuatorCmd` field for field",
 };
 /// Frames the host refused.
 pub const HELD: ChannelSpec = ChannelSpec {
@@ -91,8 +93,8 @@ pub const THRUST: ChannelSpec = ChannelSpec {
     encoding: "json",
     doc: "commanded and true thrust acceleration, commanded torque, phase, 5 Hz",
 };
-/// Residuals of each aiding sensor.
-pub const RESIDUALS: [ChannelSpec; 4] = [
+/// Residuals of each aiding sensor, in [`interfaces::msgs::Sensor`] order after the IMU.
+pub const RESIDUALS: [ChannelSpec; 5] = [
     ChannelSpec {
         topic: "/nav/residual/star_tracker",
         schema: "lander.Residual",
@@ -117,7 +119,20 @@ pub const RESIDUALS: [ChannelSpec; 4] = [
         encoding: "json",
         doc: "velocimeter residual [m/s], NIS and the gate's decision, per measurement",
     },
+    ChannelSpec {
+        topic: "/nav/residual/hda",
+        schema: "lander.Residual",
+        encoding: "json",
+        doc: "HDA imager residual [m], NIS and the gate's decision, per measurement",
+    },
 ];
+/// The flight software's input counters.
+pub const SENSORS: ChannelSpec = ChannelSpec {
+    topic: "/nav/sensors",
+    schema: "lander.SensorCounters",
+    encoding: "json",
+    doc: "per sensor: measurements accepted, refused (invalid, time, gate), silences, unused; frames missed and refused, covariance faults; 1 Hz",
+};
 /// Log.
 pub const LOG: ChannelSpec = ChannelSpec {
     topic: "/log",
@@ -137,6 +152,7 @@ pub const SUMMARY: ChannelSpec = ChannelSpec {
 pub fn channels() -> Vec<ChannelSpec> {
     let mut v = vec![SENSOR_FRAME, ACTUATOR_CMD, HELD, TF, SCENE, NAV_ERROR, DISPERSION, DV, THRUST];
     v.extend(RESIDUALS);
+    v.push(SENSORS);
     v.push(LOG);
     v.push(SUMMARY);
     v
@@ -336,6 +352,18 @@ pub fn schema_json(name: &str) -> Value {
         "lander.Residual" => json!({"type": "object", "properties": {
             "t_s": {"type": "number"}, "residual": {"type": "array", "items": {"type": "number"}},
             "nis": {"type": "number"}, "dim": {"type": "integer"}, "accepted": {"type": "boolean"}, "gate": {"type": "number"}}}),
+        "lander.SensorCounters" => {
+            let int = json!({"type": "integer"});
+            let counters = json!({"type": "object", "properties": {
+                "accepted": int, "rejected_invalid": int, "rejected_time": int, "rejected_gate": int,
+                "silences": int, "unused_ambiguous": int}});
+            let sensors: serde_json::Map<String, Value> =
+                interfaces::msgs::Sensor::ALL.iter().map(|s| (s.name().to_owned(), counters.clone())).collect();
+            json!({"type": "object", "properties": {
+                "t_s": {"type": "number"}, "sensors": {"type": "object", "properties": sensors},
+                "frames_missed": int, "frames_rejected_time": int, "time_resyncs": int,
+                "covariance_faults": int, "guidance_rejects": int}})
+        }
         "lander.Held" => {
             json!({"type": "object", "properties": {"frame": {"type": "integer"}, "t_s": {"type": "number"}}})
         }
@@ -421,16 +449,15 @@ impl<W: Write + Seek> RecordingWriter<W> {
             } else if let Some(id) = schema_ids.get(c.schema) {
                 *id
             } else {
-                let data = serde_json::to_vec(&schema_json(c.schema))?;
-                let id = w.add_schema(c.schema, "jsonschema", &data)?;
+                let id = if c.encoding == "protobuf" {
+                    w.add_schema(c.schema, "protobuf", &proto::descriptor_set())?
+                } else {
+                    w.add_schema(c.schema, "jsonschema", &serde_json::to_vec(&schema_json(c.schema))?)?
+                };
                 schema_ids.insert(c.schema, id);
                 id
             };
-            let mut md = BTreeMap::new();
-            if c.encoding == "postcard" {
-                md.insert("rust_type".to_owned(), c.doc.to_owned());
-            }
-            let id = w.add_channel(schema_id, c.topic, c.encoding, &md)?;
+            let id = w.add_channel(schema_id, c.topic, c.encoding, &BTreeMap::new())?;
             ids.insert(c.topic, id);
         }
         Ok(RecordingWriter { w, ids, digest, finished: false, epoch_ns: 0 })

@@ -68,9 +68,12 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
     let mut held_marked = BTreeSet::new();
     for m in &rb.messages {
         if m.topic == rec::SENSOR_FRAME.topic {
-            frames.insert(m.sequence, postcard::from_bytes(&m.data).context("decoding a recorded sensor frame")?);
+            frames.insert(
+                m.sequence,
+                rec::proto::decode_sensor_frame(&m.data).context("decoding a recorded sensor frame")?,
+            );
         } else if m.topic == rec::ACTUATOR_CMD.topic {
-            cmds.push((m.sequence, postcard::from_bytes(&m.data).context("decoding a recorded command")?));
+            cmds.push((m.sequence, rec::proto::decode_actuator_cmd(&m.data).context("decoding a recorded command")?));
         } else if m.topic == rec::HELD.topic {
             held_marked.insert(m.sequence);
         }
