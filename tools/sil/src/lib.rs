@@ -56,6 +56,7 @@ pub mod fault;
 pub mod fsw_host;
 pub mod fuzz;
 pub mod latency;
+pub mod live;
 pub mod peer;
 pub mod plant_host;
 pub mod ports;

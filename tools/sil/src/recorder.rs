@@ -5,7 +5,7 @@
 
 use super::check::{AXES, Envelope, EnvelopeCheck, FrameError};
 use super::consumer::{Consumer, FrameSet};
-use super::recording::{self as rec, RecordingWriter};
+use super::recording::{self as rec, Discard, RecordingWriter};
 use super::{Domain, LIVENESS_PERIOD, Peer, role};
 use anyhow::{Context, Result};
 use harness::closed_loop::{Trajectory, fly_reference};
@@ -19,9 +19,9 @@ use interfaces::{Mat3, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Plot and pose channels are written every this many frames (5 Hz at 50 Hz): the raw channels
 /// keep every frame, the plots need no more and Foxglove draws them faster.
@@ -59,9 +59,15 @@ pub struct RecorderArgs {
     /// Seed and run (recorded as metadata).
     #[command(flatten)]
     pub id: super::RunId,
-    /// The recording to write.
+    /// The recording to write (without it, with `--live`, the recording is kept nowhere).
     #[arg(long)]
-    pub record: PathBuf,
+    pub record: Option<PathBuf>,
+    /// Serve the run live to the Foxglove app on this `HOST:PORT` (see [`crate::live`]).
+    #[arg(long)]
+    pub live: Option<String>,
+    /// With `--live`: hold the flight until a client has subscribed, for at most this long \[s\].
+    #[arg(long, default_value_t = 0.0)]
+    pub live_wait_s: f64,
     /// LinCov envelope (JSON) to plot and check against.
     #[arg(long)]
     pub envelope: Option<PathBuf>,
@@ -565,7 +571,7 @@ fn run(args: RecorderArgs) -> Result<i32> {
     let toml = scenario_text(args.child.scenario.as_deref())?;
     let envelope = args.envelope.as_deref().map(Envelope::load).transpose()?;
     let domain = Domain::named(&args.child.domain)?;
-    let (mut consumer, data_ready) = Consumer::new(&domain, role::RECORDER, true)?;
+    let (consumer, data_ready) = Consumer::new(&domain, role::RECORDER, true)?;
     let meta = BTreeMap::from([
         ("seed".to_owned(), args.id.seed.to_string()),
         ("run".to_owned(), args.id.run.to_string()),
@@ -574,9 +580,52 @@ fn run(args: RecorderArgs) -> Result<i32> {
         ("recorder".to_owned(), format!("lander-recorder {}", env!("CARGO_PKG_VERSION"))),
         ("epoch_utc".to_owned(), s.time.epoch_utc.format().to_string()),
     ]);
-    let out = RecordingWriter::create(&args.record, &toml, meta)?.with_epoch_ns(s.time.epoch_utc.unix_ns());
-    let mut r: Recorder<BufWriter<std::fs::File>> =
-        Recorder::new(&s, out, envelope, &args.record.display().to_string())?;
+    let live = match &args.live {
+        Some(addr) => {
+            let l = crate::live::Live::start(addr)?;
+            eprintln!(
+                "[recorder] live view on ws://{}:{} (Foxglove: Open connection, Foxglove WebSocket; layout tools/sil/lander.foxglove-layout.json)",
+                crate::live::parse_addr(addr)?.0,
+                l.port()
+            );
+            if args.live_wait_s > 0.0 {
+                let heard =
+                    l.wait_for_subscriber(Duration::from_secs_f64(args.live_wait_s.min(crate::live::MAX_WAIT_S)));
+                eprintln!(
+                    "[recorder] {}",
+                    if heard { "a live client subscribed: flying" } else { "no live client subscribed: flying anyway" }
+                );
+            }
+            Some(l)
+        }
+        None => None,
+    };
+    let epoch_ns = s.time.epoch_utc.unix_ns();
+    match &args.record {
+        Some(path) => {
+            let mut out = RecordingWriter::create(path, &toml, meta)?.with_epoch_ns(epoch_ns);
+            if let Some(l) = live {
+                out = out.with_live(l);
+            }
+            fly(Recorder::new(&s, out, envelope, &path.display().to_string())?, consumer, data_ready, &domain)
+        }
+        None => {
+            let mut out = RecordingWriter::new(Discard::default(), &toml, meta)?.with_epoch_ns(epoch_ns);
+            if let Some(l) = live {
+                out = out.with_live(l);
+            }
+            fly(Recorder::new(&s, out, envelope, "")?, consumer, data_ready, &domain)
+        }
+    }
+}
+
+/// The recorder's loop: records every frame set until the run ends or a peer is lost.
+fn fly<W: Write + std::io::Seek>(
+    mut r: Recorder<W>,
+    mut consumer: Consumer,
+    data_ready: iceoryx2::port::listener::Listener<super::Ipc>,
+    domain: &Domain,
+) -> Result<i32> {
     let mut plant = Peer::new(role::PLANT);
     super::announce_ready()?;
     let mut last_flush = Instant::now();

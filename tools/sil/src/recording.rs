@@ -388,6 +388,8 @@ pub struct RecordingWriter<W: Write + Seek> {
     finished: bool,
     /// Added to every time handed to `write_*` to give the message's log and publish time.
     epoch_ns: u64,
+    /// The live view every message is also sent to.
+    live: Option<crate::live::Live>,
 }
 
 impl<W: Write + Seek> std::fmt::Debug for RecordingWriter<W> {
@@ -409,6 +411,38 @@ pub fn flight_ns(log_time: u64, epoch_ns: u64) -> u64 {
 /// Foxglove time of `t_ns` (nanoseconds since 1970).
 pub fn stamp(t_ns: u64) -> Value {
     json!({"sec": t_ns / 1_000_000_000, "nsec": t_ns % 1_000_000_000})
+}
+
+/// A writer that keeps nothing (the live view without a recording): it counts what it is
+/// given so that the MCAP writer's seeks and offsets are consistent.
+#[derive(Debug, Default)]
+pub struct Discard {
+    pos: u64,
+    len: u64,
+}
+
+impl Write for Discard {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.pos += buf.len() as u64;
+        self.len = self.len.max(self.pos);
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Seek for Discard {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        let target = match to {
+            std::io::SeekFrom::Start(p) => Some(p),
+            std::io::SeekFrom::End(d) => self.len.checked_add_signed(d),
+            std::io::SeekFrom::Current(d) => self.pos.checked_add_signed(d),
+        };
+        self.pos = target.ok_or_else(|| std::io::Error::other("seek before the start"))?;
+        Ok(self.pos)
+    }
 }
 
 impl RecordingWriter<BufWriter<std::fs::File>> {
@@ -460,7 +494,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
             let id = w.add_channel(schema_id, c.topic, c.encoding, &BTreeMap::new())?;
             ids.insert(c.topic, id);
         }
-        Ok(RecordingWriter { w, ids, digest, finished: false, epoch_ns: 0 })
+        Ok(RecordingWriter { w, ids, digest, finished: false, epoch_ns: 0, live: None })
     }
 
     /// Times handed to `write_*` are from now on nanoseconds since `epoch_ns` (nanoseconds since
@@ -470,6 +504,19 @@ impl<W: Write + Seek> RecordingWriter<W> {
     pub fn with_epoch_ns(mut self, epoch_ns: u64) -> Self {
         self.epoch_ns = epoch_ns;
         self
+    }
+
+    /// Every message written from now on is also sent, with the same bytes and log time, to the
+    /// clients of `live`.
+    #[must_use]
+    pub fn with_live(mut self, live: crate::live::Live) -> Self {
+        self.live = Some(live);
+        self
+    }
+
+    /// The live view, if any.
+    pub fn live(&self) -> Option<&crate::live::Live> {
+        self.live.as_ref()
     }
 
     /// The epoch the times handed to `write_*` count from \[ns since 1970\] (JSON timestamps in
@@ -490,6 +537,9 @@ impl<W: Write + Seek> RecordingWriter<W> {
             data,
         )?;
         self.digest.message(channel.topic, channel.schema, channel.encoding, sequence, t_ns, data);
+        if let Some(l) = &self.live {
+            l.log(channel.topic, data, t_ns);
+        }
         Ok(())
     }
 

@@ -50,6 +50,15 @@ pub struct SilArgs {
     /// Record the run into this MCAP file (starts the recorder).
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Serve the run live to the Foxglove app over WebSocket on HOST:PORT (default
+    /// 127.0.0.1:8765; starts the recorder, which sends every message it records). Pair with
+    /// `--realtime` to watch at flight speed.
+    #[arg(long, num_args = 0..=1, default_missing_value = crate::live::DEFAULT_ADDR, value_name = "ADDR")]
+    pub live: Option<String>,
+    /// With `--live`: hold the flight until a Foxglove client has subscribed, at most this many
+    /// seconds (0 ..= 20; default 0: fly at once).
+    #[arg(long, default_value_t = 0.0, requires = "live")]
+    pub live_wait_s: f64,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -286,6 +295,12 @@ fn faults_of(a: &SilArgs, kinds: &[FaultKind]) -> Vec<String> {
 
 /// Runs `lander sil`; returns the summary (its `exit_code` is the process's).
 pub fn run(a: &SilArgs) -> Result<SilSummary> {
+    if let Some(addr) = &a.live {
+        crate::live::parse_addr(addr)?;
+    }
+    if !(0.0..=crate::live::MAX_WAIT_S).contains(&a.live_wait_s) {
+        bail!("--live-wait-s {}: allowed 0 ..= {} s", a.live_wait_s, crate::live::MAX_WAIT_S);
+    }
     let t_start = Instant::now();
     let s = super::load_scenario(a.scenario.as_deref())?;
     // The LinCov envelope: from a file, or computed now along the scenario's reference (before
@@ -319,10 +334,15 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
     let mut children: Vec<Child> = Vec::new();
     let result = (|| -> Result<SilSummary> {
         let seedrun = ["--seed".to_owned(), a.id.seed.to_string(), "--run".to_owned(), a.id.run.to_string()];
-        if let Some(path) = &a.record {
+        if a.record.is_some() || a.live.is_some() {
             let mut args = common_args(&domain, a);
             args.extend(seedrun.iter().cloned());
-            args.extend(["--record".to_owned(), path.display().to_string()]);
+            if let Some(path) = &a.record {
+                args.extend(["--record".to_owned(), path.display().to_string()]);
+            }
+            if let Some(addr) = &a.live {
+                args.extend(["--live".to_owned(), addr.clone(), "--live-wait-s".to_owned(), a.live_wait_s.to_string()]);
+            }
             if let Some(e) = &envelope_file {
                 args.extend(["--envelope".to_owned(), e.display().to_string()]);
             }
@@ -331,7 +351,7 @@ pub fn run(a: &SilArgs) -> Result<SilSummary> {
             children.push(c);
         }
         let mut consumers = vec!["--consumer".to_owned(), role::CHECKER.to_owned()];
-        if a.record.is_some() {
+        if a.record.is_some() || a.live.is_some() {
             consumers.extend(["--consumer".to_owned(), role::RECORDER.to_owned()]);
         }
         let mut args = common_args(&domain, a);
