@@ -106,7 +106,51 @@ struct Decoded {
     schemas: BTreeMap<String, (String, String, String)>,
     commands: Vec<(u32, ActuatorCmd)>,
     frames: u64,
+    /// JSON channels as read; Foxglove's protobuf channels decoded with the SDK's types and
+    /// written out with their protobuf field names.
     json: BTreeMap<String, Vec<Value>>,
+    /// Encoded size of each `/scene` message.
+    scene_bytes: Vec<usize>,
+}
+
+/// A Foxglove SDK message, decoded, as JSON with its fields' protobuf names.
+fn foxglove_json(topic: &str, data: &[u8]) -> Value {
+    use foxglove::messages::{FrameTransform, Log, SceneUpdate};
+    use prost::Message;
+    let stamp = |t: Option<foxglove::messages::Timestamp>| {
+        t.map_or(Value::Null, |t| serde_json::json!({"sec": t.sec(), "nsec": t.nsec()}))
+    };
+    let xyz = |x: f64, y: f64, z: f64| serde_json::json!({"x": x, "y": y, "z": z});
+    match topic {
+        "/tf" => {
+            let m = FrameTransform::decode(data).unwrap();
+            let (t, q) = (m.translation.unwrap(), m.rotation.unwrap());
+            serde_json::json!({"timestamp": stamp(m.timestamp), "parent_frame_id": m.parent_frame_id,
+                "child_frame_id": m.child_frame_id, "translation": xyz(t.x, t.y, t.z),
+                "rotation": {"x": q.x, "y": q.y, "z": q.z, "w": q.w}})
+        }
+        "/scene" => {
+            let m = SceneUpdate::decode(data).unwrap();
+            let entities: Vec<Value> = m
+                .entities
+                .iter()
+                .map(|e| {
+                    let lines: Vec<Value> = e
+                        .lines
+                        .iter()
+                        .map(|l| serde_json::json!({"points": l.points.iter().map(|p| xyz(p.x, p.y, p.z)).collect::<Vec<_>>()}))
+                        .collect();
+                    serde_json::json!({"id": e.id, "frame_id": e.frame_id, "timestamp": stamp(e.timestamp), "lines": lines})
+                })
+                .collect();
+            serde_json::json!({"entities": entities, "deletions": m.deletions.len()})
+        }
+        "/log" => {
+            let m = Log::decode(data).unwrap();
+            serde_json::json!({"timestamp": stamp(m.timestamp), "level": m.level, "message": m.message, "name": m.name})
+        }
+        other => panic!("no Foxglove SDK message on {other}"),
+    }
 }
 
 fn decode_recording(path: &Path) -> Decoded {
@@ -119,6 +163,7 @@ fn decode_recording(path: &Path) -> Decoded {
         commands: Vec::new(),
         frames: 0,
         json: BTreeMap::new(),
+        scene_bytes: Vec::new(),
     };
     for c in summary.channels.values() {
         let (name, enc) =
@@ -136,6 +181,12 @@ fn decode_recording(path: &Path) -> Decoded {
             }
             "protobuf" if m.channel.topic == rec::ACTUATOR_CMD.topic => {
                 d.commands.push((m.sequence, rec::proto::decode_actuator_cmd(&m.data).unwrap()));
+            }
+            "protobuf" if ["/tf", "/scene", "/log"].contains(&m.channel.topic.as_str()) => {
+                if m.channel.topic == "/scene" {
+                    d.scene_bytes.push(m.data.len());
+                }
+                d.json.entry(m.channel.topic.clone()).or_default().push(foxglove_json(&m.channel.topic, &m.data));
             }
             "protobuf" => {
                 assert_eq!(m.channel.topic, rec::SENSOR_FRAME.topic);
@@ -213,8 +264,9 @@ fn check_recording(d: &Decoded, frames: u64) {
     // The trajectory goes out incrementally: the segments, one per message while the vehicle
     // flies, overlap by one point and together hold the whole track (a point per second); every
     // message also replaces the coarse overview. Each message is bounded whatever the flight's
-    // length: 2 × 128 overview points and 2 × 11 segment points of about 70 bytes of JSON each
-    // are 20 kB; the bound leaves room for the fixed entities.
+    // length: 2 × 128 overview points and 2 × 11 segment points of 29 bytes of protobuf each
+    // (three doubles and their tags, the point's own tag and length) are 8.1 kB; the bound leaves
+    // room for the fixed entities.
     let mut track: Vec<Value> = Vec::new();
     for (n, u) in d.json["/scene"].iter().enumerate() {
         let ids: Vec<&str> = u["entities"].as_array().unwrap().iter().map(|e| e["id"].as_str().unwrap()).collect();
@@ -228,8 +280,8 @@ fn check_recording(d: &Decoded, frames: u64) {
             track.extend(points.iter().skip(usize::from(!track.is_empty())).cloned());
         }
         assert!(ids.len() <= 5);
-        let bytes = serde_json::to_vec(u).unwrap().len();
-        assert!(bytes < 32 << 10, "scene message {n}: {bytes} bytes");
+        let bytes = d.scene_bytes[n];
+        assert!(bytes < 12 << 10, "scene message {n}: {bytes} bytes");
     }
     assert_eq!(track.len() as u64, frames.div_ceil(50));
     let last_scene = d.json["/scene"].last().unwrap();

@@ -158,7 +158,8 @@ fn sample_recording(s: &Scenario) -> anyhow::Result<Vec<u8>> {
             let Some((sf, _)) = plant.next_frame() else { break };
             w.write_bytes(&rec::SENSOR_FRAME, k, sf.time.0, &rec::proto::encode_sensor_frame(&sf))?;
             w.write_bytes(&rec::ACTUATOR_CMD, k, sf.time.0, &rec::proto::encode_actuator_cmd(&ActuatorCmd::default()))?;
-            w.write_json(&rec::LOG, k, sf.time.0, &serde_json::json!({"message": "frame", "level": 2}))?;
+            let log = foxglove::messages::Log { message: "frame".to_owned(), level: 2, ..Default::default() };
+            w.write_bytes(&rec::LOG, k, sf.time.0, &prost::Message::encode_to_vec(&log))?;
             if k % 10 == 9 {
                 w.flush()?;
             }

@@ -53,11 +53,8 @@ impl std::fmt::Debug for Live {
 }
 
 fn schema_of(c: &ChannelSpec) -> Result<Schema> {
-    Ok(if c.encoding == "protobuf" {
-        Schema::new(c.schema, "protobuf", rec::proto::descriptor_set())
-    } else {
-        Schema::new(c.schema, "jsonschema", serde_json::to_vec(&rec::schema_json(c.schema))?)
-    })
+    let (encoding, data) = rec::schema_data(c)?;
+    Ok(Schema::new(c.schema, encoding, data))
 }
 
 /// `HOST:PORT` split, the port a number (0: any free port).

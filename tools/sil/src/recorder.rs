@@ -38,7 +38,7 @@ pub const SCENE_EVERY: u64 = 500;
 pub const SCENE_OVERVIEW_POINTS: usize = 128;
 
 /// At most `max` of `points`, evenly strided, always the first and the last (`max` ≥ 2).
-fn decimated(points: &[Value], max: usize) -> Vec<Value> {
+fn decimated<T: Clone>(points: &[T], max: usize) -> Vec<T> {
     if points.len() <= max {
         return points.to_vec();
     }
@@ -116,10 +116,6 @@ fn v3(v: &Vec3) -> Value {
     json!({"x": v.x, "y": v.y, "z": v.z})
 }
 
-fn quat(q: &Quat) -> Value {
-    json!({"x": q.i, "y": q.j, "z": q.k, "w": q.w})
-}
-
 fn lvlh3(a: &[f64]) -> Value {
     json!({"downrange": a[0], "crossrange": a[1], "up": a[2]})
 }
@@ -133,38 +129,86 @@ fn axes(v: &[f64; 9], sign: f64) -> Value {
     })
 }
 
-fn log(level: u8, unix_ns: u64, message: &str) -> Value {
-    json!({"timestamp": rec::stamp(unix_ns), "level": level, "message": message, "name": "lander", "file": "", "line": 0})
+/// Foxglove's well-known messages, from the Foxglove SDK (protobuf, the SDK's schemas).
+mod fox {
+    use super::{Quat, Vec3};
+    pub use foxglove::messages::{
+        ArrowPrimitive, Color, CubePrimitive, FrameTransform, LinePrimitive, Log, Point3, Pose, Quaternion,
+        SceneEntity, SceneUpdate, SpherePrimitive, TextPrimitive, Timestamp, Vector3,
+    };
+
+    pub fn vector(v: &Vec3) -> Vector3 {
+        Vector3 { x: v.x, y: v.y, z: v.z }
+    }
+
+    pub fn point(v: &Vec3) -> Point3 {
+        Point3 { x: v.x, y: v.y, z: v.z }
+    }
+
+    pub fn quaternion(q: &Quat) -> Quaternion {
+        Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }
+    }
+
+    pub fn pose(p: &Vec3, q: &Quat) -> Option<Pose> {
+        Some(Pose { position: Some(vector(p)), orientation: Some(quaternion(q)) })
+    }
+
+    pub fn color(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
+        Some(Color { r, g, b, a })
+    }
+
+    /// The instant `unix_ns` (ns since 1970; past 2106 Foxglove's u32 seconds saturate).
+    pub fn stamp(unix_ns: u64) -> Option<Timestamp> {
+        let sec = u32::try_from(unix_ns / 1_000_000_000).unwrap_or(u32::MAX);
+        Some(Timestamp::new(sec, (unix_ns % 1_000_000_000) as u32))
+    }
+
+    /// An entity of the scene, kept until replaced (lifetime zero).
+    pub fn entity(unix_ns: u64, frame_id: &str, id: &str, frame_locked: bool) -> SceneEntity {
+        SceneEntity {
+            timestamp: stamp(unix_ns),
+            frame_id: frame_id.to_owned(),
+            id: id.to_owned(),
+            frame_locked,
+            ..Default::default()
+        }
+    }
+
+    pub fn line(points: Vec<Point3>, color: Option<Color>) -> LinePrimitive {
+        LinePrimitive {
+            r#type: foxglove::messages::line_primitive::Type::LineStrip as i32,
+            pose: pose(&Vec3::zeros(), &Quat::identity()),
+            thickness: 3.0,
+            scale_invariant: true,
+            points,
+            color,
+            ..Default::default()
+        }
+    }
+
+    /// The protobuf encoding of a message.
+    pub fn encode<M: foxglove::Encode>(m: &M) -> Vec<u8> {
+        let mut buf = Vec::with_capacity(m.encoded_len().unwrap_or(256));
+        // Encoding into a growing Vec cannot run out of space.
+        let _ = m.encode(&mut buf);
+        buf
+    }
+}
+
+fn log(level: u8, unix_ns: u64, message: &str) -> Vec<u8> {
+    fox::encode(&fox::Log {
+        timestamp: fox::stamp(unix_ns),
+        level: i32::from(level),
+        message: message.to_owned(),
+        name: "lander".to_owned(),
+        file: String::new(),
+        line: 0,
+    })
 }
 
 const INFO: u8 = 2;
 const WARNING: u8 = 3;
 const ERROR: u8 = 4;
-
-fn color(r: f64, g: f64, b: f64) -> Value {
-    json!({"r": r, "g": g, "b": b, "a": 1.0})
-}
-
-fn pose(p: &Vec3, q: &Quat) -> Value {
-    json!({"position": v3(p), "orientation": quat(q)})
-}
-
-fn entity(unix_ns: u64, frame_id: &str, id: &str, frame_locked: bool) -> serde_json::Map<String, Value> {
-    let mut m = serde_json::Map::new();
-    for (k, v) in [
-        ("timestamp", rec::stamp(unix_ns)),
-        ("frame_id", json!(frame_id)),
-        ("id", json!(id)),
-        ("lifetime", json!({"sec": 0, "nsec": 0})),
-        ("frame_locked", json!(frame_locked)),
-    ] {
-        m.insert(k.into(), v);
-    }
-    for k in ["metadata", "arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"] {
-        m.insert(k.into(), json!([]));
-    }
-    m
-}
 
 /// The recorder's per-run state.
 struct Recorder<W: Write + std::io::Seek> {
@@ -177,8 +221,8 @@ struct Recorder<W: Write + std::io::Seek> {
     azimuth_rad: f64,
     site: Option<SiteFrame>,
     moon_radius_m: f64,
-    track_true: Vec<Value>,
-    track_est: Vec<Value>,
+    track_true: Vec<fox::Point3>,
+    track_est: Vec<fox::Point3>,
     /// Track points already sent in a segment.
     track_sent: usize,
     /// Segments sent.
@@ -222,7 +266,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
     }
 
     fn log(&mut self, k: u64, t_ns: u64, level: u8, msg: &str) -> Result<()> {
-        self.out.write_json(&rec::LOG, k, t_ns, &log(level, self.out.epoch_ns() + t_ns, msg))
+        self.out.write_bytes(&rec::LOG, k, t_ns, &log(level, self.out.epoch_ns() + t_ns, msg))
     }
 
     fn frame(&mut self, fs: &FrameSet) -> Result<()> {
@@ -315,11 +359,14 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         let q_est = from_thesis(tel.nav.q_body_to_mci);
         let r_est = Vec3::from(tel.nav.r_mci_m);
         for (child, r, q) in [("lander", truth.x.r_mci, truth.x.q_body_to_mci), ("lander_estimate", r_est, q_est)] {
-            let tf = json!({
-                "timestamp": rec::stamp(self.out.epoch_ns() + t_ns), "parent_frame_id": "site", "child_frame_id": child,
-                "translation": v3(&sf.position(t_s, &r, &truth.site_mci)), "rotation": quat(&sf.orientation(t_s, &q)),
-            });
-            self.out.write_json(&rec::TF, k, t_ns, &tf)?;
+            let tf = fox::FrameTransform {
+                timestamp: fox::stamp(self.out.epoch_ns() + t_ns),
+                parent_frame_id: "site".to_owned(),
+                child_frame_id: child.to_owned(),
+                translation: Some(fox::vector(&sf.position(t_s, &r, &truth.site_mci))),
+                rotation: Some(fox::quaternion(&sf.orientation(t_s, &q))),
+            };
+            self.out.write_bytes(&rec::TF, k, t_ns, &fox::encode(&tf))?;
         }
         let lincov = self.check.lincov().and_then(|e| e.at(t_s));
         let nan9 = [f64::NAN; 9];
@@ -437,8 +484,8 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         }
         let sf = self.site_frame(truth);
         let t_s = truth.time.as_secs_f64();
-        self.track_true.push(v3(&sf.position(t_s, &truth.x.r_mci, &truth.site_mci)));
-        self.track_est.push(v3(&sf.position(t_s, &Vec3::from(tel.nav.r_mci_m), &truth.site_mci)));
+        self.track_true.push(fox::point(&sf.position(t_s, &truth.x.r_mci, &truth.site_mci)));
+        self.track_est.push(fox::point(&sf.position(t_s, &Vec3::from(tel.nav.r_mci_m), &truth.site_mci)));
         if k.is_multiple_of(SCENE_EVERY) {
             self.write_scene(k, truth.time.0)?;
         }
@@ -447,69 +494,70 @@ impl<W: Write + std::io::Seek> Recorder<W> {
 
     fn write_scene(&mut self, k: u64, t_ns: u64) -> Result<()> {
         let id = Quat::identity();
-        let line = |points: &Vec<Value>, c: Value| {
-            json!({"type": 0, "pose": pose(&Vec3::zeros(), &id), "thickness": 3.0, "scale_invariant": true,
-                "points": points, "color": c, "colors": [], "indices": []})
-        };
+        let (green, blue) = (fox::color(0.1, 0.9, 0.2, 1.0), fox::color(0.2, 0.5, 1.0, 1.0));
         let at = self.out.epoch_ns() + t_ns;
-        let mut site = entity(at, "site", "site", false);
-        site.insert("cubes".into(), json!([{"pose": pose(&Vec3::zeros(), &id), "size": v3(&Vec3::repeat(10.0)), "color": color(1.0, 0.8, 0.0)}]));
-        site.insert(
-            "texts".into(),
-            json!([{"pose": pose(&Vec3::new(0.0, 0.0, 20.0), &id), "billboard": true,
-            "font_size": 14.0, "scale_invariant": true, "color": color(1.0, 1.0, 1.0), "text": "site"}]),
-        );
-        let mut moon = entity(at, "site", "moon", false);
-        let d = 2.0 * self.moon_radius_m;
-        moon.insert(
-            "spheres".into(),
-            json!([{"pose": pose(&Vec3::new(0.0, 0.0, -self.moon_radius_m), &id),
-            "size": v3(&Vec3::repeat(d)), "color": {"r": 0.5, "g": 0.5, "b": 0.5, "a": 0.6}}]),
-        );
+        let mut site = fox::entity(at, "site", "site", false);
+        site.cubes.push(fox::CubePrimitive {
+            pose: fox::pose(&Vec3::zeros(), &id),
+            size: Some(fox::vector(&Vec3::repeat(10.0))),
+            color: fox::color(1.0, 0.8, 0.0, 1.0),
+        });
+        site.texts.push(fox::TextPrimitive {
+            pose: fox::pose(&Vec3::new(0.0, 0.0, 20.0), &id),
+            billboard: true,
+            font_size: 14.0,
+            scale_invariant: true,
+            color: fox::color(1.0, 1.0, 1.0, 1.0),
+            text: "site".to_owned(),
+        });
+        let mut moon = fox::entity(at, "site", "moon", false);
+        moon.spheres.push(fox::SpherePrimitive {
+            pose: fox::pose(&Vec3::new(0.0, 0.0, -self.moon_radius_m), &id),
+            size: Some(fox::vector(&Vec3::repeat(2.0 * self.moon_radius_m))),
+            color: fox::color(0.5, 0.5, 0.5, 0.6),
+        });
         // The trajectory goes out incrementally: each message adds the segment flown since the
         // previous one at full resolution (its own entity, kept by the viewer: lifetime 0), so a
         // viewer that plays the file or the live run accumulates the whole path; and it replaces
         // a coarse overview of the whole path (at most SCENE_OVERVIEW_POINTS per line), which a
         // viewer that seeks (and sees only the latest message) draws.
-        let mut traj = entity(at, "site", "trajectory", false);
-        traj.insert(
-            "lines".into(),
-            json!([
-                line(&decimated(&self.track_true, SCENE_OVERVIEW_POINTS), color(0.1, 0.9, 0.2)),
-                line(&decimated(&self.track_est, SCENE_OVERVIEW_POINTS), color(0.2, 0.5, 1.0))
-            ]),
-        );
+        let mut traj = fox::entity(at, "site", "trajectory", false);
+        traj.lines = vec![
+            fox::line(decimated(&self.track_true, SCENE_OVERVIEW_POINTS), green),
+            fox::line(decimated(&self.track_est, SCENE_OVERVIEW_POINTS), blue),
+        ];
         let from = self.track_sent.saturating_sub(1);
         let segment = (self.track_true.len() > self.track_sent).then(|| {
-            let mut seg = entity(at, "site", &format!("trajectory/{:05}", self.segments), false);
-            seg.insert(
-                "lines".into(),
-                json!([
-                    line(&self.track_true[from..].to_vec(), color(0.1, 0.9, 0.2)),
-                    line(&self.track_est[from..].to_vec(), color(0.2, 0.5, 1.0))
-                ]),
-            );
+            let mut seg = fox::entity(at, "site", &format!("trajectory/{:05}", self.segments), false);
+            seg.lines = vec![
+                fox::line(self.track_true[from..].to_vec(), green),
+                fox::line(self.track_est[from..].to_vec(), blue),
+            ];
             seg
         });
         if segment.is_some() {
             self.segments += 1;
             self.track_sent = self.track_true.len();
         }
-        let mut vehicle = entity(at, "lander", "vehicle", true);
+        let mut vehicle = fox::entity(at, "lander", "vehicle", true);
         let axis = Quat::rotation_between(&Vec3::x(), &self.engine_axis_body).unwrap_or(id);
-        vehicle.insert(
-            "cubes".into(),
-            json!([{"pose": pose(&Vec3::zeros(), &id), "size": v3(&Vec3::repeat(4.0)), "color": color(0.9, 0.9, 0.9)}]),
-        );
-        vehicle.insert(
-            "arrows".into(),
-            json!([{"pose": pose(&Vec3::zeros(), &axis), "shaft_length": 8.0,
-            "shaft_diameter": 1.0, "head_length": 3.0, "head_diameter": 2.0, "color": color(1.0, 0.3, 0.1)}]),
-        );
-        let mut entities = vec![Value::Object(site), Value::Object(moon), Value::Object(traj), Value::Object(vehicle)];
-        entities.extend(segment.map(Value::Object));
-        let update = json!({"deletions": [], "entities": entities});
-        self.out.write_json(&rec::SCENE, k, t_ns, &update)
+        vehicle.cubes.push(fox::CubePrimitive {
+            pose: fox::pose(&Vec3::zeros(), &id),
+            size: Some(fox::vector(&Vec3::repeat(4.0))),
+            color: fox::color(0.9, 0.9, 0.9, 1.0),
+        });
+        vehicle.arrows.push(fox::ArrowPrimitive {
+            pose: fox::pose(&Vec3::zeros(), &axis),
+            shaft_length: 8.0,
+            shaft_diameter: 1.0,
+            head_length: 3.0,
+            head_diameter: 2.0,
+            color: fox::color(1.0, 0.3, 0.1, 1.0),
+        });
+        let mut entities = vec![site, moon, traj, vehicle];
+        entities.extend(segment);
+        let update = fox::SceneUpdate { deletions: Vec::new(), entities };
+        self.out.write_bytes(&rec::SCENE, k, t_ns, &fox::encode(&update))
     }
 
     fn finish(mut self, end: Option<interfaces::wire::PlantEndMsg>, incomplete: u64) -> Result<RecorderReport> {

@@ -2,9 +2,10 @@
 //! readable when its process dies and closes it with a digest of its contents, and the reader
 //! that proves a file before anything uses it ([`read_verified`]).
 //!
-//! Foxglove channels use Foxglove's well-known schemas (`foxglove.FrameTransform`,
-//! `foxglove.SceneUpdate`, `foxglove.Log`) encoded as JSON with a JSON Schema; plot channels are
-//! JSON with their own `lander.*` schemas (Foxglove plots any JSON field). The raw sensor frames
+//! Foxglove channels carry Foxglove's well-known messages (`foxglove.FrameTransform`,
+//! `foxglove.SceneUpdate`, `foxglove.Log`) from the Foxglove SDK: its types, its protobuf
+//! encoding, its schemas. Plot channels are JSON with their own `lander.*` JSON Schemas
+//! (Foxglove plots any JSON field). The raw sensor frames
 //! and commands are protobuf (`lander.SensorFrame`, `lander.ActuatorCmd`, the schema embedded:
 //! [`proto`]) that keeps every bit of `interfaces::msgs::{SensorFrame, ActuatorCmd}` for exact
 //! replay. Every message's `sequence` is its frame index k and its log time the flight time
@@ -59,14 +60,14 @@ pub const HELD: ChannelSpec = ChannelSpec {
 pub const TF: ChannelSpec = ChannelSpec {
     topic: "/tf",
     schema: "foxglove.FrameTransform",
-    encoding: "json",
+    encoding: "protobuf",
     doc: "true (`lander`) and estimated (`lander_estimate`) body poses in the frame `site` (landing frame at the true site: x downrange, y crossrange, z up), 5 Hz",
 };
 /// 3D scene.
 pub const SCENE: ChannelSpec = ChannelSpec {
     topic: "/scene",
     schema: "foxglove.SceneUpdate",
-    encoding: "json",
+    encoding: "protobuf",
     doc: "the site, the Moon, the vehicle, and the true and estimated trajectories as lines (every 10 s and at the end)",
 };
 /// Navigation error.
@@ -137,7 +138,7 @@ pub const SENSORS: ChannelSpec = ChannelSpec {
 pub const LOG: ChannelSpec = ChannelSpec {
     topic: "/log",
     schema: "foxglove.Log",
-    encoding: "json",
+    encoding: "protobuf",
     doc: "phase changes, PDI, rejected measurements, refused frames and commands, envelope violations, faults, the end",
 };
 /// Summary.
@@ -282,61 +283,30 @@ fn lvlh_schema() -> Value {
         "downrange": {"type": "number"}, "crossrange": {"type": "number"}, "up": {"type": "number"}}})
 }
 
-fn time_schema() -> Value {
-    json!({"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}})
-}
-
-fn pose_schema() -> Value {
-    json!({"type": "object", "properties": {"position": vec3_schema(), "orientation": {"type": "object", "properties": {
-        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}}}})
-}
-
-fn color_schema() -> Value {
-    json!({"type": "object", "properties": {"r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"}, "a": {"type": "number"}}})
+/// A channel's schema: its encoding (`protobuf`: a serialized `FileDescriptorSet`;
+/// `jsonschema`) and data. Foxglove's well-known messages carry the Foxglove SDK's own schemas.
+pub fn schema_data(c: &ChannelSpec) -> Result<(&'static str, Vec<u8>)> {
+    use foxglove::Encode;
+    let sdk = |s: Option<foxglove::Schema>| -> Result<(&'static str, Vec<u8>)> {
+        let s = s.ok_or_else(|| anyhow::anyhow!("the Foxglove SDK has no schema for {}", c.schema))?;
+        Ok(("protobuf", s.data.into_owned()))
+    };
+    match (c.encoding, c.schema) {
+        ("protobuf", "foxglove.FrameTransform") => sdk(foxglove::messages::FrameTransform::get_schema()),
+        ("protobuf", "foxglove.SceneUpdate") => sdk(foxglove::messages::SceneUpdate::get_schema()),
+        ("protobuf", "foxglove.Log") => sdk(foxglove::messages::Log::get_schema()),
+        ("protobuf", proto::SENSOR_FRAME_SCHEMA | proto::ACTUATOR_CMD_SCHEMA) => {
+            Ok(("protobuf", proto::descriptor_set()))
+        }
+        ("protobuf", other) => bail!("no protobuf schema {other}"),
+        _ => Ok(("jsonschema", serde_json::to_vec(&schema_json(c.schema))?)),
+    }
 }
 
 /// The JSON Schema of a schema name.
 pub fn schema_json(name: &str) -> Value {
     let axes3 = json!({"type": "object", "properties": {"pos_m": lvlh_schema(), "vel_m_s": lvlh_schema(), "att_arcsec": vec3_schema()}});
     let body = match name {
-        "foxglove.FrameTransform" => json!({"type": "object", "properties": {
-            "timestamp": time_schema(), "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
-            "translation": vec3_schema(), "rotation": pose_schema()["properties"]["orientation"].clone()}}),
-        "foxglove.SceneUpdate" => {
-            let prim = |extra: Value| {
-                let mut p = json!({"pose": pose_schema(), "color": color_schema()});
-                if let (Some(p), Some(e)) = (p.as_object_mut(), extra.as_object()) {
-                    p.extend(e.clone());
-                }
-                json!({"type": "array", "items": {"type": "object", "properties": p}})
-            };
-            json!({"type": "object", "properties": {
-            "deletions": {"type": "array", "items": {"type": "object", "properties": {
-                "timestamp": time_schema(), "type": {"type": "integer"}, "id": {"type": "string"}}}},
-            "entities": {"type": "array", "items": {"type": "object", "properties": {
-                "timestamp": time_schema(), "frame_id": {"type": "string"}, "id": {"type": "string"},
-                "lifetime": time_schema(), "frame_locked": {"type": "boolean"},
-                "metadata": {"type": "array", "items": {"type": "object", "properties": {
-                    "key": {"type": "string"}, "value": {"type": "string"}}}},
-                "arrows": prim(json!({"shaft_length": {"type": "number"}, "shaft_diameter": {"type": "number"},
-                    "head_length": {"type": "number"}, "head_diameter": {"type": "number"}})),
-                "cubes": prim(json!({"size": vec3_schema()})),
-                "spheres": prim(json!({"size": vec3_schema()})),
-                "cylinders": prim(json!({"size": vec3_schema(), "bottom_scale": {"type": "number"}, "top_scale": {"type": "number"}})),
-                "lines": prim(json!({"type": {"type": "integer"}, "thickness": {"type": "number"},
-                    "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": vec3_schema()},
-                    "colors": {"type": "array", "items": color_schema()}, "indices": {"type": "array", "items": {"type": "integer"}}})),
-                "triangles": prim(json!({"points": {"type": "array", "items": vec3_schema()},
-                    "colors": {"type": "array", "items": color_schema()}, "indices": {"type": "array", "items": {"type": "integer"}}})),
-                "texts": prim(json!({"billboard": {"type": "boolean"}, "font_size": {"type": "number"},
-                    "scale_invariant": {"type": "boolean"}, "text": {"type": "string"}})),
-                "models": prim(json!({"scale": vec3_schema(), "url": {"type": "string"}, "media_type": {"type": "string"},
-                    "data": {"type": "string", "contentEncoding": "base64"}, "override_color": {"type": "boolean"}}))
-            }}}}})
-        }
-        "foxglove.Log" => json!({"type": "object", "properties": {
-            "timestamp": time_schema(), "level": {"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
-            "message": {"type": "string"}, "name": {"type": "string"}, "file": {"type": "string"}, "line": {"type": "integer"}}}),
         "lander.NavError" => json!({"type": "object", "properties": {
             "t_s": {"type": "number"}, "phase": {"type": "string"}, "error": axes3.clone(),
             "filter_plus_3sigma": axes3.clone(), "filter_minus_3sigma": axes3.clone(),
@@ -406,11 +376,6 @@ impl<W: Write + Seek> std::fmt::Debug for RecordingWriter<W> {
 /// is earlier than any epoch a scenario may give after 1970-01-01 plus 1e6 s.
 pub fn flight_ns(log_time: u64, epoch_ns: u64) -> u64 {
     log_time.checked_sub(epoch_ns).unwrap_or(log_time)
-}
-
-/// Foxglove time of `t_ns` (nanoseconds since 1970).
-pub fn stamp(t_ns: u64) -> Value {
-    json!({"sec": t_ns / 1_000_000_000, "nsec": t_ns % 1_000_000_000})
 }
 
 /// A writer that keeps nothing (the live view without a recording): it counts what it is
@@ -483,11 +448,8 @@ impl<W: Write + Seek> RecordingWriter<W> {
             } else if let Some(id) = schema_ids.get(c.schema) {
                 *id
             } else {
-                let id = if c.encoding == "protobuf" {
-                    w.add_schema(c.schema, "protobuf", &proto::descriptor_set())?
-                } else {
-                    w.add_schema(c.schema, "jsonschema", &serde_json::to_vec(&schema_json(c.schema))?)?
-                };
+                let (encoding, data) = schema_data(&c)?;
+                let id = w.add_schema(c.schema, encoding, &data)?;
                 schema_ids.insert(c.schema, id);
                 id
             };

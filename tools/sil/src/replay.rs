@@ -183,14 +183,13 @@ pub fn report(path: &Path, plots: Option<&Path>) -> Result<RecordingReport> {
     for m in &rb.messages {
         *out.messages.entry(m.topic.clone()).or_insert(0) += 1;
         if m.topic == rec::LOG.topic
-            && let Some(v) = json_of(m)
+            && let Ok(v) = <foxglove::messages::Log as prost::Message>::decode(m.data.as_slice())
         {
-            let level = v.get("level").and_then(Value::as_u64).unwrap_or(0) as u8;
+            let level = u8::try_from(v.level).unwrap_or(0);
             *out.log_levels.entry(level).or_insert(0) += 1;
             if level >= 3 && out.first_warnings.len() < 20 {
                 let t = rec::flight_ns(m.log_time, epoch_ns) as f64 * 1e-9;
-                out.first_warnings
-                    .push(format!("t = {t:.2} s: {}", v.get("message").and_then(Value::as_str).unwrap_or("")));
+                out.first_warnings.push(format!("t = {t:.2} s: {}", v.message));
             }
         }
         if m.topic == rec::SUMMARY.topic {
