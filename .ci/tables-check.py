@@ -24,7 +24,7 @@ import pyarrow.parquet as pq
 PLACEHOLDERS = {
     "axis": ["downrange", "crossrange", "up"],
     "body": ["x", "y", "z"],
-    "event": ["pdi", "descent_3km", "terminal", "touchdown"],
+    "event": ["pdi", "final_descent_3km", "terminal_descent", "touchdown"],
     "sensor": ["imu", "star_tracker", "altimeter", "trn", "velocimeter", "hda"],
     "aiding": ["star_tracker", "altimeter", "trn", "velocimeter", "hda"],
     "counter": ["accepted", "rejected_invalid", "rejected_time", "rejected_gate", "silences", "unused_ambiguous"],
@@ -91,24 +91,26 @@ def main():
     td = campaign["touchdown"]
     landed = runs[runs["landed"]]
     for i, axis in enumerate(PLACEHOLDERS["axis"]):
-        for col, key in [(f"contact_pos_{axis}_m", "position_sigma"), (f"contact_vel_{axis}_m_s", "velocity_sigma")]:
-            mine, theirs = landed[col].std(ddof=1), td[key][i]
+        for col, key, label in [(f"contact_pos_{axis}_m", "position_sigma", f"{axis}_m"),
+                                (f"contact_vel_{axis}_m_s", "velocity_sigma", f"{axis}_m_s")]:
+            mine, theirs = landed[col].std(ddof=1), td[key][label]
             # Two summation orders of the same numbers: equal to rounding (1e-9 relative is ~1e7 ulp).
             if not math.isclose(mine, theirs, rel_tol=1e-9, abs_tol=1e-12):
-                sys.exit(f"σ of {col} by pandas {mine!r}, campaign.json {td[key][i]!r}")
+                sys.exit(f"σ of {col} by pandas {mine!r}, campaign.json {theirs!r}")
 
     stats = stats_t.to_pandas()
-    events = {"pdi": 0, "terminal": 1, "touchdown": 2}
+    events = {"pdi": 0, "terminal_descent": 1, "touchdown": 2}
     checked = 0
     for epoch, k in events.items():
         ev = campaign["events"][k]
-        for q, key, offset in [("nav_error_pos", "nav_error_sigma", 0), ("nav_error_vel", "nav_error_sigma", 3),
-                               ("rel_nav_error_pos", "relative_nav_error_sigma", 0), ("dispersion_pos", "dispersion_sigma", 0)]:
-            for i, axis in enumerate(PLACEHOLDERS["axis"]):
+        for q, key, label in [("nav_error_pos", "nav_error_sigma", "pos_{}_m"), ("nav_error_vel", "nav_error_sigma", "vel_{}_m_s"),
+                              ("rel_nav_error_pos", "relative_nav_error_sigma", "{}_m"),
+                              ("dispersion_pos", "dispersion_sigma", "pos_{}_m")]:
+            for axis in PLACEHOLDERS["axis"]:
                 row = stats[(stats.epoch == epoch) & (stats.quantity == q) & (stats.axis == axis)]
                 if len(row) != 1:
                     sys.exit(f"statistics.parquet: {len(row)} rows for {epoch} {q} {axis}")
-                sigma, want = float(row["sigma"].iloc[0]), ev[key][offset + i]
+                sigma, want = float(row["sigma"].iloc[0]), ev[key][label.format(axis)]
                 if sigma != want:
                     sys.exit(f"statistics.parquet: {epoch} {q} {axis} σ {sigma!r}, campaign.json {want!r}")
                 if not float(row["lincov_sigma"].iloc[0]) > 0:

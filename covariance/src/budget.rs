@@ -7,7 +7,7 @@ use crate::engine::{Event, LinCov, Options, Tape};
 use crate::sources::{Group, Sources};
 use anyhow::Result;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 /// Named values.
 pub type Quantities = Vec<(String, f64)>;
@@ -48,7 +48,7 @@ pub fn quantities(l: &LinCov) -> Quantities {
 }
 
 /// One row of the budget: 3σ per quantity.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Row {
     /// Group name (or "all", "root-sum-square").
     pub group: String,
@@ -56,8 +56,9 @@ pub struct Row {
     pub sigma3: Vec<f64>,
 }
 
-/// An error budget.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// An error budget. In JSON each row is `{"group": .., "sigma3": {quantity key: 3σ}}` (keys of
+/// [`crate::names::key`]) and the mismatch is `rss_mismatch_fraction`.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Budget {
     /// Quantity names.
     pub quantities: Vec<String>,
@@ -69,6 +70,46 @@ pub struct Budget {
     pub all: Row,
     /// Largest |RSS / all − 1| over the quantities whose full 3σ is above 1e-6 of its largest.
     pub rss_mismatch: f64,
+}
+
+/// A row as JSON: its group and its 3σ keyed by quantity.
+struct RowOut<'a>(&'a [String], &'a Row);
+
+/// The 3σ of a row keyed by quantity.
+struct Keyed<'a>(&'a [String], &'a [f64]);
+
+impl Serialize for Keyed<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(self.1.len()))?;
+        for (q, v) in self.0.iter().zip(self.1) {
+            m.serialize_entry(&crate::names::key(q), v)?;
+        }
+        m.end()
+    }
+}
+
+impl Serialize for RowOut<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(2))?;
+        m.serialize_entry("group", &self.1.group)?;
+        m.serialize_entry("sigma3", &Keyed(self.0, &self.1.sigma3))?;
+        m.end()
+    }
+}
+
+impl Serialize for Budget {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let q = &self.quantities;
+        let mut m = s.serialize_map(Some(4))?;
+        m.serialize_entry("groups", &self.groups.iter().map(|r| RowOut(q, r)).collect::<Vec<_>>())?;
+        m.serialize_entry("rss", &RowOut(q, &self.rss))?;
+        m.serialize_entry("all", &RowOut(q, &self.all))?;
+        m.serialize_entry("rss_mismatch_fraction", &self.rss_mismatch)?;
+        m.end()
+    }
 }
 
 /// Runs the budget: the full analysis and one per group, replayed in parallel on one recording

@@ -24,6 +24,7 @@ pub mod engine;
 pub mod layout;
 pub mod lin;
 pub mod mm;
+pub mod names;
 pub mod sources;
 pub mod trade;
 

@@ -281,12 +281,15 @@ fn map_correlation_cases(base: &Scenario) -> Vec<Case> {
     out
 }
 
-/// One case's results: 3σ.
+/// One case's results: 3σ. In JSON, `params` and `values` are objects keyed by
+/// [`crate::names::key`] of each name (read back, the names are those keys).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CaseResult {
     /// Parameters.
+    #[serde(serialize_with = "crate::names::serialize_keyed", deserialize_with = "crate::names::deserialize_keyed")]
     pub params: Vec<(String, String)>,
     /// (quantity, 3σ).
+    #[serde(serialize_with = "crate::names::serialize_keyed", deserialize_with = "crate::names::deserialize_keyed")]
     pub values: Vec<(String, f64)>,
 }
 
@@ -356,7 +359,7 @@ fn reduce(study: Study, l: &LinCov) -> Vec<(String, f64)> {
                     out.push((format!("{label} {q} magnitude [{unit}]"), s3(c[0][0] + c[1][1] + c[2][2])));
                 }
             };
-            for (label, e) in [("pre-PDI", Event::Pdi), ("3 km", Event::FinalDescent3Km)] {
+            for (label, e) in [("pre-PDI", Event::Pdi), ("final descent 3 km", Event::FinalDescent3Km)] {
                 if let Some(r) = l.event(e) {
                     put(label, &r.p_true_rel, &r.p_true_vel);
                 }
@@ -562,9 +565,13 @@ pub fn csv(r: &StudyResult) -> String {
     use std::fmt::Write as _;
     let mut out = String::new();
     let Some(first) = r.cases.first() else { return out };
-    let names: Vec<String> =
-        first.params.iter().map(|(n, _)| n.clone()).chain(first.values.iter().map(|(n, _)| n.clone())).collect();
-    let _ = writeln!(out, "{}", names.iter().map(|n| format!("\"{n}\"")).collect::<Vec<_>>().join(","));
+    let names: Vec<String> = first
+        .params
+        .iter()
+        .map(|(n, _)| crate::names::key(n))
+        .chain(first.values.iter().map(|(n, _)| crate::names::key(n)))
+        .collect();
+    let _ = writeln!(out, "{}", names.join(","));
     for c in &r.cases {
         let cells: Vec<String> = c
             .params

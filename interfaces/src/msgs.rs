@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 
 /// Descent phase, as sequenced by the flight software.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 #[repr(u8)]
 pub enum Phase {
     /// Unpowered coast on the descent orbit, waiting for the PDI trigger.
@@ -52,14 +53,15 @@ impl Phase {
     pub const ALL: [Phase; 6] =
         [Phase::Coast, Phase::Braking, Phase::PitchUp, Phase::Approach, Phase::TerminalDescent, Phase::Touchdown];
 
-    /// Short lower-case name, used in tables and logs.
+    /// Its name in every output (tables, logs, JSON, CSV, recordings): the snake_case words its
+    /// serde form has too.
     pub fn name(self) -> &'static str {
         match self {
             Phase::Coast => "coast",
             Phase::Braking => "braking",
-            Phase::PitchUp => "pitch-up",
+            Phase::PitchUp => "pitch_up",
             Phase::Approach => "approach",
-            Phase::TerminalDescent => "terminal",
+            Phase::TerminalDescent => "terminal_descent",
             Phase::Touchdown => "touchdown",
         }
     }

@@ -205,14 +205,14 @@ impl EndReason {
         .find(|r| *r as u32 == v)
     }
 
-    /// Short name.
+    /// Its name in every output: snake_case words.
     pub fn name(self) -> &'static str {
         match self {
             EndReason::Touchdown => "touchdown",
-            EndReason::FrameLimit => "frame limit",
-            EndReason::NonFinite => "non-finite value",
-            EndReason::FswLost => "flight-software host lost",
-            EndReason::SupervisorLost => "supervisor lost",
+            EndReason::FrameLimit => "frame_limit",
+            EndReason::NonFinite => "non_finite",
+            EndReason::FswLost => "fsw_lost",
+            EndReason::SupervisorLost => "supervisor_lost",
         }
     }
 }

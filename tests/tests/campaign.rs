@@ -301,7 +301,7 @@ fn tidy_statistics_are_the_campaign_statistics() {
         assert!(got.to_bits() == want.to_bits(), "row {row}: {got} against {want}");
     };
     let mut checked = 0;
-    for (k, e) in ["pdi", "terminal", "touchdown"].iter().enumerate() {
+    for (k, e) in ["pdi", "terminal_descent", "touchdown"].iter().enumerate() {
         let ps = &st.events[k];
         for i in 0..3 {
             same(find(e, "nav_error_pos", Some(axes[i]), None), ps.nav_error_sigma[i]);
@@ -350,7 +350,7 @@ fn the_run_table_holds_the_runs() {
         let pdi = r.events[0].unwrap();
         assert_eq!(f64_column(&t, "pdi_nav_error_pos_crossrange_m")[i], Some(pdi.nav_error[1]));
         assert_eq!(f64_column(&t, "pdi_nees_att")[i], Some(pdi.nees[2]));
-        let (t3, tp) = (f64_column(&t, "descent_3km_t_s")[i].unwrap(), f64_column(&t, "pdi_t_s")[i].unwrap());
+        let (t3, tp) = (f64_column(&t, "final_descent_3km_t_s")[i].unwrap(), f64_column(&t, "pdi_t_s")[i].unwrap());
         // Frame times are integer nanoseconds: the interval is exact to the seconds' rounding.
         assert!((t3 - tp - after_pdi_s).abs() < 1e-6, "run {i}: {t3} - {tp} against {after_pdi_s}");
         match t.column("trn_accepted").map(|c| &c.values) {

@@ -1345,7 +1345,7 @@ fn the_lincov_csv_is_rectangular_and_carries_both_dv_readings() {
     assert_eq!(rows.len(), l.records.len());
     assert!(rows.iter().all(|r| r.len() == header.len()), "a row without the header's {} columns", header.len());
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
-    let (fixed, contact) = (col("dv_true_fixed_time_3sigma"), col("dv_true_3sigma"));
+    let (fixed, contact) = (col("dv_true_fixed_time_3sigma_m_s"), col("dv_true_3sigma_m_s"));
     let (last, rec) = (rows.last().unwrap(), l.records.last().unwrap());
     let parse = |s: &str| s.parse::<f64>().unwrap();
     // Printed to 7 significant digits: 1e-6 relative.

@@ -40,7 +40,7 @@ fn reference_lands() {
 /// PDI (section 8.1): 500 km from the site (±500 m), at 22.65 km altitude (±1 km).
 #[test]
 fn reference_pdi_is_at_the_section_8_1_range_and_altitude() {
-    let pdi = event(profile(), "PDI");
+    let pdi = event(profile(), "pdi");
     eprintln!("PDI range {:.1} m, altitude {:.1} m", pdi.range_to_site_m, pdi.altitude_m);
     assert!((pdi.range_to_site_m - 500_000.0).abs() < 500.0, "PDI range {}", pdi.range_to_site_m);
     assert!((pdi.altitude_m - 22_650.0).abs() < 1_000.0, "PDI altitude {}", pdi.altitude_m);
@@ -62,7 +62,7 @@ fn reference_phases_last_the_section_8_1_durations() {
 /// ends 136 ± 15 m above and 389 ± 30 m from it.
 #[test]
 fn reference_pitch_up_starts_and_ends_at_the_section_8_1_heights_and_ranges() {
-    let (eb, ep) = (event(profile(), "end of braking"), event(profile(), "end of pitch-up"));
+    let (eb, ep) = (event(profile(), "end_of_braking"), event(profile(), "end_of_pitch_up"));
     eprintln!(
         "pitch-up from {:.1} m high, {:.1} m away to {:.1} m high, {:.1} m away",
         eb.height_above_site_m, eb.range_to_site_m, ep.height_above_site_m, ep.range_to_site_m
@@ -87,7 +87,7 @@ fn reference_approach_flies_the_section_8_1_glide_slope() {
 /// under 0.5 m/s) and descending at 0.8 to 1.0 m/s.
 #[test]
 fn reference_approach_ends_30_m_above_the_site_descending_slowly() {
-    let ea = event(profile(), "end of approach");
+    let ea = event(profile(), "end_of_approach");
     eprintln!(
         "approach end: {:.2} m high, horizontal {:.3} m/s, vertical {:.3} m/s",
         ea.height_above_site_m, ea.horizontal_speed_m_s, ea.vertical_velocity_m_s
@@ -298,7 +298,7 @@ fn chapter7_reference_has_pdi_at_17_5_km_and_lands() {
     let s = tests::preset("chapter7");
     let traj = fly_reference(&s).unwrap();
     let sum = summarize(&s, &traj);
-    let pdi = event(&sum, "PDI");
+    let pdi = event(&sum, "pdi");
     assert!((pdi.altitude_m - 17_500.0).abs() < 100.0, "PDI at {} m", pdi.altitude_m);
     assert!((pdi.range_to_site_m - 500e3).abs() < 500.0, "PDI at {} m range", pdi.range_to_site_m);
     assert!(pdi.altitude_m < s.sensors.altimeter.max_altitude_m);

@@ -27,12 +27,15 @@ fn study(file: &str) -> StudyResult {
     serde_json::from_str(&text).expect("a study result")
 }
 
+/// The value labelled `name` (read back from JSON, a case's names are the labels' output keys).
 fn value(c: &CaseResult, name: &str) -> f64 {
-    c.values.iter().find(|(n, _)| n == name).map(|(_, v)| *v).unwrap_or_else(|| panic!("no value {name}"))
+    let k = covariance::names::key(name);
+    c.values.iter().find(|(n, _)| *n == k).map(|(_, v)| *v).unwrap_or_else(|| panic!("no value {name} ({k})"))
 }
 
 fn param<'a>(c: &'a CaseResult, name: &str) -> &'a str {
-    c.params.iter().find(|(n, _)| n == name).map(|(_, v)| v.as_str()).unwrap_or_else(|| panic!("no param {name}"))
+    let k = covariance::names::key(name);
+    c.params.iter().find(|(n, _)| *n == k).map(|(_, v)| v.as_str()).unwrap_or_else(|| panic!("no param {name} ({k})"))
 }
 
 /// The data rows of a Markdown table file and the number of cells in each.
@@ -117,11 +120,11 @@ fn table_7_3_shows_the_drivers_of_inertial_navigation_error() {
     assert!(ranked.iter().all(|x| x.1 <= td("nominal")), "an improvement made it worse: {ranked:?}");
     let pre = |v: &str| value(case(v), "pre-PDI position magnitude [m]");
     assert!(improvements.iter().all(|v| *v == "DSN improved" || pre("DSN improved") < pre(v)));
-    for loc in ["pre-PDI", "3 km", "touchdown"] {
+    for loc in ["pre-PDI", "final descent 3 km", "touchdown"] {
         let q = format!("{loc} position magnitude [m]");
         assert!(value(case("altimeter on at 15 km"), &q) > value(case("nominal"), &q), "{q}");
     }
-    let alt = |v: &str| value(case(v), "3 km position ALT [m]");
+    let alt = |v: &str| value(case(v), "final descent 3 km position ALT [m]");
     assert!(alt("terrain 6.67 m") < alt("nominal") && alt("nominal") < alt("terrain 66.7 m"));
 }
 

@@ -104,7 +104,7 @@ fn a_run_that_never_reaches_pdi_names_the_flight_time_limit_and_the_trigger() {
     s.pdi.time_s = 1000.0;
     let sum = fly(&s, 1);
     assert!(!sum.landed);
-    assert_eq!(sum.end, "frame limit");
+    assert_eq!(sum.end, "frame_limit");
     assert_eq!(sum.verdict.exit_code, VERDICT_EXIT | NO_TOUCHDOWN, "{:?}", sum.verdict);
     let f = &sum.verdict.failures[0];
     assert_eq!(f.limit, "time.max_flight_time_s");

@@ -6,18 +6,35 @@ use interfaces::Mat3;
 use interfaces::msgs::Phase;
 use serde::{Deserialize, Serialize};
 
-/// Key events.
+/// Key events. Their names in every output are [`Event::name`]'s (their serde form too).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Event {
     /// Powered descent initiation (after shaping).
     Pdi,
     /// Start of the final descent: the reference first below 3 km altitude after PDI (the
     /// inertial-navigation study's middle point, thesis section 7.1).
+    #[serde(rename = "final_descent_3km")]
     FinalDescent3Km,
     /// Start of terminal descent.
     TerminalDescent,
     /// Touchdown (contact: the height dispersion shaped out, Eq. 6.9 with the truth's height).
     Touchdown,
+}
+
+impl Event {
+    /// Every event, in flight order.
+    pub const ALL: [Event; 4] = [Event::Pdi, Event::FinalDescent3Km, Event::TerminalDescent, Event::Touchdown];
+
+    /// Its name in every output: `pdi`, `final_descent_3km`, `terminal_descent`, `touchdown`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Event::Pdi => "pdi",
+            Event::FinalDescent3Km => "final_descent_3km",
+            Event::TerminalDescent => "terminal_descent",
+            Event::Touchdown => "touchdown",
+        }
+    }
 }
 
 /// A 3×3 covariance block.
@@ -44,43 +61,61 @@ pub struct Record {
     /// Event at this record, if any.
     pub event: Option<Event>,
     /// D_true: true position dispersion, LVLH of the reference (downrange, crossrange, up) \[m²\].
+    #[serde(rename = "d_true_pos_m2")]
     pub d_true_pos: Cov3,
     /// D_true: true velocity dispersion, LVLH \[m²/s²\].
+    #[serde(rename = "d_true_vel_m2_s2")]
     pub d_true_vel: Cov3,
     /// D_true: true attitude dispersion, body \[rad²\].
+    #[serde(rename = "d_true_att_rad2")]
     pub d_true_att: Cov3,
     /// D_true of the position relative to the site, LVLH \[m²\].
+    #[serde(rename = "d_true_rel_m2")]
     pub d_true_rel: Cov3,
     /// D_nav: estimated position dispersion, LVLH \[m²\].
+    #[serde(rename = "d_nav_pos_m2")]
     pub d_nav_pos: Cov3,
     /// D_nav: estimated velocity dispersion, LVLH \[m²/s²\].
+    #[serde(rename = "d_nav_vel_m2_s2")]
     pub d_nav_vel: Cov3,
     /// P_true: navigation error (estimate minus truth), position, LVLH \[m²\].
+    #[serde(rename = "p_true_pos_m2")]
     pub p_true_pos: Cov3,
     /// P_true: velocity, LVLH.
+    #[serde(rename = "p_true_vel_m2_s2")]
     pub p_true_vel: Cov3,
     /// P_true: attitude, body.
+    #[serde(rename = "p_true_att_rad2")]
     pub p_true_att: Cov3,
     /// P_true: position relative to the site, LVLH.
+    #[serde(rename = "p_true_rel_m2")]
     pub p_true_rel: Cov3,
     /// P̂: the onboard filter's position covariance, LVLH.
+    #[serde(rename = "p_hat_pos_m2")]
     pub p_hat_pos: Cov3,
     /// P̂: velocity.
+    #[serde(rename = "p_hat_vel_m2_s2")]
     pub p_hat_vel: Cov3,
     /// P̂: attitude.
+    #[serde(rename = "p_hat_att_rad2")]
     pub p_hat_att: Cov3,
     /// P̂: position relative to the site.
+    #[serde(rename = "p_hat_rel_m2")]
     pub p_hat_rel: Cov3,
     /// Variance of the true ΔV dispersion \[m²/s²\]; at touchdown, at contact (the contact
     /// shaping: each run's ΔV to its own contact time).
+    #[serde(rename = "dv_true_var_m2_s2")]
     pub dv_true_var: f64,
     /// Variance of the true ΔV dispersion at the record's reference time, never shaped to
     /// contact (the thesis reads its ΔV dispersion so: along the reference at fixed times); the
     /// same as `dv_true_var` except at touchdown \[m²/s²\].
+    #[serde(rename = "dv_true_var_fixed_time_m2_s2")]
     pub dv_true_var_fixed_time: f64,
     /// Variance of the ΔV estimate's error.
+    #[serde(rename = "dv_nav_err_var_m2_s2")]
     pub dv_nav_err_var: f64,
     /// Onboard ΔV variance.
+    #[serde(rename = "dv_hat_var_m2_s2")]
     pub dv_hat_var: f64,
     /// At touchdown: true position relative to the site and surface-relative velocity in the
     /// landing frame at the site (downrange, crossrange, up), and the relative navigation error
@@ -123,12 +158,16 @@ impl Record {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LandingBlocks {
     /// True position relative to the site \[m²\].
+    #[serde(rename = "position_m2")]
     pub position: Cov3,
     /// True surface-relative velocity \[m²/s²\].
+    #[serde(rename = "velocity_m2_s2")]
     pub velocity: Cov3,
     /// Relative navigation error \[m²\].
+    #[serde(rename = "relative_nav_error_m2")]
     pub relative_nav_error: Cov3,
     /// Velocity navigation error \[m²/s²\].
+    #[serde(rename = "velocity_nav_error_m2_s2")]
     pub velocity_nav_error: Cov3,
 }
 
@@ -148,6 +187,7 @@ pub struct LinCov {
     /// changed (every covariance epoch, measurement update and model reset of the reference);
     /// `None` for a run replayed on a reference recorded with another filter configuration (the
     /// flight software flew that one).
+    #[serde(rename = "p_hat_vs_fsw_max_relative_difference")]
     pub p_hat_vs_fsw_max_rel: Option<f64>,
     /// Frames analysed.
     pub frames: u64,

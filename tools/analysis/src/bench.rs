@@ -156,6 +156,7 @@ pub struct LincovBench {
     pub speedup: f64,
     /// Largest relative difference of the window's final 3σ (position, velocity, attitude
     /// dispersions and navigation errors) between dense and structured-exact.
+    #[serde(rename = "dense_vs_structured_max_relative_difference")]
     pub dense_vs_structured_max_rel: f64,
     /// Whole baseline LinCov run, default options (the maps composed on every core): the least
     /// of [`LINCOV_REPEATS`] runs interleaved with the reference flights \[s\].
@@ -166,6 +167,7 @@ pub struct LincovBench {
     /// flies the reference can take less wall time than this.
     pub reference_flight_wall_s: f64,
     /// Whole run / reference flight.
+    #[serde(rename = "full_run_over_flight_ratio")]
     pub full_run_over_flight: f64,
     /// Whole baseline LinCov run on one thread (maps composed in order) \[s\].
     pub full_run_sequential_wall_s: f64,
@@ -180,16 +182,43 @@ pub struct LincovBench {
     pub full_run_exact_wall_s: f64,
     /// Largest relative difference of any record's 3σ between the default run and the frame by
     /// frame one.
+    #[serde(rename = "held_vs_exact_max_relative_difference")]
     pub held_vs_exact_max_rel: f64,
     /// Whole run without the braking phase's held blocks
     /// ([`covariance::engine::Numerics::braking_cycles`] 0: every guidance cycle its own map): wall time
     /// (the least of [`LINCOV_REPEATS`], interleaved with the default's) \[s\] and largest
     /// relative 3σ difference from frame by frame.
+    #[serde(serialize_with = "wall_and_difference")]
     pub no_braking_blocks: (f64, f64),
     /// Whole runs with every powered phase's guidance cycles held in blocks of more cycles
     /// ([`covariance::engine::Numerics::held_cycles`], no time-to-go rule): (cycles per block, wall time
     /// \[s\], largest relative 3σ difference from frame by frame).
+    #[serde(serialize_with = "held_cycles_rows")]
     pub held_cycles_trade: Vec<(usize, f64, f64)>,
+}
+
+/// `(wall time, difference)` as `{"wall_s", "max_relative_difference"}`.
+fn wall_and_difference<S: serde::Serializer>(v: &(f64, f64), s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let mut m = s.serialize_map(Some(2))?;
+    m.serialize_entry("wall_s", &v.0)?;
+    m.serialize_entry("max_relative_difference", &v.1)?;
+    m.end()
+}
+
+/// The held-cycles trade as rows `{"cycles_per_block", "wall_s", "max_relative_difference"}`.
+fn held_cycles_rows<S: serde::Serializer>(v: &[(usize, f64, f64)], s: S) -> Result<S::Ok, S::Error> {
+    #[derive(Serialize)]
+    struct Row {
+        cycles_per_block: usize,
+        wall_s: f64,
+        max_relative_difference: f64,
+    }
+    s.collect_seq(v.iter().map(|&(cycles_per_block, wall_s, max_relative_difference)| Row {
+        cycles_per_block,
+        wall_s,
+        max_relative_difference,
+    }))
 }
 
 fn max_rel_3sigma(a: &covariance::Record, b: &covariance::Record) -> f64 {
@@ -343,6 +372,7 @@ pub struct StudyBench {
     pub speedup: f64,
     /// Largest relative difference of the tabulated 3σ values between the two (for the
     /// budget, relative to the full run's 3σ of the same quantity).
+    #[serde(rename = "max_relative_difference")]
     pub max_rel: f64,
 }
 

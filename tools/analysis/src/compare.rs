@@ -20,20 +20,26 @@ use crate::mc::{CampaignStats, chi2_quantile};
 use covariance::{Event, LinCov};
 use serde::Serialize;
 
-/// One row of the comparison.
+/// One row of the comparison. In JSON it also carries `key` (the quantity's output key,
+/// [`covariance::names::key`]) and `unit`, the unit of both 3σ.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Row {
-    /// Event.
+    /// Event ([`Event::name`]).
     pub event: String,
-    /// Quantity.
+    /// Quantity, as the table labels it (its unit in brackets).
     pub quantity: String,
-    /// LinCov 3σ.
+    /// The quantity's output key.
+    pub key: String,
+    /// The unit of the 3σ values (`m`, `m_s`, `arcsec`, `s`).
+    pub unit: String,
+    /// LinCov 3σ, in `unit`.
     pub lincov_3sigma: f64,
-    /// Monte Carlo 3σ.
+    /// Monte Carlo 3σ, in `unit`.
     pub mc_3sigma: f64,
     /// MC σ / LinCov σ.
     pub ratio: f64,
     /// Two-sided interval of that ratio for N runs if LinCov were exact, at the comparison's z.
+    #[serde(with = "harness::labels::bounds")]
     pub interval: [f64; 2],
     /// Whether the ratio lies inside the interval widened by the allowance.
     pub agrees: bool,
@@ -122,6 +128,7 @@ pub struct ConsistencyRow {
     pub ratio: f64,
     /// Its interval for a consistent filter at the comparison's z: the square roots of
     /// 1 ± z × the standard error.
+    #[serde(with = "harness::labels::bounds")]
     pub interval: [f64; 2],
     /// Whether the ratio lies inside the interval widened by the allowance.
     pub agrees: bool,
@@ -148,9 +155,12 @@ pub fn compare(l: &LinCov, mc: &CampaignStats, level: Level, allowance: f64) -> 
     // (row without its interval, the sample size its interval is for)
     let mut rows: Vec<(Row, usize)> = Vec::new();
     let mut push = |event: &str, quantity: String, lin3: f64, mc1: f64, n: usize| {
+        let (key, unit) = (covariance::names::key(&quantity), covariance::names::unit(&quantity));
         let row = Row {
             event: event.to_owned(),
             quantity,
+            key,
+            unit,
             lincov_3sigma: lin3,
             mc_3sigma: 3.0 * mc1,
             ratio: 3.0 * mc1 / lin3,
@@ -159,9 +169,9 @@ pub fn compare(l: &LinCov, mc: &CampaignStats, level: Level, allowance: f64) -> 
         };
         rows.push((row, n));
     };
-    let ax = ["downrange", "crossrange", "altitude"];
-    let events = [(Event::Pdi, 0usize, "PDI"), (Event::TerminalDescent, 1, "terminal descent")];
-    for (e, k, name) in events {
+    let ax = ["downrange", "crossrange", "up"];
+    for (e, k) in [(Event::Pdi, 0usize), (Event::TerminalDescent, 1)] {
+        let name = e.name();
         let (Some(r), Some(m)) = (l.event(e), mc.events.get(k)) else { continue };
         for i in 0..3 {
             push(name, format!("nav error position {} [m]", ax[i]), s3(r.p_true_pos[i][i]), m.nav_error_sigma[i], m.n);
@@ -198,15 +208,27 @@ pub fn compare(l: &LinCov, mc: &CampaignStats, level: Level, allowance: f64) -> 
     if let (Some(_), Some(m)) = (l.event(Event::Pdi), mc.events.first())
         && l.shaped
     {
-        push("PDI", "PDI time [s]".to_owned(), 3.0 * l.pdi_time_sigma_s, m.t_sigma, m.n);
+        push(Event::Pdi.name(), "PDI time [s]".to_owned(), 3.0 * l.pdi_time_sigma_s, m.t_sigma, m.n);
     }
     let td = &mc.touchdown;
     if let Some(lf) = l.event(Event::Touchdown).and_then(|r| r.landing_frame.as_ref()) {
         for i in 0..2 {
-            push("touchdown", format!("position {} [m]", ax[i]), s3(lf.position[i][i]), td.position_sigma[i], td.n);
+            push(
+                Event::Touchdown.name(),
+                format!("position {} [m]", ax[i]),
+                s3(lf.position[i][i]),
+                td.position_sigma[i],
+                td.n,
+            );
         }
-        for (i, a) in ["downrange", "crossrange", "vertical"].iter().enumerate() {
-            push("touchdown", format!("velocity {a} [m/s]"), s3(lf.velocity[i][i]), td.velocity_sigma[i], td.n);
+        for (i, a) in ["downrange", "crossrange", "up"].iter().enumerate() {
+            push(
+                Event::Touchdown.name(),
+                format!("velocity {a} [m/s]"),
+                s3(lf.velocity[i][i]),
+                td.velocity_sigma[i],
+                td.n,
+            );
         }
         for i in 0..3 {
             push(
@@ -219,7 +241,7 @@ pub fn compare(l: &LinCov, mc: &CampaignStats, level: Level, allowance: f64) -> 
         }
     }
     if let Some(r) = l.event(Event::Touchdown) {
-        push("touchdown", "ΔV [m/s]".to_owned(), s3(r.dv_true_var), td.dv_sigma, td.n);
+        push(Event::Touchdown.name(), "ΔV [m/s]".to_owned(), s3(r.dv_true_var), td.dv_sigma, td.n);
     }
     let z = level.z(rows.len() + mc.consistency.len());
     let inside = |ratio: f64, interval: [f64; 2]| {

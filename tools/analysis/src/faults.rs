@@ -128,8 +128,11 @@ impl FaultKind {
 /// Which sensor a sample fault hits (index into [`interfaces::msgs::Sensor::ALL`]).
 pub type SensorIndex = usize;
 
-/// One scheduled fault.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// One scheduled fault. In JSON: `kind`, `frame`, `sensor` by name, `frames`, `component`, the
+/// value under the name of what it is (`offset_ns` future-dated, `presence_word` malformed,
+/// `injected` non-finite: null, JSON has no NaN or infinity), `direction` as `{x, y, z}` (a unit
+/// vector in the sensor's axes), `applied`.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Event {
     /// What.
     pub kind: FaultKind,
@@ -149,6 +152,38 @@ pub struct Event {
     pub direction: [f64; 3],
     /// Whether it happened (a sample fault whose sensor never delivered again did not).
     pub applied: bool,
+}
+
+impl Serialize for Event {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(None)?;
+        m.serialize_entry("kind", &self.kind)?;
+        m.serialize_entry("frame", &self.frame)?;
+        m.serialize_entry("sensor", interfaces::msgs::Sensor::ALL.get(self.sensor).map_or("none", |x| x.name()))?;
+        m.serialize_entry("frames", &self.frames)?;
+        m.serialize_entry("component", &self.component)?;
+        match self.kind {
+            FaultKind::FutureDated => m.serialize_entry("offset_ns", &self.value)?,
+            FaultKind::Malformed => m.serialize_entry("presence_word", &self.value)?,
+            FaultKind::NonFinite => m.serialize_entry("injected", &self.value)?,
+            _ => {}
+        }
+        let [x, y, z] = self.direction;
+        m.serialize_entry("direction", &serde_json_free::Xyz { x, y, z })?;
+        m.serialize_entry("applied", &self.applied)?;
+        m.end()
+    }
+}
+
+mod serde_json_free {
+    /// A unit vector's components.
+    #[derive(serde::Serialize)]
+    pub struct Xyz {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+    }
 }
 
 /// splitmix64: the campaign's seeded stream.
@@ -469,7 +504,7 @@ fn sample_fault(f: &mut SensorFrame, e: &Event, s: &Sigmas) {
 }
 
 /// One in-process run flown with its faults.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct FaultRun {
     /// Its faults, with whether each happened.
     pub events: Vec<Event>,
@@ -514,7 +549,7 @@ pub fn fly(s: &Scenario, seed: u64, run: u64, events: &[Event]) -> Result<FaultR
 }
 
 /// What became of one run of the campaign, however it was flown.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Outcome {
     /// Run index.
     pub run: u64,
@@ -621,7 +656,7 @@ impl KindRow {
 }
 
 /// The campaign's result.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Campaign {
     /// Seed.
     pub seed: u64,

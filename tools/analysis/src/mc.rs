@@ -306,18 +306,25 @@ pub struct PointStats {
     /// Runs contributing.
     pub n: usize,
     /// Sample standard deviation of the true dispersion (pos LVLH, vel LVLH).
+    #[serde(with = "harness::labels::pos_vel")]
     pub dispersion_sigma: [f64; 6],
-    /// Sample standard deviation of the navigation error (pos, vel LVLH; attitude body).
+    /// Sample standard deviation of the navigation error (pos, vel LVLH; attitude body \[rad\]).
+    #[serde(with = "harness::labels::pos_vel_att")]
     pub nav_error_sigma: [f64; 9],
     /// Sample mean of the navigation error.
+    #[serde(with = "harness::labels::pos_vel_att")]
     pub nav_error_mean: [f64; 9],
     /// Sample standard deviation of the site-relative position navigation error.
+    #[serde(with = "harness::labels::lf_m")]
     pub relative_nav_error_sigma: [f64; 3],
     /// Average NEES of position, velocity, attitude error (3 expected for each).
+    #[serde(with = "harness::labels::blocks")]
     pub nees_mean: [f64; 3],
     /// Sample standard deviation of the ΔV dispersion \[m/s\].
+    #[serde(rename = "dv_sigma_m_s")]
     pub dv_sigma: f64,
     /// Standard deviation of the time itself (PDI time dispersion at the PDI event) \[s\].
+    #[serde(rename = "t_sigma_s")]
     pub t_sigma: f64,
 }
 
@@ -334,18 +341,22 @@ pub struct CampaignStats {
     pub verdict_pass: u64,
     /// Runs whose verdict failed for each kind: no touchdown, contact outside a limit,
     /// flight-software health outside a limit (a run may fail for more than one).
+    #[serde(with = "harness::labels::verdict_failures")]
     pub verdict_failed: [u64; 3],
     /// Grid statistics (every `SAMPLE_EVERY_S` from the epoch).
     pub grid: Vec<PointStats>,
     /// PDI, start of terminal descent, touchdown.
     pub events: Vec<PointStats>,
     /// Two-sided 95 % bounds of the average NEES (3 degrees of freedom) for this many runs.
+    #[serde(with = "harness::labels::bounds")]
     pub nees_bounds: [f64; 2],
     /// Fraction of grid epochs whose average NEES lies inside the bounds: position, velocity,
     /// attitude.
+    #[serde(with = "harness::labels::blocks")]
     pub nees_fraction_inside: [f64; 3],
     /// The fraction-inside criterion against its distribution for a consistent filter with this
     /// campaign's correlation between epochs: position, velocity, attitude.
+    #[serde(with = "harness::labels::blocks")]
     pub nees_gate: [NeesGate; 3],
     /// Per sensor (star tracker, altimeter, TRN, velocimeter).
     pub nis: Vec<NisStats>,
@@ -496,6 +507,7 @@ pub struct NisStats {
     /// Mean NIS per degree of freedom over every sample of every run, pooled.
     pub mean_per_dof: f64,
     /// Two-sided 95 % χ² bounds of the pooled mean (for independent samples).
+    #[serde(with = "harness::labels::bounds")]
     pub bounds: [f64; 2],
     /// Measurement epochs: times at which at least half the runs measured.
     pub epochs: usize,
@@ -511,12 +523,16 @@ pub struct TouchdownStats {
     /// Runs that landed.
     pub n: usize,
     /// Position relative to the site \[m\].
+    #[serde(with = "harness::labels::lf_m")]
     pub position_sigma: [f64; 3],
     /// Surface-relative velocity \[m/s\].
+    #[serde(with = "harness::labels::lf_m_s")]
     pub velocity_sigma: [f64; 3],
     /// Relative navigation error \[m\].
+    #[serde(with = "harness::labels::lf_m")]
     pub relative_nav_error_sigma: [f64; 3],
     /// ΔV from PDI to contact \[m/s\].
+    #[serde(rename = "dv_sigma_m_s")]
     pub dv_sigma: f64,
 }
 
@@ -833,7 +849,7 @@ pub fn stats_text(c: &CampaignStats) -> String {
         "{:<22} {:>5} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} | {:>7} {:>7} {:>7} | {:>7}\n",
         "event", "n", "3s DR", "3s CR", "3s ALT", "nav DR", "nav CR", "nav ALT", "NEES r", "NEES v", "NEES a", "3s dV"
     ));
-    for (name, e) in ["PDI", "terminal descent", "touchdown"].iter().zip(&c.events) {
+    for (name, e) in ["pdi", "terminal_descent", "touchdown"].iter().zip(&c.events) {
         out.push_str(&format!(
             "{:<22} {:>5} {:>9.2} {:>9.2} {:>9.2} | {:>8.2} {:>8.2} {:>8.2} | {:>7.2} {:>7.2} {:>7.2} | {:>7.2}\n",
             name,

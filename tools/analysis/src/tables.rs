@@ -105,8 +105,8 @@ pub const NEES3_95: [f64; 2] = [0.215_795, 9.348_404];
 /// The per-run events as the tables name them, in flight order, with the LinCov event of each.
 const EVENTS: [(&str, Event); 4] = [
     ("pdi", Event::Pdi),
-    ("descent_3km", Event::FinalDescent3Km),
-    ("terminal", Event::TerminalDescent),
+    ("final_descent_3km", Event::FinalDescent3Km),
+    ("terminal_descent", Event::TerminalDescent),
     ("touchdown", Event::Touchdown),
 ];
 
@@ -356,7 +356,7 @@ impl Tidy {
     }
 }
 
-/// The ensemble statistics in tidy form: for every epoch (`pdi`, `descent_3km`, `terminal`,
+/// The ensemble statistics in tidy form: for every epoch (`pdi`, `final_descent_3km`, `terminal_descent`,
 /// `touchdown`, `contact`, then `grid` every 10 s), quantity and axis, the runs contributing, the
 /// mean and the sample σ, and LinCov's σ of the same quantity (`l`'s record at the same event or
 /// grid time; null without one). Grid epochs are those at least two runs reached, as in

@@ -21,6 +21,7 @@ use interfaces::scenario::Scenario;
 use sim::plant::nominal_initial_state;
 
 pub mod closed_loop;
+pub mod labels;
 pub mod run;
 pub mod verdict;
 

@@ -14,6 +14,37 @@ use serde::{Deserialize, Serialize};
 use sim::dynamics::TruthState;
 use sim::plant::Plant;
 
+/// [`RunSummary::frame_health`] as a labelled object in human-readable formats.
+mod frame_health_names {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    struct Named {
+        frames_rejected_time: u32,
+        frames_missed: u32,
+        covariance_faults: u32,
+        guidance_rejects: u32,
+    }
+
+    pub fn serialize<S: Serializer>(v: &[u32; 4], s: S) -> Result<S::Ok, S::Error> {
+        if s.is_human_readable() {
+            Named { frames_rejected_time: v[0], frames_missed: v[1], covariance_faults: v[2], guidance_rejects: v[3] }
+                .serialize(s)
+        } else {
+            v.serialize(s)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[u32; 4], D::Error> {
+        if d.is_human_readable() {
+            let n = Named::deserialize(d)?;
+            Ok([n.frames_rejected_time, n.frames_missed, n.covariance_faults, n.guidance_rejects])
+        } else {
+            <[u32; 4]>::deserialize(d)
+        }
+    }
+}
+
 /// Summary of a dispersed run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
@@ -28,17 +59,21 @@ pub struct RunSummary {
     /// PDI time \[s\].
     pub pdi_time_s: f64,
     /// Touchdown position relative to the true site, landing frame \[m\].
+    #[serde(with = "crate::labels::lf_m")]
     pub touchdown_position_lf_m: [f64; 3],
     /// Horizontal miss \[m\].
     pub touchdown_miss_m: f64,
     /// Surface-relative velocity at touchdown, landing frame \[m/s\].
+    #[serde(with = "crate::labels::lf_m_s")]
     pub touchdown_velocity_lf_m_s: [f64; 3],
     /// Horizontal speed at touchdown \[m/s\].
     pub touchdown_horizontal_speed_m_s: f64,
     /// Navigation error at touchdown, estimate minus truth, of the position relative to the site
     /// (landing frame) \[m\].
+    #[serde(with = "crate::labels::lf_m")]
     pub nav_error_relative_position_lf_m: [f64; 3],
     /// Navigation error of the velocity at touchdown, landing frame \[m/s\].
+    #[serde(with = "crate::labels::lf_m_s")]
     pub nav_error_velocity_lf_m_s: [f64; 3],
     /// Navigation attitude error at touchdown \[arcsec\].
     pub nav_error_attitude_arcsec: f64,
@@ -46,9 +81,13 @@ pub struct RunSummary {
     pub dv_true_m_s: f64,
     /// Estimated ΔV \[m/s\].
     pub dv_estimated_m_s: f64,
-    /// Per-sensor counters (imu, star_tracker, altimeter, trn, velocimeter, hda).
+    /// Per-sensor counters (imu, star_tracker, altimeter, trn, velocimeter, hda); in JSON an
+    /// object keyed by sensor.
+    #[serde(with = "crate::labels::named")]
     pub counters: Vec<(String, SensorCounters)>,
-    /// Frames refused for time, frames missed, covariance faults, guidance rejects.
+    /// Frames refused for time, frames missed, covariance faults, guidance rejects; in JSON an
+    /// object with those names.
+    #[serde(with = "frame_health_names")]
     pub frame_health: [u32; 4],
     /// Times the flight software re-synchronised to a frame source whose clock moved.
     pub time_resyncs: u32,

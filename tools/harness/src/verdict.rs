@@ -45,6 +45,14 @@ impl FailureKind {
     }
 }
 
+/// The unit suffix of a limit field's name (`verdict.max_miss_m` → `m`).
+fn unit_of(limit: &str) -> String {
+    ["_m_s", "_m", "_deg", "_s"]
+        .iter()
+        .find(|u| limit.ends_with(*u))
+        .map_or(String::new(), |u| u.trim_start_matches('_').to_owned())
+}
+
 /// One limit broken.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Failure {
@@ -53,10 +61,12 @@ pub struct Failure {
     /// The scenario field of the limit (`verdict.max_miss_m`; `time.max_flight_time_s` for a run
     /// that ran out of time).
     pub limit: String,
-    /// The run's value.
+    /// The run's value, in `unit`.
     pub value: f64,
-    /// The limit's value.
+    /// The limit's value, in `unit`.
     pub allowed: f64,
+    /// The unit of both: the limit field's suffix (`m`, `m_s`, `deg`, `s`; empty for a count).
+    pub unit: String,
     /// What happened, in words.
     pub text: String,
 }
@@ -107,6 +117,7 @@ pub fn judge(s: &Scenario, sum: &RunSummary) -> Verdict {
                     limit: limit.to_owned(),
                     value,
                     allowed,
+                    unit: unit_of(limit),
                     text: format!("{what} {value:.3} {unit}, limit {allowed} {unit}"),
                 });
             }
@@ -137,6 +148,7 @@ pub fn judge(s: &Scenario, sum: &RunSummary) -> Verdict {
                 limit: limit.to_owned(),
                 value: f64::from(value),
                 allowed: f64::from(allowed),
+                unit: String::new(),
                 text: format!("{value} {what}, limit {allowed}"),
             });
         }
@@ -166,13 +178,13 @@ fn no_touchdown(s: &Scenario, sum: &RunSummary) -> Failure {
         }
     };
     let (limit, value, allowed, text) = match sum.end.as_str() {
-        "frame limit" => (
+        "frame_limit" => (
             "time.max_flight_time_s",
             sum.end_time_s,
             max_t,
             format!("no contact within time.max_flight_time_s = {max_t} s; at the end: {where_}; {pdi}"),
         ),
-        "non-finite value" => (
+        "non_finite" => (
             "all_finite",
             sum.end_time_s,
             f64::NAN,
@@ -185,5 +197,5 @@ fn no_touchdown(s: &Scenario, sum: &RunSummary) -> Failure {
             format!("the run ended without contact ({other}) at t = {:.2} s ({where_}; {pdi})", sum.end_time_s),
         ),
     };
-    Failure { kind: FailureKind::NoTouchdown, limit: limit.to_owned(), value, allowed, text }
+    Failure { kind: FailureKind::NoTouchdown, limit: limit.to_owned(), value, allowed, unit: unit_of(limit), text }
 }

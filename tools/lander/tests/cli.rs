@@ -60,7 +60,7 @@ fn reference_json_names_every_event_and_lands() {
     assert_eq!(*code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(out).unwrap();
     let names: Vec<&str> = v["events"].as_array().unwrap().iter().map(|e| e["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["start", "PDI", "end of braking", "end of pitch-up", "end of approach", "touchdown"]);
+    assert_eq!(names, ["start", "pdi", "end_of_braking", "end_of_pitch_up", "end_of_approach", "touchdown"]);
     assert!(v["landed"].as_bool().unwrap());
 }
 
@@ -84,7 +84,7 @@ fn reference_csv_has_a_row_per_frame() {
 fn reference_table_names_every_event() {
     let (code, out, _) = lander(&["reference"]);
     assert_eq!(code, 0);
-    for name in ["start", "PDI", "end of braking", "end of pitch-up", "end of approach", "touchdown", "total dV"] {
+    for name in ["start", "pdi", "end_of_braking", "end_of_pitch_up", "end_of_approach", "touchdown", "total dV"] {
         assert!(out.contains(name), "missing {name} in\n{out}");
     }
 }
@@ -192,7 +192,8 @@ fn mc_compare_is_family_wise_by_default() {
     assert!((per_row["z"].as_f64().unwrap() - 1.96).abs() < 1e-12, "{}", per_row["z"]);
     let narrow = per_row["rows"].as_array().unwrap();
     assert_eq!(narrow.len(), 34);
-    let width = |r: &serde_json::Value| r["interval"][1].as_f64().unwrap() - r["interval"][0].as_f64().unwrap();
+    let width =
+        |r: &serde_json::Value| r["interval"]["upper"].as_f64().unwrap() - r["interval"]["lower"].as_f64().unwrap();
     for (w, n) in rows.iter().zip(narrow) {
         assert!(width(n) < width(w), "{n} is not narrower than {w}");
         assert!(w["agrees"] == true || n["agrees"] == false);

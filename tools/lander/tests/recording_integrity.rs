@@ -132,7 +132,7 @@ fn sample() -> Vec<u8> {
             w.flush().unwrap();
         }
     }
-    w.write_json(&rec::SUMMARY, 200, 4_000_000_000, &json!({"end": "frame limit", "landed": true})).unwrap();
+    w.write_json(&rec::SUMMARY, 200, 4_000_000_000, &json!({"end": "frame_limit", "landed": true})).unwrap();
     w.finish().unwrap();
     buf.0.borrow().get_ref().clone()
 }

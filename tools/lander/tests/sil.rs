@@ -376,9 +376,13 @@ fn sil_runs_land_bit_identical_to_in_process() {
     for (code, v, r) in two_runs().each() {
         assert_eq!(code, 0, "{v}");
         assert_eq!(v["end"], "touchdown");
-        let summary: RunSummary = serde_json::from_value(v["summary"].clone()).unwrap();
+        let mut summary: RunSummary = serde_json::from_value(v["summary"].clone()).unwrap();
         assert!(summary.landed);
-        assert_eq!(summary, r.summary, "SIL and in-process summaries differ");
+        // JSON objects are unordered: the counters come back keyed by sensor, in key order.
+        let mut want = r.summary.clone();
+        want.counters.sort_by(|a, b| a.0.cmp(&b.0));
+        summary.counters.sort_by(|a, b| a.0.cmp(&b.0));
+        assert_eq!(summary, want, "SIL and in-process summaries differ");
         assert_eq!(v["commands_digest"].as_str().unwrap(), format!("{:016x}", r.commands_digest));
         let bits: Vec<u64> = serde_json::from_value(v["final_truth_bits"].clone()).unwrap();
         assert_eq!(bits, truth_bits(&r.final_truth), "final truth differs");
@@ -544,14 +548,14 @@ fn killing_the_plant_leaves_a_complete_recording_ending_where_the_run_stopped() 
     eprintln!("{n} frames recorded");
     assert!((3000 - w..=3000 + w).contains(&n), "{n} frames recorded");
     assert_eq!(d.counts[rec::ACTUATOR_CMD.topic], n);
-    assert_eq!(d.json["/sil/summary"][0]["end"], "plant lost");
+    assert_eq!(d.json["/sil/summary"][0]["end"], "plant_lost");
 }
 
 #[test]
 fn killing_the_host_is_noticed_by_the_plant_which_ends_the_run() {
     let (code, v) = sil(&["--seed", "5", "--frames", "40000", "--fault", "kill-fsw@3000"]);
     assert_eq!(code, 2, "{v}");
-    assert_eq!(v["end"], "flight-software host lost");
+    assert_eq!(v["end"], "fsw_lost");
     assert_eq!(process(&v, "fsw")["signal"], 9);
     assert_eq!(process(&v, "plant")["exit_code"], 3);
     let after = v["plant"]["fsw_lost_after_ms"].as_f64().expect("the plant reports when it noticed");
@@ -585,7 +589,7 @@ fn recorder_killed() -> &'static (PathBuf, i32, Value) {
 fn killing_the_recorder_leaves_the_run_going() {
     let (_, code, v) = recorder_killed();
     assert_eq!(*code, 3, "{v}");
-    assert_eq!(v["end"], "frame limit");
+    assert_eq!(v["end"], "frame_limit");
     assert_eq!(v["plant"]["frames"], RECORDER_KILLED_FRAMES);
     assert_eq!(v["frames_checked"], RECORDER_KILLED_FRAMES);
     assert_eq!(v["plant"]["consumers_lost"], serde_json::json!(["recorder"]));
@@ -698,9 +702,7 @@ fn a_non_finite_sensor_value_is_counted_by_the_partition_exactly_as_in_process()
     let frames = 8000u64;
     let (code, v) = sil(&["--seed", "7", "--frames", &frames.to_string(), "--fault", "nonfinite-frame@2000"]);
     assert_eq!(code, 0, "{v}");
-    let imu = &v["summary"]["counters"][0];
-    assert_eq!(imu[0], "imu");
-    assert_eq!(imu[1]["rejected_invalid"], 1);
+    assert_eq!(v["summary"]["counters"]["imu"]["rejected_invalid"], 1);
     // The in-process loop with the same NaN injected issues the same first 8000 commands.
     let s = sim::scenario::baseline();
     let mut digest = DIGEST_START;
@@ -757,7 +759,7 @@ fn a_malformed_frame_is_refused_held_and_counted() {
     assert_eq!(*code, 0, "{v}");
     assert_eq!(v["fsw"]["frames_refused"], 1);
     assert_eq!(v["fsw"]["frames_stepped"], 7999);
-    assert_eq!(v["summary"]["frame_health"][1], 1, "frames missed");
+    assert_eq!(v["summary"]["frame_health"]["frames_missed"], 1, "frames missed");
     assert_eq!(v["recorder"]["frames_malformed"], 1);
     let d = decode_recording(record);
     assert_eq!(d.counts[rec::SENSOR_FRAME.topic], 7999);
@@ -870,7 +872,7 @@ fn a_frame_from_the_future_costs_one_frame() {
     assert_eq!(code, 0, "{v}");
     assert_eq!(v["plant"]["faults"][0], "future-frame@100000", "the plant was given the fault");
     assert_eq!(v["fsw"]["frames_refused"], 1);
-    assert_eq!(v["summary"]["frame_health"][1], 1, "one frame bridged");
+    assert_eq!(v["summary"]["frame_health"]["frames_missed"], 1, "one frame bridged");
     assert_eq!(v["summary"]["time_resyncs"], 0);
     assert_eq!(v["summary"]["verdict"]["pass"], true);
     // Against the in-process run without the fault: one frame of IMU coasting in the coast moves

@@ -28,9 +28,8 @@ pub fn event_table(l: &LinCov) -> String {
     } else {
         let _ = writeln!(out, "PDI: the reference never triggered it");
     }
-    for (e, name) in
-        [(Event::Pdi, "PDI"), (Event::TerminalDescent, "terminal descent"), (Event::Touchdown, "touchdown")]
-    {
+    for e in [Event::Pdi, Event::TerminalDescent, Event::Touchdown] {
+        let name = e.name();
         let Some(r) = l.event(e) else {
             let _ = writeln!(out, "\n{name}: not reached");
             continue;
@@ -102,17 +101,21 @@ pub fn csv(l: &LinCov) -> String {
     ];
     let mut out = String::from("t_s,phase,event");
     for (n, _) in &blocks {
-        // Attitude blocks are in body axes; the others in LVLH.
-        let axes = if n.ends_with("att") { ["body_x", "body_y", "body_z"] } else { ["dr", "cr", "alt"] };
+        // Attitude blocks are in body axes [rad]; the others in LVLH [m, m/s].
+        let (axes, unit) = if n.ends_with("att") {
+            (["body_x", "body_y", "body_z"], "rad")
+        } else {
+            (["downrange", "crossrange", "up"], if n.ends_with("vel") { "m_s" } else { "m" })
+        };
         for ax in axes {
-            let _ = write!(out, ",{n}_{ax}_3sigma");
+            let _ = write!(out, ",{n}_{ax}_3sigma_{unit}");
         }
     }
     // ΔV: along the reference at the record's time (where the thesis reads it), then as the
     // record has it (at touchdown: at contact), then the estimate's error.
-    out.push_str(",dv_true_fixed_time_3sigma,dv_true_3sigma,dv_nav_err_3sigma\n");
+    out.push_str(",dv_true_fixed_time_3sigma_m_s,dv_true_3sigma_m_s,dv_nav_err_3sigma_m_s\n");
     for r in &l.records {
-        let _ = write!(out, "{:.3},{:?},{}", r.t_s, r.phase, r.event.map_or(String::new(), |e| format!("{e:?}")));
+        let _ = write!(out, "{:.3},{},{}", r.t_s, r.phase.name(), r.event.map_or("", |e| e.name()));
         for (_, f) in &blocks {
             for v in sigma3(f(r)) {
                 let _ = write!(out, ",{v:.6e}");

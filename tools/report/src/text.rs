@@ -21,6 +21,7 @@ pub struct Event {
     /// Great-circle range to the site \[m\].
     pub range_to_site_m: f64,
     /// Downrange / crossrange / up position relative to the site, landing frame \[m\].
+    #[serde(with = "harness::labels::lf_m")]
     pub position_lf_m: [f64; 3],
     /// Surface-relative speed \[m/s\].
     pub speed_m_s: f64,
@@ -43,15 +44,19 @@ pub struct Summary {
     pub scenario: String,
     /// Events in flight order.
     pub events: Vec<Event>,
-    /// Phase durations: braking, pitch-up, approach, terminal \[s\].
+    /// Phase durations: braking, pitch-up, approach, terminal \[s\] (in JSON an object keyed by
+    /// phase).
+    #[serde(serialize_with = "phase_durations_json")]
     pub phase_durations_s: [f64; 4],
     /// Mean descent rate over the terminal phase \[m/s\].
     pub terminal_mean_descent_rate_m_s: f64,
     /// Touchdown position relative to the site, landing frame \[m\].
+    #[serde(with = "harness::labels::lf_m")]
     pub touchdown_position_lf_m: [f64; 3],
     /// Horizontal miss distance at touchdown \[m\].
     pub touchdown_miss_m: f64,
     /// Surface-relative velocity at touchdown, landing frame \[m/s\].
+    #[serde(with = "harness::labels::lf_m_s")]
     pub touchdown_velocity_lf_m_s: [f64; 3],
     /// Total ΔV from PDI to touchdown \[m/s\].
     pub dv_total_m_s: f64,
@@ -95,6 +100,18 @@ fn event(s: &Scenario, traj: &Trajectory, name: &'static str, idx: usize) -> Eve
     }
 }
 
+/// The phase durations as `{"braking_s": .., "pitch_up_s": .., "approach_s": ..,
+/// "terminal_descent_s": ..}`.
+fn phase_durations_json<S: serde::Serializer>(d: &[f64; 4], s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let phases = [Phase::Braking, Phase::PitchUp, Phase::Approach, Phase::TerminalDescent];
+    let mut m = s.serialize_map(Some(4))?;
+    for (p, v) in phases.iter().zip(d) {
+        m.serialize_entry(&format!("{}_s", p.name()), v)?;
+    }
+    m.end()
+}
+
 /// Builds the summary and event table.
 pub fn summarize(s: &Scenario, traj: &Trajectory) -> Summary {
     let mut events = phase_events(s, traj);
@@ -128,10 +145,10 @@ pub fn summarize(s: &Scenario, traj: &Trajectory) -> Summary {
 fn phase_events(s: &Scenario, traj: &Trajectory) -> Vec<Event> {
     let mut events = vec![event(s, traj, "start", 0)];
     let names = [
-        (Phase::Braking, "PDI"),
-        (Phase::PitchUp, "end of braking"),
-        (Phase::Approach, "end of pitch-up"),
-        (Phase::TerminalDescent, "end of approach"),
+        (Phase::Braking, "pdi"),
+        (Phase::PitchUp, "end_of_braking"),
+        (Phase::Approach, "end_of_pitch_up"),
+        (Phase::TerminalDescent, "end_of_approach"),
     ];
     for (phase, name) in names {
         if let Some(i) = traj.phase_start[phase as usize] {
@@ -311,9 +328,11 @@ pub fn write_csv(s: &Scenario, traj: &Trajectory, path: &std::path::Path) -> std
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(
         w,
-        "t_s,phase,r_mci_x_m,r_mci_y_m,r_mci_z_m,v_mci_x_m_s,v_mci_y_m_s,v_mci_z_m_s,q_x,q_y,q_z,q_s,\
+        "t_s,phase,r_mci_x_m,r_mci_y_m,r_mci_z_m,v_mci_x_m_s,v_mci_y_m_s,v_mci_z_m_s,\
+         q_body_to_mci_x,q_body_to_mci_y,q_body_to_mci_z,q_body_to_mci_s,\
          omega_body_x_rad_s,omega_body_y_rad_s,omega_body_z_rad_s,altitude_m,height_above_site_m,range_to_site_m,\
-         pos_lf_x_m,pos_lf_y_m,pos_lf_z_m,vel_lf_x_m_s,vel_lf_y_m_s,vel_lf_z_m_s,flight_path_deg,\
+         position_lf_downrange_m,position_lf_crossrange_m,position_lf_up_m,\
+         velocity_lf_downrange_m_s,velocity_lf_crossrange_m_s,velocity_lf_up_m_s,flight_path_deg,\
          thrust_cmd_body_x_m_s2,thrust_cmd_body_y_m_s2,thrust_cmd_body_z_m_s2,torque_body_x_n_m,torque_body_y_n_m,torque_body_z_n_m,\
          pointing_error_deg,dv_m_s"
     )?;

@@ -158,13 +158,30 @@ fn fmt(v: f64) -> String {
     }
 }
 
-/// One time series of a figure's JSON.
+/// One time series of a figure's JSON: its points as objects keyed by the axes' labels
+/// ([`covariance::names::key`]: `{"time_from_pdi_s": .., "position_error_..._m": ..}`).
 #[derive(Serialize)]
 struct SeriesJson {
     name: String,
     x_label: String,
     y_label: String,
-    points: Vec<(f64, f64)>,
+    points: Vec<serde_json::Map<String, serde_json::Value>>,
+}
+
+impl SeriesJson {
+    fn new(name: &str, x_label: &str, y_label: &str, points: &[(f64, f64)]) -> SeriesJson {
+        let (xk, yk) = (covariance::names::key(x_label), covariance::names::key(y_label));
+        let points = points
+            .iter()
+            .map(|(x, y)| {
+                let mut m = serde_json::Map::new();
+                m.insert(xk.clone(), serde_json::json!(x));
+                m.insert(yk.clone(), serde_json::json!(y));
+                m
+            })
+            .collect();
+        SeriesJson { name: name.to_owned(), x_label: x_label.to_owned(), y_label: y_label.to_owned(), points }
+    }
 }
 
 /// Fig. 7.1: the 3σ magnitude of the position error relative to the site through the descent for
@@ -195,12 +212,7 @@ fn fig_7_1(dir: &Path, chapter7: &Scenario, opts: &Options) -> Result<Vec<Artefa
                 (r.t_s - l.t_pdi_s, 3.0 * (p[0][0] + p[1][1] + p[2][2]).max(0.0).sqrt())
             })
             .collect();
-        json.push(SeriesJson {
-            name: (*name).to_owned(),
-            x_label: "time from PDI [s]".into(),
-            y_label: "3σ position error relative to the site [m]".into(),
-            points: points.clone(),
-        });
+        json.push(SeriesJson::new(name, "time from PDI [s]", "position error relative to the site, 3σ [m]", &points));
         series.push(Series { name, points, color: PALETTE[k], dashed: false });
     }
     for ext in ["svg", "png"] {
@@ -278,7 +290,8 @@ fn figs_8_3_to_8_5(dir: &Path, baseline: &Scenario) -> Result<Vec<Artefact>> {
     let u = run(&st, &opts)?;
     let files = svg_and_png(|ext| lincov_plots_as(&l, Some(&u), dir, ext))?;
     // Compact (every record of both runs: the whole-flight panels plot them all).
-    let series = serde_json::to_string(&[("triggered", figure_series(&l)), ("untriggered", figure_series(&u))])?;
+    let series =
+        serde_json::to_string(&serde_json::json!({"triggered": figure_series(&l), "untriggered": figure_series(&u)}))?;
     write_file(dir, "figs-8.3-8.5.json", &(series + "\n"))?;
     let by = "lander lincov --plots DIR (baseline; the untriggered run: pdi.trigger = time at the reference PDI)";
     let mut out: Vec<Artefact> = files
@@ -312,7 +325,7 @@ struct FigureRecord {
     phase: String,
     position_rel_site_m: Triple,
     velocity_m_s: Triple,
-    attitude_arcsec: Triple,
+    attitude_arcsec: BodyTriple,
     /// The ΔV dispersion along the reference at this time, and the ΔV estimate's error \[m/s\].
     dv_dispersion_m_s: f64,
     dv_nav_error_m_s: f64,
@@ -322,8 +335,22 @@ struct FigureRecord {
 /// crossrange, altitude, magnitude) each (body x, y, z for attitude).
 #[derive(Serialize)]
 struct Triple {
+    #[serde(serialize_with = "harness::labels::lvlh_magnitude::serialize")]
     dispersion: [f64; 4],
+    #[serde(serialize_with = "harness::labels::lvlh_magnitude::serialize")]
     nav_error: [f64; 4],
+    #[serde(serialize_with = "harness::labels::lvlh_magnitude::serialize")]
+    filter: [f64; 4],
+}
+
+/// [`Triple`] of the attitude, in body axes.
+#[derive(Serialize)]
+struct BodyTriple {
+    #[serde(serialize_with = "harness::labels::body_magnitude::serialize")]
+    dispersion: [f64; 4],
+    #[serde(serialize_with = "harness::labels::body_magnitude::serialize")]
+    nav_error: [f64; 4],
+    #[serde(serialize_with = "harness::labels::body_magnitude::serialize")]
     filter: [f64; 4],
 }
 
@@ -339,7 +366,7 @@ fn figure_series(l: &LinCov) -> Vec<FigureRecord> {
         .iter()
         .map(|r| FigureRecord {
             t_from_pdi_s: r.t_s - l.t_pdi_s,
-            phase: format!("{:?}", r.phase),
+            phase: r.phase.name().to_owned(),
             position_rel_site_m: Triple {
                 dispersion: s3x4(&r.d_true_rel, 1.0),
                 nav_error: s3x4(&r.p_true_rel, 1.0),
@@ -350,7 +377,7 @@ fn figure_series(l: &LinCov) -> Vec<FigureRecord> {
                 nav_error: s3x4(&r.p_true_vel, 1.0),
                 filter: s3x4(&r.p_hat_vel, 1.0),
             },
-            attitude_arcsec: Triple {
+            attitude_arcsec: BodyTriple {
                 dispersion: s3x4(&r.d_true_att, arcsec),
                 nav_error: s3x4(&r.p_true_att, arcsec),
                 filter: s3x4(&r.p_hat_att, arcsec),

@@ -240,8 +240,10 @@ pub struct EnvelopeSummary {
     /// Frames checked against it.
     pub frames_checked: u64,
     /// Fraction of the checked frames inside, per axis ([`AXES`] order).
+    #[serde(with = "harness::labels::axes9")]
     pub fraction_inside: [f64; 9],
     /// Times each axis left the envelope.
+    #[serde(with = "harness::labels::axes9_counts")]
     pub excursions: [u64; 9],
     /// The smallest of `fraction_inside`.
     pub min_fraction_inside: f64,

@@ -37,7 +37,7 @@ pub struct FswReport {
     /// Frames refused at the host boundary (malformed or out of sequence); the last command and
     /// telemetry were repeated, flagged as held.
     pub frames_refused: u64,
-    /// How the host ended: "end of run" or why the plant was considered lost.
+    /// How the host ended: `end_of_run`, `supervisor_lost` or `plant_lost: ` and why.
     pub end: String,
     /// Wall time from the last frame received to noticing that the plant was lost \[ms\].
     pub plant_lost_after_ms: Option<f64>,
@@ -63,7 +63,7 @@ fn run(args: FswArgs) -> Result<i32> {
         // Wait for the next frame, the end of the run, or a dead plant.
         let Some(msg) = host.next_frame(&mut run)? else {
             if run.report.end.is_empty() {
-                run.report.end = "end of run".to_owned();
+                run.report.end = "end_of_run".to_owned();
                 break 0;
             }
             break 3;
@@ -161,7 +161,7 @@ impl Host {
             let n = super::ix(self.frame_ready.timed_wait(|_| {}, LIVENESS_PERIOD), "waiting for a frame")?;
             if n == 0 && !self.domain.owner_alive() {
                 eprintln!("[fsw] the supervisor is gone; exiting");
-                run.report.end = "supervisor lost".to_owned();
+                run.report.end = "supervisor_lost".to_owned();
                 return Ok(None);
             }
             if n == 0
@@ -170,7 +170,7 @@ impl Host {
                 let ms = run.last_frame_at.elapsed().as_secs_f64() * 1e3;
                 let expected = run.expected;
                 eprintln!("[fsw] plant lost ({e:#}), {ms:.0} ms after its last frame {expected}; exiting");
-                run.report.end = format!("plant lost: {e:#}");
+                run.report.end = format!("plant_lost: {e:#}");
                 run.report.plant_lost_after_ms = Some(ms);
                 return Ok(None);
             }

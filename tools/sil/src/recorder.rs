@@ -565,7 +565,7 @@ impl<W: Write + std::io::Seek> Recorder<W> {
         self.write_scene(k, t_ns)?;
         let end_text = match end.and_then(|e| EndReason::from_u32(e.reason)) {
             Some(r) => r.name().to_owned(),
-            None => "plant lost".to_owned(),
+            None => "plant_lost".to_owned(),
         };
         let level = if end.is_some_and(|e| e.reason == EndReason::Touchdown as u32) { INFO } else { ERROR };
         let msg = match end {

@@ -59,6 +59,21 @@ fn same(a: &ActuatorCmd, b: &ActuatorCmd) -> bool {
         && a.torque_body_n_m.iter().zip(&b.torque_body_n_m).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
+/// Foxglove's log levels by name (`debug`, `info`, `warning`, `error`, `fatal`; another number as
+/// `level_N`).
+fn log_levels_by_name<S: serde::Serializer>(m: &BTreeMap<u8, u64>, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let names = ["unknown", "debug", "info", "warning", "error", "fatal"];
+    let mut out = s.serialize_map(Some(m.len()))?;
+    for (level, n) in m {
+        match names.get(usize::from(*level)) {
+            Some(name) => out.serialize_entry(name, n)?,
+            None => out.serialize_entry(&format!("level_{level}"), n)?,
+        }
+    }
+    out.end()
+}
+
 /// Runs the flight software on the recorded sensor frames and compares every command.
 pub fn replay(path: &Path) -> Result<ReplayReport> {
     let rb = read_file(path)?;
@@ -137,6 +152,7 @@ pub struct RecordingReport {
     /// Messages per topic.
     pub messages: BTreeMap<String, u64>,
     /// Log messages per level (2 info, 3 warning, 4 error).
+    #[serde(serialize_with = "log_levels_by_name")]
     pub log_levels: BTreeMap<u8, u64>,
     /// The first log messages of warning level or above (at most 20).
     pub first_warnings: Vec<String>,

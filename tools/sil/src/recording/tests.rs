@@ -78,7 +78,7 @@ fn sample(frames: u64) -> (Vec<u8>, Digest) {
     let buf = Shared::default();
     let mut w = RecordingWriter::new(buf.clone(), SCENARIO, run_metadata()).unwrap();
     write_sample(&mut w, frames, 60);
-    w.write_json(&SUMMARY, frames, frames * 20_000_000, &json!({"end": "frame limit", "landed": true})).unwrap();
+    w.write_json(&SUMMARY, frames, frames * 20_000_000, &json!({"end": "frame_limit", "landed": true})).unwrap();
     let digest = w.digest();
     w.finish().unwrap();
     (buf.bytes(), digest)

@@ -110,7 +110,7 @@ pub struct LincovArgs {
     /// Print the whole analysis as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Write the time history (3σ per axis) as lincov.csv in this directory.
+    /// Write the time history (3σ per axis, every block) to this CSV file.
     #[arg(long)]
     pub csv: Option<PathBuf>,
     /// Do not shape the covariance at a range-triggered PDI (the trigger's time slip ignored).

@@ -96,9 +96,7 @@ pub fn lincov(a: LincovArgs) -> Result<()> {
             eprintln!("wrote {}", p.display());
         }
     }
-    if let Some(dir) = a.csv {
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        let path = dir.join("lincov.csv");
+    if let Some(path) = a.csv {
         std::fs::write(&path, report::lincov::csv(&l)).with_context(|| format!("writing {}", path.display()))?;
         eprintln!("wrote {}", path.display());
     }

@@ -224,7 +224,7 @@ fn sil_run(
         panicked,
         hung,
         finite: summary["all_finite"].as_bool(),
-        covariance_faults: summary["frame_health"][2].as_u64().unwrap_or(0) as u32,
+        covariance_faults: summary["frame_health"]["covariance_faults"].as_u64().unwrap_or(0) as u32,
         verdict_pass,
         landed: summary["landed"] == true,
         recording_readable: Some(recording_readable.unwrap_or(false)),
