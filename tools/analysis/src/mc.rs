@@ -886,6 +886,10 @@ pub fn stats_text(c: &CampaignStats) -> String {
         ));
     }
     for n in &c.nis {
+        if n.samples == 0 {
+            out.push_str(&format!("NIS {:<13}: no samples (the sensor measured in no run)\n", n.sensor));
+            continue;
+        }
         // Each run's windowed sensors start when their windows open on its own truth, so their
         // samples need not share epochs across the runs.
         let epochs = if n.epochs == 0 {
