@@ -15,7 +15,7 @@ pub type Quantities = Vec<(String, f64)>;
 /// The quantities a budget (and a trade study) reports, as variances, with their names.
 pub fn quantities(l: &LinCov) -> Quantities {
     let mut out = Vec::new();
-    let ax = ["downrange", "crossrange", "altitude"];
+    let ax = ["downrange", "crossrange", "up"];
     let mut put = |name: String, v: f64| out.push((name, v));
     if let Some(r) = l.event(Event::Pdi) {
         for i in 0..3 {

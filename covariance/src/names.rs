@@ -3,7 +3,7 @@
 //!
 //! `key("touchdown position DR [m]")` is `touchdown_position_downrange_m`: words lower-cased and
 //! joined by `_`; the axis abbreviations spelled as the axes (`DR` downrange, `CR` and `CT`
-//! crossrange, `ALT` and `altitude` up); `ΔV` as `dv`, `|r|` as `magnitude`, `3σ` as `3sigma`;
+//! crossrange, `ALT` up); `ΔV` as `dv`, `|r|` as `magnitude`, `3σ` as `3sigma`;
 //! the unit in brackets as the suffix (`m`, `m/s` → `m_s`, `m/s²` → `m_s2`, `s`, `%` → `pct`,
 //! `deg`, `arcsec`, `km`).
 
@@ -30,7 +30,7 @@ fn words(text: &str) -> String {
             match w.as_str() {
                 "dr" => "downrange",
                 "cr" | "ct" => "crossrange",
-                "alt" | "altitude" => "up",
+                "alt" => "up",
                 other => other,
             }
             .to_owned(),
@@ -85,7 +85,9 @@ mod tests {
         assert_eq!(key("touchdown position DR [m]"), "touchdown_position_downrange_m");
         assert_eq!(key("ΔV at nominal touchdown [m/s]"), "dv_at_nominal_touchdown_m_s");
         assert_eq!(key("PDI nav error |r| [m]"), "pdi_nav_error_magnitude_m");
-        assert_eq!(key("PDI nav error rel. position altitude [m]"), "pdi_nav_error_rel_position_up_m");
+        assert_eq!(key("PDI nav error rel. position ALT [m]"), "pdi_nav_error_rel_position_up_m");
+        // Only the abbreviations are axes: a word is kept as written.
+        assert_eq!(key("PDI altitude [km]"), "pdi_altitude_km");
         assert_eq!(key("final descent 3 km velocity CT [m/s]"), "final_descent_3_km_velocity_crossrange_m_s");
         assert_eq!(key("PDI time slip [s]"), "pdi_time_slip_s");
         assert_eq!(key("case"), "case");
