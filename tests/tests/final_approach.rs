@@ -90,6 +90,33 @@ fn shared_references_equal_the_cases_run_alone() {
     assert!(worst < 1e-5, "shared references differ from the cases alone by {worst:.2e}");
 }
 
+/// The study's numerics (guidance cycles held ten at a time, `approach_study::options`) against
+/// the default LinCov numerics (each cycle's frames held, its guidance step composed on its own),
+/// on the trajectory whose rows they move most of all 4,032 (γ = 15° at 1.4 g from 100 m:
+/// 0.17 %) and the longest (γ = 15° at 1.05 g from 2 km). The midpoint rule over a held block is
+/// second order in the maps' drift over it; bound 0.5 % relative on every 3σ (the study reports
+/// three digits), the touchdown times and scans the same.
+#[test]
+fn the_study_numerics_stay_within_their_bound() {
+    let pick: Vec<StudyCase> = approach_study::cases(Which::One)
+        .into_iter()
+        .filter(|c| {
+            let s = &c.spec;
+            let k = (s.flight_path_angle_deg, s.thrust_accel_g, s.slant_range_m);
+            k == (15.0, 1.4, 100.0) || k == (15.0, 1.05, 2000.0)
+        })
+        .collect();
+    assert_eq!(pick.len(), 16);
+    let base = chapter7();
+    let study = approach_study::run(&base, &pick, true, &approach_study::options(), &|| {}).expect("study numerics");
+    let default =
+        approach_study::run(&base, &pick, true, &covariance::Options::default(), &|| {}).expect("default numerics");
+    let worst = largest_difference(&study, &default);
+    eprintln!("study numerics against the default: largest relative difference {worst:.2e}");
+    assert!(worst < 5e-3, "the study's held cycles move its rows by {worst:.2e}");
+    assert!(worst > 0.0, "the study's numerics are the default's: the comparison tests nothing");
+}
+
 /// LinCov on the three corners the Monte Carlo campaigns check stays positive semi-definite
 /// (checked every 10 s and at the events: the default options), and its P̂ equals the flight
 /// software's exactly with the imager's scans in it.

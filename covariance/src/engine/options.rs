@@ -16,6 +16,11 @@ pub struct Options {
     /// Assert that `C_A` stays symmetric positive semi-definite: at every event and every this
     /// many seconds (at every covariance epoch if it is at most the epoch; `None`: never).
     pub check_psd_every_s: Option<f64>,
+    /// Report the smallest scaled eigenvalue of `C_A` at the events
+    /// ([`LinCov::min_rel_eigenvalue`](crate::LinCov::min_rel_eigenvalue), NaN when off): a
+    /// symmetric eigendecomposition of `C_A` per event, a diagnostic that a study of thousands
+    /// of cases that reads only its records can leave off.
+    pub min_eigenvalue: bool,
     /// How the arithmetic is carried out.
     pub numerics: Numerics,
 }
@@ -27,6 +32,7 @@ impl Default for Options {
             sample_every_s: 10.0,
             sources: Sources::all(),
             check_psd_every_s: Some(10.0),
+            min_eigenvalue: true,
             numerics: Numerics::default(),
         }
     }

@@ -192,7 +192,9 @@ pub struct LinCov {
     /// Frames analysed.
     pub frames: u64,
     /// Smallest eigenvalue of C_A (scaled by the states' natural variances) relative to its largest
-    /// scaled diagonal element, at the events.
+    /// scaled diagonal element, at the events (NaN if [`Options::min_eigenvalue`] was off).
+    ///
+    /// [`Options::min_eigenvalue`]: crate::Options::min_eigenvalue
     pub min_rel_eigenvalue: f64,
 }
 

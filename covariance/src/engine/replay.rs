@@ -274,7 +274,10 @@ impl Replay {
                     );
                 }
             }
-            Op::MinEig => self.min_eig = self.min_eig.min(min_rel_eig(&self.c, &self.psd_scale)),
+            Op::MinEig if self.opts.min_eigenvalue => {
+                self.min_eig = self.min_eig.min(min_rel_eig(&self.c, &self.psd_scale));
+            }
+            Op::MinEig => self.min_eig = f64::NAN,
             Op::MapSlot(i) => bail!("map {i} of the recording was never composed"),
         }
         Ok(())

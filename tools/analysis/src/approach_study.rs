@@ -298,12 +298,22 @@ pub fn fit(x: &[f64], y: &[f64]) -> (f64, f64, f64) {
     (b0, b1, 1.0 - ss_res / syy)
 }
 
-/// The study's LinCov options: the other studies' (`Options::default()`). Neither skipping the
-/// periodic positive-semi-definiteness check of C_A nor holding the lines' guidance cycles in
-/// blocks as braking's made the study measurably faster (both tried: 92 s either way; its time is
-/// in the replays' arithmetic on the augmented covariance).
+/// Guidance cycles per held map in the study ([`covariance::Numerics::held_cycles`]).
+pub const HELD_CYCLES: usize = 10;
+
+/// The study's LinCov options: the other studies' (`Options::default()`) with the final
+/// approach's guidance cycles held [`HELD_CYCLES`] at a time (1 s blocks: the default holds the
+/// frames of one cycle and composes each cycle's guidance step on its own; braking's blocks by
+/// the time to go do not apply, the final approach flying no braking phase) and without the
+/// eigendecomposition of `C_A` at the events (a diagnostic the rows do not read). Holding the
+/// cycles takes the recording from over half of the study's time to under a third; it moves
+/// every row's touchdown 3σ by at most 0.17 % from the default numerics' (all 4,032 cases,
+/// `docs/results.md`), and the test `the_study_numerics_stay_within_their_bound` holds the
+/// hardest cases to 0.5 %.
 pub fn options() -> Options {
-    Options::default()
+    let mut o = Options { min_eigenvalue: false, ..Options::default() };
+    o.numerics.held_cycles = HELD_CYCLES;
+    o
 }
 
 /// Runs `cases` on `base` (chapter 7's preset) with `opts` ([`options`]), sharing references
