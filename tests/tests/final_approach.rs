@@ -92,10 +92,11 @@ fn shared_references_equal_the_cases_run_alone() {
 
 /// The study's numerics (guidance cycles held ten at a time, `approach_study::options`) against
 /// the default LinCov numerics (each cycle's frames held, its guidance step composed on its own),
-/// on the trajectory whose rows they move most of all 4,032 (γ = 15° at 1.4 g from 100 m:
-/// 0.17 %) and the longest (γ = 15° at 1.05 g from 2 km). The midpoint rule over a held block is
-/// second order in the maps' drift over it; bound 0.5 % relative on every 3σ (the study reports
-/// three digits), the touchdown times and scans the same.
+/// on two trajectories: γ = 15° at 1.4 g from 100 m (with the earlier 1 s approach lead the rows
+/// the held cycles moved most, 0.17 %; measured now 1.4e-5) and the longest, γ = 15° at 1.05 g
+/// from 2 km. Over all 4,032 cases the largest difference is 3.8e-4 (`docs/results.md`). The
+/// midpoint rule over a held block is second order in the maps' drift over it; bound 0.5 %
+/// relative on every 3σ (the study reports three digits), the touchdown times and scans the same.
 #[test]
 fn the_study_numerics_stay_within_their_bound() {
     let pick: Vec<StudyCase> = approach_study::cases(Which::One)

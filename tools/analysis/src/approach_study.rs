@@ -307,9 +307,9 @@ pub const HELD_CYCLES: usize = 10;
 /// the time to go do not apply, the final approach flying no braking phase) and without the
 /// eigendecomposition of `C_A` at the events (a diagnostic the rows do not read). Holding the
 /// cycles takes the recording from over half of the study's time to under a third; it moves
-/// every row's touchdown 3σ by at most 0.17 % from the default numerics' (all 4,032 cases,
+/// every row's 3σ by at most 3.8e-4 relative from the default numerics' (all 4,032 cases,
 /// `docs/results.md`), and the test `the_study_numerics_stay_within_their_bound` holds the
-/// hardest cases to 0.5 %.
+/// cases of two trajectories to 0.5 %.
 pub fn options() -> Options {
     let mut o = Options { min_eigenvalue: false, ..Options::default() };
     o.numerics.held_cycles = HELD_CYCLES;

@@ -33,7 +33,7 @@
 //!   Monte Carlo statistics and LinCov's shaping at PDI find PDI as the first braking frame, so
 //!   the braking phase must have at least one frame; the same line flown under three names costs
 //!   nothing;
-//! * the approach, the rest of the line, ending [`APPROACH_LEAD_S`] before T (Apollo practice:
+//! * the approach, the rest of the line, ending [`approach_lead_s`] before T (Apollo practice:
 //!   the target lies beyond the switch; the fine-count floor `guidance.tgo_min_s` is set to
 //!   [`TGO_MIN_S`], below the lead, so that it is never reached inside the phase);
 //! * the terminal descent of the base scenario (`[guidance.terminal]`: chapter 7's 1 m/s) from
@@ -68,15 +68,32 @@ pub const HOVER_GATE_HEIGHT_M: f64 = 30.0;
 /// Duration of the braking and pitch-up phases, flown on the same line as the approach \[s\].
 pub const SHORT_PHASE_S: f64 = 1.0;
 
-/// The approach ends this long before the line reaches the hover gate \[s\]. CHOICE: the vehicle
-/// switches to the terminal descent k·1 s (at most 2.4 m/s at the thesis' corners) short of rest
-/// at ½k·1 s² (at most 1.2 m) from the gate, which the terminal law takes over in a few seconds;
-/// the linear law's gains reach 6/t_go² = 6 s⁻² at the switch. With 0.5 s (24 s⁻²) the
-/// navigation filter's late corrections on the shortest approaches (R₀ = 100 m, T ≈ 8.5 s: the
-/// altimeter's first updates fall in the last seconds) were commanded as thrust spikes that
-/// tumbled the vehicle in dispersed runs (`lander run`, seeds 1, 3 and 6 of the γ = 15°,
-/// a = 2 g, R₀ = 100 m case); with 1 s none did.
-pub const APPROACH_LEAD_S: f64 = 1.0;
+/// The shortest time before the line reaches the hover gate at which the approach ends \[s\].
+/// With 0.5 s the navigation filter's late corrections on the shortest approaches (R₀ = 100 m,
+/// T ≈ 8.5 s: the altimeter's first updates fall in the last seconds) were commanded as thrust
+/// spikes that tumbled the vehicle in dispersed runs (`lander run`, seeds 1, 3 and 6 of the
+/// γ = 15°, a = 2 g, R₀ = 100 m case).
+pub const APPROACH_LEAD_MIN_S: f64 = 1.0;
+
+/// How long before the line reaches the hover gate the approach ends, on a scenario whose steering
+/// law has the natural frequency ωn = 2π / `control.attitude_period_s` \[s\]: `√6 / ωn`, at least
+/// [`APPROACH_LEAD_MIN_S`] (3.90 s for Table 8.3's 10 s period).
+///
+/// CHOICE, and why: the linear law's position gain grows as 6/t_go² (velocity 4/t_go); the
+/// thrust direction it commands is followed by the steering law, a second-order loop of gain
+/// K_θ = ωn². Past the point where 6/t_go² exceeds ωn² the guidance asks for corrections faster
+/// than the attitude can turn the thrust, and the loop of the two amplifies errors instead of
+/// removing them. The approach therefore hands over to the terminal descent where the two are
+/// equal. With the 1 s lead of an earlier design (6 s⁻² against 0.39 s⁻²) LinCov of γ = 90°,
+/// 2 g, R₀ = 100 m, with its position and map-tie errors at a tenth, put the attitude dispersion at 6 rad 3σ at the
+/// switch and the touchdown at 16 m 3σ, and a perturbed nonlinear flight confirmed the
+/// amplification (1 mm of position grew to 18 mm by 15 s); the Monte Carlo runs, whose tilt
+/// cannot exceed 90°, stayed at 2 m. The vehicle then switches k·t_lead short of rest, ½k·t_lead²
+/// from the gate, which the terminal law flies out.
+pub fn approach_lead_s(s: &Scenario) -> f64 {
+    let wn = 2.0 * std::f64::consts::PI / s.control.attitude_period_s;
+    round_to((6.0f64.sqrt() / wn).max(APPROACH_LEAD_MIN_S), 3)
+}
 
 /// The fine-count floor on time-to-go in a designed final approach \[s\]: below the lead, so that
 /// the approach ends before the floor is reached (validation: target time ≥ duration + floor).
@@ -333,11 +350,12 @@ pub fn final_approach(base: &Scenario, spec: &FinalApproachSpec) -> Result<Scena
     // Start, trigger, phases. Times are rounded to the millisecond, the state to the mm and µm/s
     // (what the file carries): the guidance flies the rounding out.
     let t_gate = round_to(line.duration_s, 3);
-    let approach_s = round_to(t_gate - 2.0 * SHORT_PHASE_S - APPROACH_LEAD_S, 3);
+    let lead_s = approach_lead_s(base);
+    let approach_s = round_to(t_gate - 2.0 * SHORT_PHASE_S - lead_s, 3);
     if approach_s < 1.0 {
         bail!(
             "the line takes {t_gate} s, too short for the phases (at least {} s)",
-            2.0 * SHORT_PHASE_S + APPROACH_LEAD_S + 1.0
+            2.0 * SHORT_PHASE_S + lead_s + 1.0
         );
     }
     let t = line.thrust_m_s2;
@@ -520,12 +538,19 @@ mod tests {
     ///   accelerations, at most 2ω|v₀| + ω²R, which, with both ends pinned, bow a path by at most
     ///   that times T²/8 (0.6 m at the 2 km, 60° corner), plus 1 cm for the rounding of the file
     ///   (the corners show at most 0.13 m);
-    /// * contact within 0.25 m of the site: the switch to terminal descent is 1 s short of the
-    ///   gate (at most 2.4 m/s, 1.2 m) and its horizontal loop takes the residual out over the
-    ///   30 s descent (the corners show at most 0.11 m, at γ = 15°, a = 2); 0.25 m keeps the guidance's own error negligible beside the metres
-    ///   of navigation error section 7.2 studies;
+    /// * contact within 0.5 m of the site: the switch to terminal descent is
+    ///   [`approach_lead_s`] (3.9 s) short of the gate, k·3.9 s short of rest (at most 11 m/s
+    ///   at the corners, 2 g at γ = 15°) and ½k·3.9² from the gate (at most 21 m), and its
+    ///   horizontal loop, its commanded speed saturated at 0.3 m/s, takes the residual out over
+    ///   the 30 s descent (the corners show at most 0.26 m, at γ = 15°, 2 g, R₀ = 100 m, the
+    ///   fastest switch; with the earlier 1 s lead, 0.11 m against a bound of 0.25 m); 0.5 m keeps
+    ///   the guidance's own error below the hazard-relative navigation error section 7.2 studies
+    ///   (0.74 m 3σ at the least);
     /// * contact at the terminal law's 1 m/s (within 1 %), below the verdict's speed and tilt
-    ///   limits, about 30 s (h_gate at 1 m/s, within 1 s) after the line's end.
+    ///   limits, at the time the terminal law predicts within 1 s: from the switch at T − lead,
+    ///   the height there (h_gate + ½k·lead² sin γ) at the descent rate, less what the excess
+    ///   descent speed at the switch (k·lead·sin γ − rate, decaying at the vertical gain K_vz)
+    ///   covers: (excess)/K_vz.
     #[test]
     fn the_corners_fly_as_designed() {
         let omega = interfaces::constants::OMEGA_MOON_RAD_S;
@@ -540,14 +565,19 @@ mod tests {
             let v0 = v3(line.start_velocity_m_s).norm();
             let bow = (2.0 * omega * v0 + omega * omega * R_MOON_M) * line.duration_s.powi(2) / 8.0 + 0.01;
             assert!(f.off_schedule_m < bow && f.off_line_m < bow, "{case}: bow {bow}");
-            assert!(f.miss_m < 0.25, "{case}");
+            assert!(f.miss_m < 0.5, "{case}");
             let vd = &s.verdict;
             let rate = s.guidance.terminal.descent_rate_m_s;
             assert!((f.contact_speed_m_s.0 - rate).abs() < 0.01 * rate, "{case}");
             assert!(f.contact_speed_m_s.0 < vd.max_vertical_speed_m_s, "{case}");
             assert!(f.contact_speed_m_s.1 < vd.max_horizontal_speed_m_s, "{case}");
             assert!(f.tilt_deg < vd.max_tilt_deg, "{case}");
-            let t_expect = line.duration_s + HOVER_GATE_HEIGHT_M / rate;
+            let lead = approach_lead_s(&chapter7());
+            let sin_g = g.to_radians().sin();
+            let h_switch = HOVER_GATE_HEIGHT_M + 0.5 * line.k_m_s2 * lead * lead * sin_g;
+            let excess = line.k_m_s2 * lead * sin_g - rate;
+            let t_expect = line.duration_s - lead
+                + (h_switch - excess / s.guidance.terminal.vertical_rate_gain_1_s) / rate;
             assert!((f.t_contact_s - t_expect).abs() < 1.0, "{case}: expected {t_expect}");
             assert_eq!(f.pdi, (Some(0.0), Some(0)), "{case}");
         }
