@@ -576,8 +576,8 @@ mod tests {
             let sin_g = g.to_radians().sin();
             let h_switch = HOVER_GATE_HEIGHT_M + 0.5 * line.k_m_s2 * lead * lead * sin_g;
             let excess = line.k_m_s2 * lead * sin_g - rate;
-            let t_expect = line.duration_s - lead
-                + (h_switch - excess / s.guidance.terminal.vertical_rate_gain_1_s) / rate;
+            let t_expect =
+                line.duration_s - lead + (h_switch - excess / s.guidance.terminal.vertical_rate_gain_1_s) / rate;
             assert!((f.t_contact_s - t_expect).abs() < 1.0, "{case}: expected {t_expect}");
             assert_eq!(f.pdi, (Some(0.0), Some(0)), "{case}");
         }
