@@ -1,6 +1,6 @@
 //! The augmented state `X = [δx; δx̂; δm]` (thesis Eq. 2.54, with the guidance memory appended).
 //!
-//! * `δx` (indices `T + i`): true dispersions, in the onboard filter's 82-state error layout
+//! * `δx` (indices `T + i`): true dispersions, in the onboard filter's 91-state error layout
 //!   ([`fsw::nav::idx`]), so the selection matrix of Eq. 2.63 is the identity. Truth parameters
 //!   are the plant's error processes, the truth site is the dispersed site, the truth map and
 //!   terrain states are the map error and terrain bias the plant's sensors are currently using.

@@ -1,4 +1,4 @@
-//! Serde support for fixed-size arrays longer than serde's built-in 32 (the 82-state covariance
+//! Serde support for fixed-size arrays longer than serde's built-in 32 (the 91-state covariance
 //! diagonal of [`crate::msgs::Telemetry`]), as fixed-length tuples: no length prefix in postcard,
 //! no allocation. Use with `#[serde(with = "crate::serde_arrays")]`.
 

@@ -40,7 +40,7 @@ fn covariance(seed: u64) -> Cov {
     (p + p.transpose()) * 0.5
 }
 
-/// The frame's full 82-state transition from its blocks.
+/// The frame's full 91-state transition from its blocks.
 fn dense_frame(x: &Estimate, imu: &ImuData, f: &Filter, dt: f64) -> DMatrix<f64> {
     let (a, b, d) = frame_transition(x, imu, f.model(), dt);
     let mut phi = DMatrix::<f64>::zeros(N, N);

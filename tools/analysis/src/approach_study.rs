@@ -298,7 +298,7 @@ pub fn fit(x: &[f64], y: &[f64]) -> (f64, f64, f64) {
     (b0, b1, 1.0 - ss_res / syy)
 }
 
-/// Guidance cycles per held map in the study ([`covariance::Numerics::held_cycles`]).
+/// Guidance cycles per held map in the study ([`covariance::engine::Numerics::held_cycles`]).
 pub const HELD_CYCLES: usize = 10;
 
 /// The study's LinCov options: the other studies' (`Options::default()`) with the final
