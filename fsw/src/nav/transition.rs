@@ -12,32 +12,41 @@ use interfaces::conventions::skew;
 use interfaces::errmodel::remove_errors_xi;
 use nalgebra::{SMatrix, SVector};
 
-/// The non-identity 3×3 blocks of one frame's core transition `A` (see [`frame_transition`]).
+/// One frame's core transition `A` (see [`frame_transition`]) in the structure every frame's
+/// has: the position and velocity rows follow from the frame's acceleration error
+/// `δa = ∂a/∂(r, v) δ(r, v) + ∂a/∂(θ, ω) δ(θ, ω)` (plus the coupled parameters', in
+/// [`FrameCoupling`]) as `δr' = δr + Δt δv + ½ Δt² δa`, `δv' = δv + Δt δa`; the attitude rows
+/// are `δθ' = R(ω̂Δt)ᵀ δθ + J_r(ω̂Δt) Δt δω`; the site turns with the Moon; the rate and ΔV rows
+/// are the identity. Kept as the acceleration's two 3 × 6 sensitivities rather than the eight
+/// position and velocity blocks of `A`: a product by `A` then costs two 3 × 6 products per
+/// column instead of four 3 × 3 ones per row block.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CoreTransition {
+    /// The frame Δt \[s\].
+    h: f64,
+    /// `[∂a/∂r  ∂a/∂v]`.
+    a_rv: SMatrix<f64, 3, 6>,
+    /// `[∂a/∂θ  ∂a/∂ω]`.
+    a_tw: SMatrix<f64, 3, 6>,
+    /// Attitude ← attitude, less the identity: `R(ω̂Δt)ᵀ − I`.
+    tt: Mat3,
+    /// Attitude ← rate: `J_r(ω̂Δt) Δt`.
+    tw: Mat3,
+    /// Site ← site, less the identity: the Moon's rotation over the frame minus `I`.
     ss: Mat3,
-    pp: Mat3,
-    pv: Mat3,
-    pa: Mat3,
-    pr: Mat3,
-    vp: Mat3,
-    vv: Mat3,
-    va: Mat3,
-    vr: Mat3,
-    aa: Mat3,
-    ar: Mat3,
 }
 
 impl CoreTransition {
     /// `(A − I) m` for a matrix whose rows are core states, by blocks.
     fn delta<const C: usize>(&self, m: &SMatrix<f64, NC, C>) -> SMatrix<f64, NC, C> {
-        let row = |i: usize| m.fixed_rows::<3>(i).into_owned();
-        let (s, p, v, a, r) = (row(idx::SITE), row(idx::POS), row(idx::VEL), row(idx::ATT), row(idx::RATE));
+        let (h, h2) = (self.h, 0.5 * self.h * self.h);
+        let s = self.a_rv * m.fixed_rows::<6>(idx::POS) + self.a_tw * m.fixed_rows::<6>(idx::ATT);
         let mut out = SMatrix::<f64, NC, C>::zeros();
-        out.fixed_rows_mut::<3>(idx::SITE).copy_from(&(self.ss * s));
-        out.fixed_rows_mut::<3>(idx::POS).copy_from(&(self.pp * p + self.pv * v + self.pa * a + self.pr * r));
-        out.fixed_rows_mut::<3>(idx::VEL).copy_from(&(self.vp * p + self.vv * v + self.va * a + self.vr * r));
-        out.fixed_rows_mut::<3>(idx::ATT).copy_from(&(self.aa * a + self.ar * r));
+        out.fixed_rows_mut::<3>(idx::SITE).copy_from(&(self.ss * m.fixed_rows::<3>(idx::SITE)));
+        out.fixed_rows_mut::<3>(idx::POS).copy_from(&(s * h2 + m.fixed_rows::<3>(idx::VEL) * h));
+        out.fixed_rows_mut::<3>(idx::VEL).copy_from(&(s * h));
+        out.fixed_rows_mut::<3>(idx::ATT)
+            .copy_from(&(self.tt * m.fixed_rows::<3>(idx::ATT) + self.tw * m.fixed_rows::<3>(idx::RATE)));
         out
     }
 
@@ -52,6 +61,32 @@ impl CoreTransition {
     }
 }
 
+/// One frame's coupling of the [`COUPLED`] parameters into the core, in the same structure:
+/// the acceleration's sensitivity to them, `∂a/∂ξ` (position rows `½ Δt² ∂a/∂ξ`, velocity rows
+/// `Δt ∂a/∂ξ`), and the ΔV row.
+///
+/// [`COUPLED`]: super::COUPLED
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct FrameCoupling {
+    a: SMatrix<f64, 3, NK>,
+    dv: SMatrix<f64, 1, NK>,
+}
+
+impl FrameCoupling {
+    /// The dense coupling `B` of a frame of `h` seconds.
+    fn dense(&self, h: f64) -> Coupling {
+        let mut b = Coupling::zeros();
+        b.fixed_rows_mut::<3>(idx::POS).copy_from(&(self.a * (0.5 * h * h)));
+        b.fixed_rows_mut::<3>(idx::VEL).copy_from(&(self.a * h));
+        b.fixed_rows_mut::<1>(idx::DV).copy_from(&self.dv);
+        b
+    }
+}
+
+/// Columns of [`IntervalTransition`]'s position and velocity rows: position, velocity, attitude,
+/// rate (the core states `POS..POS + 12`), then the coupled parameters.
+const PV_COLS: usize = 12 + NK;
+
 /// The product of the frame transitions of the current covariance interval, `Φ = Φ_k ⋯ Φ_1`, kept
 /// in the block structure every frame's transition has and every product of them keeps: the core
 /// rows of `A` (see [`CoreTransition`]) couple the site to itself, position and velocity to
@@ -65,80 +100,76 @@ impl CoreTransition {
 pub(super) struct IntervalTransition {
     /// Site ← site.
     ss: Mat3,
-    /// [position; velocity] ← [position; velocity].
-    u: SMatrix<f64, 6, 6>,
-    /// [position; velocity] ← [attitude; rate].
-    v: SMatrix<f64, 6, 6>,
+    /// [position; velocity] ← [position, velocity, attitude, rate, coupled parameters].
+    pv: SMatrix<f64, 6, PV_COLS>,
     /// Attitude ← attitude.
     w1: Mat3,
     /// Attitude ← rate.
     w2: Mat3,
-    /// [position; velocity] ← coupled parameters.
-    b_pv: SMatrix<f64, 6, NK>,
     /// ΔV ← coupled parameters.
     b_dv: SMatrix<f64, 1, NK>,
 }
 
 impl IntervalTransition {
-    pub(super) const IDENTITY: IntervalTransition = IntervalTransition {
-        ss: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-        u: SMatrix::<f64, 6, 6>::from_array_storage(nalgebra::ArrayStorage([
-            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
-            [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-        ])),
-        v: SMatrix::<f64, 6, 6>::from_array_storage(nalgebra::ArrayStorage([[0.0; 6]; 6])),
-        w1: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-        w2: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-        b_pv: SMatrix::<f64, 6, NK>::from_array_storage(nalgebra::ArrayStorage([[0.0; 6]; NK])),
-        b_dv: SMatrix::<f64, 1, NK>::from_array_storage(nalgebra::ArrayStorage([[0.0; 1]; NK])),
+    pub(super) const IDENTITY: IntervalTransition = {
+        let mut pv = [[0.0; 6]; PV_COLS];
+        let mut k = 0;
+        while k < 6 {
+            pv[k][k] = 1.0;
+            k += 1;
+        }
+        IntervalTransition {
+            ss: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+            pv: SMatrix::<f64, 6, PV_COLS>::from_array_storage(nalgebra::ArrayStorage(pv)),
+            w1: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+            w2: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            b_dv: SMatrix::<f64, 1, NK>::from_array_storage(nalgebra::ArrayStorage([[0.0; 1]; NK])),
+        }
     };
 
     /// `Φ ← Φ_k Φ` for a frame with core transition `tr` and coupling `b` (whose columns act on
     /// the coupled parameters as they stand at the frame start, i.e. after the interval's decay
     /// so far, `decayed`).
-    pub(super) fn push(&mut self, tr: &CoreTransition, b: &Coupling, decayed: &[f64; NK]) {
-        let mut x = SMatrix::<f64, 6, 6>::zeros();
-        let mut y = SMatrix::<f64, 6, 6>::zeros();
-        x.fixed_view_mut::<3, 3>(0, 0).copy_from(&tr.pp);
-        x.fixed_view_mut::<3, 3>(0, 3).copy_from(&tr.pv);
-        x.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr.vp);
-        x.fixed_view_mut::<3, 3>(3, 3).copy_from(&tr.vv);
-        y.fixed_view_mut::<3, 3>(0, 0).copy_from(&tr.pa);
-        y.fixed_view_mut::<3, 3>(0, 3).copy_from(&tr.pr);
-        y.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr.va);
-        y.fixed_view_mut::<3, 3>(3, 3).copy_from(&tr.vr);
-        let ya = y.fixed_columns::<3>(0);
-        let yr = y.fixed_columns::<3>(3);
-        let mut yw = SMatrix::<f64, 6, 6>::zeros();
-        yw.fixed_columns_mut::<3>(0).copy_from(&(ya * self.w1));
-        yw.fixed_columns_mut::<3>(3).copy_from(&(ya * self.w2 + yr));
-        self.v += x * self.v + yw;
-        self.u += x * self.u;
-        self.w2 += tr.aa * self.w2 + tr.ar;
-        self.w1 += tr.aa * self.w1;
-        self.ss += tr.ss * self.ss;
-        let mut bd_pv = SMatrix::<f64, 6, NK>::zeros();
-        let mut bd_dv = SMatrix::<f64, 1, NK>::zeros();
+    pub(super) fn push(&mut self, tr: &CoreTransition, b: &FrameCoupling, decayed: &[f64; NK]) {
+        let (h, h2) = (tr.h, 0.5 * tr.h * tr.h);
+        // The frame's acceleration error as a function of the interval-start error: through the
+        // position and velocity rows of Φ, its attitude rows ([w1 w2] on the attitude and rate
+        // columns), its rate rows (the identity) and the decayed parameters.
+        let mut s = tr.a_rv * self.pv;
+        let a_th = tr.a_tw.fixed_columns::<3>(0);
+        let a_w = tr.a_tw.fixed_columns::<3>(3);
+        let att = a_th * self.w1;
+        let rate = a_th * self.w2 + a_w;
+        for c in 0..3 {
+            for r in 0..3 {
+                s[(r, 6 + c)] += att[(r, c)];
+                s[(r, 9 + c)] += rate[(r, c)];
+            }
+        }
         for (c, &f) in decayed.iter().enumerate() {
             for r in 0..3 {
-                bd_pv[(r, c)] = b[(idx::POS + r, c)] * f;
-                bd_pv[(3 + r, c)] = b[(idx::VEL + r, c)] * f;
+                s[(r, 12 + c)] += b.a[(r, c)] * f;
             }
-            bd_dv[(0, c)] = b[(idx::DV, c)] * f;
+            self.b_dv[(0, c)] += b.dv[(0, c)] * f;
         }
-        self.b_pv += x * self.b_pv + bd_pv;
-        self.b_dv += bd_dv;
+        // δr' = δr + Δt δv + ½ Δt² δa, δv' = δv + Δt δa, column by column.
+        for c in 0..PV_COLS {
+            for r in 0..3 {
+                let (sa, v) = (s[(r, c)], self.pv[(3 + r, c)]);
+                self.pv[(r, c)] += sa * h2 + v * h;
+                self.pv[(3 + r, c)] = v + sa * h;
+            }
+        }
+        self.w2 += tr.tt * self.w2 + tr.tw;
+        self.w1 += tr.tt * self.w1;
+        self.ss += tr.ss * self.ss;
     }
 
     /// `A m` for a matrix whose rows are core states, by the blocks `A` has.
     pub(super) fn a_mul<const C: usize>(&self, m: &SMatrix<f64, NC, C>) -> SMatrix<f64, NC, C> {
         let mut out = SMatrix::<f64, NC, C>::zeros();
         out.fixed_rows_mut::<3>(idx::SITE).copy_from(&(self.ss * m.fixed_rows::<3>(idx::SITE)));
-        let pv = self.u * m.fixed_rows::<6>(idx::POS) + self.v * m.fixed_rows::<6>(idx::ATT);
+        let pv = self.pv.fixed_columns::<12>(0) * m.fixed_rows::<12>(idx::POS);
         out.fixed_rows_mut::<6>(idx::POS).copy_from(&pv);
         let att = self.w1 * m.fixed_rows::<3>(idx::ATT) + self.w2 * m.fixed_rows::<3>(idx::RATE);
         out.fixed_rows_mut::<3>(idx::ATT).copy_from(&att);
@@ -150,7 +181,7 @@ impl IntervalTransition {
     /// ΔV rows of `B` are non-zero).
     pub(super) fn b_mul<const C: usize>(&self, m: &SMatrix<f64, NK, C>) -> SMatrix<f64, NC, C> {
         let mut out = SMatrix::<f64, NC, C>::zeros();
-        out.fixed_rows_mut::<6>(idx::POS).copy_from(&(self.b_pv * m));
+        out.fixed_rows_mut::<6>(idx::POS).copy_from(&(self.pv.fixed_columns::<NK>(12) * m));
         out.fixed_rows_mut::<1>(idx::DV).copy_from(&(self.b_dv * m));
         out
     }
@@ -159,14 +190,7 @@ impl IntervalTransition {
     pub(super) fn dense(&self) -> (CoreMat, Coupling) {
         let mut a = CoreMat::zeros();
         a.fixed_view_mut::<3, 3>(idx::SITE, idx::SITE).copy_from(&self.ss);
-        a.fixed_view_mut::<3, 3>(idx::POS, idx::POS).copy_from(&self.u.fixed_view::<3, 3>(0, 0));
-        a.fixed_view_mut::<3, 3>(idx::POS, idx::VEL).copy_from(&self.u.fixed_view::<3, 3>(0, 3));
-        a.fixed_view_mut::<3, 3>(idx::VEL, idx::POS).copy_from(&self.u.fixed_view::<3, 3>(3, 0));
-        a.fixed_view_mut::<3, 3>(idx::VEL, idx::VEL).copy_from(&self.u.fixed_view::<3, 3>(3, 3));
-        a.fixed_view_mut::<3, 3>(idx::POS, idx::ATT).copy_from(&self.v.fixed_view::<3, 3>(0, 0));
-        a.fixed_view_mut::<3, 3>(idx::POS, idx::RATE).copy_from(&self.v.fixed_view::<3, 3>(0, 3));
-        a.fixed_view_mut::<3, 3>(idx::VEL, idx::ATT).copy_from(&self.v.fixed_view::<3, 3>(3, 0));
-        a.fixed_view_mut::<3, 3>(idx::VEL, idx::RATE).copy_from(&self.v.fixed_view::<3, 3>(3, 3));
+        a.fixed_view_mut::<6, 12>(idx::POS, idx::POS).copy_from(&self.pv.fixed_columns::<12>(0));
         a.fixed_view_mut::<3, 3>(idx::ATT, idx::ATT).copy_from(&self.w1);
         a.fixed_view_mut::<3, 3>(idx::ATT, idx::RATE).copy_from(&self.w2);
         for k in 0..3 {
@@ -174,8 +198,7 @@ impl IntervalTransition {
         }
         a[(idx::DV, idx::DV)] = 1.0;
         let mut b = Coupling::zeros();
-        b.fixed_rows_mut::<3>(idx::POS).copy_from(&self.b_pv.fixed_rows::<3>(0));
-        b.fixed_rows_mut::<3>(idx::VEL).copy_from(&self.b_pv.fixed_rows::<3>(3));
+        b.fixed_rows_mut::<6>(idx::POS).copy_from(&self.pv.fixed_columns::<NK>(12));
         b.fixed_rows_mut::<1>(idx::DV).copy_from(&self.b_dv);
         (a, b)
     }
@@ -214,21 +237,25 @@ pub fn frame_transition_blocks(
     model: &MarkovModel,
     dt: f64,
 ) -> (CoreTransition, Coupling, SVector<f64, NP>) {
-    frame_transition_with(x, imu, model, dt, &FrameKinematics::new(x, imu, dt))
+    let (tr, b, d) = frame_transition_with(x, imu, model, dt, &FrameKinematics::new(x, imu, dt));
+    (tr, b.dense(dt), d)
 }
 
-/// [`frame_transition_blocks`] from the frame's kinematics.
+/// [`frame_transition_blocks`] from the frame's kinematics, with the coupling in its compact
+/// form.
 pub(super) fn frame_transition_with(
     x: &Estimate,
     imu: &ImuData,
     model: &MarkovModel,
     dt: f64,
     kin: &FrameKinematics,
-) -> (CoreTransition, Coupling, SVector<f64, NP>) {
+) -> (CoreTransition, FrameCoupling, SVector<f64, NP>) {
     let a_c = kin.a_c;
     let t_ib = *x.q.to_rotation_matrix().matrix();
     let half = x.omega * (dt * 0.5);
     let r_h = *kin.q_half.to_rotation_matrix().matrix();
+    // Body to MCI at the mid-frame attitude.
+    let t_h = t_ib * r_h;
     let a_h = r_h * a_c;
     let r_mid = kin.r_mid;
     let gm = crate::control::gravity_gradient(&r_mid);
@@ -236,48 +263,31 @@ pub(super) fn frame_transition_with(
     let i3 = Mat3::identity();
     // ∂a/∂(·) through r_mid: the thrust and g_d terms also move r_mid by Δt²/8.
     let through = i3 + gm * (dt * dt * 0.125);
-    let m_theta = through * (-t_ib * skew(&a_h));
-    let m_omega = through * (-t_ib * r_h * skew(&a_c) * right_jacobian(&half) * (dt * 0.5));
-    let dadr = gm * (i3 + g0 * (dt * dt * 0.125));
-    let dadv = gm * (dt * 0.5);
-    let (h, h2) = (dt, dt * dt * 0.5);
-    let rz = model.moon_rotation(dt);
+    let mut a_rv = SMatrix::<f64, 3, 6>::zeros();
+    a_rv.fixed_columns_mut::<3>(0).copy_from(&(gm * (i3 + g0 * (dt * dt * 0.125))));
+    a_rv.fixed_columns_mut::<3>(3).copy_from(&(gm * (dt * 0.5)));
+    let mut a_tw = SMatrix::<f64, 3, 6>::zeros();
+    a_tw.fixed_columns_mut::<3>(0).copy_from(&(through * (-t_ib * skew(&a_h))));
+    a_tw.fixed_columns_mut::<3>(3).copy_from(&(through * (-t_h * skew(&a_c) * right_jacobian(&half) * (dt * 0.5))));
     let step = x.omega * dt;
     let r_step = *kin.q_step.to_rotation_matrix().matrix();
     let tr = CoreTransition {
-        ss: rz - i3,
-        pp: dadr * h2,
-        pv: i3 * h + dadv * h2,
-        pa: m_theta * h2,
-        pr: m_omega * h2,
-        vp: dadr * h,
-        vv: dadv * h,
-        va: m_theta * h,
-        vr: m_omega * h,
-        aa: r_step.transpose() - i3,
-        ar: right_jacobian(&step) * h,
+        h: dt,
+        a_rv,
+        a_tw,
+        tt: r_step.transpose() - i3,
+        tw: right_jacobian(&step) * dt,
+        ss: model.moon_rotation(dt) - i3,
     };
     let v_surf = surface_speed(&x.r, &x.v);
     let d = model.decays(v_surf, dt);
     let e_acc = remove_errors_xi(&imu.accel_raw, &x.acc);
-    let k_acc = through * t_ib * r_h * e_acc;
+    let mut b = FrameCoupling { a: SMatrix::<f64, 3, NK>::zeros(), dv: SMatrix::<f64, 1, NK>::zeros() };
+    b.a.fixed_columns_mut::<9>(0).copy_from(&(through * t_h * e_acc));
+    b.a.fixed_columns_mut::<3>(9).copy_from(&through);
     let an = a_c.norm();
-    let dv_row =
-        if imu.engine_on && an > 1e-9 { (a_c / an).transpose() * e_acc * dt } else { SMatrix::<f64, 1, 9>::zeros() };
-    let mut b = Coupling::zeros();
-    for col in 0..NK {
-        for k in 0..3 {
-            let (kv, kp) = if col < 9 {
-                (k_acc[(k, col)], k_acc[(k, col)])
-            } else {
-                (through[(k, col - 9)], through[(k, col - 9)])
-            };
-            b[(idx::VEL + k, col)] = kv * h;
-            b[(idx::POS + k, col)] = kp * h2;
-        }
-        if col < 9 {
-            b[(idx::DV, col)] = dv_row[(0, col)];
-        }
+    if imu.engine_on && an > 1e-9 {
+        b.dv.fixed_columns_mut::<9>(0).copy_from(&((a_c / an).transpose() * e_acc * dt));
     }
     (tr, b, d)
 }
