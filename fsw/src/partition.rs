@@ -363,14 +363,15 @@ impl<'r> Partition<'r> {
     /// rules are the error model's: [`ErrorSpec::altimeter_site_relative`],
     /// [`ErrorSpec::near_map`]).
     fn model_switches<O: Observer + ?Sized>(&mut self, obs: &mut O) {
-        let spec = self.cfg.spec;
         let range = self.estimated_range();
-        if !self.near_site && spec.altimeter_site_relative(range) {
+        let spec = &self.cfg.spec;
+        let (site_relative, near_map) = (spec.altimeter_site_relative(range), spec.near_map(range));
+        if !self.near_site && site_relative {
             self.near_site = true;
             obs.model_switch(ModelSwitch::NearSiteTerrain, &self.filter);
             self.filter.enter_near_site_terrain();
         }
-        if !self.near_map && spec.near_map(range) {
+        if !self.near_map && near_map {
             self.near_map = true;
             obs.model_switch(ModelSwitch::NearMap, &self.filter);
             self.filter.enter_near_map();
@@ -379,7 +380,7 @@ impl<'r> Partition<'r> {
 
     fn aiding<O: Observer + ?Sized>(&mut self, f: &SensorFrame, obs: &mut O) {
         let now = f.time;
-        let spec = self.cfg.spec;
+        // The error specification is read where used, not copied (it is a kilobyte, every frame).
         let [g_st, g_alt, g_trn, g_vel, g_hda] = self.cfg.gates;
         self.model_switches(obs);
         let st = f.star_tracker;
@@ -390,7 +391,7 @@ impl<'r> Partition<'r> {
             } else {
                 let (pred, h) = star_tracker_model(&self.filter.x);
                 let y = SVector::<f64, 3>::from(attitude_error_body(&from_thesis(st.value), &pred));
-                let var = spec.star_tracker_noise_rad * spec.star_tracker_noise_rad;
+                let var = self.cfg.spec.star_tracker_noise_rad * self.cfg.spec.star_tracker_noise_rad;
                 let m = self.pending(Sensor::StarTracker, st.time, var, to_thesis(&pred));
                 self.measure(m, &y, &h, g_st, obs);
             }
@@ -401,11 +402,11 @@ impl<'r> Partition<'r> {
                 self.invalid(Sensor::Altimeter, alt.time, obs);
             } else {
                 let pred = altimeter_model(&self.filter.x, self.near_site);
-                let sigma = spec.altimeter_noise_m(self.estimated_altitude());
+                let sigma = self.cfg.spec.altimeter_noise_m(self.estimated_altitude());
                 let y = SVector::<f64, 1>::new(alt.value - pred.z[0]);
                 let predicted = [pred.z[0], 0.0, 0.0, 0.0];
                 let m = self.pending(Sensor::Altimeter, alt.time, sigma * sigma, predicted);
-                if altimeter_model_ambiguous(&self.filter.x, &self.filter.p, &spec) {
+                if altimeter_model_ambiguous(&self.filter.x, &self.filter.p, &self.cfg.spec) {
                     // Near the switch range the altimeter may already see the site's terrain
                     // while the filter still models the far terrain, or the reverse: a sample
                     // there is valid but its model is unknown, so it is not used (and counted).
@@ -417,9 +418,9 @@ impl<'r> Partition<'r> {
                 }
             }
         }
-        let trn_noise = spec.trn.noise;
+        let trn_noise = self.cfg.spec.trn.noise;
         self.vector_update(Sensor::Trn, &f.trn_body_m, now, 1e7, trn_model, trn_noise, g_trn, obs);
-        let vel_noise = spec.velocimeter.noise;
+        let vel_noise = self.cfg.spec.velocimeter.noise;
         self.vector_update(
             Sensor::Velocimeter,
             &f.velocimeter_body_m_s,
@@ -431,7 +432,8 @@ impl<'r> Partition<'r> {
             obs,
         );
         // A position relative to the site more than 1000 km long is not a scan of the hazard field.
-        self.vector_update(Sensor::Hda, &f.hda_body_m, now, 1e6, hda_model, spec.hda.noise, g_hda, obs);
+        let hda_noise = self.cfg.spec.hda.noise;
+        self.vector_update(Sensor::Hda, &f.hda_body_m, now, 1e6, hda_model, hda_noise, g_hda, obs);
     }
 
     /// A three-axis aiding measurement: freshness, plausibility (norm below `max_norm`), then the
@@ -535,7 +537,7 @@ impl<'r> Partition<'r> {
             - p.fixed_view::<3, 3>(idx::POS, idx::SITE)
             - p.fixed_view::<3, 3>(idx::SITE, idx::POS);
         let slant_margin = 3.0 * sigma_along(&(rel / slant.max(1e-9)), &p_rel) + 5.0;
-        let spec = self.cfg.spec;
+        let spec = &self.cfg.spec;
         let windows: [(Sensor, WindowSpec); 5] = [
             (Sensor::StarTracker, spec.star_tracker),
             (Sensor::Altimeter, spec.altimeter_window),
@@ -682,12 +684,7 @@ impl<'r> Partition<'r> {
         let now = f.time;
         let x = &self.filter.x;
         let cov_diag: [f64; NAV_STATES] = self.filter.diagonal();
-        let mut block = [[0.0; 9]; 9];
-        for (i, row) in block.iter_mut().enumerate() {
-            for (j, c) in row.iter_mut().enumerate() {
-                *c = self.filter.p[(idx::POS + i, idx::POS + j)];
-            }
-        }
+        let block = self.filter.pos_vel_att_block();
         FrameOutput {
             cmd: ActuatorCmd { frame: f.frame, ..self.last_cmd },
             telemetry: Telemetry {

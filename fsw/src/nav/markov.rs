@@ -102,9 +102,16 @@ impl MarkovModel {
             return SVector::<f64, NP>::from_fn(|j, _| self.decay(j, v_surf, dt));
         }
         let mut d = self.cached;
+        // Parameters of one correlation distance are adjacent (a 3-axis process): their shared
+        // rate's factor is evaluated once.
+        let (mut last_rate, mut last_factor) = (f64::NAN, f64::NAN);
         for (j, c) in d.iter_mut().enumerate() {
             if c.is_nan() {
-                *c = libm::exp(-self.rate(j, v_surf) * dt);
+                let rate = self.rate(j, v_surf);
+                if rate != last_rate {
+                    (last_rate, last_factor) = (rate, libm::exp(-rate * dt));
+                }
+                *c = last_factor;
             }
         }
         SVector::<f64, NP>::from(d)

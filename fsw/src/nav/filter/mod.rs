@@ -50,6 +50,10 @@ pub struct Filter {
     /// Whether every entry of `diag` is finite and positive, evaluated whenever `diag` is
     /// written (the per-frame check reads it: between writes the answer cannot change).
     diag_ok: bool,
+    /// The position, velocity and attitude block of the covariance as of the last full check
+    /// (the rate-row writes do not reach it); read per frame by the telemetry while `p` is
+    /// unchanged.
+    block: [[f64; 9]; 9],
 }
 
 /// What the filter has accumulated over the current covariance interval (the frames' transition,
@@ -106,6 +110,7 @@ impl Filter {
             changed: true,
             diag: [0.0; N],
             diag_ok: false,
+            block: [[0.0; 9]; 9],
         };
         f.symmetrize();
         f
@@ -162,6 +167,7 @@ impl Filter {
                 *d = self.p[(i, i)];
             }
             self.diag_ok = variances_ok(&self.diag);
+            self.block = self.read_block();
             self.assert_invariants()
         } else {
             self.assert_invariants_cheap()
@@ -242,6 +248,22 @@ impl Filter {
             }
         }
         d
+    }
+
+    /// The position, velocity and attitude block of the covariance as it stands (`[i][j]` is
+    /// the entry of states `POS + i`, `POS + j`).
+    pub fn pos_vel_att_block(&self) -> [[f64; 9]; 9] {
+        if self.changed { self.read_block() } else { self.block }
+    }
+
+    fn read_block(&self) -> [[f64; 9]; 9] {
+        let mut block = [[0.0; 9]; 9];
+        for (i, row) in block.iter_mut().enumerate() {
+            for (j, c) in row.iter_mut().enumerate() {
+                *c = self.p[(idx::POS + i, idx::POS + j)];
+            }
+        }
+        block
     }
 
     fn flush_rate_rows(&mut self) {
