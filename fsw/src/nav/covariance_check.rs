@@ -36,41 +36,44 @@ pub fn check_covariance(p: &Cov) -> Result<(), CovarianceFault> {
     if non_finite != 0 {
         return Err(CovarianceFault::NonFinite);
     }
-    // Symmetry, compared squared (no square roots): |a − b| ≤ 1e-9 √(p_ii p_jj). Column j of the
-    // column-major storage holds p[(·, j)]; its entry i is compared with entry j of column i.
-    // The same pass marks the correlated states (a non-zero entry off the diagonal). By tiles of
-    // TILE × TILE entries below the diagonal and their mirror images above it, so that both sides
-    // of a tile come from TILE columns' contiguous runs; the verdict is taken over the whole
-    // matrix (no early exit inside a tile).
-    const TILE: usize = 8;
+    // Symmetry: |a − b| ≤ 1e-9 √(p_ii p_jj) for each pair, entry i of column j (column-major
+    // storage: column j is contiguous) against entry j of column i. Every writer of the
+    // covariance writes it exactly symmetric, so the pass first asks for equality (which meets
+    // the bound); the bound, compared squared (no square roots), is evaluated only for a matrix
+    // that has an unequal pair.
     let data = p.as_slice();
-    let mut diag = [0.0f64; N];
-    for (i, d) in diag.iter_mut().enumerate() {
-        *d = data[i * N + i];
-    }
-    let mut correlated = [false; N];
-    let mut asymmetric = false;
-    for jb in (0..N).step_by(TILE) {
-        let je = (jb + TILE).min(N);
-        for ib in (jb..N).step_by(TILE) {
-            let ie = (ib + TILE).min(N);
-            for j in jb..je {
-                let col_j = &data[j * N..(j + 1) * N];
-                let pjj = diag[j];
-                let mut any = false;
-                for i in ib.max(j + 1)..ie {
-                    let (a, b) = (col_j[i], data[i * N + j]);
-                    let tol2 = 1e-18 * (diag[i] * pjj).max(1e-300);
-                    asymmetric |= (a - b) * (a - b) > tol2;
-                    let nz = a != 0.0 || b != 0.0;
-                    correlated[i] |= nz;
-                    any |= nz;
-                }
-                correlated[j] |= any;
-            }
+    let mut all_equal = true;
+    for j in 0..N {
+        let col = &data[j * N..(j + 1) * N];
+        for (i, &a) in col.iter().enumerate().skip(j + 1) {
+            all_equal &= a == data[i * N + j];
         }
-        if asymmetric {
-            return Err(CovarianceFault::Asymmetric);
+    }
+    // The correlated states: a non-zero entry off the diagonal in the state's row or column. With
+    // every pair equal, the row's zeros are the column's: the non-zero entries of each column are
+    // counted (contiguous, branch-free).
+    let mut correlated = [false; N];
+    if all_equal {
+        for (j, c) in correlated.iter_mut().enumerate() {
+            let col = &data[j * N..(j + 1) * N];
+            let nonzero = col.iter().fold(0usize, |n, &v| n + usize::from(v != 0.0));
+            *c = nonzero > usize::from(col[j] != 0.0);
+        }
+    } else {
+        for j in 0..N {
+            let pjj = data[j * N + j];
+            let mut any = false;
+            for i in (j + 1)..N {
+                let (a, b) = (data[j * N + i], data[i * N + j]);
+                let tol2 = 1e-18 * (data[i * N + i] * pjj).max(1e-300);
+                if (a - b) * (a - b) > tol2 {
+                    return Err(CovarianceFault::Asymmetric);
+                }
+                let nz = a != 0.0 || b != 0.0;
+                correlated[i] |= nz;
+                any |= nz;
+            }
+            correlated[j] |= any;
         }
     }
     // The uncorrelated states: positive variances. The correlated ones, gathered (lower
