@@ -2,12 +2,16 @@
 //! time-correlated, or distance-correlated through the surface speed), with the minor frame's
 //! time-correlated decay factors and the Moon's rotation over the frame cached.
 
+#![allow(clippy::indexing_slicing)] // Parameter indices < NP (the distance list holds indices of `cached`, bounded by the const assert below).
 use super::state::{NC, NP, idx};
 use crate::Vec3;
 use interfaces::Mat3;
 use interfaces::constants::OMEGA_MOON_RAD_S;
 use interfaces::errspec::{ErrorSpec, MarkovSpec};
 use nalgebra::SVector;
+
+// The distance list stores parameter indices as bytes.
+const _: () = assert!(NP <= 256);
 
 /// Surface speed v⊥ (Eq. 3.40/3.76) \[m/s\].
 pub fn surface_speed(r: &Vec3, v: &Vec3) -> f64 {
@@ -24,6 +28,10 @@ pub struct MarkovModel {
     cached_dt: f64,
     /// The Moon's rotation about MCI z over `cached_dt` (the site's motion over one frame).
     cached_rz: Mat3,
+    /// The indices of the distance-correlated parameters (the NaN entries of `cached`), in
+    /// increasing order: the first `n_distance` entries.
+    distance: [u8; NP],
+    n_distance: usize,
 }
 
 impl MarkovModel {
@@ -66,7 +74,14 @@ impl MarkovModel {
         if let Some(s) = specs.get_mut(idx::TERRAIN - NC) {
             *s = spec.terrain;
         }
-        MarkovModel { specs, cached: [f64::NAN; NP], cached_dt: f64::NAN, cached_rz: Mat3::identity() }
+        MarkovModel {
+            specs,
+            cached: [f64::NAN; NP],
+            cached_dt: f64::NAN,
+            cached_rz: Mat3::identity(),
+            distance: [0; NP],
+            n_distance: 0,
+        }
     }
 
     /// The same model with the time-correlated decay factors precomputed for frames of `dt`.
@@ -79,6 +94,13 @@ impl MarkovModel {
         }
         self.cached_dt = dt;
         self.cached_rz = moon_rotation(dt);
+        self.n_distance = 0;
+        for (j, c) in self.cached.iter().enumerate() {
+            if c.is_nan() {
+                self.distance[self.n_distance] = j as u8;
+                self.n_distance += 1;
+            }
+        }
         self
     }
 
@@ -87,6 +109,12 @@ impl MarkovModel {
         if let (Some(s), Some(c)) = (self.specs.get_mut(j), self.cached.get_mut(j)) {
             *s = MarkovSpec { sigma, corr: interfaces::errspec::Corr::Constant };
             *c = 1.0;
+        }
+        // No longer distance-correlated: out of the list (order kept).
+        let n = self.n_distance;
+        if let Some(k) = self.distance[..n].iter().position(|&i| usize::from(i) == j) {
+            self.distance.copy_within(k + 1..n, k);
+            self.n_distance = n - 1;
         }
     }
 
@@ -102,17 +130,16 @@ impl MarkovModel {
             return SVector::<f64, NP>::from_fn(|j, _| self.decay(j, v_surf, dt));
         }
         let mut d = self.cached;
-        // Parameters of one correlation distance are adjacent (a 3-axis process): their shared
-        // rate's factor is evaluated once.
+        // Only the distance-correlated entries are evaluated; parameters of one correlation
+        // distance are adjacent (a 3-axis process): their shared rate's factor is evaluated once.
         let (mut last_rate, mut last_factor) = (f64::NAN, f64::NAN);
-        for (j, c) in d.iter_mut().enumerate() {
-            if c.is_nan() {
-                let rate = self.rate(j, v_surf);
-                if rate != last_rate {
-                    (last_rate, last_factor) = (rate, libm::exp(-rate * dt));
-                }
-                *c = last_factor;
+        for &j in &self.distance[..self.n_distance] {
+            let j = usize::from(j);
+            let rate = self.rate(j, v_surf);
+            if rate != last_rate {
+                (last_rate, last_factor) = (rate, libm::exp(-rate * dt));
             }
+            d[j] = last_factor;
         }
         SVector::<f64, NP>::from(d)
     }
