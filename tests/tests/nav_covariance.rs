@@ -406,3 +406,38 @@ fn altimeter_ambiguity_needs_a_switch() {
     spec.altimeter_near_site_range_m = 0.0;
     assert!(!fsw::partition::altimeter_model_ambiguous(&x, &p, &spec), "no switch, no ambiguity");
 }
+
+#[test]
+fn the_telemetry_diagonal_is_the_covariance_diagonal_bit_for_bit() {
+    // The per-frame diagonal takes the pending gyro-correction rows into account without writing
+    // them; it must be what writing them gives, exactly (the telemetry and the recordings carry
+    // it), before and after the full check has cached the rest of the diagonal.
+    let dt = 0.02;
+    let mut f = Filter::new(estimate(), covariance(3), &spec(), dt);
+    for k in 0..7 {
+        let imu = imu(k);
+        f.gyro_correction(&imu.omega_raw);
+        f.propagate_frame(&imu, dt);
+        if k == 3 {
+            f.propagate_covariance();
+        }
+        let _ = f.end_of_frame_check();
+        f.gyro_correction(&imu.omega_raw);
+        let shown = f.diagonal();
+        let written = f.clone().covariance().diagonal();
+        for i in 0..N {
+            assert_eq!(shown[i].to_bits(), written[i].to_bits(), "frame {k}, state {i}");
+        }
+        let block = f.pos_vel_att_block();
+        let p = f.clone().covariance().clone_owned();
+        for i in 0..9 {
+            for j in 0..9 {
+                assert_eq!(
+                    block[i][j].to_bits(),
+                    p[(idx::POS + i, idx::POS + j)].to_bits(),
+                    "frame {k}, block ({i}, {j})"
+                );
+            }
+        }
+    }
+}

@@ -234,20 +234,32 @@ impl Filter {
     /// Diagonal of the covariance as it stands, with any pending rate rows taken into account
     /// (what [`Filter::covariance`] would show, without writing them).
     pub fn diagonal(&self) -> [f64; N] {
-        let mut d = self.diag;
+        let mut d = [0.0; N];
+        self.diagonal_into(&mut d);
+        d
+    }
+
+    /// [`Filter::diagonal`] written into `d` (the telemetry's own array: no copy per frame).
+    pub fn diagonal_into(&self, d: &mut [f64; N]) {
         if self.changed {
             for (i, v) in d.iter_mut().enumerate() {
                 *v = self.p[(i, i)];
             }
+        } else {
+            *d = self.diag;
         }
         if let Some(e) = self.pending_rate {
-            let pgg = self.p.fixed_view::<9, 9>(idx::GYRO, idx::GYRO);
-            let ww = e * pgg * e.transpose();
+            // Only the diagonal of e P_gg eᵀ: row i of (e P_gg) against row i of e, summed in the
+            // order the full product would sum it.
+            let ep = e * self.p.fixed_view::<9, 9>(idx::GYRO, idx::GYRO);
             for i in 0..3 {
-                d[idx::RATE + i] = ww[(i, i)] + self.rate_noise_var;
+                let mut w = ep[(i, 0)] * e[(i, 0)];
+                for k in 1..9 {
+                    w += ep[(i, k)] * e[(i, k)];
+                }
+                d[idx::RATE + i] = w + self.rate_noise_var;
             }
         }
-        d
     }
 
     /// The position, velocity and attitude block of the covariance as it stands (`[i][j]` is
