@@ -93,15 +93,16 @@ const PV_COLS: usize = 12 + NK;
 /// position, velocity, attitude and rate, attitude to attitude and rate; the rate and ΔV rows are
 /// the identity; the coupled parameters ([`COUPLED`]) reach position, velocity and ΔV only. The
 /// zero blocks are not stored and not multiplied (a third of the work of dense 16 × 16 and 16 × 12
-/// products per frame).
+/// products per frame). The position and velocity rows are stored row by row, so that a frame's
+/// update runs along rows of 24 contiguous entries.
 ///
 /// [`COUPLED`]: super::COUPLED
 #[derive(Clone, Copy, Debug)]
 pub(super) struct IntervalTransition {
     /// Site ← site.
     ss: Mat3,
-    /// [position; velocity] ← [position, velocity, attitude, rate, coupled parameters].
-    pv: SMatrix<f64, 6, PV_COLS>,
+    /// [position; velocity] ← [position, velocity, attitude, rate, coupled parameters], by rows.
+    pv: [[f64; PV_COLS]; 6],
     /// Attitude ← attitude.
     w1: Mat3,
     /// Attitude ← rate.
@@ -112,7 +113,7 @@ pub(super) struct IntervalTransition {
 
 impl IntervalTransition {
     pub(super) const IDENTITY: IntervalTransition = {
-        let mut pv = [[0.0; 6]; PV_COLS];
+        let mut pv = [[0.0; PV_COLS]; 6];
         let mut k = 0;
         while k < 6 {
             pv[k][k] = 1.0;
@@ -120,7 +121,7 @@ impl IntervalTransition {
         }
         IntervalTransition {
             ss: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-            pv: SMatrix::<f64, 6, PV_COLS>::from_array_storage(nalgebra::ArrayStorage(pv)),
+            pv,
             w1: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
             w2: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
             b_dv: SMatrix::<f64, 1, NK>::from_array_storage(nalgebra::ArrayStorage([[0.0; 1]; NK])),
@@ -132,32 +133,42 @@ impl IntervalTransition {
     /// so far, `decayed`).
     pub(super) fn push(&mut self, tr: &CoreTransition, b: &FrameCoupling, decayed: &[f64; NK]) {
         let (h, h2) = (tr.h, 0.5 * tr.h * tr.h);
-        // The frame's acceleration error as a function of the interval-start error: through the
-        // position and velocity rows of Φ, its attitude rows ([w1 w2] on the attitude and rate
-        // columns), its rate rows (the identity) and the decayed parameters.
-        let mut s = tr.a_rv * self.pv;
+        // The frame's acceleration error as a function of the interval-start error, row by row:
+        // through the position and velocity rows of Φ, its attitude rows ([w1 w2] on the
+        // attitude and rate columns), its rate rows (the identity) and the decayed parameters.
         let a_th = tr.a_tw.fixed_columns::<3>(0);
         let a_w = tr.a_tw.fixed_columns::<3>(3);
         let att = a_th * self.w1;
         let rate = a_th * self.w2 + a_w;
-        for c in 0..3 {
-            for r in 0..3 {
-                s[(r, 6 + c)] += att[(r, c)];
-                s[(r, 9 + c)] += rate[(r, c)];
+        let mut s = [[0.0; PV_COLS]; 3];
+        for (r, sr) in s.iter_mut().enumerate() {
+            let a0 = tr.a_rv[(r, 0)];
+            for (x, &p) in sr.iter_mut().zip(self.pv[0].iter()) {
+                *x = a0 * p;
+            }
+            for k in 1..6 {
+                let ak = tr.a_rv[(r, k)];
+                for (x, &p) in sr.iter_mut().zip(self.pv[k].iter()) {
+                    *x += ak * p;
+                }
+            }
+            for c in 0..3 {
+                sr[6 + c] += att[(r, c)];
+                sr[9 + c] += rate[(r, c)];
+            }
+            for (c, &f) in decayed.iter().enumerate() {
+                sr[12 + c] += b.a[(r, c)] * f;
             }
         }
         for (c, &f) in decayed.iter().enumerate() {
-            for r in 0..3 {
-                s[(r, 12 + c)] += b.a[(r, c)] * f;
-            }
             self.b_dv[(0, c)] += b.dv[(0, c)] * f;
         }
-        // δr' = δr + Δt δv + ½ Δt² δa, δv' = δv + Δt δa, column by column.
-        for c in 0..PV_COLS {
-            for r in 0..3 {
-                let (sa, v) = (s[(r, c)], self.pv[(3 + r, c)]);
-                self.pv[(r, c)] += sa * h2 + v * h;
-                self.pv[(3 + r, c)] = v + sa * h;
+        // δr' = δr + Δt δv + ½ Δt² δa, δv' = δv + Δt δa, row by row.
+        let (pos, vel) = self.pv.split_at_mut(3);
+        for ((pr, vr), sr) in pos.iter_mut().zip(vel.iter_mut()).zip(s.iter()) {
+            for ((p, v), &sa) in pr.iter_mut().zip(vr.iter_mut()).zip(sr.iter()) {
+                *p += sa * h2 + *v * h;
+                *v += sa * h;
             }
         }
         self.w2 += tr.tt * self.w2 + tr.tw;
@@ -165,11 +176,16 @@ impl IntervalTransition {
         self.ss += tr.ss * self.ss;
     }
 
+    /// Rows `first..first + K` of the position and velocity rows as a matrix.
+    fn pv_block<const K: usize>(&self, first: usize) -> SMatrix<f64, 6, K> {
+        SMatrix::<f64, 6, K>::from_fn(|r, c| self.pv[r][first + c])
+    }
+
     /// `A m` for a matrix whose rows are core states, by the blocks `A` has.
     pub(super) fn a_mul<const C: usize>(&self, m: &SMatrix<f64, NC, C>) -> SMatrix<f64, NC, C> {
         let mut out = SMatrix::<f64, NC, C>::zeros();
         out.fixed_rows_mut::<3>(idx::SITE).copy_from(&(self.ss * m.fixed_rows::<3>(idx::SITE)));
-        let pv = self.pv.fixed_columns::<12>(0) * m.fixed_rows::<12>(idx::POS);
+        let pv = self.pv_block::<12>(0) * m.fixed_rows::<12>(idx::POS);
         out.fixed_rows_mut::<6>(idx::POS).copy_from(&pv);
         let att = self.w1 * m.fixed_rows::<3>(idx::ATT) + self.w2 * m.fixed_rows::<3>(idx::RATE);
         out.fixed_rows_mut::<3>(idx::ATT).copy_from(&att);
@@ -181,7 +197,7 @@ impl IntervalTransition {
     /// ΔV rows of `B` are non-zero).
     pub(super) fn b_mul<const C: usize>(&self, m: &SMatrix<f64, NK, C>) -> SMatrix<f64, NC, C> {
         let mut out = SMatrix::<f64, NC, C>::zeros();
-        out.fixed_rows_mut::<6>(idx::POS).copy_from(&(self.pv.fixed_columns::<NK>(12) * m));
+        out.fixed_rows_mut::<6>(idx::POS).copy_from(&(self.pv_block::<NK>(12) * m));
         out.fixed_rows_mut::<1>(idx::DV).copy_from(&(self.b_dv * m));
         out
     }
@@ -190,7 +206,7 @@ impl IntervalTransition {
     pub(super) fn dense(&self) -> (CoreMat, Coupling) {
         let mut a = CoreMat::zeros();
         a.fixed_view_mut::<3, 3>(idx::SITE, idx::SITE).copy_from(&self.ss);
-        a.fixed_view_mut::<6, 12>(idx::POS, idx::POS).copy_from(&self.pv.fixed_columns::<12>(0));
+        a.fixed_view_mut::<6, 12>(idx::POS, idx::POS).copy_from(&self.pv_block::<12>(0));
         a.fixed_view_mut::<3, 3>(idx::ATT, idx::ATT).copy_from(&self.w1);
         a.fixed_view_mut::<3, 3>(idx::ATT, idx::RATE).copy_from(&self.w2);
         for k in 0..3 {
@@ -198,7 +214,7 @@ impl IntervalTransition {
         }
         a[(idx::DV, idx::DV)] = 1.0;
         let mut b = Coupling::zeros();
-        b.fixed_rows_mut::<6>(idx::POS).copy_from(&self.pv.fixed_columns::<NK>(12));
+        b.fixed_rows_mut::<6>(idx::POS).copy_from(&self.pv_block::<NK>(12));
         b.fixed_rows_mut::<1>(idx::DV).copy_from(&self.b_dv);
         (a, b)
     }
