@@ -665,14 +665,19 @@ pub fn statistics(mut runs: Vec<CampaignRun>, seed: u64, total: u64) -> Result<C
     // The epochs every run reached: the criterion's fraction inside and its gate, per block.
     let common: Vec<usize> =
         (0..n_grid).filter(|&g| runs.iter().all(|r| r.grid.get(g).is_some_and(Option::is_some))).collect();
-    let nees_gate = [0, 1, 2].map(|b| {
-        let x = nalgebra::DMatrix::<f64>::from_fn(runs.len(), common.len(), |i, j| {
-            runs[i].grid[common[j]].map_or(f64::NAN, |p| p.nees[b])
-        });
-        // The stream is the campaign's own (seed, a run index past any campaign's), so the gate
-        // is the same for the merged shards as for the whole campaign.
-        nees_gate(&x, nees_bounds, NEES_GATE_DRAWS, seed, u64::MAX - b as u64)
-    });
+    // The three blocks' gates are independent (each its own stream): computed in parallel.
+    let gates: Vec<NeesGate> = (0..3usize)
+        .into_par_iter()
+        .map(|b| {
+            let x = nalgebra::DMatrix::<f64>::from_fn(runs.len(), common.len(), |i, j| {
+                runs[i].grid[common[j]].map_or(f64::NAN, |p| p.nees[b])
+            });
+            // The stream is the campaign's own (seed, a run index past any campaign's), so the
+            // gate is the same for the merged shards as for the whole campaign.
+            nees_gate(&x, nees_bounds, NEES_GATE_DRAWS, seed, u64::MAX - b as u64)
+        })
+        .collect();
+    let nees_gate: [NeesGate; 3] = [gates[0], gates[1], gates[2]];
     let nees_fraction_inside = nees_gate.map(|g| g.fraction_inside);
     let names = AIDING_SENSORS;
     let nis = (0..names.len())
