@@ -29,6 +29,36 @@ pub enum CovarianceFault {
 /// During the coast about half the states are such blocks, which cuts the factorization to a
 /// tenth of the dense one; with every state correlated it is the dense factorization.
 pub fn check_covariance(p: &Cov) -> Result<(), CovarianceFault> {
+    check_covariance_in(p, &mut Scratch::new())
+}
+
+/// Working storage of the factorization in [`check_covariance_in`]: one covariance's worth,
+/// kept by its owner so that a check does not clear 66 kB first (the factorization reads only
+/// the lower triangle it has gathered; the rest is never read).
+#[derive(Clone)]
+pub(crate) struct Scratch([f64; N * N]);
+
+impl Scratch {
+    /// Zeroed storage.
+    pub(crate) const fn new() -> Scratch {
+        Scratch([0.0; N * N])
+    }
+}
+
+impl Default for Scratch {
+    fn default() -> Scratch {
+        Scratch::new()
+    }
+}
+
+impl core::fmt::Debug for Scratch {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("Scratch")
+    }
+}
+
+/// [`check_covariance`] with the factorization's working storage given.
+pub(crate) fn check_covariance_in(p: &Cov, scratch: &mut Scratch) -> Result<(), CovarianceFault> {
     // Finite: no entry has the all-ones exponent of an infinity or a NaN (an integer OR over the
     // storage, without an early exit, so that it vectorizes).
     const EXP: u64 = 0x7ff0_0000_0000_0000;
@@ -90,7 +120,7 @@ pub fn check_covariance(p: &Cov) -> Result<(), CovarianceFault> {
         }
     }
     let act = &act[..m];
-    let mut buf = [0.0f64; N * N];
+    let buf = &mut scratch.0;
     for (jj, &j) in act.iter().enumerate() {
         let col = &data[j * N..(j + 1) * N];
         for (dst, &i) in buf[jj * m + jj..(jj + 1) * m].iter_mut().zip(&act[jj..]) {

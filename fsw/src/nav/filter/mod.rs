@@ -8,7 +8,7 @@ mod time_update;
 
 pub use measurement_update::UpdateOutcome;
 
-use super::covariance_check::{CovarianceFault, check_covariance, variances_ok};
+use super::covariance_check::{CovarianceFault, Scratch, check_covariance_in, variances_ok};
 use super::markov::MarkovModel;
 use super::state::{Cov, Estimate, N, NC, NP, idx};
 use super::transition::IntervalTransition;
@@ -54,6 +54,8 @@ pub struct Filter {
     /// (the rate-row writes do not reach it); read per frame by the telemetry while `p` is
     /// unchanged.
     block: [[f64; 9]; 9],
+    /// The full check's factorization storage.
+    scratch: Scratch,
 }
 
 /// What the filter has accumulated over the current covariance interval (the frames' transition,
@@ -111,6 +113,7 @@ impl Filter {
             diag: [0.0; N],
             diag_ok: false,
             block: [[0.0; 9]; 9],
+            scratch: Scratch::new(),
         };
         f.symmetrize();
         f
@@ -143,7 +146,7 @@ impl Filter {
     /// [`set_strict_invariants`] on, panics: it is a defect, not bad data).
     #[allow(clippy::panic)] // Only where strict invariants were asked for: a defect, not bad input.
     pub fn assert_invariants(&mut self) -> Result<(), CovarianceFault> {
-        let r = check_covariance(&self.p);
+        let r = check_covariance_in(&self.p, &mut self.scratch);
         if r.is_err() || !self.x.is_valid() {
             self.covariance_faults = self.covariance_faults.saturating_add(1);
             // A violated invariant is a defect, not bad input: stop loudly where asked to.
