@@ -32,13 +32,24 @@ impl ErrorParams {
 
 /// The misalignment transformation `T(ε)` of Eq. 3.12 (exact, passive).
 pub fn misalignment_dcm(eps: &Vec3) -> Mat3 {
-    let angle = eps.norm();
-    if angle < 1e-12 {
+    let a2 = eps.norm_squared();
+    if a2 < 1e-24 {
         // Second-order expansion; the omitted terms are O(ε³) < 1e-36.
-        return Mat3::identity() - skew(eps) + (eps * eps.transpose() - Mat3::identity() * (angle * angle)) * 0.5;
+        return Mat3::identity() - skew(eps) + (eps * eps.transpose() - Mat3::identity() * a2) * 0.5;
     }
+    if a2 < 1e-4 {
+        // Below 0.01 rad (every misalignment the error models draw), the three coefficients by
+        // their Taylor series to the sixth power: the first omitted term is below a⁸/8! < 3e-21
+        // of the leading one, far under the last bit of a double, so this is the closed form
+        // below to rounding, without a square root, a sine or a cosine.
+        let c = 1.0 - a2 * (0.5 - a2 * (1.0 / 24.0 - a2 * (1.0 / 720.0)));
+        let s_a = 1.0 - a2 * (1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 * (1.0 / 5040.0)));
+        let k = 0.5 - a2 * (1.0 / 24.0 - a2 * (1.0 / 720.0 - a2 * (1.0 / 40320.0)));
+        return Mat3::identity() * c - skew(eps) * s_a + eps * eps.transpose() * k;
+    }
+    let angle = libm::sqrt(a2);
     Mat3::identity() * libm::cos(angle) - skew(eps) * (libm::sin(angle) / angle)
-        + eps * eps.transpose() * ((1.0 - libm::cos(angle)) / (angle * angle))
+        + eps * eps.transpose() * ((1.0 - libm::cos(angle)) / a2)
 }
 
 /// Eq. 3.10 with Eqs. 3.11-3.12: `z' = T(ε) [S z + b]`, `S = I + diag(s)`.
@@ -93,6 +104,26 @@ pub fn e_xi_at(z: &Vec3, xi: &ErrorParams) -> SMatrix<f64, 3, 9> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The closed form of the misalignment DCM, as the series branch must reproduce it.
+    fn dcm_closed_form(eps: &Vec3) -> Mat3 {
+        let angle = eps.norm();
+        Mat3::identity() * angle.cos() - skew(eps) * (angle.sin() / angle)
+            + eps * eps.transpose() * ((1.0 - angle.cos()) / (angle * angle))
+    }
+
+    #[test]
+    fn the_small_angle_dcm_is_the_closed_form_to_rounding() {
+        // Across the series branch (1e-12 to 1e-2 rad) and on both sides of its edge: every entry
+        // within 4 ulp of 1 (the entries are at most 1) of the closed form, and orthonormal to
+        // the same level. A series term missing or wrong would show at 1e-9 or worse.
+        for &a in &[1e-11, 3e-8, 1e-6, 2e-4, 1e-3, 4e-3, 9.99e-3, 1.001e-2, 0.05] {
+            let eps = Vec3::new(0.6, -0.48, 0.64) * a;
+            let (m, r) = (misalignment_dcm(&eps), dcm_closed_form(&eps));
+            assert!((m - r).abs().max() < 4.0 * f64::EPSILON, "angle {a}: {}", (m - r).abs().max());
+            assert!((m * m.transpose() - Mat3::identity()).abs().max() < 4.0 * f64::EPSILON, "angle {a}");
+        }
+    }
 
     fn xi(k: f64) -> ErrorParams {
         ErrorParams {
