@@ -15,7 +15,7 @@ use nalgebra::{SMatrix, SVector};
 /// One frame's core transition `A` (see [`frame_transition`]) in the structure every frame's
 /// has: the position and velocity rows follow from the frame's acceleration error
 /// `δa = ∂a/∂(r, v) δ(r, v) + ∂a/∂(θ, ω) δ(θ, ω)` (plus the coupled parameters', in
-/// [`FrameCoupling`]) as `δr' = δr + Δt δv + ½ Δt² δa`, `δv' = δv + Δt δa`; the attitude rows
+/// the frame's coupling) as `δr' = δr + Δt δv + ½ Δt² δa`, `δv' = δv + Δt δa`; the attitude rows
 /// are `δθ' = R(ω̂Δt)ᵀ δθ + J_r(ω̂Δt) Δt δω`; the site turns with the Moon; the rate and ΔV rows
 /// are the identity. Kept as the acceleration's two 3 × 6 sensitivities rather than the eight
 /// position and velocity blocks of `A`: a product by `A` then costs two 3 × 6 products per
