@@ -38,8 +38,8 @@ pub struct GncTelemetry {
     pub phase: Phase,
     /// Time PDI fired, if it has.
     pub t_pdi: Option<TimeNs>,
-    /// The range the trigger used at this frame, with its partials (`None` for the time
-    /// trigger).
+    /// The range the trigger fired on, with its partials, at the frame PDI fired (`None` at every
+    /// other frame, and for the time trigger).
     pub trigger: Option<trigger::Range>,
     /// Whether the guidance law ran this frame (its rate group or a phase change).
     pub guidance_ran: bool,
@@ -178,24 +178,27 @@ impl<'r> Gnc<'r> {
         let site = Vec3::from(nav.r_site_mci_m);
 
         // --- Sequencer -------------------------------------------------------------------------
-        let range = trigger::range(self.cfg.pdi_trigger, &r, &site, self.cfg.range_radius_m);
         let mut phase_changed = false;
+        let mut fired_on = None;
         if self.phase == Phase::Coast {
+            // The range alone (not its gradients), and only while the trigger can fire.
+            let range = trigger::range_m(self.cfg.pdi_trigger, &r, &site, self.cfg.range_radius_m);
             // A range trigger fires on the downward crossing of its threshold: it is armed once the
             // range has been seen above it. The horizontal range r sin α is also small on the far
             // side of the Moon (α near 180°), so it only counts in the site's hemisphere.
             let fire = match (self.cfg.pdi_trigger, range) {
                 (PdiTrigger::Time, _) => nav.time.0 >= self.cfg.pdi_time_ns,
-                (kind, Some(rg)) => {
+                (kind, Some(rho_m)) => {
                     let valid = kind != PdiTrigger::Horizontal || r.dot(&site) > 0.0;
-                    if valid && rg.rho_m > self.cfg.pdi_range_m {
+                    if valid && rho_m > self.cfg.pdi_range_m {
                         self.trigger_armed = true;
                     }
-                    valid && self.trigger_armed && rg.rho_m <= self.cfg.pdi_range_m
+                    valid && self.trigger_armed && rho_m <= self.cfg.pdi_range_m
                 }
                 (_, None) => false,
             };
             if fire {
+                fired_on = trigger::range(self.cfg.pdi_trigger, &r, &site, self.cfg.range_radius_m);
                 self.t_pdi = Some(nav.time);
                 self.phase = Phase::Braking;
                 phase_changed = true;
@@ -245,7 +248,7 @@ impl<'r> Gnc<'r> {
             telemetry: GncTelemetry {
                 phase: self.phase,
                 t_pdi: self.t_pdi,
-                trigger: range,
+                trigger: fired_on,
                 guidance_ran,
                 guidance: self.guidance,
                 a_ideal_body,

@@ -363,6 +363,10 @@ impl<'r> Partition<'r> {
     /// rules are the error model's: [`ErrorSpec::altimeter_site_relative`],
     /// [`ErrorSpec::near_map`]).
     fn model_switches<O: Observer + ?Sized>(&mut self, obs: &mut O) {
+        // Both latched: nothing left to decide (and no range to evaluate).
+        if self.near_site && self.near_map {
+            return;
+        }
         let range = self.estimated_range();
         let spec = &self.cfg.spec;
         let (site_relative, near_map) = (spec.altimeter_site_relative(range), spec.near_map(range));
@@ -713,7 +717,7 @@ impl<'r> Partition<'r> {
 /// The estimated great-circle range to the site on the mean sphere \[m\]: what the partition's
 /// model switches and the altimeter's ambiguity rule compare with their ranges.
 pub fn estimated_range(x: &Estimate) -> f64 {
-    crate::trigger::great_circle(&x.r, &x.r_site, R_MOON_M).rho_m
+    crate::trigger::great_circle_m(&x.r, &x.r_site, R_MOON_M)
 }
 
 /// Whether the estimated range to the site (from the estimate `x`) is within 3σ (of its own

@@ -65,6 +65,30 @@ pub fn horizontal(r: &Vec3, r_site: &Vec3) -> Range {
     Range { rho_m: rho, d_r, d_site }
 }
 
+/// The selected range alone for a trigger kind \[m\] (`None` for the time trigger): [`range`]'s
+/// `rho_m` by the same expressions (so the same bits; tested), without the sine and the
+/// gradients, for a sequencer that compares the range with its threshold every frame.
+pub fn range_m(kind: PdiTrigger, r: &Vec3, r_site: &Vec3, radius_m: f64) -> Option<f64> {
+    match kind {
+        PdiTrigger::Slant => Some((r_site - r).norm()),
+        PdiTrigger::GreatCircle => Some(great_circle_m(r, r_site, radius_m)),
+        PdiTrigger::Horizontal => {
+            let sn = r_site.norm();
+            if sn <= 0.0 {
+                return Some(r.norm());
+            }
+            let is = r_site / sn;
+            Some((r - is * is.dot(r)).norm())
+        }
+        PdiTrigger::Time => None,
+    }
+}
+
+/// [`great_circle`]'s range alone \[m\] (the same expression, so the same bits).
+pub fn great_circle_m(r: &Vec3, r_site: &Vec3, radius_m: f64) -> f64 {
+    radius_m * central_angle(r, r_site)
+}
+
 /// The selected range for a trigger kind (`None` for the time trigger).
 pub fn range(kind: PdiTrigger, r: &Vec3, r_site: &Vec3, radius_m: f64) -> Option<Range> {
     match kind {
@@ -125,6 +149,22 @@ mod tests {
     fn horizontal_partials_match_central_differences() {
         for (r, s) in cases() {
             check(horizontal, r, s);
+        }
+    }
+
+    #[test]
+    fn the_range_alone_is_the_range_with_gradients_bit_for_bit() {
+        let kinds = [PdiTrigger::Slant, PdiTrigger::GreatCircle, PdiTrigger::Horizontal, PdiTrigger::Time];
+        let mut all = cases().to_vec();
+        // The degenerate branches: a zero site, the vehicle over the site.
+        all.push((Vec3::new(1.0, 2.0, 3.0) * 1e5, Vec3::zeros()));
+        all.push((Vec3::new(0.0, 0.0, R_MOON_M + 10.0), Vec3::new(0.0, 0.0, R_MOON_M)));
+        for (r, s) in all {
+            for kind in kinds {
+                let full = range(kind, &r, &s, R_MOON_M).map(|g| g.rho_m.to_bits());
+                assert_eq!(range_m(kind, &r, &s, R_MOON_M).map(f64::to_bits), full, "{kind:?} at {r:?}, {s:?}");
+            }
+            assert_eq!(great_circle_m(&r, &s, R_MOON_M).to_bits(), great_circle(&r, &s, R_MOON_M).rho_m.to_bits());
         }
     }
 
