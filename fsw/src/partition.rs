@@ -524,23 +524,26 @@ impl<'r> Partition<'r> {
 
     fn silence_check(&mut self) {
         let alt = self.estimated_altitude();
+        let rel = self.filter.x.r - self.filter.x.r_site;
+        let slant = rel.norm();
         // Only count silence when the estimate is inside the window by more than its own 3σ
         // uncertainty in the window's quantity (plus 5 m): near a window edge the plant (which
         // uses the truth) and the filter may legitimately disagree about whether the sensor
-        // should be on.
+        // should be on. The margins are evaluated only for a window that holds the estimate
+        // itself: outside it, no positive margin can put the estimate inside.
         let p = &self.filter.p;
         let sigma_along =
             |u: &Vec3, block: &nalgebra::Matrix3<f64>| libm::sqrt((u.transpose() * block * u)[(0, 0)].max(0.0));
-        let u = self.filter.x.r.normalize();
-        let p_rr = p.fixed_view::<3, 3>(idx::POS, idx::POS).into_owned();
-        let alt_margin = 3.0 * sigma_along(&u, &p_rr) + 5.0;
+        let p_rr = || p.fixed_view::<3, 3>(idx::POS, idx::POS).into_owned();
+        let alt_margin = || 3.0 * sigma_along(&self.filter.x.r.normalize(), &p_rr()) + 5.0;
         // The slant range's: of the position relative to the site, along the line of sight.
-        let rel = self.filter.x.r - self.filter.x.r_site;
-        let slant = rel.norm();
-        let p_rel = p_rr + p.fixed_view::<3, 3>(idx::SITE, idx::SITE)
-            - p.fixed_view::<3, 3>(idx::POS, idx::SITE)
-            - p.fixed_view::<3, 3>(idx::SITE, idx::POS);
-        let slant_margin = 3.0 * sigma_along(&(rel / slant.max(1e-9)), &p_rel) + 5.0;
+        let slant_margin = || {
+            let p_rel = p_rr() + p.fixed_view::<3, 3>(idx::SITE, idx::SITE)
+                - p.fixed_view::<3, 3>(idx::POS, idx::SITE)
+                - p.fixed_view::<3, 3>(idx::SITE, idx::POS);
+            3.0 * sigma_along(&(rel / slant.max(1e-9)), &p_rel) + 5.0
+        };
+        let (mut alt_m, mut slant_m) = (None, None);
         let spec = &self.cfg.spec;
         let windows: [(Sensor, WindowSpec); 5] = [
             (Sensor::StarTracker, spec.star_tracker),
@@ -552,15 +555,19 @@ impl<'r> Partition<'r> {
         let frame_s = self.frame_s();
         for (sensor, w) in windows {
             let i = sensor as usize;
-            let (value, margin) = match w.on {
-                WindowOn::Altitude => (alt, alt_margin),
-                WindowOn::SlantRange => (slant, slant_margin),
-            };
             let c = &self.counters[i];
             // A sensor with a sample limit that has delivered them all is done, not silent.
             let done = w.max_samples != 0
                 && c.accepted.saturating_add(c.rejected_gate).saturating_add(c.rejected_invalid) >= w.max_samples;
-            if done || !(w.contains(value - margin) && w.contains(value + margin)) {
+            let inside = !done && {
+                let (value, margin) = match w.on {
+                    WindowOn::Altitude if w.contains(alt) => (alt, *alt_m.get_or_insert_with(alt_margin)),
+                    WindowOn::SlantRange if w.contains(slant) => (slant, *slant_m.get_or_insert_with(slant_margin)),
+                    _ => (f64::NAN, 0.0),
+                };
+                w.contains(value - margin) && w.contains(value + margin)
+            };
+            if !inside {
                 self.frames_since_sample[i] = 0;
                 continue;
             }
