@@ -125,45 +125,52 @@ pub(crate) fn check_covariance_in(p: &Cov, scratch: &mut Scratch) -> Result<(), 
 }
 
 /// Cholesky factorization of the `m × m` matrix whose lower triangle is stored column-major in
-/// `l` (stride `m`), in place; a non-positive pivot means not positive definite. Right-looking,
-/// so that the inner loops run down contiguous columns. Bounded: `m` pivots.
+/// `l` (stride `m`), in place; a non-positive pivot means not positive definite. Left-looking:
+/// column k takes the updates of the columns before it, four at a time, while it stays in the
+/// first-level cache, then is scaled by its pivot; each entry receives its updates in the order
+/// of the columns, as a right-looking factorization applies them. Columns whose entry in row k
+/// is zero are skipped. Bounded: `m` columns, each `k` updates.
 fn cholesky_in_place(l: &mut [f64], m: usize) -> Result<(), CovarianceFault> {
-    for j in 0..m {
-        let (left, right) = l.split_at_mut((j + 1) * m);
-        let col_j = &mut left[j * m..];
-        let d = col_j[j];
+    let mut nz = [0usize; N];
+    for k in 0..m {
+        let (prev, rest) = l.split_at_mut(k * m);
+        let col_k = &mut rest[k..m];
+        // The earlier columns with a non-zero entry in row k, in order.
+        let mut n = 0;
+        for j in 0..k {
+            if prev[j * m + k] != 0.0 {
+                nz[n] = j;
+                n += 1;
+            }
+        }
+        let cols = &nz[..n];
+        let len = m - k;
+        let mut quads = cols.chunks_exact(4);
+        for q in quads.by_ref() {
+            let c0 = &prev[q[0] * m + k..][..len];
+            let c1 = &prev[q[1] * m + k..][..len];
+            let c2 = &prev[q[2] * m + k..][..len];
+            let c3 = &prev[q[3] * m + k..][..len];
+            let x = &mut col_k[..len];
+            let (a0, a1, a2, a3) = (c0[0], c1[0], c2[0], c3[0]);
+            for i in 0..len {
+                x[i] = (((x[i] - a0 * c0[i]) - a1 * c1[i]) - a2 * c2[i]) - a3 * c3[i];
+            }
+        }
+        for &j in quads.remainder() {
+            let c = &prev[j * m + k..][..len];
+            let a = c[0];
+            for (x, &v) in col_k.iter_mut().zip(c) {
+                *x -= a * v;
+            }
+        }
+        let d = col_k[0];
         if d.is_nan() || d <= 0.0 {
             return Err(CovarianceFault::NotPositiveDefinite);
         }
         let inv = 1.0 / libm::sqrt(d);
-        for c in col_j[j..].iter_mut() {
+        for c in col_k.iter_mut() {
             *c *= inv;
-        }
-        let col_j = &*col_j;
-        // Trailing update: column k (k > j) of the lower triangle loses l_kj · column j. Two
-        // columns per pass share the loads of column j; columns whose l_kj is zero are skipped.
-        // Bounded: m/2 passes.
-        let mut rest = right;
-        let mut k = j + 1;
-        while rest.len() >= 2 * m {
-            let (pair, tail) = rest.split_at_mut(2 * m);
-            let (ck, ck1) = pair.split_at_mut(m);
-            let (a, b) = (col_j[k], col_j[k + 1]);
-            if a != 0.0 || b != 0.0 {
-                ck[k] -= a * col_j[k];
-                for ((x, y), &c) in ck[k + 1..].iter_mut().zip(ck1[k + 1..].iter_mut()).zip(col_j[k + 1..].iter()) {
-                    *x -= a * c;
-                    *y -= b * c;
-                }
-            }
-            rest = tail;
-            k += 2;
-        }
-        if rest.len() == m {
-            let a = col_j[k];
-            for (x, &c) in rest[k..].iter_mut().zip(col_j[k..].iter()) {
-                *x -= a * c;
-            }
         }
     }
     Ok(())
