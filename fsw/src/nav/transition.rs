@@ -5,7 +5,7 @@
 #![allow(clippy::indexing_slicing)] // Fixed-size matrices indexed by `idx` constants (checked by the const assert in `state`) and loop bounds ≤ N.
 use super::markov::{MarkovModel, surface_speed};
 use super::propagation::{FrameKinematics, ImuData};
-use super::state::{CoreMat, Coupling, Estimate, NC, NK, NP, idx};
+use super::state::{COUPLED, CoreMat, Coupling, Estimate, N, NC, NK, NP, idx};
 use crate::Vec3;
 use interfaces::Mat3;
 use interfaces::conventions::skew;
@@ -133,42 +133,63 @@ impl IntervalTransition {
     /// so far, `decayed`).
     pub(super) fn push(&mut self, tr: &CoreTransition, b: &FrameCoupling, decayed: &[f64; NK]) {
         let (h, h2) = (tr.h, 0.5 * tr.h * tr.h);
-        // The frame's acceleration error as a function of the interval-start error, row by row:
-        // through the position and velocity rows of Φ, its attitude rows ([w1 w2] on the
-        // attitude and rate columns), its rate rows (the identity) and the decayed parameters.
+        // The frame's acceleration error as a function of the interval-start error, column by
+        // column of Φ: through its position and velocity rows (`[∂a/∂r ∂a/∂v]` times the column's
+        // six entries, summed in row order), plus, on the attitude and rate columns, its attitude
+        // rows ([w1 w2]) and rate rows (the identity), and on the parameter columns the decayed
+        // parameters' coupling. Then δr' = δr + Δt δv + ½ Δt² δa, δv' = δv + Δt δa, in place: a
+        // column's new entries depend on that column's old ones only.
         let a_th = tr.a_tw.fixed_columns::<3>(0);
         let a_w = tr.a_tw.fixed_columns::<3>(3);
         let att = a_th * self.w1;
         let rate = a_th * self.w2 + a_w;
-        let mut s = [[0.0; PV_COLS]; 3];
-        for (r, sr) in s.iter_mut().enumerate() {
-            let a0 = tr.a_rv[(r, 0)];
-            for (x, &p) in sr.iter_mut().zip(self.pv[0].iter()) {
-                *x = a0 * p;
-            }
-            for k in 1..6 {
-                let ak = tr.a_rv[(r, k)];
-                for (x, &p) in sr.iter_mut().zip(self.pv[k].iter()) {
-                    *x += ak * p;
-                }
-            }
+        let mut extra = [[0.0; PV_COLS - 6]; 3];
+        for (r, e) in extra.iter_mut().enumerate() {
             for c in 0..3 {
-                sr[6 + c] += att[(r, c)];
-                sr[9 + c] += rate[(r, c)];
+                e[c] = att[(r, c)];
+                e[3 + c] = rate[(r, c)];
             }
             for (c, &f) in decayed.iter().enumerate() {
-                sr[12 + c] += b.a[(r, c)] * f;
+                e[6 + c] = b.a[(r, c)] * f;
             }
         }
         for (c, &f) in decayed.iter().enumerate() {
             self.b_dv[(0, c)] += b.dv[(0, c)] * f;
         }
-        // δr' = δr + Δt δv + ½ Δt² δa, δv' = δv + Δt δa, row by row.
-        let (pos, vel) = self.pv.split_at_mut(3);
-        for ((pr, vr), sr) in pos.iter_mut().zip(vel.iter_mut()).zip(s.iter()) {
-            for ((p, v), &sa) in pr.iter_mut().zip(vr.iter_mut()).zip(sr.iter()) {
-                *p += sa * h2 + *v * h;
-                *v += sa * h;
+        let a = &tr.a_rv;
+        let [p0, p1, p2, v0, v1, v2] = &mut self.pv;
+        // Two columns at a time (a pair of lanes), the three rows' sums together.
+        for cc in (0..PV_COLS).step_by(2) {
+            let x: [[f64; 2]; 6] = [
+                [p0[cc], p0[cc + 1]],
+                [p1[cc], p1[cc + 1]],
+                [p2[cc], p2[cc + 1]],
+                [v0[cc], v0[cc + 1]],
+                [v1[cc], v1[cc + 1]],
+                [v2[cc], v2[cc + 1]],
+            ];
+            let mut s = [[0.0; 2]; 3];
+            for (r, sr) in s.iter_mut().enumerate() {
+                for l in 0..2 {
+                    let mut t = a[(r, 0)] * x[0][l];
+                    for (k, xk) in x.iter().enumerate().skip(1) {
+                        t += a[(r, k)] * xk[l];
+                    }
+                    sr[l] = t;
+                }
+                if cc >= 6 {
+                    for l in 0..2 {
+                        sr[l] += extra[r][cc - 6 + l];
+                    }
+                }
+            }
+            for l in 0..2 {
+                p0[cc + l] += s[0][l] * h2 + x[3][l] * h;
+                p1[cc + l] += s[1][l] * h2 + x[4][l] * h;
+                p2[cc + l] += s[2][l] * h2 + x[5][l] * h;
+                v0[cc + l] += s[0][l] * h;
+                v1[cc + l] += s[1][l] * h;
+                v2[cc + l] += s[2][l] * h;
             }
         }
         self.w2 += tr.tt * self.w2 + tr.tw;
@@ -199,6 +220,73 @@ impl IntervalTransition {
         let mut out = SMatrix::<f64, NC, C>::zeros();
         out.fixed_rows_mut::<6>(idx::POS).copy_from(&(self.pv_block::<NK>(12) * m));
         out.fixed_rows_mut::<1>(idx::DV).copy_from(&(self.b_dv * m));
+        out
+    }
+
+    /// `A M + B M_c` for the core rows `M` of the covariance's parameter columns and their
+    /// coupled-parameter rows `M_c`, read in place from the covariance `p` (column-major, so each
+    /// parameter column is contiguous): the cross block's propagation, without gathering the
+    /// two blocks first. Each entry is summed in the order `a_mul(M) + b_mul(M_c)` sums it
+    /// (each product's terms in column order, then the two products added), so the result is
+    /// the same bits.
+    pub(super) fn cross_mul(&self, p: &[f64]) -> SMatrix<f64, NC, NP> {
+        debug_assert_eq!(p.len(), N * N);
+        // The position and velocity rows by column of Φ, so that the six rows' sums run together.
+        let mut pvt = [[0.0; 6]; PV_COLS];
+        for (r, row) in self.pv.iter().enumerate() {
+            for (k, &v) in row.iter().enumerate() {
+                pvt[k][r] = v;
+            }
+        }
+        let mut out = SMatrix::<f64, NC, NP>::zeros();
+        for (j, o) in out.as_mut_slice().chunks_exact_mut(NC).enumerate() {
+            let col = &p[(NC + j) * N..(NC + j + 1) * N];
+            let x = &col[..NC];
+            let mut xc = [0.0; NK];
+            for (v, &i) in xc.iter_mut().zip(COUPLED.iter()) {
+                *v = col[i];
+            }
+            for r in 0..3 {
+                let site = self.ss[(r, 0)] * x[idx::SITE] + self.ss[(r, 1)] * x[idx::SITE + 1];
+                o[idx::SITE + r] = (site + self.ss[(r, 2)] * x[idx::SITE + 2]) + 0.0;
+                let mut th = self.w1[(r, 0)] * x[idx::ATT];
+                let mut w = self.w2[(r, 0)] * x[idx::RATE];
+                for k in 1..3 {
+                    th += self.w1[(r, k)] * x[idx::ATT + k];
+                    w += self.w2[(r, k)] * x[idx::RATE + k];
+                }
+                o[idx::ATT + r] = (th + w) + 0.0;
+                o[idx::RATE + r] = x[idx::RATE + r] + 0.0;
+            }
+            let mut s1 = [0.0; 6];
+            let mut s2 = [0.0; 6];
+            for (a, &t) in s1.iter_mut().zip(pvt[0].iter()) {
+                *a = t * x[idx::POS];
+            }
+            for (k, t) in pvt.iter().enumerate().take(12).skip(1) {
+                let xk = x[idx::POS + k];
+                for (a, &tv) in s1.iter_mut().zip(t.iter()) {
+                    *a += tv * xk;
+                }
+            }
+            for (a, &t) in s2.iter_mut().zip(pvt[12].iter()) {
+                *a = t * xc[0];
+            }
+            for (c, t) in pvt.iter().enumerate().skip(13) {
+                let xk = xc[c - 12];
+                for (a, &tv) in s2.iter_mut().zip(t.iter()) {
+                    *a += tv * xk;
+                }
+            }
+            for r in 0..6 {
+                o[idx::POS + r] = s1[r] + s2[r];
+            }
+            let mut dv = self.b_dv[(0, 0)] * xc[0];
+            for (c, &v) in xc.iter().enumerate().skip(1) {
+                dv += self.b_dv[(0, c)] * v;
+            }
+            o[idx::DV] = x[idx::DV] + dv;
+        }
         out
     }
 

@@ -4,9 +4,9 @@
 #![allow(clippy::indexing_slicing)] // Fixed-size matrices indexed by `idx` constants (checked by the const assert in `state`) and loop bounds ≤ N.
 use super::Filter;
 use crate::nav::propagation::{FrameKinematics, ImuData, propagate_state_decaying};
-use crate::nav::state::{COUPLED, CoreMat, Coupling, NC, NK, NP, idx};
+use crate::nav::state::{COUPLED, CoreMat, Coupling, N, NC, NK, NP, idx};
 use crate::nav::transition::{IntervalTransition, frame_transition_with};
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SVector;
 
 impl Filter {
     /// Propagates the state one frame and accumulates the frame's transition and noise.
@@ -76,7 +76,13 @@ impl Filter {
         let (qcc, qcp) = {
             let qc = CoreMat::from_diagonal(&self.acc_qc);
             let qpp_c = SVector::<f64, NK>::from_fn(|c, _| COUPLED.get(c).map_or(0.0, |&i| qpp[i - NC]));
-            let bq = b * SMatrix::<f64, NK, NK>::from_diagonal(&qpp_c);
+            // B diag(q): column c of B scaled by q_c.
+            let mut bq = b;
+            for (col, &q) in bq.as_mut_slice().chunks_exact_mut(NC).zip(qpp_c.as_slice()) {
+                for x in col {
+                    *x *= q;
+                }
+            }
             ((a * qc * a.transpose() + qc) * 0.5 + bq * b.transpose() * (1.0 / 3.0), bq * 0.5)
         };
         // The white part of the body-rate error is not carried across the interval (its effect
@@ -85,17 +91,25 @@ impl Filter {
             self.p[(idx::RATE + k, idx::RATE + k)] -= self.rate_noise_var;
         }
         let pcc = self.p.fixed_view::<NC, NC>(0, 0).into_owned();
-        let pcp = self.p.fixed_view::<NC, NP>(0, NC).into_owned();
         let mut pcp_c = Coupling::zeros();
-        let mut ppp_c = SMatrix::<f64, NK, NP>::zeros();
         for (c, &i) in COUPLED.iter().enumerate() {
             pcp_c.set_column(c, &self.p.fixed_view::<NC, 1>(0, i));
-            ppp_c.set_row(c, &self.p.fixed_view::<1, NP>(i, NC));
         }
-        // The products by A and B use their blocks (a third of the dense work).
+        // The products by A and B use their blocks (a third of the dense work); the cross
+        // block's read the covariance in place.
         let acc = &self.acc;
         let m1 = acc.a_mul(&pcc) + acc.b_mul(&pcp_c.transpose());
-        let m2 = acc.a_mul(&pcp) + acc.b_mul(&ppp_c);
+        let m2 = acc.cross_mul(self.p.as_slice());
+        #[cfg(debug_assertions)]
+        {
+            let pcp = self.p.fixed_view::<NC, NP>(0, NC).into_owned();
+            let mut ppp_c = nalgebra::SMatrix::<f64, NK, NP>::zeros();
+            for (c, &i) in COUPLED.iter().enumerate() {
+                ppp_c.set_row(c, &self.p.fixed_view::<1, NP>(i, NC));
+            }
+            let blocks = acc.a_mul(&pcp) + acc.b_mul(&ppp_c);
+            debug_assert!(m2.iter().zip(blocks.iter()).all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
         let mut m2_c = Coupling::zeros();
         for (c, &i) in COUPLED.iter().enumerate() {
             m2_c.set_column(c, &m2.column(i - NC));
@@ -117,11 +131,14 @@ impl Filter {
         self.p.fixed_view_mut::<NC, NP>(0, NC).copy_from(&new_cp);
         self.p.fixed_view_mut::<NP, NC>(NC, 0).copy_from(&new_cp.transpose());
         // Column by column (contiguous in the column-major storage).
-        for j in 0..NP {
-            for i in 0..NP {
-                self.p[(NC + i, NC + j)] *= d[i] * d[j];
+        let data = self.p.as_mut_slice();
+        let ds = d.as_slice();
+        for (j, (&dj, &q)) in ds.iter().zip(qpp.as_slice()).enumerate() {
+            let col = &mut data[(NC + j) * N + NC..(NC + j + 1) * N];
+            for (x, &di) in col.iter_mut().zip(ds) {
+                *x *= di * dj;
             }
-            self.p[(NC + j, NC + j)] += qpp[j];
+            col[j] += q;
         }
         // The map error's noise: its three states share one decay (one correlation distance), so
         // the exact discrete noise of the stationary covariance C_map is `(1 − d²) C_map` (its σ
