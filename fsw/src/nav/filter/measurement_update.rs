@@ -36,7 +36,7 @@ impl Filter {
                 let hmj = h[(m, j)];
                 if hmj != 0.0 {
                     let col = &p[j * N..(j + 1) * N];
-                    for (o, &c) in pht.column_mut(m).iter_mut().zip(col.iter()) {
+                    for (o, &c) in pht.as_mut_slice()[m * N..(m + 1) * N].iter_mut().zip(col.iter()) {
                         *o += hmj * c;
                     }
                 }
