@@ -224,12 +224,15 @@ impl IntervalTransition {
     }
 
     /// `A M + B M_c` for the core rows `M` of the covariance's parameter columns and their
-    /// coupled-parameter rows `M_c`, read in place from the covariance `p` (column-major, so each
+    /// coupled-parameter rows `M_c`, read from the covariance `p` (column-major, so each
     /// parameter column is contiguous): the cross block's propagation, without gathering the
     /// two blocks first. Each entry is summed in the order `a_mul(M) + b_mul(M_c)` sums it
     /// (each product's terms in column order, then the two products added), so the result is
     /// the same bits.
-    pub(super) fn cross_mul(&self, p: &[f64]) -> SMatrix<f64, NC, NP> {
+    ///
+    /// In place: the core rows of each parameter column are replaced by the product's column (a
+    /// column's product reads only that column).
+    pub(super) fn cross_mul_in_place(&self, p: &mut [f64]) {
         debug_assert_eq!(p.len(), N * N);
         // The position and velocity rows by column of Φ, so that the six rows' sums run together.
         let mut pvt = [[0.0; 6]; PV_COLS];
@@ -238,14 +241,15 @@ impl IntervalTransition {
                 pvt[k][r] = v;
             }
         }
-        let mut out = SMatrix::<f64, NC, NP>::zeros();
-        for (j, o) in out.as_mut_slice().chunks_exact_mut(NC).enumerate() {
-            let col = &p[(NC + j) * N..(NC + j + 1) * N];
-            let x = &col[..NC];
+        for j in 0..NP {
+            let col = &mut p[(NC + j) * N..(NC + j + 1) * N];
+            let (x, below) = col.split_at_mut(NC);
             let mut xc = [0.0; NK];
             for (v, &i) in xc.iter_mut().zip(COUPLED.iter()) {
-                *v = col[i];
+                *v = below[i - NC];
             }
+            let x: [f64; NC] = (&*x).try_into().unwrap_or([f64::NAN; NC]);
+            let o = &mut col[..NC];
             for r in 0..3 {
                 let site = self.ss[(r, 0)] * x[idx::SITE] + self.ss[(r, 1)] * x[idx::SITE + 1];
                 o[idx::SITE + r] = (site + self.ss[(r, 2)] * x[idx::SITE + 2]) + 0.0;
@@ -287,7 +291,6 @@ impl IntervalTransition {
             }
             o[idx::DV] = x[idx::DV] + dv;
         }
-        out
     }
 
     /// The core transition and the coupling as dense matrices.

@@ -99,37 +99,47 @@ impl Filter {
         // block's read the covariance in place.
         let acc = &self.acc;
         let m1 = acc.a_mul(&pcc) + acc.b_mul(&pcp_c.transpose());
-        let m2 = acc.cross_mul(self.p.as_slice());
         #[cfg(debug_assertions)]
-        {
+        let blocks = {
             let pcp = self.p.fixed_view::<NC, NP>(0, NC).into_owned();
             let mut ppp_c = nalgebra::SMatrix::<f64, NK, NP>::zeros();
             for (c, &i) in COUPLED.iter().enumerate() {
                 ppp_c.set_row(c, &self.p.fixed_view::<1, NP>(i, NC));
             }
-            let blocks = acc.a_mul(&pcp) + acc.b_mul(&ppp_c);
-            debug_assert!(m2.iter().zip(blocks.iter()).all(|(a, b)| a.to_bits() == b.to_bits()));
-        }
+            acc.a_mul(&pcp) + acc.b_mul(&ppp_c)
+        };
+        // The cross block M2 = A P_cp + B P_pc, written over P_cp (the parameter block below it
+        // is untouched: the core rows of each parameter column are all a column's product reads
+        // and writes).
+        acc.cross_mul_in_place(self.p.as_mut_slice());
+        #[cfg(debug_assertions)]
+        debug_assert!(
+            self.p.fixed_view::<NC, NP>(0, NC).iter().zip(blocks.iter()).all(|(a, b)| a.to_bits() == b.to_bits())
+        );
         let mut m2_c = Coupling::zeros();
         for (c, &i) in COUPLED.iter().enumerate() {
-            m2_c.set_column(c, &m2.column(i - NC));
+            m2_c.set_column(c, &self.p.fixed_view::<NC, 1>(0, i));
         }
         let new_cc = (acc.a_mul(&m1.transpose()) + acc.b_mul(&m2_c.transpose())).transpose() + qcc;
-        let mut new_cp = m2;
-        for j in 0..NP {
-            let f = d[j];
-            for r in 0..NC {
-                new_cp[(r, j)] *= f;
+        // The new cross block in place: M2 with each parameter column decayed, plus the
+        // parameters' noise reaching the core; mirrored into the block below the core.
+        let data = self.p.as_mut_slice();
+        for (j, &f) in d.as_slice().iter().enumerate() {
+            for x in &mut data[(NC + j) * N..(NC + j) * N + NC] {
+                *x *= f;
             }
         }
         for (c, &i) in COUPLED.iter().enumerate() {
             for r in 0..NC {
-                new_cp[(r, i - NC)] += qcp[(r, c)];
+                data[i * N + r] += qcp[(r, c)];
+            }
+        }
+        for r in 0..NC {
+            for j in 0..NP {
+                data[r * N + NC + j] = data[(NC + j) * N + r];
             }
         }
         self.p.fixed_view_mut::<NC, NC>(0, 0).copy_from(&new_cc);
-        self.p.fixed_view_mut::<NC, NP>(0, NC).copy_from(&new_cp);
-        self.p.fixed_view_mut::<NP, NC>(NC, 0).copy_from(&new_cp.transpose());
         // Column by column (contiguous in the column-major storage).
         let data = self.p.as_mut_slice();
         let ds = d.as_slice();
