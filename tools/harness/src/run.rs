@@ -243,9 +243,13 @@ pub struct PlantEnd {
 
 /// Whether one frame's truth and estimate are finite (a run stops at the first frame where not).
 pub fn frame_finite(x: &TruthState, tel: &Telemetry) -> bool {
-    x.r_mci.iter().chain(x.v_mci.iter()).all(|c| c.is_finite())
-        && tel.nav.r_mci_m.iter().chain(tel.nav.v_mci_m_s.iter()).all(|c| c.is_finite())
-        && tel.cov_diag.iter().all(|c| c.is_finite())
+    // Branch-free over plain slices (it runs every frame): the same answer as `all`.
+    let finite = |v: &[f64]| v.iter().fold(true, |ok, c| ok & c.is_finite());
+    finite(x.r_mci.as_slice())
+        & finite(x.v_mci.as_slice())
+        & finite(&tel.nav.r_mci_m)
+        & finite(&tel.nav.v_mci_m_s)
+        & finite(&tel.cov_diag)
 }
 
 /// The plant side of the frame loop: sensor frames out, commands in, touchdown detection and the
@@ -383,7 +387,7 @@ pub fn digest_command(h: u64, c: &ActuatorCmd) -> u64 {
 /// position and velocity variances.
 pub fn digest_frame(h: u64, truth: &TruthState, tel: &Telemetry) -> u64 {
     let mut h = h;
-    let words = truth.r_mci.iter().chain(truth.v_mci.iter());
+    let words = truth.r_mci.as_slice().iter().chain(truth.v_mci.as_slice());
     let words = words.chain(tel.nav.r_mci_m.iter()).chain(tel.nav.v_mci_m_s.iter()).chain(tel.cov_diag[3..9].iter());
     for &x in words {
         h = eat_word(h, x.to_bits());
