@@ -201,9 +201,9 @@ impl Estimate {
     pub fn is_valid(&self) -> bool {
         // Branch-free folds (the same work every frame, and they vectorize).
         let finite = |acc: bool, v: &Vec3| acc & v.x.is_finite() & v.y.is_finite() & v.z.is_finite();
-        let v = [self.r_site, self.map, self.r, self.v, self.omega, self.star, self.alt, self.g_d];
-        let p = [self.gyro, self.torq, self.thr, self.velm, self.trn, self.acc, self.hda];
-        let vectors_ok = v.iter().fold(true, finite);
+        let v = [&self.r_site, &self.map, &self.r, &self.v, &self.omega, &self.star, &self.alt, &self.g_d];
+        let p = [&self.gyro, &self.torq, &self.thr, &self.velm, &self.trn, &self.acc, &self.hda];
+        let vectors_ok = v.iter().fold(true, |acc, v| finite(acc, v));
         let params_ok = p.iter().fold(true, |acc, e| finite(finite(finite(acc, &e.scale), &e.misalignment), &e.bias));
         vectors_ok & params_ok & self.dv.is_finite() & ((self.q.norm() - 1.0).abs() < 1e-9)
     }

@@ -349,7 +349,9 @@ pub fn frame_transition_blocks(
 }
 
 /// [`frame_transition_blocks`] from the frame's kinematics, with the coupling in its compact
-/// form.
+/// form. Inlined into the filter's frame (its two callers), so that its 1.5 kB of results are
+/// built where they are used rather than returned by copy.
+#[inline(always)]
 pub(super) fn frame_transition_with(
     x: &Estimate,
     imu: &ImuData,

@@ -243,13 +243,19 @@ pub struct PlantEnd {
 
 /// Whether one frame's truth and estimate are finite (a run stops at the first frame where not).
 pub fn frame_finite(x: &TruthState, tel: &Telemetry) -> bool {
-    // Branch-free over plain slices (it runs every frame): the same answer as `all`.
-    let finite = |v: &[f64]| v.iter().fold(true, |ok, c| ok & c.is_finite());
-    finite(x.r_mci.as_slice())
-        & finite(x.v_mci.as_slice())
-        & finite(&tel.nav.r_mci_m)
-        & finite(&tel.nav.v_mci_m_s)
-        & finite(&tel.cov_diag)
+    // Branch-free over plain slices (it runs twice a frame).
+    !(any_non_finite(x.r_mci.as_slice())
+        | any_non_finite(x.v_mci.as_slice())
+        | any_non_finite(&tel.nav.r_mci_m)
+        | any_non_finite(&tel.nav.v_mci_m_s)
+        | any_non_finite(&tel.cov_diag))
+}
+
+/// Whether any entry is NaN or infinite: its exponent bits all ones. An OR over the entries'
+/// flags, without an early exit, so that it vectorizes.
+fn any_non_finite(v: &[f64]) -> bool {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    v.iter().fold(0u64, |acc, c| acc | u64::from(c.to_bits() & EXP == EXP)) != 0
 }
 
 /// The plant side of the frame loop: sensor frames out, commands in, touchdown detection and the
@@ -663,4 +669,23 @@ fn run_loop(
 /// Landing frame at the true site (the one touchdown errors are measured in).
 fn landing_frame_at(s: &Scenario, site_mcmf: &Vec3) -> interfaces::Mat3 {
     interfaces::conventions::LandingFrame::new(site_mcmf, s.site.approach_azimuth_deg.to_radians()).lf_to_mcmf
+}
+
+#[cfg(test)]
+mod tests {
+    use super::any_non_finite;
+
+    #[test]
+    fn non_finite_entries_are_found_wherever_they_are() {
+        let finite = [0.0, -0.0, f64::MIN_POSITIVE, 5e-324, f64::MAX, f64::MIN, 1.0, -3.5];
+        assert!(!any_non_finite(&finite));
+        assert!(!any_non_finite(&[]));
+        for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for at in 0..finite.len() {
+                let mut v = finite;
+                v[at] = bad;
+                assert!(any_non_finite(&v), "{bad} at {at}");
+            }
+        }
+    }
 }
