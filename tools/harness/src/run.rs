@@ -393,10 +393,13 @@ pub fn digest_command(h: u64, c: &ActuatorCmd) -> u64 {
 /// position and velocity variances.
 pub fn digest_frame(h: u64, truth: &TruthState, tel: &Telemetry) -> u64 {
     let mut h = h;
-    let words = truth.r_mci.as_slice().iter().chain(truth.v_mci.as_slice());
-    let words = words.chain(tel.nav.r_mci_m.iter()).chain(tel.nav.v_mci_m_s.iter()).chain(tel.cov_diag[3..9].iter());
-    for &x in words {
-        h = eat_word(h, x.to_bits());
+    // The words in order, slice by slice (a nested chain of iterators cost more than the hash).
+    let parts: [&[f64]; 5] =
+        [truth.r_mci.as_slice(), truth.v_mci.as_slice(), &tel.nav.r_mci_m, &tel.nav.v_mci_m_s, &tel.cov_diag[3..9]];
+    for part in parts {
+        for &x in part {
+            h = eat_word(h, x.to_bits());
+        }
     }
     h
 }
