@@ -243,12 +243,10 @@ impl IntervalTransition {
         }
         for j in 0..NP {
             let col = &mut p[(NC + j) * N..(NC + j + 1) * N];
-            let (x, below) = col.split_at_mut(NC);
-            let mut xc = [0.0; NK];
-            for (v, &i) in xc.iter_mut().zip(COUPLED.iter()) {
-                *v = below[i - NC];
-            }
-            let x: [f64; NC] = (&*x).try_into().unwrap_or([f64::NAN; NC]);
+            // The column's old core rows and coupled-parameter rows, read before its core rows
+            // are written.
+            let x: [f64; NC] = core::array::from_fn(|i| col[i]);
+            let xc: [f64; NK] = core::array::from_fn(|c| col[COUPLED[c]]);
             let o = &mut col[..NC];
             for r in 0..3 {
                 let site = self.ss[(r, 0)] * x[idx::SITE] + self.ss[(r, 1)] * x[idx::SITE + 1];
