@@ -54,8 +54,14 @@ pub fn misalignment_dcm(eps: &Vec3) -> Mat3 {
 
 /// Eq. 3.10 with Eqs. 3.11-3.12: `z' = T(ε) [S z + b]`, `S = I + diag(s)`.
 pub fn apply_errors(z: &Vec3, xi: &ErrorParams) -> Vec3 {
+    apply_errors_rotated(z, xi, &misalignment_dcm(&xi.misalignment))
+}
+
+/// [`apply_errors`] with `t`, the [`misalignment_dcm`] of `xi.misalignment`, given (a caller
+/// whose misalignment is held over many samples forms it once): the same arithmetic.
+pub fn apply_errors_rotated(z: &Vec3, xi: &ErrorParams, t: &Mat3) -> Vec3 {
     let scaled = z + z.component_mul(&xi.scale) + xi.bias;
-    misalignment_dcm(&xi.misalignment) * scaled
+    t * scaled
 }
 
 /// Eq. 3.57: `ẑ = (I − diag(ŝ)) {(I + [ε̂×]) z' − b̂}`, the linearized correction the flight

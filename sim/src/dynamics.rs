@@ -122,6 +122,20 @@ fn derivative(
 pub fn rk4_step(veh: &Vehicle, x: &TruthState, inputs: &StepInputs, dt_s: f64) -> TruthState {
     let a_thr = true_thrust_body(inputs);
     let torque = apply_errors(&inputs.torque_cmd_body, &inputs.torque_errors);
+    rk4_step_applied(veh, x, inputs, dt_s, &a_thr, &torque)
+}
+
+/// [`rk4_step`] with the true thrust acceleration `a_thr` ([`true_thrust_body`]) and the true
+/// torque `torque` (`e(M̂_cmd, ξ_trq)`) of `inputs` already formed: the same arithmetic.
+pub(crate) fn rk4_step_applied(
+    veh: &Vehicle,
+    x: &TruthState,
+    inputs: &StepInputs,
+    dt_s: f64,
+    a_thr: &Vec3,
+    torque: &Vec3,
+) -> TruthState {
+    let (a_thr, torque) = (*a_thr, *torque);
     let q0 = *x.q_body_to_mci.quaternion();
     let f = |r: &Vec3, v: &Vec3, q: &Quaternion<f64>, w: &Vec3| derivative(veh, r, v, q, w, &a_thr, &torque, inputs);
     let k1 = f(&x.r_mci, &x.v_mci, &q0, &x.omega_body);

@@ -22,7 +22,7 @@
 //! * HDA imager: `e(T_bi (r − r_site), ξ_hda) + η`, inside its slant-range window (Table 7.4); its
 //!   parameters and noise draw from streams of their own.
 
-use crate::dynamics::{StepInputs, TruthState, Vehicle, rk4_step};
+use crate::dynamics::{StepInputs, TruthState, Vehicle, rk4_step_applied};
 use crate::orbit::Elements;
 use crate::processes::{Correlation, Markov3};
 use crate::random::{Stream, StreamId};
@@ -34,7 +34,7 @@ use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{
     LandingFrame, TimeNs, coast_direction, enu_axes, lvlh_to_mci, mcmf_to_mci, omega_moon_mci, to_thesis,
 };
-use interfaces::errmodel::ErrorParams;
+use interfaces::errmodel::{ErrorParams, apply_errors_rotated, misalignment_dcm};
 use interfaces::errspec::{Corr, DeviceSpec, ErrorSpec, MarkovSpec};
 use interfaces::msgs::{ActuatorCmd, ImuSample, Sample, SensorFrame};
 use interfaces::scenario::{Scenario, StartConfig};
@@ -162,6 +162,51 @@ fn start_state(s: &Scenario, st: &StartConfig) -> TruthState {
 
 pub use interfaces::conventions::horizontal_surface_speed;
 
+/// The DCM of a misalignment that is held over many frames (the error processes advance once
+/// every [`PARAM_STEP_S`]), formed again only when the misalignment's bits change: the same
+/// matrix [`misalignment_dcm`] gives, without the per-frame evaluation.
+#[derive(Clone, Copy, Debug)]
+struct HeldDcm {
+    eps: [u64; 3],
+    t: Mat3,
+}
+
+impl HeldDcm {
+    fn new(eps: &Vec3) -> HeldDcm {
+        HeldDcm { eps: eps.map(f64::to_bits).into(), t: misalignment_dcm(eps) }
+    }
+
+    /// The DCM of `eps`.
+    fn of(&mut self, eps: &Vec3) -> &Mat3 {
+        let bits: [u64; 3] = eps.map(f64::to_bits).into();
+        if bits != self.eps {
+            *self = HeldDcm::new(eps);
+        }
+        &self.t
+    }
+}
+
+/// The held DCMs of the per-frame error applications: the gyro's, the accelerometer's, the
+/// torquers' and the main engine's misalignments.
+#[derive(Clone, Copy, Debug)]
+struct HeldDcms {
+    gyro: HeldDcm,
+    accel: HeldDcm,
+    torquer: HeldDcm,
+    thrust: HeldDcm,
+}
+
+impl HeldDcms {
+    fn new(e: &TruthErrors) -> HeldDcms {
+        HeldDcms {
+            gyro: HeldDcm::new(&e.gyro.misalignment.value),
+            accel: HeldDcm::new(&e.accel.misalignment.value),
+            torquer: HeldDcm::new(&e.torquer.misalignment.value),
+            thrust: HeldDcm::new(&e.thrust.misalignment.value),
+        }
+    }
+}
+
 /// The plant.
 #[derive(Clone, Debug)]
 pub struct Plant {
@@ -192,6 +237,7 @@ pub struct Plant {
     param_frames: u64,
     param_dt: f64,
     param_ds: f64,
+    dcms: HeldDcms,
 }
 
 /// Period at which the error parameters are advanced \[s\]. CHOICE: their shortest correlation
@@ -291,6 +337,7 @@ impl Plant {
             param_frames: ((PARAM_STEP_S / frame_s).round() as u64).max(1),
             param_dt: 0.0,
             param_ds: 0.0,
+            dcms: HeldDcms::new(&errors),
         }
     }
 
@@ -462,13 +509,25 @@ impl Plant {
         } else {
             StepInputs { thrust_errors: ErrorParams::ZERO, thrust_noise_body: Vec3::zeros(), ..inputs }
         };
-        let a_thr_body = crate::dynamics::true_thrust_body(&inputs);
-        let next = rk4_step(&self.vehicle, &self.x, &inputs, dt);
+        // What `rk4_step` would form from `inputs` (`true_thrust_body` and the true torque), with
+        // the held misalignment DCMs: the same values.
+        // (The engine's errors are zero while it is off: its held DCM is then the identity's.)
+        let t_thr = self.dcms.thrust.of(&inputs.thrust_errors.misalignment);
+        let a_thr_body =
+            apply_errors_rotated(&inputs.thrust_cmd_body, &inputs.thrust_errors, t_thr) + inputs.thrust_noise_body;
+        let torque = apply_errors_rotated(
+            &inputs.torque_cmd_body,
+            &inputs.torque_errors,
+            self.dcms.torquer.of(&inputs.torque_errors.misalignment),
+        );
+        let next = rk4_step_applied(&self.vehicle, &self.x, &inputs, dt, &a_thr_body, &torque);
         // IMU increments over this frame.
         let arw = if noisy { self.rng_imu.normal3() * (self.spec.gyro.noise * dt.sqrt()) } else { Vec3::zeros() };
         let vrw = if noisy { self.rng_imu.normal3() * (self.spec.accel.noise * dt.sqrt()) } else { Vec3::zeros() };
-        let dtheta = sensors::imu_delta_theta(&self.x.q_body_to_mci, &next.q_body_to_mci, &e.gyro.params(), dt, &arw);
-        let dv = sensors::imu_delta_v(&a_thr_body, &e.accel.params(), dt, &vrw);
+        let (xi_g, xi_a) = (e.gyro.params(), e.accel.params());
+        let t_g = self.dcms.gyro.of(&xi_g.misalignment);
+        let dtheta = sensors::imu_delta_theta_rotated(&self.x.q_body_to_mci, &next.q_body_to_mci, &xi_g, t_g, dt, &arw);
+        let dv = sensors::imu_delta_v_rotated(&a_thr_body, &xi_a, self.dcms.accel.of(&xi_a.misalignment), dt, &vrw);
         self.pending_imu = Some(ImuSample { delta_theta_body_rad: dtheta.into(), delta_v_body_m_s: dv.into() });
         self.last_thrust_body = a_thr_body;
         // Error processes: advanced every `PARAM_STEP_S` with the exact transition over the time

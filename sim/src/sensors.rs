@@ -7,10 +7,10 @@
 //! IMU increments `e(Δθ/Δt, ξ_gyro) Δt + η_θ` and `e(a_thr, ξ_acc) Δt + η_v`.
 
 use crate::dynamics::TruthState;
-use crate::{Quat, Vec3};
+use crate::{Mat3, Quat, Vec3};
 use interfaces::constants::R_MOON_M;
 use interfaces::conventions::{dcm_mci_to_body, omega_moon_mci};
-use interfaces::errmodel::{ErrorParams, apply_errors};
+use interfaces::errmodel::{ErrorParams, apply_errors, apply_errors_rotated, misalignment_dcm};
 
 /// Star-tracker attitude: body-to-MCI quaternion seen through the alignment error `align` and
 /// the noise `eta` (both small rotation vectors, body).
@@ -47,11 +47,21 @@ pub fn velocimeter(x: &TruthState, xi: &ErrorParams, eta: &Vec3) -> Vec3 {
 
 /// Gyro increment over a frame from attitude `q0` to `q1` \[rad\].
 pub fn imu_delta_theta(q0: &Quat, q1: &Quat, xi: &ErrorParams, dt: f64, arw: &Vec3) -> Vec3 {
+    imu_delta_theta_rotated(q0, q1, xi, &misalignment_dcm(&xi.misalignment), dt, arw)
+}
+
+/// [`imu_delta_theta`] with `t`, the misalignment's DCM, given.
+pub(crate) fn imu_delta_theta_rotated(q0: &Quat, q1: &Quat, xi: &ErrorParams, t: &Mat3, dt: f64, arw: &Vec3) -> Vec3 {
     let dtheta_true = (q0.inverse() * q1).scaled_axis();
-    apply_errors(&(dtheta_true / dt), xi) * dt + arw
+    apply_errors_rotated(&(dtheta_true / dt), xi, t) * dt + arw
 }
 
 /// Accelerometer increment over a frame of the thrust acceleration `a_thr_body` \[m/s\].
 pub fn imu_delta_v(a_thr_body: &Vec3, xi: &ErrorParams, dt: f64, vrw: &Vec3) -> Vec3 {
-    apply_errors(a_thr_body, xi) * dt + vrw
+    imu_delta_v_rotated(a_thr_body, xi, &misalignment_dcm(&xi.misalignment), dt, vrw)
+}
+
+/// [`imu_delta_v`] with `t`, the misalignment's DCM, given.
+pub(crate) fn imu_delta_v_rotated(a_thr_body: &Vec3, xi: &ErrorParams, t: &Mat3, dt: f64, vrw: &Vec3) -> Vec3 {
+    apply_errors_rotated(a_thr_body, xi, t) * dt + vrw
 }
