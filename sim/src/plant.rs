@@ -569,6 +569,20 @@ mod tests {
     use super::*;
     use interfaces::conventions::height_above_site;
 
+    /// A held DCM is the one `misalignment_dcm` gives for the misalignment asked, bit for bit,
+    /// whatever was asked before (the plant's IMU and actuator errors go through it every frame):
+    /// the same, a changed, a zero, a negative-zero and a large misalignment.
+    #[test]
+    fn a_held_misalignment_dcm_is_the_misalignment_dcm_of_what_is_asked() {
+        let bits = |m: &Mat3| m.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let a = Vec3::new(2e-3, -1e-3, 5e-4);
+        let b = Vec3::new(-7e-4, 3e-3, 1e-3);
+        let mut held = HeldDcm::new(&a);
+        for eps in [a, a, b, b, Vec3::zeros(), -Vec3::zeros(), a, Vec3::new(0.3, 0.0, -0.2)] {
+            assert_eq!(bits(held.of(&eps)), bits(&misalignment_dcm(&eps)), "{eps:?}");
+        }
+    }
+
     /// A `[start]`'s truth state, taken back to the rotating landing frame with the inverse of
     /// its own conventions, is the configured offset and surface velocity; the engine axis points
     /// along the configured direction; and the body turns with the Moon.
