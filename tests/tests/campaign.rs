@@ -123,10 +123,43 @@ fn a_shard_of_another_format_or_with_foreign_runs_is_refused() {
     assert!(err.contains(&format!("a shard of format {next}")), "{err}");
     let mut foreign = shard.clone();
     foreign.members[0].run = 0;
-    let mut bytes = analysis::mc::SHARD_MAGIC.to_vec();
-    bytes.extend(postcard::to_stdvec(&foreign).unwrap());
+    let bytes = analysis::mc::encode_shard(&foreign).unwrap();
     let err = format!("{:#}", analysis::mc::decode_shard(&bytes).unwrap_err());
     assert!(err.contains("run 0 is not one of shard 1/2"), "{err}");
+}
+
+/// A damaged shard file is refused, never merged: every truncation (at a stride through the
+/// file, and each of the last 16 lengths) and every single-bit flip tried. FNV-1a's step is a
+/// bijection of its state for a fixed byte, so a one-byte edit always changes the checksum; the
+/// flips tried (every bit of the header and the checksum, 3,000 through the runs) sample that
+/// claim and the decoder's order (a flip is refused before any of the shard is read). Through `merge`, the
+/// message names the file and says what is wrong.
+#[test]
+fn a_truncated_or_bit_flipped_shard_is_refused() {
+    let bytes = analysis::mc::encode_shard(&small_campaign_shards()[1]).unwrap();
+    assert!(analysis::mc::decode_shard(&bytes).is_ok());
+    let n = bytes.len();
+    for k in (0..n).step_by(n / 97).chain(n - 16..n) {
+        assert!(analysis::mc::decode_shard(&bytes[..k]).is_err(), "a shard cut to {k} of {n} bytes was read");
+    }
+    // Every bit of the first and last 16 bytes (magic, format, identity; checksum), and 3,000
+    // flips spread evenly through the rest, cycling through the bit positions.
+    let ends = (0..16).chain(n - 16..n).flat_map(|pos| (0..8).map(move |bit| (pos, bit)));
+    let spread = (0..3_000).map(|i| (i * n / 3_000 + i % 7, (i % 8) as u32));
+    for (pos, bit) in ends.chain(spread) {
+        let mut flipped = bytes.clone();
+        flipped[pos] ^= 1 << bit;
+        assert!(analysis::mc::decode_shard(&flipped).is_err(), "a shard with byte {pos} bit {bit} flipped was read");
+    }
+    let dir = shard_dir("flipped");
+    write_shard(&dir, &small_campaign_shards()[0]).unwrap();
+    let mut flipped = bytes.clone();
+    flipped[n / 2] ^= 0x10;
+    let path = dir.join("shard-1-of-2.bin");
+    std::fs::write(&path, &flipped).unwrap();
+    let err = format!("{:#}", merge(std::slice::from_ref(&dir)).unwrap_err());
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(err.contains("shard-1-of-2.bin") && err.contains("checksum does not match"), "{err}");
 }
 
 /// Consistency of the filter on the small campaign: the average NEES of each block sits in its

@@ -83,8 +83,8 @@ impl CampaignRun {
 pub const AIDING_SENSORS: [&str; 5] = ["star_tracker", "altimeter", "trn", "velocimeter", "hda"];
 
 /// The format of shard files this build writes and reads (1: the unversioned files before it;
-/// 2: without the final-descent point; 3: without the HDA imager).
-pub const SHARD_FORMAT: u32 = 4;
+/// 2: without the final-descent point; 3: without the HDA imager; 4: without the checksum).
+pub const SHARD_FORMAT: u32 = 5;
 
 /// The first bytes of a shard file.
 pub const SHARD_MAGIC: &[u8; 8] = b"LDRSHARD";
@@ -130,8 +130,15 @@ pub fn scenario_hash(s: &Scenario) -> String {
     let mut c = s.clone();
     c.name.clear();
     let bytes = postcard::to_stdvec(&c).unwrap_or_default();
-    let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3));
-    format!("{h:016x}")
+    format!("{:016x}", fnv1a64(&bytes))
+}
+
+/// FNV-1a 64 of `bytes`. For a fixed byte its step `h ↦ (h ^ b) · p` is a bijection of the state
+/// (`p` is odd), so two inputs of one length that differ in a single byte always hash apart: a
+/// shard's checksum refuses every one-byte edit, and any other with probability 1 − 2⁻⁶⁴ for
+/// unstructured damage.
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 fn nees(e: &[f64], cov: &[[f64; 9]; 9], first: usize) -> f64 {
@@ -754,7 +761,34 @@ fn shard_files(paths: &[std::path::PathBuf]) -> Result<Vec<std::path::PathBuf>> 
     Ok(out)
 }
 
-/// Decodes a shard file's bytes: the magic, the format, then the shard.
+/// Length of a shard file's checksum: FNV-1a 64 of everything before it, little-endian.
+const SHARD_CHECKSUM_BYTES: usize = 8;
+
+/// A shard file's bytes: the magic, the shard in postcard (its identity first, so the format
+/// leads; exact floating-point values, NaN included), then the checksum of both.
+pub fn encode_shard(shard: &Shard) -> Result<Vec<u8>> {
+    let mut bytes = SHARD_MAGIC.to_vec();
+    bytes.extend(postcard::to_stdvec(shard).context("encoding shard")?);
+    let sum = fnv1a64(&bytes);
+    bytes.extend(sum.to_le_bytes());
+    Ok(bytes)
+}
+
+/// `bytes` with their last [`SHARD_CHECKSUM_BYTES`] replaced by the checksum of the rest: a
+/// damaged shard as it would be had the damage come before the checksum was taken (fuzzing uses
+/// it to reach the decoder behind the checksum). Bytes too short to hold one are left as they are.
+pub fn resealed_shard(bytes: &[u8]) -> Vec<u8> {
+    let mut out = bytes.to_vec();
+    if let Some(split) = bytes.len().checked_sub(SHARD_CHECKSUM_BYTES) {
+        let sum = fnv1a64(&bytes[..split]);
+        out[split..].copy_from_slice(&sum.to_le_bytes());
+    }
+    out
+}
+
+/// Decodes a shard file's bytes ([`encode_shard`]): the magic, the format, the checksum (a
+/// truncated or altered file is refused before anything is read from it), then the shard, which
+/// must end where the checksum begins.
 pub fn decode_shard(bytes: &[u8]) -> Result<Shard> {
     let Some(rest) = bytes.strip_prefix(SHARD_MAGIC.as_slice()) else {
         bail!("not a lander shard of format {SHARD_FORMAT} (no {:?} magic: a file from before format 2?)", "LDRSHARD")
@@ -763,7 +797,22 @@ pub fn decode_shard(bytes: &[u8]) -> Result<Shard> {
     if format != SHARD_FORMAT {
         bail!("a shard of format {format}; this lander reads format {SHARD_FORMAT}");
     }
-    let shard: Shard = postcard::from_bytes(rest).context("decoding the shard")?;
+    let Some(split) = bytes.len().checked_sub(SHARD_CHECKSUM_BYTES).filter(|&k| k > SHARD_MAGIC.len()) else {
+        bail!("a shard of {} bytes, too short to hold its checksum: the file is truncated", bytes.len())
+    };
+    let (body, stored) = bytes.split_at(split);
+    let stored = u64::from_le_bytes(stored.try_into().context("the shard's checksum")?);
+    let computed = fnv1a64(body);
+    if stored != computed {
+        bail!(
+            "the shard's checksum does not match its content (stored {stored:016x}, computed {computed:016x}): the \
+             file is truncated or altered; rerun the array task that wrote it"
+        );
+    }
+    let (shard, extra) = postcard::take_from_bytes::<Shard>(&body[SHARD_MAGIC.len()..]).context("decoding the shard")?;
+    if !extra.is_empty() {
+        bail!("{} bytes after the shard's content, before its checksum", extra.len());
+    }
     let id = &shard.identity;
     if id.shards == 0 || id.shard >= id.shards {
         bail!("a shard numbered {}/{}", id.shard, id.shards);
@@ -827,16 +876,14 @@ pub fn read_campaign(paths: &[std::path::PathBuf]) -> Result<(Vec<CampaignRun>, 
     Ok((members, id))
 }
 
-/// Writes a shard file `shard-I-of-K.bin` (the magic, then postcard: exact floating-point
-/// values, NaN included) into `dir`, atomically (written to a temporary name, then renamed: a
-/// task killed meanwhile leaves no shard file).
+/// Writes a shard file `shard-I-of-K.bin` ([`encode_shard`]) into `dir`, atomically (written to
+/// a temporary name, then renamed: a task killed meanwhile leaves no shard file).
 pub fn write_shard(dir: &Path, shard: &Shard) -> Result<std::path::PathBuf> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let (index, count) = (shard.identity.shard, shard.identity.shards);
     let path = dir.join(format!("shard-{index}-of-{count}.bin"));
     let tmp = path.with_extension("bin.tmp");
-    let mut bytes = SHARD_MAGIC.to_vec();
-    bytes.extend(postcard::to_stdvec(shard).context("encoding shard")?);
+    let bytes = encode_shard(shard)?;
     std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, &path)?;
     Ok(path)

@@ -212,9 +212,7 @@ impl Corpus {
                     shards: 1,
                     commit: analysis::mc::COMMIT.to_owned(),
                 };
-                let mut bytes = analysis::mc::SHARD_MAGIC.to_vec();
-                bytes.extend(postcard::to_stdvec(&Shard { identity, members: runs })?);
-                vec![bytes]
+                vec![analysis::mc::encode_shard(&Shard { identity, members: runs })?]
             }
             Target::Recording => vec![sample_recording(&s)?],
             Target::Scenario => vec![sim::scenario::preset_text("baseline").unwrap_or_default().as_bytes().to_vec()],
@@ -265,13 +263,12 @@ fn read(target: Target, bytes: &[u8], partition: &mut Option<fsw::partition::Par
         Target::ActuatorCmd => {
             accepted(rec::proto::decode_actuator_cmd(bytes).is_ok_and(|c: ActuatorCmd| c.check().is_ok()))
         }
-        Target::Shard => match analysis::mc::decode_shard(bytes) {
-            Ok(shard) => {
-                let id = shard.identity;
-                accepted(analysis::mc::statistics(shard.members, id.seed, id.runs).is_ok())
-            }
-            Err(_) => Reading::Refused,
-        },
+        Target::Shard => {
+            // Behind the checksum too: the same mutant re-sealed, so that the decoder and the
+            // statistics see the damage the checksum refuses (a panic there counts as any other).
+            let _ = read_shard(&analysis::mc::resealed_shard(bytes));
+            read_shard(bytes)
+        }
         Target::Recording => accepted(rec::read_verified(bytes).complete()),
         Target::Scenario => {
             let Ok(text) = std::str::from_utf8(bytes) else { return Reading::Refused };
@@ -284,6 +281,21 @@ fn read(target: Target, bytes: &[u8], partition: &mut Option<fsw::partition::Par
                 Err(_) => Reading::Refused,
             }
         }
+    }
+}
+
+/// A shard file's bytes decoded, then its runs' campaign statistics.
+fn read_shard(bytes: &[u8]) -> Reading {
+    match analysis::mc::decode_shard(bytes) {
+        Ok(shard) => {
+            let id = shard.identity;
+            if analysis::mc::statistics(shard.members, id.seed, id.runs).is_ok() {
+                Reading::Accepted
+            } else {
+                Reading::Refused
+            }
+        }
+        Err(_) => Reading::Refused,
     }
 }
 
@@ -444,6 +456,8 @@ mod tests {
             assert!(r.refused > 0, "{}: no mutant refused", target.name());
             if target == Target::Recording {
                 assert_eq!(r.accepted_changed, 0, "an edited recording read as complete");
+            } else if target == Target::Shard {
+                assert_eq!(r.accepted_changed, 0, "an edited shard passed its checksum");
             } else {
                 assert!(r.accepted > 0, "{}: no mutant accepted", target.name());
             }
@@ -462,6 +476,29 @@ mod tests {
                 assert!(!rec::read_verified(&m).complete(), "mutant {i} reads as complete");
             }
         }
+    }
+
+    /// Behind its checksum a shard's decoder still meets damage: re-sealed mutants (the damage
+    /// taken into the checksum) reach both answers, none panics, and not one of the same mutants
+    /// unsealed reads.
+    #[test]
+    fn resealed_shard_mutants_reach_the_decoder_and_unsealed_ones_never_read() {
+        let corpus = Corpus::new(Target::Shard).unwrap();
+        let original = &corpus.seeds()[0];
+        let (mut accepted, mut refused) = (0, 0);
+        for i in 0..2_000 {
+            let m = mutate(original, &mut Rng::new(i));
+            let resealed = analysis::mc::resealed_shard(&m);
+            match catch_unwind(|| read_shard(&resealed)) {
+                Ok(Reading::Accepted) => accepted += 1,
+                Ok(Reading::Refused) => refused += 1,
+                Err(_) => panic!("re-sealed mutant {i} panicked the decoder"),
+            }
+            if &m != original {
+                assert!(analysis::mc::decode_shard(&m).is_err(), "mutant {i} passed the checksum");
+            }
+        }
+        assert!(accepted > 0 && refused > 0, "re-sealed mutants: {accepted} accepted, {refused} refused");
     }
 
     /// The mutator is a function of its seed, and edits.
