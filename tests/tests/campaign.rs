@@ -128,6 +128,26 @@ fn a_shard_of_another_format_or_with_foreign_runs_is_refused() {
     assert!(err.contains("run 0 is not one of shard 1/2"), "{err}");
 }
 
+/// A shard of the largest campaign a shard can name (2⁶⁴ − 1 runs in as many shards: each one
+/// run) is read in its own size: the merge names ten of the missing shards and counts the rest
+/// instead of walking every index (it used to hang on this file).
+#[test]
+fn a_shard_of_an_enormous_campaign_is_refused_at_once() {
+    let mut huge = small_campaign_shards()[0].clone();
+    (huge.identity.runs, huge.identity.shards) = (u64::MAX, u64::MAX);
+    huge.members.truncate(1);
+    assert_eq!(huge.members[0].run, 0);
+    let dir = shard_dir("enormous");
+    write_shard(&dir, &huge).unwrap();
+    let err = format!("{:#}", merge(std::slice::from_ref(&dir)).unwrap_err());
+    let _ = std::fs::remove_dir_all(&dir);
+    let k = u64::MAX;
+    assert!(
+        err.contains(&format!("shard 1/{k}, 2/{k}")) && err.contains(&format!("10/{k} and {} more missing", k - 11)),
+        "{err}"
+    );
+}
+
 /// A damaged shard file is refused, never merged: every truncation (at a stride through the
 /// file, and each of the last 16 lengths) and every single-bit flip tried. FNV-1a's step is a
 /// bijection of its state for a fixed byte, so a one-byte edit always changes the checksum; the

@@ -273,10 +273,23 @@ pub fn campaign_run(s: &Scenario, reference: &Trajectory, seed: u64, run: u64) -
     Ok(CampaignRun { run, summary: r.summary, grid, events, final_descent_3km, nis })
 }
 
+/// The run indices `i ≡ shard (mod shards)` of a campaign of `runs` runs, stepped to (not
+/// filtered from the whole campaign: a shard's work is its own size, whatever the campaign's).
+/// None for `shards` = 0.
+pub fn shard_members(runs: u64, shard: u64, shards: u64) -> impl Iterator<Item = u64> {
+    let step = usize::try_from(shards).unwrap_or(usize::MAX).max(1);
+    (shard..if shards == 0 { shard } else { runs }).step_by(step)
+}
+
+/// How many [`shard_members`] there are, counted without listing them (0 for `shards` = 0).
+pub fn shard_size(runs: u64, shard: u64, shards: u64) -> u64 {
+    if shards == 0 { 0 } else { runs.saturating_sub(shard).div_ceil(shards) }
+}
+
 /// Runs the members `i ≡ shard (mod shards)` of a campaign of `runs` runs, in parallel.
 pub fn run_shard(s: &Scenario, seed: u64, runs: u64, shard: u64, shards: u64, progress: bool) -> Result<Shard> {
     let reference = fly_reference(s)?;
-    let members: Vec<u64> = (0..runs).filter(|i| i % shards == shard).collect();
+    let members: Vec<u64> = shard_members(runs, shard, shards).collect();
     let bar =
         if progress { indicatif::ProgressBar::new(members.len() as u64) } else { indicatif::ProgressBar::hidden() };
     bar.set_style(
@@ -809,7 +822,8 @@ pub fn decode_shard(bytes: &[u8]) -> Result<Shard> {
              file is truncated or altered; rerun the array task that wrote it"
         );
     }
-    let (shard, extra) = postcard::take_from_bytes::<Shard>(&body[SHARD_MAGIC.len()..]).context("decoding the shard")?;
+    let (shard, extra) =
+        postcard::take_from_bytes::<Shard>(&body[SHARD_MAGIC.len()..]).context("decoding the shard")?;
     if !extra.is_empty() {
         bail!("{} bytes after the shard's content, before its checksum", extra.len());
     }
@@ -851,8 +865,8 @@ pub fn read_campaign(paths: &[std::path::PathBuf]) -> Result<(Vec<CampaignRun>, 
                 bail!("{}: a shard of another campaign: its {what} is {y}, {}'s is {x}", f.display(), from.display());
             }
         }
-        let expected = (0..id.runs).filter(|i| i % id.shards == id.shard).count();
-        if shard.members.len() != expected {
+        let expected = shard_size(id.runs, id.shard, id.shards);
+        if shard.members.len() as u64 != expected {
             bail!(
                 "{}: shard {}/{} holds {} of its {expected} runs",
                 f.display(),
@@ -868,10 +882,15 @@ pub fn read_campaign(paths: &[std::path::PathBuf]) -> Result<(Vec<CampaignRun>, 
         first.get_or_insert((id, f));
     }
     let Some((id, _)) = first else { bail!("no shard files found") };
-    let missing: Vec<String> =
-        (0..id.shards).filter(|i| !seen.contains(i)).map(|i| format!("{i}/{}", id.shards)).collect();
-    if !missing.is_empty() {
-        bail!("campaign incomplete: shard {} missing (rerun those array tasks)", missing.join(", "));
+    // Named up to ten (a campaign of millions of shards is a valid campaign; its message is
+    // not a list of millions), found in at most `seen.len() + 10` steps.
+    let absent = id.shards - seen.len() as u64;
+    if absent > 0 {
+        const NAMED: usize = 10;
+        let named: Vec<String> =
+            (0..id.shards).filter(|i| !seen.contains(i)).take(NAMED).map(|i| format!("{i}/{}", id.shards)).collect();
+        let more = if absent > NAMED as u64 { format!(" and {} more", absent - NAMED as u64) } else { String::new() };
+        bail!("campaign incomplete: shard {}{more} missing (rerun those array tasks)", named.join(", "));
     }
     Ok((members, id))
 }
@@ -961,6 +980,30 @@ pub fn stats_text(c: &CampaignStats) -> String {
 mod tests {
     use super::*;
     use nalgebra::DMatrix;
+
+    /// A shard's members are the campaign's indices `≡ I (mod K)`, and as many as the merge
+    /// expects ([`shard_size`]), for every small campaign and sharding; a shard of the largest campaign the
+    /// format can name is its own size to list (it used to be filtered from all 2⁶⁴ indices).
+    #[test]
+    fn shard_members_are_the_residue_class_and_as_many_as_the_merge_expects() {
+        for runs in 0..40u64 {
+            for shards in 1..9u64 {
+                for shard in 0..shards {
+                    let want: Vec<u64> = (0..runs).filter(|i| i % shards == shard).collect();
+                    assert_eq!(
+                        shard_members(runs, shard, shards).collect::<Vec<_>>(),
+                        want,
+                        "{shard}/{shards} of {runs}"
+                    );
+                    assert_eq!(shard_size(runs, shard, shards), want.len() as u64);
+                }
+            }
+        }
+        assert_eq!(shard_members(u64::MAX, 0, u64::MAX).collect::<Vec<_>>(), [0]);
+        assert_eq!(shard_members(u64::MAX, 5, u64::MAX).collect::<Vec<_>>(), [5]);
+        assert_eq!((shard_members(3, 0, 0).count(), shard_size(3, 0, 0)), (0, 0));
+        assert_eq!(shard_size(u64::MAX, 0, u64::MAX), 1);
+    }
 
     /// Per-run NEES of 3 dof: `runs × epochs`, each epoch's value `χ²₃` built from the
     /// normals `f(run, epoch, k)`.
