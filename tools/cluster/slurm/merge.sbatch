@@ -4,8 +4,8 @@
 # Environment as campaign.sbatch. Writes OUT/campaign.json (the statistics; with COMPARE=1 also
 # LinCov's comparison, and the job fails if a row disagrees), OUT/runs.parquet and
 # OUT/statistics.parquet (README, "Campaign tables"); each appears whole or not at all.
-# --merge refuses shards of another scenario, seed, size, format or build, and names a missing
-# shard.
+# --merge refuses a truncated or altered shard (its checksum) and shards of another scenario,
+# seed, size, format or build, and names a missing shard.
 #SBATCH --job-name=lander-mc-merge
 #SBATCH --ntasks=1
 #SBATCH --cpus-per-task=1
