@@ -171,6 +171,11 @@ fn a_truncated_or_bit_flipped_shard_is_refused() {
         flipped[pos] ^= 1 << bit;
         assert!(analysis::mc::decode_shard(&flipped).is_err(), "a shard with byte {pos} bit {bit} flipped was read");
     }
+    // A flip in the format field reads as another format, and says the file may be damaged.
+    let mut flipped = bytes.clone();
+    flipped[analysis::mc::SHARD_MAGIC.len()] ^= 0x02;
+    let err = format!("{:#}", analysis::mc::decode_shard(&flipped).unwrap_err());
+    assert!(err.contains("a shard of format 7") && err.contains("or a damaged file"), "{err}");
     let dir = shard_dir("flipped");
     write_shard(&dir, &small_campaign_shards()[0]).unwrap();
     let mut flipped = bytes.clone();

@@ -807,15 +807,22 @@ pub fn decode_shard(bytes: &[u8]) -> Result<Shard> {
         bail!("not a lander shard of format {SHARD_FORMAT} (no {:?} magic: a file from before format 2?)", "LDRSHARD")
     };
     let (format, _) = postcard::take_from_bytes::<u32>(rest).context("reading the shard's format")?;
+    let split = bytes.len().checked_sub(SHARD_CHECKSUM_BYTES).filter(|&k| k > SHARD_MAGIC.len());
+    let (body, stored) = bytes.split_at(split.unwrap_or(bytes.len()));
+    let stored = <[u8; SHARD_CHECKSUM_BYTES]>::try_from(stored).ok().map(u64::from_le_bytes);
+    let computed = fnv1a64(body);
     if format != SHARD_FORMAT {
-        bail!("a shard of format {format}; this lander reads format {SHARD_FORMAT}");
+        // Another build's shard, or this format's with its format field damaged.
+        let damaged = if stored == Some(computed) {
+            ""
+        } else {
+            " (or a damaged file: its last 8 bytes are not the checksum this format ends with)"
+        };
+        bail!("a shard of format {format}; this lander reads format {SHARD_FORMAT}{damaged}");
     }
-    let Some(split) = bytes.len().checked_sub(SHARD_CHECKSUM_BYTES).filter(|&k| k > SHARD_MAGIC.len()) else {
+    let Some(stored) = stored else {
         bail!("a shard of {} bytes, too short to hold its checksum: the file is truncated", bytes.len())
     };
-    let (body, stored) = bytes.split_at(split);
-    let stored = u64::from_le_bytes(stored.try_into().context("the shard's checksum")?);
-    let computed = fnv1a64(body);
     if stored != computed {
         bail!(
             "the shard's checksum does not match its content (stored {stored:016x}, computed {computed:016x}): the \
