@@ -175,7 +175,9 @@ fn a_truncated_or_bit_flipped_shard_is_refused() {
     let mut flipped = bytes.clone();
     flipped[analysis::mc::SHARD_MAGIC.len()] ^= 0x02;
     let err = format!("{:#}", analysis::mc::decode_shard(&flipped).unwrap_err());
-    assert!(err.contains("a shard of format 7") && err.contains("or a damaged file"), "{err}");
+    // (A format below 128 is one postcard byte, its value.)
+    let read_as = analysis::mc::SHARD_FORMAT ^ 0x02;
+    assert!(err.contains(&format!("a shard of format {read_as};")) && err.contains("or a damaged file"), "{err}");
     let dir = shard_dir("flipped");
     write_shard(&dir, &small_campaign_shards()[0]).unwrap();
     let mut flipped = bytes.clone();
