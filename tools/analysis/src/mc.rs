@@ -787,7 +787,7 @@ pub fn encode_shard(shard: &Shard) -> Result<Vec<u8>> {
     Ok(bytes)
 }
 
-/// `bytes` with their last [`SHARD_CHECKSUM_BYTES`] replaced by the checksum of the rest: a
+/// `bytes` with their last 8 (the checksum) replaced by the checksum of the rest: a
 /// damaged shard as it would be had the damage come before the checksum was taken (fuzzing uses
 /// it to reach the decoder behind the checksum). Bytes too short to hold one are left as they are.
 pub fn resealed_shard(bytes: &[u8]) -> Vec<u8> {
