@@ -275,7 +275,7 @@ pub fn campaign_run(s: &Scenario, reference: &Trajectory, seed: u64, run: u64) -
 
 /// The run indices `i ≡ shard (mod shards)` of a campaign of `runs` runs, stepped to (not
 /// filtered from the whole campaign: a shard's work is its own size, whatever the campaign's).
-/// None for `shards` = 0.
+/// Empty for `shards` = 0.
 pub fn shard_members(runs: u64, shard: u64, shards: u64) -> impl Iterator<Item = u64> {
     let step = usize::try_from(shards).unwrap_or(usize::MAX).max(1);
     (shard..if shards == 0 { shard } else { runs }).step_by(step)
